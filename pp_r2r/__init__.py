@@ -1,0 +1,48 @@
+"""pp-r2r: build, check and use PP-R2R, the path-perturbed Room-to-Room benchmark."""
+
+from pp_r2r._version import __version__
+from pp_r2r.build import BuildResult, build_dataset, episode_id
+from pp_r2r.connectivity import ConnectivityStore, load_scan_graph, parse_connectivity
+from pp_r2r.episodes import AnnotationFile, parse_annotation_arg, read_annotations, split_name
+from pp_r2r.errors import (
+    AnnotationError,
+    ConnectivityError,
+    InputError,
+    OutputError,
+    PPR2RError,
+)
+from pp_r2r.perturb import (
+    Perturbation,
+    Perturber,
+    deletable_steps,
+    is_deletable,
+    perturbations,
+    perturbed_gt_path,
+    scan_radius,
+)
+
+__all__ = [
+    "__version__",
+    "AnnotationError",
+    "AnnotationFile",
+    "BuildResult",
+    "ConnectivityError",
+    "ConnectivityStore",
+    "InputError",
+    "OutputError",
+    "PPR2RError",
+    "Perturbation",
+    "Perturber",
+    "build_dataset",
+    "deletable_steps",
+    "episode_id",
+    "is_deletable",
+    "load_scan_graph",
+    "parse_annotation_arg",
+    "parse_connectivity",
+    "perturbations",
+    "perturbed_gt_path",
+    "read_annotations",
+    "scan_radius",
+    "split_name",
+]

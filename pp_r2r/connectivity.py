@@ -1,0 +1,207 @@
+"""Load Matterport3D connectivity JSON into per-scan navigation graphs.
+
+A connectivity file ``{scan}_connectivity.json`` is a JSON array with one object per viewpoint:
+``image_id``, ``pose`` (16 floats, a row-major 4x4 matrix whose translation ``pose[3], pose[7],
+pose[11]`` is the position in metres), ``included``, ``unobstructed`` (one boolean per viewpoint
+of the file, in file order), ``visible`` and ``height``.
+
+The navigation graph has one node per *included* viewpoint, with a ``position`` attribute, and an
+undirected edge between two included viewpoints when either one lists the other as unobstructed,
+weighted by the Euclidean distance between their positions. This is the graph the
+Matterport3D simulator's ``load_nav_graphs`` (and every VLN codebase after it) builds.
+
+Pinned choices
+--------------
+* **Asymmetric ``unobstructed``.** ``load_nav_graphs`` adds an undirected edge as soon as one
+  direction says unobstructed, so an asymmetric pair silently becomes an edge. We do the same
+  (symmetrise by union) so that distances agree with every evaluator, and record each such pair
+  in ``G.graph["asymmetric_pairs"]``; the build reports the count in its manifest and on stderr.
+  The 90 released scans have none.
+* **Isolated viewpoints.** An included viewpoint with no unobstructed neighbour is kept as a node
+  of degree 0 (``load_nav_graphs`` drops it, since it only adds nodes through edges). Any path
+  through it is rejected anyway, as it has no neighbours.
+* **Self-loops.** ``unobstructed[i]`` of viewpoint ``i`` itself is ignored.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+import orjson
+
+from pp_r2r.errors import ConnectivityError
+
+__all__ = [
+    "ConnectivityStore",
+    "ScanFile",
+    "connectivity_path",
+    "parse_connectivity",
+    "load_scan_graph",
+]
+
+
+def connectivity_path(directory: str | os.PathLike, scan: str) -> Path:
+    """Path of the connectivity file of ``scan`` inside ``directory``."""
+    return Path(directory) / f"{scan}_connectivity.json"
+
+
+def _bad(file: str, index: int, item: object, field: str, how: str) -> ConnectivityError:
+    vid = item.get("image_id") if isinstance(item, dict) else None
+    where = f"viewpoint {index}" + (f" ({vid})" if isinstance(vid, str) else "")
+    return ConnectivityError(f"{file}: {where}: field '{field}' {how}")
+
+
+def parse_connectivity(data: bytes, scan: str, file: str = "<bytes>") -> nx.Graph:
+    """Build the navigation graph of one scan from the bytes of its connectivity file.
+
+    Parameters
+    ----------
+    data : bytes
+        The content of ``{scan}_connectivity.json``.
+    scan : str
+        The scan id, stored as ``G.graph["scan"]``.
+    file : str
+        Name used in error messages.
+
+    Returns
+    -------
+    G : networkx.Graph
+        Nodes are the included viewpoint ids in file order, with ``position`` (x, y, z) in
+        metres; edges carry ``weight``, the Euclidean distance. ``G.graph`` holds ``scan`` and
+        ``excluded`` (the ids of viewpoints that are not included) and ``asymmetric_pairs`` (sorted
+        viewpoint pairs listed as unobstructed in one direction only).
+
+    Raises
+    ------
+    ConnectivityError
+        Invalid JSON, wrong top-level type, a missing or mistyped field, a pose that is not 16
+        finite numbers, an ``unobstructed`` list of the wrong length, or a duplicate ``image_id``.
+
+    Examples
+    --------
+    >>> import orjson
+    >>> def vp(name, x, unob):
+    ...     pose = [1, 0, 0, x, 0, 1, 0, 0, 0, 0, 1, 1.5, 0, 0, 0, 1]
+    ...     return {"image_id": name, "pose": pose, "included": True, "unobstructed": unob}
+    >>> raw = orjson.dumps([vp("a", 0.0, [False, True]), vp("b", 2.0, [True, False])])
+    >>> G = parse_connectivity(raw, "toy")
+    >>> sorted(G.edges(data="weight"))
+    [('a', 'b', 2.0)]
+    """
+    try:
+        items = orjson.loads(data)
+    except orjson.JSONDecodeError as err:
+        raise ConnectivityError(f"{file}: not valid JSON ({err})") from err
+    if not isinstance(items, list):
+        raise ConnectivityError(
+            f"{file}: top level is a {type(items).__name__}, expected an array of viewpoints"
+        )
+    n = len(items)
+    ids: list[str] = []
+    seen: dict[str, int] = {}
+    for i, item in enumerate(items):
+        if not isinstance(item, dict):
+            raise ConnectivityError(f"{file}: viewpoint {i}: expected an object")
+        for field, kind in (("image_id", str), ("included", bool)):
+            if not isinstance(item.get(field), kind):
+                raise _bad(file, i, item, field, f"is missing or not a {kind.__name__}")
+        vid = item["image_id"]
+        if vid in seen:
+            raise _bad(file, i, item, "image_id", f"repeats viewpoint {seen[vid]}")
+        seen[vid] = i
+        ids.append(vid)
+        pose = item.get("pose")
+        if not (
+            isinstance(pose, list)
+            and len(pose) == 16
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in pose)
+            and all(np.isfinite(pose))
+        ):
+            raise _bad(file, i, item, "pose", "is not a list of 16 finite numbers")
+        unob = item.get("unobstructed")
+        if not (isinstance(unob, list) and len(unob) == n):
+            raise _bad(file, i, item, "unobstructed", f"is not a list of {n} booleans")
+        if not all(isinstance(x, bool) for x in unob):
+            raise _bad(file, i, item, "unobstructed", "holds a value that is not a boolean")
+
+    included = np.array([item["included"] for item in items], dtype=bool)
+    pos = np.array([item["pose"] for item in items], dtype=float).reshape(n, 16)[:, [3, 7, 11]]
+    unob = np.array([item["unobstructed"] for item in items], dtype=bool).reshape(n, n)
+    np.fill_diagonal(unob, False)
+    both = included[:, None] & included[None, :]
+    adj = (unob | unob.T) & both
+    asym = np.triu((unob ^ unob.T) & both, 1)
+
+    G = nx.Graph(scan=scan)
+    G.add_nodes_from((ids[i], {"position": tuple(pos[i].tolist())}) for i in np.flatnonzero(included))
+    rows, cols = np.nonzero(np.triu(adj, 1))
+    lengths = np.sqrt(((pos[rows] - pos[cols]) ** 2).sum(axis=1))
+    G.add_weighted_edges_from(
+        (ids[i], ids[j], w) for i, j, w in zip(rows.tolist(), cols.tolist(), lengths.tolist())
+    )
+    G.graph["excluded"] = frozenset(ids[i] for i in np.flatnonzero(~included))
+    G.graph["asymmetric_pairs"] = sorted(
+        tuple(sorted((ids[i], ids[j]))) for i, j in zip(*np.nonzero(asym))
+    )
+    return G
+
+
+def load_scan_graph(directory: str | os.PathLike, scan: str) -> nx.Graph:
+    """Read ``{scan}_connectivity.json`` from ``directory`` and build its navigation graph."""
+    return ConnectivityStore(directory).graph(scan)
+
+
+@dataclass(frozen=True)
+class ScanFile:
+    """A connectivity file the build read: recorded in the manifest as provenance."""
+
+    scan: str
+    file: str
+    num_bytes: int
+    sha256: str
+
+
+class ConnectivityStore:
+    """Lazily loads and caches the navigation graph of each scan of a connectivity folder.
+
+    Only the scans that are asked for are read, each once; :attr:`files` lists what was read.
+    """
+
+    def __init__(self, directory: str | os.PathLike):
+        self.directory = Path(directory)
+        if not self.directory.is_dir():
+            raise ConnectivityError(
+                f"connectivity folder {self.directory} does not exist or is not a folder - "
+                "pass --connectivity with the Matterport3D connectivity folder"
+            )
+        self._graphs: dict[str, nx.Graph] = {}
+        self._files: dict[str, ScanFile] = {}
+
+    def graph(self, scan: str) -> nx.Graph:
+        """The navigation graph of ``scan`` (read on first use)."""
+        if scan not in self._graphs:
+            path = connectivity_path(self.directory, scan)
+            try:
+                data = path.read_bytes()
+            except FileNotFoundError as err:
+                raise ConnectivityError(
+                    f"scan {scan}: {path} not found - pass --connectivity with the folder that "
+                    f"holds {path.name}"
+                ) from err
+            except OSError as err:
+                raise ConnectivityError(f"scan {scan}: cannot read {path}: {err}") from err
+            self._graphs[scan] = parse_connectivity(data, scan, str(path))
+            self._files[scan] = ScanFile(
+                scan, path.name, len(data), hashlib.sha256(data).hexdigest()
+            )
+        return self._graphs[scan]
+
+    @property
+    def files(self) -> list[ScanFile]:
+        """The connectivity files read so far, sorted by scan."""
+        return [self._files[s] for s in sorted(self._files)]

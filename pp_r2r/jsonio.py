@@ -1,0 +1,70 @@
+"""Deterministic JSON bytes, SHA-256 and atomic output directories."""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Iterator
+
+import orjson
+
+from pp_r2r.errors import OutputError
+
+__all__ = ["dumps_data", "dumps_meta", "sha256_bytes", "atomic_directory"]
+
+
+def dumps_data(obj) -> bytes:
+    """Compact JSON as R2R ships it, keys in the order given, with a trailing newline."""
+    return orjson.dumps(obj) + b"\n"
+
+
+def dumps_meta(obj) -> bytes:
+    """Indented JSON with sorted keys and a trailing newline (manifests, reports).
+
+    >>> dumps_meta({"b": 1, "a": [1, 2]})
+    b'{\\n  "a": [\\n    1,\\n    2\\n  ],\\n  "b": 1\\n}\\n'
+    """
+    return orjson.dumps(obj, option=orjson.OPT_INDENT_2 | orjson.OPT_SORT_KEYS) + b"\n"
+
+
+def sha256_bytes(data: bytes) -> str:
+    """Hex SHA-256 of ``data``."""
+    return hashlib.sha256(data).hexdigest()
+
+
+@contextlib.contextmanager
+def atomic_directory(final: Path, *, force: bool = False) -> Iterator[Path]:
+    """Yield a fresh temporary sibling of ``final``; rename it to ``final`` on success.
+
+    Nothing is ever left half-written at ``final``: the work happens in
+    ``.{name}.*.incomplete`` next to it, which is removed on error. A killed process leaves only
+    that hidden folder behind. With ``force``, an existing ``final`` is replaced (moved aside,
+    then deleted once the new one is in place); without it, an existing ``final`` is an error.
+    """
+    final = Path(final)
+    if final.exists() and not force:
+        raise OutputError(f"{final} already exists - pass --force to replace it")
+    try:
+        final.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".incomplete", dir=final.parent))
+    except OSError as err:
+        raise OutputError(f"cannot create {final}: {err}") from err
+    try:
+        yield tmp
+        os.chmod(tmp, 0o755)
+        if final.exists():
+            if not force:
+                raise OutputError(f"{final} appeared during the build - pass --force to replace it")
+            old = final.with_name(f".{final.name}.{os.getpid()}.old")
+            os.replace(final, old)
+            os.replace(tmp, final)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise

@@ -1,0 +1,99 @@
+"""The ``manifest.json`` of a dataset directory: configuration, provenance and counts.
+
+The manifest is written last, with sorted keys and no wall-clock time (unless
+``SOURCE_DATE_EPOCH`` is set), so that the same inputs and options give the same bytes. A
+directory without one is not a finished dataset.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import os
+from typing import TYPE_CHECKING
+
+import networkx as nx
+
+from pp_r2r._version import __version__
+from pp_r2r.jsonio import dumps_meta, sha256_bytes
+
+if TYPE_CHECKING:  # pragma: no cover
+    from pp_r2r.build import SplitResult
+    from pp_r2r.connectivity import ScanFile
+    from pp_r2r.episodes import Annotations
+
+__all__ = ["SCHEMA_VERSION", "MANIFEST_SCHEMA_ID", "ENTRY_SCHEMA_ID", "build_manifest"]
+
+SCHEMA_VERSION = "1.0.0"
+"""Version of the entry and manifest schemas in ``schemas/`` this build writes."""
+MANIFEST_SCHEMA_ID = "https://pp-r2r.github.io/schemas/1.0.0/manifest.schema.json"
+ENTRY_SCHEMA_ID = "https://pp-r2r.github.io/schemas/1.0.0/entry.schema.json"
+
+
+def _created() -> str | None:
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if not epoch:
+        return None
+    stamp = _dt.datetime.fromtimestamp(int(epoch), tz=_dt.timezone.utc)
+    return stamp.strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def build_manifest(
+    *,
+    name: str,
+    version: str,
+    config: dict,
+    annotations: list[Annotations],
+    connectivity: list[ScanFile],
+    radius_per_scan: dict[str, float | None] | None,
+    splits: list[SplitResult],
+    files: dict[str, tuple[int, str]],
+    asymmetric_pairs: dict[str, int],
+) -> dict:
+    """Assemble the manifest; ``files`` maps each written file to ``(num_bytes, sha256)``."""
+    manifest = {
+        "name": name,
+        "version": version,
+        "schema_version": SCHEMA_VERSION,
+        "schema": MANIFEST_SCHEMA_ID,
+        "entry_schema": ENTRY_SCHEMA_ID,
+        "generator": {"pp_r2r": __version__, "networkx": nx.__version__},
+        "config": config,
+        "config_sha256": sha256_bytes(dumps_meta(config)),
+        "inputs": {
+            "annotations": [
+                {"split": a.source.split, "file": a.source.path.name, "num_bytes": a.num_bytes,
+                 "sha256": a.sha256}
+                for a in annotations
+            ],
+            "connectivity": [
+                {"scan": f.scan, "file": f.file, "num_bytes": f.num_bytes, "sha256": f.sha256}
+                for f in connectivity
+            ],
+        },
+        "radius_per_scan": radius_per_scan,
+        "splits": [
+            {
+                "name": s.source.split,
+                "file": s.file,
+                "num_bytes": files[s.file][0],
+                "sha256": files[s.file][1],
+                "num_examples": s.num_examples,
+                "num_instructions": s.num_instructions,
+                "num_input_paths": s.num_input_paths,
+                "num_perturbable_paths": s.num_perturbable_paths,
+                "paths_skipped": dict(sorted(s.paths_skipped.items())),
+                "steps_rejected": dict(sorted(s.steps_rejected.items())),
+                "deletable_edges": {
+                    "file": f"deletable_edges/{s.file}",
+                    "num_bytes": files[f"deletable_edges/{s.file}"][0],
+                    "sha256": files[f"deletable_edges/{s.file}"][1],
+                },
+            }
+            for s in splits
+        ],
+        "warnings": {"asymmetric_pairs": asymmetric_pairs},
+    }
+    created = _created()
+    if created:
+        manifest["created"] = created
+    return manifest

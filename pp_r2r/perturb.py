@@ -1,0 +1,325 @@
+"""Deletable edges of a ground-truth path (Algorithm 1) and perturbation-aware paths (Eq. 2-3).
+
+Definitions
+-----------
+For a path ``p = (v_0, ..., v_N)`` on the navigation graph ``G``, step ``t`` is the edge
+``(v_t, v_{t+1})``. Step ``t`` is **deletable** when, in ``G`` without that one edge, the goal
+``v_N`` is still reachable from ``v_t`` (Algorithm 1). With a neighbour radius ``r`` (Section
+C.2) the step must also leave an *alternative neighbour*: some neighbour ``n != v_{t+1}`` of
+``v_t`` with ``|pos(n) - pos(v_{t+1})| < r`` (strictly, Euclidean distance of positions).
+
+The **perturbation-aware path** of a deletable step (Eq. 2-3) is
+``p[0..t] + shortest(v_t, m)[1:] + p[m+1..N]`` where, in ``G`` without the edge, ``m`` is the node
+of ``p[t+1..N]`` nearest to ``v_t`` by shortest-path length.
+
+Pinned choices
+--------------
+* Path lengths are compared with an absolute tolerance of :data:`LENGTH_TOL` metres: rejoin
+  candidates whose distances differ by less are tied, and a tie goes to the earliest index on
+  ``p`` (the paper's "as soon as possible"). Equal-length detours to the same node are broken by
+  Dijkstra's order, which follows the graph's insertion order (file order for real scans).
+* If ``p`` visits a node twice, the rejoin index is the earliest index ``> t`` of that node, and
+  a node whose remaining path would use the deleted edge again is no rejoin candidate.
+* Reachability is tested before the radius rule; a step failing both is ``goal_unreachable``.
+* The detour may pass through nodes of ``p[0..t-1]``: the agent then backtracks.
+
+References
+----------
+.. [1] Path-perturbed R2R: "Towards Deviation-Robust Agent Navigation via Perturbation-Aware
+   Contrastive Learning" (PROPER), Section C.2, Algorithm 1, Eq. 2-3.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from heapq import heappop, heappush
+from statistics import median
+from typing import Sequence
+
+import networkx as nx
+
+__all__ = [
+    "LENGTH_TOL",
+    "GOAL_UNREACHABLE",
+    "OUTSIDE_RADIUS",
+    "Perturbation",
+    "Perturber",
+    "scan_radius",
+    "path_length",
+    "deletable_steps",
+    "is_deletable",
+    "perturbed_gt_path",
+    "perturbations",
+]
+
+LENGTH_TOL = 1e-9
+"""Two path lengths (metres) closer than this are equal."""
+
+GOAL_UNREACHABLE = "goal_unreachable"
+"""Rejection reason: without the edge, the goal cannot be reached from ``v_t``."""
+
+OUTSIDE_RADIUS = "outside_radius"
+"""Rejection reason: no other neighbour of ``v_t`` lies within ``r`` of ``v_{t+1}``."""
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """One perturbed episode: step ``t`` of ``original`` deleted, and the new ground truth."""
+
+    step: int
+    """``t``: the deleted edge is ``(original[t], original[t + 1])``."""
+    deleted_edge: tuple[str, str]
+    rejoin_index: int
+    """Index of the rejoin node ``m`` on the original path (``> step``)."""
+    rejoin_node: str
+    detour: tuple[str, ...]
+    """Shortest path from ``original[t]`` to ``m`` without the edge, both ends included."""
+    detour_length: float
+    path: tuple[str, ...]
+    """The perturbation-aware path."""
+    length: float
+    """Length of :attr:`path` in metres."""
+    nearest_alternative: float | None
+    """Distance from ``original[t + 1]`` to the nearest other neighbour of ``original[t]``."""
+
+
+def path_length(G: nx.Graph, path: Sequence[str], weight: str = "weight") -> float:
+    """Sum of the edge weights along ``path`` (0 for a single node; a missing weight counts 1).
+
+    >>> G = nx.path_graph(4)
+    >>> nx.set_edge_attributes(G, 1.5, "weight")
+    >>> path_length(G, [0, 1, 2, 1])
+    4.5
+    """
+    return math.fsum(G[a][b].get(weight, 1) for a, b in zip(path, path[1:]))
+
+
+def scan_radius(G: nx.Graph, mode: str | float | None, weight: str = "weight") -> float | None:
+    """The neighbour radius ``r`` of a scan for a ``radius`` setting.
+
+    ``None`` or ``"none"`` gives ``None`` (no constraint); ``"mean"`` the mean edge length of
+    ``G`` (the paper's choice); ``"median"`` the median edge length; a number is used as is.
+    A graph without edges has no mean: ``r`` is then ``0.0`` and nothing passes the test.
+
+    >>> G = nx.Graph([(0, 1, {"weight": 1.0}), (1, 2, {"weight": 2.0}), (2, 3, {"weight": 6.0})])
+    >>> scan_radius(G, "mean"), scan_radius(G, "median"), scan_radius(G, 2.5), scan_radius(G, "none")
+    (3.0, 2.0, 2.5, None)
+    """
+    if mode is None or mode == "none":
+        return None
+    if isinstance(mode, (int, float)) and not isinstance(mode, bool):
+        return float(mode)
+    lengths = [w for _, _, w in G.edges(data=weight)]
+    if not lengths:
+        return 0.0
+    if mode == "mean":
+        return math.fsum(lengths) / len(lengths)
+    if mode == "median":
+        return float(median(lengths))
+    raise ValueError(f"unknown radius mode {mode!r}: expected none, mean, median or metres")
+
+
+class Perturber:
+    """Algorithm 1 and Eq. 2-3 on one scan graph.
+
+    One Dijkstra search from ``v_t`` in ``G`` without the edge answers both questions of a step
+    (is the goal reachable, which rejoin node is nearest). It settles nodes in order of distance,
+    so it stops as soon as every rejoin candidate tied with the nearest one is settled: the
+    detour is usually a few edges long, and the search touches only that neighbourhood.
+
+    Rejoin candidates are the nodes ``p[i]``, ``i > t``, whose remaining path ``p[i..N]`` does not
+    use the deleted edge (for a simple path, all of them). The goal is always one, so the goal is
+    reachable exactly when some candidate is.
+
+    Parameters
+    ----------
+    G : networkx.Graph
+        Undirected graph. Nodes need a ``position`` (x, y, z) for the radius rule; without
+        positions :attr:`Perturbation.nearest_alternative` is ``None``.
+    radius : float or None
+        Neighbour radius ``r`` in metres, or ``None`` for no constraint.
+    weight : str
+        Edge attribute holding the length (a missing one counts 1).
+    """
+
+    def __init__(self, G: nx.Graph, radius: float | None = None, weight: str = "weight"):
+        self.G = G
+        self.radius = radius
+        self.weight = weight
+        self._has_positions = all("position" in d for d in G.nodes.values())
+        if radius is not None and not self._has_positions:
+            raise ValueError("a radius needs a 'position' on every node")
+
+    def nearest_alternative(self, u, v) -> float | None:
+        """Euclidean distance from ``v`` to the nearest neighbour of ``u`` other than ``v``."""
+        pv = self.G.nodes[v]["position"]
+        d = [math.dist(self.G.nodes[n]["position"], pv) for n in self.G[u] if n != v]
+        return min(d) if d else None
+
+    def check(self, path: Sequence[str], step: int) -> str | None:
+        """``None`` if ``step`` of ``path`` is deletable, else the rejection reason."""
+        return self.evaluate(path, step)[0]
+
+    def perturb(self, path: Sequence[str], step: int) -> Perturbation | None:
+        """The perturbation of ``step``, or ``None`` if the step is not deletable."""
+        return self.evaluate(path, step)[1]
+
+    def evaluate(
+        self, path: Sequence[str], step: int
+    ) -> tuple[str | None, Perturbation | None]:
+        """``(None, perturbation)`` for a deletable step, else ``(reason, None)``.
+
+        Reachability is tested before the radius rule: a step failing both is
+        ``goal_unreachable``.
+        """
+        if not 0 <= step < len(path) - 1:
+            raise IndexError(f"step {step} out of range for a path of {len(path)} nodes")
+        u, v = path[step], path[step + 1]
+        if not self.G.has_edge(u, v):
+            raise nx.NetworkXError(f"step {step} ({u}, {v}) is not an edge of the graph")
+        found = self._nearest_candidate(path, step)
+        if found is None:
+            return GOAL_UNREACHABLE, None
+        alt = self.nearest_alternative(u, v) if self._has_positions else None
+        if self.radius is not None and (alt is None or not alt < self.radius):
+            return OUTSIDE_RADIUS, None
+        best, detour, detour_length = found
+        new_path = tuple(path[:step]) + detour + tuple(path[best + 1 :])
+        return None, Perturbation(
+            step=step,
+            deleted_edge=(u, v),
+            rejoin_index=best,
+            rejoin_node=path[best],
+            detour=detour,
+            detour_length=detour_length,
+            path=new_path,
+            length=path_length(self.G, new_path, self.weight),
+            nearest_alternative=alt,
+        )
+
+    def _nearest_candidate(self, path: Sequence[str], step: int):
+        """``(rejoin index, detour, detour length)``, or ``None`` if no candidate is reachable."""
+        u, v = path[step], path[step + 1]
+        cut = {(u, v), (v, u)}
+        candidates: dict = {}  # node -> earliest admissible index on the path
+        tail_uses_cut = False
+        for i in range(len(path) - 1, step, -1):
+            if i < len(path) - 1 and (path[i], path[i + 1]) in cut:
+                tail_uses_cut = True
+            if not tail_uses_cut:
+                candidates[path[i]] = i
+        adj, w = self.G.adj, self.weight
+        dist = {u: 0.0}
+        prev = {u: None}
+        settled = set()
+        heap = [(0.0, 0, u)]
+        counter = 1
+        best = best_d = None
+        while heap:
+            d, _, x = heappop(heap)
+            if x in settled:
+                continue
+            if best is not None and d > best_d + LENGTH_TOL:
+                break
+            settled.add(x)
+            if x in candidates:
+                if best is None:
+                    best, best_d = x, d
+                elif candidates[x] < candidates[best]:
+                    best = x
+            for y, attrs in adj[x].items():
+                if (x, y) in cut or y in settled:
+                    continue
+                nd = d + attrs.get(w, 1)
+                if y not in dist or nd < dist[y]:
+                    dist[y] = nd
+                    prev[y] = x
+                    heappush(heap, (nd, counter, y))
+                    counter += 1
+        if best is None:
+            return None
+        detour = [best]
+        while prev[detour[-1]] is not None:
+            detour.append(prev[detour[-1]])
+        return candidates[best], tuple(reversed(detour)), dist[best]
+
+
+def is_deletable(G: nx.Graph, path: Sequence[str], step: int, radius: float | None = None) -> bool:
+    """Whether step ``step`` of ``path`` is deletable (Algorithm 1, radius rule of Section C.2).
+
+    >>> G = nx.cycle_graph(4)  # 0-1-2-3-0: every edge lies on a cycle
+    >>> nx.set_edge_attributes(G, 1.0, "weight")
+    >>> is_deletable(G, [0, 1, 2], 0)
+    True
+    >>> is_deletable(nx.path_graph(3), [0, 1, 2], 1)  # a bridge
+    False
+    """
+    return Perturber(G, radius).check(path, step) is None
+
+
+def deletable_steps(G: nx.Graph, path: Sequence[str], radius: float | None = None) -> list[int]:
+    """The deletable steps ``t`` of ``path`` (Algorithm 1's ``OPA_n``), in path order.
+
+    Parameters
+    ----------
+    G : networkx.Graph
+        The scan's navigation graph, edge lengths in ``weight``.
+    path : sequence of nodes
+        A walk on ``G``; a single-node path has no steps.
+    radius : float or None
+        Neighbour radius ``r`` (see :func:`scan_radius`); ``None`` for no constraint.
+
+    Returns
+    -------
+    list of int
+
+    Notes
+    -----
+    One Dijkstra per step: ``O(N (E + V log V))`` for a path of ``N`` steps.
+
+    Examples
+    --------
+    A triangle with a tail: the triangle's edges can be deleted, the tail (a bridge) cannot.
+
+    >>> G = nx.Graph([(0, 1), (1, 2), (2, 0), (2, 3)])  # (2, 3) is the only bridge
+    >>> nx.set_edge_attributes(G, 1.0, "weight")
+    >>> deletable_steps(G, [0, 2, 3])
+    [0]
+    """
+    p = Perturber(G, radius)
+    return [t for t in range(len(path) - 1) if p.check(path, t) is None]
+
+
+def perturbed_gt_path(G: nx.Graph, path: Sequence[str], step: int) -> Perturbation:
+    """The perturbation-aware ground truth for deleting step ``step`` of ``path`` (Eq. 2-3).
+
+    Raises
+    ------
+    networkx.NetworkXNoPath
+        If the goal is unreachable once the edge is removed (the step is not deletable).
+
+    Examples
+    --------
+    On a 5-cycle, deleting the first step of 0-1-2 sends the agent the other way round: the
+    nearest node of ``[1, 2]`` from 0 without edge (0, 1) is 2 (two steps via 4, 3), not 1
+    (four steps).
+
+    >>> G = nx.cycle_graph(5)
+    >>> nx.set_edge_attributes(G, 1.0, "weight")
+    >>> r = perturbed_gt_path(G, [0, 1, 2], 0)
+    >>> r.path, r.rejoin_node, r.detour_length
+    ((0, 4, 3, 2), 2, 3.0)
+    """
+    result = Perturber(G, None).perturb(path, step)
+    if result is None:
+        raise nx.NetworkXNoPath(f"step {step}: the goal is unreachable without the edge")
+    return result
+
+
+def perturbations(
+    G: nx.Graph, path: Sequence[str], radius: float | None = None
+) -> list[Perturbation]:
+    """Every perturbed episode of ``path``: one :class:`Perturbation` per deletable step."""
+    p = Perturber(G, radius)
+    return [r for t in range(len(path) - 1) if (r := p.perturb(path, t)) is not None]
