@@ -1,0 +1,43 @@
+# pp-r2r: `make data` installs into .venv and builds PP-R2R; `make test` runs the tests.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+DATA   ?= ../shared/data
+OUT    ?= out
+SPLITS := train val_seen val_unseen test
+
+.PHONY: data install test bench demo-data clean
+
+# The main job: the paper's setting (--radius none) and the default (--radius mean) from
+# $(DATA) when it holds the connectivity graphs and R2R splits, else the bundled demo sample.
+data: install
+	@if [ -d "$(DATA)/connectivity" ] && [ -d "$(DATA)/R2R" ]; then \
+	  for r in none mean; do \
+	    $(BIN)/pp-r2r build --connectivity "$(DATA)/connectivity" \
+	      $(foreach s,$(SPLITS),"$(DATA)/R2R/R2R_$(s).json") \
+	      --radius $$r --name pp_r2r_radius-$$r --out "$(OUT)" --force || exit 1; \
+	  done; \
+	else \
+	  echo "No data at $(DATA) (set DATA=...): building the bundled demo sample." >&2; \
+	  $(BIN)/pp-r2r build --out "$(OUT)" --force; \
+	fi
+
+# torch==2.13.0 first: that exact pin takes the CPU wheel on this machine's disk; any other
+# spelling would download a multi-GB CUDA build.
+install: $(VENV)/.installed
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet torch==2.13.0
+	$(BIN)/pip install --quiet -e '.[dev,train]'
+	touch $@
+
+test: install
+	$(BIN)/python -m pytest
+
+# Rewrite pp_r2r/demo_data from its generator (a test checks it is up to date).
+demo-data: install
+	$(BIN)/python -m pp_r2r.demo
+
+clean:
+	rm -rf $(OUT) build dist .pytest_cache .hypothesis
