@@ -138,5 +138,16 @@ def build(annotations, connectivity, radius, out, name, version, force, quiet):
     click.echo(str(result.directory))
 
 
+# --- stats command (issue 3) ---
+
+# --- validate command (issue 4) ---
+
+# --- eval command (issue 5) ---
+
+# --- download command (issue 6) ---
+
+# --- render command (issue 9) ---
+
+
 def main() -> None:  # pragma: no cover
     cli(prog_name="pp-r2r")
