@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import gzip
 import hashlib
 import os
 import shutil
@@ -12,9 +13,9 @@ from typing import Iterator
 
 import orjson
 
-from pp_r2r.errors import OutputError
+from pp_r2r.errors import InputError, OutputError
 
-__all__ = ["dumps_data", "dumps_meta", "sha256_bytes", "atomic_directory"]
+__all__ = ["dumps_data", "dumps_meta", "sha256_bytes", "atomic_directory", "read_entries"]
 
 
 def dumps_data(obj) -> bytes:
@@ -68,3 +69,35 @@ def atomic_directory(final: Path, *, force: bool = False) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def read_entries(path: str | os.PathLike) -> list:
+    """The entries of a split file: a JSON array, or JSON Lines (``.jsonl``), either gzipped (``.gz``).
+
+    Raises :class:`~pp_r2r.errors.InputError` naming the file (and the line, for JSON Lines).
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+        if path.suffix == ".gz":
+            data = gzip.decompress(data)
+    except FileNotFoundError as err:
+        raise InputError(f"{path}: file not found") from err
+    except (OSError, EOFError, gzip.BadGzipFile) as err:
+        raise InputError(f"{path}: cannot read: {err}") from err
+    if path.name.removesuffix(".gz").endswith(".jsonl"):
+        entries = []
+        for n, line in enumerate(data.splitlines(), 1):
+            if line.strip():
+                try:
+                    entries.append(orjson.loads(line))
+                except orjson.JSONDecodeError as err:
+                    raise InputError(f"{path}: line {n}: not valid JSON ({err})") from err
+        return entries
+    try:
+        entries = orjson.loads(data)
+    except orjson.JSONDecodeError as err:
+        raise InputError(f"{path}: not valid JSON ({err})") from err
+    if not isinstance(entries, list):
+        raise InputError(f"{path}: top level is a {type(entries).__name__}, expected an array")
+    return entries
