@@ -1,33 +1,42 @@
-"""Build a versioned PP-R2R dataset directory from connectivity graphs and R2R-format splits.
+"""Build a versioned PP-R2R dataset directory from connectivity graphs and R2R-family splits.
 
 The directory ``OUT/NAME/VERSION/`` holds, for every input annotation file:
 
-* the split file, under the input's own file name (``R2R_val_seen.json`` in, ``R2R_val_seen.json``
-  out): one entry per perturbed episode, every input field kept, ``path`` and ``distance``
-  replaced by the perturbation-aware path and its length, a new integer ``path_id`` (see
-  :func:`episode_id`), and the fields of :data:`ADDED_FIELDS`;
-* ``deletable_edges/<file name>``: Algorithm 1's ``OPA`` for that split, one record per input path
-  with every step, whether it is deletable and, if not, why;
+* the split file, under the input's own file name and in its container (``R2R_val_seen.json``
+  in, ``R2R_val_seen.json`` out; JSON Lines in, JSON Lines out; gzip in, gzip out): one entry per
+  perturbed episode, every input field kept, ``path`` and ``distance`` replaced by the
+  perturbation-aware path and its length, new ids (see :func:`new_id`), and the fields of
+  :data:`ADDED_FIELDS`;
+* ``deletable_edges/<name>.json``: Algorithm 1's ``OPA`` for that split, one record per input
+  path with every step, whether it is deletable and, if not, why;
 * ``manifest.json``, written last (see :mod:`pp_r2r.manifest`).
 
 The directory is assembled under a temporary name and renamed into place, so a finished dataset
-is never half-written.
+is never half-written. Entries are processed in chunks, by ``workers`` processes when asked;
+each chunk's output depends only on its entries, so the bytes are the same for every
+``workers``.
 """
 
 from __future__ import annotations
 
+import contextlib
+import gzip
+import hashlib
+import math
+import multiprocessing
 import re
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable, Sequence, TypeVar
+from typing import BinaryIO, Callable, Iterable, Iterator, Sequence, TypeVar
 
 import networkx as nx
+import orjson
 
 from pp_r2r.connectivity import ConnectivityStore
 from pp_r2r.episodes import AnnotationFile, Annotations, describe_entry, read_annotations
 from pp_r2r.errors import AnnotationError, InputError, OutputError
-from pp_r2r.jsonio import atomic_directory, dumps_data, dumps_meta, sha256_bytes
+from pp_r2r.jsonio import atomic_directory, dumps_meta, is_gzip, is_jsonl
 from pp_r2r.manifest import build_manifest
 from pp_r2r.perturb import Perturbation, Perturber, path_length, scan_radius
 
@@ -35,9 +44,11 @@ __all__ = [
     "ADDED_FIELDS",
     "ID_OFFSET",
     "ID_STRIDE",
+    "ID_SCHEME",
     "BuildResult",
     "SplitResult",
     "episode_id",
+    "new_id",
     "parse_radius",
     "build_dataset",
 ]
@@ -45,15 +56,16 @@ __all__ = [
 T = TypeVar("T")
 
 ID_OFFSET = 10**12
-"""Every new ``path_id`` is at least this large, so it never equals an input id below it."""
+"""Every new integer id is at least this large, so it never equals an input id below it."""
 ID_STRIDE = 1000
 """Steps per original path the id scheme can number (``t < ID_STRIDE``)."""
 MAX_ORIGINAL_ID = 10**9
-"""Original ids must lie in ``[0, MAX_ORIGINAL_ID)`` for the scheme to stay injective."""
+"""Integer input ids must lie in ``[0, MAX_ORIGINAL_ID)`` for the scheme to stay injective."""
 
 ID_SCHEME = {
     "name": "offset-stride",
-    "formula": f"{ID_OFFSET} + original_path_id * {ID_STRIDE} + step",
+    "formula": f"{ID_OFFSET} + original_id * {ID_STRIDE} + step",
+    "string_formula": "{original_id}-p{step}",
     "offset": ID_OFFSET,
     "stride": ID_STRIDE,
 }
@@ -66,9 +78,12 @@ RADIUS_MODES = ("none", "mean", "median")
 SKIP_SINGLE = "single_viewpoint"
 SKIP_NONE_DELETABLE = "no_deletable_step"
 
+CHUNK = 2000
+"""Entries per unit of work."""
+
 
 def episode_id(original_path_id: int, step: int) -> int:
-    """The ``path_id`` of the episode that deletes step ``step`` of path ``original_path_id``.
+    """The integer id of the episode that deletes step ``step`` of path ``original_path_id``.
 
     ``ID_OFFSET + original_path_id * ID_STRIDE + step``: injective, stable, and readable (the
     last three digits are the step, the digits before them after the leading ``1`` the original
@@ -84,6 +99,20 @@ def episode_id(original_path_id: int, step: int) -> int:
     if not 0 <= step < ID_STRIDE:
         raise ValueError(f"step {step} is outside [0, {ID_STRIDE})")
     return ID_OFFSET + original_path_id * ID_STRIDE + step
+
+
+def new_id(original: int | str, step: int) -> int | str:
+    """The new id for an integer id (:func:`episode_id`) or a string id (``"{id}-p{step}"``).
+
+    A string id keeps its underscores, so loaders that split ``instr_id`` on ``_`` still find
+    the same number of parts.
+
+    >>> new_id(12, 0), new_id("4774_17", 3)
+    (1000000012000, '4774_17-p3')
+    """
+    if isinstance(original, str):
+        return f"{original}-p{step}"
+    return episode_id(original, step)
 
 
 def parse_radius(value: str | float | None) -> str | float:
@@ -105,9 +134,19 @@ def parse_radius(value: str | float | None) -> str | float:
                 f"{value!r} is not a radius: use none, mean, median or a distance in metres"
             ) from None
     value = float(value)
-    if not value > 0 or value == float("inf"):
+    if not value > 0 or value == math.inf:
         raise ValueError(f"radius {value} must be a positive, finite number of metres")
     return value
+
+
+def opa_file_name(split_file: str) -> str:
+    """``deletable_edges/`` file of a split file: always a JSON array.
+
+    >>> opa_file_name("R2R_train.json"), opa_file_name("rxr_val.jsonl.gz")
+    ('deletable_edges/R2R_train.json', 'deletable_edges/rxr_val.json')
+    """
+    stem = split_file.removesuffix(".gz").removesuffix(".jsonl").removesuffix(".json")
+    return f"deletable_edges/{stem}.json"
 
 
 @dataclass
@@ -123,6 +162,14 @@ class SplitResult:
     paths_skipped: Counter = field(default_factory=Counter)
     steps_rejected: Counter = field(default_factory=Counter)
 
+    @property
+    def format(self) -> str:
+        return "jsonl" if is_jsonl(self.file) else "json"
+
+    @property
+    def compression(self) -> str | None:
+        return "gzip" if is_gzip(self.file) else None
+
 
 @dataclass
 class BuildResult:
@@ -136,6 +183,115 @@ class BuildResult:
 
 def _identity(iterable: Iterable[T], label: str) -> Iterable[T]:
     return iterable
+
+
+# --- the per-entry work (runs in worker processes when workers > 1) ---------------------------
+
+
+@dataclass(frozen=True)
+class _Config:
+    connectivity: str
+    radius: str | float
+    id_field: str
+
+
+@dataclass
+class _Chunk:
+    """What one chunk of entries gives: output bytes and counts, in input order."""
+
+    episodes: bytes = b""
+    num_episodes: int = 0
+    opa: bytes = b""
+    num_perturbable_paths: int = 0
+    num_instructions: int = 0
+    paths_skipped: Counter = field(default_factory=Counter)
+    steps_rejected: Counter = field(default_factory=Counter)
+    scans: dict = field(default_factory=dict)
+    """``scan -> (ScanFile, asymmetric pair count, r)`` for every scan the worker has read."""
+    string_ids: list = field(default_factory=list)
+
+
+class _Worker:
+    """Per-process state: graphs, one :class:`Perturber` per scan, results per shared path."""
+
+    def __init__(self, config: _Config):
+        self.config = config
+        self.store = ConnectivityStore(config.connectivity)
+        self.perturbers: dict[str, Perturber] = {}
+        self.radius: dict[str, float | None] = {}
+        self.memo: dict[tuple, list] = {}
+
+    def perturber(self, scan: str) -> Perturber:
+        p = self.perturbers.get(scan)
+        if p is None:
+            G = self.store.graph(scan)
+            self.radius[scan] = scan_radius(G, self.config.radius)
+            p = self.perturbers[scan] = Perturber(G, self.radius[scan])
+        return p
+
+    def steps(self, scan: str, path: list[str], where: str):
+        """``[(step, reason, perturbation)]`` for every step of ``path`` (once per path)."""
+        key = (scan, tuple(path))
+        hit = self.memo.get(key)
+        if hit is None:
+            perturber = self.perturber(scan)
+            _check_walk(perturber.G, path, where)
+            if len(path) - 1 >= ID_STRIDE:
+                raise AnnotationError(f"{where}: field 'path' has more than {ID_STRIDE} steps")
+            hit = [(t, *perturber.evaluate(path, t)) for t in range(len(path) - 1)]
+            hit.append(path_length(perturber.G, path))
+            if len(self.memo) > 100_000:  # shared paths are usually close together
+                self.memo.clear()
+            self.memo[key] = hit
+        return hit
+
+    def run(self, file: str, start: int, entries: Sequence[dict], jsonl: bool) -> _Chunk:
+        out = _Chunk()
+        id_field = self.config.id_field
+        episodes: list[bytes] = []
+        opa: list[bytes] = []
+        for offset, entry in enumerate(entries):
+            where = describe_entry(file, start + offset, entry, id_field)
+            _check_ids(entry, id_field, where)
+            *steps, original_length = self.steps(entry["scan"], entry["path"], where)
+            table, made = [], 0
+            for t, reason, perturbation in steps:
+                nid = None
+                if perturbation is None:
+                    out.steps_rejected[reason] += 1
+                else:
+                    episode = _episode(entry, id_field, t, perturbation, original_length,
+                                       self.radius[entry["scan"]])
+                    nid = episode[id_field]
+                    if isinstance(nid, str):
+                        out.string_ids.append(nid)
+                    episodes.append(orjson.dumps(episode))
+                    made += 1
+                    instructions = entry.get("instructions")
+                    if isinstance(instructions, list):
+                        out.num_instructions += len(instructions)
+                table.append({"step": t, "edge": [entry["path"][t], entry["path"][t + 1]],
+                              "deletable": perturbation is not None, "reason": reason,
+                              "new_path_id": nid})
+            opa.append(orjson.dumps({"path_id": entry[id_field], "scan": entry["scan"],
+                                     "path": entry["path"], "steps": table}))
+            if len(entry["path"]) == 1:
+                out.paths_skipped[SKIP_SINGLE] += 1
+            elif not made:
+                out.paths_skipped[SKIP_NONE_DELETABLE] += 1
+            else:
+                out.num_perturbable_paths += 1
+            out.num_episodes += made
+        if jsonl:
+            out.episodes = b"".join(e + b"\n" for e in episodes)
+        else:
+            out.episodes = b",".join(episodes)
+        out.opa = b",".join(opa)
+        out.scans = {
+            f.scan: (f, len(self.store.graph(f.scan).graph["asymmetric_pairs"]), self.radius[f.scan])
+            for f in self.store.files
+        }
+        return out
 
 
 def _check_walk(G: nx.Graph, path: Sequence[str], where: str) -> None:
@@ -154,12 +310,33 @@ def _check_walk(G: nx.Graph, path: Sequence[str], where: str) -> None:
             )
 
 
-def _episode(entry: dict, new_id: int, p: Perturbation, original_length: float, r) -> dict:
+def _check_ids(entry: dict, id_field: str, where: str) -> None:
+    for name in dict.fromkeys((id_field, "path_id")):
+        value = entry.get(name)
+        if isinstance(value, int) and not 0 <= value < MAX_ORIGINAL_ID:
+            raise AnnotationError(
+                f"{where}: field '{name}' must lie in [0, {MAX_ORIGINAL_ID}) for the id scheme"
+            )
+    added = ADDED_FIELDS + ((f"original_{id_field}",) if id_field != "path_id" else ())
+    clash = [f for f in added if f in entry]
+    if clash:
+        raise AnnotationError(
+            f"{where}: field '{clash[0]}' is one the build adds - is this already PP-R2R?"
+        )
+
+
+def _episode(entry: dict, id_field: str, t: int, p: Perturbation, original_length: float,
+             r: float | None) -> dict:
     out = dict(entry)
-    out["path_id"] = new_id
+    out[id_field] = new_id(entry[id_field], t)
+    if id_field != "path_id" and isinstance(entry.get("path_id"), (int, str)):
+        # the path changed, so the id of the path changes with it
+        out["path_id"] = new_id(entry["path_id"], t)
     out["path"] = list(p.path)
     out["distance"] = p.length
-    out["original_path_id"] = entry["path_id"]
+    if id_field != "path_id":
+        out[f"original_{id_field}"] = entry[id_field]
+    out["original_path_id"] = entry.get("path_id")
     out["original_path"] = entry["path"]
     out["original_distance"] = entry.get("distance", original_length)
     out["perturbation"] = {
@@ -175,6 +352,124 @@ def _episode(entry: dict, new_id: int, p: Perturbation, original_length: float, 
     return out
 
 
+_WORKER: _Worker | None = None
+
+
+def _init_worker(config: _Config) -> None:
+    global _WORKER
+    _WORKER = _Worker(config)
+
+
+def _run_chunk(args) -> _Chunk:
+    file, start, data, jsonl = args
+    return _WORKER.run(file, start, orjson.loads(data), jsonl)
+
+
+def _chunks(splits: list[Annotations]) -> Iterator[tuple[int, str, int, list, bool]]:
+    for s, ann in enumerate(splits):
+        entries = ann.entries
+        for start in range(0, len(entries), CHUNK):
+            yield s, str(ann.source.path), start, entries[start : start + CHUNK], is_jsonl(
+                ann.source.path
+            )
+
+
+def _results(config: _Config, splits: list[Annotations], workers: int):
+    """``(split index, chunk)`` in input order, computed here or by ``workers`` processes."""
+    jobs = _chunks(splits)
+    if workers <= 1:
+        worker = _Worker(config)
+        for s, file, start, entries, jsonl in jobs:
+            yield s, worker.run(file, start, entries, jsonl)
+        return
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    ctx = multiprocessing.get_context(method)
+    order: list[int] = []
+
+    def tasks():
+        for s, file, start, entries, jsonl in jobs:
+            order.append(s)
+            yield file, start, orjson.dumps(entries), jsonl
+
+    with ctx.Pool(workers, initializer=_init_worker, initargs=(config,)) as pool:
+        for k, chunk in enumerate(pool.imap(_run_chunk, tasks(), chunksize=1)):
+            yield order[k], chunk
+
+
+# --- writing ---------------------------------------------------------------------------------
+
+
+class _HashingWriter:
+    """A binary file wrapper that counts and hashes what goes through it."""
+
+    def __init__(self, f: BinaryIO):
+        self.f = f
+        self.sha = hashlib.sha256()
+        self.size = 0
+
+    def write(self, data: bytes) -> int:
+        self.f.write(data)
+        self.sha.update(data)
+        self.size += len(data)
+        return len(data)
+
+    def flush(self) -> None:
+        self.f.flush()
+
+
+class _SplitWriter:
+    """Streams one split file (JSON array or JSON Lines, maybe gzipped) and its OPA table."""
+
+    def __init__(self, directory: Path, result: SplitResult):
+        self.result = result
+        self.jsonl = is_jsonl(result.file)
+        self._raw = open(directory / result.file, "wb")
+        self._hash = _HashingWriter(self._raw)
+        self._out = (
+            gzip.GzipFile(filename="", mode="wb", fileobj=self._hash, mtime=0)
+            if is_gzip(result.file) else self._hash
+        )
+        self._opa_raw = open(directory / opa_file_name(result.file), "wb")
+        self._opa = _HashingWriter(self._opa_raw)
+        if not self.jsonl:
+            self._out.write(b"[")
+        self._opa.write(b"[")
+        self._any_episode = self._any_path = False
+
+    def add(self, chunk: _Chunk) -> None:
+        if chunk.num_episodes:
+            if not self.jsonl and self._any_episode:
+                self._out.write(b",")
+            self._out.write(chunk.episodes)
+            self._any_episode = True
+        if chunk.opa:
+            if self._any_path:
+                self._opa.write(b",")
+            self._opa.write(chunk.opa)
+            self._any_path = True
+
+    def __enter__(self) -> _SplitWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._raw.close()
+        self._opa_raw.close()
+
+    def finish(self) -> dict[str, tuple[int, str]]:
+        """Close both files; ``{file: (num_bytes, sha256)}``."""
+        if not self.jsonl:
+            self._out.write(b"]\n")
+        if self._out is not self._hash:
+            self._out.close()
+        self._raw.close()
+        self._opa.write(b"]\n")
+        self._opa_raw.close()
+        return {
+            self.result.file: (self._hash.size, self._hash.sha.hexdigest()),
+            opa_file_name(self.result.file): (self._opa.size, self._opa.sha.hexdigest()),
+        }
+
+
 def build_dataset(
     connectivity: str | Path,
     annotations: Sequence[AnnotationFile],
@@ -183,27 +478,36 @@ def build_dataset(
     radius: str | float = "mean",
     name: str = "pp_r2r",
     version: str = "1.0.0",
+    id_field: str = "path_id",
+    workers: int = 1,
     force: bool = False,
     progress: Callable[[Iterable[T], str], Iterable[T]] = _identity,
 ) -> BuildResult:
-    """Build PP-R2R from a connectivity folder and R2R-format annotation files.
+    """Build PP-R2R from a connectivity folder and R2R-family annotation files.
 
     Parameters
     ----------
     connectivity : path
         Folder of ``{scan}_connectivity.json`` files; only the scans the annotations use are read.
     annotations : sequence of AnnotationFile
-        The input splits (see :func:`pp_r2r.episodes.parse_annotation_arg`).
+        The input splits (see :func:`pp_r2r.episodes.parse_annotation_arg`): JSON arrays or JSON
+        Lines, gzipped or not.
     out : path
         Parent folder; the dataset is written to ``out/name/version``.
     radius : {"none", "mean", "median"} or float
         The neighbour-distance rule of Section C.2 (see :func:`pp_r2r.perturb.scan_radius`).
     name, version : str
         Dataset name and semantic version ``X.Y.Z``.
+    id_field : str
+        The entry field whose value identifies an entry and is rewritten per episode (see
+        :func:`new_id`); integer or string ids.
+    workers : int
+        Processes that perturb entries; the output is byte-identical for every value.
     force : bool
         Replace an existing ``out/name/version``.
     progress : callable
-        ``progress(iterable, label)`` wraps the per-scan loop (the CLI passes a progress bar).
+        ``progress(iterable, label)`` wraps the loop over chunks of entries (the CLI passes a
+        progress bar).
 
     Returns
     -------
@@ -212,7 +516,7 @@ def build_dataset(
     Raises
     ------
     InputError, ConnectivityError, AnnotationError
-        Bad input, naming the file, the entry and the field. Nothing is written.
+        Bad input, naming the file, the entry and the field. Nothing is left behind.
     OutputError
         The target exists (without ``force``) or cannot be written.
     """
@@ -227,102 +531,54 @@ def build_dataset(
     if target.exists() and not force:
         raise OutputError(f"{target} already exists - pass --force to replace it")
 
-    store = ConnectivityStore(connectivity)
-    splits = _read_all(annotations)
-
-    # Work scan by scan so that each scan's shortest-path cache is shared by every split and
-    # then released; results are put back in input order.
-    jobs: dict[str, list[tuple[int, int]]] = {}
-    for s, ann in enumerate(splits):
-        for i, entry in enumerate(ann.entries):
-            jobs.setdefault(entry["scan"], []).append((s, i))
-    episodes: list[list[list[dict] | None]] = [[None] * len(a.entries) for a in splits]
-    opa: list[list[dict | None]] = [[None] * len(a.entries) for a in splits]
-    results = [
-        SplitResult(a.source, a.source.path.name, len(a.entries)) for a in splits
+    ConnectivityStore(connectivity)  # fails early on a missing folder
+    splits = _read_all(annotations, id_field)
+    config = _Config(str(connectivity), radius, id_field)
+    results = [SplitResult(a.source, a.source.path.name, len(a.entries)) for a in splits]
+    input_ids = [
+        {e[id_field] for e in a.entries if isinstance(e[id_field], str)} for a in splits
     ]
-    radius_per_scan: dict[str, float | None] = {}
-    for scan in progress(sorted(jobs), "perturbing"):
-        G = store.graph(scan)
-        r = scan_radius(G, radius)
-        radius_per_scan[scan] = r
-        perturber = Perturber(G, r)
-        for s, i in jobs[scan]:
-            entry = splits[s].entries[i]
-            where = describe_entry(str(splits[s].source.path), i, entry)
-            path = entry["path"]
-            _check_walk(G, path, where)
-            if len(path) - 1 >= ID_STRIDE:
-                raise AnnotationError(f"{where}: field 'path' has more than {ID_STRIDE} steps")
-            if not 0 <= entry["path_id"] < MAX_ORIGINAL_ID:
-                raise AnnotationError(
-                    f"{where}: field 'path_id' must lie in [0, {MAX_ORIGINAL_ID}) for the id scheme"
-                )
-            clash = [f for f in ADDED_FIELDS if f in entry]
-            if clash:
-                raise AnnotationError(
-                    f"{where}: field '{clash[0]}' is one the build adds - is this already PP-R2R?"
-                )
-            original_length = path_length(G, path)
-            steps, made = [], []
-            for t in range(len(path) - 1):
-                reason, perturbation = perturber.evaluate(path, t)
-                new_id = None
-                if perturbation is not None:
-                    new_id = episode_id(entry["path_id"], t)
-                    made.append(_episode(entry, new_id, perturbation, original_length, r))
-                else:
-                    results[s].steps_rejected[reason] += 1
-                steps.append(
-                    {"step": t, "edge": [path[t], path[t + 1]], "deletable": reason is None,
-                     "reason": reason, "new_path_id": new_id}
-                )
-            episodes[s][i] = made
-            opa[s][i] = {"path_id": entry["path_id"], "scan": scan, "path": path, "steps": steps}
-            res = results[s]
-            if len(path) == 1:
-                res.paths_skipped[SKIP_SINGLE] += 1
-            elif not made:
-                res.paths_skipped[SKIP_NONE_DELETABLE] += 1
-            else:
-                res.num_perturbable_paths += 1
-                res.num_examples += len(made)
-                res.num_instructions += sum(
-                    len(e["instructions"]) for e in made if isinstance(e.get("instructions"), list)
-                )
-
-    _check_ids_disjoint(splits, episodes)
-
-    files: dict[str, bytes] = {}
-    for s, ann in enumerate(splits):
-        files[ann.source.path.name] = dumps_data([e for made in episodes[s] for e in made])
-        files[f"deletable_edges/{ann.source.path.name}"] = dumps_data(opa[s])
-    manifest = build_manifest(
-        name=name,
-        version=version,
-        config={"radius": radius, "id_scheme": ID_SCHEME, "format": "json"},
-        annotations=splits,
-        connectivity=store.files,
-        radius_per_scan=radius_per_scan if radius != "none" else None,
-        splits=results,
-        files={k: (len(v), sha256_bytes(v)) for k, v in files.items()},
-        asymmetric_pairs={
-            s: len(store.graph(s).graph["asymmetric_pairs"])
-            for s in sorted(jobs)
-            if store.graph(s).graph["asymmetric_pairs"]
-        },
-    )
-    with atomic_directory(target, force=force) as tmp:
+    scans: dict[str, tuple] = {}
+    files: dict[str, tuple[int, str]] = {}
+    with atomic_directory(target, force=force) as tmp, contextlib.ExitStack() as stack:
         (tmp / "deletable_edges").mkdir()
-        for rel, data in files.items():
-            (tmp / rel).write_bytes(data)
+        writers = [stack.enter_context(_SplitWriter(tmp, r)) for r in results]
+        chunks = stack.enter_context(contextlib.closing(_results(config, splits, workers)))
+        for s, chunk in progress(chunks, "perturbing"):
+            clash = next((i for i in chunk.string_ids if i in input_ids[s]), None)
+            if clash is not None:
+                raise AnnotationError(
+                    f"{splits[s].source.path}: new {id_field} {clash!r} equals an input {id_field}"
+                )
+            writers[s].add(chunk)
+            r = results[s]
+            r.num_examples += chunk.num_episodes
+            r.num_perturbable_paths += chunk.num_perturbable_paths
+            r.num_instructions += chunk.num_instructions
+            r.paths_skipped.update(chunk.paths_skipped)
+            r.steps_rejected.update(chunk.steps_rejected)
+            scans.update(chunk.scans)
+        for w in writers:
+            files.update(w.finish())
+        manifest = build_manifest(
+            name=name,
+            version=version,
+            config={"radius": radius, "id_field": id_field, "id_scheme": ID_SCHEME},
+            annotations=splits,
+            connectivity=[scans[s][0] for s in sorted(scans)],
+            radius_per_scan={s: scans[s][2] for s in sorted(scans)} if radius != "none" else None,
+            splits=results,
+            files=files,
+            asymmetric_pairs={s: scans[s][1] for s in sorted(scans) if scans[s][1]},
+        )
         (tmp / "manifest.json").write_bytes(dumps_meta(manifest))
     return BuildResult(target, manifest, results, manifest["warnings"]["asymmetric_pairs"])
 
 
-def _read_all(annotations: Sequence[AnnotationFile]) -> list[Annotations]:
+def _read_all(annotations: Sequence[AnnotationFile], id_field: str) -> list[Annotations]:
     names: dict[str, AnnotationFile] = {}
     splits: dict[str, AnnotationFile] = {}
+    opa: dict[str, AnnotationFile] = {}
     for a in annotations:
         if a.path.name in names:
             raise InputError(
@@ -334,22 +590,12 @@ def _read_all(annotations: Sequence[AnnotationFile]) -> list[Annotations]:
                 f"{a.path}: split name '{a.split}' is also that of {splits[a.split].path} - "
                 "name them with NAME=PATH"
             )
+        if opa_file_name(a.path.name) in opa:
+            raise InputError(
+                f"{a.path}: its deletable-edge table would overwrite that of "
+                f"{opa[opa_file_name(a.path.name)].path}; rename one of them"
+            )
         if a.path.name == "manifest.json":
             raise InputError(f"{a.path}: an input may not be called manifest.json")
-        names[a.path.name] = splits[a.split] = a
-    return [read_annotations(a) for a in annotations]
-
-
-def _check_ids_disjoint(splits: list[Annotations], episodes) -> None:
-    original = {}
-    for ann in splits:
-        for e in ann.entries:
-            original.setdefault(e["path_id"], ann.source.path)
-    for ann, per_split in zip(splits, episodes):
-        for made in per_split:
-            for e in made:
-                if e["path_id"] in original:
-                    raise AnnotationError(
-                        f"{ann.source.path}: new path_id {e['path_id']} equals an input path_id "
-                        f"of {original[e['path_id']]}"
-                    )
+        names[a.path.name] = splits[a.split] = opa[opa_file_name(a.path.name)] = a
+    return [read_annotations(a, id_field) for a in annotations]

@@ -8,9 +8,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-import orjson
-
-from pp_r2r.errors import AnnotationError, InputError
+from pp_r2r.errors import AnnotationError
+from pp_r2r.jsonio import is_jsonl, parse_entries, read_bytes
 
 __all__ = [
     "AnnotationFile",
@@ -65,10 +64,11 @@ def parse_annotation_arg(arg: str) -> AnnotationFile:
     return AnnotationFile(split_name(arg), Path(arg))
 
 
-def describe_entry(file: str, index: int, entry: object) -> str:
-    """``FILE: entry I (path_id X)`` for error messages."""
-    pid = entry.get("path_id") if isinstance(entry, dict) else None
-    return f"{file}: entry {index}" + (f" (path_id {pid})" if pid is not None else "")
+def describe_entry(file: str, index: int, entry: object, id_field: str = "path_id") -> str:
+    """``FILE: entry I (path_id X)`` for error messages (``line I+1`` for JSON Lines)."""
+    where = f"line {index + 1}" if is_jsonl(file) else f"entry {index}"
+    pid = entry.get(id_field) if isinstance(entry, dict) else None
+    return f"{file}: {where}" + (f" ({id_field} {pid})" if pid is not None else "")
 
 
 @dataclass(frozen=True)
@@ -81,39 +81,30 @@ class Annotations:
     sha256: str
 
 
-def read_annotations(source: AnnotationFile) -> Annotations:
-    """Read and check one R2R-format annotation file.
+def read_annotations(source: AnnotationFile, id_field: str = "path_id") -> Annotations:
+    """Read and check one R2R-family annotation file (JSON array or JSON Lines, maybe gzipped).
 
     Each entry must be an object with ``scan`` (a string), ``path`` (a non-empty list of
-    viewpoint ids) and an integer ``path_id`` unique in the file. Other fields are kept as they
-    are. Graph checks (known viewpoints, neighbouring steps) happen at build time.
+    viewpoint ids) and an id in ``id_field``: an integer (R2R's ``path_id``) or a non-empty string
+    (REVERIE's ``id``), one kind for the whole file. An id may repeat only on entries that share
+    the same scan and path (RxR's guides: several instructions of one path). Other fields are kept
+    as they are. Graph checks (known viewpoints, neighbouring steps) happen at build time.
 
     Raises
     ------
     InputError
-        The file is missing or unreadable, or not a JSON array.
+        The file is missing or unreadable, or not a JSON array / JSON Lines of objects.
     AnnotationError
-        An entry misses a field or has a field of the wrong type, or repeats a ``path_id``;
-        the message names the file, the entry index and the field.
+        An entry misses a field or has a field of the wrong type, or repeats an id with another
+        path; the message names the file, the entry (or line) and the field.
     """
     file = str(source.path)
-    try:
-        data = source.path.read_bytes()
-    except FileNotFoundError as err:
-        raise InputError(f"{file}: annotation file not found") from err
-    except OSError as err:
-        raise InputError(f"{file}: cannot read: {err}") from err
-    try:
-        entries = orjson.loads(data)
-    except orjson.JSONDecodeError as err:
-        raise InputError(f"{file}: not valid JSON ({err})") from err
-    if not isinstance(entries, list):
-        raise InputError(
-            f"{file}: top level is a {type(entries).__name__}, expected an array of path entries"
-        )
-    seen: dict[int, int] = {}
+    raw, data = read_bytes(source.path)
+    entries = parse_entries(data, source.path)
+    seen: dict[object, int] = {}
+    kind = None
     for i, entry in enumerate(entries):
-        where = describe_entry(file, i, entry)
+        where = describe_entry(file, i, entry, id_field)
         if not isinstance(entry, dict):
             raise AnnotationError(f"{where}: expected an object, got {type(entry).__name__}")
         if not isinstance(entry.get("scan"), str):
@@ -124,12 +115,25 @@ def read_annotations(source: AnnotationFile) -> Annotations:
         for k, vp in enumerate(path):
             if not isinstance(vp, str):
                 raise AnnotationError(f"{where}: field 'path[{k}]' is not a viewpoint id string")
-        pid = entry.get("path_id")
-        if not isinstance(pid, int) or isinstance(pid, bool):
-            raise AnnotationError(f"{where}: field 'path_id' is missing or not an integer")
-        if pid in seen:
+        pid = entry.get(id_field)
+        if isinstance(pid, bool) or not isinstance(pid, (int, str)) or pid == "":
             raise AnnotationError(
-                f"{where}: field 'path_id' repeats the path_id of entry {seen[pid]}"
+                f"{where}: field '{id_field}' is missing or not an integer or string id"
             )
-        seen[pid] = i
-    return Annotations(source, entries, len(data), hashlib.sha256(data).hexdigest())
+        if kind is None:
+            kind = type(pid)
+        elif type(pid) is not kind:
+            raise AnnotationError(
+                f"{where}: field '{id_field}' is a {type(pid).__name__}, but earlier ids are "
+                f"{kind.__name__}s"
+            )
+        first = seen.setdefault(pid, i)
+        if first != i:
+            other = entries[first]
+            if other["scan"] != entry["scan"] or other["path"] != path:
+                raise AnnotationError(
+                    f"{where}: field '{id_field}' repeats the {id_field} of "
+                    f"{'line ' + str(first + 1) if is_jsonl(file) else 'entry ' + str(first)} "
+                    "with a different path"
+                )
+    return Annotations(source, entries, len(raw), hashlib.sha256(raw).hexdigest())

@@ -15,7 +15,17 @@ import orjson
 
 from pp_r2r.errors import InputError, OutputError
 
-__all__ = ["dumps_data", "dumps_meta", "sha256_bytes", "atomic_directory", "read_entries"]
+__all__ = [
+    "dumps_data",
+    "dumps_meta",
+    "sha256_bytes",
+    "atomic_directory",
+    "is_jsonl",
+    "is_gzip",
+    "read_bytes",
+    "parse_entries",
+    "read_entries",
+]
 
 
 def dumps_data(obj) -> bytes:
@@ -43,12 +53,14 @@ def atomic_directory(final: Path, *, force: bool = False) -> Iterator[Path]:
 
     Nothing is ever left half-written at ``final``: the work happens in
     ``.{name}.*.incomplete`` next to it, which is removed on error. A killed process leaves only
-    that hidden folder behind. With ``force``, an existing ``final`` is replaced (moved aside,
+    that hidden folder behind; on error, the parent folders made for ``final`` are removed too.
+    With ``force``, an existing ``final`` is replaced (moved aside,
     then deleted once the new one is in place); without it, an existing ``final`` is an error.
     """
     final = Path(final)
     if final.exists() and not force:
         raise OutputError(f"{final} already exists - pass --force to replace it")
+    created = [p for p in [final.parent, *final.parent.parents] if not p.exists()]
     try:
         final.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".incomplete", dir=final.parent))
@@ -68,24 +80,37 @@ def atomic_directory(final: Path, *, force: bool = False) -> Iterator[Path]:
             os.replace(tmp, final)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
+        for parent in created:  # the folders made for this output, innermost first
+            with contextlib.suppress(OSError):
+                parent.rmdir()
         raise
 
 
-def read_entries(path: str | os.PathLike) -> list:
-    """The entries of a split file: a JSON array, or JSON Lines (``.jsonl``), either gzipped (``.gz``).
+def is_jsonl(path: str | os.PathLike) -> bool:
+    """Whether a split file is JSON Lines (``.jsonl`` or ``.jsonl.gz``)."""
+    return Path(path).name.removesuffix(".gz").endswith(".jsonl")
 
-    Raises :class:`~pp_r2r.errors.InputError` naming the file (and the line, for JSON Lines).
-    """
+
+def is_gzip(path: str | os.PathLike) -> bool:
+    """Whether a split file is gzip-compressed (``.gz``)."""
+    return Path(path).name.endswith(".gz")
+
+
+def read_bytes(path: str | os.PathLike) -> tuple[bytes, bytes]:
+    """``(raw, data)``: the file's bytes and, for ``.gz``, its decompressed content."""
     path = Path(path)
     try:
-        data = path.read_bytes()
-        if path.suffix == ".gz":
-            data = gzip.decompress(data)
+        raw = path.read_bytes()
+        return raw, (gzip.decompress(raw) if is_gzip(path) else raw)
     except FileNotFoundError as err:
         raise InputError(f"{path}: file not found") from err
     except (OSError, EOFError, gzip.BadGzipFile) as err:
         raise InputError(f"{path}: cannot read: {err}") from err
-    if path.name.removesuffix(".gz").endswith(".jsonl"):
+
+
+def parse_entries(data: bytes, path: str | os.PathLike) -> list:
+    """Parse a split file's (decompressed) bytes: a JSON array, or JSON Lines by its name."""
+    if is_jsonl(path):
         entries = []
         for n, line in enumerate(data.splitlines(), 1):
             if line.strip():
@@ -99,5 +124,15 @@ def read_entries(path: str | os.PathLike) -> list:
     except orjson.JSONDecodeError as err:
         raise InputError(f"{path}: not valid JSON ({err})") from err
     if not isinstance(entries, list):
-        raise InputError(f"{path}: top level is a {type(entries).__name__}, expected an array")
+        raise InputError(
+            f"{path}: top level is a {type(entries).__name__}, expected an array of entries"
+        )
     return entries
+
+
+def read_entries(path: str | os.PathLike) -> list:
+    """The entries of a split file: a JSON array, or JSON Lines (``.jsonl``), either gzipped (``.gz``).
+
+    Raises :class:`~pp_r2r.errors.InputError` naming the file (and the line, for JSON Lines).
+    """
+    return parse_entries(read_bytes(path)[1], path)

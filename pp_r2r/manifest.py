@@ -37,6 +37,27 @@ def _created() -> str | None:
     return stamp.strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
+def _split(s: SplitResult, files: dict[str, tuple[int, str]]) -> dict:
+    from pp_r2r.build import opa_file_name
+
+    opa = opa_file_name(s.file)
+    return {
+        "name": s.source.split,
+        "file": s.file,
+        "format": s.format,
+        "compression": s.compression,
+        "num_bytes": files[s.file][0],
+        "sha256": files[s.file][1],
+        "num_examples": s.num_examples,
+        "num_instructions": s.num_instructions,
+        "num_input_paths": s.num_input_paths,
+        "num_perturbable_paths": s.num_perturbable_paths,
+        "paths_skipped": dict(sorted(s.paths_skipped.items())),
+        "steps_rejected": dict(sorted(s.steps_rejected.items())),
+        "deletable_edges": {"file": opa, "num_bytes": files[opa][0], "sha256": files[opa][1]},
+    }
+
+
 def build_manifest(
     *,
     name: str,
@@ -71,26 +92,7 @@ def build_manifest(
             ],
         },
         "radius_per_scan": radius_per_scan,
-        "splits": [
-            {
-                "name": s.source.split,
-                "file": s.file,
-                "num_bytes": files[s.file][0],
-                "sha256": files[s.file][1],
-                "num_examples": s.num_examples,
-                "num_instructions": s.num_instructions,
-                "num_input_paths": s.num_input_paths,
-                "num_perturbable_paths": s.num_perturbable_paths,
-                "paths_skipped": dict(sorted(s.paths_skipped.items())),
-                "steps_rejected": dict(sorted(s.steps_rejected.items())),
-                "deletable_edges": {
-                    "file": f"deletable_edges/{s.file}",
-                    "num_bytes": files[f"deletable_edges/{s.file}"][0],
-                    "sha256": files[f"deletable_edges/{s.file}"][1],
-                },
-            }
-            for s in splits
-        ],
+        "splits": [_split(s, files) for s in splits],
         "warnings": {"asymmetric_pairs": asymmetric_pairs},
     }
     created = _created()

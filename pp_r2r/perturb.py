@@ -14,9 +14,9 @@ of ``p[t+1..N]`` nearest to ``v_t`` by shortest-path length.
 
 Pinned choices
 --------------
-* Path lengths are compared with an absolute tolerance of :data:`LENGTH_TOL` metres: rejoin
-  candidates whose distances differ by less are tied, and a tie goes to the earliest index on
-  ``p`` (the paper's "as soon as possible"). Equal-length detours to the same node are broken by
+* Path lengths are compared with an absolute tolerance of :data:`LENGTH_TOL` metres: ``m`` is
+  the earliest node on ``p`` whose distance is within the tolerance of the nearest candidate's
+  (the paper's "as soon as possible"). Equal-length detours to the same node are broken by
   Dijkstra's order, which follows the graph's insertion order (file order for real scans).
 * If ``p`` visits a node twice, the rejoin index is the earliest index ``> t`` of that node, and
   a node whose remaining path would use the deleted edge again is no rejoin candidate.
@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from array import array
 from heapq import heappop, heappush
 from statistics import median
 from typing import Sequence
@@ -121,12 +122,13 @@ def scan_radius(G: nx.Graph, mode: str | float | None, weight: str = "weight") -
 
 
 class Perturber:
-    """Algorithm 1 and Eq. 2-3 on one scan graph.
+    """Algorithm 1 and Eq. 2-3 on one scan graph, sharing work between paths.
 
-    One Dijkstra search from ``v_t`` in ``G`` without the edge answers both questions of a step
-    (is the goal reachable, which rejoin node is nearest). It settles nodes in order of distance,
-    so it stops as soon as every rejoin candidate tied with the nearest one is settled: the
-    detour is usually a few edges long, and the search touches only that neighbourhood.
+    The shortest paths from ``v_t`` in ``G`` without edge ``(v_t, v_{t+1})`` answer both
+    questions of a step (is the goal reachable, which rejoin node is nearest), and they depend
+    only on that directed edge, not on the path. They are computed once per edge (one Dijkstra
+    over integer-indexed adjacency lists) and kept in compact arrays, so the many paths of a
+    scan that cross the same edge cost one search between them.
 
     Rejoin candidates are the nodes ``p[i]``, ``i > t``, whose remaining path ``p[i..N]`` does not
     use the deleted edge (for a simple path, all of them). The goal is always one, so the goal is
@@ -150,12 +152,53 @@ class Perturber:
         self._has_positions = all("position" in d for d in G.nodes.values())
         if radius is not None and not self._has_positions:
             raise ValueError("a radius needs a 'position' on every node")
+        self._nodes = list(G)
+        self._index = {n: i for i, n in enumerate(self._nodes)}
+        index = self._index
+        self._adj = [
+            [(index[m], d.get(weight, 1)) for m, d in G.adj[n].items()] for n in self._nodes
+        ]
+        self._trees: dict[tuple[int, int], tuple[array, array]] = {}
+        self._alternatives: dict[tuple[int, int], float | None] = {}
+
+    def _tree(self, i: int, j: int) -> tuple[array, array]:
+        """Distances and predecessors from node ``i`` without edge ``(i, j)`` (cached)."""
+        tree = self._trees.get((i, j))
+        if tree is not None:
+            return tree
+        n, adj = len(self._nodes), self._adj
+        inf = math.inf
+        dist = [inf] * n
+        pred = [-1] * n
+        done = [False] * n
+        dist[i] = 0.0
+        heap = [(0.0, 0, i)]
+        counter = 1
+        while heap:
+            d, _, x = heappop(heap)
+            if done[x]:
+                continue
+            done[x] = True
+            for y, w in adj[x]:
+                if done[y] or (x == i and y == j) or (x == j and y == i):
+                    continue
+                nd = d + w
+                if nd < dist[y]:
+                    dist[y] = nd
+                    pred[y] = x
+                    heappush(heap, (nd, counter, y))
+                    counter += 1
+        tree = self._trees[i, j] = (array("d", dist), array("l", pred))
+        return tree
 
     def nearest_alternative(self, u, v) -> float | None:
         """Euclidean distance from ``v`` to the nearest neighbour of ``u`` other than ``v``."""
-        pv = self.G.nodes[v]["position"]
-        d = [math.dist(self.G.nodes[n]["position"], pv) for n in self.G[u] if n != v]
-        return min(d) if d else None
+        key = (self._index[u], self._index[v])
+        if key not in self._alternatives:
+            pv = self.G.nodes[v]["position"]
+            d = [math.dist(self.G.nodes[n]["position"], pv) for n in self.G[u] if n != v]
+            self._alternatives[key] = min(d) if d else None
+        return self._alternatives[key]
 
     def check(self, path: Sequence[str], step: int) -> str | None:
         """``None`` if ``step`` of ``path`` is deletable, else the rejection reason."""
@@ -178,71 +221,43 @@ class Perturber:
         u, v = path[step], path[step + 1]
         if not self.G.has_edge(u, v):
             raise nx.NetworkXError(f"step {step} ({u}, {v}) is not an edge of the graph")
-        found = self._nearest_candidate(path, step)
-        if found is None:
+        index = self._index
+        i, j = index[u], index[v]
+        dist, pred = self._tree(i, j)
+        # admissible candidates: p[k], k > step, whose remaining path avoids the cut edge
+        cut = {(u, v), (v, u)}
+        last = len(path) - 1
+        for k in range(last, step, -1):
+            if k < last and (path[k], path[k + 1]) in cut:
+                first = k + 1
+                break
+        else:
+            first = step + 1
+        d_min = min(dist[index[path[k]]] for k in range(first, last + 1))
+        if d_min == math.inf:
             return GOAL_UNREACHABLE, None
         alt = self.nearest_alternative(u, v) if self._has_positions else None
         if self.radius is not None and (alt is None or not alt < self.radius):
             return OUTSIDE_RADIUS, None
-        best, detour, detour_length = found
-        new_path = tuple(path[:step]) + detour + tuple(path[best + 1 :])
+        best = next(k for k in range(first, last + 1) if dist[index[path[k]]] <= d_min + LENGTH_TOL)
+        m = index[path[best]]
+        detour = [m]
+        while detour[-1] != i:
+            detour.append(pred[detour[-1]])
+        nodes = self._nodes
+        detour_nodes = tuple(nodes[x] for x in reversed(detour))
+        new_path = tuple(path[:step]) + detour_nodes + tuple(path[best + 1 :])
         return None, Perturbation(
             step=step,
             deleted_edge=(u, v),
             rejoin_index=best,
             rejoin_node=path[best],
-            detour=detour,
-            detour_length=detour_length,
+            detour=detour_nodes,
+            detour_length=dist[m],
             path=new_path,
             length=path_length(self.G, new_path, self.weight),
             nearest_alternative=alt,
         )
-
-    def _nearest_candidate(self, path: Sequence[str], step: int):
-        """``(rejoin index, detour, detour length)``, or ``None`` if no candidate is reachable."""
-        u, v = path[step], path[step + 1]
-        cut = {(u, v), (v, u)}
-        candidates: dict = {}  # node -> earliest admissible index on the path
-        tail_uses_cut = False
-        for i in range(len(path) - 1, step, -1):
-            if i < len(path) - 1 and (path[i], path[i + 1]) in cut:
-                tail_uses_cut = True
-            if not tail_uses_cut:
-                candidates[path[i]] = i
-        adj, w = self.G.adj, self.weight
-        dist = {u: 0.0}
-        prev = {u: None}
-        settled = set()
-        heap = [(0.0, 0, u)]
-        counter = 1
-        best = best_d = None
-        while heap:
-            d, _, x = heappop(heap)
-            if x in settled:
-                continue
-            if best is not None and d > best_d + LENGTH_TOL:
-                break
-            settled.add(x)
-            if x in candidates:
-                if best is None:
-                    best, best_d = x, d
-                elif candidates[x] < candidates[best]:
-                    best = x
-            for y, attrs in adj[x].items():
-                if (x, y) in cut or y in settled:
-                    continue
-                nd = d + attrs.get(w, 1)
-                if y not in dist or nd < dist[y]:
-                    dist[y] = nd
-                    prev[y] = x
-                    heappush(heap, (nd, counter, y))
-                    counter += 1
-        if best is None:
-            return None
-        detour = [best]
-        while prev[detour[-1]] is not None:
-            detour.append(prev[detour[-1]])
-        return candidates[best], tuple(reversed(detour)), dist[best]
 
 
 def is_deletable(G: nx.Graph, path: Sequence[str], step: int, radius: float | None = None) -> bool:

@@ -255,22 +255,25 @@ def _bad_inputs(tmp_path, name):
         write_json(f, good + [house_entry(1, ["e", "f"])])
     elif name == "not_neighbours":
         write_json(f, good + [house_entry(2, ["a", "b", "g"])])
-    elif name == "string_path_id":
-        write_json(f, [dict(good[0], path_id="1")])
+    elif name == "mixed_id_kinds":
+        write_json(f, good + [house_entry("2", ["e", "f"])])
+    elif name == "bool_path_id":
+        write_json(f, [dict(good[0], path_id=True)])
     return conn, f
 
 
 BAD = {
     "truncated": "R2R_train.json: not valid JSON",
-    "top_level": "R2R_train.json: top level is a dict, expected an array of path entries",
+    "top_level": "R2R_train.json: top level is a dict, expected an array of entries",
     "missing_scan": "R2R_train.json: entry 1 (path_id 2): field 'scan' is missing or not a string",
     "missing_path": "R2R_train.json: entry 1 (path_id 2): field 'path' is missing or not a non-empty list",
     "unknown_viewpoint": "R2R_train.json: entry 1 (path_id 2): field 'path[1]': nowhere is not a viewpoint of scan house",
     "excluded_viewpoint": "R2R_train.json: entry 1 (path_id 2): field 'path[2]': t is an excluded viewpoint of scan house",
     "missing_scan_file": "scan elsewhere: ",
-    "duplicate_path_id": "R2R_train.json: entry 1 (path_id 1): field 'path_id' repeats the path_id of entry 0",
+    "duplicate_path_id": "R2R_train.json: entry 1 (path_id 1): field 'path_id' repeats the path_id of entry 0 with a different path",
     "not_neighbours": "R2R_train.json: entry 1 (path_id 2): field 'path[2]': g is not a navigable neighbour of path[1] b in scan house",
-    "string_path_id": "R2R_train.json: entry 0 (path_id 1): field 'path_id' is missing or not an integer",
+    "mixed_id_kinds": "R2R_train.json: entry 1 (path_id 2): field 'path_id' is a str, but earlier ids are ints",
+    "bool_path_id": "R2R_train.json: entry 0 (path_id True): field 'path_id' is missing or not an integer or string id",
 }
 
 

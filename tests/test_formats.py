@@ -1,0 +1,208 @@
+"""Inputs from other VLN repositories: containers (JSON, JSON Lines, gzip) and field layouts."""
+
+from __future__ import annotations
+
+import gzip
+import random
+
+import orjson
+import pytest
+from click.testing import CliRunner
+
+from pp_r2r.build import build_dataset, episode_id
+from pp_r2r.cli import cli
+from pp_r2r.episodes import parse_annotation_arg
+from pp_r2r.jsonio import read_entries
+from pp_r2r.perturb import Perturber
+
+from conftest import HOUSE, HOUSE_EDGES, write_scan
+
+PATHS = [["a", "b", "c", "d"], ["e", "f", "g"], ["f", "b", "c"]]  # 2 + 2 + 2 episodes
+
+
+def r2r(i, path):
+    return {"distance": float(len(path) - 1), "scan": "house", "path_id": i, "path": path,
+            "heading": 0.5, "instructions": [f"walk {i}", f"go {i}"]}
+
+
+LAYOUTS = {
+    # Fine-Grained R2R: sub-instructions as a string, chunk views per instruction
+    "fgr2r": lambda i, p: dict(r2r(i, p), new_instructions="[[['walk', 'out']], [['go']]]",
+                               chunk_view=[[[1, 2], [2, 3]], [[1, 3]]]),
+    # R4R: joined paths with their own bookkeeping fields
+    "r4r": lambda i, p: dict(r2r(i, p), instruction_ids=[i * 10, i * 10 + 1],
+                             num_paths_joined=2),
+    # REVERIE: a string id "<path_id>_<objId>" next to the integer path_id
+    "reverie": lambda i, p: dict(r2r(i, p), id=f"{i}_{40 + i}", objId=40 + i, ix=i,
+                                 instructions_l=["x"]),
+    # speaker-follower augmentation: one generated instruction per path
+    "speaker": lambda i, p: {"scan": "house", "path_id": 900000 + i, "path": p,
+                             "heading": 1.0, "instructions": [f"aug {i}"]},
+    # EnvDrop augmentation: empty instruction strings are kept
+    "envdrop": lambda i, p: dict(r2r(i, p), instructions=[""]),
+}
+
+
+@pytest.fixture
+def conn(tmp_path):
+    return write_scan(tmp_path / "connectivity", "house", HOUSE, HOUSE_EDGES).parent
+
+
+def write(path, entries):
+    data = b"".join(orjson.dumps(e) + b"\n" for e in entries) if ".jsonl" in path.name \
+        else orjson.dumps(entries)
+    path.write_bytes(gzip.compress(data) if path.name.endswith(".gz") else data)
+    return path
+
+
+def build(conn, files, out, **kw):
+    kw.setdefault("radius", "none")
+    return build_dataset(conn, [parse_annotation_arg(str(f)) for f in files], out, **kw)
+
+
+@pytest.mark.parametrize("layout", sorted(LAYOUTS))
+@pytest.mark.parametrize("container", ["json", "jsonl", "json.gz", "jsonl.gz"])
+def test_layouts_and_containers(layout, container, conn, tmp_path):
+    entries = [LAYOUTS[layout](i + 1, p) for i, p in enumerate(PATHS)]
+    id_field = "id" if layout == "reverie" else "path_id"
+    f = write(tmp_path / f"{layout}_val_seen.{container}", entries)
+    result = build(conn, [f], tmp_path / "out", id_field=id_field)
+    out = result.directory / f.name
+    assert out.exists()  # same name, so the same container
+    raw = out.read_bytes()
+    if container.endswith(".gz"):
+        assert raw[:2] == b"\x1f\x8b"
+        raw = gzip.decompress(raw)
+    if container.startswith("jsonl"):
+        assert raw.count(b"\n") == 6 and all(orjson.loads(x) for x in raw.splitlines())
+    else:
+        assert isinstance(orjson.loads(raw), list)
+    got = read_entries(out)
+    assert len(got) == 6
+    for e in got:
+        source = next(x for x in entries if x["path"] == e["original_path"])
+        # every input field survives unchanged, except path, distance and the ids
+        changed = {"path", "distance", id_field, "path_id"}
+        assert {k: v for k, v in e.items() if k in source and k not in changed} == {
+            k: v for k, v in source.items() if k not in changed}
+        assert e["original_path_id"] == source["path_id"]
+    ids = [e[id_field] for e in got]
+    assert len(set(ids)) == len(ids)
+    manifest = result.manifest["splits"][0]
+    assert manifest["format"] == ("jsonl" if container.startswith("jsonl") else "json")
+    assert manifest["compression"] == ("gzip" if container.endswith(".gz") else None)
+
+
+def test_string_ids(conn, tmp_path):
+    entries = [LAYOUTS["reverie"](i + 1, p) for i, p in enumerate(PATHS)]
+    f = write(tmp_path / "REVERIE_val_seen.json", entries)
+    got = read_entries(build(conn, [f], tmp_path / "out", id_field="id").directory / f.name)
+    first = got[0]
+    assert first["id"] == "1_41-p0" and first["original_id"] == "1_41"
+    assert first["path_id"] == episode_id(1, 0)  # the integer path id changes with the path
+    assert first["original_path_id"] == 1
+
+
+def test_new_string_id_equal_to_an_input_id_is_an_error(conn, tmp_path):
+    entries = [dict(r2r(1, PATHS[0]), id="x"), dict(r2r(2, PATHS[1]), id="x-p0")]
+    f = write(tmp_path / "R2R_train.json", entries)
+    r = CliRunner().invoke(cli, ["build", "--connectivity", str(conn), str(f), "--out",
+                                 str(tmp_path / "out"), "--radius", "none", "--id-field", "id"])
+    assert r.exit_code == 1
+    assert "new id 'x-p0' equals an input id" in r.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_missing_id_field(conn, tmp_path):
+    f = write(tmp_path / "R2R_train.json", [r2r(1, PATHS[0])])
+    r = CliRunner().invoke(cli, ["build", "--connectivity", str(conn), str(f), "--out",
+                                 str(tmp_path / "out"), "--id-field", "instr_id"])
+    assert r.exit_code == 1
+    assert r.stderr == (f"Error: {f}: entry 0: field 'instr_id' is missing or not an integer or "
+                        "string id\n")
+
+
+def test_bad_jsonl_line_is_named(conn, tmp_path):
+    f = tmp_path / "rxr_val_seen.jsonl"
+    f.write_bytes(orjson.dumps(r2r(1, PATHS[0])) + b"\n{oops\n")
+    r = CliRunner().invoke(cli, ["build", "--connectivity", str(conn), str(f), "--out",
+                                 str(tmp_path / "out")])
+    assert r.exit_code == 1 and f"{f}: line 2: not valid JSON" in r.stderr
+
+
+def rxr_lines(r2r_entries):
+    """RxR guides made from R2R entries: one line per instruction, sharing path_id."""
+    lines = []
+    for e in r2r_entries:
+        for k, text in enumerate(e["instructions"]):
+            lines.append({"instruction_id": e["path_id"] * 10 + k, "path_id": e["path_id"],
+                          "annotator_id": k, "language": "en-US", "instruction": text,
+                          "scan": e["scan"], "path": e["path"], "heading": e["heading"],
+                          "timed_instruction": [{"word": "go", "start_time": 0.5}]})
+    return lines
+
+
+def test_rxr_shared_paths_are_perturbed_once(conn, tmp_path, monkeypatch):
+    lines = rxr_lines([r2r(i + 1, p) for i, p in enumerate(PATHS)])
+    f = write(tmp_path / "rxr_val_seen_guide.jsonl.gz", lines)
+    calls = []
+    evaluate = Perturber.evaluate
+    monkeypatch.setattr(Perturber, "evaluate",
+                        lambda self, path, t: calls.append((tuple(path), t)) or evaluate(self, path, t))
+    result = build(conn, [f], tmp_path / "out", id_field="instruction_id")
+    assert len(calls) == len(set(calls)) == sum(len(p) - 1 for p in PATHS)
+    got = read_entries(result.directory / f.name)
+    assert len(got) == 2 * 6  # two instructions for each of the 6 episodes
+    assert len({e["instruction_id"] for e in got}) == 12
+    # lines of one path keep one (new) path_id per step
+    assert len({(e["path_id"], e["perturbation"]["step"]) for e in got}) == 6
+    assert {e["original_instruction_id"] for e in got} == {x["instruction_id"] for x in lines}
+
+
+def test_ids_do_not_depend_on_entry_order(conn, tmp_path):
+    entries = [r2r(i + 1, p) for i, p in enumerate(PATHS)]
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    fa = write(tmp_path / "a" / "R2R_train.json", entries)
+    fb = write(tmp_path / "b" / "R2R_train.json", entries[::-1])
+    a = read_entries(build(conn, [fa], tmp_path / "oa").directory / fa.name)
+    b = read_entries(build(conn, [fb], tmp_path / "ob").directory / fb.name)
+    assert [e["path_id"] for e in a] != [e["path_id"] for e in b]  # the order follows the input
+    assert sorted(a, key=lambda e: e["path_id"]) == sorted(b, key=lambda e: e["path_id"])
+
+
+@pytest.mark.parametrize("workers", [2, 3])
+def test_workers_give_identical_bytes(conn, tmp_path, workers, monkeypatch):
+    monkeypatch.setattr("pp_r2r.build.CHUNK", 7)  # many chunks from few entries
+    rnd = random.Random(0)
+    entries = [r2r(i, rnd.choice(PATHS)) for i in range(1, 60)]
+    f = write(tmp_path / "R2R_train.jsonl.gz", entries)
+    one = build(conn, [f], tmp_path / "one", workers=1).directory
+    many = build(conn, [f], tmp_path / "many", workers=workers).directory
+    for rel in ("R2R_train.jsonl.gz", "deletable_edges/R2R_train.json", "manifest.json"):
+        assert (one / rel).read_bytes() == (many / rel).read_bytes()
+
+
+def test_real_rxr_style_guides_match_r2r(real_data, tmp_path):
+    """RxR-style JSONL.gz made from the real val splits gives the R2R files' perturbations."""
+    r2r_files = [real_data / "R2R" / f"R2R_{s}.json" for s in ("val_seen", "val_unseen")]
+    rxr_files = []
+    for f in r2r_files:
+        lines = rxr_lines(orjson.loads(f.read_bytes()))
+        rxr_files.append(write(tmp_path / f.name.replace("R2R_", "rxr_").replace(".json", "_guide.jsonl.gz"), lines))
+    a = build(real_data / "connectivity", r2r_files, tmp_path / "r2r", radius="mean")
+    b = build(real_data / "connectivity", rxr_files, tmp_path / "rxr", radius="mean",
+              id_field="instruction_id", workers=2)
+
+    def key(e):
+        p = e["perturbation"]
+        return e["original_path_id"], p["step"], tuple(e["path"]), e["distance"], p["rejoin_node"]
+
+    for fa, fb in zip(r2r_files, rxr_files):
+        ea = read_entries(a.directory / fa.name)
+        eb = read_entries(b.directory / fb.name)
+        assert {key(e) for e in ea} == {key(e) for e in eb}
+        assert len(eb) == sum(len(e["instructions"]) for e in ea)
+    # counts are per input entry: one RxR line per R2R instruction
+    for sa, sb in zip(a.manifest["splits"], b.manifest["splits"]):
+        assert sb["num_examples"] == sa["num_instructions"]
