@@ -126,12 +126,16 @@ def parse_connectivity(data: bytes, scan: str, file: str = "<bytes>") -> nx.Grap
         unob = item.get("unobstructed")
         if not (isinstance(unob, list) and len(unob) == n):
             raise _bad(file, i, item, "unobstructed", f"is not a list of {n} booleans")
-        if not all(isinstance(x, bool) for x in unob):
-            raise _bad(file, i, item, "unobstructed", "holds a value that is not a boolean")
 
+    # numpy keeps dtype bool only when every value is a boolean; look closer only if not
+    unob = np.array([item["unobstructed"] for item in items])
+    if unob.dtype != bool and n:
+        for i, item in enumerate(items):
+            if not all(isinstance(x, bool) for x in item["unobstructed"]):
+                raise _bad(file, i, item, "unobstructed", "holds a value that is not a boolean")
+    unob = unob.astype(bool).reshape(n, n)
     included = np.array([item["included"] for item in items], dtype=bool)
     pos = np.array([item["pose"] for item in items], dtype=float).reshape(n, 16)[:, [3, 7, 11]]
-    unob = np.array([item["unobstructed"] for item in items], dtype=bool).reshape(n, n)
     np.fill_diagonal(unob, False)
     both = included[:, None] & included[None, :]
     adj = (unob | unob.T) & both
