@@ -6,6 +6,9 @@ __all__ = [
     "ConnectivityError",
     "AnnotationError",
     "OutputError",
+    "DownloadError",
+    "ChecksumMismatch",
+    "EvalError",
 ]
 
 
@@ -27,3 +30,24 @@ class AnnotationError(InputError):
 
 class OutputError(PPR2RError):
     """The output location cannot be written (exists without --force, not writable, ...)."""
+
+
+class DownloadError(PPR2RError):
+    """A file could not be fetched: an HTTP error status, a moved address, a timeout.
+
+    ``report``, when set, is the :class:`pp_r2r.download.DownloadReport` of the whole run
+    (what was fetched, skipped and failed before the error was raised).
+    """
+
+    def __init__(self, message: str, report=None):
+        super().__init__(message)
+        self.report = report
+
+
+class ChecksumMismatch(PPR2RError):
+    """A file's SHA-256 differs from the known-good value (the file is not kept)."""
+
+
+class EvalError(InputError):
+    """Predictions that cannot be scored: a missing, unknown or repeated ``instr_id``, or a
+    malformed trajectory (``pp-r2r eval``)."""
