@@ -25,20 +25,19 @@ import hashlib
 import math
 import multiprocessing
 import re
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO, Callable, Iterable, Iterator, Sequence, TypeVar
 
-import networkx as nx
 import orjson
 
-from pp_r2r.connectivity import ConnectivityStore
+from pp_r2r.connectivity import ConnectivityStore, ScanGraph
 from pp_r2r.episodes import AnnotationFile, Annotations, describe_entry, read_annotations
 from pp_r2r.errors import AnnotationError, InputError, OutputError
 from pp_r2r.jsonio import atomic_directory, dumps_meta, is_gzip, is_jsonl
 from pp_r2r.manifest import build_manifest
-from pp_r2r.perturb import Perturbation, Perturber, path_length, scan_radius
+from pp_r2r.perturb import Perturbation, Perturber, scan_radius
 
 __all__ = [
     "ADDED_FIELDS",
@@ -224,23 +223,23 @@ class _Worker:
     def perturber(self, scan: str) -> Perturber:
         p = self.perturbers.get(scan)
         if p is None:
-            G = self.store.graph(scan)
-            self.radius[scan] = scan_radius(G, self.config.radius)
-            p = self.perturbers[scan] = Perturber(G, self.radius[scan])
+            sg = self.store.scan(scan)
+            self.radius[scan] = scan_radius(sg, self.config.radius)
+            p = self.perturbers[scan] = Perturber.from_scan(sg, self.radius[scan])
         return p
 
-    def steps(self, scan: str, path: list[str], where: str):
+    def steps(self, scan: str, path: list[str], where: Callable[[], str]):
         """``[(step, reason, perturbation)]`` for every step of ``path`` (once per path)."""
         key = (scan, tuple(path))
         hit = self.memo.get(key)
         if hit is None:
             perturber = self.perturber(scan)
-            _check_walk(perturber.G, path, where)
+            _check_walk(self.store.scan(scan), perturber, path, where)
             if len(path) - 1 >= ID_STRIDE:
-                raise AnnotationError(f"{where}: field 'path' has more than {ID_STRIDE} steps")
+                raise AnnotationError(f"{where()}: field 'path' has more than {ID_STRIDE} steps")
             hit = [(t, *perturber.evaluate(path, t)) for t in range(len(path) - 1)]
-            hit.append(path_length(perturber.G, path))
-            if len(self.memo) > 100_000:  # shared paths are usually close together
+            hit.append(perturber.length(path))
+            if len(self.memo) >= 4096:  # paths are shared by neighbouring entries (RxR)
                 self.memo.clear()
             self.memo[key] = hit
         return hit
@@ -251,7 +250,9 @@ class _Worker:
         episodes: list[bytes] = []
         opa: list[bytes] = []
         for offset, entry in enumerate(entries):
-            where = describe_entry(file, start + offset, entry, id_field)
+            def where(index=start + offset, entry=entry) -> str:  # only built for an error
+                return describe_entry(file, index, entry, id_field)
+
             _check_ids(entry, id_field, where)
             *steps, original_length = self.steps(entry["scan"], entry["path"], where)
             table, made = [], 0
@@ -288,40 +289,41 @@ class _Worker:
             out.episodes = b",".join(episodes)
         out.opa = b",".join(opa)
         out.scans = {
-            f.scan: (f, len(self.store.graph(f.scan).graph["asymmetric_pairs"]), self.radius[f.scan])
+            f.scan: (f, len(self.store.scan(f.scan).asymmetric_pairs), self.radius[f.scan])
             for f in self.store.files
         }
         return out
 
 
-def _check_walk(G: nx.Graph, path: Sequence[str], where: str) -> None:
-    scan = G.graph.get("scan")
+def _check_walk(sg: ScanGraph, perturber: Perturber, path: Sequence[str],
+                where: Callable[[], str]) -> None:
+    scan = sg.scan
     for k, vp in enumerate(path):
-        if vp not in G:
-            what = "an excluded" if vp in G.graph.get("excluded", ()) else "not a"
+        if vp not in perturber:
+            what = "an excluded" if vp in sg.excluded else "not a"
             raise AnnotationError(
-                f"{where}: field 'path[{k}]': {vp} is {what} viewpoint of scan {scan}"
+                f"{where()}: field 'path[{k}]': {vp} is {what} viewpoint of scan {scan}"
             )
     for k, (a, b) in enumerate(zip(path, path[1:])):
-        if not G.has_edge(a, b):
+        if not perturber.is_edge(a, b):
             raise AnnotationError(
-                f"{where}: field 'path[{k + 1}]': {b} is not a navigable neighbour of "
+                f"{where()}: field 'path[{k + 1}]': {b} is not a navigable neighbour of "
                 f"path[{k}] {a} in scan {scan}"
             )
 
 
-def _check_ids(entry: dict, id_field: str, where: str) -> None:
+def _check_ids(entry: dict, id_field: str, where: Callable[[], str]) -> None:
     for name in dict.fromkeys((id_field, "path_id")):
         value = entry.get(name)
         if isinstance(value, int) and not 0 <= value < MAX_ORIGINAL_ID:
             raise AnnotationError(
-                f"{where}: field '{name}' must lie in [0, {MAX_ORIGINAL_ID}) for the id scheme"
+                f"{where()}: field '{name}' must lie in [0, {MAX_ORIGINAL_ID}) for the id scheme"
             )
     added = ADDED_FIELDS + ((f"original_{id_field}",) if id_field != "path_id" else ())
     clash = [f for f in added if f in entry]
     if clash:
         raise AnnotationError(
-            f"{where}: field '{clash[0]}' is one the build adds - is this already PP-R2R?"
+            f"{where()}: field '{clash[0]}' is one the build adds - is this already PP-R2R?"
         )
 
 
@@ -384,16 +386,17 @@ def _results(config: _Config, splits: list[Annotations], workers: int):
         return
     method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
     ctx = multiprocessing.get_context(method)
-    order: list[int] = []
-
-    def tasks():
-        for s, file, start, entries, jsonl in jobs:
-            order.append(s)
-            yield file, start, orjson.dumps(entries), jsonl
-
     with ctx.Pool(workers, initializer=_init_worker, initargs=(config,)) as pool:
-        for k, chunk in enumerate(pool.imap(_run_chunk, tasks(), chunksize=1)):
-            yield order[k], chunk
+        # a bounded window of chunks in flight keeps memory flat however large the input
+        window: deque = deque()
+        for s, file, start, entries, jsonl in jobs:
+            window.append((s, pool.apply_async(_run_chunk, ((file, start, orjson.dumps(entries), jsonl),))))
+            if len(window) >= 2 * workers:
+                s0, pending = window.popleft()
+                yield s0, pending.get()
+        while window:
+            s0, pending = window.popleft()
+            yield s0, pending.get()
 
 
 # --- writing ---------------------------------------------------------------------------------

@@ -30,15 +30,21 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import networkx as nx
+from typing import TYPE_CHECKING
+
 import numpy as np
 import orjson
 
 from pp_r2r.errors import ConnectivityError
 
+if TYPE_CHECKING:  # pragma: no cover
+    import networkx as nx
+
 __all__ = [
     "ConnectivityStore",
     "ScanFile",
+    "ScanGraph",
+    "parse_scan",
     "connectivity_path",
     "parse_connectivity",
     "load_scan_graph",
@@ -54,6 +60,35 @@ def _bad(file: str, index: int, item: object, field: str, how: str) -> Connectiv
     vid = item.get("image_id") if isinstance(item, dict) else None
     where = f"viewpoint {index}" + (f" ({vid})" if isinstance(vid, str) else "")
     return ConnectivityError(f"{file}: {where}: field '{field}' {how}")
+
+
+@dataclass(frozen=True)
+class ScanGraph:
+    """The navigation graph of one scan as plain tuples: what the builder runs on.
+
+    ``nodes`` are the included viewpoints in file order, ``positions`` their (x, y, z) in metres,
+    ``edges`` the undirected edges ``(i, j, length)`` with ``i < j`` (indices into ``nodes``),
+    in row-major order. :meth:`to_networkx` gives the same graph as a :class:`networkx.Graph`.
+    """
+
+    scan: str
+    nodes: tuple[str, ...]
+    positions: tuple[tuple[float, float, float], ...]
+    edges: tuple[tuple[int, int, float], ...]
+    excluded: frozenset[str]
+    asymmetric_pairs: tuple[tuple[str, str], ...]
+
+    def to_networkx(self) -> nx.Graph:
+        """The graph with ``position`` on nodes, ``weight`` on edges, and ``G.graph`` holding
+        ``scan``, ``excluded`` and ``asymmetric_pairs``."""
+        import networkx as nx
+
+        G = nx.Graph(scan=self.scan, excluded=self.excluded,
+                     asymmetric_pairs=list(self.asymmetric_pairs))
+        G.add_nodes_from((n, {"position": p}) for n, p in zip(self.nodes, self.positions))
+        nodes = self.nodes
+        G.add_weighted_edges_from((nodes[i], nodes[j], w) for i, j, w in self.edges)
+        return G
 
 
 def parse_connectivity(data: bytes, scan: str, file: str = "<bytes>") -> nx.Graph:
@@ -93,6 +128,11 @@ def parse_connectivity(data: bytes, scan: str, file: str = "<bytes>") -> nx.Grap
     >>> sorted(G.edges(data="weight"))
     [('a', 'b', 2.0)]
     """
+    return parse_scan(data, scan, file).to_networkx()
+
+
+def parse_scan(data: bytes, scan: str, file: str = "<bytes>") -> ScanGraph:
+    """Like :func:`parse_connectivity`, as a :class:`ScanGraph` (no networkx needed)."""
     try:
         items = orjson.loads(data)
     except orjson.JSONDecodeError as err:
@@ -141,18 +181,21 @@ def parse_connectivity(data: bytes, scan: str, file: str = "<bytes>") -> nx.Grap
     adj = (unob | unob.T) & both
     asym = np.triu((unob ^ unob.T) & both, 1)
 
-    G = nx.Graph(scan=scan)
-    G.add_nodes_from((ids[i], {"position": tuple(pos[i].tolist())}) for i in np.flatnonzero(included))
+    keep = np.flatnonzero(included)
+    position = np.full(n, -1)
+    position[keep] = np.arange(len(keep))
     rows, cols = np.nonzero(np.triu(adj, 1))
     lengths = np.sqrt(((pos[rows] - pos[cols]) ** 2).sum(axis=1))
-    G.add_weighted_edges_from(
-        (ids[i], ids[j], w) for i, j, w in zip(rows.tolist(), cols.tolist(), lengths.tolist())
+    return ScanGraph(
+        scan=scan,
+        nodes=tuple(ids[i] for i in keep),
+        positions=tuple(map(tuple, pos[keep].tolist())),
+        edges=tuple(zip(position[rows].tolist(), position[cols].tolist(), lengths.tolist())),
+        excluded=frozenset(ids[i] for i in np.flatnonzero(~included)),
+        asymmetric_pairs=tuple(sorted(
+            tuple(sorted((ids[i], ids[j]))) for i, j in zip(*np.nonzero(asym))
+        )),
     )
-    G.graph["excluded"] = frozenset(ids[i] for i in np.flatnonzero(~included))
-    G.graph["asymmetric_pairs"] = sorted(
-        tuple(sorted((ids[i], ids[j]))) for i, j in zip(*np.nonzero(asym))
-    )
-    return G
 
 
 def load_scan_graph(directory: str | os.PathLike, scan: str) -> nx.Graph:
@@ -183,12 +226,19 @@ class ConnectivityStore:
                 f"connectivity folder {self.directory} does not exist or is not a folder - "
                 "pass --connectivity with the Matterport3D connectivity folder"
             )
+        self._scans: dict[str, ScanGraph] = {}
         self._graphs: dict[str, nx.Graph] = {}
         self._files: dict[str, ScanFile] = {}
 
     def graph(self, scan: str) -> nx.Graph:
-        """The navigation graph of ``scan`` (read on first use)."""
+        """The navigation graph of ``scan`` as a :class:`networkx.Graph` (read on first use)."""
         if scan not in self._graphs:
+            self._graphs[scan] = self.scan(scan).to_networkx()
+        return self._graphs[scan]
+
+    def scan(self, scan: str) -> ScanGraph:
+        """The navigation graph of ``scan`` as a :class:`ScanGraph` (read on first use)."""
+        if scan not in self._scans:
             path = connectivity_path(self.directory, scan)
             try:
                 data = path.read_bytes()
@@ -199,11 +249,11 @@ class ConnectivityStore:
                 ) from err
             except OSError as err:
                 raise ConnectivityError(f"scan {scan}: cannot read {path}: {err}") from err
-            self._graphs[scan] = parse_connectivity(data, scan, str(path))
+            self._scans[scan] = parse_scan(data, scan, str(path))
             self._files[scan] = ScanFile(
                 scan, path.name, len(data), hashlib.sha256(data).hexdigest()
             )
-        return self._graphs[scan]
+        return self._scans[scan]
 
     @property
     def files(self) -> list[ScanFile]:

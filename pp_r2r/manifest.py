@@ -11,7 +11,7 @@ import datetime as _dt
 import os
 from typing import TYPE_CHECKING
 
-import networkx as nx
+from importlib.metadata import version as _dist_version
 
 from pp_r2r._version import __version__
 from pp_r2r.jsonio import dumps_meta, sha256_bytes
@@ -77,7 +77,7 @@ def build_manifest(
         "schema_version": SCHEMA_VERSION,
         "schema": MANIFEST_SCHEMA_ID,
         "entry_schema": ENTRY_SCHEMA_ID,
-        "generator": {"pp_r2r": __version__, "networkx": nx.__version__},
+        "generator": {"pp_r2r": __version__, "networkx": _dist_version("networkx")},
         "config": config,
         "config_sha256": sha256_bytes(dumps_meta(config)),
         "inputs": {

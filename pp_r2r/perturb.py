@@ -33,12 +33,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from array import array
 from heapq import heappop, heappush
 from statistics import median
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
-import networkx as nx
+if TYPE_CHECKING:  # pragma: no cover
+    import networkx as nx
+
+    from pp_r2r.connectivity import ScanGraph
+
+# networkx is imported where it is used, so that a build (which runs on ScanGraph) starts fast.
 
 __all__ = [
     "LENGTH_TOL",
@@ -88,6 +92,7 @@ class Perturbation:
 def path_length(G: nx.Graph, path: Sequence[str], weight: str = "weight") -> float:
     """Sum of the edge weights along ``path`` (0 for a single node; a missing weight counts 1).
 
+    >>> import networkx as nx
     >>> G = nx.path_graph(4)
     >>> nx.set_edge_attributes(G, 1.5, "weight")
     >>> path_length(G, [0, 1, 2, 1])
@@ -96,13 +101,17 @@ def path_length(G: nx.Graph, path: Sequence[str], weight: str = "weight") -> flo
     return math.fsum(G[a][b].get(weight, 1) for a, b in zip(path, path[1:]))
 
 
-def scan_radius(G: nx.Graph, mode: str | float | None, weight: str = "weight") -> float | None:
+def scan_radius(
+    G: nx.Graph | ScanGraph, mode: str | float | None, weight: str = "weight"
+) -> float | None:
     """The neighbour radius ``r`` of a scan for a ``radius`` setting.
 
     ``None`` or ``"none"`` gives ``None`` (no constraint); ``"mean"`` the mean edge length of
     ``G`` (the paper's choice); ``"median"`` the median edge length; a number is used as is.
     A graph without edges has no mean: ``r`` is then ``0.0`` and nothing passes the test.
+    ``G`` is a :class:`networkx.Graph` or a :class:`~pp_r2r.connectivity.ScanGraph`.
 
+    >>> import networkx as nx
     >>> G = nx.Graph([(0, 1, {"weight": 1.0}), (1, 2, {"weight": 2.0}), (2, 3, {"weight": 6.0})])
     >>> scan_radius(G, "mean"), scan_radius(G, "median"), scan_radius(G, 2.5), scan_radius(G, "none")
     (3.0, 2.0, 2.5, None)
@@ -111,7 +120,10 @@ def scan_radius(G: nx.Graph, mode: str | float | None, weight: str = "weight") -
         return None
     if isinstance(mode, (int, float)) and not isinstance(mode, bool):
         return float(mode)
-    lengths = [w for _, _, w in G.edges(data=weight)]
+    if isinstance(G.edges, tuple):  # a ScanGraph
+        lengths = [w for _, _, w in G.edges]
+    else:
+        lengths = [w for _, _, w in G.edges(data=weight, default=1)]
     if not lengths:
         return 0.0
     if mode == "mean":
@@ -121,14 +133,63 @@ def scan_radius(G: nx.Graph, mode: str | float | None, weight: str = "weight") -
     raise ValueError(f"unknown radius mode {mode!r}: expected none, mean, median or metres")
 
 
+class _Search:
+    """A Dijkstra search from ``i`` without edge ``(i, j)`` that settles nodes only on demand.
+
+    Queries on the same edge resume where the last one stopped, so each edge costs at most one
+    full search, and usually a small part of one: the detour is a few edges long. Nodes are
+    settled in exactly the order of a full Dijkstra run (ties by push order), so the answers are
+    those of a full run.
+    """
+
+    __slots__ = ("adj", "i", "j", "dist", "pred", "done", "heap", "counter")
+
+    def __init__(self, adj: list, i: int, j: int):
+        n = len(adj)
+        self.adj, self.i, self.j = adj, i, j
+        self.dist = [math.inf] * n
+        self.pred = [-1] * n
+        self.done = bytearray(n)
+        self.dist[i] = 0.0
+        self.heap = [(0.0, 0, i)]
+        self.counter = 1
+
+    def nearest(self, targets: list[int]) -> float | None:
+        """The distance of the nearest of ``targets``, with every target within
+        :data:`LENGTH_TOL` of it settled; ``None`` if none is reachable."""
+        done, dist, pred, heap, adj = self.done, self.dist, self.pred, self.heap, self.adj
+        i, j = self.i, self.j
+        best = min((dist[t] for t in targets if done[t]), default=None)
+        wanted = set(targets)
+        while heap:
+            if best is not None and heap[0][0] > best + LENGTH_TOL:
+                return best
+            d, _, x = heappop(heap)
+            if done[x]:
+                continue
+            done[x] = 1
+            if best is None and x in wanted:
+                best = d  # nodes settle in order of distance: the first target is the nearest
+            for y, w in adj[x]:
+                if done[y] or (x == i and y == j) or (x == j and y == i):
+                    continue
+                nd = d + w
+                if nd < dist[y]:
+                    dist[y] = nd
+                    pred[y] = x
+                    heappush(heap, (nd, self.counter, y))
+                    self.counter += 1
+        return best
+
+
 class Perturber:
     """Algorithm 1 and Eq. 2-3 on one scan graph, sharing work between paths.
 
     The shortest paths from ``v_t`` in ``G`` without edge ``(v_t, v_{t+1})`` answer both
     questions of a step (is the goal reachable, which rejoin node is nearest), and they depend
-    only on that directed edge, not on the path. They are computed once per edge (one Dijkstra
-    over integer-indexed adjacency lists) and kept in compact arrays, so the many paths of a
-    scan that cross the same edge cost one search between them.
+    only on that directed edge, not on the path. One Dijkstra search per edge, over
+    integer-indexed adjacency lists, is kept and resumed by every path that crosses the edge; it
+    settles nodes only as far as the nearest rejoin candidate.
 
     Rejoin candidates are the nodes ``p[i]``, ``i > t``, whose remaining path ``p[i..N]`` does not
     use the deleted edge (for a simple path, all of them). The goal is always one, so the goal is
@@ -146,57 +207,64 @@ class Perturber:
     """
 
     def __init__(self, G: nx.Graph, radius: float | None = None, weight: str = "weight"):
-        self.G = G
+        nodes = list(G)
+        index = {n: i for i, n in enumerate(nodes)}
+        positions = [d.get("position") for d in G.nodes.values()]
+        adj = [[(index[m], d.get(weight, 1)) for m, d in G.adj[n].items()] for n in nodes]
+        self._setup(nodes, positions, adj, radius)
+
+    @classmethod
+    def from_scan(cls, scan: ScanGraph, radius: float | None = None) -> Perturber:
+        """A Perturber on a :class:`~pp_r2r.connectivity.ScanGraph`: the same answers as on
+        ``scan.to_networkx()``, without building the networkx graph."""
+        adj: list[list[tuple[int, float]]] = [[] for _ in scan.nodes]
+        # row-major edges give each node its neighbours in networkx's insertion order
+        for i, j, w in scan.edges:
+            adj[i].append((j, w))
+            adj[j].append((i, w))
+        for row in adj:
+            row.sort()
+        self = cls.__new__(cls)
+        self._setup(list(scan.nodes), list(scan.positions), adj, radius)
+        return self
+
+    def _setup(self, nodes: list, positions: list, adj: list, radius: float | None) -> None:
         self.radius = radius
-        self.weight = weight
-        self._has_positions = all("position" in d for d in G.nodes.values())
+        self._has_positions = all(p is not None for p in positions)
         if radius is not None and not self._has_positions:
             raise ValueError("a radius needs a 'position' on every node")
-        self._nodes = list(G)
-        self._index = {n: i for i, n in enumerate(self._nodes)}
-        index = self._index
-        self._adj = [
-            [(index[m], d.get(weight, 1)) for m, d in G.adj[n].items()] for n in self._nodes
-        ]
-        self._trees: dict[tuple[int, int], tuple[array, array]] = {}
+        self._nodes = nodes
+        self._index = {n: i for i, n in enumerate(nodes)}
+        self._positions = positions
+        self._adj = adj
+        self._weights = {(nodes[i], nodes[j]): w for i, row in enumerate(adj) for j, w in row}
+        self._searches: dict[tuple[int, int], _Search] = {}
         self._alternatives: dict[tuple[int, int], float | None] = {}
 
-    def _tree(self, i: int, j: int) -> tuple[array, array]:
-        """Distances and predecessors from node ``i`` without edge ``(i, j)`` (cached)."""
-        tree = self._trees.get((i, j))
-        if tree is not None:
-            return tree
-        n, adj = len(self._nodes), self._adj
-        inf = math.inf
-        dist = [inf] * n
-        pred = [-1] * n
-        done = [False] * n
-        dist[i] = 0.0
-        heap = [(0.0, 0, i)]
-        counter = 1
-        while heap:
-            d, _, x = heappop(heap)
-            if done[x]:
-                continue
-            done[x] = True
-            for y, w in adj[x]:
-                if done[y] or (x == i and y == j) or (x == j and y == i):
-                    continue
-                nd = d + w
-                if nd < dist[y]:
-                    dist[y] = nd
-                    pred[y] = x
-                    heappush(heap, (nd, counter, y))
-                    counter += 1
-        tree = self._trees[i, j] = (array("d", dist), array("l", pred))
-        return tree
+    def __contains__(self, node) -> bool:
+        return node in self._index
+
+    def _search(self, i: int, j: int) -> _Search:
+        search = self._searches.get((i, j))
+        if search is None:
+            search = self._searches[i, j] = _Search(self._adj, i, j)
+        return search
+
+    def is_edge(self, a, b) -> bool:
+        """Whether ``(a, b)`` is an edge of the graph."""
+        return (a, b) in self._weights
+
+    def length(self, path: Sequence) -> float:
+        """:func:`path_length` of ``path``, from this graph's weights."""
+        w = self._weights
+        return math.fsum(w[e] for e in zip(path, path[1:]))
 
     def nearest_alternative(self, u, v) -> float | None:
         """Euclidean distance from ``v`` to the nearest neighbour of ``u`` other than ``v``."""
-        key = (self._index[u], self._index[v])
+        key = i, j = self._index[u], self._index[v]
         if key not in self._alternatives:
-            pv = self.G.nodes[v]["position"]
-            d = [math.dist(self.G.nodes[n]["position"], pv) for n in self.G[u] if n != v]
+            pos = self._positions
+            d = [math.dist(pos[n], pos[j]) for n, _ in self._adj[i] if n != j]
             self._alternatives[key] = min(d) if d else None
         return self._alternatives[key]
 
@@ -219,11 +287,12 @@ class Perturber:
         if not 0 <= step < len(path) - 1:
             raise IndexError(f"step {step} out of range for a path of {len(path)} nodes")
         u, v = path[step], path[step + 1]
-        if not self.G.has_edge(u, v):
+        if (u, v) not in self._weights:
+            import networkx as nx
+
             raise nx.NetworkXError(f"step {step} ({u}, {v}) is not an edge of the graph")
         index = self._index
         i, j = index[u], index[v]
-        dist, pred = self._tree(i, j)
         # admissible candidates: p[k], k > step, whose remaining path avoids the cut edge
         cut = {(u, v), (v, u)}
         last = len(path) - 1
@@ -233,9 +302,11 @@ class Perturber:
                 break
         else:
             first = step + 1
-        d_min = min(dist[index[path[k]]] for k in range(first, last + 1))
-        if d_min == math.inf:
+        search = self._search(i, j)
+        d_min = search.nearest([index[path[k]] for k in range(first, last + 1)])
+        if d_min is None:
             return GOAL_UNREACHABLE, None
+        dist, pred = search.dist, search.pred
         alt = self.nearest_alternative(u, v) if self._has_positions else None
         if self.radius is not None and (alt is None or not alt < self.radius):
             return OUTSIDE_RADIUS, None
@@ -255,7 +326,7 @@ class Perturber:
             detour=detour_nodes,
             detour_length=dist[m],
             path=new_path,
-            length=path_length(self.G, new_path, self.weight),
+            length=self.length(new_path),
             nearest_alternative=alt,
         )
 
@@ -263,6 +334,7 @@ class Perturber:
 def is_deletable(G: nx.Graph, path: Sequence[str], step: int, radius: float | None = None) -> bool:
     """Whether step ``step`` of ``path`` is deletable (Algorithm 1, radius rule of Section C.2).
 
+    >>> import networkx as nx
     >>> G = nx.cycle_graph(4)  # 0-1-2-3-0: every edge lies on a cycle
     >>> nx.set_edge_attributes(G, 1.0, "weight")
     >>> is_deletable(G, [0, 1, 2], 0)
@@ -297,6 +369,7 @@ def deletable_steps(G: nx.Graph, path: Sequence[str], radius: float | None = Non
     --------
     A triangle with a tail: the triangle's edges can be deleted, the tail (a bridge) cannot.
 
+    >>> import networkx as nx
     >>> G = nx.Graph([(0, 1), (1, 2), (2, 0), (2, 3)])  # (2, 3) is the only bridge
     >>> nx.set_edge_attributes(G, 1.0, "weight")
     >>> deletable_steps(G, [0, 2, 3])
@@ -320,6 +393,7 @@ def perturbed_gt_path(G: nx.Graph, path: Sequence[str], step: int) -> Perturbati
     nearest node of ``[1, 2]`` from 0 without edge (0, 1) is 2 (two steps via 4, 3), not 1
     (four steps).
 
+    >>> import networkx as nx
     >>> G = nx.cycle_graph(5)
     >>> nx.set_edge_attributes(G, 1.0, "weight")
     >>> r = perturbed_gt_path(G, [0, 1, 2], 0)
@@ -328,6 +402,8 @@ def perturbed_gt_path(G: nx.Graph, path: Sequence[str], step: int) -> Perturbati
     """
     result = Perturber(G, None).perturb(path, step)
     if result is None:
+        import networkx as nx
+
         raise nx.NetworkXNoPath(f"step {step}: the goal is unreachable without the edge")
     return result
 

@@ -239,6 +239,9 @@ def test_properties(case):
 @given(graph_and_path(), st.randoms(use_true_random=False))
 def test_insertion_order_does_not_matter(case, rnd):
     G, path = case
+    # weights 1 + 2^-(k+1) make every simple path's length distinct: no ties to break
+    for k, (a, b) in enumerate(sorted(G.edges, key=sorted)):
+        G[a][b]["weight"] = 1 + 2.0 ** -(k + 1)
     nodes, edges = list(G.nodes), list(G.edges(data=True))
     rnd.shuffle(nodes)
     rnd.shuffle(edges)
