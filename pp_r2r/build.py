@@ -237,7 +237,7 @@ class _Worker:
             _check_walk(self.store.scan(scan), perturber, path, where)
             if len(path) - 1 >= ID_STRIDE:
                 raise AnnotationError(f"{where()}: field 'path' has more than {ID_STRIDE} steps")
-            hit = [(t, *perturber.evaluate(path, t)) for t in range(len(path) - 1)]
+            hit = [(t, *r) for t, r in enumerate(perturber.evaluate_path(path))]
             hit.append(perturber.length(path))
             if len(self.memo) >= 4096:  # paths are shared by neighbouring entries (RxR)
                 self.memo.clear()

@@ -32,10 +32,9 @@ References
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from heapq import heappop, heappush
 from statistics import median
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING, NamedTuple, Sequence
 
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
@@ -68,8 +67,7 @@ OUTSIDE_RADIUS = "outside_radius"
 """Rejection reason: no other neighbour of ``v_t`` lies within ``r`` of ``v_{t+1}``."""
 
 
-@dataclass(frozen=True)
-class Perturbation:
+class Perturbation(NamedTuple):
     """One perturbed episode: step ``t`` of ``original`` deleted, and the new ground truth."""
 
     step: int
@@ -142,13 +140,14 @@ class _Search:
     those of a full run.
     """
 
-    __slots__ = ("adj", "i", "j", "dist", "pred", "done", "heap", "counter")
+    __slots__ = ("adj", "i", "j", "dist", "pred", "pred_w", "done", "heap", "counter")
 
     def __init__(self, adj: list, i: int, j: int):
         n = len(adj)
         self.adj, self.i, self.j = adj, i, j
         self.dist = [math.inf] * n
         self.pred = [-1] * n
+        self.pred_w = [0.0] * n  # length of the edge (pred[x], x)
         self.done = bytearray(n)
         self.dist[i] = 0.0
         self.heap = [(0.0, 0, i)]
@@ -157,9 +156,11 @@ class _Search:
     def nearest(self, targets: list[int]) -> float | None:
         """The distance of the nearest of ``targets``, with every target within
         :data:`LENGTH_TOL` of it settled; ``None`` if none is reachable."""
-        done, dist, pred, heap, adj = self.done, self.dist, self.pred, self.heap, self.adj
-        i, j = self.i, self.j
+        done, dist, heap = self.done, self.dist, self.heap
         best = min((dist[t] for t in targets if done[t]), default=None)
+        if best is not None and (not heap or heap[0][0] > best + LENGTH_TOL):
+            return best  # answered by what earlier queries settled
+        pred, pred_w, adj, i, j = self.pred, self.pred_w, self.adj, self.i, self.j
         wanted = set(targets)
         while heap:
             if best is not None and heap[0][0] > best + LENGTH_TOL:
@@ -177,6 +178,7 @@ class _Search:
                 if nd < dist[y]:
                     dist[y] = nd
                     pred[y] = x
+                    pred_w[y] = w
                     heappush(heap, (nd, self.counter, y))
                     self.counter += 1
         return best
@@ -286,49 +288,79 @@ class Perturber:
         """
         if not 0 <= step < len(path) - 1:
             raise IndexError(f"step {step} out of range for a path of {len(path)} nodes")
-        u, v = path[step], path[step + 1]
-        if (u, v) not in self._weights:
+        return self.evaluate_path(path, [step])[0]
+
+    def evaluate_path(
+        self, path: Sequence[str], steps: Sequence[int] | None = None
+    ) -> list[tuple[str | None, Perturbation | None]]:
+        """:meth:`evaluate` for each of ``steps`` (default: every step) of ``path``.
+
+        The work that depends only on the path (node indices, edge lengths, whether the path is
+        simple) is done once for all its steps.
+        """
+        index, nodes, weights = self._index, self._nodes, self._weights
+        try:
+            idx = [index[n] for n in path]
+            ws = [weights[e] for e in zip(path, path[1:])]
+        except KeyError:
             import networkx as nx
 
-            raise nx.NetworkXError(f"step {step} ({u}, {v}) is not an edge of the graph")
-        index = self._index
-        i, j = index[u], index[v]
-        # admissible candidates: p[k], k > step, whose remaining path avoids the cut edge
-        cut = {(u, v), (v, u)}
+            bad = next((n for n in path if n not in index), None)
+            if bad is not None:
+                raise nx.NodeNotFound(f"{bad} is not a node of the graph") from None
+            k = next(k for k, e in enumerate(zip(path, path[1:])) if e not in weights)
+            raise nx.NetworkXError(
+                f"step {k} ({path[k]}, {path[k + 1]}) is not an edge of the graph"
+            ) from None
         last = len(path) - 1
-        for k in range(last, step, -1):
-            if k < last and (path[k], path[k + 1]) in cut:
-                first = k + 1
-                break
-        else:
+        simple = len(set(idx)) == len(idx)
+        radius, out = self.radius, []
+        for step in range(last) if steps is None else steps:
+            i, j = idx[step], idx[step + 1]
             first = step + 1
-        search = self._search(i, j)
-        d_min = search.nearest([index[path[k]] for k in range(first, last + 1)])
-        if d_min is None:
-            return GOAL_UNREACHABLE, None
-        dist, pred = search.dist, search.pred
-        alt = self.nearest_alternative(u, v) if self._has_positions else None
-        if self.radius is not None and (alt is None or not alt < self.radius):
-            return OUTSIDE_RADIUS, None
-        best = next(k for k in range(first, last + 1) if dist[index[path[k]]] <= d_min + LENGTH_TOL)
-        m = index[path[best]]
-        detour = [m]
-        while detour[-1] != i:
-            detour.append(pred[detour[-1]])
-        nodes = self._nodes
-        detour_nodes = tuple(nodes[x] for x in reversed(detour))
-        new_path = tuple(path[:step]) + detour_nodes + tuple(path[best + 1 :])
-        return None, Perturbation(
-            step=step,
-            deleted_edge=(u, v),
-            rejoin_index=best,
-            rejoin_node=path[best],
-            detour=detour_nodes,
-            detour_length=dist[m],
-            path=new_path,
-            length=self.length(new_path),
-            nearest_alternative=alt,
-        )
+            if not simple:  # candidates whose way on to the goal avoids the cut edge
+                for k in range(last - 1, step, -1):
+                    if {idx[k], idx[k + 1]} == {i, j}:
+                        first = k + 1
+                        break
+            search = self._searches.get((i, j))
+            if search is None:
+                search = self._searches[i, j] = _Search(self._adj, i, j)
+            targets = idx[first:]
+            d_min = search.nearest(targets)
+            if d_min is None:
+                out.append((GOAL_UNREACHABLE, None))
+                continue
+            u, v = path[step], path[step + 1]
+            alt = self.nearest_alternative(u, v) if self._has_positions else None
+            if radius is not None and (alt is None or not alt < radius):
+                out.append((OUTSIDE_RADIUS, None))
+                continue
+            dist, pred, pred_w = search.dist, search.pred, search.pred_w
+            limit = d_min + LENGTH_TOL
+            best = first + next(k for k, x in enumerate(targets) if dist[x] <= limit)
+            m = x = idx[best]
+            chain, chain_w = [m], []
+            while x != i:
+                chain_w.append(pred_w[x])
+                x = pred[x]
+                chain.append(x)
+            chain.reverse()
+            chain_w.reverse()
+            detour = tuple(nodes[x] for x in chain)
+            new_path = tuple(path[:step]) + detour + tuple(path[best + 1 :])
+            out.append((None, Perturbation(
+                step=step,
+                deleted_edge=(u, v),
+                rejoin_index=best,
+                rejoin_node=path[best],
+                detour=detour,
+                detour_length=dist[m],
+                path=new_path,
+                length=math.fsum(ws[:step] + chain_w + ws[best:]),
+                nearest_alternative=alt,
+            )))
+        return out
 
 
 def is_deletable(G: nx.Graph, path: Sequence[str], step: int, radius: float | None = None) -> bool:

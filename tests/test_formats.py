@@ -146,11 +146,11 @@ def test_rxr_shared_paths_are_perturbed_once(conn, tmp_path, monkeypatch):
     lines = rxr_lines([r2r(i + 1, p) for i, p in enumerate(PATHS)])
     f = write(tmp_path / "rxr_val_seen_guide.jsonl.gz", lines)
     calls = []
-    evaluate = Perturber.evaluate
-    monkeypatch.setattr(Perturber, "evaluate",
-                        lambda self, path, t: calls.append((tuple(path), t)) or evaluate(self, path, t))
+    evaluate_path = Perturber.evaluate_path
+    monkeypatch.setattr(Perturber, "evaluate_path",
+                        lambda self, path: calls.append(tuple(path)) or evaluate_path(self, path))
     result = build(conn, [f], tmp_path / "out", id_field="instruction_id")
-    assert len(calls) == len(set(calls)) == sum(len(p) - 1 for p in PATHS)
+    assert sorted(calls) == sorted(tuple(p) for p in PATHS)  # once per path, not per line
     got = read_entries(result.directory / f.name)
     assert len(got) == 2 * 6  # two instructions for each of the 6 episodes
     assert len({e["instruction_id"] for e in got}) == 12
