@@ -1,0 +1,76 @@
+"""Wall time of ``pp-r2r eval`` on the whole real val_unseen PP-R2R split (all instructions).
+
+It builds val_unseen with ``--radius none`` into a temporary folder (or takes ``--dataset``),
+writes one prediction per instruction (a seeded random walk of 0-12 moves on the episode's graph,
+so that every trajectory is scored in full), then times :func:`pp_r2r.evaluate.evaluate` end to
+end: reading the split and the predictions, loading the connectivity graphs, the distance tables
+and every metric. It prints the median over ``--repeat`` runs, per run and per 1000 scored
+instructions (episodes), for the perturbed graph and for ``--graph full``.
+
+    python benchmarks/bench_eval.py [--data ../shared/data] [--dataset DIR] [--repeat 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import random
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import orjson
+
+from pp_r2r.build import build_dataset
+from pp_r2r.episodes import parse_annotation_arg
+from pp_r2r.env import NavEnv
+from pp_r2r.evaluate import evaluate
+
+
+def random_predictions(entries, env, seed=0):
+    rng = random.Random(seed)
+    preds = []
+    for e in entries:
+        ep = env.episode(e)
+        for k in range(len(e["instructions"])):
+            walk = [ep.start]
+            for _ in range(rng.randint(0, 12)):
+                nbrs = ep.neighbours(walk[-1])
+                walk.append(rng.choice(nbrs) if nbrs else walk[-1])
+            preds.append({"instr_id": f"{e['path_id']}_{k}", "trajectory": ep.trajectory(walk)})
+    return preds
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[1].parent
+                    / "shared" / "data")
+    ap.add_argument("--dataset", type=Path, help="a built dataset directory with val_unseen")
+    ap.add_argument("--repeat", type=int, default=5)
+    args = ap.parse_args()
+    conn = args.data / "connectivity"
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        dataset = args.dataset
+        if dataset is None:
+            src = parse_annotation_arg(str(args.data / "R2R" / "R2R_val_unseen.json"))
+            dataset = build_dataset(conn, [src], tmp / "out", radius="none").directory
+        entries = orjson.loads((dataset / "R2R_val_unseen.json").read_bytes())
+        preds = tmp / "preds.json"
+        preds.write_bytes(orjson.dumps(random_predictions(entries, NavEnv(conn))))
+        for graph in ("episode", "full"):
+            times = []
+            for _ in range(args.repeat):
+                t0 = time.perf_counter()
+                result = evaluate(dataset, "val_unseen", preds, connectivity=conn, graph=graph)
+                times.append(time.perf_counter() - t0)
+            n = result.summary["num_episodes"]
+            med = statistics.median(times)
+            print(
+                f"val_unseen, graph {graph}: {n} instructions ({len(entries)} paths), median "
+                f"{med:.3f} s per run over {args.repeat}, {1000 * med / n:.3f} s per 1000 episodes"
+            )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,452 @@
+"""A navigation environment on the connectivity graphs, with the episode's deleted edge removed.
+
+No simulator and no images: an agent stands on a viewpoint of a scan's navigation graph (see
+:mod:`pp_r2r.connectivity`) and may stay or move to a navigable neighbour. For a **per-based**
+episode (a PP-R2R entry, which has a ``perturbation``) the deleted edge
+``perturbation.deleted_edge`` is removed in both directions for the whole episode; a
+**per-free** episode (a plain R2R entry) uses the scan's graph as it is.
+
+Conventions
+-----------
+* **Heading and elevation** follow the Matterport3D simulator: the heading of a direction
+  ``(dx, dy, dz)`` is ``atan2(dx, dy)``, measured clockwise from the +y axis, in ``[0, 2 pi)``;
+  its elevation is ``atan2(dz, hypot(dx, dy))``, positive upwards. A candidate's heading and
+  elevation are relative to the agent's, the heading wrapped to ``[-pi, pi)``; its distance is
+  the Euclidean distance between the two positions (the edge's length), in metres.
+* **Distances** are shortest-path lengths on the episode's graph, in metres, ``inf`` where the
+  graph has no path. The all-pairs table of a scan is computed once (Floyd-Warshall, numpy); for
+  a deleted edge only the rows that are asked for and that the edge can change are recomputed
+  (see :class:`EdgeDeletedTables`), and kept in a small per-scan cache.
+* **Ties** between equally short routes (within :data:`pp_r2r.perturb.LENGTH_TOL`) go to the
+  first neighbour in the graph's adjacency order (the connectivity file's order), so
+  :meth:`NavEpisode.shortest_path` and :meth:`NavEpisode.teacher` are deterministic.
+
+Examples
+--------
+The house of the tests, with the first step of ``a-b-c`` deleted::
+
+    a --- b --- c
+    |     |
+    e --- f
+
+>>> import networkx as nx
+>>> G = nx.Graph()
+>>> for name, xy in {"a": (0, 0), "b": (1, 0), "c": (2, 0), "e": (0, -1), "f": (1, -1)}.items():
+...     G.add_node(name, position=(float(xy[0]), float(xy[1]), 1.5))
+>>> for u, v in [("a", "b"), ("b", "c"), ("a", "e"), ("e", "f"), ("f", "b")]:
+...     G.add_edge(u, v, weight=1.0)
+>>> env = NavEnv({"house": G})
+>>> ep = env.episode({"scan": "house", "path_id": 1, "path": ["a", "e", "f", "b", "c"],
+...                   "perturbation": {"deleted_edge": ["a", "b"]}})
+>>> ep.neighbours("a"), ep.is_navigable("b", "a")
+(['e'], False)
+>>> ep.distance("a", "c"), ep.shortest_path("a", "c"), ep.teacher("a")
+(4.0, ['a', 'e', 'f', 'b', 'c'], 'e')
+>>> [(c.viewpoint, round(c.heading, 4), c.distance) for c in ep.candidates("b", heading=0.0)]
+[('c', 1.5708, 1.0), ('f', -3.1416, 1.0)]
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import OrderedDict
+from dataclasses import dataclass
+from heapq import heappop, heappush
+from typing import Mapping, Sequence
+
+import networkx as nx
+import numpy as np
+
+from pp_r2r.perturb import LENGTH_TOL
+
+__all__ = [
+    "Candidate",
+    "ScanTables",
+    "EdgeDeletedTables",
+    "NavEpisode",
+    "NavEnv",
+    "heading_elevation",
+    "deleted_edge_of",
+]
+
+TWO_PI = 2.0 * math.pi
+EDGE_CACHE_SIZE = 64
+"""Deleted edges whose distance rows a :class:`ScanTables` keeps (least recently used go)."""
+
+
+def heading_elevation(origin: Sequence[float], target: Sequence[float]) -> tuple[float, float]:
+    """Absolute heading and elevation (radians) of the direction from ``origin`` to ``target``.
+
+    Heading is ``atan2(dx, dy)`` in ``[0, 2 pi)`` (clockwise from +y, the Matterport3D
+    convention); elevation is ``atan2(dz, hypot(dx, dy))``.
+
+    >>> [round(x, 4) for x in heading_elevation((0, 0, 0), (1, 0, 0))]  # +x: a quarter turn right
+    [1.5708, 0.0]
+    >>> [round(x, 4) for x in heading_elevation((0, 0, 0), (0, -1, 1))]  # behind, 45 degrees up
+    [3.1416, 0.7854]
+    """
+    dx, dy, dz = (float(t) - float(o) for o, t in zip(origin, target))
+    heading = math.atan2(dx, dy) % TWO_PI
+    return heading, math.atan2(dz, math.hypot(dx, dy))
+
+
+def _wrap(angle: float) -> float:
+    """``angle`` wrapped to ``[-pi, pi)``."""
+    return (angle + math.pi) % TWO_PI - math.pi
+
+
+def deleted_edge_of(entry: Mapping) -> tuple[str, str] | None:
+    """The deleted edge of a PP-R2R entry, or ``None`` for a plain R2R entry (per-free)."""
+    p = entry.get("perturbation")
+    if p is None:
+        return None
+    u, v = p["deleted_edge"]
+    return u, v
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A navigable neighbour of the agent's viewpoint, seen from the agent's orientation."""
+
+    viewpoint: str
+    heading: float
+    """Heading of the neighbour relative to the agent's heading, radians in ``[-pi, pi)``."""
+    elevation: float
+    """Elevation of the neighbour relative to the agent's elevation, radians."""
+    distance: float
+    """Euclidean distance to the neighbour (the edge's length), metres."""
+    absolute_heading: float
+    """Heading of the neighbour in the scan's frame, radians in ``[0, 2 pi)``."""
+
+
+class ScanTables:
+    """Index-based adjacency and the all-pairs shortest-path table of one scan graph.
+
+    Parameters
+    ----------
+    G : networkx.Graph
+        A scan's navigation graph (nodes with ``position``, edges with ``weight``).
+
+    Notes
+    -----
+    :attr:`dist` is computed on first use by Floyd-Warshall in numpy: ``O(n^3)`` elementary
+    operations as ``n`` vectorised steps, about 0.1 s for the largest scan (348 viewpoints).
+    """
+
+    def __init__(self, G: nx.Graph, weight: str = "weight"):
+        self.G = G
+        self.scan = G.graph.get("scan")
+        self.nodes: list[str] = list(G)
+        self.index: dict[str, int] = {v: i for i, v in enumerate(self.nodes)}
+        n = len(self.nodes)
+        self.positions = np.array(
+            [G.nodes[v].get("position", (0.0, 0.0, 0.0)) for v in self.nodes], dtype=float
+        ).reshape(n, 3)
+        self.neighbours: list[tuple[int, ...]] = []
+        self.weights: list[dict[int, float]] = []
+        for v in self.nodes:
+            nbrs = {self.index[u]: float(d.get(weight, 1.0)) for u, d in G.adj[v].items() if u != v}
+            self.neighbours.append(tuple(nbrs))
+            self.weights.append(nbrs)
+        self._dist: np.ndarray | None = None
+        self._edges: OrderedDict[tuple[int, int], EdgeDeletedTables] = OrderedDict()
+
+    @property
+    def dist(self) -> np.ndarray:
+        """``n x n`` shortest-path lengths on the full graph (``inf`` where no path)."""
+        if self._dist is None:
+            n = len(self.nodes)
+            D = np.full((n, n), np.inf)
+            np.fill_diagonal(D, 0.0)
+            for i, nbrs in enumerate(self.weights):
+                for j, w in nbrs.items():
+                    D[i, j] = w
+            for k in range(n):
+                np.minimum(D, D[:, k, None] + D[None, k, :], out=D)
+            D.setflags(write=False)
+            self._dist = D
+        return self._dist
+
+    def row(self, source: int) -> np.ndarray:
+        """Distances from viewpoint index ``source`` on the full graph (read-only)."""
+        return self.dist[source]
+
+    def has_edge(self, a: int, b: int) -> bool:
+        return b in self.weights[a]
+
+    def without(self, a: int, b: int) -> EdgeDeletedTables:
+        """Distance rows of the graph without edge ``(a, b)`` (cached per edge)."""
+        key = (a, b) if a < b else (b, a)
+        tables = self._edges.get(key)
+        if tables is None:
+            tables = EdgeDeletedTables(self, *key)
+            self._edges[key] = tables
+            if len(self._edges) > EDGE_CACHE_SIZE:
+                self._edges.popitem(last=False)
+        else:
+            self._edges.move_to_end(key)
+        return tables
+
+
+class EdgeDeletedTables:
+    """Shortest-path rows of a scan graph with one edge ``(u, v)`` removed, computed on demand.
+
+    A row from source ``s`` changes only at the targets ``y`` some shortest ``s``-``y`` path of
+    the full graph runs through the edge, i.e. ``d(s, y) = d(s, u) + w + d(v, y)`` (or with
+    ``u``, ``v`` swapped). If the edge is not *tight* from ``s`` (``|d(s, u) - d(s, v)| < w``) no
+    target changes and the full row is returned as is. Otherwise the changed targets are
+    re-solved by a Dijkstra search restricted to them, started from their unchanged
+    neighbours; the rest of the row is exact already.
+    """
+
+    def __init__(self, tables: ScanTables, u: int, v: int):
+        if not tables.has_edge(u, v):
+            raise ValueError(f"({tables.nodes[u]}, {tables.nodes[v]}) is not an edge")
+        self.tables = tables
+        self.u, self.v = u, v
+        self.w = tables.weights[u][v]
+        self._rows: dict[int, np.ndarray] = {}
+
+    def has_edge(self, a: int, b: int) -> bool:
+        if (a == self.u and b == self.v) or (a == self.v and b == self.u):
+            return False
+        return self.tables.has_edge(a, b)
+
+    def row(self, source: int) -> np.ndarray:
+        """Distances from viewpoint index ``source`` without the edge (read-only)."""
+        r = self._rows.get(source)
+        if r is None:
+            r = self._rows[source] = self._solve(source)
+        return r
+
+    def _solve(self, s: int) -> np.ndarray:
+        T, u, v, w = self.tables, self.u, self.v, self.w
+        D = T.dist
+        ds = D[s]
+        if math.isinf(ds[u]) or abs(ds[u] - ds[v]) < w - LENGTH_TOL:
+            return ds  # the edge is off every shortest path from s (or out of s's reach)
+        changed = np.flatnonzero(
+            (ds[u] + w + D[v] <= ds + LENGTH_TOL) | (ds[v] + w + D[u] <= ds + LENGTH_TOL)
+        )
+        row = ds.copy()
+        row[changed] = np.inf
+        inside = set(changed.tolist())
+        weights = T.weights
+        heap = []
+        for y in inside:
+            best = math.inf
+            for z, wz in weights[y].items():
+                if z in inside or (y == u and z == v) or (y == v and z == u):
+                    continue
+                c = row[z] + wz
+                if c < best:
+                    best = c
+            if best < math.inf:
+                row[y] = best
+                heappush(heap, (best, y))
+        done = set()
+        while heap:
+            d, x = heappop(heap)
+            if x in done or d > row[x]:
+                continue
+            done.add(x)
+            for y, wy in weights[x].items():
+                if y not in inside or y in done or (x == u and y == v) or (x == v and y == u):
+                    continue
+                nd = d + wy
+                if nd < row[y]:
+                    row[y] = nd
+                    heappush(heap, (nd, y))
+        row.setflags(write=False)
+        return row
+
+
+class NavEpisode:
+    """One episode's navigation graph: the scan's, less the deleted edge of a per-based episode.
+
+    Create it with :meth:`NavEnv.episode`. Viewpoints are the scan's viewpoint ids.
+
+    Attributes
+    ----------
+    scan, path_id, start, goal, heading
+        From the entry (``heading`` defaults to 0).
+    reference : tuple of str
+        The entry's ``path``: the perturbation-aware path of a PP-R2R entry.
+    deleted_edge : tuple of str or None
+        The removed edge, ``None`` for a per-free episode or with ``graph="full"``.
+    perturbed : bool
+        Whether the entry is a PP-R2R (per-based) entry, whatever the ``graph``.
+    """
+
+    def __init__(self, tables: ScanTables, entry: Mapping, graph: str = "episode"):
+        if graph not in ("episode", "full"):
+            raise ValueError(f"graph must be 'episode' or 'full', not {graph!r}")
+        self.tables = tables
+        self.scan = entry["scan"]
+        self.path_id = entry.get("path_id")
+        self.reference = tuple(entry["path"])
+        self.start, self.goal = self.reference[0], self.reference[-1]
+        self.heading = float(entry.get("heading", 0.0) or 0.0)
+        edge = deleted_edge_of(entry)
+        self.perturbed = edge is not None
+        self.original_deleted_edge = edge
+        self.deleted_edge = edge if graph == "episode" else None
+        if self.deleted_edge is not None:
+            a, b = (self._idx(x) for x in self.deleted_edge)
+            if not tables.has_edge(a, b):
+                raise nx.NetworkXError(
+                    f"deleted edge {self.deleted_edge} is not an edge of scan {self.scan}"
+                )
+            self.distances = tables.without(a, b)
+        else:
+            self.distances = tables
+        self._goal = self._idx(self.goal)
+
+    def _idx(self, viewpoint: str) -> int:
+        try:
+            return self.tables.index[viewpoint]
+        except KeyError:
+            raise nx.NodeNotFound(f"{viewpoint} is not a viewpoint of scan {self.scan}") from None
+
+    def neighbours(self, viewpoint: str) -> list[str]:
+        """The navigable neighbours of ``viewpoint``, in adjacency order."""
+        i = self._idx(viewpoint)
+        has = self.distances.has_edge
+        return [self.tables.nodes[j] for j in self.tables.neighbours[i] if has(i, j)]
+
+    def is_navigable(self, a: str, b: str) -> bool:
+        """Whether ``b`` is a navigable neighbour of ``a`` in this episode."""
+        return self.distances.has_edge(self._idx(a), self._idx(b))
+
+    def is_deleted_edge(self, a: str, b: str) -> bool:
+        """Whether ``(a, b)`` is the entry's deleted edge (in either direction)."""
+        e = self.original_deleted_edge
+        return e is not None and {a, b} == set(e) and a != b
+
+    def candidates(
+        self, viewpoint: str, heading: float = 0.0, elevation: float = 0.0
+    ) -> list[Candidate]:
+        """The navigable neighbours with their heading/elevation relative to the agent's."""
+        i = self._idx(viewpoint)
+        T = self.tables
+        here = T.positions[i]
+        out = []
+        for j in T.neighbours[i]:
+            if not self.distances.has_edge(i, j):
+                continue
+            h, e = heading_elevation(here, T.positions[j])
+            out.append(
+                Candidate(T.nodes[j], _wrap(h - heading), e - elevation, T.weights[i][j], h)
+            )
+        return out
+
+    def distance(self, a: str, b: str) -> float:
+        """Shortest-path length from ``a`` to ``b`` in this episode (``inf`` if none)."""
+        return float(self.distances.row(self._idx(b))[self._idx(a)])
+
+    def distance_to_goal(self, viewpoint: str) -> float:
+        """Shortest-path length from ``viewpoint`` to the goal (``inf`` if none)."""
+        return float(self.distances.row(self._goal)[self._idx(viewpoint)])
+
+    def _next(self, i: int, target: int) -> int | None:
+        if i == target:
+            return i
+        to_target = self.distances.row(target)
+        if not math.isfinite(to_target[i]):
+            return None
+        has = self.distances.has_edge
+        best = None
+        best_d = math.inf
+        for j in self.tables.neighbours[i]:
+            if not has(i, j):
+                continue
+            d = self.tables.weights[i][j] + to_target[j]
+            if d < best_d - LENGTH_TOL:
+                best, best_d = j, d
+        return best
+
+    def shortest_path(self, a: str, b: str) -> list[str]:
+        """A shortest path from ``a`` to ``b`` in this episode, both ends included.
+
+        Raises
+        ------
+        networkx.NetworkXNoPath
+            If ``b`` cannot be reached from ``a``.
+        """
+        i, target = self._idx(a), self._idx(b)
+        path = [i]
+        while i != target:
+            i = self._next(i, target)
+            if i is None:
+                raise nx.NetworkXNoPath(f"no path from {a} to {b} in scan {self.scan}")
+            path.append(i)
+        return [self.tables.nodes[k] for k in path]
+
+    def teacher(self, viewpoint: str) -> str | None:
+        """The teacher's next viewpoint: the first step of a shortest path to the goal.
+
+        The viewpoint itself at the goal (stop); ``None`` if the goal cannot be reached.
+        """
+        j = self._next(self._idx(viewpoint), self._goal)
+        return None if j is None else self.tables.nodes[j]
+
+    def trajectory(self, path: Sequence[str]) -> list[list]:
+        """``path`` in the R2R submission format ``[[viewpoint, heading, elevation], ...]``.
+
+        The first step keeps the episode's heading; each later one faces the direction the agent
+        came from its previous viewpoint (elevation 0): what a simulator agent that turns to
+        its next viewpoint and walks reports.
+        """
+        T = self.tables
+        out = [[path[0], self.heading, 0.0]]
+        for a, b in zip(path, path[1:]):
+            if a == b:
+                out.append([b, out[-1][1], 0.0])
+            else:
+                h, _ = heading_elevation(T.positions[self._idx(a)], T.positions[self._idx(b)])
+                out.append([b, h, 0.0])
+        return out
+
+
+class NavEnv:
+    """Navigation episodes on the graphs of a connectivity folder (or of given graphs).
+
+    Parameters
+    ----------
+    graphs : path, ConnectivityStore or mapping of scan -> networkx.Graph
+        Where the scan graphs come from; a folder is read through
+        :class:`pp_r2r.connectivity.ConnectivityStore`, one scan at a time, when first used.
+    """
+
+    def __init__(self, graphs):
+        from pp_r2r.connectivity import ConnectivityStore
+
+        if isinstance(graphs, (str, os.PathLike)):
+            graphs = ConnectivityStore(graphs)
+        self._source = graphs
+        self._tables: dict[str, ScanTables] = {}
+
+    def graph(self, scan: str) -> nx.Graph:
+        """The full navigation graph of ``scan``."""
+        if isinstance(self._source, Mapping):
+            try:
+                return self._source[scan]
+            except KeyError:
+                raise nx.NetworkXError(f"no graph for scan {scan}") from None
+        return self._source.graph(scan)
+
+    def tables(self, scan: str) -> ScanTables:
+        """The per-scan tables (computed once per scan)."""
+        t = self._tables.get(scan)
+        if t is None:
+            t = self._tables[scan] = ScanTables(self.graph(scan))
+        return t
+
+    def episode(self, entry: Mapping, graph: str = "episode") -> NavEpisode:
+        """The episode of an R2R or PP-R2R entry.
+
+        ``graph="episode"`` removes a PP-R2R entry's deleted edge; ``"full"`` keeps the scan's
+        graph whole (what evaluators that know nothing of deleted edges use).
+        """
+        return NavEpisode(self.tables(entry["scan"]), entry, graph)

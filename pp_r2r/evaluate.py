@@ -1,0 +1,653 @@
+"""Score R2R-format predictions on an R2R or PP-R2R split (``pp-r2r eval``).
+
+Inputs
+------
+* A **split**: a dataset directory and a split name (the manifest's ``splits[].name`` gives the
+  file), or a split file directly (a JSON array, JSON Lines or gzipped; see
+  :func:`pp_r2r.jsonio.read_entries`). An entry with a ``perturbation`` is a **per-based**
+  episode (PP-R2R); one without is **per-free** (plain R2R). Each entry has one instruction id
+  ``f"{path_id}_{k}"`` per instruction ``k``, as the R2R and EnvDrop loaders build them.
+* **Predictions** in the R2R submission format:
+  ``[{"instr_id": "<path_id>_<k>", "trajectory": [[viewpoint, heading, elevation], ...]}]``,
+  one per instruction id, each trajectory starting at the episode's start. Or a baseline:
+  ``oracle`` walks the reference path, ``stop`` stays at the start.
+
+Scoring
+-------
+Every metric is defined in :mod:`pp_r2r.metrics`. Distances are shortest-path lengths on the
+episode's graph (see :mod:`pp_r2r.env`): the scan's graph for a per-free episode, the scan's
+graph without the deleted edge for a per-based one; with ``graph="full"`` per-based episodes
+are scored on the scan's whole graph, which is what evaluators that know nothing of deleted
+edges compute on PP-R2R files. The reference path ``R`` is the entry's ``path`` (the
+perturbation-aware path of a PP-R2R entry); ``SPL``'s reference length is the shortest
+start-goal distance in the scoring graph, ``SPL_gt``'s the length of ``R``.
+
+Pinned choices
+--------------
+* **Agent path.** ``P`` is the trajectory's viewpoints with consecutive repeats merged (turning
+  in place is not moving); TL, nDTW and CLS are computed on it.
+* **Invalid moves.** A step to a viewpoint that is neither the current one nor a navigable
+  neighbour in the scoring graph is an *invalid move*, reason ``deleted_edge`` (a move along the
+  episode's deleted edge) or ``not_neighbour``. It is scored as the Matterport3D evaluator
+  scores any step, as a jump charged its shortest-path distance, and counted per episode and in
+  the summary. Under ``graph="full"`` a move along the deleted edge is valid, and is still
+  counted as a ``deleted_edge_move``.
+* **Unreachable viewpoints.** Where the scoring graph has no path between two viewpoints (only
+  after an invalid move: to an isolated viewpoint, or across a deleted bridge) the distance is
+  the straight-line distance between their positions, so that no output is ever infinite or NaN;
+  a viewpoint from which the goal cannot be reached never counts as within 3 m of it (SR, OSR
+  and SDTW), and is not a candidate for the oracle error.
+* **Rates** in the summary (SR, OSR, SPL, SPL_gt, nDTW, SDTW, CLS) are percentages, means over
+  instructions; TL and NE are means in metres. The per-episode records keep fractions.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from pp_r2r import metrics
+from pp_r2r.connectivity import ConnectivityStore
+from pp_r2r.episodes import describe_entry, split_name
+from pp_r2r.errors import AnnotationError, ConnectivityError, EvalError, InputError, OutputError
+from pp_r2r.env import NavEpisode, ScanTables
+from pp_r2r.jsonio import dumps_data, dumps_meta, read_entries
+
+__all__ = [
+    "METRICS",
+    "UNITS",
+    "BASELINES",
+    "GRAPHS",
+    "PER_FREE",
+    "PER_BASED",
+    "Split",
+    "EvalResult",
+    "load_split",
+    "default_connectivity",
+    "evaluate",
+    "render_table",
+]
+
+METRICS = ("TL", "NE", "SR", "OSR", "SPL", "SPL_gt", "nDTW", "SDTW", "CLS")
+"""Summary metrics, in reporting order."""
+UNITS = {m: ("m" if m in ("TL", "NE") else "%") for m in METRICS}
+BASELINES = ("oracle", "stop")
+GRAPHS = ("episode", "full")
+PER_FREE = "per-free"
+PER_BASED = "per-based"
+
+_PER_EPISODE_RATES = {
+    "SR": "success",
+    "OSR": "oracle_success",
+    "SPL": "spl",
+    "SPL_gt": "spl_gt",
+    "nDTW": "ndtw",
+    "SDTW": "sdtw",
+    "CLS": "cls",
+}
+
+
+@dataclass(frozen=True)
+class Split:
+    """The entries of one split file, with the dataset manifest when there is one."""
+
+    name: str
+    path: Path
+    entries: list
+    manifest: dict | None = None
+
+
+@dataclass
+class EvalResult:
+    """The summary (see :func:`evaluate`) and one record per scored instruction."""
+
+    summary: dict
+    episodes: list[dict] = field(default_factory=list)
+    per_episode: Path | None = None
+
+    @property
+    def num_invalid_moves(self) -> int:
+        return self.summary["invalid_moves"]["total"]
+
+
+# --------------------------------------------------------------------------------- inputs
+
+
+def _read_manifest(path: Path) -> dict:
+    import orjson
+
+    try:
+        manifest = orjson.loads(path.read_bytes())
+    except (OSError, orjson.JSONDecodeError) as err:
+        raise InputError(f"{path}: cannot read the manifest: {err}") from err
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("splits"), list):
+        raise InputError(f"{path}: not a pp-r2r manifest (no 'splits' list)")
+    return manifest
+
+
+def load_split(dataset: str | os.PathLike, split: str | None = None) -> Split:
+    """The split to score: ``dataset`` is a dataset directory (``split`` names one of its
+    manifest's splits, by name or file name) or a split file (``split`` is then only a label;
+    the manifest next to it, if it lists the file, is used for the connectivity check).
+
+    Raises
+    ------
+    InputError
+        A missing directory, manifest or file, an unknown split, or an unreadable file.
+    """
+    path = Path(dataset)
+    if path.is_dir():
+        mpath = path / "manifest.json"
+        if not mpath.is_file():
+            raise InputError(f"{path}: not a dataset directory (no manifest.json)")
+        manifest = _read_manifest(mpath)
+        names = [s.get("name") for s in manifest["splits"]]
+        if split is None:
+            raise InputError(f"{path}: name the split to score, one of: {', '.join(names)}")
+        match = [s for s in manifest["splits"] if split in (s.get("name"), s.get("file"))]
+        if not match:
+            raise InputError(
+                f"{mpath}: no split named '{split}' - the splits are: {', '.join(names)}"
+            )
+        file = path / match[0]["file"]
+        return Split(match[0]["name"], file, read_entries(file), manifest)
+    if not path.exists():
+        raise InputError(f"{path}: no such dataset directory or split file")
+    manifest = None
+    mpath = path.parent / "manifest.json"
+    if mpath.is_file():
+        m = _read_manifest(mpath)
+        if any(s.get("file") == path.name for s in m["splits"]):
+            manifest = m
+    return Split(split or split_name(path), path, read_entries(path), manifest)
+
+
+def default_connectivity(dataset: str | os.PathLike) -> Path | None:
+    """The connectivity folder a dataset's manifest locates, or ``None``.
+
+    A manifest records each connectivity file's SHA-256, not its folder; the bundled demo
+    sample's folder is found by those checksums. Any other dataset needs ``--connectivity``.
+    """
+    from pp_r2r.demo import DEMO_DIR
+    from pp_r2r.jsonio import sha256_bytes
+
+    path = Path(dataset)
+    mpath = path / "manifest.json" if path.is_dir() else path.parent / "manifest.json"
+    if not mpath.is_file():
+        return None
+    try:
+        recorded = _read_manifest(mpath)["inputs"]["connectivity"]
+    except (InputError, KeyError, TypeError):
+        return None
+    demo = DEMO_DIR / "connectivity"
+    if not recorded:
+        return None
+    for item in recorded:
+        candidate = demo / str(item.get("file", ""))
+        if not candidate.is_file() or sha256_bytes(candidate.read_bytes()) != item.get("sha256"):
+            return None
+    return demo
+
+
+@dataclass
+class _Episode:
+    index: int
+    entry: dict
+    where: str
+    instr_ids: list[str]
+    setting: str
+
+
+def _episodes(split: Split) -> list[_Episode]:
+    file = str(split.path)
+    out = []
+    seen: dict[int, int] = {}
+    for i, entry in enumerate(split.entries):
+        where = describe_entry(file, i, entry)
+        if not isinstance(entry, dict):
+            raise AnnotationError(f"{where}: expected an object, got {type(entry).__name__}")
+        if not isinstance(entry.get("scan"), str):
+            raise AnnotationError(f"{where}: field 'scan' is missing or not a string")
+        path = entry.get("path")
+        if not isinstance(path, list) or not path or not all(isinstance(v, str) for v in path):
+            raise AnnotationError(
+                f"{where}: field 'path' is missing or not a non-empty list of viewpoint ids"
+            )
+        pid = entry.get("path_id")
+        if not isinstance(pid, int) or isinstance(pid, bool):
+            raise AnnotationError(f"{where}: field 'path_id' is missing or not an integer")
+        if pid in seen:
+            raise AnnotationError(
+                f"{where}: field 'path_id' repeats the path_id of entry {seen[pid]}"
+            )
+        seen[pid] = i
+        instructions = entry.get("instructions")
+        if not isinstance(instructions, list):
+            raise AnnotationError(f"{where}: field 'instructions' is missing or not a list")
+        heading = entry.get("heading", 0.0)
+        if not _is_number(heading):
+            raise AnnotationError(f"{where}: field 'heading' is not a finite number")
+        setting = PER_FREE
+        if "perturbation" in entry:
+            p = entry["perturbation"]
+            edge = p.get("deleted_edge") if isinstance(p, dict) else None
+            if not (
+                isinstance(edge, list) and len(edge) == 2 and all(isinstance(v, str) for v in edge)
+            ):
+                raise AnnotationError(
+                    f"{where}: field 'perturbation.deleted_edge' is missing or not a pair of "
+                    "viewpoint ids"
+                )
+            setting = PER_BASED
+        ids = [f"{pid}_{k}" for k in range(len(instructions))]
+        out.append(_Episode(i, entry, where, ids, setting))
+    return out
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _trajectories(
+    predictions: list, source: str, known: dict[str, _Episode], split: Split
+) -> dict[str, tuple[int, list]]:
+    """``instr_id -> (entry index in the predictions, trajectory)``, checked for structure."""
+    found: dict[str, tuple[int, list]] = {}
+    for i, item in enumerate(predictions):
+        if not isinstance(item, dict):
+            raise EvalError(
+                f"{source}: entry {i}: expected an object with 'instr_id' and 'trajectory'"
+            )
+        iid = item.get("instr_id")
+        if not isinstance(iid, str):
+            raise EvalError(f"{source}: entry {i}: field 'instr_id' is missing or not a string")
+        where = f"{source}: entry {i} (instr_id {iid})"
+        if iid not in known:
+            raise EvalError(
+                f"{where}: not an instruction of split {split.name} ({split.path}) - ids are "
+                "'<path_id>_<k>' for each instruction k of an entry"
+            )
+        if iid in found:
+            raise EvalError(f"{where}: instr_id repeats entry {found[iid][0]}")
+        traj = item.get("trajectory")
+        if not isinstance(traj, list) or not traj:
+            raise EvalError(f"{where}: field 'trajectory' is missing or not a non-empty list")
+        for k, step in enumerate(traj):
+            if not (
+                isinstance(step, (list, tuple))
+                and 1 <= len(step) <= 3
+                and isinstance(step[0], str)
+                and all(_is_number(x) for x in step[1:])
+            ):
+                raise EvalError(
+                    f"{where}: field 'trajectory[{k}]' is {_short(step)}, expected "
+                    "[viewpoint, heading, elevation] (a viewpoint id and finite numbers)"
+                )
+        found[iid] = (i, traj)
+    missing = [iid for iid in known if iid not in found]
+    if missing:
+        shown = ", ".join(missing[:5]) + (", ..." if len(missing) > 5 else "")
+        raise EvalError(
+            f"{source}: {len(missing)} of {len(known)} instructions of split {split.name} have "
+            f"no prediction: {shown}"
+        )
+    return found
+
+
+def _short(x) -> str:
+    text = repr(x)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+# -------------------------------------------------------------------------------- scoring
+
+
+class _Scorer:
+    """Scores trajectories of one episode, sharing the reference's distance rows."""
+
+    def __init__(self, ep: NavEpisode):
+        self.ep = ep
+        T = self.T = ep.tables
+        self.dist = ep.distances
+        self.R = [T.index[v] for v in ep.reference]
+        self.rows = np.stack([self.dist.row(r) for r in self.R])  # |R| x n
+        self.goal_row = self.rows[-1]
+        self.start = self.R[0]
+        self.shortest = float(self.goal_row[self.start])
+        self.ref_length = math.fsum(T.weights[a][b] for a, b in zip(self.R, self.R[1:]))
+        e = ep.original_deleted_edge
+        self.deleted = None if e is None else frozenset(T.index[v] for v in e)
+
+    def _euclid(self, a, b) -> float:
+        return float(np.linalg.norm(self.T.positions[a] - self.T.positions[b]))
+
+    def score(self, traj: list, where: str) -> dict:
+        T, ep = self.T, self.ep
+        raw = []
+        for k, step in enumerate(traj):
+            i = T.index.get(step[0])
+            if i is None:
+                what = "an excluded" if step[0] in T.G.graph.get("excluded", ()) else "not a"
+                raise EvalError(
+                    f"{where}: field 'trajectory[{k}]': {step[0]} is {what} viewpoint of scan "
+                    f"{ep.scan}"
+                )
+            raw.append(i)
+        if raw[0] != self.start:
+            raise EvalError(
+                f"{where}: field 'trajectory[0]': {traj[0][0]} is not the episode's start "
+                f"{ep.start} - trajectories must include the start viewpoint"
+            )
+        # Merge stays, remembering at which trajectory step each move arrives.
+        P, arrive = [raw[0]], [0]
+        for k, i in enumerate(raw[1:], 1):
+            if i != P[-1]:
+                P.append(i)
+                arrive.append(k)
+        invalid, deleted_moves = [], 0
+        has_edge, weights = self.dist.has_edge, T.weights
+
+        def move_length(a: int, b: int) -> float:
+            if has_edge(a, b):
+                return weights[a][b]
+            d = float(self.dist.row(a)[b])  # a jump: charged its shortest-path distance
+            return d if math.isfinite(d) else self._euclid(a, b)
+
+        for n in range(1, len(P)):
+            a, b = P[n - 1], P[n]
+            along_deleted = self.deleted is not None and frozenset((a, b)) == self.deleted
+            deleted_moves += along_deleted
+            if not has_edge(a, b):
+                invalid.append({
+                    "step": arrive[n], "from": T.nodes[a], "to": T.nodes[b],
+                    "reason": "deleted_edge" if along_deleted else "not_neighbour",
+                })
+        tl = metrics.trajectory_length(P, move_length)
+        to_goal = self.goal_row[P]
+        reachable = np.isfinite(to_goal)
+        final_reachable = bool(reachable[-1])
+        ne = float(to_goal[-1]) if final_reachable else self._euclid(P[-1], self.R[-1])
+        oe = float(to_goal[reachable].min())  # the start always reaches the goal
+        succeeded = final_reachable and metrics.success(ne)
+        costs = self.rows[:, P].T
+        if not np.isfinite(costs).all():
+            eu = np.linalg.norm(
+                T.positions[P][:, None, :] - T.positions[self.R][None, :, :], axis=2
+            )
+            costs = np.where(np.isfinite(costs), costs, eu)
+        costs = costs.tolist()
+        nd = metrics.ndtw(costs)
+        return {
+            "trajectory_length": tl,
+            "nav_error": ne,
+            "oracle_error": oe,
+            "success": succeeded,
+            "oracle_success": metrics.success(oe),
+            "spl": metrics.spl(succeeded, self.shortest, tl),
+            "spl_gt": metrics.spl(succeeded, self.ref_length, tl),
+            "ndtw": nd,
+            "sdtw": metrics.sdtw(succeeded, nd),
+            "cls": metrics.cls(costs, tl, self.ref_length),
+            "shortest_distance": self.shortest,
+            "reference_length": self.ref_length,
+            "goal_reachable": final_reachable,
+            "steps": len(traj) - 1,
+            "moves": len(P) - 1,
+            "invalid_moves": invalid,
+            "num_invalid_moves": len(invalid),
+            "deleted_edge_moves": deleted_moves,
+        }
+
+
+def _check_viewpoints(T: ScanTables, e: _Episode) -> None:
+    for k, v in enumerate(e.entry["path"]):
+        if v not in T.index:
+            what = "an excluded" if v in T.G.graph.get("excluded", ()) else "not a"
+            raise AnnotationError(
+                f"{e.where}: field 'path[{k}]': {v} is {what} viewpoint of scan {T.scan}"
+            )
+
+
+def _check_walk(ep: NavEpisode, where: str) -> None:
+    for k, (a, b) in enumerate(zip(ep.reference, ep.reference[1:])):
+        if not ep.is_navigable(a, b):
+            why = " (it is the deleted edge)" if ep.is_deleted_edge(a, b) else ""
+            raise AnnotationError(
+                f"{where}: field 'path[{k + 1}]': {b} is not a navigable neighbour of path[{k}] "
+                f"{a} in the episode's graph of scan {ep.scan}{why}"
+            )
+
+
+def _check_deleted_edge(T: ScanTables, e: _Episode) -> None:
+    edge = e.entry["perturbation"]["deleted_edge"]
+    for k, v in enumerate(edge):
+        if v not in T.index:
+            raise AnnotationError(
+                f"{e.where}: field 'perturbation.deleted_edge[{k}]': {v} is not a viewpoint of "
+                f"scan {T.scan}"
+            )
+    if not T.has_edge(T.index[edge[0]], T.index[edge[1]]):
+        raise AnnotationError(
+            f"{e.where}: field 'perturbation.deleted_edge': ({edge[0]}, {edge[1]}) is not an "
+            f"edge of scan {T.scan}"
+        )
+
+
+def _check_connectivity(split: Split, store: ConnectivityStore) -> None:
+    if split.manifest is None:
+        return
+    recorded = {
+        c.get("scan"): c.get("sha256")
+        for c in split.manifest.get("inputs", {}).get("connectivity", [])
+        if isinstance(c, dict)
+    }
+    for f in store.files:
+        if f.scan in recorded and recorded[f.scan] != f.sha256:
+            raise ConnectivityError(
+                f"{store.directory / f.file}: differs from the connectivity file the dataset was "
+                f"built with (SHA-256 {f.sha256[:12]}... against "
+                f"{str(recorded[f.scan])[:12]}...) - pass the --connectivity folder used for the "
+                "build"
+            )
+
+
+def evaluate(
+    dataset: str | os.PathLike,
+    split: str | None = None,
+    results: str | os.PathLike | Sequence | None = None,
+    *,
+    connectivity: str | os.PathLike | None = None,
+    graph: str = "episode",
+    baseline: str | None = None,
+    per_episode: str | os.PathLike | None = None,
+) -> EvalResult:
+    """Score predictions (or a baseline) on a split.
+
+    Parameters
+    ----------
+    dataset, split
+        The split to score (see :func:`load_split`).
+    results : path or list, optional
+        Predictions in the R2R submission format: a file, or the loaded list.
+    connectivity : path, optional
+        The connectivity folder; default :func:`default_connectivity`.
+    graph : {"episode", "full"}
+        Score per-based episodes on their perturbed graph (default) or on the scan's graph.
+    baseline : {"oracle", "stop"}, optional
+        Score a baseline instead of ``results``.
+    per_episode : path, optional
+        Write one record per instruction there (a JSON array, or JSON Lines for ``.jsonl``),
+        atomically, once everything is scored.
+
+    Returns
+    -------
+    EvalResult
+        ``summary`` holds ``metrics`` (:data:`METRICS`, in :data:`UNITS`), the counts
+        (``num_episodes`` instructions, ``num_paths`` entries, per setting), ``invalid_moves``
+        (``total``, ``episodes``, and per reason), ``deleted_edge_moves``, ``unreachable_goal``
+        and what was scored.
+
+    Raises
+    ------
+    InputError, AnnotationError, ConnectivityError
+        A missing or malformed split, dataset entry or connectivity file.
+    EvalError
+        A missing, unknown or repeated ``instr_id``, or a malformed trajectory.
+    OutputError
+        ``per_episode`` cannot be written.
+
+    Nothing is written unless everything could be scored.
+    """
+    if graph not in GRAPHS:
+        raise ValueError(f"graph must be one of {GRAPHS}, not {graph!r}")
+    if (results is None) == (baseline is None):
+        raise ValueError("give either results or a baseline")
+    if baseline is not None and baseline not in BASELINES:
+        raise ValueError(f"baseline must be one of {BASELINES}, not {baseline!r}")
+    sp = load_split(dataset, split)
+    episodes = _episodes(sp)
+    known = {iid: ep for ep in episodes for iid in ep.instr_ids}
+    if not known:
+        raise EvalError(f"{sp.path}: split {sp.name} has no instructions to score")
+    if results is not None:
+        if isinstance(results, (str, os.PathLike)):
+            source, predictions = str(results), read_entries(results)
+        else:
+            source, predictions = "<predictions>", list(results)
+        found = _trajectories(predictions, source, known, sp)
+    else:
+        source, found = None, {}
+    if connectivity is None:
+        connectivity = default_connectivity(dataset)
+        if connectivity is None:
+            raise InputError(
+                f"{sp.path}: cannot locate the connectivity graphs - pass --connectivity"
+            )
+    store = ConnectivityStore(connectivity)
+    tables = {s: ScanTables(store.graph(s)) for s in sorted({e.entry["scan"] for e in episodes})}
+    _check_connectivity(sp, store)
+
+    records: list[dict] = []
+    for e in episodes:
+        T = tables[e.entry["scan"]]
+        _check_viewpoints(T, e)
+        if e.setting == PER_BASED:
+            _check_deleted_edge(T, e)
+        nav = NavEpisode(T, e.entry, graph)
+        _check_walk(nav, e.where)
+        scorer = _Scorer(nav)
+        for iid in e.instr_ids:
+            if baseline == "oracle":
+                traj, where = nav.trajectory(nav.reference), f"oracle ({iid})"
+            elif baseline == "stop":
+                traj, where = [[nav.start, nav.heading, 0.0]], f"stop ({iid})"
+            else:
+                i, traj = found[iid]
+                where = f"{source}: entry {i} (instr_id {iid})"
+            rec = {"instr_id": iid, "path_id": e.entry["path_id"], "scan": nav.scan,
+                   "setting": e.setting}
+            rec.update(scorer.score(traj, where))
+            records.append(rec)
+
+    summary = _summary(records, sp, dataset, source, baseline, graph, len(episodes))
+    written = None
+    if per_episode is not None:
+        written = Path(per_episode)
+        if written.name.removesuffix(".gz").endswith(".jsonl"):
+            data = b"".join(dumps_data(_sorted(r)) for r in records)
+        else:
+            data = dumps_meta(records)
+        _write_atomic(written, data)
+    return EvalResult(summary, records, written)
+
+
+def _sorted(record: dict) -> dict:
+    return {k: record[k] for k in sorted(record)}
+
+
+def _mean(values) -> float:
+    values = list(values)
+    return math.fsum(values) / len(values)
+
+
+def _summary(records, sp: Split, dataset, source, baseline, graph, num_paths) -> dict:
+    n = len(records)
+    m = {
+        "TL": _mean(r["trajectory_length"] for r in records),
+        "NE": _mean(r["nav_error"] for r in records),
+    }
+    for key, field_ in _PER_EPISODE_RATES.items():
+        m[key] = 100.0 * _mean(float(r[field_]) for r in records)
+    metrics_ = {k: m[k] for k in METRICS}
+    settings = {r["setting"] for r in records}
+    reasons = {"deleted_edge": 0, "not_neighbour": 0}
+    for r in records:
+        for mv in r["invalid_moves"]:
+            reasons[mv["reason"]] += 1
+    summary = {
+        "split": sp.name,
+        "file": str(sp.path),
+        "dataset": str(dataset),
+        "results": source,
+        "baseline": baseline,
+        "graph": graph,
+        "setting": settings.pop() if len(settings) == 1 else "mixed",
+        "num_episodes": n,
+        "num_paths": num_paths,
+        "num_per_free": sum(r["setting"] == PER_FREE for r in records),
+        "num_per_based": sum(r["setting"] == PER_BASED for r in records),
+        "metrics": metrics_,
+        "units": dict(UNITS),
+        "success_distance": metrics.SUCCESS_DISTANCE,
+        "invalid_moves": {
+            "total": sum(r["num_invalid_moves"] for r in records),
+            "episodes": sum(r["num_invalid_moves"] > 0 for r in records),
+            **reasons,
+        },
+        "deleted_edge_moves": sum(r["deleted_edge_moves"] for r in records),
+        "unreachable_goal": sum(not r["goal_reachable"] for r in records),
+    }
+    return summary
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
+    except OSError as err:
+        raise OutputError(f"cannot write {path}: {err}") from err
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except OSError as err:
+        os.unlink(tmp)
+        raise OutputError(f"cannot write {path}: {err}") from err
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def render_table(summary: dict) -> str:
+    """The summary as a one-row Markdown table (TL, NE in metres; rates in percent).
+
+    >>> s = {"split": "val_seen", "setting": "per-based", "graph": "episode", "num_episodes": 3,
+    ...      "metrics": dict.fromkeys(METRICS, 100.0) | {"TL": 9.5, "NE": 0.0},
+    ...      "invalid_moves": {"total": 0}}
+    >>> print(render_table(s))
+    | split | setting | graph | episodes | TL | NE | SR | OSR | SPL | SPL_gt | nDTW | SDTW | CLS | invalid moves |
+    | --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |
+    | val_seen | per-based | episode | 3 | 9.50 | 0.00 | 100.00 | 100.00 | 100.00 | 100.00 | 100.00 | 100.00 | 100.00 | 0 |
+    """
+    head = ["split", "setting", "graph", "episodes", *METRICS, "invalid moves"]
+    row = [summary["split"], summary["setting"], summary["graph"], str(summary["num_episodes"])]
+    row += [f"{summary['metrics'][k]:.2f}" for k in METRICS]
+    row.append(str(summary["invalid_moves"]["total"]))
+    align = ["---"] * 3 + ["---:"] * (len(head) - 3)
+    return "\n".join("| " + " | ".join(r) + " |" for r in (head, align, row))
