@@ -155,9 +155,267 @@ def build(annotations, connectivity, radius, out, name, version, id_field, worke
 
 # --- stats command (issue 3) ---
 
+
+def _stats_radius(ctx, param, value):
+    return None if value is None else _radius(ctx, param, value)
+
+
+@cli.command("stats")
+@click.argument("inputs", nargs=-1, metavar="DATASET_DIR | ANNOTATION...")
+@click.option(
+    "--connectivity",
+    type=click.Path(file_okay=False),
+    help="Connectivity folder: needed for R2R files; with a DATASET_DIR it gives the R2R "
+    "distance of paths that were not perturbed.",
+)
+@click.option(
+    "--radius",
+    default=None,
+    callback=_stats_radius,
+    help="For R2R files: none, mean, median or metres, as build [default: mean].",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["markdown", "csv", "latex", "json"]),
+    default="markdown",
+    show_default=True,
+    help="Markdown (GitHub), tidy CSV, LaTeX booktabs tabulars, or JSON (schemas/stats.schema.json).",
+)
+@click.option(
+    "--table",
+    type=click.Choice(["1", "2", "3", "detours", "scans", "all"]),
+    default="all",
+    show_default=True,
+    help="The paper's Table 1, 2 or 3, the detour statistics, the per-scan counts, or all.",
+)
+@click.option(
+    "--compare",
+    type=click.Choice(["paper"]),
+    default=None,
+    help="Print the published value of Tables 1-3 beside each computed one, with the difference.",
+)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Write to FILE (atomically) instead of stdout.",
+)
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no notes on stderr.")
+def stats_command(inputs, connectivity, radius, fmt, table, compare, out, quiet):
+    """Tables 1-3 of the paper, and more, for a dataset or for R2R files.
+
+    Give a dataset directory (OUT/NAME/VERSION, as build writes it), or
+    --connectivity and R2R-format files, which are built first (into a temporary
+    folder, with --radius). Steps count viewpoints; every mean comes with its
+    min / median / max.
+
+    \b
+    Example:
+        pp-r2r stats out/pp_r2r/1.0.0 --compare paper
+        pp-r2r stats out/pp_r2r/1.0.0 --table 2 --format latex --out table2.tex
+        pp-r2r stats --connectivity data/connectivity data/R2R/R2R_val_seen.json \\
+            --radius none --format json
+    """
+    from pp_r2r.stats import input_kind, stats_report
+
+    try:
+        input_kind(inputs, connectivity, radius)
+    except ValueError as err:
+        raise click.UsageError(str(err)) from None
+    try:
+        report = stats_report(
+            inputs,
+            connectivity=connectivity,
+            radius=radius,
+            fmt=fmt,
+            table=table,
+            compare=compare,
+            out=out,
+            progress=lambda it, label: progress(it, label, not quiet),
+        )
+    except PPR2RError as err:
+        raise click.ClickException(str(err)) from err
+    if not quiet:
+        for note in report.notes:
+            click.echo(f"Note: {note}", err=True)
+    if out is None:
+        click.echo(report.text, nl=False)
+    elif not quiet:
+        click.echo(f"Wrote {out}", err=True)
+
 # --- validate command (issue 4) ---
 
+
+@cli.command()
+@click.argument("dataset_dir", type=click.Path(exists=True, file_okay=False))
+@click.option(
+    "--connectivity",
+    type=click.Path(exists=True, file_okay=False),
+    help="Folder of {scan}_connectivity.json: also check paths, detours and distances on the "
+    "navigation graphs.",
+)
+@click.option(
+    "--annotations",
+    type=click.Path(exists=True, file_okay=False),
+    help="Folder holding the input annotation files the manifest names: also check the "
+    "dataset against them.",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["text", "json"]),
+    default="text",
+    show_default=True,
+    help="Report for a person (one line per problem) or for a program (JSON).",
+)
+def validate(dataset_dir, connectivity, annotations, fmt):
+    """Check a built dataset: schemas, checksums, counts and every path invariant.
+
+    DATASET_DIR is OUT/NAME/VERSION, the folder with manifest.json. Every
+    problem is reported (file, entry, path_id, rule, detail) on stdout; the
+    exit status is 0 when there is none, 1 otherwise. The graph checks (walks,
+    distances, shortest detours, nearest rejoin nodes, Algorithm 1's verdicts)
+    need --connectivity.
+
+    \b
+    Example:
+        pp-r2r validate out/pp_r2r/1.0.0 --connectivity data/connectivity
+        pp-r2r validate out/pp_r2r/1.0.0 --format json > report.json
+    """
+    from pp_r2r.validate import format_json, format_text, validate_dataset
+
+    try:
+        report = validate_dataset(dataset_dir, connectivity=connectivity, annotations=annotations)
+    except PPR2RError as err:
+        raise click.ClickException(str(err)) from err
+    click.echo(format_json(report) if fmt == "json" else format_text(report), nl=False)
+    try:
+        report.raise_if_invalid()
+    except PPR2RError as err:
+        raise click.ClickException(str(err)) from err
+
 # --- eval command (issue 5) ---
+
+
+@cli.command("eval")
+@click.option(
+    "--dataset",
+    required=True,
+    type=click.Path(),
+    help="A dataset directory (with --split) or a split file (R2R or PP-R2R).",
+)
+@click.option(
+    "--split", default=None, help="Split name in the dataset's manifest, e.g. val_unseen."
+)
+@click.option(
+    "--results",
+    type=click.Path(dir_okay=False),
+    help="Predictions in the R2R submission format (instr_id, trajectory).",
+)
+@click.option("--oracle", is_flag=True, help="Score the oracle baseline (walk the reference path).")
+@click.option("--stop", is_flag=True, help="Score the stop baseline (stay at the start).")
+@click.option(
+    "--connectivity",
+    type=click.Path(file_okay=False),
+    help="Folder of {scan}_connectivity.json [default: located by the manifest (demo only)].",
+)
+@click.option(
+    "--graph",
+    type=click.Choice(["episode", "full"]),
+    default="episode",
+    show_default=True,
+    help="Score per-based episodes on their perturbed graph, or on the full scan graph.",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["table", "json"]),
+    default="table",
+    show_default=True,
+    help="Summary on stdout as a Markdown table or as JSON.",
+)
+@click.option(
+    "--per-episode",
+    "per_episode",
+    type=click.Path(dir_okay=False),
+    help="Write one record per instruction to this file (JSON; JSON Lines for .jsonl).",
+)
+@click.option("--strict", is_flag=True, help="Exit with status 1 if there are invalid moves.")
+@click.option("-q", "--quiet", is_flag=True, help="No summary on stderr.")
+def eval_command(
+    dataset, split, results, oracle, stop, connectivity, graph, fmt, per_episode, strict, quiet
+):
+    """Score predicted trajectories on an R2R or PP-R2R split.
+
+    Reports TL, NE, SR, OSR, SPL, SPL_gt, nDTW, SDTW and CLS. Entries with a
+    perturbation are per-based episodes: scored on the scan's graph without
+    the deleted edge (or on the full graph with --graph full); plain R2R
+    entries are per-free. A step to a viewpoint that is not a navigable
+    neighbour (a move along the deleted edge included) is an invalid move.
+
+    \b
+    Example:
+        pp-r2r eval --dataset out/pp_r2r/1.0.0 --split val_unseen \\
+            --results preds.json --connectivity data/connectivity
+        pp-r2r eval --dataset out/pp_r2r/1.0.0 --split val_unseen --oracle \\
+            --connectivity data/connectivity --format json
+    """
+    from pathlib import Path
+
+    from pp_r2r.evaluate import default_connectivity, evaluate, render_table
+    from pp_r2r.jsonio import dumps_meta
+
+    chosen = [name for name, on in (("--results", results is not None), ("--oracle", oracle),
+                                    ("--stop", stop)) if on]
+    if len(chosen) != 1:
+        raise click.UsageError(
+            "Give exactly one of --results, --oracle and --stop"
+            + (f" (got {', '.join(chosen)})." if chosen else ".")
+        )
+    if Path(dataset).is_dir() and split is None:
+        raise click.UsageError("Missing option '--split' (needed with a dataset directory).")
+    if connectivity is None:
+        connectivity = default_connectivity(dataset)
+        if connectivity is None:
+            raise click.UsageError(
+                "Missing option '--connectivity' (the dataset's manifest does not locate its "
+                "connectivity graphs)."
+            )
+    try:
+        result = evaluate(
+            dataset,
+            split,
+            results,
+            connectivity=connectivity,
+            graph=graph,
+            baseline="oracle" if oracle else "stop" if stop else None,
+            per_episode=per_episode,
+        )
+    except PPR2RError as err:
+        raise click.ClickException(str(err)) from err
+    s = result.summary
+    if fmt == "json":
+        click.echo(dumps_meta(s).decode(), nl=False)
+    else:
+        click.echo(render_table(s))
+    inv = s["invalid_moves"]
+    if not quiet:
+        m = s["metrics"]
+        click.echo(
+            f"{s['split']} ({s['setting']}, {s['graph']} graph): {s['num_episodes']} episodes "
+            f"scored, SR {m['SR']:.2f}, SPL {m['SPL']:.2f}; {inv['total']} invalid moves in "
+            f"{inv['episodes']} episodes",
+            err=True,
+        )
+        if result.per_episode is not None:
+            click.echo(f"Per-episode records: {result.per_episode}", err=True)
+    if strict and inv["total"]:
+        raise click.ClickException(
+            f"{inv['total']} invalid moves in {inv['episodes']} episodes "
+            f"({inv['deleted_edge']} along the deleted edge) - --strict allows none"
+        )
+
 
 # --- download command (issue 6) ---
 

@@ -9,6 +9,7 @@ __all__ = [
     "DownloadError",
     "ChecksumMismatch",
     "EvalError",
+    "ValidationError",
 ]
 
 
@@ -51,3 +52,8 @@ class ChecksumMismatch(PPR2RError):
 class EvalError(InputError):
     """Predictions that cannot be scored: a missing, unknown or repeated ``instr_id``, or a
     malformed trajectory (``pp-r2r eval``)."""
+
+
+class ValidationError(PPR2RError):
+    """A built dataset breaks its schemas or invariants (``pp-r2r validate``; see
+    :mod:`pp_r2r.validate`, whose report lists every problem)."""
