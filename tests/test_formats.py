@@ -206,3 +206,18 @@ def test_real_rxr_style_guides_match_r2r(real_data, tmp_path):
     # counts are per input entry: one RxR line per R2R instruction
     for sa, sb in zip(a.manifest["splits"], b.manifest["splits"]):
         assert sb["num_examples"] == sa["num_instructions"]
+
+
+@pytest.mark.parametrize("layout, id_field", [("reverie", "id"), ("rxr", "instruction_id")])
+def test_other_id_fields_validate_clean(layout, id_field, conn, tmp_path):
+    from pp_r2r.validate import validate_dataset
+
+    if layout == "rxr":
+        entries = rxr_lines([r2r(i + 1, p) for i, p in enumerate(PATHS)])
+        f = write(tmp_path / "rxr_val_seen_guide.jsonl.gz", entries)
+    else:
+        entries = [LAYOUTS[layout](i + 1, p) for i, p in enumerate(PATHS)]
+        f = write(tmp_path / "REVERIE_val_seen.json", entries)
+    result = build(conn, [f], tmp_path / "out", id_field=id_field, radius=1.5)
+    report = validate_dataset(result.directory, connectivity=conn)
+    assert report.valid, report.problems
