@@ -33,7 +33,13 @@ from typing import BinaryIO, Callable, Iterable, Iterator, Sequence, TypeVar
 import orjson
 
 from pp_r2r.connectivity import ConnectivityStore, ScanGraph
-from pp_r2r.episodes import AnnotationFile, Annotations, describe_entry, read_annotations
+from pp_r2r.episodes import (
+    AnnotationFile,
+    AnnotationReader,
+    check_entry,
+    describe_entry,
+    parse_lines,
+)
 from pp_r2r.errors import AnnotationError, InputError, OutputError
 from pp_r2r.jsonio import atomic_directory, dumps_meta, is_gzip, is_jsonl
 from pp_r2r.manifest import build_manifest
@@ -79,6 +85,9 @@ SKIP_NONE_DELETABLE = "no_deletable_step"
 
 CHUNK = 2000
 """Entries per unit of work."""
+MEMO_PATHS = 250_000
+"""Distinct paths whose results a worker keeps: RxR's guides share a path between lines, and
+augmentation sets repeat paths (the 1M-path benchmark set has about 211k distinct ones)."""
 
 
 def episode_id(original_path_id: int, step: int) -> int:
@@ -208,6 +217,9 @@ class _Chunk:
     scans: dict = field(default_factory=dict)
     """``scan -> (ScanFile, asymmetric pair count, r)`` for every scan the worker has read."""
     string_ids: list = field(default_factory=list)
+    start: int = 0
+    ids: list = field(default_factory=list)
+    """``(id, key)`` of each entry, for :meth:`AnnotationReader.register`."""
 
 
 class _Worker:
@@ -239,14 +251,18 @@ class _Worker:
                 raise AnnotationError(f"{where()}: field 'path' has more than {ID_STRIDE} steps")
             hit = [(t, *r) for t, r in enumerate(perturber.evaluate_path(path))]
             hit.append(perturber.length(path))
-            if len(self.memo) >= 4096:  # paths are shared by neighbouring entries (RxR)
+            if len(self.memo) >= MEMO_PATHS:
                 self.memo.clear()
             self.memo[key] = hit
         return hit
 
-    def run(self, file: str, start: int, entries: Sequence[dict], jsonl: bool) -> _Chunk:
+    def run(self, file: str, start: int, chunk: bytes | list, jsonl: bool) -> _Chunk:
+        """Perturb one chunk: JSON Lines bytes or a list of entries (see ``raw_chunks``)."""
         out = _Chunk()
         id_field = self.config.id_field
+        entries = parse_lines(file, start, chunk) if isinstance(chunk, bytes) else chunk
+        out.start = start
+        out.ids = [check_entry(file, i, e, id_field) for i, e in enumerate(entries, start)]
         episodes: list[bytes] = []
         opa: list[bytes] = []
         for offset, entry in enumerate(entries):
@@ -284,7 +300,7 @@ class _Worker:
                 out.num_perturbable_paths += 1
             out.num_episodes += made
         if jsonl:
-            out.episodes = b"".join(e + b"\n" for e in episodes)
+            out.episodes = b"\n".join(episodes) + b"\n" if episodes else b""
         else:
             out.episodes = b",".join(episodes)
         out.opa = b",".join(opa)
@@ -313,15 +329,15 @@ def _check_walk(sg: ScanGraph, perturber: Perturber, path: Sequence[str],
 
 
 def _check_ids(entry: dict, id_field: str, where: Callable[[], str]) -> None:
-    for name in dict.fromkeys((id_field, "path_id")):
+    for name in (id_field, "path_id") if id_field != "path_id" else (id_field,):
         value = entry.get(name)
         if isinstance(value, int) and not 0 <= value < MAX_ORIGINAL_ID:
             raise AnnotationError(
                 f"{where()}: field '{name}' must lie in [0, {MAX_ORIGINAL_ID}) for the id scheme"
             )
-    added = ADDED_FIELDS + ((f"original_{id_field}",) if id_field != "path_id" else ())
-    clash = [f for f in added if f in entry]
-    if clash:
+    if not entry.keys().isdisjoint(ADDED_FIELDS) or f"original_{id_field}" in entry:
+        added = ADDED_FIELDS + ((f"original_{id_field}",) if id_field != "path_id" else ())
+        clash = [f for f in added if f in entry]
         raise AnnotationError(
             f"{where()}: field '{clash[0]}' is one the build adds - is this already PP-R2R?"
         )
@@ -363,20 +379,18 @@ def _init_worker(config: _Config) -> None:
 
 
 def _run_chunk(args) -> _Chunk:
-    file, start, data, jsonl = args
-    return _WORKER.run(file, start, orjson.loads(data), jsonl)
+    file, start, data, jsonl, lines = args
+    return _WORKER.run(file, start, data if lines else orjson.loads(data), jsonl)
 
 
-def _chunks(splits: list[Annotations]) -> Iterator[tuple[int, str, int, list, bool]]:
-    for s, ann in enumerate(splits):
-        entries = ann.entries
-        for start in range(0, len(entries), CHUNK):
-            yield s, str(ann.source.path), start, entries[start : start + CHUNK], is_jsonl(
-                ann.source.path
-            )
+def _chunks(splits: list[AnnotationReader]) -> Iterator[tuple[int, str, int, list, bool]]:
+    for s, reader in enumerate(splits):
+        file, jsonl = str(reader.source.path), is_jsonl(reader.source.path)
+        for start, chunk in reader.raw_chunks(CHUNK):
+            yield s, file, start, chunk, jsonl
 
 
-def _results(config: _Config, splits: list[Annotations], workers: int):
+def _results(config: _Config, splits: list[AnnotationReader], workers: int):
     """``(split index, chunk)`` in input order, computed here or by ``workers`` processes."""
     jobs = _chunks(splits)
     if workers <= 1:
@@ -390,7 +404,9 @@ def _results(config: _Config, splits: list[Annotations], workers: int):
         # a bounded window of chunks in flight keeps memory flat however large the input
         window: deque = deque()
         for s, file, start, entries, jsonl in jobs:
-            window.append((s, pool.apply_async(_run_chunk, ((file, start, orjson.dumps(entries), jsonl),))))
+            lines = isinstance(entries, bytes)
+            data = entries if lines else orjson.dumps(entries)
+            window.append((s, pool.apply_async(_run_chunk, ((file, start, data, jsonl, lines),))))
             if len(window) >= 2 * workers:
                 s0, pending = window.popleft()
                 yield s0, pending.get()
@@ -537,23 +553,18 @@ def build_dataset(
     ConnectivityStore(connectivity)  # fails early on a missing folder
     splits = _read_all(annotations, id_field)
     config = _Config(str(connectivity), radius, id_field)
-    results = [SplitResult(a.source, a.source.path.name, len(a.entries)) for a in splits]
-    input_ids = [
-        {e[id_field] for e in a.entries if isinstance(e[id_field], str)} for a in splits
-    ]
+    results = [SplitResult(a.source, a.source.path.name, 0) for a in splits]
     scans: dict[str, tuple] = {}
     files: dict[str, tuple[int, str]] = {}
+    made_ids: list[set[str]] = [set() for _ in splits]
     with atomic_directory(target, force=force) as tmp, contextlib.ExitStack() as stack:
         (tmp / "deletable_edges").mkdir()
         writers = [stack.enter_context(_SplitWriter(tmp, r)) for r in results]
         chunks = stack.enter_context(contextlib.closing(_results(config, splits, workers)))
         for s, chunk in progress(chunks, "perturbing"):
-            clash = next((i for i in chunk.string_ids if i in input_ids[s]), None)
-            if clash is not None:
-                raise AnnotationError(
-                    f"{splits[s].source.path}: new {id_field} {clash!r} equals an input {id_field}"
-                )
+            splits[s].register(chunk.start, chunk.ids)
             writers[s].add(chunk)
+            made_ids[s].update(chunk.string_ids)
             r = results[s]
             r.num_examples += chunk.num_episodes
             r.num_perturbable_paths += chunk.num_perturbable_paths
@@ -563,6 +574,15 @@ def build_dataset(
             scans.update(chunk.scans)
         for w in writers:
             files.update(w.finish())
+        for r, reader in zip(results, splits):
+            r.num_input_paths = reader.num_entries
+        # a new string id must not equal any input id (of its own file)
+        for s, reader in enumerate(splits):
+            clash = next((i for i in made_ids[s] if i in reader.string_ids), None)
+            if clash is not None:
+                raise AnnotationError(
+                    f"{reader.source.path}: new {id_field} {clash!r} equals an input {id_field}"
+                )
         manifest = build_manifest(
             name=name,
             version=version,
@@ -578,7 +598,7 @@ def build_dataset(
     return BuildResult(target, manifest, results, manifest["warnings"]["asymmetric_pairs"])
 
 
-def _read_all(annotations: Sequence[AnnotationFile], id_field: str) -> list[Annotations]:
+def _read_all(annotations: Sequence[AnnotationFile], id_field: str) -> list[AnnotationReader]:
     names: dict[str, AnnotationFile] = {}
     splits: dict[str, AnnotationFile] = {}
     opa: dict[str, AnnotationFile] = {}
@@ -601,4 +621,6 @@ def _read_all(annotations: Sequence[AnnotationFile], id_field: str) -> list[Anno
         if a.path.name == "manifest.json":
             raise InputError(f"{a.path}: an input may not be called manifest.json")
         names[a.path.name] = splits[a.split] = opa[opa_file_name(a.path.name)] = a
-    return [read_annotations(a, id_field) for a in annotations]
+        if not a.path.is_file():
+            raise InputError(f"{a.path}: annotation file not found")
+    return [AnnotationReader(a, id_field) for a in annotations]

@@ -2,17 +2,25 @@
 
 from __future__ import annotations
 
+import gzip
 import hashlib
+import io
 import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterator
 
-from pp_r2r.errors import AnnotationError
-from pp_r2r.jsonio import is_jsonl, parse_entries, read_bytes
+import orjson
+
+from pp_r2r.errors import AnnotationError, InputError
+from pp_r2r.jsonio import is_gzip, is_jsonl, parse_entries, read_bytes
 
 __all__ = [
     "AnnotationFile",
+    "AnnotationReader",
+    "check_entry",
+    "parse_lines",
     "Annotations",
     "split_name",
     "parse_annotation_arg",
@@ -66,9 +74,176 @@ def parse_annotation_arg(arg: str) -> AnnotationFile:
 
 def describe_entry(file: str, index: int, entry: object, id_field: str = "path_id") -> str:
     """``FILE: entry I (path_id X)`` for error messages (``line I+1`` for JSON Lines)."""
-    where = f"line {index + 1}" if is_jsonl(file) else f"entry {index}"
     pid = entry.get(id_field) if isinstance(entry, dict) else None
+    return _describe(file, index, id_field, pid)
+
+
+def _describe(file: str, index: int, id_field: str, pid) -> str:
+    where = f"line {index + 1}" if is_jsonl(file) else f"entry {index}"
     return f"{file}: {where}" + (f" ({id_field} {pid})" if pid is not None else "")
+
+
+def check_entry(file: str, index: int, entry: object, id_field: str = "path_id") -> tuple:
+    """Check one entry's structure; ``(id, key)`` where ``key`` hashes its scan and path.
+
+    Raises :class:`~pp_r2r.errors.AnnotationError` naming the file, the entry and the field.
+    """
+    if isinstance(entry, dict):
+        scan, path, pid = entry.get("scan"), entry.get("path"), entry.get(id_field)
+        if (
+            isinstance(scan, str)
+            and isinstance(path, list)
+            and path
+            and all(isinstance(vp, str) for vp in path)
+            and isinstance(pid, (int, str))
+            and not isinstance(pid, bool)
+            and pid != ""
+        ):
+            return pid, hash((scan, *path))
+    where = describe_entry(file, index, entry, id_field)
+    if not isinstance(entry, dict):
+        raise AnnotationError(f"{where}: expected an object, got {type(entry).__name__}")
+    if not isinstance(entry.get("scan"), str):
+        raise AnnotationError(f"{where}: field 'scan' is missing or not a string")
+    path = entry.get("path")
+    if not isinstance(path, list) or not path:
+        raise AnnotationError(f"{where}: field 'path' is missing or not a non-empty list")
+    for k, vp in enumerate(path):
+        if not isinstance(vp, str):
+            raise AnnotationError(f"{where}: field 'path[{k}]' is not a viewpoint id string")
+    raise AnnotationError(f"{where}: field '{id_field}' is missing or not an integer or string id")
+
+
+def parse_lines(file: str, start: int, data: bytes) -> list:
+    """Parse a chunk of JSON Lines whose first line is entry ``start`` of ``file``."""
+    out = []
+    for n, line in enumerate(data.splitlines(), start + 1):
+        try:
+            out.append(orjson.loads(line))
+        except orjson.JSONDecodeError as err:
+            raise InputError(f"{file}: line {n}: not valid JSON ({err})") from err
+    return out
+
+
+class _HashingReader(io.RawIOBase):
+    """A raw binary stream that counts and hashes the bytes read from the file under it."""
+
+    def __init__(self, f):
+        self.f = f
+        self.sha = hashlib.sha256()
+        self.size = 0
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer) -> int:
+        n = self.f.readinto(buffer)
+        if n:
+            self.sha.update(memoryview(buffer)[:n])
+            self.size += n
+        return n
+
+
+class AnnotationReader:
+    """Streams the checked entries of one annotation file, in chunks, without keeping them.
+
+    JSON Lines files (``.jsonl``, ``.jsonl.gz``) are read line by line; a JSON array is parsed
+    whole and handed out in slices. Each entry is checked as in :func:`read_annotations` when its
+    chunk is read; the file's size and SHA-256 (of its bytes as stored) are known once every chunk
+    has been read. Only a hash of each entry's path is kept, for the repeated-id check.
+    """
+
+    def __init__(self, source: AnnotationFile, id_field: str = "path_id"):
+        self.source = source
+        self.id_field = id_field
+        self.num_entries = 0
+        self.num_bytes = 0
+        self.sha256 = ""
+        self.string_ids: set[str] = set()
+        self._seen: dict[object, tuple[int, int]] = {}
+        self._kind: type | None = None
+
+    def raw_chunks(self, size: int) -> Iterator[tuple[int, bytes | list]]:
+        """``(index of the first entry, chunk)`` for consecutive chunks of ``size`` entries.
+
+        A chunk of a JSON Lines file is its lines, unparsed (``bytes``: see :func:`parse_lines`);
+        one of a JSON array is a list of entries. Whoever parses a chunk checks its entries
+        (:func:`check_entry`) and hands their ids to :meth:`register`, in order.
+        """
+        path = self.source.path
+        if not is_jsonl(path):
+            raw, data = read_bytes(path)
+            self.num_bytes, self.sha256 = len(raw), hashlib.sha256(raw).hexdigest()
+            entries = parse_entries(data, path)
+            del raw, data
+            for start in range(0, len(entries), size):
+                yield start, entries[start : start + size]
+            return
+        try:
+            f = open(path, "rb")
+        except FileNotFoundError as err:
+            raise InputError(f"{path}: file not found") from err
+        except OSError as err:
+            raise InputError(f"{path}: cannot read: {err}") from err
+        with f:
+            hasher = _HashingReader(f)
+            stream = io.BufferedReader(hasher, 1 << 20)
+            if is_gzip(path):
+                stream = gzip.GzipFile(fileobj=stream, mode="rb")
+            lines: list[bytes] = []
+            start = 0
+            blank = 0  # first empty line seen; only the end of the file may follow it
+            try:
+                for n, line in enumerate(stream, 1):
+                    if not line.strip():
+                        blank = blank or n
+                        continue
+                    if blank:
+                        raise InputError(f"{path}: line {blank}: empty line")
+                    lines.append(line)
+                    if len(lines) == size:
+                        yield start, b"".join(lines)
+                        start, lines = start + size, []
+                while hasher.readinto(bytearray(1 << 16)):  # whatever gzip left unread
+                    pass
+            except (OSError, EOFError, gzip.BadGzipFile) as err:
+                raise InputError(f"{path}: cannot read: {err}") from err
+            if lines:
+                yield start, b"".join(lines)
+            self.num_bytes, self.sha256 = hasher.size, hasher.sha.hexdigest()
+
+    def chunks(self, size: int) -> Iterator[tuple[int, list[dict]]]:
+        """Like :meth:`raw_chunks`, parsed and checked."""
+        file = str(self.source.path)
+        for start, chunk in self.raw_chunks(size):
+            entries = parse_lines(file, start, chunk) if isinstance(chunk, bytes) else chunk
+            self.register(
+                start, [check_entry(file, i, e, self.id_field) for i, e in enumerate(entries, start)]
+            )
+            yield start, entries
+
+    def register(self, start: int, ids: list[tuple]) -> None:
+        """Record the ``(id, key)`` of entries ``start, start + 1, ...``: an id may repeat only
+        with the same scan and path, and ids are all integers or all strings."""
+        file, id_field, seen = str(self.source.path), self.id_field, self._seen
+        for i, (pid, key) in enumerate(ids, start):
+            if self._kind is None:
+                self._kind = type(pid)
+            elif type(pid) is not self._kind:
+                raise AnnotationError(
+                    f"{_describe(file, i, id_field, pid)}: field '{id_field}' is a "
+                    f"{type(pid).__name__}, but earlier ids are {self._kind.__name__}s"
+                )
+            first = seen.setdefault(pid, (i, key))
+            if first[0] != i and first[1] != key:
+                other = f"line {first[0] + 1}" if is_jsonl(file) else f"entry {first[0]}"
+                raise AnnotationError(
+                    f"{_describe(file, i, id_field, pid)}: field '{id_field}' repeats the "
+                    f"{id_field} of {other} with a different path"
+                )
+            if isinstance(pid, str):
+                self.string_ids.add(pid)
+        self.num_entries = start + len(ids)
 
 
 @dataclass(frozen=True)
@@ -89,6 +264,7 @@ def read_annotations(source: AnnotationFile, id_field: str = "path_id") -> Annot
     (REVERIE's ``id``), one kind for the whole file. An id may repeat only on entries that share
     the same scan and path (RxR's guides: several instructions of one path). Other fields are kept
     as they are. Graph checks (known viewpoints, neighbouring steps) happen at build time.
+    JSON Lines may end with a newline but hold no empty line.
 
     Raises
     ------
@@ -98,42 +274,6 @@ def read_annotations(source: AnnotationFile, id_field: str = "path_id") -> Annot
         An entry misses a field or has a field of the wrong type, or repeats an id with another
         path; the message names the file, the entry (or line) and the field.
     """
-    file = str(source.path)
-    raw, data = read_bytes(source.path)
-    entries = parse_entries(data, source.path)
-    seen: dict[object, int] = {}
-    kind = None
-    for i, entry in enumerate(entries):
-        where = describe_entry(file, i, entry, id_field)
-        if not isinstance(entry, dict):
-            raise AnnotationError(f"{where}: expected an object, got {type(entry).__name__}")
-        if not isinstance(entry.get("scan"), str):
-            raise AnnotationError(f"{where}: field 'scan' is missing or not a string")
-        path = entry.get("path")
-        if not isinstance(path, list) or not path:
-            raise AnnotationError(f"{where}: field 'path' is missing or not a non-empty list")
-        for k, vp in enumerate(path):
-            if not isinstance(vp, str):
-                raise AnnotationError(f"{where}: field 'path[{k}]' is not a viewpoint id string")
-        pid = entry.get(id_field)
-        if isinstance(pid, bool) or not isinstance(pid, (int, str)) or pid == "":
-            raise AnnotationError(
-                f"{where}: field '{id_field}' is missing or not an integer or string id"
-            )
-        if kind is None:
-            kind = type(pid)
-        elif type(pid) is not kind:
-            raise AnnotationError(
-                f"{where}: field '{id_field}' is a {type(pid).__name__}, but earlier ids are "
-                f"{kind.__name__}s"
-            )
-        first = seen.setdefault(pid, i)
-        if first != i:
-            other = entries[first]
-            if other["scan"] != entry["scan"] or other["path"] != path:
-                raise AnnotationError(
-                    f"{where}: field '{id_field}' repeats the {id_field} of "
-                    f"{'line ' + str(first + 1) if is_jsonl(file) else 'entry ' + str(first)} "
-                    "with a different path"
-                )
-    return Annotations(source, entries, len(raw), hashlib.sha256(raw).hexdigest())
+    reader = AnnotationReader(source, id_field)
+    entries = [e for _, chunk in reader.chunks(1 << 16) for e in chunk]
+    return Annotations(source, entries, reader.num_bytes, reader.sha256)
