@@ -35,9 +35,26 @@ $(VENV)/.installed: pyproject.toml
 test: install
 	$(BIN)/python -m pytest
 
+# Speed and memory of the build against the straightforward baseline and the I/O floor, and
+# the synthetic 10k/100k/1M scale series (see benchmarks/run.py); prints a table and records it
+# in BENCHMARKS.md. Takes about 10 minutes. BENCH_ARGS="--scale 10000,100000" for a quick run.
+bench: install
+	$(BIN)/python benchmarks/run.py --data "$(DATA)" --write $(BENCH_ARGS)
+
 # Rewrite pp_r2r/demo_data from its generator (a test checks it is up to date).
 demo-data: install
 	$(BIN)/python -m pp_r2r.demo
+
+# Regenerate the README's two example figures (docs/img/) from the bundled demo sample, built
+# with --radius none into $(OUT)/figures: one episode on a two-floor scan, and every
+# perturbation of one path.
+.PHONY: figures
+figures: install
+	$(BIN)/pp-r2r build --out "$(OUT)/figures" --radius none --force --quiet
+	$(BIN)/pp-r2r render "$(OUT)/figures/pp_r2r_demo/1.0.0" --id 1000000008000 \
+	  --size 760x600 -o docs/img/render_episode.png --quiet
+	$(BIN)/pp-r2r render "$(OUT)/figures/pp_r2r_demo/1.0.0" --id 3 \
+	  --size 1500x470 -o docs/img/render_path.png --quiet
 
 clean:
 	rm -rf $(OUT) build dist .pytest_cache .hypothesis

@@ -1,0 +1,31 @@
+"""Every CLI command has help text, an example, and a place in the README."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from pp_r2r import __version__
+from pp_r2r.cli import cli
+
+README = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+
+
+@pytest.mark.parametrize("name", sorted(cli.commands))
+def test_command_has_help_and_readme_entry(name):
+    result = CliRunner().invoke(cli, [name, "--help"])
+    assert result.exit_code == 0
+    assert "Usage: " in result.output and len(result.output.splitlines()) > 5
+    assert f"pp-r2r {name}" in README
+
+
+def test_version():
+    result = CliRunner().invoke(cli, ["--version"])
+    assert result.exit_code == 0 and __version__ in result.output
+
+
+def test_readme_names_the_two_setup_commands():
+    quick = README.split("## Quick start", 1)[1].split("##", 1)[0]
+    assert "make data" in quick and "make test" in quick
