@@ -60,6 +60,7 @@ __all__ = [
 LENGTH_TOL = 1e-9
 """Two path lengths (metres) closer than this are equal."""
 
+
 GOAL_UNREACHABLE = "goal_unreachable"
 """Rejection reason: without the edge, the goal cannot be reached from ``v_t``."""
 
@@ -242,6 +243,7 @@ class Perturber:
         self._weights = {(nodes[i], nodes[j]): w for i, row in enumerate(adj) for j, w in row}
         self._searches: dict[tuple[int, int], _Search] = {}
         self._alternatives: dict[tuple[int, int], float | None] = {}
+        self._steps: dict[tuple, object] = {}  # (i, j, *candidates) -> outcome of the step
 
     def __contains__(self, node) -> bool:
         return node in self._index
@@ -298,7 +300,7 @@ class Perturber:
         The work that depends only on the path (node indices, edge lengths, whether the path is
         simple) is done once for all its steps.
         """
-        index, nodes, weights = self._index, self._nodes, self._weights
+        index, weights = self._index, self._weights
         try:
             idx = [index[n] for n in path]
             ws = [weights[e] for e in zip(path, path[1:])]
@@ -314,7 +316,9 @@ class Perturber:
             ) from None
         last = len(path) - 1
         simple = len(set(idx)) == len(idx)
-        radius, out = self.radius, []
+        out, steps_seen = [], self._steps
+        if len(steps_seen) > 400_000:  # bounded: about 150 MB
+            steps_seen.clear()
         for step in range(last) if steps is None else steps:
             i, j = idx[step], idx[step + 1]
             first = step + 1
@@ -323,44 +327,49 @@ class Perturber:
                     if {idx[k], idx[k + 1]} == {i, j}:
                         first = k + 1
                         break
-            search = self._searches.get((i, j))
-            if search is None:
-                search = self._searches[i, j] = _Search(self._adj, i, j)
             targets = idx[first:]
-            d_min = search.nearest(targets)
-            if d_min is None:
-                out.append((GOAL_UNREACHABLE, None))
+            key = (i, j, *targets)
+            known = steps_seen.get(key)
+            if known is None:
+                known = steps_seen[key] = self._step(i, j, targets, path[step], path[step + 1])
+            if known.__class__ is str:
+                out.append((known, None))
                 continue
-            u, v = path[step], path[step + 1]
-            alt = self.nearest_alternative(u, v) if self._has_positions else None
-            if radius is not None and (alt is None or not alt < radius):
-                out.append((OUTSIDE_RADIUS, None))
-                continue
-            dist, pred, pred_w = search.dist, search.pred, search.pred_w
-            limit = d_min + LENGTH_TOL
-            best = first + next(k for k, x in enumerate(targets) if dist[x] <= limit)
-            m = x = idx[best]
-            chain, chain_w = [m], []
-            while x != i:
-                chain_w.append(pred_w[x])
-                x = pred[x]
-                chain.append(x)
-            chain.reverse()
-            chain_w.reverse()
-            detour = tuple(nodes[x] for x in chain)
-            new_path = tuple(path[:step]) + detour + tuple(path[best + 1 :])
+            offset, detour, chain_w, d, alt = known
+            best = first + offset
             out.append((None, Perturbation(
-                step=step,
-                deleted_edge=(u, v),
-                rejoin_index=best,
-                rejoin_node=path[best],
-                detour=detour,
-                detour_length=dist[m],
-                path=new_path,
-                length=math.fsum(ws[:step] + chain_w + ws[best:]),
-                nearest_alternative=alt,
+                step, (path[step], path[step + 1]), best, path[best], detour, d,
+                (*path[:step], *detour, *path[best + 1 :]),
+                math.fsum(ws[:step] + chain_w + ws[best:]), alt,
             )))
         return out
+
+    def _step(self, i: int, j: int, targets: list[int], u, v):
+        """A rejection reason, or ``(offset in targets, detour, its edge lengths, its length,
+        nearest alternative)``: everything about a step that depends only on the edge and on the
+        rejoin candidates, so paths that share both share the answer."""
+        search = self._searches.get((i, j))
+        if search is None:
+            search = self._searches[i, j] = _Search(self._adj, i, j)
+        d_min = search.nearest(targets)
+        if d_min is None:
+            return GOAL_UNREACHABLE
+        alt = self.nearest_alternative(u, v) if self._has_positions else None
+        if self.radius is not None and (alt is None or not alt < self.radius):
+            return OUTSIDE_RADIUS
+        dist, pred, pred_w = search.dist, search.pred, search.pred_w
+        limit = d_min + LENGTH_TOL
+        offset = next(k for k, x in enumerate(targets) if dist[x] <= limit)
+        m = x = targets[offset]
+        chain, chain_w = [m], []
+        while x != i:
+            chain_w.append(pred_w[x])
+            x = pred[x]
+            chain.append(x)
+        chain.reverse()
+        chain_w.reverse()
+        nodes = self._nodes
+        return offset, tuple([nodes[x] for x in chain]), chain_w, dist[m], alt
 
 
 def is_deletable(G: nx.Graph, path: Sequence[str], step: int, radius: float | None = None) -> bool:

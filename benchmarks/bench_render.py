@@ -1,0 +1,74 @@
+"""Wall time of ``pp-r2r render`` for one real val_unseen episode (the "< 2 s" claim).
+
+It builds val_unseen with ``--radius none`` into a temporary folder (or takes ``--dataset``),
+then times, for the episode ``--id`` (a new ``path_id``; default: the one with the median
+detour length), the whole command in a fresh process (``python -m pp_r2r render ...``: Python,
+pp_r2r and matplotlib imports, finding the id in the split files, loading the scan's graph,
+drawing, writing the PNG), and :func:`pp_r2r.render.render_episodes` in this process (imports
+already done), PNG and SVG. It prints the median over ``--repeat`` runs of each.
+
+    python benchmarks/bench_render.py [--data ../shared/data] [--dataset DIR] [--id ID]
+        [--repeat 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import orjson
+
+from pp_r2r.build import build_dataset
+from pp_r2r.episodes import parse_annotation_arg
+from pp_r2r.render import render_episodes
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[1].parent
+                    / "shared" / "data")
+    ap.add_argument("--dataset", type=Path, help="a built dataset directory with val_unseen")
+    ap.add_argument("--id", help="the path_id to render [default: the median detour]")
+    ap.add_argument("--repeat", type=int, default=5)
+    args = ap.parse_args()
+    conn = args.data / "connectivity"
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        dataset = args.dataset
+        if dataset is None:
+            src = parse_annotation_arg(str(args.data / "R2R" / "R2R_val_unseen.json"))
+            dataset = build_dataset(conn, [src], tmp / "out", radius="none").directory
+        episode_id = args.id
+        if episode_id is None:
+            entries = orjson.loads((dataset / "R2R_val_unseen.json").read_bytes())
+            entries.sort(key=lambda e: (e["perturbation"]["detour_length"], e["path_id"]))
+            episode_id = str(entries[len(entries) // 2]["path_id"])
+
+        cold = []
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            subprocess.run(
+                [sys.executable, "-m", "pp_r2r", "render", str(dataset), "--id", episode_id,
+                 "-o", str(tmp / "cold.png"), "--connectivity", str(conn), "-q"],
+                check=True, stdout=subprocess.DEVNULL,
+            )
+            cold.append(time.perf_counter() - t0)
+        print(f"val_unseen episode {episode_id}, fresh process (pp-r2r render, PNG, default size): "
+              f"median {statistics.median(cold):.3f} s over {args.repeat}")
+        for suffix in ("png", "svg"):
+            warm = []
+            for _ in range(args.repeat):
+                t0 = time.perf_counter()
+                render_episodes(dataset, episode_id, tmp / f"warm.{suffix}", connectivity=conn)
+                warm.append(time.perf_counter() - t0)
+            print(f"val_unseen episode {episode_id}, render_episodes in process ({suffix.upper()}):"
+                  f" median {statistics.median(warm):.3f} s over {args.repeat}")
+
+
+if __name__ == "__main__":
+    main()
