@@ -10,6 +10,8 @@ __all__ = [
     "ChecksumMismatch",
     "EvalError",
     "ValidationError",
+    "TrainError",
+    "MissingDependency",
 ]
 
 
@@ -57,3 +59,13 @@ class EvalError(InputError):
 class ValidationError(PPR2RError):
     """A built dataset breaks its schemas or invariants (``pp-r2r validate``; see
     :mod:`pp_r2r.validate`, whose report lists every problem)."""
+
+
+class MissingDependency(PPR2RError):
+    """An optional dependency is not installed (figures need ``pip install 'pp-r2r[viz]'``)."""
+
+
+class TrainError(PPR2RError):
+    """A training run cannot start or go on: PyTorch missing, CUDA asked for but absent, a run
+    directory that exists (without ``--force``) or is not a run (``pp-r2r train``,
+    ``pp-r2r train-report``; see :mod:`pp_r2r.train`)."""
