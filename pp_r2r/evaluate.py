@@ -45,7 +45,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -57,7 +56,7 @@ from pp_r2r.connectivity import ConnectivityStore
 from pp_r2r.episodes import describe_entry, split_name
 from pp_r2r.errors import AnnotationError, ConnectivityError, EvalError, InputError, OutputError
 from pp_r2r.env import NavEpisode, ScanTables
-from pp_r2r.jsonio import dumps_data, dumps_meta, read_entries
+from pp_r2r.jsonio import dumps_data, dumps_meta, read_entries, write_atomic
 
 __all__ = [
     "METRICS",
@@ -563,7 +562,7 @@ def evaluate(
             data = b"".join(dumps_data(_sorted(r)) for r in records)
         else:
             data = dumps_meta(records)
-        _write_atomic(written, data)
+        write_atomic(written, data)
     return EvalResult(summary, records, written)
 
 
@@ -614,24 +613,6 @@ def _summary(records, sp: Split, dataset, source, baseline, graph, num_paths) ->
         "unreachable_goal": sum(not r["goal_reachable"] for r in records),
     }
     return summary
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
-    except OSError as err:
-        raise OutputError(f"cannot write {path}: {err}") from err
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except OSError as err:
-        os.unlink(tmp)
-        raise OutputError(f"cannot write {path}: {err}") from err
-    except BaseException:
-        os.unlink(tmp)
-        raise
 
 
 def render_table(summary: dict) -> str:

@@ -20,6 +20,7 @@ __all__ = [
     "dumps_meta",
     "sha256_bytes",
     "atomic_directory",
+    "write_atomic",
     "is_jsonl",
     "is_gzip",
     "read_bytes",
@@ -45,6 +46,34 @@ def dumps_meta(obj) -> bytes:
 def sha256_bytes(data: bytes) -> str:
     """Hex SHA-256 of ``data``."""
     return hashlib.sha256(data).hexdigest()
+
+
+def write_atomic(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in its folder, renamed into place.
+
+    Raises :class:`~pp_r2r.errors.OutputError` if ``path`` is a folder or its folder does not
+    exist or cannot be written; ``path`` is then untouched.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{path}: is a folder - pass a file name")
+    if not path.parent.is_dir():
+        raise OutputError(f"cannot write {path}: folder {path.parent} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".incomplete", dir=path.parent)
+    except OSError as err:
+        raise OutputError(f"cannot write {path}: {err}") from err
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException as err:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        if isinstance(err, OSError):
+            raise OutputError(f"cannot write {path}: {err}") from err
+        raise
 
 
 @contextlib.contextmanager

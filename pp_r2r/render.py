@@ -49,13 +49,12 @@ import io
 import math
 import os
 import re
-import tempfile
-from contextlib import suppress
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
 from pp_r2r.errors import InputError, MissingDependency, OutputError
+from pp_r2r.jsonio import write_atomic
 
 __all__ = [
     "FORMATS",
@@ -235,29 +234,6 @@ def scale_length(span: float) -> float:
         if m * 10**exp <= target:
             return float(round(m * 10**exp, 10))
     return float(round(10**exp, 10))  # pragma: no cover
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in its folder, renamed into place."""
-    if path.is_dir():
-        raise OutputError(f"{path}: is a folder - pass a file name")
-    if not path.parent.is_dir():
-        raise OutputError(f"cannot write {path}: folder {path.parent} does not exist")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".incomplete", dir=path.parent)
-    except OSError as err:
-        raise OutputError(f"cannot write {path}: {err}") from err
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException as err:
-        with suppress(OSError):
-            os.unlink(tmp)
-        if isinstance(err, OSError):
-            raise OutputError(f"cannot write {path}: {err}") from err
-        raise
 
 
 # --- finding episodes ---------------------------------------------------------------------------
@@ -817,7 +793,7 @@ def render_episodes(
                              id_field=match.id_field)
     except InputError as err:
         raise InputError(f"{match.file}: {err}") from err
-    _write_atomic(out, data)
+    write_atomic(out, data)
     return RenderResult(
         out, fmt, match.split, match.file, match.by, match.id_field,
         tuple(e.get(match.id_field) for e in match.entries), scan,
@@ -965,5 +941,5 @@ def plot_stats(
     except OSError as err:
         raise OutputError(f"cannot create {out_dir}: {err}") from err
     for path, data in figures:
-        _write_atomic(path, data)
+        write_atomic(path, data)
     return PlotReport(out_dir, tuple(p for p, _ in figures), tuple(skipped))

@@ -49,7 +49,6 @@ import os
 import statistics
 import tempfile
 from collections import Counter
-from contextlib import suppress
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Sequence, TypeVar
@@ -58,7 +57,7 @@ import orjson
 
 from pp_r2r._version import __version__
 from pp_r2r.errors import InputError, OutputError
-from pp_r2r.jsonio import dumps_meta, read_entries, sha256_bytes
+from pp_r2r.jsonio import dumps_meta, read_entries, sha256_bytes, write_atomic
 from pp_r2r.paper import PUBLISHED
 
 __all__ = [
@@ -91,7 +90,6 @@ __all__ = [
     "render_latex",
     "render_json",
     "render",
-    "write_atomic",
     "stats_report",
 ]
 
@@ -1037,34 +1035,6 @@ def render(
     raise ValueError(f"unknown format {fmt!r}: expected one of {', '.join(FORMATS)}")
 
 
-def write_atomic(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file renamed into place.
-
-    Raises :class:`~pp_r2r.errors.OutputError` if the folder does not exist or cannot be
-    written; ``path`` is then untouched.
-    """
-    path = Path(path)
-    if path.is_dir():
-        raise OutputError(f"{path}: is a folder - pass a file name")
-    if not path.parent.is_dir():
-        raise OutputError(f"cannot write {path}: folder {path.parent} does not exist")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".incomplete", dir=path.parent)
-    except OSError as err:
-        raise OutputError(f"cannot write {path}: {err}") from err
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(text.encode())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException as err:
-        with suppress(OSError):
-            os.unlink(tmp)
-        if isinstance(err, OSError):
-            raise OutputError(f"cannot write {path}: {err}") from err
-        raise
-
-
 @dataclass(frozen=True)
 class StatsReport:
     """What ``pp-r2r stats`` shows: the rendered text, the data, and notes for stderr.
@@ -1095,5 +1065,5 @@ def stats_report(
     stats = collect_stats(inputs, connectivity=connectivity, radius=radius, progress=progress)
     text = render(stats, fmt, table, compare)
     if out is not None:
-        write_atomic(out, text)
+        write_atomic(out, text.encode())
     return StatsReport(text, stats, tuple(n["text"] for n in select(stats, table)["notes"]))

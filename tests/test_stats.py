@@ -49,8 +49,8 @@ from pp_r2r.stats import (
     step_thirds,
     summary,
     viewpoint_thirds,
-    write_atomic,
 )
+from pp_r2r.jsonio import write_atomic
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan
 
@@ -434,13 +434,13 @@ def test_outputs_are_deterministic(house_ds):
 
 def test_write_atomic(tmp_path):
     target = tmp_path / "t.md"
-    write_atomic(target, "x\n")
-    write_atomic(target, "y\n")
+    write_atomic(target, b"x\n")
+    write_atomic(target, b"y\n")
     assert target.read_text() == "y\n" and [p.name for p in tmp_path.iterdir()] == ["t.md"]
     with pytest.raises(OutputError, match="does not exist"):
-        write_atomic(tmp_path / "no" / "t.md", "x")
+        write_atomic(tmp_path / "no" / "t.md", b"x")
     with pytest.raises(OutputError, match="is a folder"):
-        write_atomic(tmp_path, "x")
+        write_atomic(tmp_path, b"x")
 
 
 # --- bad datasets ----------------------------------------------------------------------------
