@@ -14,7 +14,6 @@ import math
 import random
 from pathlib import Path
 
-import networkx as nx
 
 from pp_r2r.episodes import AnnotationFile
 from pp_r2r.jsonio import dumps_data
@@ -44,6 +43,8 @@ def _vid(scan: str, i: int) -> str:
 
 def _scan(scan: str, cols: int, rows: int, floors: int, rng: random.Random):
     """Viewpoint positions, included flags and the undirected edges of one synthetic scan."""
+    import networkx as nx
+
     pos, index = [], {}
     for f in range(floors):
         for r in range(rows):
@@ -98,6 +99,8 @@ def _connectivity_bytes(scan, pos, included, edges) -> bytes:
 
 def generate_demo(seed: int = 2023) -> dict[str, bytes]:
     """The demo sample as ``{relative path: bytes}``, the same for the same ``seed``."""
+    import networkx as nx  # only the generator needs it; `pp-r2r build` only reads the files
+
     rng = random.Random(seed)
     out: dict[str, bytes] = {}
     graphs = {}

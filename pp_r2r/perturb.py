@@ -221,12 +221,11 @@ class Perturber:
         """A Perturber on a :class:`~pp_r2r.connectivity.ScanGraph`: the same answers as on
         ``scan.to_networkx()``, without building the networkx graph."""
         adj: list[list[tuple[int, float]]] = [[] for _ in scan.nodes]
-        # row-major edges give each node its neighbours in networkx's insertion order
+        # Row-major edges (i < j) reach each node's list in increasing neighbour order, which
+        # is networkx's insertion order for the same edges: the same searches, the same ties.
         for i, j, w in scan.edges:
             adj[i].append((j, w))
             adj[j].append((i, w))
-        for row in adj:
-            row.sort()
         self = cls.__new__(cls)
         self._setup(list(scan.nodes), list(scan.positions), adj, radius)
         return self

@@ -249,3 +249,13 @@ def test_insertion_order_does_not_matter(case, rnd):
     H.add_nodes_from(nodes)
     H.add_edges_from(edges)
     assert perturbations(G, path) == perturbations(H, path)
+
+
+def test_from_scan_matches_networkx_order(real_data):
+    """Perturber.from_scan sees each node's neighbours in networkx's order: same ties."""
+    from pp_r2r.connectivity import ConnectivityStore
+
+    store = ConnectivityStore(real_data / "connectivity")
+    for scan in ("17DRP5sb8fy", "1LXtFkjw3qL", "zsNo4HB9uLZ"):
+        sg = store.scan(scan)
+        assert Perturber.from_scan(sg)._adj == Perturber(sg.to_networkx())._adj
