@@ -21,6 +21,25 @@ from pp_r2r.perturb import (
     scan_radius,
 )
 
+# The other commands' entry points, imported on first use so that `pp-r2r build` starts fast.
+_LAZY = {
+    "validate_dataset": "pp_r2r.validate",
+    "evaluate": "pp_r2r.evaluate",
+    "NavEnv": "pp_r2r.env",
+    "dataset_stats": "pp_r2r.stats",
+    "r2r_stats": "pp_r2r.stats",
+    "download_data": "pp_r2r.download",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'pp_r2r' has no attribute {name!r}")
+
+
 __all__ = [
     "__version__",
     "AnnotationError",
@@ -45,4 +64,5 @@ __all__ = [
     "read_annotations",
     "scan_radius",
     "split_name",
+    *_LAZY,
 ]
