@@ -20,6 +20,7 @@ each chunk's output depends only on its entries, so the bytes are the same for e
 from __future__ import annotations
 
 import contextlib
+import gc
 import gzip
 import hashlib
 import math
@@ -375,7 +376,26 @@ _WORKER: _Worker | None = None
 
 def _init_worker(config: _Config) -> None:
     global _WORKER
+    gc.disable()  # see _no_gc: a worker process only runs chunks
     _WORKER = _Worker(config)
+
+
+@contextlib.contextmanager
+def _no_gc() -> Iterator[None]:
+    """Suspend the cyclic garbage collector while chunks are processed.
+
+    The loop allocates millions of small dicts and lists and makes no reference cycles, while the
+    per-worker caches keep millions of objects alive, which every full collection would walk
+    again: switching it off saves about a fifth of the CPU time of a large build (measured on
+    300k synthetic paths). Reference counting still frees everything as usual.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def _run_chunk(args) -> _Chunk:
@@ -557,7 +577,7 @@ def build_dataset(
     scans: dict[str, tuple] = {}
     files: dict[str, tuple[int, str]] = {}
     made_ids: list[set[str]] = [set() for _ in splits]
-    with atomic_directory(target, force=force) as tmp, contextlib.ExitStack() as stack:
+    with atomic_directory(target, force=force) as tmp, contextlib.ExitStack() as stack, _no_gc():
         (tmp / "deletable_edges").mkdir()
         writers = [stack.enter_context(_SplitWriter(tmp, r)) for r in results]
         chunks = stack.enter_context(contextlib.closing(_results(config, splits, workers)))
