@@ -1,0 +1,64 @@
+"""PROPER training on PP-R2R: perturbed rollouts, Algorithm 2, contrastive losses, a small agent.
+
+The optional extra ``pp-r2r[train]`` (PyTorch >= 2.2). Nothing outside this subpackage imports
+torch, and the ``train`` / ``train-report`` commands import it only when they run.
+
+Modules
+-------
+:mod:`~pp_r2r.train.vocab`
+    The instruction tokenizer and the vocabulary built from the training instructions.
+:mod:`~pp_r2r.train.data`
+    Where the R2R and PP-R2R splits come from (the bundled demo by default) and the
+    instruction-level items the loop trains and evaluates on.
+:mod:`~pp_r2r.train.features`
+    The precomputed image-feature TSV of EnvDrop (optional).
+:mod:`~pp_r2r.train.env`
+    A batched environment on :mod:`pp_r2r.env`: candidate features, teacher actions, deleted
+    edges that block the agent's chosen move (no torch).
+:mod:`~pp_r2r.train.model`
+    A sequence-to-sequence agent whose last decoder hidden state is the trajectory encoding.
+:mod:`~pp_r2r.train.rollout`
+    Teacher-forced, sampled and greedy rollouts, with the perturbation of Section C.2.
+:mod:`~pp_r2r.train.augment`
+    Progressive perturbed-trajectory augmentation (Algorithm 2).
+:mod:`~pp_r2r.train.losses`
+    ``L_f`` and ``L_p`` (Eq. 4-5), ``L_IL`` (Eq. 6), A2C ``L_RL`` (Eq. 7) and Eq. 8.
+:mod:`~pp_r2r.train.loop`
+    :func:`~pp_r2r.train.loop.train`: the variants, checkpoints, the log and the final
+    evaluation through :func:`pp_r2r.evaluate.evaluate`.
+:mod:`~pp_r2r.train.report`
+    Tables shaped like the paper's Table 4 and Table 8 from run directories.
+
+References
+----------
+.. [1] "Towards Deviation-Robust Agent Navigation via Perturbation-Aware Contrastive Learning"
+   (PROPER), Sections C.2-C.4 and D.1.
+"""
+
+from __future__ import annotations
+
+__all__ = ["VARIANTS", "LAMBDA_IL", "LAMBDA_F", "LAMBDA_P", "TAU", "require_torch"]
+
+VARIANTS = ("baseline", "non-progressive", "progressive", "proper")
+"""The training variants: IL+RL on R2R; plus every PP-R2R episode from the start; plus the
+pool of Algorithm 2 instead; plus ``L_f`` and ``L_p``."""
+
+LAMBDA_IL, LAMBDA_F, LAMBDA_P = 0.2, 1.0, 1.0
+"""``lambda_1``, ``lambda_2``, ``lambda_3`` of Eq. 8 (Section D.1)."""
+TAU = 0.1
+"""Temperature of Eq. 4-5 (the paper does not give its value)."""
+
+
+def require_torch():
+    """Import and return :mod:`torch`, or raise :class:`~pp_r2r.errors.TrainError` saying how
+    to install it."""
+    from pp_r2r.errors import TrainError
+
+    try:
+        import torch
+    except ImportError as err:  # pragma: no cover - the tests skip without torch
+        raise TrainError(
+            "PyTorch is not installed - pip install 'pp-r2r[train]' (on this project's machines "
+            "install torch==2.13.0 first, as the Makefile does)"
+        ) from err
+    return torch

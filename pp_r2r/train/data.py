@@ -1,0 +1,199 @@
+"""Where a run's splits come from, and the instruction-level items it trains on (no torch).
+
+A run needs three things: the connectivity graphs, the R2R splits (per-free episodes) and the
+PP-R2R dataset built from those same splits (per-based episodes). With none of them given it
+uses the bundled demo sample, building its PP-R2R into the run directory; otherwise all three
+are named (``--connectivity``, ``--r2r``, ``--data``), and each R2R file must be the one the
+dataset's manifest records (same SHA-256), so that the per-free and per-based numbers are about
+the same episodes.
+
+An **item** is one instruction of one episode: ``instr_id`` ``f"{path_id}_{k}"``, as the
+evaluator and the R2R loaders number them. Its ``group`` is the *original* R2R path id (the
+path id itself for an R2R entry): items of one group are perturbations of one trajectory, which
+the contrastive losses treat as intra-, never inter-negatives.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import orjson
+
+from pp_r2r.errors import InputError, TrainError
+from pp_r2r.jsonio import read_entries
+
+__all__ = [
+    "EVAL_SPLITS",
+    "Sources",
+    "Item",
+    "resolve_sources",
+    "make_items",
+    "read_items",
+]
+
+EVAL_SPLITS = ("val_seen", "val_unseen")
+
+
+@dataclass(frozen=True)
+class Sources:
+    """The inputs of a run."""
+
+    connectivity: Path
+    dataset: Path
+    """The PP-R2R dataset directory (the one with ``manifest.json``)."""
+    r2r: Mapping[str, Path]
+    """R2R split name -> file."""
+    manifest: dict = field(repr=False, compare=False)
+    demo: bool = False
+
+    @property
+    def radius_per_scan(self) -> dict:
+        """``r`` of every scan, as the build recorded it (``None`` for ``--radius none``)."""
+        return dict(self.manifest.get("radius_per_scan", {}))
+
+    def pp_r2r_file(self, split: str) -> Path | None:
+        """The dataset's file of ``split``, or ``None`` if it has none."""
+        for s in self.manifest["splits"]:
+            if s.get("name") == split:
+                return self.dataset / s["file"]
+        return None
+
+    def to_json(self) -> dict:
+        return {"connectivity": str(self.connectivity), "dataset": str(self.dataset),
+                "r2r": {k: str(v) for k, v in sorted(self.r2r.items())}, "demo": self.demo,
+                "dataset_config": self.manifest.get("config")}
+
+
+def _manifest(dataset: Path) -> dict:
+    mpath = dataset / "manifest.json"
+    try:
+        manifest = orjson.loads(mpath.read_bytes())
+    except FileNotFoundError as err:
+        raise InputError(
+            f"{dataset}: not a PP-R2R dataset directory (no manifest.json) - pass --data "
+            "OUT/NAME/VERSION as pp-r2r build writes it"
+        ) from err
+    except (OSError, orjson.JSONDecodeError) as err:
+        raise InputError(f"{mpath}: cannot read the manifest: {err}") from err
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("splits"), list):
+        raise InputError(f"{mpath}: not a pp-r2r manifest (no 'splits' list)")
+    return manifest
+
+
+def resolve_sources(
+    data: str | os.PathLike | None = None,
+    r2r: str | os.PathLike | None = None,
+    connectivity: str | os.PathLike | None = None,
+    *,
+    work_dir: str | os.PathLike | None = None,
+) -> Sources:
+    """The run's inputs: the named ones, or the demo sample when none is named.
+
+    Parameters
+    ----------
+    data : path, optional
+        A PP-R2R dataset directory (``OUT/NAME/VERSION``).
+    r2r : path, optional
+        The folder with the R2R files the dataset was built from (``R2R_train.json`` ...).
+    connectivity : path, optional
+        The connectivity folder.
+    work_dir : path, optional
+        Where the demo's PP-R2R is built (``work_dir/pp_r2r_demo/1.0.0``); needed for the demo.
+
+    Raises
+    ------
+    TrainError
+        Only some of the three are given, or the demo has nowhere to be built.
+    InputError
+        A missing dataset, R2R file or train split, or an R2R file that is not the one the
+        manifest records.
+    """
+    given = [n for n, v in (("--data", data), ("--r2r", r2r), ("--connectivity", connectivity))
+             if v is not None]
+    if not given:
+        from pp_r2r.build import build_dataset
+        from pp_r2r.demo import demo_inputs
+
+        if work_dir is None:
+            raise TrainError("the demo sample needs a work_dir to build its PP-R2R split into")
+        conn, files = demo_inputs()
+        target = Path(work_dir) / "pp_r2r_demo" / "1.0.0"
+        if not (target / "manifest.json").is_file():
+            build_dataset(conn, files, work_dir, name="pp_r2r_demo", force=True)
+        return Sources(Path(conn), target, {f.split: Path(f.path) for f in files},
+                       _manifest(target), demo=True)
+    if len(given) != 3:
+        missing = [n for n in ("--data", "--r2r", "--connectivity") if n not in given]
+        raise TrainError(
+            f"{', '.join(given)} given without {', '.join(missing)} - name all three, or none "
+            "for the bundled demo sample"
+        )
+    dataset, folder = Path(data), Path(r2r)
+    manifest = _manifest(dataset)
+    files: dict[str, Path] = {}
+    for item in manifest.get("inputs", {}).get("annotations", []):
+        split, name = item.get("split"), item.get("file")
+        path = folder / str(name)
+        if not path.is_file():
+            raise InputError(
+                f"{path}: R2R file of split {split} not found - pass --r2r with the folder the "
+                f"dataset {dataset} was built from"
+            )
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        if digest != item.get("sha256"):
+            raise InputError(
+                f"{path}: differs from the file dataset {dataset} was built from (SHA-256 "
+                f"{digest[:12]}... against {str(item.get('sha256'))[:12]}...) - pass --r2r "
+                "with the folder of the R2R files the dataset was built from"
+            )
+        files[split] = path
+    if "train" not in files:
+        raise InputError(f"{dataset}: the dataset has no train split to train on")
+    return Sources(Path(connectivity), dataset, files, manifest)
+
+
+@dataclass(frozen=True)
+class Item:
+    """One instruction of an R2R (per-free) or PP-R2R (per-based) entry."""
+
+    instr_id: str
+    entry: Mapping
+    instruction: str
+    group: int
+    """The original R2R path id."""
+    step: int | None = None
+    """The deleted step of a per-based item, ``None`` for a per-free one."""
+
+    @property
+    def perturbed(self) -> bool:
+        return self.step is not None
+
+    @property
+    def key(self) -> tuple[int, int, int | None]:
+        """``(original path id, instruction index, step)``: what identifies an item."""
+        return self.group, int(self.instr_id.rsplit("_", 1)[1]), self.step
+
+
+def make_items(entries: Sequence[Mapping], where: str = "<entries>") -> list[Item]:
+    """One :class:`Item` per instruction of each entry, in entry order."""
+    out = []
+    for i, e in enumerate(entries):
+        try:
+            pid = e["path_id"]
+            p = e.get("perturbation")
+            group = e["original_path_id"] if p is not None else pid
+            step = p["step"] if p is not None else None
+            for k, text in enumerate(e["instructions"]):
+                out.append(Item(f"{pid}_{k}", e, text, int(group), step))
+        except (KeyError, TypeError) as err:
+            raise InputError(f"{where}: entry {i}: missing or malformed field {err}") from err
+    return out
+
+
+def read_items(path: str | os.PathLike) -> list[Item]:
+    """The items of a split file."""
+    return make_items(read_entries(path), str(path))
