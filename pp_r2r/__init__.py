@@ -12,6 +12,7 @@ from pp_r2r.errors import (
     PPR2RError,
 )
 from pp_r2r.perturb import (
+    POLICIES,
     Perturbation,
     Perturber,
     deletable_steps,
@@ -49,6 +50,7 @@ __all__ = [
     "ConnectivityStore",
     "InputError",
     "OutputError",
+    "POLICIES",
     "PPR2RError",
     "Perturbation",
     "Perturber",

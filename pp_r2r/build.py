@@ -44,7 +44,7 @@ from pp_r2r.episodes import (
 from pp_r2r.errors import AnnotationError, InputError, OutputError
 from pp_r2r.jsonio import atomic_directory, dumps_meta, is_gzip, is_jsonl
 from pp_r2r.manifest import build_manifest
-from pp_r2r.perturb import Perturbation, Perturber, scan_radius
+from pp_r2r.perturb import Perturbation, Perturber, check_policy, scan_radius
 
 __all__ = [
     "ADDED_FIELDS",
@@ -202,6 +202,7 @@ class _Config:
     connectivity: str
     radius: str | float
     id_field: str
+    gt_policy: str = "rejoin"
 
 
 @dataclass
@@ -238,7 +239,9 @@ class _Worker:
         if p is None:
             sg = self.store.scan(scan)
             self.radius[scan] = scan_radius(sg, self.config.radius)
-            p = self.perturbers[scan] = Perturber.from_scan(sg, self.radius[scan])
+            p = self.perturbers[scan] = Perturber.from_scan(
+                sg, self.radius[scan], policy=self.config.gt_policy
+            )
         return p
 
     def steps(self, scan: str, path: list[str], where: Callable[[], str]):
@@ -279,7 +282,7 @@ class _Worker:
                     out.steps_rejected[reason] += 1
                 else:
                     episode = _episode(entry, id_field, t, perturbation, original_length,
-                                       self.radius[entry["scan"]])
+                                       self.radius[entry["scan"]], self.config.gt_policy)
                     nid = episode[id_field]
                     if isinstance(nid, str):
                         out.string_ids.append(nid)
@@ -345,7 +348,7 @@ def _check_ids(entry: dict, id_field: str, where: Callable[[], str]) -> None:
 
 
 def _episode(entry: dict, id_field: str, t: int, p: Perturbation, original_length: float,
-             r: float | None) -> dict:
+             r: float | None, policy: str = "rejoin") -> dict:
     out = dict(entry)
     out[id_field] = new_id(entry[id_field], t)
     if id_field != "path_id" and isinstance(entry.get("path_id"), (int, str)):
@@ -367,6 +370,7 @@ def _episode(entry: dict, id_field: str, t: int, p: Perturbation, original_lengt
         "detour_length": p.detour_length,
         "radius": r,
         "nearest_alternative": p.nearest_alternative,
+        "policy": policy,
     }
     return out
 
@@ -515,6 +519,7 @@ def build_dataset(
     out: str | Path = "out",
     *,
     radius: str | float = "mean",
+    gt_policy: str = "rejoin",
     name: str = "pp_r2r",
     version: str = "1.0.0",
     id_field: str = "path_id",
@@ -535,6 +540,12 @@ def build_dataset(
         Parent folder; the dataset is written to ``out/name/version``.
     radius : {"none", "mean", "median"} or float
         The neighbour-distance rule of Section C.2 (see :func:`pp_r2r.perturb.scan_radius`).
+    gt_policy : {"rejoin", "local-detour", "replan"}
+        The ground-truth policy (see :data:`pp_r2r.perturb.POLICIES`): ``rejoin`` (Eq. 2-3, the
+        default) rejoins the original path at its node nearest to ``v_t``, ``local-detour`` at
+        ``v_{t+1}`` (the shortest way round the cut edge), ``replan`` at the goal (the shortest
+        way from ``v_t`` to it). The same steps are deletable under each. Recorded in the
+        manifest (``config.gt_policy``) and in each entry (``perturbation.policy``).
     name, version : str
         Dataset name and semantic version ``X.Y.Z``.
     id_field : str
@@ -560,6 +571,7 @@ def build_dataset(
         The target exists (without ``force``) or cannot be written.
     """
     radius = parse_radius(radius)
+    gt_policy = check_policy(gt_policy)
     if not re.fullmatch(r"\d+\.\d+\.\d+", version):
         raise ValueError(f"version {version!r} is not MAJOR.MINOR.PATCH")
     if not re.fullmatch(r"[A-Za-z0-9_.-]+", name) or name in (".", ".."):
@@ -572,7 +584,7 @@ def build_dataset(
 
     ConnectivityStore(connectivity)  # fails early on a missing folder
     splits = _read_all(annotations, id_field)
-    config = _Config(str(connectivity), radius, id_field)
+    config = _Config(str(connectivity), radius, id_field, gt_policy)
     results = [SplitResult(a.source, a.source.path.name, 0) for a in splits]
     scans: dict[str, tuple] = {}
     files: dict[str, tuple[int, str]] = {}
@@ -606,7 +618,8 @@ def build_dataset(
         manifest = build_manifest(
             name=name,
             version=version,
-            config={"radius": radius, "id_field": id_field, "id_scheme": ID_SCHEME},
+            config={"radius": radius, "gt_policy": gt_policy, "id_field": id_field,
+                    "id_scheme": ID_SCHEME},
             annotations=splits,
             connectivity=[scans[s][0] for s in sorted(scans)],
             radius_per_scan={s: scans[s][2] for s in sorted(scans)} if radius != "none" else None,

@@ -61,6 +61,14 @@ def cli():
     help="Neighbour-distance rule: none, mean, median (of the scan's edge lengths) or metres.",
 )
 @click.option(
+    "--gt-policy",
+    type=click.Choice(["rejoin", "local-detour", "replan"]),  # pp_r2r.perturb.POLICIES
+    default="rejoin",
+    show_default=True,
+    help="Ground truth after the cut: rejoin the original path at its nearest node (Eq. 2-3), "
+    "at v_{t+1} (local-detour), or at the goal (replan).",
+)
+@click.option(
     "--out",
     default="out",
     show_default=True,
@@ -91,7 +99,8 @@ def cli():
 )
 @click.option("--force", is_flag=True, help="Replace OUT/NAME/VERSION if it exists.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
-def build(annotations, connectivity, radius, out, name, version, id_field, workers, force, quiet):
+def build(annotations, connectivity, radius, gt_policy, out, name, version, id_field, workers,
+          force, quiet):
     """Build a PP-R2R dataset from connectivity graphs and R2R-format splits.
 
     Each ANNOTATION is an R2R-family file (a JSON array or JSON Lines, maybe
@@ -126,6 +135,7 @@ def build(annotations, connectivity, radius, out, name, version, id_field, worke
             sources,
             out,
             radius=radius,
+            gt_policy=gt_policy,
             name=name or "pp_r2r",
             version=version,
             id_field=id_field,

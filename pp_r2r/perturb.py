@@ -8,9 +8,20 @@ For a path ``p = (v_0, ..., v_N)`` on the navigation graph ``G``, step ``t`` is 
 C.2) the step must also leave an *alternative neighbour*: some neighbour ``n != v_{t+1}`` of
 ``v_t`` with ``|pos(n) - pos(v_{t+1})| < r`` (strictly, Euclidean distance of positions).
 
-The **perturbation-aware path** of a deletable step (Eq. 2-3) is
-``p[0..t] + shortest(v_t, m)[1:] + p[m+1..N]`` where, in ``G`` without the edge, ``m`` is the node
-of ``p[t+1..N]`` nearest to ``v_t`` by shortest-path length.
+The **perturbation-aware path** of a deletable step is
+``p[0..t-1] + shortest(v_t, m) + p[m+1..N]``, where ``shortest`` runs in ``G`` without the edge
+and the **ground-truth policy** (:data:`POLICIES`) picks the rejoin index ``m > t``:
+
+``rejoin`` (the paper's Eq. 2-3, the default)
+    ``m`` is the index of the node of ``p[t+1..N]`` nearest to ``v_t`` by shortest-path length.
+``local-detour``
+    ``m = t + 1``: the cut edge ``(u, v) = (v_t, v_{t+1})`` is replaced by the shortest ``u``-``v``
+    path, ``p[0..t-1] + shortest(u, v) + p[t+2..N]``.
+``replan``
+    ``m = N``: follow ``p`` to the cut, then the shortest path to the goal,
+    ``p[0..t-1] + shortest(v_t, v_N)``.
+
+Deletability does not depend on the policy.
 
 Pinned choices
 --------------
@@ -21,6 +32,9 @@ Pinned choices
 * If ``p`` visits a node twice, the rejoin index is the earliest index ``> t`` of that node, and
   a node whose remaining path would use the deleted edge again is no rejoin candidate.
 * Reachability is tested before the radius rule; a step failing both is ``goal_unreachable``.
+* For ``local-detour`` on a path that uses the deleted edge again later, ``m`` is the first
+  candidate (the index just after the edge's last use), so that the new path never walks along
+  the deleted edge; for a simple path that is ``t + 1``.
 * The detour may pass through nodes of ``p[0..t-1]``: the agent then backtracks.
 
 References
@@ -45,6 +59,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "LENGTH_TOL",
+    "POLICIES",
     "GOAL_UNREACHABLE",
     "OUTSIDE_RADIUS",
     "Perturbation",
@@ -55,10 +70,28 @@ __all__ = [
     "is_deletable",
     "perturbed_gt_path",
     "perturbations",
+    "check_policy",
 ]
 
 LENGTH_TOL = 1e-9
 """Two path lengths (metres) closer than this are equal."""
+
+
+POLICIES = ("rejoin", "local-detour", "replan")
+"""The ground-truth policies: where the perturbation-aware path rejoins the original path
+(the nearest node of the rest of it, the far end of the cut edge, or the goal)."""
+
+
+def check_policy(policy: str) -> str:
+    """``policy`` if it is one of :data:`POLICIES`, else :class:`ValueError`.
+
+    >>> check_policy("replan")
+    'replan'
+    """
+    if policy not in POLICIES:
+        raise ValueError(f"unknown ground-truth policy {policy!r}: expected one of "
+                         + ", ".join(POLICIES))
+    return policy
 
 
 GOAL_UNREACHABLE = "goal_unreachable"
@@ -75,7 +108,8 @@ class Perturbation(NamedTuple):
     """``t``: the deleted edge is ``(original[t], original[t + 1])``."""
     deleted_edge: tuple[str, str]
     rejoin_index: int
-    """Index of the rejoin node ``m`` on the original path (``> step``)."""
+    """Index of the rejoin node ``m`` on the original path (``> step``; ``step + 1`` for
+    ``local-detour``, the goal's index for ``replan``)."""
     rejoin_node: str
     detour: tuple[str, ...]
     """Shortest path from ``original[t]`` to ``m`` without the edge, both ends included."""
@@ -207,17 +241,47 @@ class Perturber:
         Neighbour radius ``r`` in metres, or ``None`` for no constraint.
     weight : str
         Edge attribute holding the length (a missing one counts 1).
+    policy : {"rejoin", "local-detour", "replan"}
+        The ground-truth policy (see :data:`POLICIES` and the module's docstring): which
+        candidate is the rejoin node. ``rejoin`` searches all of them for the nearest;
+        ``local-detour`` takes only the first (``p[t+1]`` on a simple path), ``replan`` only
+        the goal.
+
+    Examples
+    --------
+    The path ``a-b-c-d`` with step 0 (``a-b``) deleted; unit edges but ``x-d`` (1.5 m)::
+
+        a --- b
+        |     |
+        x --- c --- d
+         `----------'
+
+    >>> import networkx as nx
+    >>> G = nx.Graph([("a", "b"), ("b", "c"), ("c", "d"), ("a", "x"), ("x", "c")], weight=1.0)
+    >>> G.add_edge("x", "d", weight=1.5)
+    >>> for q in POLICIES:
+    ...     r = Perturber(G, policy=q).perturb(["a", "b", "c", "d"], 0)
+    ...     print(f"{q:12} {'-'.join(r.path):12} rejoin {r.rejoin_index}, {r.length} m")
+    rejoin       a-x-c-d      rejoin 2, 3.0 m
+    local-detour a-x-c-b-c-d  rejoin 1, 5.0 m
+    replan       a-x-d        rejoin 3, 2.5 m
+
+    Without ``a-b``, ``c`` is 2 m from ``a``, ``b`` 3 m and ``d`` 2.5 m: ``rejoin`` takes the
+    nearest, ``c``; ``local-detour`` must reach ``b`` (and walks back through ``c``);
+    ``replan`` takes the shortest way to the goal.
     """
 
-    def __init__(self, G: nx.Graph, radius: float | None = None, weight: str = "weight"):
+    def __init__(self, G: nx.Graph, radius: float | None = None, weight: str = "weight",
+                 policy: str = "rejoin"):
         nodes = list(G)
         index = {n: i for i, n in enumerate(nodes)}
         positions = [d.get("position") for d in G.nodes.values()]
         adj = [[(index[m], d.get(weight, 1)) for m, d in G.adj[n].items()] for n in nodes]
-        self._setup(nodes, positions, adj, radius)
+        self._setup(nodes, positions, adj, radius, policy)
 
     @classmethod
-    def from_scan(cls, scan: ScanGraph, radius: float | None = None) -> Perturber:
+    def from_scan(cls, scan: ScanGraph, radius: float | None = None,
+                  policy: str = "rejoin") -> Perturber:
         """A Perturber on a :class:`~pp_r2r.connectivity.ScanGraph`: the same answers as on
         ``scan.to_networkx()``, without building the networkx graph."""
         adj: list[list[tuple[int, float]]] = [[] for _ in scan.nodes]
@@ -227,10 +291,12 @@ class Perturber:
             adj[i].append((j, w))
             adj[j].append((i, w))
         self = cls.__new__(cls)
-        self._setup(list(scan.nodes), list(scan.positions), adj, radius)
+        self._setup(list(scan.nodes), list(scan.positions), adj, radius, policy)
         return self
 
-    def _setup(self, nodes: list, positions: list, adj: list, radius: float | None) -> None:
+    def _setup(self, nodes: list, positions: list, adj: list, radius: float | None,
+               policy: str = "rejoin") -> None:
+        self.policy = check_policy(policy)
         self.radius = radius
         self._has_positions = all(p is not None for p in positions)
         if radius is not None and not self._has_positions:
@@ -242,7 +308,9 @@ class Perturber:
         self._weights = {(nodes[i], nodes[j]): w for i, row in enumerate(adj) for j, w in row}
         self._searches: dict[tuple[int, int], _Search] = {}
         self._alternatives: dict[tuple[int, int], float | None] = {}
-        self._steps: dict[tuple, object] = {}  # (i, j, *candidates) -> outcome of the step
+        # (i, j, *candidates) -> outcome of the step. The outcome depends only on the edge and
+        # the candidate list (the policy only chooses that list), so the key is complete.
+        self._steps: dict[tuple, object] = {}
 
     def __contains__(self, node) -> bool:
         return node in self._index
@@ -315,6 +383,7 @@ class Perturber:
             ) from None
         last = len(path) - 1
         simple = len(set(idx)) == len(idx)
+        policy = self.policy
         out, steps_seen = [], self._steps
         if len(steps_seen) > 400_000:  # bounded: about 150 MB
             steps_seen.clear()
@@ -326,7 +395,12 @@ class Perturber:
                     if {idx[k], idx[k + 1]} == {i, j}:
                         first = k + 1
                         break
-            targets = idx[first:]
+            if policy == "rejoin":
+                targets = idx[first:]
+            elif policy == "local-detour":
+                targets = [idx[first]]
+            else:  # replan: the goal, always a candidate
+                first, targets = last, [idx[last]]
             key = (i, j, *targets)
             known = steps_seen.get(key)
             if known is None:
@@ -419,8 +493,11 @@ def deletable_steps(G: nx.Graph, path: Sequence[str], radius: float | None = Non
     return [t for t in range(len(path) - 1) if p.check(path, t) is None]
 
 
-def perturbed_gt_path(G: nx.Graph, path: Sequence[str], step: int) -> Perturbation:
-    """The perturbation-aware ground truth for deleting step ``step`` of ``path`` (Eq. 2-3).
+def perturbed_gt_path(
+    G: nx.Graph, path: Sequence[str], step: int, policy: str = "rejoin"
+) -> Perturbation:
+    """The perturbation-aware ground truth for deleting step ``step`` of ``path`` (Eq. 2-3 for
+    the default ``policy``, ``rejoin``; see :data:`POLICIES`).
 
     Raises
     ------
@@ -439,8 +516,15 @@ def perturbed_gt_path(G: nx.Graph, path: Sequence[str], step: int) -> Perturbati
     >>> r = perturbed_gt_path(G, [0, 1, 2], 0)
     >>> r.path, r.rejoin_node, r.detour_length
     ((0, 4, 3, 2), 2, 3.0)
+
+    ``local-detour`` must rejoin at 1, the far end of the cut edge; ``replan`` at the goal 2:
+
+    >>> perturbed_gt_path(G, [0, 1, 2], 0, "local-detour").path
+    (0, 4, 3, 2, 1, 2)
+    >>> perturbed_gt_path(G, [0, 1, 2], 0, "replan").path
+    (0, 4, 3, 2)
     """
-    result = Perturber(G, None).perturb(path, step)
+    result = Perturber(G, None, policy=policy).perturb(path, step)
     if result is None:
         import networkx as nx
 
@@ -449,8 +533,9 @@ def perturbed_gt_path(G: nx.Graph, path: Sequence[str], step: int) -> Perturbati
 
 
 def perturbations(
-    G: nx.Graph, path: Sequence[str], radius: float | None = None
+    G: nx.Graph, path: Sequence[str], radius: float | None = None, policy: str = "rejoin"
 ) -> list[Perturbation]:
-    """Every perturbed episode of ``path``: one :class:`Perturbation` per deletable step."""
-    p = Perturber(G, radius)
+    """Every perturbed episode of ``path``: one :class:`Perturbation` per deletable step, its
+    ground truth chosen by ``policy`` (see :data:`POLICIES`)."""
+    p = Perturber(G, radius, policy=policy)
     return [r for t in range(len(path) - 1) if (r := p.perturb(path, t)) is not None]

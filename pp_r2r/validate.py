@@ -33,9 +33,12 @@ What is checked
   report says so): every path, detour and input path is a walk on the scan's graph; the
   deleted edge is an edge of it; ``distance`` and ``detour_length`` are the lengths of the path
   and the detour; the detour is a shortest path from ``v_t`` to ``m`` in the graph without the
-  edge (a networkx Dijkstra, recomputed here, not the builder's search); ``m`` is the nearest
-  admissible node of ``original[t+1..N]`` (Eq. 3; ties within
-  :data:`pp_r2r.perturb.LENGTH_TOL` go to the earliest); ``nearest_alternative`` is recomputed
+  edge (a networkx Dijkstra, recomputed here, not the builder's search); ``m`` is the rejoin
+  index of the manifest's ground-truth policy (``config.gt_policy``, ``rejoin`` when absent):
+  for ``rejoin`` the nearest admissible node of ``original[t+1..N]`` (Eq. 3; ties within
+  :data:`pp_r2r.perturb.LENGTH_TOL` go to the earliest), for ``local-detour`` the first
+  admissible index (``t + 1`` on a simple path), for ``replan`` the goal ``N``; each entry's
+  ``perturbation.policy``, where present, is the manifest's; ``nearest_alternative`` is recomputed
   from the positions; ``r`` per scan is the mean or median edge length the manifest claims;
   and every verdict of the table (deletable, ``goal_unreachable``, ``outside_radius``) is
   Algorithm 1's, recomputed from the bridges of the graph. The connectivity files must be those
@@ -81,7 +84,7 @@ import referencing.jsonschema
 from pp_r2r.connectivity import ConnectivityStore, connectivity_path
 from pp_r2r.errors import ConnectivityError, InputError, ValidationError
 from pp_r2r.jsonio import dumps_meta, is_gzip, is_jsonl, read_entries
-from pp_r2r.perturb import LENGTH_TOL
+from pp_r2r.perturb import LENGTH_TOL, POLICIES
 from pp_r2r.schemas import schema_dir
 
 __all__ = [
@@ -130,8 +133,10 @@ RULES: dict[str, str] = {
     "detour_length": "detour_length is not the length of the detour",
     "detour_not_shortest": "the detour is not a shortest path from v_t to the rejoin node in the "
     "graph without the deleted edge",
-    "rejoin_not_nearest": "another node of original[t+1..N] is nearer to v_t without the edge "
-    "(Eq. 3; ties go to the earliest)",
+    "rejoin_not_nearest": "the rejoin node is not the ground-truth policy's: for rejoin, another "
+    "node of original[t+1..N] is nearer to v_t without the edge (Eq. 3; ties go to the "
+    "earliest); for local-detour the rejoin index is not t+1; for replan it is not the goal",
+    "policy": "an entry's perturbation.policy is not the manifest's config.gt_policy",
     "reachability": "a table verdict on whether the goal stays reachable contradicts the graph",
     "radius": "the manifest's radius rule does not hold, or r or nearest_alternative is wrong",
 }
@@ -558,6 +563,9 @@ class _Checker:
         self.id_field = "path_id"
         self.scheme = _DEFAULT_SCHEME
         self.radius_mode: Any = _UNKNOWN
+        self.gt_policy: str | None = "rejoin"
+        """The manifest's ``config.gt_policy`` (``rejoin`` when absent; ``None`` when it is
+        not a policy, and the schema says so: the rejoin node is then not checked)."""
         self.radius_per_scan: dict | None = None
         self.manifest_scans: dict[str, dict] | None = None
         self.input_ids: set = set()
@@ -755,6 +763,8 @@ class _Checker:
                 self.scheme = (scheme["offset"], scheme["stride"])
             if isinstance(config.get("id_field"), str) and config["id_field"]:
                 self.id_field = config["id_field"]
+            policy = config.get("gt_policy", "rejoin")
+            self.gt_policy = policy if policy in POLICIES else None
             radius = config.get("radius")
             if radius in ("none", "mean", "median") or (_is_number(radius) and radius > 0):
                 self.radius_mode = radius
@@ -1095,6 +1105,9 @@ class _Checker:
         composed = not issues
         if issues:
             add("composition", "; ".join(issues), "perturbation")
+        if "policy" in pert and self.gt_policy is not None and pert["policy"] != self.gt_policy:
+            add("policy", f"perturbation.policy is {pert['policy']}, but the manifest's "
+                f"config.gt_policy is {self.gt_policy}", "perturbation.policy")
 
         # the radius rule, as recorded
         radius_issues = []
@@ -1154,7 +1167,8 @@ class _Checker:
         return sp.table[k]["path"] if k is not None and sp.table_valid[k] else None
 
     def check_nearest(self, sp: _Split, i: int, e: dict, G: nx.Graph, dlength: float) -> None:
-        """Eq. 2-3: the detour is shortest and the rejoin node nearest, in G minus the edge."""
+        """Eq. 2-3: the detour is shortest and the rejoin node the policy's (for ``rejoin``, the
+        nearest), in G minus the edge."""
         pert, orig = e["perturbation"], e["original_path"]
         t, m = pert["step"], pert["rejoin_index"]
         u, v = pert["deleted_edge"]
@@ -1182,12 +1196,25 @@ class _Checker:
                 tail_cut = True
             if not tail_cut:
                 admissible.append(j)
-        reach = [(dist[orig[j]], j) for j in admissible if orig[j] in dist]
+        policy = self.gt_policy
+        if policy is None:
+            return
         expected = None
-        if reach:  # (empty only when m is no candidate and every candidate lies farther)
-            nearest = min(d for d, _ in reach)
-            expected = min(j for d, j in reach if d <= nearest + LENGTH_TOL)
-        if expected != m:
+        if policy == "local-detour":
+            expected = admissible[-1]  # the first candidate: t + 1 on a simple path
+        elif policy == "replan":
+            expected = len(orig) - 1
+        else:
+            reach = [(dist[orig[j]], j) for j in admissible if orig[j] in dist]
+            if reach:  # (empty only when m is no candidate and every candidate lies farther)
+                nearest = min(d for d, _ in reach)
+                expected = min(j for d, j in reach if d <= nearest + LENGTH_TOL)
+        if expected != m and policy != "rejoin":
+            self.add(sp.file, "rejoin_not_nearest",
+                     f"rejoins at original_path[{m}] {orig[m]}, but the {policy} policy "
+                     f"rejoins at original_path[{expected}] {orig[expected]}",
+                     i, nid, "perturbation.rejoin_index")
+        elif expected != m:
             why = [] if m in admissible else [
                 f"index {m} is no candidate (the original path uses the deleted edge after it)"]
             if expected is not None:

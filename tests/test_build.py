@@ -59,7 +59,7 @@ def test_house_counts_and_entries(house_build):
     assert first["perturbation"] == {
         "step": 0, "deleted_edge": ["a", "b"], "rejoin_index": 1, "rejoin_node": "b",
         "detour": ["a", "e", "f", "b"], "detour_length": 3.0, "radius": None,
-        "nearest_alternative": pytest.approx(2**0.5)}
+        "nearest_alternative": pytest.approx(2**0.5), "policy": "rejoin"}
     assert (first["original_path_id"], first["original_path"], first["original_distance"]) == (
         1, ["a", "b", "c", "d"], 3.0)
     val = load(d / "R2R_val_seen.json")

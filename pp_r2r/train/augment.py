@@ -128,6 +128,7 @@ def perturbed_entry(entry: Mapping, p: Perturbation, radius: float | None) -> di
         "detour_length": p.detour_length,
         "radius": radius,
         "nearest_alternative": p.nearest_alternative,
+        "policy": "rejoin",  # the Perturber's default, as build's --gt-policy default
     }
     return out
 
