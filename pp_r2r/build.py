@@ -84,7 +84,7 @@ RADIUS_MODES = ("none", "mean", "median")
 SKIP_SINGLE = "single_viewpoint"
 SKIP_NONE_DELETABLE = "no_deletable_step"
 
-CHUNK = 2000
+CHUNK = 4000
 """Entries per unit of work."""
 MEMO_PATHS = 250_000
 """Distinct paths whose results a worker keeps: RxR's guides share a path between lines, and
@@ -431,7 +431,7 @@ def _results(config: _Config, splits: list[AnnotationReader], workers: int):
             lines = isinstance(entries, bytes)
             data = entries if lines else orjson.dumps(entries)
             window.append((s, pool.apply_async(_run_chunk, ((file, start, data, jsonl, lines),))))
-            if len(window) >= 2 * workers:
+            if len(window) >= 4 * workers:
                 s0, pending = window.popleft()
                 yield s0, pending.get()
         while window:
