@@ -17,7 +17,7 @@ from pathlib import Path
 import networkx as nx
 import orjson
 
-from pp_r2r.build import _episode, new_id, opa_file_name, parse_radius
+from pp_r2r.build import episode_entry, new_id, opa_file_name, parse_radius
 from pp_r2r.connectivity import ConnectivityStore
 from pp_r2r.episodes import parse_annotation_arg, read_annotations
 from pp_r2r.perturb import LENGTH_TOL, Perturbation, scan_radius
@@ -73,7 +73,7 @@ def baseline_build(connectivity, annotation_args, out, radius="mean", id_field="
                 reason, p = baseline_step(G, path, t, r)
                 nid = None
                 if p is not None:
-                    e = _episode(entry, id_field, t, p, original_length, r)
+                    e = episode_entry(entry, id_field, t, p, original_length, r)
                     episodes.append(e)
                     nid = new_id(entry[id_field], t)
                 steps.append({"step": t, "edge": [path[t], path[t + 1]], "deletable": p is not None,

@@ -54,6 +54,7 @@ __all__ = [
     "BuildResult",
     "SplitResult",
     "episode_id",
+    "episode_entry",
     "new_id",
     "parse_radius",
     "build_dataset",
@@ -281,7 +282,7 @@ class _Worker:
                 if perturbation is None:
                     out.steps_rejected[reason] += 1
                 else:
-                    episode = _episode(entry, id_field, t, perturbation, original_length,
+                    episode = episode_entry(entry, id_field, t, perturbation, original_length,
                                        self.radius[entry["scan"]], self.config.gt_policy)
                     nid = episode[id_field]
                     if isinstance(nid, str):
@@ -347,8 +348,15 @@ def _check_ids(entry: dict, id_field: str, where: Callable[[], str]) -> None:
         )
 
 
-def _episode(entry: dict, id_field: str, t: int, p: Perturbation, original_length: float,
-             r: float | None, policy: str = "rejoin") -> dict:
+def episode_entry(entry: dict, id_field: str, t: int, p: Perturbation, original_length: float,
+                  r: float | None, policy: str = "rejoin") -> dict:
+    """The PP-R2R entry for deleting step ``t`` of ``entry``, as a split file holds it.
+
+    ``p`` is the step's :class:`~pp_r2r.perturb.Perturbation`, ``original_length`` the input
+    path's length (for ``original_distance`` when the input has no ``distance``), ``r`` the
+    scan's radius and ``policy`` the ground-truth policy. The training pool builds its entries
+    with it too, so that a pool item is exactly the benchmark's entry.
+    """
     out = dict(entry)
     out[id_field] = new_id(entry[id_field], t)
     if id_field != "path_id" and isinstance(entry.get("path_id"), (int, str)):

@@ -30,7 +30,7 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from pp_r2r.build import new_id
+from pp_r2r.build import episode_entry
 from pp_r2r.connectivity import ConnectivityStore
 from pp_r2r.perturb import Perturbation, Perturber, scan_radius
 from pp_r2r.train.data import Item
@@ -111,26 +111,8 @@ def cut_entry(entry: Mapping, p: Perturbation) -> dict:
 
 def perturbed_entry(entry: Mapping, p: Perturbation, radius: float | None) -> dict:
     """The PP-R2R entry of ``entry`` with step ``p.step`` deleted, as ``pp-r2r build`` writes it
-    (see :mod:`pp_r2r.build`)."""
-    out = dict(entry)
-    out["path_id"] = new_id(entry["path_id"], p.step)
-    out["path"] = list(p.path)
-    out["distance"] = p.length
-    out["original_path_id"] = entry["path_id"]
-    out["original_path"] = list(entry["path"])
-    out["original_distance"] = entry.get("distance")
-    out["perturbation"] = {
-        "step": p.step,
-        "deleted_edge": list(p.deleted_edge),
-        "rejoin_index": p.rejoin_index,
-        "rejoin_node": p.rejoin_node,
-        "detour": list(p.detour),
-        "detour_length": p.detour_length,
-        "radius": radius,
-        "nearest_alternative": p.nearest_alternative,
-        "policy": "rejoin",  # the Perturber's default, as build's --gt-policy default
-    }
-    return out
+    (:func:`pp_r2r.build.episode_entry`, with the default ``rejoin`` policy)."""
+    return episode_entry(dict(entry), "path_id", p.step, p, entry.get("distance"), radius)
 
 
 def perturbed_item(item: Item, p: Perturbation, radius: float | None) -> Item:
