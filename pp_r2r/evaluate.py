@@ -67,6 +67,7 @@ __all__ = [
     "PER_BASED",
     "Split",
     "EvalResult",
+    "split_files",
     "load_split",
     "default_connectivity",
     "evaluate",
@@ -130,41 +131,61 @@ def _read_manifest(path: Path) -> dict:
     return manifest
 
 
-def load_split(dataset: str | os.PathLike, split: str | None = None) -> Split:
-    """The split to score: ``dataset`` is a dataset directory (``split`` names one of its
-    manifest's splits, by name or file name) or a split file (``split`` is then only a label;
-    the manifest next to it, if it lists the file, is used for the connectivity check).
+def split_files(dataset: str | os.PathLike, split: str | None = None):
+    """``(manifest or None, [(split name, file, split record or None)])`` of a dataset or file.
+
+    ``dataset`` is a dataset directory (every split of its manifest, or those whose name or file
+    name is ``split``) or a split file (``split`` is then only a label; the manifest next to it,
+    if it lists the file, comes with it).
 
     Raises
     ------
     InputError
-        A missing directory, manifest or file, an unknown split, or an unreadable file.
+        A missing directory, manifest or file, an unknown split, or an unreadable manifest.
     """
-    path = Path(dataset)
-    if path.is_dir():
-        mpath = path / "manifest.json"
+    source = Path(dataset)
+    if source.is_dir():
+        mpath = source / "manifest.json"
         if not mpath.is_file():
-            raise InputError(f"{path}: not a dataset directory (no manifest.json)")
-        manifest = _read_manifest(mpath)
-        names = [s.get("name") for s in manifest["splits"]]
-        if split is None:
-            raise InputError(f"{path}: name the split to score, one of: {', '.join(names)}")
-        match = [s for s in manifest["splits"] if split in (s.get("name"), s.get("file"))]
-        if not match:
             raise InputError(
-                f"{mpath}: no split named '{split}' - the splits are: {', '.join(names)}"
+                f"{source}: not a dataset directory (no manifest.json) - pass the OUT/NAME/VERSION "
+                "folder that pp-r2r build wrote, or a split file"
             )
-        file = path / match[0]["file"]
-        return Split(match[0]["name"], file, read_entries(file), manifest)
-    if not path.exists():
-        raise InputError(f"{path}: no such dataset directory or split file")
+        manifest = _read_manifest(mpath)
+        splits = [s for s in manifest["splits"] if isinstance(s, dict)]
+        names = [str(s.get("name")) for s in splits]
+        if split is not None:
+            splits = [s for s in splits if split in (s.get("name"), s.get("file"))]
+            if not splits:
+                raise InputError(
+                    f"{mpath}: no split named '{split}' - the splits are: {', '.join(names)}"
+                )
+        return manifest, [(str(s.get("name")), source / str(s.get("file")), s) for s in splits]
+    if not source.exists():
+        raise InputError(f"{source}: no such dataset directory or split file")
     manifest = None
-    mpath = path.parent / "manifest.json"
+    mpath = source.parent / "manifest.json"
     if mpath.is_file():
         m = _read_manifest(mpath)
-        if any(s.get("file") == path.name for s in m["splits"]):
+        if any(isinstance(s, dict) and s.get("file") == source.name for s in m["splits"]):
             manifest = m
-    return Split(split or split_name(path), path, read_entries(path), manifest)
+    return manifest, [(split or split_name(source), source, None)]
+
+
+def load_split(dataset: str | os.PathLike, split: str | None = None) -> Split:
+    """The split to score (see :func:`split_files`); a dataset directory needs ``split``.
+
+    Raises
+    ------
+    InputError
+        A missing directory, manifest or file, an unknown or unnamed split, or an unreadable file.
+    """
+    manifest, files = split_files(dataset, split)
+    if Path(dataset).is_dir() and split is None:
+        names = ", ".join(name for name, _, _ in files)
+        raise InputError(f"{dataset}: name the split to score, one of: {names}")
+    name, file, _ = files[0]
+    return Split(name, file, read_entries(file), manifest)
 
 
 def default_connectivity(dataset: str | os.PathLike) -> Path | None:

@@ -261,39 +261,6 @@ def _id_text(value) -> str | None:
     return str(value)
 
 
-def _split_files(source: Path, split: str | None):
-    """``(manifest or None, [(split name, file, split record or None)])`` of a dataset or file."""
-    from pp_r2r.episodes import split_name
-    from pp_r2r.evaluate import _read_manifest
-
-    if source.is_dir():
-        mpath = source / "manifest.json"
-        if not mpath.is_file():
-            raise InputError(
-                f"{source}: not a dataset directory (no manifest.json) - pass the OUT/NAME/VERSION "
-                "folder that pp-r2r build wrote, or a split file"
-            )
-        manifest = _read_manifest(mpath)
-        splits = [s for s in manifest["splits"] if isinstance(s, dict)]
-        names = [str(s.get("name")) for s in splits]
-        if split is not None:
-            splits = [s for s in splits if split in (s.get("name"), s.get("file"))]
-            if not splits:
-                raise InputError(
-                    f"{mpath}: no split named '{split}' - the splits are: {', '.join(names)}"
-                )
-        return manifest, [(str(s.get("name")), source / str(s.get("file")), s) for s in splits]
-    if not source.exists():
-        raise InputError(f"{source}: no such dataset directory or split file")
-    manifest = None
-    mpath = source.parent / "manifest.json"
-    if mpath.is_file():
-        m = _read_manifest(mpath)
-        if any(isinstance(s, dict) and s.get("file") == source.name for s in m["splits"]):
-            manifest = m
-    return manifest, [(split or split_name(source), source, None)]
-
-
 def find_episodes(
     source: str | os.PathLike, episode_id: str | int, *, split: str | None = None
 ) -> EpisodeMatch:
@@ -321,9 +288,11 @@ def find_episodes(
         table knows the path, why it has no episode), entries of several splits have it (pass
         ``split``), or a file is missing or malformed.
     """
+    from pp_r2r.evaluate import split_files
+
     source = Path(source)
     key = str(episode_id).strip()
-    manifest, files = _split_files(source, split)
+    manifest, files = split_files(source, split)
     id_field = "path_id"
     if manifest is not None and isinstance(manifest.get("config"), dict):
         id_field = str(manifest["config"].get("id_field") or "path_id")
