@@ -618,7 +618,7 @@ def build_dataset(
             r.num_input_paths = reader.num_entries
         # a new string id must not equal any input id (of its own file)
         for s, reader in enumerate(splits):
-            clash = next((i for i in made_ids[s] if i in reader.string_ids), None)
+            clash = min((i for i in made_ids[s] if i in reader.string_ids), default=None)
             if clash is not None:
                 raise AnnotationError(
                     f"{reader.source.path}: new {id_field} {clash!r} equals an input {id_field}"

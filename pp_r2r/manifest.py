@@ -19,7 +19,7 @@ from pp_r2r.jsonio import dumps_meta, sha256_bytes
 if TYPE_CHECKING:  # pragma: no cover
     from pp_r2r.build import SplitResult
     from pp_r2r.connectivity import ScanFile
-    from pp_r2r.episodes import Annotations
+    from pp_r2r.episodes import AnnotationReader
 
 __all__ = ["SCHEMA_VERSION", "MANIFEST_SCHEMA_ID", "ENTRY_SCHEMA_ID", "build_manifest"]
 
@@ -63,7 +63,7 @@ def build_manifest(
     name: str,
     version: str,
     config: dict,
-    annotations: list[Annotations],
+    annotations: list[AnnotationReader],
     connectivity: list[ScanFile],
     radius_per_scan: dict[str, float | None] | None,
     splits: list[SplitResult],
