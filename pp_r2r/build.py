@@ -44,7 +44,13 @@ from pp_r2r.episodes import (
 from pp_r2r.errors import AnnotationError, InputError, OutputError
 from pp_r2r.jsonio import atomic_directory, dumps_meta, is_gzip, is_jsonl
 from pp_r2r.manifest import build_manifest
-from pp_r2r.perturb import Perturbation, Perturber, check_policy, scan_radius
+from pp_r2r.perturb import (
+    MultiPerturbation,
+    Perturbation,
+    Perturber,
+    check_policy,
+    scan_radius,
+)
 
 __all__ = [
     "ADDED_FIELDS",
@@ -55,7 +61,9 @@ __all__ = [
     "SplitResult",
     "episode_id",
     "episode_entry",
+    "id_scheme",
     "new_id",
+    "set_rank",
     "parse_radius",
     "build_dataset",
 ]
@@ -65,7 +73,8 @@ T = TypeVar("T")
 ID_OFFSET = 10**12
 """Every new integer id is at least this large, so it never equals an input id below it."""
 ID_STRIDE = 1000
-"""Steps per original path the id scheme can number (``t < ID_STRIDE``)."""
+"""Episodes per original path the id scheme can number (``t < ID_STRIDE`` for one deletion,
+``set_rank(steps) < ID_STRIDE`` for several)."""
 MAX_ORIGINAL_ID = 10**9
 """Integer input ids must lie in ``[0, MAX_ORIGINAL_ID)`` for the scheme to stay injective."""
 
@@ -77,6 +86,22 @@ ID_SCHEME = {
     "stride": ID_STRIDE,
 }
 
+ID_SCHEME_MULTI = {
+    "name": "offset-stride-colex",
+    "formula": f"{ID_OFFSET} + original_id * {ID_STRIDE} + rank(steps)",
+    "string_formula": "{original_id}-p{t_1}-{t_2}-...-{t_K}",
+    "rank": "sum of C(t_i, i) over the deleted steps t_1 < ... < t_K (colexicographic rank; "
+            "the step itself for one deletion)",
+    "offset": ID_OFFSET,
+    "stride": ID_STRIDE,
+}
+
+
+def id_scheme(deletions: int = 1) -> dict:
+    """The manifest's ``config.id_scheme`` for a build with ``deletions`` edges per episode."""
+    return ID_SCHEME if deletions == 1 else ID_SCHEME_MULTI
+
+
 ADDED_FIELDS = ("original_path_id", "original_path", "original_distance", "perturbation")
 """Fields a build adds to each entry (an input entry that already has one is rejected)."""
 
@@ -84,6 +109,8 @@ RADIUS_MODES = ("none", "mean", "median")
 
 SKIP_SINGLE = "single_viewpoint"
 SKIP_NONE_DELETABLE = "no_deletable_step"
+SKIP_NO_SET = "no_deletion_set"
+"""``--deletions K``: the path has deletable steps, but no set of ``K`` of them qualifies."""
 
 CHUNK = 4000
 """Entries per unit of work."""
@@ -111,18 +138,36 @@ def episode_id(original_path_id: int, step: int) -> int:
     return ID_OFFSET + original_path_id * ID_STRIDE + step
 
 
-def new_id(original: int | str, step: int) -> int | str:
+def set_rank(steps: Sequence[int]) -> int:
+    """The colexicographic rank of a set of steps: ``sum(C(t_i, i))`` over ``t_1 < ... < t_K``.
+
+    A bijection between the ``K``-sets of steps and ``0, 1, 2, ...`` that does not depend on
+    the path's length; the rank of one step is the step itself.
+
+    >>> set_rank([4]), set_rank([0, 1]), set_rank([0, 2]), set_rank([1, 2]), set_rank([0, 1, 2])
+    (4, 0, 1, 2, 0)
+    """
+    return sum(math.comb(t, i) for i, t in enumerate(sorted(steps), 1))
+
+
+def new_id(original: int | str, step: int | Sequence[int]) -> int | str:
     """The new id for an integer id (:func:`episode_id`) or a string id (``"{id}-p{step}"``).
 
+    ``step`` is the deleted step, or the sorted deleted steps of a ``--deletions K`` episode:
+    an integer id then numbers the set by :func:`set_rank`, a string id lists the steps.
     A string id keeps its underscores, so loaders that split ``instr_id`` on ``_`` still find
     the same number of parts.
 
-    >>> new_id(12, 0), new_id("4774_17", 3)
-    (1000000012000, '4774_17-p3')
+    >>> new_id(12, 0), new_id("4774_17", 3), new_id(12, (1, 3)), new_id("4774_17", (1, 3))
+    (1000000012000, '4774_17-p3', 1000000012004, '4774_17-p1-3')
     """
+    if isinstance(step, int):
+        return f"{original}-p{step}" if isinstance(original, str) else episode_id(original, step)
+    if len(step) == 1:
+        return new_id(original, step[0])
     if isinstance(original, str):
-        return f"{original}-p{step}"
-    return episode_id(original, step)
+        return f"{original}-p" + "-".join(map(str, step))
+    return episode_id(original, set_rank(step))
 
 
 def parse_radius(value: str | float | None) -> str | float:
@@ -171,6 +216,8 @@ class SplitResult:
     num_instructions: int = 0
     paths_skipped: Counter = field(default_factory=Counter)
     steps_rejected: Counter = field(default_factory=Counter)
+    sets_rejected: Counter = field(default_factory=Counter)
+    """``--deletions K``: candidate sets of deletable steps the joint rule rejected, by reason."""
 
     @property
     def format(self) -> str:
@@ -204,6 +251,8 @@ class _Config:
     radius: str | float
     id_field: str
     gt_policy: str = "rejoin"
+    deletions: int = 1
+    consecutive: bool = False
 
 
 @dataclass
@@ -217,6 +266,7 @@ class _Chunk:
     num_instructions: int = 0
     paths_skipped: Counter = field(default_factory=Counter)
     steps_rejected: Counter = field(default_factory=Counter)
+    sets_rejected: Counter = field(default_factory=Counter)
     scans: dict = field(default_factory=dict)
     """``scan -> (ScanFile, asymmetric pair count, r)`` for every scan the worker has read."""
     string_ids: list = field(default_factory=list)
@@ -246,7 +296,8 @@ class _Worker:
         return p
 
     def steps(self, scan: str, path: list[str], where: Callable[[], str]):
-        """``[(step, reason, perturbation)]`` for every step of ``path`` (once per path)."""
+        """``[(step, reason, perturbation)]`` for every step of ``path``, then the path's length
+        (once per path)."""
         key = (scan, tuple(path))
         hit = self.memo.get(key)
         if hit is None:
@@ -256,6 +307,29 @@ class _Worker:
                 raise AnnotationError(f"{where()}: field 'path' has more than {ID_STRIDE} steps")
             hit = [(t, *r) for t, r in enumerate(perturber.evaluate_path(path))]
             hit.append(perturber.length(path))
+            if len(self.memo) >= MEMO_PATHS:
+                self.memo.clear()
+            self.memo[key] = hit
+        return hit
+
+    def sets(self, scan: str, path: list[str], where: Callable[[], str]):
+        """``(singles, sets, length)`` of :meth:`Perturber.evaluate_sets` for ``--deletions K``
+        (once per path)."""
+        key = (scan, tuple(path))
+        hit = self.memo.get(key)
+        if hit is None:
+            perturber = self.perturber(scan)
+            _check_walk(self.store.scan(scan), perturber, path, where)
+            singles, sets = perturber.evaluate_sets(path, self.config.deletions,
+                                                    self.config.consecutive)
+            for steps, _, result in sets:
+                if result is not None and set_rank(steps) >= ID_STRIDE:
+                    raise AnnotationError(
+                        f"{where()}: field 'path': deleting steps {list(steps)} needs id rank "
+                        f"{set_rank(steps)}, beyond the id scheme's {ID_STRIDE} per path (the "
+                        "path is too long for this many deletions with integer ids)"
+                    )
+            hit = (singles, sets, perturber.length(path))
             if len(self.memo) >= MEMO_PATHS:
                 self.memo.clear()
             self.memo[key] = hit
@@ -275,6 +349,9 @@ class _Worker:
                 return describe_entry(file, index, entry, id_field)
 
             _check_ids(entry, id_field, where)
+            if self.config.deletions > 1:
+                self._add_sets(out, entry, where, episodes, opa)
+                continue
             *steps, original_length = self.steps(entry["scan"], entry["path"], where)
             table, made = [], 0
             for t, reason, perturbation in steps:
@@ -304,6 +381,49 @@ class _Worker:
             else:
                 out.num_perturbable_paths += 1
             out.num_episodes += made
+        return self._finish(out, episodes, opa, jsonl)
+
+    def _add_sets(self, out: _Chunk, entry: dict, where: Callable[[], str],
+                  episodes: list[bytes], opa: list[bytes]) -> None:
+        """One entry of a ``--deletions K`` build (``K >= 2``): an episode per qualifying set."""
+        config, path = self.config, entry["path"]
+        singles, sets, original_length = self.sets(entry["scan"], path, where)
+        table = [{"step": t, "edge": [path[t], path[t + 1]], "deletable": p is not None,
+                  "reason": reason, "new_path_id": None}
+                 for t, (reason, p) in enumerate(singles)]
+        out.steps_rejected.update(reason for reason, p in singles if p is None)
+        records, made = [], 0
+        for steps, reason, perturbation in sets:
+            nid = None
+            if perturbation is None:
+                out.sets_rejected[reason] += 1
+            else:
+                episode = episode_entry(entry, config.id_field, steps, perturbation,
+                                        original_length, self.radius[entry["scan"]],
+                                        config.gt_policy)
+                nid = episode[config.id_field]
+                if isinstance(nid, str):
+                    out.string_ids.append(nid)
+                episodes.append(orjson.dumps(episode))
+                made += 1
+                instructions = entry.get("instructions")
+                if isinstance(instructions, list):
+                    out.num_instructions += len(instructions)
+            records.append({"steps": list(steps), "reason": reason, "new_path_id": nid})
+        opa.append(orjson.dumps({"path_id": entry[config.id_field], "scan": entry["scan"],
+                                 "path": path, "steps": table, "sets": records}))
+        if len(path) == 1:
+            out.paths_skipped[SKIP_SINGLE] += 1
+        elif made:
+            out.num_perturbable_paths += 1
+        elif any(p is not None for _, p in singles):
+            out.paths_skipped[SKIP_NO_SET] += 1
+        else:
+            out.paths_skipped[SKIP_NONE_DELETABLE] += 1
+        out.num_episodes += made
+
+    def _finish(self, out: _Chunk, episodes: list[bytes], opa: list[bytes],
+                jsonl: bool) -> _Chunk:
         if jsonl:
             out.episodes = b"\n".join(episodes) + b"\n" if episodes else b""
         else:
@@ -348,14 +468,17 @@ def _check_ids(entry: dict, id_field: str, where: Callable[[], str]) -> None:
         )
 
 
-def episode_entry(entry: dict, id_field: str, t: int, p: Perturbation, original_length: float,
+def episode_entry(entry: dict, id_field: str, t: int | tuple[int, ...],
+                  p: Perturbation | MultiPerturbation, original_length: float,
                   r: float | None, policy: str = "rejoin") -> dict:
     """The PP-R2R entry for deleting step ``t`` of ``entry``, as a split file holds it.
 
-    ``p`` is the step's :class:`~pp_r2r.perturb.Perturbation`, ``original_length`` the input
-    path's length (for ``original_distance`` when the input has no ``distance``), ``r`` the
-    scan's radius and ``policy`` the ground-truth policy. The training pool builds its entries
-    with it too, so that a pool item is exactly the benchmark's entry.
+    ``p`` is the step's :class:`~pp_r2r.perturb.Perturbation` (``perturbation`` in the
+    singular form of :mod:`pp_r2r.cuts`), or for several deleted steps ``t`` (a tuple) their
+    :class:`~pp_r2r.perturb.MultiPerturbation` (the plural form). ``original_length`` is the
+    input path's length (for ``original_distance`` when the input has no ``distance``), ``r``
+    the scan's radius and ``policy`` the ground-truth policy. The training pool builds its
+    entries with it too, so that a pool item is exactly the benchmark's entry.
     """
     out = dict(entry)
     out[id_field] = new_id(entry[id_field], t)
@@ -369,6 +492,18 @@ def episode_entry(entry: dict, id_field: str, t: int, p: Perturbation, original_
     out["original_path_id"] = entry.get("path_id")
     out["original_path"] = entry["path"]
     out["original_distance"] = entry.get("distance", original_length)
+    if isinstance(p, MultiPerturbation):
+        out["perturbation"] = {
+            "steps": list(p.steps),
+            "deleted_edges": [list(e) for e in p.deleted_edges],
+            "nearest_alternatives": list(p.nearest_alternatives),
+            "detours": [{"step": d.step, "rejoin_index": d.rejoin_index,
+                         "rejoin_node": d.rejoin_node, "path": list(d.path),
+                         "length": d.length} for d in p.detours],
+            "radius": r,
+            "policy": policy,
+        }
+        return out
     out["perturbation"] = {
         "step": p.step,
         "deleted_edge": list(p.deleted_edge),
@@ -528,6 +663,8 @@ def build_dataset(
     *,
     radius: str | float = "mean",
     gt_policy: str = "rejoin",
+    deletions: int = 1,
+    consecutive: bool = False,
     name: str = "pp_r2r",
     version: str = "1.0.0",
     id_field: str = "path_id",
@@ -554,6 +691,14 @@ def build_dataset(
         ``v_{t+1}`` (the shortest way round the cut edge), ``replan`` at the goal (the shortest
         way from ``v_t`` to it). The same steps are deletable under each. Recorded in the
         manifest (``config.gt_policy``) and in each entry (``perturbation.policy``).
+    deletions : int
+        ``K``, the edges deleted per episode (``config.deletions``). With ``K = 1`` (the paper)
+        each deletable step is one episode; with ``K >= 2`` each set of ``K`` deletable steps
+        whose joint removal keeps the goal reachable from every cut point (see
+        :meth:`pp_r2r.perturb.Perturber.evaluate_sets`), written in the plural form of
+        :mod:`pp_r2r.cuts`.
+    consecutive : bool
+        With ``K >= 2``, only runs of ``K`` consecutive steps (R2R-UNO's choice).
     name, version : str
         Dataset name and semantic version ``X.Y.Z``.
     id_field : str
@@ -580,6 +725,8 @@ def build_dataset(
     """
     radius = parse_radius(radius)
     gt_policy = check_policy(gt_policy)
+    if isinstance(deletions, bool) or not isinstance(deletions, int) or deletions < 1:
+        raise ValueError(f"deletions must be a whole number of at least 1, not {deletions!r}")
     if not re.fullmatch(r"\d+\.\d+\.\d+", version):
         raise ValueError(f"version {version!r} is not MAJOR.MINOR.PATCH")
     if not re.fullmatch(r"[A-Za-z0-9_.-]+", name) or name in (".", ".."):
@@ -592,7 +739,7 @@ def build_dataset(
 
     ConnectivityStore(connectivity)  # fails early on a missing folder
     splits = _read_all(annotations, id_field)
-    config = _Config(str(connectivity), radius, id_field, gt_policy)
+    config = _Config(str(connectivity), radius, id_field, gt_policy, deletions, consecutive)
     results = [SplitResult(a.source, a.source.path.name, 0) for a in splits]
     scans: dict[str, tuple] = {}
     files: dict[str, tuple[int, str]] = {}
@@ -611,6 +758,7 @@ def build_dataset(
             r.num_instructions += chunk.num_instructions
             r.paths_skipped.update(chunk.paths_skipped)
             r.steps_rejected.update(chunk.steps_rejected)
+            r.sets_rejected.update(chunk.sets_rejected)
             scans.update(chunk.scans)
         for w in writers:
             files.update(w.finish())
@@ -626,8 +774,9 @@ def build_dataset(
         manifest = build_manifest(
             name=name,
             version=version,
-            config={"radius": radius, "gt_policy": gt_policy, "id_field": id_field,
-                    "id_scheme": ID_SCHEME},
+            config={"radius": radius, "gt_policy": gt_policy, "deletions": deletions,
+                    "consecutive": bool(consecutive), "id_field": id_field,
+                    "id_scheme": id_scheme(deletions)},
             annotations=splits,
             connectivity=[scans[s][0] for s in sorted(scans)],
             radius_per_scan={s: scans[s][2] for s in sorted(scans)} if radius != "none" else None,

@@ -69,6 +69,20 @@ def cli():
     "at v_{t+1} (local-detour), or at the goal (replan).",
 )
 @click.option(
+    "--deletions",
+    "-k",
+    default=1,
+    show_default=True,
+    type=click.IntRange(min=1),
+    help="Edges deleted per episode (K): 1 is the paper's PP-R2R; K >= 2 makes one episode per "
+    "set of K deletable steps whose joint removal keeps the goal reachable from each cut.",
+)
+@click.option(
+    "--consecutive",
+    is_flag=True,
+    help="With --deletions K >= 2: only runs of K consecutive steps (as R2R-UNO).",
+)
+@click.option(
     "--out",
     default="out",
     show_default=True,
@@ -99,8 +113,8 @@ def cli():
 )
 @click.option("--force", is_flag=True, help="Replace OUT/NAME/VERSION if it exists.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
-def build(annotations, connectivity, radius, gt_policy, out, name, version, id_field, workers,
-          force, quiet):
+def build(annotations, connectivity, radius, gt_policy, deletions, consecutive, out, name,
+          version, id_field, workers, force, quiet):
     """Build a PP-R2R dataset from connectivity graphs and R2R-format splits.
 
     Each ANNOTATION is an R2R-family file (a JSON array or JSON Lines, maybe
@@ -113,6 +127,8 @@ def build(annotations, connectivity, radius, gt_policy, out, name, version, id_f
         pp-r2r build --connectivity data/connectivity \\
             data/R2R/R2R_train.json data/R2R/R2R_val_seen.json \\
             data/R2R/R2R_val_unseen.json --radius none --out out
+        pp-r2r build --connectivity data/connectivity data/R2R/R2R_val_seen.json \\
+            --deletions 2 --gt-policy replan --name pp_r2r_k2 --out out
     """
     from pp_r2r.build import build_dataset
     from pp_r2r.demo import demo_inputs
@@ -136,6 +152,8 @@ def build(annotations, connectivity, radius, gt_policy, out, name, version, id_f
             out,
             radius=radius,
             gt_policy=gt_policy,
+            deletions=deletions,
+            consecutive=consecutive,
             name=name or "pp_r2r",
             version=version,
             id_field=id_field,

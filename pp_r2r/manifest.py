@@ -37,7 +37,7 @@ def _created() -> str | None:
     return stamp.strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-def _split(s: SplitResult, files: dict[str, tuple[int, str]]) -> dict:
+def _split(s: SplitResult, files: dict[str, tuple[int, str]], deletions: int) -> dict:
     from pp_r2r.build import opa_file_name
 
     opa = opa_file_name(s.file)
@@ -54,6 +54,7 @@ def _split(s: SplitResult, files: dict[str, tuple[int, str]]) -> dict:
         "num_perturbable_paths": s.num_perturbable_paths,
         "paths_skipped": dict(sorted(s.paths_skipped.items())),
         "steps_rejected": dict(sorted(s.steps_rejected.items())),
+        **({"sets_rejected": dict(sorted(s.sets_rejected.items()))} if deletions > 1 else {}),
         "deletable_edges": {"file": opa, "num_bytes": files[opa][0], "sha256": files[opa][1]},
     }
 
@@ -92,7 +93,7 @@ def build_manifest(
             ],
         },
         "radius_per_scan": radius_per_scan,
-        "splits": [_split(s, files) for s in splits],
+        "splits": [_split(s, files, config.get("deletions", 1)) for s in splits],
         "warnings": {"asymmetric_pairs": asymmetric_pairs},
     }
     created = _created()

@@ -48,7 +48,10 @@ from __future__ import annotations
 import math
 from heapq import heappop, heappush
 from statistics import median
+from itertools import combinations
 from typing import TYPE_CHECKING, NamedTuple, Sequence
+
+from pp_r2r.cuts import Detour
 
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
@@ -63,7 +66,9 @@ __all__ = [
     "GOAL_UNREACHABLE",
     "OUTSIDE_RADIUS",
     "Perturbation",
+    "MultiPerturbation",
     "Perturber",
+    "deletion_sets",
     "scan_radius",
     "path_length",
     "deletable_steps",
@@ -122,6 +127,25 @@ class Perturbation(NamedTuple):
     """Distance from ``original[t + 1]`` to the nearest other neighbour of ``original[t]``."""
 
 
+class MultiPerturbation(NamedTuple):
+    """One perturbed episode with several deleted steps (``--deletions K``, ``K >= 2``).
+
+    The ground truth follows the original path and, at each deleted step it meets, takes the
+    policy's detour in the graph without *all* the deleted edges (see
+    :meth:`Perturber.evaluate_sets`).
+    """
+
+    steps: tuple[int, ...]
+    """``t_1 < ... < t_K``."""
+    deleted_edges: tuple[tuple[str, str], ...]
+    detours: tuple[Detour, ...]
+    """The detours taken, in path order: one per deleted step the walk meets, so fewer than
+    ``K`` when a ``rejoin`` or ``replan`` detour passes a later deleted step."""
+    path: tuple[str, ...]
+    length: float
+    nearest_alternatives: tuple[float | None, ...]
+
+
 def path_length(G: nx.Graph, path: Sequence[str], weight: str = "weight") -> float:
     """Sum of the edge weights along ``path`` (0 for a single node; a missing weight counts 1).
 
@@ -167,7 +191,10 @@ def scan_radius(
 
 
 class _Search:
-    """A Dijkstra search from ``i`` without edge ``(i, j)`` that settles nodes only on demand.
+    """A Dijkstra search from ``i`` in the graph without some edges, settling nodes on demand.
+
+    ``blocked`` maps a node to the neighbours it may not move to (both directions of every
+    removed edge).
 
     Queries on the same edge resume where the last one stopped, so each edge costs at most one
     full search, and usually a small part of one: the detour is a few edges long. Nodes are
@@ -175,11 +202,11 @@ class _Search:
     those of a full run.
     """
 
-    __slots__ = ("adj", "i", "j", "dist", "pred", "pred_w", "done", "heap", "counter")
+    __slots__ = ("adj", "blocked", "dist", "pred", "pred_w", "done", "heap", "counter")
 
-    def __init__(self, adj: list, i: int, j: int):
+    def __init__(self, adj: list, i: int, blocked: dict[int, tuple[int, ...]]):
         n = len(adj)
-        self.adj, self.i, self.j = adj, i, j
+        self.adj, self.blocked = adj, blocked
         self.dist = [math.inf] * n
         self.pred = [-1] * n
         self.pred_w = [0.0] * n  # length of the edge (pred[x], x)
@@ -195,7 +222,7 @@ class _Search:
         best = min((dist[t] for t in targets if done[t]), default=None)
         if best is not None and (not heap or heap[0][0] > best + LENGTH_TOL):
             return best  # answered by what earlier queries settled
-        pred, pred_w, adj, i, j = self.pred, self.pred_w, self.adj, self.i, self.j
+        pred, pred_w, adj, blocked = self.pred, self.pred_w, self.adj, self.blocked
         wanted = set(targets)
         while heap:
             if best is not None and heap[0][0] > best + LENGTH_TOL:
@@ -206,8 +233,9 @@ class _Search:
             done[x] = 1
             if best is None and x in wanted:
                 best = d  # nodes settle in order of distance: the first target is the nearest
+            cut = blocked.get(x)
             for y, w in adj[x]:
-                if done[y] or (x == i and y == j) or (x == j and y == i):
+                if done[y] or (cut is not None and y in cut):
                     continue
                 nd = d + w
                 if nd < dist[y]:
@@ -311,15 +339,10 @@ class Perturber:
         # (i, j, *candidates) -> outcome of the step. The outcome depends only on the edge and
         # the candidate list (the policy only chooses that list), so the key is complete.
         self._steps: dict[tuple, object] = {}
+        self._multi: dict[tuple, _Search] = {}  # (source, frozenset of cut edges) -> search
 
     def __contains__(self, node) -> bool:
         return node in self._index
-
-    def _search(self, i: int, j: int) -> _Search:
-        search = self._searches.get((i, j))
-        if search is None:
-            search = self._searches[i, j] = _Search(self._adj, i, j)
-        return search
 
     def is_edge(self, a, b) -> bool:
         """Whether ``(a, b)`` is an edge of the graph."""
@@ -417,13 +440,116 @@ class Perturber:
             )))
         return out
 
+    def evaluate_sets(
+        self, path: Sequence[str], k: int, consecutive: bool = False
+    ) -> tuple[list[tuple[str | None, Perturbation | None]],
+               list[tuple[tuple[int, ...], str | None, MultiPerturbation | None]]]:
+        """Every episode of ``path`` with ``k`` deleted steps (``--deletions K``).
+
+        Returns ``(singles, sets)``: ``singles`` is :meth:`evaluate_path` of every step (which
+        steps are deletable, Algorithm 1 with the radius rule), ``sets`` one
+        ``(steps, reason, perturbation)`` per candidate set (:func:`deletion_sets` of the
+        deletable steps), in lexicographic order. A candidate is rejected
+        (``goal_unreachable``) unless, with all its edges removed, the goal is reachable from
+        each cut point ``v_t``.
+
+        The ground truth of a set walks the original path; at each deleted step ``s`` it meets
+        it leaves the path at ``v_s`` and takes the policy's detour in the graph without all
+        ``k`` edges, to the rejoin node ``m`` (the nearest node of ``p[s+1..N]`` for
+        ``rejoin``, ``p[s+1]`` for ``local-detour``, the goal for ``replan``; candidates are
+        restricted as for one deletion when the path uses the edge again); then it goes on
+        along ``p`` from ``m``. For ``k = 1`` this is exactly :meth:`evaluate_path`.
+        """
+        singles = self.evaluate_path(path)
+        deletable = [t for t, (_, p) in enumerate(singles) if p is not None]
+        sets = []
+        idx = [self._index[n] for n in path]
+        for steps in deletion_sets(deletable, k, consecutive):
+            reason, result = self._evaluate_set(path, idx, steps, singles)
+            sets.append((steps, reason, result))
+        return singles, sets
+
+    def _evaluate_set(self, path, idx, steps, singles):
+        blocked: dict[int, set[int]] = {}
+        for t in steps:
+            i, j = idx[t], idx[t + 1]
+            blocked.setdefault(i, set()).add(j)
+            blocked.setdefault(j, set()).add(i)
+        reach = self._component(idx[-1], blocked)
+        if any(not reach[idx[t]] for t in steps):
+            return GOAL_UNREACHABLE, None
+        key = frozenset(frozenset((idx[t], idx[t + 1])) for t in steps)
+        frozen = {x: tuple(sorted(ys)) for x, ys in blocked.items()}
+        last = len(path) - 1
+        nodes, policy = self._nodes, self.policy
+        detours, pieces, pos = [], [], 0
+        while True:
+            s = next((s for s in range(pos, last) if idx[s + 1] in blocked.get(idx[s], ())),
+                     None)
+            if s is None:
+                break
+            i, j = idx[s], idx[s + 1]
+            first = s + 1
+            for q in range(last - 1, s, -1):  # the edge used again later: rejoin after that
+                if {idx[q], idx[q + 1]} == {i, j}:
+                    first = q + 1
+                    break
+            if policy == "rejoin":
+                targets = idx[first:]
+            elif policy == "local-detour":
+                targets = [idx[first]]
+            else:
+                first, targets = last, [idx[last]]
+            search = self._multi.get((i, key))
+            if search is None:
+                if len(self._multi) > 100_000:
+                    self._multi.clear()
+                search = self._multi[i, key] = _Search(self._adj, i, frozen)
+            d_min = search.nearest(targets)
+            if d_min is None:  # only for a path that revisits a cut point's far end
+                return GOAL_UNREACHABLE, None
+            limit = d_min + LENGTH_TOL
+            m = first + next(q for q, x in enumerate(targets) if search.dist[x] <= limit)
+            chain, x = [idx[m]], idx[m]
+            while x != i:
+                x = search.pred[x]
+                chain.append(x)
+            chain.reverse()
+            detour = tuple(nodes[x] for x in chain)
+            detours.append(Detour(s, m, path[m], detour, search.dist[idx[m]]))
+            pieces.extend(path[pos:s])
+            pieces.extend(detour[:-1])
+            pos = m  # go on along p from the rejoin node
+        pieces.extend(path[pos:])
+        new_path = tuple(pieces)
+        return None, MultiPerturbation(
+            tuple(steps), tuple((path[t], path[t + 1]) for t in steps), tuple(detours),
+            new_path, self.length(new_path),
+            tuple(singles[t][1].nearest_alternative for t in steps),
+        )
+
+    def _component(self, source: int, blocked: dict[int, set[int]]) -> bytearray:
+        """``reach[x]`` is 1 where ``x`` is reachable from ``source`` without the blocked edges."""
+        adj = self._adj
+        reach = bytearray(len(adj))
+        reach[source] = 1
+        stack = [source]
+        while stack:
+            x = stack.pop()
+            cut = blocked.get(x, ())
+            for y, _ in adj[x]:
+                if not reach[y] and y not in cut:
+                    reach[y] = 1
+                    stack.append(y)
+        return reach
+
     def _step(self, i: int, j: int, targets: list[int], u, v):
         """A rejection reason, or ``(offset in targets, detour, its edge lengths, its length,
         nearest alternative)``: everything about a step that depends only on the edge and on the
         rejoin candidates, so paths that share both share the answer."""
         search = self._searches.get((i, j))
         if search is None:
-            search = self._searches[i, j] = _Search(self._adj, i, j)
+            search = self._searches[i, j] = _Search(self._adj, i, {i: (j,), j: (i,)})
         d_min = search.nearest(targets)
         if d_min is None:
             return GOAL_UNREACHABLE
@@ -443,6 +569,28 @@ class Perturber:
         chain_w.reverse()
         nodes = self._nodes
         return offset, tuple([nodes[x] for x in chain]), chain_w, dist[m], alt
+
+
+def deletion_sets(deletable: Sequence[int], k: int,
+                  consecutive: bool = False) -> list[tuple[int, ...]]:
+    """The candidate sets of ``k`` steps among the ``deletable`` ones, in lexicographic order.
+
+    Every ``k``-subset, or with ``consecutive`` only the runs ``t, t+1, ..., t+k-1`` of
+    deletable steps (R2R-UNO's choice).
+
+    >>> deletion_sets([0, 1, 3], 2)
+    [(0, 1), (0, 3), (1, 3)]
+    >>> deletion_sets([0, 1, 2, 4], 2, consecutive=True)
+    [(0, 1), (1, 2)]
+    >>> deletion_sets([2, 5], 1)
+    [(2,), (5,)]
+    """
+    if k < 1:
+        raise ValueError(f"the number of deletions must be at least 1, not {k}")
+    if not consecutive:
+        return list(combinations(deletable, k))
+    have = set(deletable)
+    return [tuple(range(t, t + k)) for t in deletable if all(t + d in have for d in range(k))]
 
 
 def is_deletable(G: nx.Graph, path: Sequence[str], step: int, radius: float | None = None) -> bool:

@@ -1,0 +1,131 @@
+"""The deleted edges and detours of a PP-R2R entry, whatever the number of deletions ``K``.
+
+A build with ``--deletions 1`` (the paper's PP-R2R, the default) writes the singular
+``perturbation`` of Section C.2::
+
+    {"step": t, "deleted_edge": [u, v], "rejoin_index": m, "rejoin_node": p[m],
+     "detour": [...], "detour_length": L, "nearest_alternative": a, "radius": r,
+     "policy": "rejoin"}
+
+A build with ``--deletions K`` for ``K >= 2`` writes the plural form: every deleted step, its
+edge and its nearest alternative, and the detours the ground truth takes, in path order::
+
+    {"steps": [t_1, ..., t_K], "deleted_edges": [[u_1, v_1], ...],
+     "nearest_alternatives": [a_1, ...],
+     "detours": [{"step": s, "rejoin_index": m, "rejoin_node": p[m], "path": [...],
+                  "length": L}, ...],
+     "radius": r, "policy": "rejoin"}
+
+A detour starts at the near end ``p[s]`` of a deleted step ``s`` and ends at ``p[m]``; the
+perturbation-aware path is the original path with each detour spliced in (a detour may start
+at the previous one's rejoin node, ``s_2 = m_1``)::
+
+    p[:s_1] + detour_1[:-1] + p[m_1 : s_2] + detour_2[:-1] + ... + p[m_last :]
+
+which for one deletion is Eq. 2-3's ``p[:t] + detour + p[m + 1 :]``.
+
+A ``rejoin`` detour may pass beyond a later deleted step, so there may be fewer detours than
+deleted steps. :func:`cuts_of` reads either form into one :class:`Cuts`, so that consumers
+(validate, stats, eval, render, training) handle every ``K`` with one code path.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping, NamedTuple, Sequence
+
+__all__ = ["Detour", "Cuts", "cuts_of", "splice"]
+
+
+class Detour(NamedTuple):
+    """One detour of the ground truth: from ``original[step]`` to ``original[rejoin_index]``."""
+
+    step: int
+    rejoin_index: int
+    rejoin_node: str
+    path: tuple[str, ...]
+    length: float
+
+
+class Cuts(NamedTuple):
+    """An entry's perturbation in one shape for every ``K``."""
+
+    steps: tuple[int, ...]
+    """The deleted steps ``t_1 < ... < t_K``: step ``t`` is the edge ``(p[t], p[t + 1])``."""
+    deleted_edges: tuple[tuple[str, str], ...]
+    nearest_alternatives: tuple[float | None, ...]
+    detours: tuple[Detour, ...]
+    radius: float | None
+    policy: str
+    """``rejoin`` when the entry does not say (datasets built before policies existed)."""
+
+    @property
+    def k(self) -> int:
+        """The number of deleted edges."""
+        return len(self.steps)
+
+    def is_deleted(self, a: str, b: str) -> bool:
+        """Whether ``(a, b)`` is one of the deleted edges, in either direction."""
+        return any((a, b) == e or (b, a) == e for e in self.deleted_edges)
+
+
+def cuts_of(perturbation: Mapping) -> Cuts:
+    """The :class:`Cuts` of an entry's ``perturbation`` field (singular or plural form).
+
+    Only reads: a malformed field raises ``KeyError`` / ``TypeError`` / ``ValueError`` (the
+    schema check of ``pp-r2r validate`` says which part is wrong).
+
+    >>> c = cuts_of({"step": 1, "deleted_edge": ["b", "c"], "rejoin_index": 2,
+    ...              "rejoin_node": "c", "detour": ["b", "x", "c"], "detour_length": 2.0,
+    ...              "radius": None, "nearest_alternative": 0.5})
+    >>> c.k, c.deleted_edges, c.detours[0].path, c.policy, c.is_deleted("c", "b")
+    (1, (('b', 'c'),), ('b', 'x', 'c'), 'rejoin', True)
+    >>> c = cuts_of({"steps": [0, 2], "deleted_edges": [["a", "b"], ["c", "d"]],
+    ...              "nearest_alternatives": [1.0, None], "radius": 2.0, "policy": "replan",
+    ...              "detours": [{"step": 0, "rejoin_index": 3, "rejoin_node": "d",
+    ...                           "path": ["a", "y", "d"], "length": 2.5}]})
+    >>> c.k, c.steps, len(c.detours), c.detours[0].rejoin_node
+    (2, (0, 2), 1, 'd')
+    """
+    policy = perturbation.get("policy", "rejoin")
+    if "steps" in perturbation:
+        return Cuts(
+            tuple(perturbation["steps"]),
+            tuple((u, v) for u, v in perturbation["deleted_edges"]),
+            tuple(perturbation["nearest_alternatives"]),
+            tuple(Detour(d["step"], d["rejoin_index"], d["rejoin_node"], tuple(d["path"]),
+                         d["length"]) for d in perturbation["detours"]),
+            perturbation["radius"],
+            policy,
+        )
+    u, v = perturbation["deleted_edge"]
+    return Cuts(
+        (perturbation["step"],),
+        ((u, v),),
+        (perturbation.get("nearest_alternative"),),
+        (Detour(perturbation["step"], perturbation["rejoin_index"], perturbation["rejoin_node"],
+                tuple(perturbation["detour"]), perturbation["detour_length"]),),
+        perturbation.get("radius"),
+        policy,
+    )
+
+
+def splice(original: Sequence[str], detours: Sequence[Detour]) -> list[str]:
+    """The original path with each detour spliced in (see the module's docstring).
+
+    ``detours`` are in path order and do not overlap: each starts at or after the previous
+    one's rejoin index.
+
+    >>> splice("abcde", [Detour(0, 1, "b", ("a", "x", "b"), 2.0),
+    ...                  Detour(2, 4, "e", ("c", "y", "e"), 2.0)])
+    ['a', 'x', 'b', 'c', 'y', 'e']
+    """
+    out: list[str] = []
+    pos = 0
+    for d in detours:
+        if d.step < pos:
+            raise ValueError(f"detour at step {d.step} starts before index {pos}")
+        out.extend(original[pos:d.step])
+        out.extend(d.path[:-1])
+        pos = d.rejoin_index
+    out.extend(original[pos:])
+    return out
