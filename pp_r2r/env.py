@@ -1,10 +1,11 @@
-"""A navigation environment on the connectivity graphs, with the episode's deleted edge removed.
+"""A navigation environment on the connectivity graphs, with the episode's deleted edges removed.
 
 No simulator and no images: an agent stands on a viewpoint of a scan's navigation graph (see
 :mod:`pp_r2r.connectivity`) and may stay or move to a navigable neighbour. For a **per-based**
 episode (a PP-R2R entry, which has a ``perturbation``) the deleted edge
-``perturbation.deleted_edge`` is removed in both directions for the whole episode; a
-**per-free** episode (a plain R2R entry) uses the scan's graph as it is.
+``perturbation.deleted_edge`` (or every edge of ``perturbation.deleted_edges``, for a build with
+``--deletions K``) is removed in both directions for the whole episode; a **per-free** episode
+(a plain R2R entry) uses the scan's graph as it is.
 
 Conventions
 -----------
@@ -16,7 +17,8 @@ Conventions
 * **Distances** are shortest-path lengths on the episode's graph, in metres, ``inf`` where the
   graph has no path. The all-pairs table of a scan is computed once (Floyd-Warshall, numpy); for
   a deleted edge only the rows that are asked for and that the edge can change are recomputed
-  (see :class:`EdgeDeletedTables`), and kept in a small per-scan cache.
+  (see :class:`EdgeDeletedTables`; several edges are removed one after the other), and kept in
+  a small per-scan cache.
 * **Ties** between equally short routes (within :data:`pp_r2r.perturb.LENGTH_TOL`) go to the
   first neighbour in the graph's adjacency order (the connectivity file's order), so
   :meth:`NavEpisode.shortest_path` and :meth:`NavEpisode.teacher` are deterministic.
@@ -68,6 +70,7 @@ __all__ = [
     "NavEnv",
     "heading_elevation",
     "deleted_edge_of",
+    "deleted_edges_of",
 ]
 
 TWO_PI = 2.0 * math.pi
@@ -96,13 +99,34 @@ def _wrap(angle: float) -> float:
     return (angle + math.pi) % TWO_PI - math.pi
 
 
-def deleted_edge_of(entry: Mapping) -> tuple[str, str] | None:
-    """The deleted edge of a PP-R2R entry, or ``None`` for a plain R2R entry (per-free)."""
+def deleted_edges_of(entry: Mapping) -> tuple[tuple[str, str], ...]:
+    """The deleted edges of a PP-R2R entry (``perturbation.deleted_edge``, or
+    ``perturbation.deleted_edges`` with several), ``()`` for a plain R2R entry (per-free).
+
+    >>> deleted_edges_of({"perturbation": {"deleted_edges": [["a", "b"], ["c", "d"]]}})
+    (('a', 'b'), ('c', 'd'))
+    >>> deleted_edges_of({"perturbation": {"deleted_edge": ["a", "b"]}}), deleted_edges_of({})
+    ((('a', 'b'),), ())
+    """
     p = entry.get("perturbation")
     if p is None:
-        return None
+        return ()
+    if "deleted_edges" in p:
+        return tuple((u, v) for u, v in p["deleted_edges"])
     u, v = p["deleted_edge"]
-    return u, v
+    return ((u, v),)
+
+
+def deleted_edge_of(entry: Mapping) -> tuple[str, str] | None:
+    """The deleted edge of a one-deletion PP-R2R entry, or ``None`` for a plain R2R entry
+    (per-free); :class:`ValueError` for an entry with several (see :func:`deleted_edges_of`)."""
+    return _only(deleted_edges_of(entry))
+
+
+def _only(edges: tuple[tuple[str, str], ...]) -> tuple[str, str] | None:
+    if len(edges) > 1:
+        raise ValueError(f"the episode deletes {len(edges)} edges: use deleted_edges")
+    return edges[0] if edges else None
 
 
 @dataclass(frozen=True)
@@ -177,10 +201,16 @@ class ScanTables:
 
     def without(self, a: int, b: int) -> EdgeDeletedTables:
         """Distance rows of the graph without edge ``(a, b)`` (cached per edge)."""
-        key = (a, b) if a < b else (b, a)
+        return self.without_edges([(a, b)])
+
+    def without_edges(self, edges: Sequence[tuple[int, int]]) -> EdgeDeletedTables:
+        """Distance rows of the graph without all of ``edges`` (cached per set of edges; they
+        are removed one after the other, each on the rows of the graph without the others)."""
+        key = tuple(sorted({(a, b) if a < b else (b, a) for a, b in edges}))
         tables = self._edges.get(key)
         if tables is None:
-            tables = EdgeDeletedTables(self, *key)
+            base = self if len(key) == 1 else self.without_edges(key[:-1])
+            tables = EdgeDeletedTables(base, *key[-1])
             self._edges[key] = tables
             if len(self._edges) > EDGE_CACHE_SIZE:
                 self._edges.popitem(last=False)
@@ -190,20 +220,24 @@ class ScanTables:
 
 
 class EdgeDeletedTables:
-    """Shortest-path rows of a scan graph with one edge ``(u, v)`` removed, computed on demand.
+    """Shortest-path rows of a graph with one more edge ``(u, v)`` removed, computed on demand.
 
-    A row from source ``s`` changes only at the targets ``y`` some shortest ``s``-``y`` path of
-    the full graph runs through the edge, i.e. ``d(s, y) = d(s, u) + w + d(v, y)`` (or with
-    ``u``, ``v`` swapped). If the edge is not *tight* from ``s`` (``|d(s, u) - d(s, v)| < w``) no
-    target changes and the full row is returned as is. Otherwise the changed targets are
-    re-solved by a Dijkstra search restricted to them, started from their unchanged
-    neighbours; the rest of the row is exact already.
+    ``base`` is the graph before the removal: a scan's :class:`ScanTables`, or another
+    :class:`EdgeDeletedTables` (so several edges are removed one after the other). A row from
+    source ``s`` changes only at the targets ``y`` some shortest ``s``-``y`` path of the base
+    graph runs through the edge, i.e. ``d(s, y) = d(s, u) + w + d(v, y)`` (or with ``u``, ``v``
+    swapped). If the edge is not *tight* from ``s`` (``|d(s, u) - d(s, v)| < w``) no target
+    changes and the base row is returned as is. Otherwise the changed targets are re-solved by
+    a Dijkstra search restricted to them, started from their unchanged neighbours; the rest of
+    the row is exact already.
     """
 
-    def __init__(self, tables: ScanTables, u: int, v: int):
-        if not tables.has_edge(u, v):
+    def __init__(self, base: ScanTables | EdgeDeletedTables, u: int, v: int):
+        tables = base if isinstance(base, ScanTables) else base.tables
+        if not base.has_edge(u, v):
             raise ValueError(f"({tables.nodes[u]}, {tables.nodes[v]}) is not an edge")
         self.tables = tables
+        self.base = base
         self.u, self.v = u, v
         self.w = tables.weights[u][v]
         self._rows: dict[int, np.ndarray] = {}
@@ -211,7 +245,7 @@ class EdgeDeletedTables:
     def has_edge(self, a: int, b: int) -> bool:
         if (a == self.u and b == self.v) or (a == self.v and b == self.u):
             return False
-        return self.tables.has_edge(a, b)
+        return self.base.has_edge(a, b)
 
     def row(self, source: int) -> np.ndarray:
         """Distances from viewpoint index ``source`` without the edge (read-only)."""
@@ -221,13 +255,15 @@ class EdgeDeletedTables:
         return r
 
     def _solve(self, s: int) -> np.ndarray:
-        T, u, v, w = self.tables, self.u, self.v, self.w
-        D = T.dist
-        ds = D[s]
+        T, u, v, w, base = self.tables, self.u, self.v, self.w, self.base
+        ds = base.row(s)
         if math.isinf(ds[u]) or abs(ds[u] - ds[v]) < w - LENGTH_TOL:
             return ds  # the edge is off every shortest path from s (or out of s's reach)
+        # rows are distances *from* their source; the graph is undirected, so d(v, y) = row(v)[y]
+        du, dv = base.row(u), base.row(v)
+        chained = not isinstance(base, ScanTables)
         changed = np.flatnonzero(
-            (ds[u] + w + D[v] <= ds + LENGTH_TOL) | (ds[v] + w + D[u] <= ds + LENGTH_TOL)
+            (ds[u] + w + dv <= ds + LENGTH_TOL) | (ds[v] + w + du <= ds + LENGTH_TOL)
         )
         row = ds.copy()
         row[changed] = np.inf
@@ -237,7 +273,8 @@ class EdgeDeletedTables:
         for y in inside:
             best = math.inf
             for z, wz in weights[y].items():
-                if z in inside or (y == u and z == v) or (y == v and z == u):
+                if (z in inside or (y == u and z == v) or (y == v and z == u)
+                        or (chained and not base.has_edge(y, z))):
                     continue
                 c = row[z] + wz
                 if c < best:
@@ -252,7 +289,8 @@ class EdgeDeletedTables:
                 continue
             done.add(x)
             for y, wy in weights[x].items():
-                if y not in inside or y in done or (x == u and y == v) or (x == v and y == u):
+                if (y not in inside or y in done or (x == u and y == v) or (x == v and y == u)
+                        or (chained and not base.has_edge(x, y))):
                     continue
                 nd = d + wy
                 if nd < row[y]:
@@ -263,7 +301,7 @@ class EdgeDeletedTables:
 
 
 class NavEpisode:
-    """One episode's navigation graph: the scan's, less the deleted edge of a per-based episode.
+    """One episode's navigation graph: the scan's, less the deleted edges of a per-based episode.
 
     Create it with :meth:`NavEnv.episode`. Viewpoints are the scan's viewpoint ids.
 
@@ -273,8 +311,14 @@ class NavEpisode:
         From the entry (``heading`` defaults to 0).
     reference : tuple of str
         The entry's ``path``: the perturbation-aware path of a PP-R2R entry.
-    deleted_edge : tuple of str or None
-        The removed edge, ``None`` for a per-free episode or with ``graph="full"``.
+    deleted_edges : tuple of (str, str)
+        The removed edges: ``()`` for a per-free episode or with ``graph="full"``; one for
+        PP-R2R, ``K`` for a build with ``--deletions K``.
+    original_deleted_edges : tuple of (str, str)
+        The entry's deleted edges, whatever the ``graph``.
+    deleted_edge, original_deleted_edge : tuple of str or None
+        The only one of those (``None`` if there is none; :class:`ValueError` if there are
+        several).
     perturbed : bool
         Whether the entry is a PP-R2R (per-based) entry, whatever the ``graph``.
     """
@@ -288,20 +332,30 @@ class NavEpisode:
         self.reference = tuple(entry["path"])
         self.start, self.goal = self.reference[0], self.reference[-1]
         self.heading = float(entry.get("heading", 0.0) or 0.0)
-        edge = deleted_edge_of(entry)
-        self.perturbed = edge is not None
-        self.original_deleted_edge = edge
-        self.deleted_edge = edge if graph == "episode" else None
-        if self.deleted_edge is not None:
-            a, b = (self._idx(x) for x in self.deleted_edge)
-            if not tables.has_edge(a, b):
-                raise nx.NetworkXError(
-                    f"deleted edge {self.deleted_edge} is not an edge of scan {self.scan}"
-                )
-            self.distances = tables.without(a, b)
-        else:
-            self.distances = tables
+        edges = deleted_edges_of(entry)
+        self.perturbed = bool(edges)
+        self.original_deleted_edges = edges
+        self.deleted_edges = edges if graph == "episode" else ()
+        self.distances: ScanTables | EdgeDeletedTables = tables
+        if self.deleted_edges:
+            pairs = []
+            for edge in self.deleted_edges:
+                a, b = (self._idx(x) for x in edge)
+                if not tables.has_edge(a, b):
+                    raise nx.NetworkXError(
+                        f"deleted edge {edge} is not an edge of scan {self.scan}"
+                    )
+                pairs.append((a, b))
+            self.distances = tables.without_edges(pairs)
         self._goal = self._idx(self.goal)
+
+    @property
+    def deleted_edge(self) -> tuple[str, str] | None:
+        return _only(self.deleted_edges)
+
+    @property
+    def original_deleted_edge(self) -> tuple[str, str] | None:
+        return _only(self.original_deleted_edges)
 
     def _idx(self, viewpoint: str) -> int:
         try:
@@ -320,9 +374,8 @@ class NavEpisode:
         return self.distances.has_edge(self._idx(a), self._idx(b))
 
     def is_deleted_edge(self, a: str, b: str) -> bool:
-        """Whether ``(a, b)`` is the entry's deleted edge (in either direction)."""
-        e = self.original_deleted_edge
-        return e is not None and {a, b} == set(e) and a != b
+        """Whether ``(a, b)`` is one of the entry's deleted edges (in either direction)."""
+        return a != b and any({a, b} == set(e) for e in self.original_deleted_edges)
 
     def candidates(
         self, viewpoint: str, heading: float = 0.0, elevation: float = 0.0
@@ -446,7 +499,7 @@ class NavEnv:
     def episode(self, entry: Mapping, graph: str = "episode") -> NavEpisode:
         """The episode of an R2R or PP-R2R entry.
 
-        ``graph="episode"`` removes a PP-R2R entry's deleted edge; ``"full"`` keeps the scan's
+        ``graph="episode"`` removes a PP-R2R entry's deleted edges; ``"full"`` keeps the scan's
         graph whole (what evaluators that know nothing of deleted edges use).
         """
         return NavEpisode(self.tables(entry["scan"]), entry, graph)

@@ -192,3 +192,42 @@ def test_env_over_a_connectivity_store(tmp_path):
     write_scan(tmp_path / "conn", "house", HOUSE, HOUSE_EDGES)
     env = NavEnv(ConnectivityStore(tmp_path / "conn"))
     assert env.episode(PER_FREE).distance("e", "t") == 5.0
+
+
+@settings(max_examples=150, deadline=None)
+@given(weighted_graphs(), st.data())
+def test_rows_without_several_edges_match_networkx(G, data):
+    """Edges removed one after the other give the distances of the graph without all of them."""
+    T = ScanTables(G)
+    edges = sorted(G.edges)
+    cut = data.draw(st.lists(st.sampled_from(edges), min_size=2, max_size=min(3, len(edges)),
+                             unique=True)) if len(edges) >= 2 else []
+    if not cut:
+        return
+    H = G.copy()
+    H.remove_edges_from(cut)
+    tables = T.without_edges([(T.index[u], T.index[v]) for u, v in cut])
+    for u, v in cut:
+        assert not tables.has_edge(T.index[u], T.index[v])
+        assert not tables.has_edge(T.index[v], T.index[u])
+    for s in range(len(T.nodes)):
+        expected = nx.single_source_dijkstra_path_length(H, T.nodes[s])
+        row = tables.row(s)
+        for j, y in enumerate(T.nodes):
+            assert row[j] == pytest.approx(expected.get(y, math.inf), abs=1e-9)
+
+
+def test_episode_with_two_deleted_edges(env):
+    """House without a-b and f-b: from a, b is reached only by a-e-f-g-c-b (5 m)."""
+    entry = house_entry(1, ["a", "e", "f", "g", "c", "b"],
+                        perturbation={"deleted_edges": [["a", "b"], ["f", "b"]]})
+    ep = env.episode(entry)
+    assert ep.distance("a", "b") == 5.0 and ep.neighbours("b") == ["c"]
+    assert ep.shortest_path("a", "b") == ["a", "e", "f", "g", "c", "b"]
+    assert ep.deleted_edges == (("a", "b"), ("f", "b"))
+    assert ep.is_deleted_edge("b", "f") and ep.is_deleted_edge("a", "b")
+    assert not ep.is_navigable("b", "a") and not ep.is_navigable("f", "b")
+    with pytest.raises(ValueError, match="2 edges"):
+        ep.deleted_edge
+    full = env.episode(entry, graph="full")
+    assert full.deleted_edges == () and full.original_deleted_edges == ep.deleted_edges
