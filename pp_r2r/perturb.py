@@ -453,12 +453,14 @@ class Perturber:
         (``goal_unreachable``) unless, with all its edges removed, the goal is reachable from
         each cut point ``v_t``.
 
-        The ground truth of a set walks the original path; at each deleted step ``s`` it meets
-        it leaves the path at ``v_s`` and takes the policy's detour in the graph without all
-        ``k`` edges, to the rejoin node ``m`` (the nearest node of ``p[s+1..N]`` for
-        ``rejoin``, ``p[s+1]`` for ``local-detour``, the goal for ``replan``; candidates are
-        restricted as for one deletion when the path uses the edge again); then it goes on
-        along ``p`` from ``m``. For ``k = 1`` this is exactly :meth:`evaluate_path`.
+        The ground truth of a set walks the original path to the first deleted step ``t_1``;
+        there, and at each later step ``s`` of ``p`` along a deleted edge that it meets, it
+        leaves the path at ``v_s`` and takes the policy's detour in the graph without all ``k``
+        edges to the rejoin node ``m`` (the nearest node of ``p[s+1..N]`` for ``rejoin``,
+        ``p[s+1]`` for ``local-detour``, the goal for ``replan``; candidates are restricted as
+        for one deletion when the path uses the edge again); then it goes on along ``p`` from
+        ``m``. A detour may pass later deleted steps, so there may be fewer detours than
+        ``k``. For ``k = 1`` this is exactly :meth:`evaluate_path`.
         """
         singles = self.evaluate_path(path)
         deletable = [t for t, (_, p) in enumerate(singles) if p is not None]
@@ -483,11 +485,8 @@ class Perturber:
         last = len(path) - 1
         nodes, policy = self._nodes, self.policy
         detours, pieces, pos = [], [], 0
-        while True:
-            s = next((s for s in range(pos, last) if idx[s + 1] in blocked.get(idx[s], ())),
-                     None)
-            if s is None:
-                break
+        s = steps[0]  # the walk is kept as it is up to the first deleted step (as for k = 1)
+        while s is not None:
             i, j = idx[s], idx[s + 1]
             first = s + 1
             for q in range(last - 1, s, -1):  # the edge used again later: rejoin after that
@@ -519,7 +518,9 @@ class Perturber:
             detours.append(Detour(s, m, path[m], detour, search.dist[idx[m]]))
             pieces.extend(path[pos:s])
             pieces.extend(detour[:-1])
-            pos = m  # go on along p from the rejoin node
+            pos = m  # go on along p from the rejoin node, to the next deleted edge it meets
+            s = next((q for q in range(pos, last) if idx[q + 1] in blocked.get(idx[q], ())),
+                     None)
         pieces.extend(path[pos:])
         new_path = tuple(pieces)
         return None, MultiPerturbation(
