@@ -693,11 +693,16 @@ def render_command(dataset, episode_id, out, connectivity, split, size, quiet):
               help="Also keep a checkpoint every N iterations (0: only the last).")
 @click.option("--eval-limit", default=None, type=click.IntRange(min=1),
               help="Evaluate only the first N entries of each split [default: all].")
+@click.option("--gt-policy", type=click.Choice(["rejoin", "local-detour", "replan"]),
+              default=None,
+              help="Ground-truth policy of the Algorithm 2 pool (progressive, proper) "
+              "[default: the dataset's, from its manifest; rejoin for the demo sample].")
 @click.option("--force", is_flag=True, help="Replace the run in --out if there is one.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
 def train_command(variant, iters, out, device, features, seed, data, r2r, connectivity,
                   threads, batch_size, pool_batch_size, max_steps, hidden, lr, tau,
-                  perturb_prob, max_intra, min_count, save_every, eval_limit, force, quiet):
+                  perturb_prob, max_intra, min_count, save_every, eval_limit, gt_policy, force,
+                  quiet):
     """Train a small navigation agent with PROPER (or an ablation), then evaluate it.
 
     Needs the train extra (pip install 'pp-r2r[train]'). Without --data the
@@ -723,7 +728,7 @@ def train_command(variant, iters, out, device, features, seed, data, r2r, connec
             r2r=r2r, connectivity=connectivity, features=features, batch_size=batch_size,
             pool_batch_size=pool_batch_size, max_steps=max_steps, hidden=hidden, lr=lr,
             tau=tau, perturb_prob=perturb_prob, max_intra=max_intra, min_count=min_count,
-            save_every=save_every, eval_limit=eval_limit,
+            save_every=save_every, eval_limit=eval_limit, gt_policy=gt_policy,
         )
     except ValueError as err:
         raise click.UsageError(str(err)) from None

@@ -191,10 +191,10 @@ def scan_radius(
 
 
 class _Search:
-    """A Dijkstra search from ``i`` in the graph without some edges, settling nodes on demand.
+    """A Dijkstra search from ``i`` without edge ``(i, j)`` that settles nodes only on demand.
 
-    ``blocked`` maps a node to the neighbours it may not move to (both directions of every
-    removed edge).
+    (``j = -1`` removes no edge: for several deleted edges the search runs on adjacency lists
+    without them.)
 
     Queries on the same edge resume where the last one stopped, so each edge costs at most one
     full search, and usually a small part of one: the detour is a few edges long. Nodes are
@@ -202,11 +202,11 @@ class _Search:
     those of a full run.
     """
 
-    __slots__ = ("adj", "blocked", "dist", "pred", "pred_w", "done", "heap", "counter")
+    __slots__ = ("adj", "i", "j", "dist", "pred", "pred_w", "done", "heap", "counter")
 
-    def __init__(self, adj: list, i: int, blocked: dict[int, tuple[int, ...]]):
+    def __init__(self, adj: list, i: int, j: int):
         n = len(adj)
-        self.adj, self.blocked = adj, blocked
+        self.adj, self.i, self.j = adj, i, j
         self.dist = [math.inf] * n
         self.pred = [-1] * n
         self.pred_w = [0.0] * n  # length of the edge (pred[x], x)
@@ -222,7 +222,7 @@ class _Search:
         best = min((dist[t] for t in targets if done[t]), default=None)
         if best is not None and (not heap or heap[0][0] > best + LENGTH_TOL):
             return best  # answered by what earlier queries settled
-        pred, pred_w, adj, blocked = self.pred, self.pred_w, self.adj, self.blocked
+        pred, pred_w, adj, i, j = self.pred, self.pred_w, self.adj, self.i, self.j
         wanted = set(targets)
         while heap:
             if best is not None and heap[0][0] > best + LENGTH_TOL:
@@ -233,9 +233,8 @@ class _Search:
             done[x] = 1
             if best is None and x in wanted:
                 best = d  # nodes settle in order of distance: the first target is the nearest
-            cut = blocked.get(x)
             for y, w in adj[x]:
-                if done[y] or (cut is not None and y in cut):
+                if done[y] or (x == i and y == j) or (x == j and y == i):
                     continue
                 nd = d + w
                 if nd < dist[y]:
@@ -481,7 +480,7 @@ class Perturber:
         if any(not reach[idx[t]] for t in steps):
             return GOAL_UNREACHABLE, None
         key = frozenset(frozenset((idx[t], idx[t + 1])) for t in steps)
-        frozen = {x: tuple(sorted(ys)) for x, ys in blocked.items()}
+        adj = None  # the adjacency lists without the deleted edges, made when first needed
         last = len(path) - 1
         nodes, policy = self._nodes, self.policy
         detours, pieces, pos = [], [], 0
@@ -503,7 +502,11 @@ class Perturber:
             if search is None:
                 if len(self._multi) > 100_000:
                     self._multi.clear()
-                search = self._multi[i, key] = _Search(self._adj, i, frozen)
+                if adj is None:
+                    adj = list(self._adj)
+                    for x, ys in blocked.items():
+                        adj[x] = [(y, w) for y, w in adj[x] if y not in ys]
+                search = self._multi[i, key] = _Search(adj, i, -1)
             d_min = search.nearest(targets)
             if d_min is None:  # only for a path that revisits a cut point's far end
                 return GOAL_UNREACHABLE, None
@@ -550,7 +553,7 @@ class Perturber:
         rejoin candidates, so paths that share both share the answer."""
         search = self._searches.get((i, j))
         if search is None:
-            search = self._searches[i, j] = _Search(self._adj, i, {i: (j,), j: (i,)})
+            search = self._searches[i, j] = _Search(self._adj, i, j)
         d_min = search.nearest(targets)
         if d_min is None:
             return GOAL_UNREACHABLE

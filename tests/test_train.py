@@ -436,3 +436,13 @@ def test_train_command_errors(tmp_path):
     assert r.exit_code == 1
     assert r.stderr == (f"Error: {tmp_path}: not a run (no results.json) - pass the --out of a "
                         "finished pp-r2r train\n")
+
+
+def test_train_command_records_the_gt_policy(tmp_path):
+    run = tmp_path / "run"
+    r = invoke("train", "--variant", "progressive", "--iters", 1, "--out", run, "--min-count", 1,
+               "--gt-policy", "replan", "-q")
+    assert r.exit_code == 0, r.output
+    assert orjson.loads((run / "config.json").read_bytes())["config"]["gt_policy"] == "replan"
+    r = invoke("train", "--out", tmp_path / "x", "--gt-policy", "nearest")
+    assert r.exit_code == 2 and "'nearest' is not one of" in r.stderr

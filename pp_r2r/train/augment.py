@@ -18,9 +18,15 @@ Pinned choices
   ``perturb_prob``, uniformly among the deletable steps of its path (:func:`plan_perturbations`),
   so that perturbations fall at the beginning, middle and end of paths alike; an item is cut at
   most once per rollout.
-* **perturbed entries** are the PP-R2R entries ``pp-r2r build`` writes for the same step
-  (:func:`perturbed_entry`: same ``path_id``, ``path``, ``perturbation``), so a pool item is an
-  episode of the benchmark's train split.
+* **perturbed entries** are the PP-R2R entries ``pp-r2r build --gt-policy POLICY`` writes for
+  the same step (:func:`perturbed_entry`: same ``path_id``, ``path``, ``perturbation``), so a
+  pool item is an episode of the benchmark's train split. The ground-truth policy
+  (:data:`pp_r2r.perturb.POLICIES`) is the table's (:class:`PerturbationTable`); the training
+  loop takes the dataset's (its manifest's ``config.gt_policy``) unless told otherwise.
+* **one cut per rollout**: an online cut deletes one edge, as in the paper, whatever the
+  dataset's ``--deletions K``. ``K`` only shapes the PP-R2R episodes the agent trains on (the
+  ``non-progressive`` variant's pool is the dataset's train split) and is evaluated on; a pool
+  item of Algorithm 2 is always a one-deletion (``K = 1``) entry of the same policy.
 """
 
 from __future__ import annotations
@@ -32,7 +38,7 @@ import numpy as np
 
 from pp_r2r.build import episode_entry
 from pp_r2r.connectivity import ConnectivityStore
-from pp_r2r.perturb import Perturbation, Perturber, scan_radius
+from pp_r2r.perturb import Perturbation, Perturber, check_policy, scan_radius
 from pp_r2r.train.data import Item
 
 __all__ = [
@@ -57,11 +63,21 @@ class PerturbationTable:
     radius : mapping or str or float or None
         ``r`` per scan (a manifest's ``radius_per_scan``), or a setting for
         :func:`~pp_r2r.perturb.scan_radius` (``"mean"``, metres, ``None``).
+    policy : {"rejoin", "local-detour", "replan"}
+        The ground-truth policy of the perturbation-aware paths (``pp-r2r build
+        --gt-policy``).
+
+    Raises
+    ------
+    ValueError
+        An unknown policy.
     """
 
-    def __init__(self, connectivity, radius: Mapping | str | float | None = "mean"):
+    def __init__(self, connectivity, radius: Mapping | str | float | None = "mean",
+                 policy: str = "rejoin"):
         self.store = (connectivity if isinstance(connectivity, ConnectivityStore)
                       else ConnectivityStore(connectivity))
+        self.policy = check_policy(policy)
         self._radius = radius
         self._perturbers: dict[str, Perturber] = {}
         self._radii: dict[str, float | None] = {}
@@ -82,7 +98,7 @@ class PerturbationTable:
         p = self._perturbers.get(scan)
         if p is None:
             p = self._perturbers[scan] = Perturber.from_scan(self.store.scan(scan),
-                                                              self.radius(scan))
+                                                              self.radius(scan), self.policy)
         return p
 
     def of(self, entry: Mapping) -> tuple[Perturbation, ...]:
@@ -98,6 +114,10 @@ class PerturbationTable:
         """The perturbation of ``step``, or ``None`` if the step is not deletable."""
         return next((p for p in self.of(entry) if p.step == step), None)
 
+    def item(self, item: Item, p: Perturbation) -> Item:
+        """:func:`perturbed_item` with the scan's radius and the table's policy."""
+        return perturbed_item(item, p, self.radius(item.entry["scan"]), self.policy)
+
 
 def cut_entry(entry: Mapping, p: Perturbation) -> dict:
     """``entry`` with step ``p.step`` deleted: the perturbation-aware path as its ``path`` and
@@ -109,17 +129,26 @@ def cut_entry(entry: Mapping, p: Perturbation) -> dict:
     return out
 
 
-def perturbed_entry(entry: Mapping, p: Perturbation, radius: float | None) -> dict:
-    """The PP-R2R entry of ``entry`` with step ``p.step`` deleted, as ``pp-r2r build`` writes it
-    (:func:`pp_r2r.build.episode_entry`, with the default ``rejoin`` policy)."""
-    return episode_entry(dict(entry), "path_id", p.step, p, entry.get("distance"), radius)
+def perturbed_entry(entry: Mapping, p: Perturbation, radius: float | None,
+                    policy: str = "rejoin") -> dict:
+    """The PP-R2R entry of ``entry`` with step ``p.step`` deleted, as ``pp-r2r build
+    --gt-policy policy`` writes it (:func:`pp_r2r.build.episode_entry`).
+
+    ``p`` must come from a :class:`~pp_r2r.perturb.Perturber` of the same ``policy`` (as
+    :meth:`PerturbationTable.of` of a table with that policy gives it): the policy shapes
+    ``p.path``, and ``policy`` is recorded in ``perturbation.policy``.
+    """
+    return episode_entry(dict(entry), "path_id", p.step, p, entry.get("distance"), radius,
+                         check_policy(policy))
 
 
-def perturbed_item(item: Item, p: Perturbation, radius: float | None) -> Item:
-    """The per-based item of a per-free ``item`` with step ``p.step`` deleted."""
+def perturbed_item(item: Item, p: Perturbation, radius: float | None,
+                   policy: str = "rejoin") -> Item:
+    """The per-based item of a per-free ``item`` with step ``p.step`` deleted (see
+    :func:`perturbed_entry`)."""
     if item.perturbed:
         raise ValueError(f"{item.instr_id} is perturbed already")
-    entry = perturbed_entry(item.entry, p, radius)
+    entry = perturbed_entry(item.entry, p, radius, policy)
     k = item.instr_id.rsplit("_", 1)[1]
     return Item(f"{entry['path_id']}_{k}", entry, item.instruction, item.group, p.step)
 
@@ -197,7 +226,10 @@ class PerturbedPool:
         return item.key in self._keys
 
     def offer(self, item: Item, record: PoolRecord) -> None:
-        """Queue a perturbed trajectory of the current iteration (``M_t^p``)."""
+        """Queue a perturbed trajectory of the current iteration (``M_t^p``): one cut step."""
+        if isinstance(item.step, tuple):
+            raise ValueError(f"{item.instr_id}: an online cut deletes one step, not "
+                             f"{len(item.step)}")
         if not gt_matched(record.path, item.entry["original_path"], item.step, record.chosen):
             raise ValueError(f"{item.instr_id}: the trajectory does not match its ground truth")
         self._pending.append((item, record))

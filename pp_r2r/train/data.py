@@ -51,9 +51,27 @@ class Sources:
     demo: bool = False
 
     @property
-    def radius_per_scan(self) -> dict:
-        """``r`` of every scan, as the build recorded it (``None`` for ``--radius none``)."""
-        return dict(self.manifest.get("radius_per_scan", {}))
+    def radius_per_scan(self) -> dict | None:
+        """``r`` of every scan, as the build recorded it; ``None`` for a ``--radius none``
+        build (the manifest's ``radius_per_scan`` is null: no radius rule on any scan)."""
+        r = self.manifest.get("radius_per_scan", {})
+        return None if r is None else dict(r)
+
+    @property
+    def gt_policy(self) -> str:
+        """The ground-truth policy the dataset was built with (manifest ``config.gt_policy``;
+        ``rejoin`` for a dataset built before policies existed)."""
+        config = self.manifest.get("config")
+        policy = config.get("gt_policy") if isinstance(config, dict) else None
+        return policy if isinstance(policy, str) else "rejoin"
+
+    @property
+    def deletions(self) -> int:
+        """``K``, the deleted edges per episode of the dataset (manifest ``config.deletions``;
+        1 when absent)."""
+        config = self.manifest.get("config")
+        k = config.get("deletions") if isinstance(config, dict) else None
+        return k if isinstance(k, int) else 1
 
     def pp_r2r_file(self, split: str) -> Path | None:
         """The dataset's file of ``split``, or ``None`` if it has none."""
@@ -90,6 +108,7 @@ def resolve_sources(
     connectivity: str | os.PathLike | None = None,
     *,
     work_dir: str | os.PathLike | None = None,
+    gt_policy: str | None = None,
 ) -> Sources:
     """The run's inputs: the named ones, or the demo sample when none is named.
 
@@ -103,6 +122,9 @@ def resolve_sources(
         The connectivity folder.
     work_dir : path, optional
         Where the demo's PP-R2R is built (``work_dir/pp_r2r_demo/1.0.0``); needed for the demo.
+    gt_policy : str, optional
+        The ground-truth policy the demo's PP-R2R is built with (``rejoin`` if not given);
+        unused with a named dataset, which has its own (:attr:`Sources.gt_policy`).
 
     Raises
     ------
@@ -122,8 +144,13 @@ def resolve_sources(
             raise TrainError("the demo sample needs a work_dir to build its PP-R2R split into")
         conn, files = demo_inputs()
         target = Path(work_dir) / "pp_r2r_demo" / "1.0.0"
-        if not (target / "manifest.json").is_file():
-            build_dataset(conn, files, work_dir, name="pp_r2r_demo", force=True)
+        policy = gt_policy or "rejoin"
+        built = None
+        if (target / "manifest.json").is_file():
+            built = Sources(Path(conn), target, {}, _manifest(target), demo=True)
+        if built is None or built.gt_policy != policy or built.deletions != 1:
+            build_dataset(conn, files, work_dir, name="pp_r2r_demo", force=True,
+                          gt_policy=policy)
         return Sources(Path(conn), target, {f.split: Path(f.path) for f in files},
                        _manifest(target), demo=True)
     if len(given) != 3:
@@ -165,28 +192,48 @@ class Item:
     instruction: str
     group: int
     """The original R2R path id."""
-    step: int | None = None
-    """The deleted step of a per-based item, ``None`` for a per-free one."""
+    step: int | tuple[int, ...] | None = None
+    """The deleted step of a per-based item (for an entry with several deleted edges, from a
+    ``pp-r2r build --deletions K`` with ``K >= 2``, the tuple of its deleted steps), ``None``
+    for a per-free one."""
 
     @property
     def perturbed(self) -> bool:
         return self.step is not None
 
     @property
-    def key(self) -> tuple[int, int, int | None]:
+    def steps(self) -> tuple[int, ...]:
+        """Every deleted step, in path order (``()`` for a per-free item).
+
+        >>> Item("1_0", {}, "go", 1).steps, Item("5_0", {}, "go", 1, 2).steps
+        ((), (2,))
+        >>> Item("7_0", {}, "go", 1, (0, 2)).steps
+        (0, 2)
+        """
+        if self.step is None:
+            return ()
+        return self.step if isinstance(self.step, tuple) else (self.step,)
+
+    @property
+    def key(self) -> tuple[int, int, int | tuple[int, ...] | None]:
         """``(original path id, instruction index, step)``: what identifies an item."""
         return self.group, int(self.instr_id.rsplit("_", 1)[1]), self.step
 
 
 def make_items(entries: Sequence[Mapping], where: str = "<entries>") -> list[Item]:
-    """One :class:`Item` per instruction of each entry, in entry order."""
+    """One :class:`Item` per instruction of each entry, in entry order.
+
+    A PP-R2R entry's ``perturbation`` may have either form of :mod:`pp_r2r.cuts`: the
+    singular one (``step``) gives the item that step, the plural one (``steps``, several
+    deleted edges) the tuple of its steps.
+    """
     out = []
     for i, e in enumerate(entries):
         try:
             pid = e["path_id"]
             p = e.get("perturbation")
             group = e["original_path_id"] if p is not None else pid
-            step = p["step"] if p is not None else None
+            step = None if p is None else p["step"] if "step" in p else tuple(p["steps"])
             for k, text in enumerate(e["instructions"]):
                 out.append(Item(f"{pid}_{k}", e, text, int(group), step))
         except (KeyError, TypeError) as err:

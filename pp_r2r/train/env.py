@@ -1,8 +1,9 @@
 """A batched training environment on :mod:`pp_r2r.env`, with perturbations that block (no torch).
 
 Each episode of a :class:`NavBatch` is an :class:`~pp_r2r.train.data.Item` on the library's
-:class:`~pp_r2r.env.NavEpisode`: its graph is the scan's less the deleted edge of a per-based
-entry, and its distances (rewards, success) are shortest paths in that graph.
+:class:`~pp_r2r.env.NavEpisode`: its graph is the scan's less the deleted edges of a per-based
+entry (one for the paper's PP-R2R, ``K`` for a ``pp-r2r build --deletions K`` dataset), and its
+distances (rewards, success) are shortest paths in that graph.
 
 Observation
 -----------
@@ -18,14 +19,18 @@ Perturbation (Section C.2)
 --------------------------
 A perturbation cuts the edge between the agent's viewpoint ``c_t`` and the viewpoint ``c_{t+1}``
 it chose, and the agent must take an alternative action ``a'_t``. The agent cannot see a cut
-before it tries the edge: the deleted edge of a per-based episode stays among the candidates
-and is flagged in :attr:`Observation.blocked`; the rollout masks it when the agent picks it and
-samples ``a'_t`` from the rest of its distribution (:mod:`pp_r2r.train.rollout`). A **planned**
+before it tries the edge: every deleted edge of a per-based episode stays among the candidates
+and is flagged in :attr:`Observation.blocked` (a viewpoint at the end of two deleted edges has
+two blocked moves); the rollout masks every blocked move - it never samples one as ``a'_t`` -
+and, when the agent picks one, samples ``a'_t`` from the rest of its distribution
+(:mod:`pp_r2r.train.rollout`). A **planned**
 perturbation of a per-free episode (Algorithm 2: a step ``t`` of the ground truth that Algorithm 1
 and the radius rule allow) is flagged in :attr:`Observation.trigger` while the agent has followed
 the ground truth up to ``c_t``; choosing ``c_{t+1}`` there cuts the edge (:meth:`NavBatch.cut`):
 the episode becomes per-based, with the perturbation-aware path as its reference, for the rest of
-the rollout. A move along a deleted edge raises :class:`RuntimeError`: it never happens.
+the rollout. A planned cut deletes one edge (Algorithm 2 cuts once per rollout, as the paper);
+several deleted edges come only from the episodes of a ``--deletions K`` dataset. A move along
+a deleted edge raises :class:`RuntimeError`: it never happens.
 """
 
 from __future__ import annotations
@@ -69,7 +74,7 @@ class Observation:
     valid: np.ndarray
     """``B x C`` bool: a real action (stop is always valid)."""
     blocked: np.ndarray
-    """``B x C`` bool: a move along the episode's deleted edge (masked when chosen)."""
+    """``B x C`` bool: a move along one of the episode's deleted edges (masked)."""
     trigger: np.ndarray
     """``B x C`` bool: a move that cuts a planned perturbation when chosen."""
     active: np.ndarray
@@ -87,7 +92,7 @@ class CutEvent:
     edge: tuple[str, str]
     """``(c_t, c_{t+1})``."""
     planned: bool
-    """A planned perturbation of a per-free episode was cut (Algorithm 2), rather than the
+    """A planned perturbation of a per-free episode was cut (Algorithm 2), rather than a
     deleted edge of a per-based one hit."""
     perturbation: Perturbation | None = None
     """For a planned cut: Algorithm 1's perturbation, with the perturbation-aware path."""
@@ -148,7 +153,7 @@ class TrainEnv:
 
 
 class _Episode:
-    __slots__ = ("item", "entry", "nav", "T", "pos", "heading", "path", "ended", "deleted",
+    __slots__ = ("item", "entry", "nav", "T", "pos", "heading", "path", "ended", "blocked",
                  "plan", "ref", "on_ref", "goal_row", "goal", "cuts")
 
     def __init__(self, env: TrainEnv, item: Item, plan: Perturbation | None):
@@ -167,17 +172,20 @@ class _Episode:
     def _set_graph(self, nav: NavEpisode) -> None:
         T = self.T
         self.nav = nav
-        e = nav.deleted_edge
-        self.deleted = None if e is None else (T.index[e[0]], T.index[e[1]])
+        # viewpoint -> the viewpoints a deleted edge joins it to (every deleted edge, both ways)
+        blocked: dict[int, set[int]] = {}
+        for u, v in nav.deleted_edges:
+            i, j = T.index[u], T.index[v]
+            blocked.setdefault(i, set()).add(j)
+            blocked.setdefault(j, set()).add(i)
+        self.blocked = {i: frozenset(js) for i, js in blocked.items()}
         self.ref = [T.index[v] for v in nav.reference]
         self.goal = T.index[nav.goal]
         self.goal_row = nav.distances.row(self.goal)
 
-    def blocked_node(self) -> int | None:
-        d = self.deleted
-        if d is None:
-            return None
-        return d[1] if self.pos == d[0] else d[0] if self.pos == d[1] else None
+    def blocked_nodes(self) -> frozenset[int]:
+        """The neighbours of the agent's viewpoint that a deleted edge leads to."""
+        return self.blocked.get(self.pos, frozenset())
 
     def trigger_node(self) -> int | None:
         p = self.plan
@@ -239,9 +247,9 @@ class NavBatch:
                 f[:, GEO_DIM:] = g.image
             valid[b, 1 : n + 1] = True
             cands.append(g.nodes)
-            x = e.blocked_node()
-            if x is not None:
-                blocked[b, 1 + int(np.flatnonzero(g.nodes == x)[0])] = True
+            xs = e.blocked_nodes()
+            if xs:
+                blocked[b, 1 : n + 1] = np.isin(g.nodes, list(xs))
             y = e.trigger_node()
             if y is not None:
                 trigger[b, 1 + int(np.flatnonzero(g.nodes == y)[0])] = True
@@ -273,12 +281,13 @@ class NavBatch:
         return out
 
     def cut(self, b: int, action: int) -> CutEvent:
-        """The agent of episode ``b`` chose ``action`` along a deleted edge or a planned cut:
-        record the event and, for a planned cut, delete the edge for the rest of the episode."""
+        """The agent of episode ``b`` chose ``action`` along a deleted edge (any of them) or a
+        planned cut: record the event and, for a planned cut, delete the edge for the rest of
+        the episode."""
         e = self.episodes[b]
         node = int(self._cands[b][action - 1])
         edge = (e.T.nodes[e.pos], e.T.nodes[node])
-        if e.blocked_node() == node:
+        if node in e.blocked_nodes():
             e.cuts += 1
             return CutEvent(b, len(e.path) - 1, edge, False)
         if e.trigger_node() != node:
@@ -310,9 +319,9 @@ class NavBatch:
             if not 1 <= a <= len(self._cands[b]):
                 raise ValueError(f"{e.item.instr_id}: action {a} is not a candidate")
             node = int(self._cands[b][a - 1])
-            if e.blocked_node() == node:
+            if node in e.blocked_nodes():
                 raise RuntimeError(
-                    f"{e.item.instr_id}: a move along the deleted edge "
+                    f"{e.item.instr_id}: a move along a deleted edge "
                     f"({e.T.nodes[e.pos]}, {e.T.nodes[node]})"
                 )
             before = e.goal_row[e.pos]

@@ -4,7 +4,9 @@ One **iteration** is one update on a minibatch:
 
 1. ``batch_size`` R2R instructions (shuffled epochs), and - except for ``baseline`` - up to
    ``pool_batch_size`` perturbed items from the pool: every PP-R2R train episode from the start
-   (``non-progressive``), or the growing pool of Algorithm 2 (``progressive``, ``proper``);
+   (``non-progressive``; with every deleted edge of an episode of a ``--deletions K``
+   dataset), or the growing pool of Algorithm 2 (``progressive``, ``proper``; one online cut
+   per rollout, whatever the dataset's ``K``, with the ground truth of ``gt_policy``);
 2. a teacher-forced rollout along each item's reference (the perturbation-aware path for a
    perturbed item): ``L_IL`` (Eq. 6), and the encodings ``e_g`` / ``e_og``; for ``proper`` also
    along the perturbation-aware paths of the same trajectories (``e_og`` of an R2R item and
@@ -15,6 +17,10 @@ One **iteration** is one update on a minibatch:
    perturbed trajectory is offered to the pool;
 4. ``L = L_RL + 0.2 L_IL (+ L_f + L_p for proper)`` (Eq. 8), one Adam step, and the pool takes
    the iteration's new items (Algorithm 2, line 8).
+
+``gt_policy`` (the ground-truth policy of the Algorithm 2 pool and of the intra-negatives)
+defaults to the dataset's (manifest ``config.gt_policy``, ``rejoin`` where it has none; the
+demo sample is built with the one given); the run's ``config.json`` records the policy used.
 
 The run directory holds ``config.json``, ``vocab.json``, ``log.jsonl`` (one line per iteration),
 ``checkpoints/`` (``last.pt``, and ``iter_NNNNNN.pt`` every ``save_every`` iterations),
@@ -28,7 +34,7 @@ import math
 import random
 import shutil
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Iterable, Iterator, Sequence, TypeVar
 
@@ -37,9 +43,9 @@ import numpy as np
 from pp_r2r.connectivity import ConnectivityStore
 from pp_r2r.errors import TrainError
 from pp_r2r.jsonio import dumps_data, dumps_meta, read_entries
+from pp_r2r.perturb import POLICIES
 from pp_r2r.train import LAMBDA_F, LAMBDA_IL, LAMBDA_P, TAU, VARIANTS, require_torch
-from pp_r2r.train.augment import (PerturbationTable, PerturbedPool, PoolRecord,
-                                  plan_perturbations, perturbed_item)
+from pp_r2r.train.augment import PerturbationTable, PerturbedPool, PoolRecord, plan_perturbations
 from pp_r2r.train.data import EVAL_SPLITS, Item, Sources, make_items, read_items, resolve_sources
 
 __all__ = ["TrainConfig", "TrainResult", "train", "evaluate_agent", "load_agent",
@@ -83,6 +89,9 @@ class TrainConfig:
     eval_batch_size: int = 64
     eval_limit: int | None = None
     """Score only the first N entries of each evaluation split (``None``: all)."""
+    gt_policy: str | None = None
+    """Ground-truth policy of the Algorithm 2 pool (:data:`pp_r2r.perturb.POLICIES`);
+    ``None``: the dataset's. :func:`train` records the one it used in ``config.json``."""
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
@@ -100,6 +109,9 @@ class TrainConfig:
             raise ValueError("perturb_prob must lie in [0, 1]")
         if not self.tau > 0:
             raise ValueError("tau must be positive")
+        if self.gt_policy is not None and self.gt_policy not in POLICIES:
+            raise ValueError(f"gt_policy must be one of {', '.join(POLICIES)}, not "
+                             f"{self.gt_policy!r}")
 
     @property
     def uses_pool(self) -> bool:
@@ -204,7 +216,8 @@ class _Trainer:
             features = read_features(config.features, scans)
         store = ConnectivityStore(sources.connectivity)
         self.env = TrainEnv(store, features)
-        self.table = PerturbationTable(store, sources.radius_per_scan)
+        self.table = PerturbationTable(store, sources.radius_per_scan,
+                                       config.gt_policy or sources.gt_policy)
         if config.variant == "non-progressive":
             f = sources.pp_r2r_file("train")
             self.pool = PerturbedPool(read_items(f))
@@ -226,12 +239,12 @@ class _Trainer:
         out = []
         for it in items:
             base = _r2r_item(it)
-            per = [p for p in self.table.of(base.entry) if not (exclude_own and p.step == it.step)]
+            per = [p for p in self.table.of(base.entry)
+                   if not (exclude_own and p.step in it.steps)]
             if len(per) > k:
                 pick = sorted(self.rng.choice(len(per), size=k, replace=False).tolist())
                 per = [per[i] for i in pick]
-            r = self.table.radius(base.entry["scan"])
-            out.append([perturbed_item(base, p, r) for p in per])
+            out.append([self.table.item(base, p) for p in per])
         return out
 
     def iteration(self, n: int) -> dict:
@@ -272,7 +285,7 @@ class _Trainer:
                 planned += 1
                 cut_rows.add(ev.index)
                 it = main[ev.index]
-                new = perturbed_item(it, ev.perturbation, self.table.radius(it.entry["scan"]))
+                new = self.table.item(it, ev.perturbation)
                 self.pool.offer(new, PoolRecord(n, it.instr_id, tuple(path), ev.edge[1]))
             else:
                 blocked += 1
@@ -445,6 +458,8 @@ def train(config: TrainConfig, out: str | Path, *, force: bool = False,
     Parameters
     ----------
     config : TrainConfig
+        A ``gt_policy`` of ``None`` becomes the dataset's (``rejoin`` for the demo sample);
+        ``config.json``, the checkpoints and ``results.json`` record the policy used.
     out : path
         The run directory (created; an existing run there is replaced only with ``force``).
     force : bool
@@ -475,7 +490,8 @@ def train(config: TrainConfig, out: str | Path, *, force: bool = False,
     _prepare_dir(run_dir, force)
     start = time.perf_counter()
     sources = resolve_sources(config.data, config.r2r, config.connectivity,
-                              work_dir=run_dir / "data")
+                              work_dir=run_dir / "data", gt_policy=config.gt_policy)
+    config = replace(config, gt_policy=config.gt_policy or sources.gt_policy)
     (run_dir / "config.json").write_bytes(dumps_meta(
         {"config": config.to_json(), "sources": sources.to_json()}))
     trainer = _Trainer(config, sources, run_dir, progress)
