@@ -312,3 +312,47 @@ def test_killed_build_leaves_no_dataset(tmp_path):
 def test_demo_files_are_generated():
     """pp_r2r/demo_data is exactly what generate_demo() writes (python -m pp_r2r.demo)."""
     assert tree_bytes(DEMO_DIR) == generate_demo()
+
+
+@pytest.mark.parametrize("id_field", ["path_id", "instr_id"])
+def test_split_and_table_bytes_are_orjson_of_the_entries(tmp_path, id_field):
+    """The build assembles each line from pieces serialised once per path and once per entry;
+    the bytes must be exactly orjson's of the entry and of the table record."""
+    from pp_r2r.build import episode_entry, new_id
+    from pp_r2r.connectivity import ConnectivityStore
+    from pp_r2r.perturb import Perturber
+
+    conn = tmp_path / "connectivity"
+    write_scan(conn, "house", HOUSE, HOUSE_EDGES)
+    entries = [  # odd key orders, no distance, unicode, nested values, a repeated path
+        {"path": ["a", "b", "c", "d"], "scan": "house", "path_id": 4, "instr_id": "4_0",
+         "instructions": ["Gehe geradeaus \u2192 T\u00fcr", "\"quoted\"\n"], "x": {"y": [1.5, None]}},
+        {"instr_id": "5_1", "scan": "house", "path": ["e", "f", "g"], "path_id": 5,
+         "distance": 2.0000000000000004, "heading": -0.1},
+        {"scan": "house", "path": ["a", "b", "c", "d"], "instr_id": "6_2", "path_id": 6,
+         "distance": 3, "instructions": []},
+        {"scan": "house", "path": ["d", "t"], "instr_id": "7_0", "path_id": 7},
+    ]
+    f = tmp_path / "R2R_train.jsonl"
+    f.write_bytes(b"".join(orjson.dumps(e) + b"\n" for e in entries))
+    r = build_dataset(conn, [AnnotationFile("train", f)], tmp_path / "out", radius="none",
+                      id_field=id_field)
+    sg = ConnectivityStore(conn).scan("house")
+    p = Perturber.from_scan(sg)
+    lines, records = [], []
+    for e in entries:
+        rows = p.evaluate_path(e["path"])
+        length = p.length(e["path"])
+        table = []
+        for t, (reason, q) in enumerate(rows):
+            nid = None
+            if q is not None:
+                lines.append(orjson.dumps(episode_entry(e, id_field, t, q, length, None)) + b"\n")
+                nid = new_id(e[id_field], t)
+            table.append({"step": t, "edge": e["path"][t:t + 2], "deletable": q is not None,
+                          "reason": reason, "new_path_id": nid})
+        records.append(orjson.dumps({"path_id": e[id_field], "scan": "house", "path": e["path"],
+                                     "steps": table}))
+    assert (r.directory / "R2R_train.jsonl").read_bytes() == b"".join(lines)
+    assert (r.directory / "deletable_edges" / "R2R_train.json").read_bytes() == (
+        b"[" + b",".join(records) + b"]\n")
