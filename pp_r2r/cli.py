@@ -202,6 +202,13 @@ def _stats_radius(ctx, param, value):
     callback=_stats_radius,
     help="For R2R files: none, mean, median or metres, as build [default: mean].",
 )
+@click.option("--deletions", "-k", type=click.IntRange(min=1), default=None,
+              help="For R2R files: edges deleted per episode, as build [default: 1].")
+@click.option("--consecutive", is_flag=True,
+              help="For R2R files, with --deletions K >= 2: as build.")
+@click.option("--gt-policy", type=click.Choice(["rejoin", "local-detour", "replan"]),
+              default=None,
+              help="For R2R files: the ground-truth policy, as build [default: rejoin].")
 @click.option(
     "--format",
     "fmt",
@@ -237,7 +244,8 @@ def _stats_radius(ctx, param, value):
     "pp-r2r[viz]).",
 )
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no notes on stderr.")
-def stats_command(inputs, connectivity, radius, fmt, table, compare, out, plot, quiet):
+def stats_command(inputs, connectivity, radius, deletions, consecutive, gt_policy, fmt, table,
+                  compare, out, plot, quiet):
     """Tables 1-3 of the paper, and more, for a dataset or for R2R files.
 
     Give a dataset directory (OUT/NAME/VERSION, as build writes it), or
@@ -256,7 +264,9 @@ def stats_command(inputs, connectivity, radius, fmt, table, compare, out, plot, 
     from pp_r2r.stats import input_kind, stats_report
 
     try:
-        if input_kind(inputs, connectivity, radius) != "dataset" and plot is not None:
+        kind = input_kind(inputs, connectivity, radius, deletions=deletions,
+                          consecutive=consecutive or None, gt_policy=gt_policy)
+        if kind != "dataset" and plot is not None:
             raise ValueError("--plot needs a dataset directory (build the R2R files first)")
     except ValueError as err:
         raise click.UsageError(str(err)) from None
@@ -267,6 +277,9 @@ def stats_command(inputs, connectivity, radius, fmt, table, compare, out, plot, 
             inputs,
             connectivity=connectivity,
             radius=radius,
+            deletions=deletions,
+            consecutive=consecutive or None,
+            gt_policy=gt_policy,
             fmt=fmt,
             table=table,
             compare=compare,

@@ -38,6 +38,46 @@ Detours (beyond the paper; per episode, episode ``t`` of original path ``p``)
 Summaries
     Every mean comes with the count, minimum, median and maximum (:func:`summary`); shares are
     percentages (0-100) with their count (:func:`share`).
+
+Several deleted edges (``pp-r2r build --deletions K``, ``K >= 2``)
+-----------------------------------------------------------------
+The paper's tables are for ``K = 1``; for a ``K = 1`` dataset every number, title and byte of
+the output is as above. For ``K >= 2`` (every ``--gt-policy``, with or without
+``--consecutive``; read from the manifest's ``config.deletions``, ``consecutive`` and
+``gt_policy``) each table's title names the setting, ``config`` carries it, and:
+
+Perturbable path
+    A path with at least one episode, i.e. one *qualifying set*: a candidate set of ``K``
+    deletable steps (every ``K``-subset of them, or only runs with ``--consecutive``) whose
+    joint removal keeps the goal reachable from each cut point (the manifest's
+    ``num_perturbable_paths``). Its ``k`` is then at least ``K``.
+Table 1
+    Unchanged in meaning: PP-R2R steps and distance are over every episode, each with its
+    ``K`` deletions.
+Table 2
+    ``k`` still counts Algorithm 1's deletable steps (each deletable on its own) of each
+    perturbable path. Added, ``sets``: the qualifying sets per perturbable path (summary,
+    histogram and the shares of paths with ``1``, ``2-3``, ``4-7``, ``8-15`` and ``16+`` sets,
+    :data:`SET_BINS`), the candidate sets considered over all paths of the split (the records'
+    ``sets`` in the deletable-edge table), the share of them the joint rule rejected (by
+    reason: the manifest's ``sets_rejected``) and the paths with deletable steps but no
+    qualifying set (``paths_skipped.no_deletion_set``).
+Table 3
+    A path counts for a third when one of its *deleted* steps (a step of one of its episodes'
+    sets) lies in it (for ``K = 1`` every deletable step is deleted by its own episode, so this
+    is the rule above). Added, ``deleted_steps``: every deleted step of every episode (``K`` per
+    episode) by the thirds it lies in (a step across a boundary counts in both).
+Detours
+    One episode may take fewer than ``K`` detours (a rejoin or replan detour can pass a later
+    deleted step). The rejoin offset (``rejoin_index - step``), rejoin next / goal and
+    backtracking are per *detour*; a detour backtracks when it passes through a viewpoint the
+    perturbation-aware path had already left before the detour's start (the original path
+    before the first cut, earlier detours included). For ``K = 1`` a detour is an episode and
+    these are the definitions above. Added: ``detours`` (their number), detours per episode,
+    and ``detour_length``, the length of each detour in metres.
+Comparison with the paper
+    Only Table 1's R2R cells (the input paths) mean the same for ``K >= 2``; every other row
+    is kept with ``comparable: false`` and no difference or match.
 """
 
 from __future__ import annotations
@@ -56,6 +96,7 @@ from typing import Callable, Iterable, Sequence, TypeVar
 import orjson
 
 from pp_r2r._version import __version__
+from pp_r2r.cuts import Cuts, cuts_of
 from pp_r2r.errors import InputError, OutputError
 from pp_r2r.jsonio import dumps_meta, read_entries, sha256_bytes, write_atomic
 from pp_r2r.paper import PUBLISHED
@@ -65,9 +106,13 @@ __all__ = [
     "STATS_SCHEMA_VERSION",
     "PARTS",
     "BINS",
+    "SET_BINS",
     "TABLES",
     "FORMATS",
     "TABLE3_DEFINITION",
+    "TABLE3_DEFINITION_MULTI",
+    "SETS_DEFINITION",
+    "DETOURS_DEFINITION_MULTI",
     "CSV_COLUMNS",
     "NA",
     "DisplayTable",
@@ -76,6 +121,8 @@ __all__ = [
     "share",
     "histogram",
     "deletable_bin",
+    "set_bin",
+    "deletion_setting",
     "viewpoint_thirds",
     "step_thirds",
     "dataset_stats",
@@ -102,6 +149,9 @@ PARTS = ("beginning", "middle", "end")
 """The thirds of a path, in path order."""
 BINS = ("1-2", "3-4", "5+")
 """Table 2's classes of ``k``, the number of deletable steps of a perturbable path."""
+SET_BINS = ("1", "2-3", "4-7", "8-15", "16+")
+"""``--deletions K >= 2``: classes of the number of qualifying deletion sets of a perturbable
+path, doubling in width."""
 TABLES = ("1", "2", "3", "detours", "scans", "all")
 """What ``--table`` selects: the paper's Tables 1-3, the detour statistics, the per-scan counts."""
 FORMATS = ("markdown", "csv", "latex", "json")
@@ -112,6 +162,28 @@ TABLE3_DEFINITION = (
     "path; a step (edge) lies in every third that holds one of its two viewpoints; a path counts "
     "for a third when one of its deletable steps lies in it. For 6 viewpoints the thirds are "
     "viewpoints 1-2, 3-4 and 5-6, as in the paper's footnote."
+)
+
+TABLE3_DEFINITION_MULTI = (
+    "Thirds as for one deletion: viewpoint i (0-based) of an n-viewpoint path lies in third "
+    "floor((6i+3)/(2n)) and a step in every third that holds one of its two viewpoints. With "
+    "K deletions a path counts for a third when one of its deleted steps (a step of one of its "
+    "episodes' sets) lies in it; deleted steps: every deleted step of every episode, counted in "
+    "each third it lies in (shares of all deleted steps, so they add up to 100% or more)."
+)
+SETS_DEFINITION = (
+    "Candidate sets: every set of K deletable steps of a path (with --consecutive only runs of "
+    "K consecutive steps); a set qualifies when, with all its K edges removed, the goal stays "
+    "reachable from each cut point, and gives one episode. Qualifying sets are counted per "
+    "perturbable path (a path with one at least); candidate and rejected sets over every path "
+    "of the split."
+)
+DETOURS_DEFINITION_MULTI = (
+    "With K deletions an episode takes one detour per deleted step its ground truth meets (a "
+    "rejoin or replan detour may pass later deleted steps, so there may be fewer than K). "
+    "Rejoin offset, rejoin next / goal and backtracking are per detour; a detour backtracks "
+    "when it passes through a viewpoint the perturbation-aware path had left before the "
+    "detour's start. Detour length: metres of each detour."
 )
 
 _SECTIONS = {"1": "table1", "2": "table2", "3": "table3", "detours": "detours"}
@@ -176,6 +248,32 @@ def deletable_bin(k: int) -> str:
     return BINS[0] if k <= 2 else BINS[1] if k <= 4 else BINS[2]
 
 
+def set_bin(n: int) -> str:
+    """The class of a perturbable path with ``n >= 1`` qualifying deletion sets (:data:`SET_BINS`).
+
+    >>> [set_bin(n) for n in (1, 2, 3, 4, 7, 8, 15, 16, 45)]
+    ['1', '2-3', '2-3', '4-7', '4-7', '8-15', '8-15', '16+', '16+']
+    """
+    if n < 1:
+        raise ValueError(f"a perturbable path has at least one qualifying set, not {n}")
+    return SET_BINS[min(n.bit_length() - 1, len(SET_BINS) - 1)]
+
+
+def deletion_setting(config: dict) -> tuple[int, bool, str]:
+    """``(K, consecutive, gt_policy)`` of a manifest's (or a statistics') ``config``.
+
+    Datasets built before ``--deletions`` and ``--gt-policy`` existed are ``K = 1``, not
+    consecutive, ``rejoin``.
+
+    >>> deletion_setting({"radius": "none"})
+    (1, False, 'rejoin')
+    >>> deletion_setting({"deletions": 3, "consecutive": True, "gt_policy": "replan"})
+    (3, True, 'replan')
+    """
+    return (config.get("deletions", 1), bool(config.get("consecutive", False)),
+            config.get("gt_policy", "rejoin"))
+
+
 def viewpoint_thirds(n: int) -> list[str]:
     """The third (beginning, middle, end) of each viewpoint of an ``n``-viewpoint path.
 
@@ -238,8 +336,13 @@ def _field(obj: dict, key: str, kind: str, where: str, prefix: str = ""):
     return value
 
 
-def _check_record(rec, where: str) -> list[int]:
-    """The deletable steps of one deletable-edge record, after checking its fields."""
+def _check_record(rec, where: str, k: int = 1) -> tuple[list[int], list[tuple]]:
+    """The deletable steps of one deletable-edge record and its candidate sets.
+
+    The candidate sets are ``(steps, reason)`` pairs, ``reason`` ``None`` for a qualifying set:
+    for ``k = 1`` one ``((t,), None)`` per deletable step ``t``, for ``k >= 2`` the record's
+    ``sets``, after checking them (``k`` increasing steps, each deletable).
+    """
     if not isinstance(rec, dict):
         raise InputError(f"{where}: expected an object, got {type(rec).__name__}")
     _field(rec, "scan", "string", where)
@@ -252,25 +355,72 @@ def _check_record(rec, where: str) -> list[int]:
             f"{where}: field 'steps' has {len(steps)} items for a path of {len(path)} viewpoints"
         )
     deletable = []
-    for k, s in enumerate(steps):
+    for n, s in enumerate(steps):
         if not isinstance(s, dict):
-            raise InputError(f"{where}: field 'steps[{k}]' is not an object")
-        if _field(s, "step", "integer", where, f"steps[{k}].") != k:
-            raise InputError(f"{where}: field 'steps[{k}].step' is {s['step']}, expected {k}")
-        if _field(s, "deletable", "boolean", where, f"steps[{k}]."):
-            deletable.append(k)
-    return deletable
+            raise InputError(f"{where}: field 'steps[{n}]' is not an object")
+        if _field(s, "step", "integer", where, f"steps[{n}].") != n:
+            raise InputError(f"{where}: field 'steps[{n}].step' is {s['step']}, expected {n}")
+        if _field(s, "deletable", "boolean", where, f"steps[{n}]."):
+            deletable.append(n)
+    if k == 1:
+        return deletable, [((t,), None) for t in deletable]
+    ok = set(deletable)
+    candidates = []
+    for n, c in enumerate(_field(rec, "sets", "list", where)):
+        if not isinstance(c, dict):
+            raise InputError(f"{where}: field 'sets[{n}]' is not an object")
+        ts = _field(c, "steps", "list", where, f"sets[{n}].")
+        if (len(ts) != k or not all(_is(t, "integer") for t in ts)
+                or any(b <= a for a, b in zip(ts, ts[1:]))):
+            raise InputError(
+                f"{where}: field 'sets[{n}].steps' is {ts}, expected {k} increasing step numbers "
+                f"(the manifest's config.deletions is {k})"
+            )
+        bad = next((t for t in ts if t not in ok), None)
+        if bad is not None:
+            raise InputError(
+                f"{where}: field 'sets[{n}].steps' holds step {bad}, which field 'steps' does not "
+                "mark deletable"
+            )
+        reason = c.get("reason")
+        if reason is not None and not isinstance(reason, str):
+            raise InputError(f"{where}: field 'sets[{n}].reason' is neither null nor a string")
+        candidates.append((tuple(ts), reason))
+    return deletable, candidates
 
 
-def _check_episode(e, where: str) -> None:
+def _episode_cuts(e, where: str) -> Cuts:
+    """The :class:`~pp_r2r.cuts.Cuts` of one episode, after checking the fields used."""
     if not isinstance(e, dict):
         raise InputError(f"{where}: expected an object, got {type(e).__name__}")
     for key, kind in (("path", "list"), ("distance", "number"), ("original_path", "list"),
                       ("original_distance", "number"), ("perturbation", "object")):
         _field(e, key, kind, where)
     p = e["perturbation"]
-    for key, kind in (("step", "integer"), ("rejoin_index", "integer"), ("detour", "list")):
-        _field(p, key, kind, where, "perturbation.")
+    pre = "perturbation."
+    if "steps" in p:  # several deletions (pp_r2r.cuts)
+        ts = _field(p, "steps", "list", where, pre)
+        if not ts or not all(_is(t, "integer") for t in ts):
+            raise InputError(f"{where}: field 'perturbation.steps' is not a list of step numbers")
+        _field(p, "deleted_edges", "list", where, pre)
+        _field(p, "nearest_alternatives", "list", where, pre)
+        for n, d in enumerate(_field(p, "detours", "list", where, pre)):
+            if not isinstance(d, dict):
+                raise InputError(f"{where}: field 'perturbation.detours[{n}]' is not an object")
+            for key, kind in (("step", "integer"), ("rejoin_index", "integer"),
+                              ("rejoin_node", "string"), ("path", "list"), ("length", "number")):
+                _field(d, key, kind, where, f"{pre}detours[{n}].")
+        if "radius" not in p:
+            raise InputError(f"{where}: field 'perturbation.radius' is missing")
+    else:
+        for key, kind in (("step", "integer"), ("rejoin_index", "integer"), ("detour", "list"),
+                          ("deleted_edge", "list"), ("rejoin_node", "string"),
+                          ("detour_length", "number")):
+            _field(p, key, kind, where, pre)
+    try:
+        return cuts_of(p)
+    except (KeyError, TypeError, ValueError) as err:
+        raise InputError(f"{where}: field 'perturbation' is malformed ({err!r})") from err
 
 
 def _schema_path(err) -> str:
@@ -353,16 +503,19 @@ class _GraphLengths:
 
 
 def _split_stats(
-    split: dict, directory: Path, lengths, unknown_in: list[str]
+    split: dict, directory: Path, lengths, unknown_in: list[str], deletions: int = 1
 ) -> tuple[dict, list]:
-    """One split's sections and its records as ``(scan, k, episodes)`` for the per-scan table."""
+    """One split's sections, and ``(scan, episodes)`` per record for the per-scan table.
+
+    ``deletions`` is the build's number of deletions per episode (the manifest's
+    ``config.deletions``, ``K``); the module's Definitions say what changes from ``K = 2`` on.
+    """
     name = split["name"]
     efile = directory / split["file"]
     ofile = directory / split["deletable_edges"]["file"]
     records = read_entries(ofile)
     episodes = read_entries(efile)
-    for j, e in enumerate(episodes):
-        _check_episode(e, f"{efile}: entry {j}")
+    cuts = [_episode_cuts(e, f"{efile}: entry {j}") for j, e in enumerate(episodes)]
 
     mpath = directory / "manifest.json"
     if len(records) != split["num_input_paths"] or len(episodes) != split["num_examples"]:
@@ -373,29 +526,34 @@ def _split_stats(
             "(pp-r2r validate tells where)"
         )
 
-    # Episodes follow their input paths in order, one per deletable step: match them by
-    # position, so that any id scheme (integer, string, none) works.
-    r2r_steps, r2r_dist, ks, per_scan = [], [], [], []
+    # Episodes follow their input paths in order, one per qualifying set (one per deletable
+    # step for k = 1) in the table's order: match them by position, so that any id scheme
+    # (integer, string, none) works.
+    r2r_steps, r2r_dist, ks, n_sets, per_scan = [], [], [], [], []
     parts_hit: Counter = Counter()
-    unknown = 0
+    step_parts: Counter = Counter()
+    rejected: Counter = Counter()
+    n_candidates = n_deleted = without_set = unknown = 0
     j = 0
     for i, rec in enumerate(records):
         where = f"{ofile}: entry {i}"
-        deletable = _check_record(rec, where)
-        mine = episodes[j : j + len(deletable)]
-        for n, (e, t) in enumerate(zip(mine, deletable)):
-            if e["perturbation"]["step"] != t or e["original_path"] != rec["path"]:
+        deletable, candidates = _check_record(rec, where, deletions)
+        qualifying = [ts for ts, reason in candidates if reason is None]
+        mine = episodes[j : j + len(qualifying)]
+        for n, (e, ts) in enumerate(zip(mine, qualifying)):
+            if cuts[j + n].steps != ts or e["original_path"] != rec["path"]:
+                what = f"step {ts[0]}" if deletions == 1 else f"steps {list(ts)}"
                 raise InputError(
-                    f"{efile}: entry {j + n}: expected the episode of step {t} of {ofile.name} "
+                    f"{efile}: entry {j + n}: expected the episode of {what} of {ofile.name} "
                     f"entry {i} - the split file and its deletable-edge table disagree "
                     "(pp-r2r validate tells where)"
                 )
-        if len(mine) < len(deletable):
+        if len(mine) < len(qualifying):
             raise InputError(
                 f"{efile}: ends before the episodes of {ofile.name} entry {i} - the split file "
                 "and its deletable-edge table disagree (pp-r2r validate tells where)"
             )
-        j += len(deletable)
+        j += len(qualifying)
         path = rec["path"]
         r2r_steps.append(len(path))
         if mine:
@@ -404,27 +562,71 @@ def _split_stats(
             r2r_dist.append(lengths(rec["scan"], path, where))
         else:
             unknown += 1
-        per_scan.append((rec["scan"], len(deletable)))
-        if deletable:
+        per_scan.append((rec["scan"], len(qualifying)))
+        if deletions > 1:
+            n_candidates += len(candidates)
+            rejected.update(reason for _, reason in candidates if reason is not None)
+            without_set += bool(deletable) and not qualifying
+        if qualifying:
             ks.append(len(deletable))
+            n_sets.append(len(qualifying))
             thirds = step_thirds(len(path))
-            parts_hit.update({p for t in deletable for p in thirds[t]})
+            parts_hit.update({p for ts in qualifying for t in ts for p in thirds[t]})
+            if deletions > 1:
+                for ts in qualifying:
+                    n_deleted += len(ts)
+                    for t in ts:
+                        step_parts.update(thirds[t])
     if j != len(episodes):
+        what = "deletable step" if deletions == 1 else "qualifying set"
         raise InputError(
-            f"{efile}: entry {j}: no deletable step of {ofile.name} left for it - the split file "
+            f"{efile}: entry {j}: no {what} of {ofile.name} left for it - the split file "
             "and its deletable-edge table disagree (pp-r2r validate tells where)"
         )
     if len(ks) != split["num_perturbable_paths"]:
+        what = "a deletable step" if deletions == 1 else "a qualifying set"
         raise InputError(
             f"{mpath}: split '{name}': num_perturbable_paths is {split['num_perturbable_paths']}, "
-            f"but {ofile.name} has {len(ks)} paths with a deletable step"
+            f"but {ofile.name} has {len(ks)} paths with {what}"
         )
+    if deletions > 1:
+        recorded = split.get("sets_rejected", {})
+        if recorded != dict(rejected):
+            raise InputError(
+                f"{mpath}: split '{name}': field 'sets_rejected' is {recorded}, but the sets of "
+                f"{ofile.name} reject {dict(sorted(rejected.items()))} - the directory is "
+                "inconsistent (pp-r2r validate tells where)"
+            )
+        recorded = split["paths_skipped"].get("no_deletion_set", 0)
+        if recorded != without_set:
+            raise InputError(
+                f"{mpath}: split '{name}': field 'paths_skipped.no_deletion_set' is {recorded}, "
+                f"but {ofile.name} has {without_set} paths with deletable steps and no "
+                "qualifying set"
+            )
     if unknown:
         unknown_in.append(f"{name} {unknown} of {len(records)}")
 
     extra_steps = [len(e["path"]) - len(e["original_path"]) for e in episodes]
-    offsets = [e["perturbation"]["rejoin_index"] - e["perturbation"]["step"] for e in episodes]
-    n_ep = len(episodes)
+    offsets, detour_lengths, per_episode = [], [], []
+    at_goal = backtracking = 0
+    for j, (e, c) in enumerate(zip(episodes, cuts)):
+        original, walked, pos = e["original_path"], [], 0
+        per_episode.append(len(c.detours))
+        for n, d in enumerate(c.detours):
+            if d.step < pos:
+                raise InputError(
+                    f"{efile}: entry {j}: field 'perturbation.detours[{n}].step' is {d.step}, "
+                    f"before the previous detour's rejoin index {pos}"
+                )
+            walked.extend(original[pos : d.step])
+            offsets.append(d.rejoin_index - d.step)
+            detour_lengths.append(d.length)
+            at_goal += d.rejoin_index == len(original) - 1
+            backtracking += not set(d.path[1:]).isdisjoint(walked)
+            walked.extend(d.path[:-1])
+            pos = d.rejoin_index
+    n_ep, n_det = len(episodes), len(offsets)
     sections = {
         "table1": {
             "r2r": {
@@ -453,15 +655,32 @@ def _split_stats(
             "extra_metres": summary(e["distance"] - e["original_distance"] for e in episodes),
             "rejoin_offset": summary(offsets),
             "rejoin_offset_histogram": histogram(offsets),
-            "rejoin_at_next": share(sum(o == 1 for o in offsets), n_ep),
-            "rejoin_at_goal": share(
-                sum(e["perturbation"]["rejoin_index"] == len(e["original_path"]) - 1
-                    for e in episodes),
-                n_ep,
-            ),
-            "backtracking": share(sum(_backtracks(e) for e in episodes), n_ep),
+            "rejoin_at_next": share(sum(o == 1 for o in offsets), n_det),
+            "rejoin_at_goal": share(at_goal, n_det),
+            "backtracking": share(backtracking, n_det),
         },
     }
+    if deletions > 1:
+        n_rejected = sum(rejected.values())
+        sections["table2"]["sets"] = {
+            "per_path": summary(n_sets),
+            "histogram": histogram(n_sets),
+            "bins": {b: share(sum(set_bin(n) == b for n in n_sets), len(n_sets))
+                     for b in SET_BINS},
+            "candidates": n_candidates,
+            "rejected": share(n_rejected, n_candidates),
+            "rejected_by_reason": dict(sorted(rejected.items())),
+            "paths_without_set": without_set,
+        }
+        sections["table3"]["deleted_steps"] = {
+            "count": n_deleted, **{p: share(step_parts[p], n_deleted) for p in PARTS}
+        }
+        sections["detours"].update({
+            "detours": n_det,
+            "detours_per_episode": summary(per_episode),
+            "detours_per_episode_histogram": histogram(per_episode),
+            "detour_length": summary(detour_lengths),
+        })
     out = {
         "name": name,
         "file": split["file"],
@@ -470,12 +689,6 @@ def _split_stats(
         "steps_rejected": split["steps_rejected"],
     }
     return out, per_scan
-
-
-def _backtracks(e: dict) -> bool:
-    """Whether the detour passes through a viewpoint of the path before ``v_t``."""
-    t = e["perturbation"]["step"]
-    return not set(e["perturbation"]["detour"][1:]).isdisjoint(e["original_path"][:t])
 
 
 def dataset_stats(directory: str | os.PathLike, *, connectivity=None) -> dict:
@@ -497,13 +710,17 @@ def dataset_stats(directory: str | os.PathLike, *, connectivity=None) -> dict:
         JSON-ready, valid against ``schemas/stats.schema.json``: ``source``, ``config``,
         ``splits`` (per split ``table1``, ``table2``, ``table3``, ``detours``), ``scans``,
         ``radius`` and ``notes`` (``{"table", "text"}``: what a table cannot show, and why).
+        For a ``--deletions K >= 2`` dataset ``config`` also holds ``deletions``,
+        ``consecutive`` and ``gt_policy``, and the sections the fields of the module's
+        Definitions (``table2.sets``, ``table3.deleted_steps``, the per-detour counts).
 
     Raises
     ------
     InputError
         The directory or a file in it is missing, not valid JSON, misses a field the statistics
         need (the message names the file, the entry and the field), or disagrees with the
-        manifest's counts.
+        manifest's counts (for ``K >= 2`` also its ``sets_rejected`` and
+        ``paths_skipped.no_deletion_set``).
     ConnectivityError
         A connectivity file is missing or malformed.
     """
@@ -511,11 +728,12 @@ def dataset_stats(directory: str | os.PathLike, *, connectivity=None) -> dict:
     manifest, raw, mpath = _read_manifest(directory)
     lengths = _GraphLengths(connectivity, manifest, mpath) if connectivity is not None else None
     unknown: list[str] = []
+    deletions, consecutive, policy = deletion_setting(manifest["config"])
     splits, scans = [], {}
     for split in manifest["splits"]:
-        stats, per_scan = _split_stats(split, directory, lengths, unknown)
+        stats, per_scan = _split_stats(split, directory, lengths, unknown, deletions)
         splits.append(stats)
-        for scan, k in per_scan:
+        for scan, made in per_scan:
             row = scans.setdefault(
                 scan, {"scan": scan, "splits": [], "num_input_paths": 0,
                        "num_perturbable_paths": 0, "num_episodes": 0}
@@ -523,8 +741,8 @@ def dataset_stats(directory: str | os.PathLike, *, connectivity=None) -> dict:
             if split["name"] not in row["splits"]:
                 row["splits"].append(split["name"])
             row["num_input_paths"] += 1
-            row["num_perturbable_paths"] += k > 0
-            row["num_episodes"] += k
+            row["num_perturbable_paths"] += made > 0
+            row["num_episodes"] += made
     per_scan_r = manifest["radius_per_scan"] or {}
     for row in scans.values():
         row["radius"] = per_scan_r.get(row["scan"])
@@ -537,6 +755,12 @@ def dataset_stats(directory: str | os.PathLike, *, connectivity=None) -> dict:
             + " paths): the dataset does not hold their length - pass --connectivity DIR to "
             "measure them on the graph"
         )})
+    config: dict = {"radius": setting}
+    definitions = {"table3": TABLE3_DEFINITION}
+    if deletions > 1:  # a K = 1 dataset's output stays as it was
+        config.update(deletions=deletions, consecutive=consecutive, gt_policy=policy)
+        definitions = {"table2": SETS_DEFINITION, "table3": TABLE3_DEFINITION_MULTI,
+                       "detours": DETOURS_DEFINITION_MULTI}
     return {
         "schema": STATS_SCHEMA_ID,
         "schema_version": STATS_SCHEMA_VERSION,
@@ -551,9 +775,9 @@ def dataset_stats(directory: str | os.PathLike, *, connectivity=None) -> dict:
                 for a in manifest["inputs"]["annotations"]
             ],
         },
-        "config": {"radius": setting},
+        "config": config,
         "tables": list(TABLES[:-1]),
-        "definitions": {"table3": TABLE3_DEFINITION},
+        "definitions": definitions,
         "splits": splits,
         "scans": [scans[s] for s in sorted(scans)],
         "radius": None if setting == "none" else summary(radii),
@@ -566,30 +790,48 @@ def r2r_stats(
     annotations: Sequence,
     *,
     radius: str | float = "mean",
+    deletions: int = 1,
+    consecutive: bool = False,
+    gt_policy: str = "rejoin",
     progress: Callable[[Iterable[T], str], Iterable[T]] = _identity,
 ) -> dict:
     """The statistics of the PP-R2R that R2R-format ``annotations`` give.
 
     Builds the dataset with :func:`pp_r2r.build.build_dataset` into a temporary folder (removed
     afterwards) and returns :func:`dataset_stats` of it, measured with ``connectivity``;
-    ``source.kind`` is then ``"r2r"``. ``radius`` is the build's (default ``mean``).
+    ``source.kind`` is then ``"r2r"``. ``radius``, ``deletions``, ``consecutive`` and
+    ``gt_policy`` are the build's (default ``mean``, the paper's one deletion, ``rejoin``).
     """
     from pp_r2r.build import build_dataset
 
     with tempfile.TemporaryDirectory(prefix="pp-r2r-stats-") as tmp:
-        result = build_dataset(connectivity, annotations, tmp, radius=radius, progress=progress)
+        result = build_dataset(connectivity, annotations, tmp, radius=radius,
+                               deletions=deletions, consecutive=consecutive,
+                               gt_policy=gt_policy, progress=progress)
         stats = dataset_stats(result.directory, connectivity=connectivity)
     stats["source"] = {"kind": "r2r", "annotations": stats["source"]["annotations"]}
     return stats
 
 
-def input_kind(inputs: Sequence[str], connectivity=None, radius=None) -> str:
+_BUILD_OPTIONS = ("--radius", "--deletions", "--consecutive", "--gt-policy")
+
+
+def input_kind(
+    inputs: Sequence[str],
+    connectivity=None,
+    radius=None,
+    *,
+    deletions: int | None = None,
+    consecutive: bool | None = None,
+    gt_policy: str | None = None,
+) -> str:
     """``"dataset"`` or ``"r2r"``: what ``pp-r2r stats`` was given.
 
     One input and no ``connectivity`` is a dataset directory; with ``connectivity``, one input
     that is a directory is a dataset directory (the graphs then give the lengths of paths that
     were not perturbed), anything else R2R-format files. ``ValueError`` for a combination that
-    makes no sense (a usage error).
+    makes no sense (a usage error): the build options ``radius``, ``deletions``,
+    ``consecutive`` and ``gt_policy`` (``None``: not given) apply to R2R input only.
     """
     if not inputs:
         raise ValueError("give a dataset directory, or --connectivity DIR and R2R files")
@@ -607,6 +849,13 @@ def input_kind(inputs: Sequence[str], connectivity=None, radius=None) -> str:
             "--radius applies to R2R input only; a dataset directory keeps the radius it was "
             "built with"
         )
+    given = [o for o, v in zip(_BUILD_OPTIONS[1:], (deletions, consecutive, gt_policy))
+             if v is not None]
+    if kind == "dataset" and given:
+        raise ValueError(
+            f"{', '.join(given)} {'applies' if len(given) == 1 else 'apply'} to R2R input "
+            "only; a dataset directory keeps the setting it was built with (manifest config)"
+        )
     return kind
 
 
@@ -615,15 +864,25 @@ def collect_stats(
     *,
     connectivity=None,
     radius: str | float | None = None,
+    deletions: int | None = None,
+    consecutive: bool | None = None,
+    gt_policy: str | None = None,
     progress: Callable[[Iterable[T], str], Iterable[T]] = _identity,
 ) -> dict:
-    """:func:`dataset_stats` or :func:`r2r_stats`, as :func:`input_kind` decides."""
+    """:func:`dataset_stats` or :func:`r2r_stats`, as :func:`input_kind` decides.
+
+    The build options (``None``: not given, the build's default) are for R2R input only.
+    """
     from pp_r2r.episodes import parse_annotation_arg
 
-    if input_kind(inputs, connectivity, radius) == "dataset":
+    kind = input_kind(inputs, connectivity, radius, deletions=deletions,
+                      consecutive=consecutive, gt_policy=gt_policy)
+    if kind == "dataset":
         return dataset_stats(inputs[0], connectivity=connectivity)
     sources = [parse_annotation_arg(a) for a in inputs]
-    return r2r_stats(connectivity, sources, radius=radius or "mean", progress=progress)
+    return r2r_stats(connectivity, sources, radius=radius or "mean",
+                     deletions=deletions or 1, consecutive=bool(consecutive),
+                     gt_policy=gt_policy or "rejoin", progress=progress)
 
 
 # --- selection and comparison ---------------------------------------------------------------
@@ -677,7 +936,13 @@ def compare_with_paper(stats: dict) -> list[dict]:
     ``published``, ``decimals`` (of the published value), ``difference`` (``computed -
     published``) and ``match`` (whether the computed value, rounded as the paper rounds, is
     the published one).
+
+    The paper's figures are for one deleted edge per episode. For a ``--deletions K >= 2``
+    dataset each row also has ``comparable``: true only for Table 1's R2R cells (the input
+    paths, the same whatever ``K``); the other rows keep ``computed`` and ``published`` but
+    have no ``difference`` and no ``match`` (``None``).
     """
+    multi = deletion_setting(stats["config"])[0] > 1
     by_name = {s["name"]: s for s in stats["splits"]}
     rows = []
     for p in PUBLISHED:
@@ -686,16 +951,21 @@ def compare_with_paper(stats: dict) -> list[dict]:
         if section is None:
             continue
         computed = _lookup(section, p.metric)
-        rows.append({
+        comparable = not multi or (p.table == "1" and p.metric.startswith("r2r."))
+        known = computed is not None and comparable
+        row = {
             "table": p.table,
             "split": p.split,
             "metric": p.metric,
             "computed": computed,
             "published": p.value,
             "decimals": p.decimals,
-            "difference": None if computed is None else computed - p.value,
-            "match": None if computed is None else _fixed(computed, p.decimals) == p.text,
-        })
+            "difference": computed - p.value if known else None,
+            "match": _fixed(computed, p.decimals) == p.text if known else None,
+        }
+        if multi:
+            row["comparable"] = comparable
+        rows.append(row)
     return rows
 
 
@@ -769,71 +1039,144 @@ def _signed(x: float, d: int) -> str:
     return _fixed(0, d) if float(text) == 0 else text
 
 
-def _table1(stats: dict) -> DisplayTable:
+def _setting(stats: dict) -> str:
+    """What a title adds for a ``--deletions K >= 2`` dataset (nothing for ``K = 1``).
+
+    >>> _setting({"config": {"radius": "none"}})
+    ''
+    >>> _setting({"config": {"deletions": 2, "consecutive": True, "gt_policy": "replan"}})
+    ' (K = 2 consecutive deletions per episode, ground truth replan)'
+    """
+    k, consecutive, policy = deletion_setting(stats["config"])
+    if k == 1:
+        return ""
+    kind = " consecutive" if consecutive else ""
+    return f" (K = {k}{kind} deletions per episode, ground truth {policy})"
+
+
+def _multi(stats: dict) -> bool:
+    return deletion_setting(stats["config"])[0] > 1
+
+
+def _table1(stats: dict) -> list[DisplayTable]:
     rows = []
     for s in stats["splits"]:
         r, p = s["table1"]["r2r"], s["table1"]["pp_r2r"]
         rows.append((s["name"], _count(r["trajectories"]), _stat(r["steps"], 1),
                      _stat(r["distance"], 1), _count(p["trajectories"]), _count(p["episodes"]),
                      _stat(p["steps"], 1), _stat(p["distance"], 1)))
-    return DisplayTable(
-        "1", "Table 1. R2R and PP-R2R: trajectories, steps and distance",
+    note = (_SUMMARY_NOTE + " Steps count viewpoints. R2R: every input path; PP-R2R paths: those "
+            "with a deletable step; PP-R2R steps and distance: over every perturbed episode.")
+    if _multi(stats):
+        k = deletion_setting(stats["config"])[0]
+        note = (_SUMMARY_NOTE + " Steps count viewpoints. R2R: every input path; PP-R2R "
+                f"paths: those with a qualifying set of K = {k} deletable steps; PP-R2R steps "
+                f"and distance: over every perturbed episode, each with its {k} deleted edges "
+                "(the paper's PP-R2R deletes one).")
+    return [DisplayTable(
+        "1", "Table 1. R2R and PP-R2R: trajectories, steps and distance" + _setting(stats),
         ("split", "R2R paths", "R2R steps", "R2R distance (m)", "PP-R2R paths",
          "PP-R2R episodes", "PP-R2R steps", "PP-R2R distance (m)"),
-        "lrrrrrrr", tuple(rows),
-        (_SUMMARY_NOTE + " Steps count viewpoints. R2R: every input path; PP-R2R paths: those "
-         "with a deletable step; PP-R2R steps and distance: over every perturbed episode.",),
-    )
+        "lrrrrrrr", tuple(rows), (note,),
+    )]
 
 
-def _table2(stats: dict) -> DisplayTable:
+def _table2(stats: dict) -> list[DisplayTable]:
     rows = []
     for s in stats["splits"]:
         t = s["table2"]
         rows.append((s["name"], _count(t["paths"]), _stat(t["deletable_steps"], 2),
                      *(_pct(t["bins"][b]) for b in BINS)))
-    return DisplayTable(
-        "2", "Table 2. Deletable steps per perturbable path",
-        ("split", "perturbable paths", "deletable steps", "1-2 (%)", "3-4 (%)", "5+ (%)"),
-        "lrrrrr", tuple(rows),
-        (_SUMMARY_NOTE + " Shares of perturbable paths with 1-2, 3-4 and 5 or more deletable "
-         "steps (the paper's 1-2 / 2-4 / 4-6).",),
-    )
+    note = (_SUMMARY_NOTE + " Shares of perturbable paths with 1-2, 3-4 and 5 or more deletable "
+            "steps (the paper's 1-2 / 2-4 / 4-6).")
+    if not _multi(stats):
+        return [DisplayTable(
+            "2", "Table 2. Deletable steps per perturbable path",
+            ("split", "perturbable paths", "deletable steps", "1-2 (%)", "3-4 (%)", "5+ (%)"),
+            "lrrrrr", tuple(rows), (note,),
+        )]
+    k = deletion_setting(stats["config"])[0]
+    setting = _setting(stats)
+    note += (f" Deletable steps are Algorithm 1's, each on its own; a perturbable path has a "
+             f"qualifying set of K = {k} of them, so at least {k}.")
+    sets = []
+    for s in stats["splits"]:
+        t = s["table2"]["sets"]
+        sets.append((s["name"], _count(s["table2"]["paths"]), _stat(t["per_path"], 2),
+                     *(_pct(t["bins"][b]) for b in SET_BINS), _count(t["candidates"]),
+                     _pct(t["rejected"]), _count(t["paths_without_set"])))
+    return [
+        DisplayTable(
+            "2", "Table 2. Deletable steps per perturbable path" + setting,
+            ("split", "perturbable paths", "deletable steps", "1-2 (%)", "3-4 (%)", "5+ (%)"),
+            "lrrrrr", tuple(rows), (note,),
+        ),
+        DisplayTable(
+            "2-sets", "Table 2b. Qualifying deletion sets per perturbable path" + setting,
+            ("split", "perturbable paths", "qualifying sets",
+             *(f"{b} (%)" for b in SET_BINS), "candidate sets", "rejected (%)",
+             "paths without a set"),
+            "lrrrrrrrrrr", tuple(sets),
+            (_SUMMARY_NOTE + " " + SETS_DEFINITION + " Shares of perturbable paths by their "
+             "number of qualifying sets; rejected: candidate sets the joint rule rejected; "
+             "paths without a set: paths with deletable steps but no qualifying set.",),
+        ),
+    ]
 
 
-def _table3(stats: dict) -> DisplayTable:
+def _table3(stats: dict) -> list[DisplayTable]:
     rows = []
+    multi = _multi(stats)
     for s in stats["splits"]:
         t = s["table3"]
-        rows.append((s["name"], _count(t["paths"]), *(_pct(t[p]) for p in PARTS)))
-    return DisplayTable(
-        "3", "Table 3. Perturbable paths with a deletable step in each third",
-        ("split", "perturbable paths", "beginning (%)", "middle (%)", "end (%)"),
-        "lrrrr", tuple(rows), (TABLE3_DEFINITION,),
-    )
+        row = (s["name"], _count(t["paths"]), *(_pct(t[p]) for p in PARTS))
+        if multi:
+            d = t["deleted_steps"]
+            row += (_count(d["count"]), *(_pct(d[p]) for p in PARTS))
+        rows.append(row)
+    if not multi:
+        return [DisplayTable(
+            "3", "Table 3. Perturbable paths with a deletable step in each third",
+            ("split", "perturbable paths", "beginning (%)", "middle (%)", "end (%)"),
+            "lrrrr", tuple(rows), (TABLE3_DEFINITION,),
+        )]
+    return [DisplayTable(
+        "3", "Table 3. Perturbable paths with a deleted step in each third" + _setting(stats),
+        ("split", "perturbable paths", "beginning (%)", "middle (%)", "end (%)",
+         "deleted steps", "beginning (% of steps)", "middle (% of steps)", "end (% of steps)"),
+        "lrrrrrrrr", tuple(rows), (TABLE3_DEFINITION_MULTI,),
+    )]
 
 
-def _detours(stats: dict) -> DisplayTable:
+def _detours(stats: dict) -> list[DisplayTable]:
+    multi = _multi(stats)
     rows = []
     for s in stats["splits"]:
         t = s["detours"]
-        rows.append((s["name"], _count(t["episodes"]), _stat(t["extra_steps"], 1),
+        extra = ((_count(t["detours"]), _stat(t["detours_per_episode"], 2),
+                  _stat(t["detour_length"], 1)) if multi else ())
+        rows.append((s["name"], _count(t["episodes"]), *extra, _stat(t["extra_steps"], 1),
                      _stat(t["extra_metres"], 1), _stat(t["rejoin_offset"], 1),
                      _pct(t["rejoin_at_next"]), _pct(t["rejoin_at_goal"]),
                      _pct(t["backtracking"])))
-    return DisplayTable(
-        "detours", "Detours of the perturbed episodes",
-        ("split", "episodes", "extra steps", "extra metres", "rejoin offset",
-         "rejoin next (%)", "rejoin goal (%)", "backtracking (%)"),
-        "lrrrrrrr", tuple(rows),
-        (_SUMMARY_NOTE + " Extra steps and metres: the perturbation-aware path over the "
-         "original. Rejoin offset: rejoin index minus the deleted step (1: the detour rejoins at "
-         "the far end of the deleted edge); rejoin next and goal: shares of episodes rejoining "
-         "there. Backtracking: the detour passes through a viewpoint the path had already left.",),
-    )
+    notes = (_SUMMARY_NOTE + " Extra steps and metres: the perturbation-aware path over the "
+             "original. Rejoin offset: rejoin index minus the deleted step (1: the detour rejoins "
+             "at the far end of the deleted edge); rejoin next and goal: shares of "
+             f"{'detours' if multi else 'episodes'} rejoining there. Backtracking: the detour "
+             "passes through a viewpoint the path had already left.",)
+    header: tuple[str, ...] = ("split", "episodes")
+    if multi:
+        notes += (DETOURS_DEFINITION_MULTI,)
+        header += ("detours", "detours per episode", "detour length (m)")
+    header += ("extra steps", "extra metres", "rejoin offset", "rejoin next (%)",
+               "rejoin goal (%)", "backtracking (%)")
+    return [DisplayTable(
+        "detours", "Detours of the perturbed episodes" + _setting(stats), header,
+        "l" + "r" * (len(header) - 1), tuple(rows), notes,
+    )]
 
 
-def _scans(stats: dict) -> DisplayTable:
+def _scans(stats: dict) -> list[DisplayTable]:
     rows = tuple(
         (r["scan"], " ".join(r["splits"]), _count(r["num_input_paths"]),
          _count(r["num_perturbable_paths"]), _count(r["num_episodes"]),
@@ -844,14 +1187,14 @@ def _scans(stats: dict) -> DisplayTable:
     note = f"Radius setting: {setting}."
     if stats["radius"] is not None:
         note += f" r over the scans (m): {_stat(stats['radius'], 3)}."
-    return DisplayTable(
-        "scans", "Scans",
+    return [DisplayTable(
+        "scans", "Scans" + _setting(stats),
         ("scan", "splits", "input paths", "perturbable paths", "episodes", "r (m)"),
         "llrrrr", rows, (note,),
-    )
+    )]
 
 
-def _comparison(rows: list[dict], table: str) -> DisplayTable:
+def _comparison(stats: dict, rows: list[dict], table: str) -> DisplayTable:
     out = []
     for c in rows:
         if c["table"] != table:
@@ -860,6 +1203,9 @@ def _comparison(rows: list[dict], table: str) -> DisplayTable:
         computed = c["computed"]
         if computed is None:
             shown = diff = equal = NA
+        elif not c.get("comparable", True):
+            shown = f"{computed:,}" if isinstance(computed, int) else _fixed(computed, d)
+            diff, equal = NA, "not comparable"
         else:
             shown = f"{computed:,}" if isinstance(computed, int) else _fixed(computed, d)
             diff = _signed(float(_fixed(computed, d)) - c["published"], d)
@@ -870,8 +1216,14 @@ def _comparison(rows: list[dict], table: str) -> DisplayTable:
     if table == "2":
         notes += ("The paper gives min / max / mean deletable steps (1 / 6 / 4) once for all "
                   "of PP-R2R; they are compared with each split.",)
+    if _multi(stats):
+        k = deletion_setting(stats["config"])[0]
+        which = ("only its R2R cells (the input paths) are compared" if table == "1"
+                 else "none of its cells is comparable")
+        notes += (f"The paper's figures are for one deleted edge per episode (K = 1); this "
+                  f"dataset deletes K = {k}, so {which}.",)
     return DisplayTable(
-        f"{table}-paper", f"Table {table} beside the paper",
+        f"{table}-paper", f"Table {table} beside the paper" + _setting(stats),
         ("split", "quantity", "computed", "paper", "difference", "equal"),
         "llrrrl", tuple(out), notes,
     )
@@ -886,14 +1238,15 @@ def display_tables(
     """The tables :func:`render_markdown` and :func:`render_latex` draw, in order.
 
     With ``compare="paper"``, each of Tables 1-3 is followed by the published values beside the
-    computed ones (:func:`compare_with_paper`).
+    computed ones (:func:`compare_with_paper`). A ``--deletions K >= 2`` dataset's Table 2 is
+    followed by Table 2b, its qualifying deletion sets (``key`` ``2-sets``).
     """
     rows = _comparison_rows(stats, compare)
     out = []
     for t in _tables(table):
-        out.append(_BUILDERS[t](stats))
+        out += _BUILDERS[t](stats)
         if rows is not None and t in ("1", "2", "3"):
-            out.append(_comparison(rows, t))
+            out.append(_comparison(stats, rows, t))
     return out
 
 
@@ -985,7 +1338,9 @@ def render_csv(stats: dict, table: str = "all", compare: str | None = None) -> s
     ``group`` is the split (Tables 1-3, detours) or the scan (``scans``; ``all`` for the radius
     over scans); ``metric`` the dotted key of the JSON output (histograms as
     ``histogram.VALUE``); values at full precision. ``published``, ``difference`` and ``match``
-    are filled for the paper's cells with ``compare="paper"``.
+    are filled for the paper's cells with ``compare="paper"`` (for a ``--deletions K >= 2``
+    dataset, ``difference`` and ``match`` stay empty where the cell is not comparable, see
+    :func:`compare_with_paper`).
     """
     chosen = _tables(table)
     rows = _comparison_rows(stats, compare) or []
@@ -1056,13 +1411,18 @@ def stats_report(
     table: str = "all",
     compare: str | None = None,
     out: str | os.PathLike | None = None,
+    deletions: int | None = None,
+    consecutive: bool | None = None,
+    gt_policy: str | None = None,
     progress: Callable[[Iterable[T], str], Iterable[T]] = _identity,
 ) -> StatsReport:
     """Collect (:func:`collect_stats`), render (:func:`render`) and, with ``out``, write.
 
     Nothing is written unless everything before succeeded.
     """
-    stats = collect_stats(inputs, connectivity=connectivity, radius=radius, progress=progress)
+    stats = collect_stats(inputs, connectivity=connectivity, radius=radius,
+                          deletions=deletions, consecutive=consecutive, gt_policy=gt_policy,
+                          progress=progress)
     text = render(stats, fmt, table, compare)
     if out is not None:
         write_atomic(out, text.encode())
