@@ -5,9 +5,11 @@ writes one prediction per instruction (a seeded random walk of 0-12 moves on the
 so that every trajectory is scored in full), then times :func:`pp_r2r.evaluate.evaluate` end to
 end: reading the split and the predictions, loading the connectivity graphs, the distance tables
 and every metric. It prints the median over ``--repeat`` runs, per run and per 1000 scored
-instructions (episodes), for the perturbed graph and for ``--graph full``.
+instructions (episodes), for the perturbed graph and for ``--graph full``. ``--deletions K``
+builds with ``K`` deleted edges per episode (every edge removed from the episode's graph).
 
-    python benchmarks/bench_eval.py [--data ../shared/data] [--dataset DIR] [--repeat 5]
+    python benchmarks/bench_eval.py [--data ../shared/data] [--dataset DIR] [--deletions K]
+        [--repeat 5]
 """
 
 from __future__ import annotations
@@ -46,6 +48,8 @@ def main() -> None:
     ap.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[1].parent
                     / "shared" / "data")
     ap.add_argument("--dataset", type=Path, help="a built dataset directory with val_unseen")
+    ap.add_argument("--deletions", type=int, default=1,
+                    help="deleted edges per episode of the build [default: 1]")
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
     conn = args.data / "connectivity"
@@ -54,7 +58,8 @@ def main() -> None:
         dataset = args.dataset
         if dataset is None:
             src = parse_annotation_arg(str(args.data / "R2R" / "R2R_val_unseen.json"))
-            dataset = build_dataset(conn, [src], tmp / "out", radius="none").directory
+            dataset = build_dataset(conn, [src], tmp / "out", radius="none",
+                                    deletions=args.deletions).directory
         entries = orjson.loads((dataset / "R2R_val_unseen.json").read_bytes())
         preds = tmp / "preds.json"
         preds.write_bytes(orjson.dumps(random_predictions(entries, NavEnv(conn))))

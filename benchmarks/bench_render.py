@@ -6,9 +6,11 @@ detour length), the whole command in a fresh process (``python -m pp_r2r render 
 pp_r2r and matplotlib imports, finding the id in the split files, loading the scan's graph,
 drawing, writing the PNG), and :func:`pp_r2r.render.render_episodes` in this process (imports
 already done), PNG and SVG. It prints the median over ``--repeat`` runs of each.
+``--deletions K`` builds with ``K`` deleted edges per episode (the median is then over the
+detours' total length).
 
     python benchmarks/bench_render.py [--data ../shared/data] [--dataset DIR] [--id ID]
-        [--repeat 5]
+        [--deletions K] [--repeat 5]
 """
 
 from __future__ import annotations
@@ -24,8 +26,14 @@ from pathlib import Path
 import orjson
 
 from pp_r2r.build import build_dataset
+from pp_r2r.cuts import cuts_of
 from pp_r2r.episodes import parse_annotation_arg
 from pp_r2r.render import render_episodes
+
+
+def detour_length(entry: dict) -> float:
+    """The total length of an entry's detours (one for ``--deletions 1``)."""
+    return sum(d.length for d in cuts_of(entry["perturbation"]).detours)
 
 
 def main() -> None:
@@ -34,6 +42,8 @@ def main() -> None:
                     / "shared" / "data")
     ap.add_argument("--dataset", type=Path, help="a built dataset directory with val_unseen")
     ap.add_argument("--id", help="the path_id to render [default: the median detour]")
+    ap.add_argument("--deletions", type=int, default=1,
+                    help="deleted edges per episode of the build [default: 1]")
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
     conn = args.data / "connectivity"
@@ -42,11 +52,12 @@ def main() -> None:
         dataset = args.dataset
         if dataset is None:
             src = parse_annotation_arg(str(args.data / "R2R" / "R2R_val_unseen.json"))
-            dataset = build_dataset(conn, [src], tmp / "out", radius="none").directory
+            dataset = build_dataset(conn, [src], tmp / "out", radius="none",
+                                    deletions=args.deletions).directory
         episode_id = args.id
         if episode_id is None:
             entries = orjson.loads((dataset / "R2R_val_unseen.json").read_bytes())
-            entries.sort(key=lambda e: (e["perturbation"]["detour_length"], e["path_id"]))
+            entries.sort(key=lambda e: (detour_length(e), e["path_id"]))
             episode_id = str(entries[len(entries) // 2]["path_id"])
 
         cold = []

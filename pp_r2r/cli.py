@@ -405,9 +405,9 @@ def eval_command(
 
     Reports TL, NE, SR, OSR, SPL, SPL_gt, nDTW, SDTW and CLS. Entries with a
     perturbation are per-based episodes: scored on the scan's graph without
-    the deleted edge (or on the full graph with --graph full); plain R2R
+    the deleted edges (or on the full graph with --graph full); plain R2R
     entries are per-free. A step to a viewpoint that is not a navigable
-    neighbour (a move along the deleted edge included) is an invalid move.
+    neighbour (a move along a deleted edge included) is an invalid move.
 
     \b
     Example:
@@ -468,7 +468,7 @@ def eval_command(
     if strict and inv["total"]:
         raise click.ClickException(
             f"{inv['total']} invalid moves in {inv['episodes']} episodes "
-            f"({inv['deleted_edge']} along the deleted edge) - --strict allows none"
+            f"({inv['deleted_edge']} along deleted edges) - --strict allows none"
         )
 
 
@@ -614,7 +614,7 @@ def _figure_file(ctx, param, value):
 )
 @click.option("-q", "--quiet", is_flag=True, help="No note on stderr.")
 def render_command(dataset, episode_id, out, connectivity, split, size, quiet):
-    """Draw an episode from above: its graph, paths, deleted edge and detour.
+    """Draw an episode from above: its graph, paths, deleted edges and detours.
 
     DATASET_DIR is a dataset directory (every split is searched) or one split
     file, PP-R2R or plain R2R. The view is top-down (x-y, metres): the

@@ -16,22 +16,30 @@ Scoring
 -------
 Every metric is defined in :mod:`pp_r2r.metrics`. Distances are shortest-path lengths on the
 episode's graph (see :mod:`pp_r2r.env`): the scan's graph for a per-free episode, the scan's
-graph without the deleted edge for a per-based one; with ``graph="full"`` per-based episodes
-are scored on the scan's whole graph, which is what evaluators that know nothing of deleted
-edges compute on PP-R2R files. The reference path ``R`` is the entry's ``path`` (the
-perturbation-aware path of a PP-R2R entry); ``SPL``'s reference length is the shortest
-start-goal distance in the scoring graph, ``SPL_gt``'s the length of ``R``.
+graph without the deleted edge for a per-based one (without *every* deleted edge,
+``perturbation.deleted_edges``, for an entry of a build with ``--deletions K``, whatever its
+ground-truth policy); with ``graph="full"`` per-based episodes are scored on the scan's whole
+graph, which is what evaluators that know nothing of deleted edges compute on PP-R2R files.
+The reference path ``R`` is the entry's ``path`` (the perturbation-aware path of a PP-R2R
+entry); ``SPL``'s reference length is the shortest start-goal distance in the scoring graph,
+``SPL_gt``'s the length of ``R``.
 
 Pinned choices
 --------------
 * **Agent path.** ``P`` is the trajectory's viewpoints with consecutive repeats merged (turning
   in place is not moving); TL, nDTW and CLS are computed on it.
 * **Invalid moves.** A step to a viewpoint that is neither the current one nor a navigable
-  neighbour in the scoring graph is an *invalid move*, reason ``deleted_edge`` (a move along the
-  episode's deleted edge) or ``not_neighbour``. It is scored as the Matterport3D evaluator
-  scores any step, as a jump charged its shortest-path distance, and counted per episode and in
-  the summary. Under ``graph="full"`` a move along the deleted edge is valid, and is still
-  counted as a ``deleted_edge_move``.
+  neighbour in the scoring graph is an *invalid move*, reason ``deleted_edge`` (a move along
+  any of the episode's deleted edges) or ``not_neighbour``. It is scored as the Matterport3D
+  evaluator scores any step, as a jump charged its shortest-path distance, and counted per
+  episode and in the summary. Under ``graph="full"`` a move along a deleted edge is valid, and
+  is still counted as a ``deleted_edge_move``.
+* **Several deletions.** Where the split holds entries of the plural form (``--deletions K``,
+  ``K >= 2``) their per-episode records carry ``deletions`` (``K``) and ``detours`` (the
+  number of detours of the ground truth: fewer than ``K`` where a detour passes beyond a later
+  deleted step, one for ``replan``), and the summary gains ``groups``: the per-based records
+  split by ``(K, detours)``, each with its count, metrics, invalid and deleted-edge moves (one
+  more table row each). Splits of one-deletion entries are reported exactly as before.
 * **Unreachable viewpoints.** Where the scoring graph has no path between two viewpoints (only
   after an invalid move: to an isolated viewpoint, or across a deleted bridge) the distance is
   the straight-line distance between their positions, so that no output is ever infinite or NaN;
@@ -215,6 +223,10 @@ def default_connectivity(dataset: str | os.PathLike) -> Path | None:
     return demo
 
 
+_Deleted = tuple[tuple[tuple[str, str], str], ...]
+"""``((edge, field name), ...)``: an entry's deleted edges and the fields that hold them."""
+
+
 @dataclass
 class _Episode:
     index: int
@@ -222,6 +234,15 @@ class _Episode:
     where: str
     instr_ids: list[str]
     setting: str
+    deleted: _Deleted = ()
+    """The deleted edges, as :func:`_deleted_edges` reads them."""
+    detours: int | None = None
+    """The number of detours of a plural-form ``perturbation``; ``None`` otherwise."""
+
+    @property
+    def group(self) -> tuple[int, int] | None:
+        """``(K, detours)`` of a plural-form (``--deletions K``) entry, else ``None``."""
+        return None if self.detours is None else (len(self.deleted), self.detours)
 
 
 def _episodes(split: Split) -> list[_Episode]:
@@ -253,21 +274,58 @@ def _episodes(split: Split) -> list[_Episode]:
         heading = entry.get("heading", 0.0)
         if not _is_number(heading):
             raise AnnotationError(f"{where}: field 'heading' is not a finite number")
-        setting = PER_FREE
+        setting, edges, detours = PER_FREE, (), None
         if "perturbation" in entry:
-            p = entry["perturbation"]
-            edge = p.get("deleted_edge") if isinstance(p, dict) else None
-            if not (
-                isinstance(edge, list) and len(edge) == 2 and all(isinstance(v, str) for v in edge)
-            ):
-                raise AnnotationError(
-                    f"{where}: field 'perturbation.deleted_edge' is missing or not a pair of "
-                    "viewpoint ids"
-                )
+            edges, detours = _deleted_edges(entry["perturbation"], where)
             setting = PER_BASED
         ids = [f"{pid}_{k}" for k in range(len(instructions))]
-        out.append(_Episode(i, entry, where, ids, setting))
+        out.append(_Episode(i, entry, where, ids, setting, edges, detours))
     return out
+
+
+def _is_pair(edge) -> bool:
+    return isinstance(edge, list) and len(edge) == 2 and all(isinstance(v, str) for v in edge)
+
+
+def _deleted_edges(p, where: str) -> tuple[_Deleted, int | None]:
+    """``(((edge, field name), ...), number of detours)`` of a ``perturbation`` field.
+
+    The singular form (one deletion) has one edge, ``perturbation.deleted_edge``, and
+    ``None`` for the detours (its records and summary stay as they were before ``K``); the
+    plural form (``steps``, ``deleted_edges``, ``detours``) one per
+    ``perturbation.deleted_edges[k]``.
+    """
+    if not (isinstance(p, dict) and ("steps" in p or "deleted_edges" in p)):
+        edge = p.get("deleted_edge") if isinstance(p, dict) else None
+        if not _is_pair(edge):
+            raise AnnotationError(
+                f"{where}: field 'perturbation.deleted_edge' is missing or not a pair of "
+                "viewpoint ids"
+            )
+        return (((edge[0], edge[1]), "perturbation.deleted_edge"),), None
+    edges = p.get("deleted_edges")
+    if not isinstance(edges, list) or not edges:
+        raise AnnotationError(
+            f"{where}: field 'perturbation.deleted_edges' is missing or not a non-empty list of "
+            "pairs of viewpoint ids"
+        )
+    out: list[tuple[tuple[str, str], str]] = []
+    seen: dict[frozenset, str] = {}
+    for k, edge in enumerate(edges):
+        name = f"perturbation.deleted_edges[{k}]"
+        if not _is_pair(edge):
+            raise AnnotationError(f"{where}: field '{name}' is not a pair of viewpoint ids")
+        key = frozenset(edge)
+        if key in seen:
+            raise AnnotationError(
+                f"{where}: field '{name}': ({edge[0]}, {edge[1]}) repeats {seen[key]}"
+            )
+        seen[key] = name
+        out.append(((edge[0], edge[1]), name))
+    detours = p.get("detours")
+    if not isinstance(detours, list):
+        raise AnnotationError(f"{where}: field 'perturbation.detours' is missing or not a list")
+    return tuple(out), len(detours)
 
 
 def _is_number(x) -> bool:
@@ -341,8 +399,9 @@ class _Scorer:
         self.start = self.R[0]
         self.shortest = float(self.goal_row[self.start])
         self.ref_length = math.fsum(T.weights[a][b] for a, b in zip(self.R, self.R[1:]))
-        e = ep.original_deleted_edge
-        self.deleted = None if e is None else frozenset(T.index[v] for v in e)
+        self.deleted = frozenset(
+            frozenset((T.index[u], T.index[v])) for u, v in ep.original_deleted_edges
+        )
 
     def _euclid(self, a, b) -> float:
         return float(np.linalg.norm(self.T.positions[a] - self.T.positions[b]))
@@ -381,7 +440,7 @@ class _Scorer:
 
         for n in range(1, len(P)):
             a, b = P[n - 1], P[n]
-            along_deleted = self.deleted is not None and frozenset((a, b)) == self.deleted
+            along_deleted = frozenset((a, b)) in self.deleted
             deleted_moves += along_deleted
             if not has_edge(a, b):
                 invalid.append({
@@ -434,29 +493,32 @@ def _check_viewpoints(T: ScanTables, e: _Episode) -> None:
             )
 
 
-def _check_walk(ep: NavEpisode, where: str) -> None:
+def _check_walk(ep: NavEpisode, e: _Episode) -> None:
     for k, (a, b) in enumerate(zip(ep.reference, ep.reference[1:])):
         if not ep.is_navigable(a, b):
-            why = " (it is the deleted edge)" if ep.is_deleted_edge(a, b) else ""
+            why = ""
+            for edge, name in e.deleted:
+                if {a, b} == set(edge):
+                    why = (" (it is the deleted edge)" if e.detours is None
+                           else f" (it is the deleted edge {name})")
             raise AnnotationError(
-                f"{where}: field 'path[{k + 1}]': {b} is not a navigable neighbour of path[{k}] "
-                f"{a} in the episode's graph of scan {ep.scan}{why}"
+                f"{e.where}: field 'path[{k + 1}]': {b} is not a navigable neighbour of "
+                f"path[{k}] {a} in the episode's graph of scan {ep.scan}{why}"
             )
 
 
-def _check_deleted_edge(T: ScanTables, e: _Episode) -> None:
-    edge = e.entry["perturbation"]["deleted_edge"]
-    for k, v in enumerate(edge):
-        if v not in T.index:
+def _check_deleted_edges(T: ScanTables, e: _Episode) -> None:
+    for edge, name in e.deleted:
+        for k, v in enumerate(edge):
+            if v not in T.index:
+                raise AnnotationError(
+                    f"{e.where}: field '{name}[{k}]': {v} is not a viewpoint of scan {T.scan}"
+                )
+        if not T.has_edge(T.index[edge[0]], T.index[edge[1]]):
             raise AnnotationError(
-                f"{e.where}: field 'perturbation.deleted_edge[{k}]': {v} is not a viewpoint of "
-                f"scan {T.scan}"
+                f"{e.where}: field '{name}': ({edge[0]}, {edge[1]}) is not an edge of scan "
+                f"{T.scan}"
             )
-    if not T.has_edge(T.index[edge[0]], T.index[edge[1]]):
-        raise AnnotationError(
-            f"{e.where}: field 'perturbation.deleted_edge': ({edge[0]}, {edge[1]}) is not an "
-            f"edge of scan {T.scan}"
-        )
 
 
 def _check_connectivity(split: Split, store: ConnectivityStore) -> None:
@@ -511,7 +573,8 @@ def evaluate(
         ``summary`` holds ``metrics`` (:data:`METRICS`, in :data:`UNITS`), the counts
         (``num_episodes`` instructions, ``num_paths`` entries, per setting), ``invalid_moves``
         (``total``, ``episodes``, and per reason), ``deleted_edge_moves``, ``unreachable_goal``
-        and what was scored.
+        and what was scored; ``groups`` where entries have several deleted edges (see the
+        module's Pinned choices).
 
     Raises
     ------
@@ -557,10 +620,9 @@ def evaluate(
     for e in episodes:
         T = tables[e.entry["scan"]]
         _check_viewpoints(T, e)
-        if e.setting == PER_BASED:
-            _check_deleted_edge(T, e)
+        _check_deleted_edges(T, e)
         nav = NavEpisode(T, e.entry, graph)
-        _check_walk(nav, e.where)
+        _check_walk(nav, e)
         scorer = _Scorer(nav)
         for iid in e.instr_ids:
             if baseline == "oracle":
@@ -572,10 +634,14 @@ def evaluate(
                 where = f"{source}: entry {i} (instr_id {iid})"
             rec = {"instr_id": iid, "path_id": e.entry["path_id"], "scan": nav.scan,
                    "setting": e.setting}
+            if e.group is not None:
+                rec["deletions"], rec["detours"] = e.group
             rec.update(scorer.score(traj, where))
             records.append(rec)
 
     summary = _summary(records, sp, dataset, source, baseline, graph, len(episodes))
+    if any(e.group is not None for e in episodes):
+        summary["groups"] = _groups(records)
     written = None
     if per_episode is not None:
         written = Path(per_episode)
@@ -596,15 +662,41 @@ def _mean(values) -> float:
     return math.fsum(values) / len(values)
 
 
-def _summary(records, sp: Split, dataset, source, baseline, graph, num_paths) -> dict:
-    n = len(records)
+def _metrics(records) -> dict:
     m = {
         "TL": _mean(r["trajectory_length"] for r in records),
         "NE": _mean(r["nav_error"] for r in records),
     }
     for key, field_ in _PER_EPISODE_RATES.items():
         m[key] = 100.0 * _mean(float(r[field_]) for r in records)
-    metrics_ = {k: m[k] for k in METRICS}
+    return {k: m[k] for k in METRICS}
+
+
+def _groups(records) -> list[dict]:
+    """The per-based records split by ``(K, detours)``: one summary per group, in order.
+
+    A singular-form (one-deletion) entry is in the group ``K = 1``, one detour.
+    """
+    by: dict[tuple[int, int], list[dict]] = {}
+    for r in records:
+        if r["setting"] == PER_BASED:
+            by.setdefault((r.get("deletions", 1), r.get("detours", 1)), []).append(r)
+    return [
+        {
+            "deletions": k,
+            "detours": d,
+            "num_episodes": len(rs),
+            "metrics": _metrics(rs),
+            "invalid_moves": sum(r["num_invalid_moves"] for r in rs),
+            "deleted_edge_moves": sum(r["deleted_edge_moves"] for r in rs),
+        }
+        for (k, d), rs in sorted(by.items())
+    ]
+
+
+def _summary(records, sp: Split, dataset, source, baseline, graph, num_paths) -> dict:
+    n = len(records)
+    metrics_ = _metrics(records)
     settings = {r["setting"] for r in records}
     reasons = {"deleted_edge": 0, "not_neighbour": 0}
     for r in records:
@@ -637,7 +729,8 @@ def _summary(records, sp: Split, dataset, source, baseline, graph, num_paths) ->
 
 
 def render_table(summary: dict) -> str:
-    """The summary as a one-row Markdown table (TL, NE in metres; rates in percent).
+    """The summary as a Markdown table (TL, NE in metres; rates in percent): one row, and one
+    more per group of ``summary["groups"]`` where there are several deletions (``K >= 2``).
 
     >>> s = {"split": "val_seen", "setting": "per-based", "graph": "episode", "num_episodes": 3,
     ...      "metrics": dict.fromkeys(METRICS, 100.0) | {"TL": 9.5, "NE": 0.0},
@@ -646,10 +739,22 @@ def render_table(summary: dict) -> str:
     | split | setting | graph | episodes | TL | NE | SR | OSR | SPL | SPL_gt | nDTW | SDTW | CLS | invalid moves |
     | --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |
     | val_seen | per-based | episode | 3 | 9.50 | 0.00 | 100.00 | 100.00 | 100.00 | 100.00 | 100.00 | 100.00 | 100.00 | 0 |
+    >>> s["groups"] = [{"deletions": 2, "detours": 1, "num_episodes": 3, "invalid_moves": 0,
+    ...                 "metrics": s["metrics"]}]
+    >>> print(render_table(s).splitlines()[-1])
+    | val_seen | per-based, K 2, 1 detour | episode | 3 | 9.50 | 0.00 | 100.00 | 100.00 | 100.00 | 100.00 | 100.00 | 100.00 | 100.00 | 0 |
     """
     head = ["split", "setting", "graph", "episodes", *METRICS, "invalid moves"]
-    row = [summary["split"], summary["setting"], summary["graph"], str(summary["num_episodes"])]
-    row += [f"{summary['metrics'][k]:.2f}" for k in METRICS]
-    row.append(str(summary["invalid_moves"]["total"]))
+
+    def row(setting: str, n: int, m: dict, invalid: int) -> list[str]:
+        return [summary["split"], setting, summary["graph"], str(n),
+                *(f"{m[k]:.2f}" for k in METRICS), str(invalid)]
+
+    rows = [row(summary["setting"], summary["num_episodes"], summary["metrics"],
+                summary["invalid_moves"]["total"])]
+    for g in summary.get("groups", ()):
+        plural = "" if g["detours"] == 1 else "s"
+        rows.append(row(f"per-based, K {g['deletions']}, {g['detours']} detour{plural}",
+                        g["num_episodes"], g["metrics"], g["invalid_moves"]))
     align = ["---"] * 3 + ["---:"] * (len(head) - 3)
-    return "\n".join("| " + " | ".join(r) + " |" for r in (head, align, row))
+    return "\n".join("| " + " | ".join(r) + " |" for r in (head, align, *rows))

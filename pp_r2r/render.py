@@ -18,6 +18,14 @@ scale bar, and a title with the scan, the split, the ids and the lengths. An id 
 perturbation of that path, in step order; an entry without ``perturbation`` (plain R2R) is drawn
 with its path only.
 
+An entry of a build with ``--deletions K`` (the plural ``perturbation``, see
+:mod:`pp_r2r.cuts`) is drawn the same way with every deleted edge, every detour of its ground
+truth (there may be fewer than ``K``: a detour can pass a later cut) and each detour's rejoin
+node; its panel's title names the deleted steps, ``K`` and the ground-truth policy, the legend
+says ``deleted edges (K = ...)`` and ``detours (policy ...)``. Panels of one original path come
+in the order of their steps ``(t_1, ..., t_K)``. One-deletion entries are drawn exactly as they
+were before ``K`` existed.
+
 Floors
 ------
 Matterport3D positions are camera positions, so the height ``z`` of the viewpoints of one floor
@@ -40,7 +48,12 @@ a temporary name and renamed into place. In an SVG the elements carry ids that a
 find: ``original-path``, ``detour``, ``deleted-edge``, ``deleted-edge-marker``, ``start``,
 ``goal``, ``rejoin-node``, ``navigation-graph``, ``viewpoints``, ``other-floors-graph`` and
 ``other-floors-viewpoints`` (only when other floors exist) and ``scale-bar``; with several
-panels each id gets the panel's number, ``deleted-edge-1``, ``deleted-edge-2``, ...
+panels each id gets the panel's number, ``deleted-edge-1``, ``deleted-edge-2``, ... For an
+entry with several deleted edges the marks of each edge and each detour are numbered from 0 in
+path order instead of ``deleted-edge``, ``deleted-edge-marker``, ``detour`` and
+``rejoin-node``: ``deleted-edge-0``, ``deleted-edge-1``, ``deleted-edge-marker-0``, ...,
+``detour-0``, ``rejoin-node-0`` (detour 0's rejoin node), ...; with several panels the
+panel's number follows, ``deleted-edge-1-3`` being edge 1 of panel 3.
 """
 
 from __future__ import annotations
@@ -329,10 +342,15 @@ def find_episodes(
     return EpisodeMatch(name, file, tuple(hits), by, id_field, manifest)
 
 
-def _step(entry: dict) -> int:
+def _step(entry: dict) -> tuple[int, ...]:
+    """The sort key of a perturbation: its deleted step, or steps ``(t_1, ..., t_K)``."""
     p = entry.get("perturbation")
-    step = p.get("step") if isinstance(p, dict) else None
-    return step if isinstance(step, int) else -1
+    if not isinstance(p, dict):
+        return (-1,)
+    steps = p.get("steps") if _is_plural(p) else [p.get("step")]
+    if not isinstance(steps, list) or not steps:
+        return (-1,)
+    return tuple(t if isinstance(t, int) else -1 for t in steps)
 
 
 def _not_found(source: Path, key: str, id_field: str, files) -> str:
@@ -375,16 +393,19 @@ def _check_entry(entry: dict, where: str, G) -> None:
     if p is not None:
         if not isinstance(p, dict):
             raise InputError(f"{where}: field 'perturbation' is not an object")
-        fields += [
-            ("original_path", entry.get("original_path")),
-            ("perturbation.detour", p.get("detour")),
-            ("perturbation.deleted_edge", p.get("deleted_edge")),
-        ]
-        if not isinstance(p.get("rejoin_node"), str):
-            raise InputError(
-                f"{where}: field 'perturbation.rejoin_node' is missing or not a string"
-            )
-        fields.append(("perturbation.rejoin_node", [p["rejoin_node"]]))
+        fields.append(("original_path", entry.get("original_path")))
+        if _is_plural(p):
+            fields += _plural_fields(p, where)
+        else:
+            fields += [
+                ("perturbation.detour", p.get("detour")),
+                ("perturbation.deleted_edge", p.get("deleted_edge")),
+            ]
+            if not isinstance(p.get("rejoin_node"), str):
+                raise InputError(
+                    f"{where}: field 'perturbation.rejoin_node' is missing or not a string"
+                )
+            fields.append(("perturbation.rejoin_node", [p["rejoin_node"]]))
     for name, value in fields:
         if not (isinstance(value, list) and value and all(isinstance(v, str) for v in value)):
             raise InputError(f"{where}: field '{name}' is missing or not a list of viewpoint ids")
@@ -395,8 +416,80 @@ def _check_entry(entry: dict, where: str, G) -> None:
                     f"of scan {entry['scan']} - pass the --connectivity folder the dataset was "
                     "built from"
                 )
-    if p is not None and len(p["deleted_edge"]) != 2:
-        raise InputError(f"{where}: field 'perturbation.deleted_edge' is not two viewpoint ids")
+    if p is not None:
+        for name, edge in _edge_fields(p):
+            if len(edge) != 2:
+                raise InputError(f"{where}: field '{name}' is not two viewpoint ids")
+
+
+def _is_plural(p: dict) -> bool:
+    """Whether a ``perturbation`` is of the plural form (a build with ``--deletions K``)."""
+    return "steps" in p or "deleted_edges" in p
+
+
+def _edge_fields(p: dict) -> list[tuple[str, list]]:
+    """``[(field name, edge), ...]``: the deleted edges of a (checked) ``perturbation``."""
+    if _is_plural(p):
+        return [(f"perturbation.deleted_edges[{k}]", e) for k, e in enumerate(p["deleted_edges"])]
+    return [("perturbation.deleted_edge", p["deleted_edge"])]
+
+
+def _plural_fields(p: dict, where: str) -> list[tuple[str, object]]:
+    """The viewpoint-id lists of a plural-form ``perturbation`` to check, by field name."""
+    edges, detours = p.get("deleted_edges"), p.get("detours")
+    for name, value in (("deleted_edges", edges), ("detours", detours)):
+        if not isinstance(value, list) or not value:
+            raise InputError(
+                f"{where}: field 'perturbation.{name}' is missing or not a non-empty list"
+            )
+    fields: list[tuple[str, object]] = [
+        (f"perturbation.deleted_edges[{k}]", e) for k, e in enumerate(edges)
+    ]
+    for i, d in enumerate(detours):
+        name = f"perturbation.detours[{i}]"
+        if not isinstance(d, dict):
+            raise InputError(f"{where}: field '{name}' is not an object")
+        if not isinstance(d.get("rejoin_node"), str):
+            raise InputError(f"{where}: field '{name}.rejoin_node' is missing or not a string")
+        fields += [(f"{name}.path", d.get("path")), (f"{name}.rejoin_node", [d["rejoin_node"]])]
+    return fields
+
+
+@dataclass(frozen=True)
+class _Marks:
+    """What a panel draws of an entry's perturbation, singular or plural form alike."""
+
+    plural: bool
+    """The plural form: element ids get an index (``deleted-edge-0``, ...)."""
+    steps: tuple
+    """The deleted steps, as the entry gives them (maybe not integers)."""
+    edges: tuple[tuple[str, ...], ...]
+    detours: tuple[tuple[str, ...], ...]
+    rejoin_nodes: tuple[str, ...]
+    rejoin_indices: tuple
+    lengths: tuple
+    """The detours' recorded lengths (maybe missing: see :func:`_titles`)."""
+    policy: str
+
+    @property
+    def k(self) -> int:
+        return len(self.edges)
+
+
+def _marks(p: dict) -> _Marks:
+    """The :class:`_Marks` of a ``perturbation`` that :func:`_check_entry` passed."""
+    policy = str(p.get("policy", "rejoin"))
+    if not _is_plural(p):
+        return _Marks(False, (p.get("step"),), (tuple(p["deleted_edge"]),), (tuple(p["detour"]),),
+                      (p["rejoin_node"],), (p.get("rejoin_index"),), (p.get("detour_length"),),
+                      policy)
+    steps = p.get("steps")
+    steps = tuple(steps) if isinstance(steps, list) else ()
+    ds = p["detours"]
+    return _Marks(True, steps, tuple(tuple(e) for e in p["deleted_edges"]),
+                  tuple(tuple(d["path"]) for d in ds), tuple(d["rejoin_node"] for d in ds),
+                  tuple(d.get("rejoin_index") for d in ds), tuple(d.get("length") for d in ds),
+                  policy)
 
 
 def _length(G, path: list[str]) -> float:
@@ -439,6 +532,9 @@ def _titles(match_split: str, entries: Sequence[dict], G, id_field: str) -> tupl
             )
             continue
         olen = _num(e.get("original_distance"), _length(G, e["original_path"]))
+        if _is_plural(p):
+            panels.append(_plural_title(e, _marks(p), G, id_field, plen, olen))
+            continue
         dlen = _num(p.get("detour_length"), _length(G, p["detour"]))
         t = p.get("step")
         panels.append(
@@ -449,6 +545,26 @@ def _titles(match_split: str, entries: Sequence[dict], G, id_field: str) -> tupl
             f"detour {dlen:.2f} m, rejoins at viewpoint {p.get('rejoin_index')}"
         )
     return head, panels
+
+
+def _plural_title(e: dict, m: _Marks, G, id_field: str, plen: float, olen: float) -> str:
+    """A panel's title for an entry with several deleted edges: its steps, ``K``, the policy,
+    the path's length and each detour's length and rejoin index."""
+    steps = ", ".join(str(t) for t in m.steps) or "?"
+    cuts = ", ".join(f"{t}-{t + 1}" if isinstance(t, int) and not isinstance(t, bool) else "?"
+                     for t in m.steps) or "?"
+    n = len(m.detours)
+    lengths = ", ".join(f"{_num(x, _length(G, list(d))):.2f} m"
+                        for x, d in zip(m.lengths, m.detours))
+    rejoins = ", ".join(str(i) if isinstance(i, int) else "?" for i in m.rejoin_indices)
+    return (
+        f"{id_field} {e.get(id_field)}: steps {steps} deleted (viewpoints {cuts}) · "
+        f"K = {m.k}, policy {m.policy}\n"
+        f"perturbation-aware path: {len(e['path'])} viewpoints, {plen:.2f} m "
+        f"({plen - olen:+.2f} m)\n"
+        f"{n} detour{'s' if n != 1 else ''} ({lengths}), rejoining at "
+        f"viewpoint{'s' if n != 1 else ''} {rejoins}"
+    )
 
 
 def _arrows(ax, xy, color, zorder):
@@ -531,17 +647,25 @@ def _panel(ax, G, floor, entry: dict, title: str, suffix: str) -> dict:
                     color="#1b3a57", zorder=7)
     if p is not None:
         used["detour"] = used["deleted"] = used["rejoin"] = True
-        d = line(p["detour"], f"detour{suffix}", 4, color=_ORANGE, lw=2.2)
-        _arrows(ax, d, _ORANGE, 4.1)
-        line(p["deleted_edge"], f"deleted-edge{suffix}", 6.4, color=_VERMILLION, lw=3,
-             dash_capstyle="butt", ls=(0, (2.5, 1.5)))
-        (a, b) = xy(p["deleted_edge"])
-        ax.plot([(a[0] + b[0]) / 2], [(a[1] + b[1]) / 2], ls="none", marker="X", ms=11,
-                mfc=_VERMILLION, mec="white", mew=1.2, zorder=6.5,
-                gid=f"deleted-edge-marker{suffix}")
-        (r,) = xy([p["rejoin_node"]])
-        ax.plot([r[0]], [r[1]], ls="none", marker="D", ms=13, mfc="none", mec=_ORANGE, mew=2.2,
-                zorder=6, gid=f"rejoin-node{suffix}")
+        m = _marks(p)
+
+        def gid(base: str, i: int) -> str:  # the plural form numbers its marks from 0
+            return f"{base}-{i}{suffix}" if m.plural else f"{base}{suffix}"
+
+        for i, detour in enumerate(m.detours):
+            d = line(detour, gid("detour", i), 4, color=_ORANGE, lw=2.2)
+            _arrows(ax, d, _ORANGE, 4.1)
+        for i, edge in enumerate(m.edges):
+            line(edge, gid("deleted-edge", i), 6.4, color=_VERMILLION, lw=3,
+                 dash_capstyle="butt", ls=(0, (2.5, 1.5)))
+            (a, b) = xy(edge)
+            ax.plot([(a[0] + b[0]) / 2], [(a[1] + b[1]) / 2], ls="none", marker="X", ms=11,
+                    mfc=_VERMILLION, mec="white", mew=1.2, zorder=6.5,
+                    gid=gid("deleted-edge-marker", i))
+        for i, node in enumerate(m.rejoin_nodes):
+            (r,) = xy([node])
+            ax.plot([r[0]], [r[1]], ls="none", marker="D", ms=13, mfc="none", mec=_ORANGE,
+                    mew=2.2, zorder=6, gid=gid("rejoin-node", i))
     s, g = xy([path[0], path[-1]])
     ax.plot([s[0]], [s[1]], ls="none", marker="o", ms=10, mfc=_GREEN, mec="black", mew=1,
             zorder=6.2, gid=f"start{suffix}")
@@ -573,7 +697,19 @@ def _panel(ax, G, floor, entry: dict, title: str, suffix: str) -> dict:
     return used
 
 
-def _legend_handles(used: dict):
+def _legend_labels(entries: Sequence[dict]) -> dict:
+    """The legend's labels of the deleted edges, detours and rejoin nodes: as for one deletion
+    unless a panel has several deleted edges; then they say ``K`` and the policy."""
+    marks = [_marks(e["perturbation"]) for e in entries if e.get("perturbation") is not None]
+    if not any(m.plural for m in marks):
+        return {}
+    ks = ", ".join(str(k) for k in sorted({m.k for m in marks}))
+    policies = ", ".join(sorted({m.policy for m in marks}))
+    return {"deleted": f"deleted edges (K = {ks})", "detour": f"detours (policy {policies})",
+            "rejoin": "rejoin nodes"}
+
+
+def _legend_handles(used: dict, labels: dict | None = None):
     from matplotlib.lines import Line2D
 
     items = [
@@ -588,7 +724,9 @@ def _legend_handles(used: dict):
         ("path", Line2D([], [], ls="none", marker="o", ms=9, mfc=_GREEN, mec="black"), "start"),
         ("path", Line2D([], [], ls="none", marker="*", ms=13, mfc=_PURPLE, mec="black"), "goal"),
     ]
-    shown = [(h, label) for key, h, label in items if key == "path" or used.get(key)]
+    labels = labels or {}
+    shown = [(h, labels.get(key, label)) for key, h, label in items
+             if key == "path" or used.get(key)]
     return [h for h, _ in shown], [label for _, label in shown]
 
 
@@ -672,7 +810,7 @@ def draw_episodes(
         for ax in axes[n:]:
             fig.delaxes(ax)
         fig.suptitle(head)
-        handles, names = _legend_handles(used)
+        handles, names = _legend_handles(used, _legend_labels(entries))
         legend = fig.legend(handles, names, loc="outside lower center", frameon=False,
                             ncols=min(len(handles), max(2, w // 170)))
         legend.set_gid("legend")

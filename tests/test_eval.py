@@ -253,7 +253,7 @@ def test_cli_strict(house, tmp_path):
     assert r.exit_code == 1
     assert r.stdout.startswith("| split |")
     assert r.stderr == (
-        "Error: 1 invalid moves in 1 episodes (1 along the deleted edge) - --strict allows none\n")
+        "Error: 1 invalid moves in 1 episodes (1 along deleted edges) - --strict allows none\n")
     ok = write_json(tmp_path / "ok.json", predictions(PER_BASED, [T1, T1, T3]))
     assert run("--dataset", based, "--results", ok, "--connectivity", conn,
                "--strict").exit_code == 0
