@@ -295,21 +295,18 @@ class _Worker:
             )
         return p
 
-    def steps(self, scan: str, path: list[str], where: Callable[[], str]) -> _PathResult:
-        """Every step of ``path`` and the serialised pieces its entries share (once per path)."""
+    def steps(self, scan: str, path: list[str], where: Callable[[], str]):
+        """``[(step, reason, perturbation)]`` for every step of ``path``, then the path's length
+        (once per path)."""
         key = (scan, tuple(path))
         hit = self.memo.get(key)
         if hit is None:
             perturber = self.perturber(scan)
+            _check_walk(self.store.scan(scan), perturber, path, where)
             if len(path) - 1 >= ID_STRIDE:
                 raise AnnotationError(f"{where()}: field 'path' has more than {ID_STRIDE} steps")
-            try:
-                rows = perturber.evaluate_path(path)
-            except Exception:
-                _check_walk(self.store.scan(scan), perturber, path, where)  # says what is wrong
-                raise
-            hit = _PathResult(scan, path, rows, perturber.length(path), self.radius[scan],
-                              self.config.gt_policy)
+            hit = [(t, *r) for t, r in enumerate(perturber.evaluate_path(path))]
+            hit.append(perturber.length(path))
             if len(self.memo) >= MEMO_PATHS:
                 self.memo.clear()
             self.memo[key] = hit
@@ -355,24 +352,34 @@ class _Worker:
             if self.config.deletions > 1:
                 self._add_sets(out, entry, where, episodes, opa)
                 continue
-            result = self.steps(entry["scan"], entry["path"], where)
-            out.steps_rejected.update(result.rejected)
-            made = len(result.episodes)
-            original = entry[id_field]
-            ids = [new_id(original, t) for t, *_ in result.episodes]
-            if made:
-                if isinstance(original, str):
-                    out.string_ids.extend(ids)
-                episodes.extend(_episode_bytes(entry, id_field, result, ids))
-                instructions = entry.get("instructions")
-                if isinstance(instructions, list):
-                    out.num_instructions += made * len(instructions)
-                out.num_perturbable_paths += 1
-            elif len(entry["path"]) == 1:
+            *steps, original_length = self.steps(entry["scan"], entry["path"], where)
+            table, made = [], 0
+            for t, reason, perturbation in steps:
+                nid = None
+                if perturbation is None:
+                    out.steps_rejected[reason] += 1
+                else:
+                    episode = episode_entry(entry, id_field, t, perturbation, original_length,
+                                       self.radius[entry["scan"]], self.config.gt_policy)
+                    nid = episode[id_field]
+                    if isinstance(nid, str):
+                        out.string_ids.append(nid)
+                    episodes.append(orjson.dumps(episode))
+                    made += 1
+                    instructions = entry.get("instructions")
+                    if isinstance(instructions, list):
+                        out.num_instructions += len(instructions)
+                table.append({"step": t, "edge": [entry["path"][t], entry["path"][t + 1]],
+                              "deletable": perturbation is not None, "reason": reason,
+                              "new_path_id": nid})
+            opa.append(orjson.dumps({"path_id": entry[id_field], "scan": entry["scan"],
+                                     "path": entry["path"], "steps": table}))
+            if len(entry["path"]) == 1:
                 out.paths_skipped[SKIP_SINGLE] += 1
-            else:
+            elif not made:
                 out.paths_skipped[SKIP_NONE_DELETABLE] += 1
-            opa.append(result.table_record(original, ids))
+            else:
+                out.num_perturbable_paths += 1
             out.num_episodes += made
         return self._finish(out, episodes, opa, jsonl)
 
@@ -427,92 +434,6 @@ class _Worker:
             for f in self.store.files
         }
         return out
-
-
-class _PathResult:
-    """Algorithm 1 on one distinct path, and the serialised pieces all its entries share.
-
-    A path's episodes differ between the entries that share it (RxR's lines, repeated paths of
-    augmentation sets) only in the fields they inherit and in their ids, so everything else is
-    serialised once here; :func:`_episode_bytes` and :meth:`table_record` put the pieces
-    together into exactly ``orjson.dumps`` of :func:`episode_entry` and of the deletable-edge
-    record (``tests/test_build.py`` checks the bytes).
-    """
-
-    __slots__ = ("rows", "length", "rejected", "episodes", "original_path", "_record", "_steps")
-
-    def __init__(self, scan: str, path: list[str], rows: list, length: float,
-                 r: float | None, policy: str):
-        self.rows = rows
-        self.length = length
-        self.rejected = [reason for reason, p in rows if p is None]
-        self.episodes: list[tuple[int, bytes, bytes, bytes]] = []
-        """``(t, b'"path":..', b'"distance":..', b'"perturbation":..')`` per deletable step."""
-        for t, (_, p) in enumerate(rows):
-            if p is not None:
-                pert = _perturbation_field(p, r, policy)
-                self.episodes.append((t, b'"path":' + orjson.dumps(p.path),
-                                      b'"distance":' + orjson.dumps(p.length),
-                                      b'"perturbation":' + orjson.dumps(pert)))
-        self.original_path = b'"original_path":' + orjson.dumps(path)
-        self._record = orjson.dumps({"scan": scan, "path": path})[:-1] + b',"steps":['
-        self._steps = []  # each step's record up to its new_path_id, and whether it has one
-        for t, (reason, p) in enumerate(rows):
-            text = orjson.dumps({"step": t, "edge": [path[t], path[t + 1]],
-                                 "deletable": p is not None, "reason": reason,
-                                 "new_path_id": None})
-            self._steps.append((text[:-5], p is not None))  # less b'null}'
-
-    def table_record(self, original: int | str, ids: list) -> bytes:
-        """``orjson.dumps`` of the path's deletable-edge record for input id ``original`` with
-        new ids ``ids`` (one per deletable step, in order)."""
-        new = iter(ids)
-        steps = [head + (orjson.dumps(next(new)) if has else b"null") + b"}"
-                 for head, has in self._steps]
-        return (b'{"path_id":' + orjson.dumps(original) + b"," + self._record[1:]
-                + b",".join(steps) + b"]}")
-
-
-def _episode_bytes(entry: dict, id_field: str, result: _PathResult, ids: list) -> list[bytes]:
-    """``orjson.dumps(episode_entry(entry, ...))`` for every deletable step of ``result``, with
-    the entry's own fields serialised once for all of them."""
-    parts: list[bytes | None] = []
-    rewrite = id_field != "path_id" and isinstance(entry.get("path_id"), (int, str))
-    slot_id = slot_pid = slot_path = slot_distance = -1
-    for key, value in entry.items():
-        if key == id_field:
-            slot_id = len(parts)
-        elif key == "path_id" and rewrite:
-            slot_pid = len(parts)
-        elif key == "path":
-            slot_path = len(parts)
-        elif key == "distance":
-            slot_distance = len(parts)
-        else:
-            parts.append(orjson.dumps(key) + b":" + orjson.dumps(value))
-            continue
-        parts.append(None)
-    if slot_distance < 0:
-        slot_distance = len(parts)
-        parts.append(None)
-    if id_field != "path_id":
-        parts.append(orjson.dumps(f"original_{id_field}") + b":" + orjson.dumps(entry[id_field]))
-    parts.append(b'"original_path_id":' + orjson.dumps(entry.get("path_id")))
-    parts.append(result.original_path)
-    parts.append(b'"original_distance":' + orjson.dumps(entry.get("distance", result.length)))
-    slot_perturbation = len(parts)
-    parts.append(None)
-    key_id = orjson.dumps(id_field) + b":"
-    out = []
-    for (t, path, distance, perturbation), nid in zip(result.episodes, ids):
-        parts[slot_id] = key_id + orjson.dumps(nid)
-        if slot_pid >= 0:
-            parts[slot_pid] = b'"path_id":' + orjson.dumps(new_id(entry["path_id"], t))
-        parts[slot_path] = path
-        parts[slot_distance] = distance
-        parts[slot_perturbation] = perturbation
-        out.append(b"{" + b",".join(parts) + b"}")
-    return out
 
 
 def _check_walk(sg: ScanGraph, perturber: Perturber, path: Sequence[str],
@@ -583,13 +504,7 @@ def episode_entry(entry: dict, id_field: str, t: int | tuple[int, ...],
             "policy": policy,
         }
         return out
-    out["perturbation"] = _perturbation_field(p, r, policy)
-    return out
-
-
-def _perturbation_field(p: Perturbation, r: float | None, policy: str) -> dict:
-    """The singular ``perturbation`` field of a one-deletion entry (see :mod:`pp_r2r.cuts`)."""
-    return {
+    out["perturbation"] = {
         "step": p.step,
         "deleted_edge": list(p.deleted_edge),
         "rejoin_index": p.rejoin_index,
@@ -600,6 +515,7 @@ def _perturbation_field(p: Perturbation, r: float | None, policy: str) -> dict:
         "nearest_alternative": p.nearest_alternative,
         "policy": policy,
     }
+    return out
 
 
 _WORKER: _Worker | None = None
