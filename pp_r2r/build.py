@@ -302,10 +302,14 @@ class _Worker:
         hit = self.memo.get(key)
         if hit is None:
             perturber = self.perturber(scan)
-            _check_walk(self.store.scan(scan), perturber, path, where)
             if len(path) - 1 >= ID_STRIDE:
                 raise AnnotationError(f"{where()}: field 'path' has more than {ID_STRIDE} steps")
-            hit = [(t, *r) for t, r in enumerate(perturber.evaluate_path(path))]
+            try:
+                rows = perturber.evaluate_path(path)
+            except Exception:
+                _check_walk(self.store.scan(scan), perturber, path, where)  # says what is wrong
+                raise
+            hit = [(t, *r) for t, r in enumerate(rows)]
             hit.append(perturber.length(path))
             if len(self.memo) >= MEMO_PATHS:
                 self.memo.clear()
