@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import gzip
 import random
 
@@ -9,6 +11,7 @@ import orjson
 import pytest
 from click.testing import CliRunner
 
+import pp_r2r.build
 from pp_r2r.build import build_dataset, episode_id
 from pp_r2r.cli import cli
 from pp_r2r.episodes import parse_annotation_arg
@@ -181,6 +184,37 @@ def test_workers_give_identical_bytes(conn, tmp_path, workers, monkeypatch):
     many = build(conn, [f], tmp_path / "many", workers=workers).directory
     for rel in ("R2R_train.jsonl.gz", "deletable_edges/R2R_train.json", "manifest.json"):
         assert (one / rel).read_bytes() == (many / rel).read_bytes()
+
+
+@pytest.mark.parametrize("shm", ["empty", "missing"])
+def test_workers_hand_chunks_over_shared_memory_or_the_pipe(conn, tmp_path, shm, monkeypatch):
+    """Workers leave chunk bytes in a private folder of SPILL_ROOT (tmpfs), removed as they
+    are read; without SPILL_ROOT they go through the pool's pipe. The bytes are the same."""
+    monkeypatch.setattr("pp_r2r.build.CHUNK", 5)
+    root = tmp_path / "shm"
+    if shm == "empty":
+        root.mkdir()
+    monkeypatch.setattr("pp_r2r.build.SPILL_ROOT", str(root))
+    made = []
+    real_folder = pp_r2r.build._spill_folder
+
+    @contextlib.contextmanager
+    def watched():
+        with real_folder() as folder:
+            made.append(folder)
+            yield folder
+    monkeypatch.setattr("pp_r2r.build._spill_folder", watched)
+    entries = [r2r(i, PATHS[i % len(PATHS)]) for i in range(1, 40)]
+    f = write(tmp_path / "R2R_train.json", entries)
+    one = build(conn, [f], tmp_path / "one", workers=1).directory
+    two = build(conn, [f], tmp_path / "two", workers=2).directory
+    for rel in ("R2R_train.json", "deletable_edges/R2R_train.json", "manifest.json"):
+        assert (one / rel).read_bytes() == (two / rel).read_bytes()
+    if shm == "empty":
+        assert made[0] is not None and made[0].startswith(str(root))
+        assert list(root.iterdir()) == []  # every chunk file and the folder are gone
+    else:
+        assert made == [None]
 
 
 def test_real_rxr_style_guides_match_r2r(real_data, tmp_path):
