@@ -26,6 +26,20 @@ What is checked
   ``original[:t] + detour + original[m+1:]`` with the detour running from ``v_t`` to the rejoin
   node ``original[m]``, ``m > t``; the recorded radius is the manifest's ``r`` for the scan
   and, when there is one, ``nearest_alternative < r``.
+* A ``--deletions K`` build (``config.deletions``, 1 when absent; ``config.consecutive``): each
+  entry has the form K asks for (the singular ``perturbation`` for K = 1; for K >= 2 the plural
+  one with K sorted, distinct steps, a run with ``consecutive``); each deleted edge is its
+  step of the original path; the new path walks along none of them and is the original with
+  the detours spliced in (:func:`pp_r2r.cuts.splice`), the first at the first deleted step,
+  each next one at the first deleted edge the original path meets from the last rejoin index
+  on; ids number the set of steps (colexicographic rank); the radius rule holds for every
+  deleted step. Each record of the table lists, in ``sets``,
+  exactly :func:`pp_r2r.perturb.deletion_sets` of its deletable steps, each with its verdict
+  and id (every per-step ``new_path_id`` null); each qualifying set has its episode and each
+  episode its set; ``sets_rejected`` and ``paths_skipped`` (``no_deletion_set``) are
+  recounted. With the graphs, the detours are shortest, and the rejoin nodes the policy's, in
+  the graph without all K edges, and each set's verdict (and each episode's set) keeps the goal
+  reachable from every cut point exactly when the graph does.
 * The deletable-edge table against itself (steps ``0..N-1``, each edge a step of the path,
   ``deletable`` exactly when there is no reason and a new id) and against the split file (each
   deletable step has its episode, each episode a deletable step, same scan and path).
@@ -82,9 +96,10 @@ import referencing
 import referencing.jsonschema
 
 from pp_r2r.connectivity import ConnectivityStore, connectivity_path
+from pp_r2r.cuts import Detour, splice
 from pp_r2r.errors import ConnectivityError, InputError, ValidationError
 from pp_r2r.jsonio import dumps_meta, is_gzip, is_jsonl, read_entries
-from pp_r2r.perturb import LENGTH_TOL, POLICIES
+from pp_r2r.perturb import LENGTH_TOL, POLICIES, deletion_sets
 from pp_r2r.schemas import schema_dir
 
 __all__ = [
@@ -111,34 +126,49 @@ RULES: dict[str, str] = {
     "size": "a file's size is not the manifest's num_bytes",
     "checksum": "a file's SHA-256 is not the manifest's (config_sha256 not that of config, "
     "stats.json made from another manifest)",
-    "count": "a count in the manifest is not the count in the files",
+    "count": "a count in the manifest is not the count in the files (sets_rejected too, for "
+    "--deletions K >= 2)",
     "input_checksum": "a connectivity or annotation file given to validate is not the one the "
     "build read",
     "unknown_scan": "a scan has no connectivity file, or is not among the manifest's inputs",
     "duplicate_id": "an id occurs twice in a split file or a deletable-edge table",
     "id_clash": "a new id is also an input id",
-    "id_scheme": "an id is not the manifest's id scheme applied to the original id and step",
+    "id_scheme": "an id is not the manifest's id scheme applied to the original id and step "
+    "(for K >= 2: the colexicographic rank of the steps, or the steps in a string id)",
     "unknown_original": "the original id is not an input path of the split",
     "input_mismatch": "an episode or table record differs from its input annotation entry",
-    "opa_mismatch": "the deletable-edge table and the split file disagree",
-    "table": "a deletable-edge record contradicts itself",
-    "deleted_edge_not_on_path": "the deleted edge is not step t of the original path",
-    "uses_deleted_edge": "the new path walks along the deleted edge",
+    "opa_mismatch": "the deletable-edge table and the split file disagree (for K >= 2: a "
+    "qualifying set without its episode, an episode of a set the table lacks or rejects)",
+    "table": "a deletable-edge record contradicts itself (for K >= 2: sets not every candidate "
+    "set of K of its deletable steps in order, a per-step new_path_id that is not null)",
+    "deletions": "an entry's perturbation does not have the form config.deletions K asks for: "
+    "the singular form for K = 1, the plural form with K sorted, distinct steps for K >= 2 (a "
+    "run of consecutive steps with config.consecutive)",
+    "deleted_edge_not_on_path": "a deleted edge is not step t of the original path",
+    "uses_deleted_edge": "the new path walks along a deleted edge",
     "endpoints": "the new path does not start and end where the original path does",
     "composition": "the path is not original[:t] + detour + original[m+1:], or the detour does "
-    "not run from v_t to the rejoin node original[m], m > t",
+    "not run from v_t to the rejoin node original[m], m > t (for K >= 2: the path is not the "
+    "original with the detours spliced in, or the detours are not where the walk along it "
+    "meets the deleted edges: the first deleted step, then the first deleted edge at or after "
+    "the last rejoin index)",
     "walk": "a path is not a walk on the scan's graph",
     "deleted_edge_not_in_graph": "the deleted edge is not an edge of the scan's graph",
     "distance": "distance is not the length of the path",
     "detour_length": "detour_length is not the length of the detour",
     "detour_not_shortest": "the detour is not a shortest path from v_t to the rejoin node in the "
-    "graph without the deleted edge",
+    "graph without the deleted edge (without all K deleted edges for K >= 2, where a detour "
+    "along another deleted edge is none)",
     "rejoin_not_nearest": "the rejoin node is not the ground-truth policy's: for rejoin, another "
     "node of original[t+1..N] is nearer to v_t without the edge (Eq. 3; ties go to the "
-    "earliest); for local-detour the rejoin index is not t+1; for replan it is not the goal",
+    "earliest); for local-detour the rejoin index is not t+1; for replan it is not the goal "
+    "(without all K deleted edges for K >= 2)",
     "policy": "an entry's perturbation.policy is not the manifest's config.gt_policy",
-    "reachability": "a table verdict on whether the goal stays reachable contradicts the graph",
-    "radius": "the manifest's radius rule does not hold, or r or nearest_alternative is wrong",
+    "reachability": "a table verdict on whether the goal stays reachable contradicts the graph "
+    "(of a step, or for K >= 2 of a set: from each cut point without all K edges), or an "
+    "episode's deleted edges cut a cut point off the goal",
+    "radius": "the manifest's radius rule does not hold, or r or nearest_alternative is wrong "
+    "(for K >= 2: for some deleted step, nearest_alternatives[i])",
 }
 """Every rule a :class:`Problem` can name, with what it means."""
 
@@ -151,6 +181,7 @@ and they bring ``input_checksum`` and ``unknown_scan`` checks of their own)."""
 
 _SKIP_SINGLE = "single_viewpoint"
 _SKIP_NONE_DELETABLE = "no_deletable_step"
+_SKIP_NO_SET = "no_deletion_set"
 _ADDED = ("original_path_id", "original_path", "original_distance", "perturbation")
 _DEFAULT_SCHEME = (10**12, 1000)
 _UNKNOWN = object()
@@ -549,7 +580,17 @@ class _Split:
     table_count: Counter = field(default_factory=Counter)
     """Input id -> number of records (more than one when the input repeats an id)."""
     episodes: Counter = field(default_factory=Counter)
-    """``(original id, step)`` -> number of episodes in the split file."""
+    """``(original id, step)`` -> number of episodes in the split file (``(original id,
+    steps)`` for a ``--deletions K`` build)."""
+    _sets: dict = field(default_factory=dict)
+
+    def sets_of(self, k: int) -> dict:
+        """Steps -> set of table record ``k``'s ``sets`` (the first, if one is listed twice)."""
+        if k not in self._sets:
+            by = self._sets[k] = {}
+            for x in self.table[k].get("sets") or ():
+                by.setdefault(tuple(x["steps"]), x)
+        return self._sets[k]
 
 
 class _Checker:
@@ -566,12 +607,18 @@ class _Checker:
         self.gt_policy: str | None = "rejoin"
         """The manifest's ``config.gt_policy`` (``rejoin`` when absent; ``None`` when it is
         not a policy, and the schema says so: the rejoin node is then not checked)."""
+        self.deletions: int | None = None
+        """The manifest's ``config.deletions`` K (1 when absent; ``None`` without a usable
+        manifest or config, when each entry and table record is read in its own form)."""
+        self.consecutive = False
+        """The manifest's ``config.consecutive`` (false when absent)."""
         self.radius_per_scan: dict | None = None
         self.manifest_scans: dict[str, dict] | None = None
         self.input_ids: set = set()
         self._graphs: dict[str, nx.Graph | None] = {}
         self._bridges: dict[str, set] = {}
         self._components: dict[tuple, set] = {}
+        self._sets_reached: dict[tuple, int | None] = {}
         self._listed: set[str] = {"manifest.json", "stats.json"}
 
     @property
@@ -580,13 +627,29 @@ class _Checker:
         return "original_path_id" if self.id_field == "path_id" else f"original_{self.id_field}"
 
     def new_id(self, original, step):
-        """The id scheme: ``offset + original * stride + step``, or ``"{original}-p{step}"``."""
+        """The id scheme: ``offset + original * stride + step``, or ``"{original}-p{step}"``.
+
+        ``step`` is a step, or the tuple of steps of a ``--deletions K`` episode: an integer
+        id then adds their colexicographic rank ``sum(C(t_i, i))`` (the step itself for one),
+        a string id lists them, ``"{original}-p{t_1}-{t_2}"``.
+        """
+        if isinstance(step, tuple):
+            if isinstance(original, str):
+                return f"{original}-p" + "-".join(map(str, step))
+            step = sum(math.comb(t, i) for i, t in enumerate(sorted(step), 1))
         if isinstance(original, int) and not isinstance(original, bool):
             offset, stride = self.scheme
             return offset + original * stride + step
         if isinstance(original, str):
             return f"{original}-p{step}"
         return None
+
+    def is_multi(self, rec: dict) -> bool:
+        """Whether a deletable-edge record is of a ``--deletions K >= 2`` build (with ``sets``):
+        by the manifest's K, or without one by the record itself."""
+        if self.deletions is None:
+            return "sets" in rec
+        return self.deletions >= 2
 
     # -- plumbing
 
@@ -700,6 +763,47 @@ class _Checker:
             self._components[key] = seen
         return goal in self._components[key]
 
+    def unreached(self, scan: str, G: nx.Graph, path, steps: tuple) -> int | None:
+        """The first step ``t`` of ``steps`` (from the end) whose cut point ``path[t]`` cannot
+        reach the goal in ``G`` without the edges of all ``steps``; ``None`` when every one can.
+
+        The nodes known to reach the goal grow backwards along the path (an edge of it that is
+        not cut leads on to them) and with every search: a search from a cut point stops at
+        the first of them it meets, which is usually a few edges away.
+        """
+        key = (scan, tuple(path), steps)
+        if key in self._sets_reached:
+            return self._sets_reached[key]
+        cut = set()
+        for t in steps:
+            cut.add((path[t], path[t + 1]))
+            cut.add((path[t + 1], path[t]))
+        need, known, bad = set(steps), {path[-1]}, None
+        for j in range(len(path) - 2, -1, -1):
+            a = path[j]
+            if a in known:
+                continue
+            if (a, path[j + 1]) not in cut and path[j + 1] in known:
+                known.add(a)
+            elif j in need:
+                seen, stack, found = {a}, [a], False
+                while stack and not found:
+                    x = stack.pop()
+                    for y in G[x]:
+                        if y in seen or (x, y) in cut:
+                            continue
+                        if y in known:
+                            found = True
+                            break
+                        seen.add(y)
+                        stack.append(y)
+                if not found:
+                    bad = j
+                    break
+                known |= seen
+        self._sets_reached[key] = bad
+        return bad
+
     # -- the run
 
     def run(self) -> None:
@@ -765,6 +869,10 @@ class _Checker:
                 self.id_field = config["id_field"]
             policy = config.get("gt_policy", "rejoin")
             self.gt_policy = policy if policy in POLICIES else None
+            k = config.get("deletions", 1)
+            if isinstance(k, int) and not isinstance(k, bool) and k >= 1:
+                self.deletions = k
+            self.consecutive = config.get("consecutive", False) is True
             radius = config.get("radius")
             if radius in ("none", "mean", "median") or (_is_number(radius) and radius > 0):
                 self.radius_mode = radius
@@ -932,6 +1040,7 @@ class _Checker:
         if numbers != list(range(len(path) - 1)):
             issues.append(f"steps are numbered {numbers}, expected 0..{len(path) - 2} for a path "
                           f"of {len(path)} viewpoints")
+        multi = self.is_multi(rec)
         for j, s in enumerate(steps):
             t = s["step"]
             if t < len(path) - 1 and s["edge"] != [path[t], path[t + 1]]:
@@ -940,6 +1049,12 @@ class _Checker:
             if s["deletable"] != (s["reason"] is None):
                 issues.append(f"steps[{j}] has deletable {s['deletable']} and reason "
                               f"{s['reason']!r}")
+            if multi:
+                if s["new_path_id"] is not None:
+                    issues.append(f"steps[{j}].new_path_id is {s['new_path_id']!r}, but with "
+                                  "several deletions per episode every step's new_path_id is "
+                                  "null (the episodes are per set)")
+                continue
             if s["deletable"] != (s["new_path_id"] is not None):
                 issues.append(f"steps[{j}] has deletable {s['deletable']} and new_path_id "
                               f"{s['new_path_id']!r}")
@@ -949,6 +1064,13 @@ class _Checker:
                     f"{want!r}", f"steps[{j}].new_path_id")
         if issues:
             add("table", "; ".join(issues), "steps")
+        if multi:
+            issues = self.check_sets(rec, add)
+            if issues:
+                add("table", "; ".join(issues), "sets")
+        elif "sets" in rec:
+            add("table", f"has sets, but config.deletions is {self.deletions}: a build with one "
+                "deletion per episode lists none", "sets")
 
         G = self.graph(scan)
         if G is None:
@@ -986,6 +1108,55 @@ class _Checker:
                         add("radius", f"step {t} ({u}, {v}) is marked outside_radius, but "
                             f"another neighbour of {u} lies {_fmt(alt)} m from {v}, within "
                             f"r = {_fmt(r)} m", fld)
+        for q, x in enumerate((rec.get("sets") or ()) if multi else ()):
+            ts = tuple(x["steps"])
+            if not ts or max(ts) >= len(path) - 1:
+                continue  # no set of this path's steps (the table issue says so)
+            bad = self.unreached(scan, G, path, ts)
+            if x["reason"] is None and bad is not None:
+                add("reachability", f"set {list(ts)} qualifies (reason null), but without its "
+                    f"{len(ts)} edges the goal {goal} cannot be reached from {path[bad]}, the "
+                    f"cut point of step {bad}", f"sets[{q}]")
+            elif x["reason"] is not None and bad is None:
+                add("reachability", f"set {list(ts)} is marked {x['reason']}, but without its "
+                    f"{len(ts)} edges the goal {goal} stays reachable from every cut point",
+                    f"sets[{q}]")
+
+    def check_sets(self, rec: dict, add) -> list[str]:
+        """A ``--deletions K`` record's ``sets`` against its own steps: the issues (for the
+        ``table`` rule); id scheme problems are added here."""
+        sets, K = rec.get("sets"), self.deletions
+        if sets is None:
+            return [f"no sets, but config.deletions is {K}: the record lists every candidate "
+                    f"set of {K} deletable steps with its verdict"]
+        issues = []
+        got = [tuple(x["steps"]) for x in sets]
+        if K is not None:
+            deletable = [s["step"] for s in rec["steps"] if s["deletable"]]
+            want = deletion_sets(deletable, K, self.consecutive)
+            if got != want:
+                have, wanted = set(got), set(want)
+                missing = [x for x in want if x not in have]
+                extra = [x for x in got if x not in wanted]
+                parts = [f"{name} " + ", ".join(str(list(x)) for x in group)
+                         for name, group in (("missing", missing), ("not candidates", extra))
+                         if group]
+                if not parts:
+                    parts = ["a set is listed twice" if len(have) < len(got)
+                             else "not in lexicographic order"]
+                what = (f"runs of {K} consecutive deletable steps" if self.consecutive
+                        else f"sets of {K} of the deletable steps")
+                issues.append(f"sets are not the {what} {deletable} in lexicographic order: "
+                              + "; ".join(parts))
+        for q, x in enumerate(sets):
+            new = x["new_path_id"]
+            if (x["reason"] is None) != (new is not None):
+                issues.append(f"sets[{q}] has reason {x['reason']!r} and new_path_id {new!r}")
+            want_id = self.new_id(rec["path_id"], got[q])
+            if new is not None and new != want_id:
+                add("id_scheme", f"sets[{q}].new_path_id is {new!r}, the id scheme gives "
+                    f"{want_id!r}", f"sets[{q}].new_path_id")
+        return issues
 
     # -- split files
 
@@ -1003,10 +1174,22 @@ class _Checker:
                 # count it, so that its step is not also reported missing
                 pert = e.get("perturbation") if isinstance(e, dict) else None
                 step = pert.get("step") if isinstance(pert, dict) else None
+                if isinstance(pert, dict) and isinstance(pert.get("steps"), list) and all(
+                    isinstance(t, int) for t in pert["steps"]
+                ):
+                    step = tuple(pert["steps"])
                 oid = e.get(self.original_key) if isinstance(e, dict) else None
-                if isinstance(step, int) and _is_id(oid):
+                if isinstance(step, (int, tuple)) and _is_id(oid):
                     sp.episodes[(oid, step)] += 1
                 continue
+            if "steps" in e["perturbation"]:
+                self.check_multi_entry(sp, i, e, seen)
+                continue
+            if self.deletions is not None and self.deletions != 1:
+                self.add(sp.file, "deletions", f"perturbation has the singular form (one "
+                         f"deleted edge), but config.deletions is {self.deletions}: the plural "
+                         f"form (steps, deleted_edges, detours, ...) with {self.deletions} steps",
+                         i, nid if _is_id(nid) else None, "perturbation")
             self.check_entry(sp, i, e, seen)
         self.check_table_covered(sp)
         self.check_counts(sp, entries)
@@ -1023,28 +1206,7 @@ class _Checker:
         def add(rule, detail, fld=None):
             self.add(sp.file, rule, detail, i, nid if _is_id(nid) else None, fld)
 
-        # ids
-        if not (_is_id(nid) and _is_id(oid)):
-            bad = idf if not _is_id(nid) else okey
-            add("id_scheme", f"field '{bad}' is missing or not an integer or string id "
-                f"(config.id_field is {idf})", bad)
-        else:
-            if nid in seen and sp.table_count[oid] < 2:
-                add("duplicate_id", f"{idf} {nid} is also that of entry {seen[nid]}", idf)
-            seen.setdefault(nid, i)
-            if nid in self.input_ids:
-                add("id_clash", f"{idf} {nid!r} is also the id of an input path", idf)
-            want = self.new_id(oid, t)
-            if nid != want:
-                add("id_scheme", f"{idf} {nid!r} is not the id scheme's {want!r} for "
-                    f"{okey} {oid!r} and step {t}", idf)
-            if idf != "path_id" and _is_id(e.get("original_path_id")):
-                want = self.new_id(e["original_path_id"], t)
-                if e.get("path_id") != want:
-                    add("id_scheme", f"path_id {e.get('path_id')!r} is not the id scheme's "
-                        f"{want!r} for original_path_id {e['original_path_id']!r} and step {t}",
-                        "path_id")
-            sp.episodes[(oid, t)] += 1
+        self.check_ids(sp, i, e, seen, t, f"step {t}", add)
 
         # the table
         if sp.table_index is not None and _is_id(oid):
@@ -1162,6 +1324,264 @@ class _Checker:
         if radius_issues:
             add("radius", "; ".join(radius_issues), "perturbation")
 
+    def check_multi_entry(self, sp: _Split, i: int, e: dict, seen: dict) -> None:
+        """:meth:`check_entry` for the plural form of ``--deletions K``: every deleted edge, the
+        detours in the order the walk along the original path meets them, and each detour
+        shortest, and its rejoin node the policy's, in the graph without all K edges."""
+        okey = self.original_key
+        nid, oid, scan = e.get(self.id_field), e.get(okey), e["scan"]
+        path, orig, pert = e["path"], e["original_path"], e["perturbation"]
+        steps, edges, detours = tuple(pert["steps"]), pert["deleted_edges"], pert["detours"]
+        n, named = len(orig), f"steps {list(steps)}"
+
+        def add(rule, detail, fld=None):
+            self.add(sp.file, rule, detail, i, nid if _is_id(nid) else None, fld)
+
+        # the form config.deletions asks for
+        K, form = self.deletions, []
+        if K == 1:
+            form.append(f"perturbation has the plural form ({len(steps)} steps), but "
+                        "config.deletions is 1: the singular form (step, deleted_edge, ...)")
+        elif K is not None and len(steps) != K:
+            form.append(f"perturbation has {len(steps)} steps, but config.deletions is {K}")
+        if list(steps) != sorted(set(steps)):
+            form.append(f"steps {list(steps)} are not sorted and distinct")
+        elif self.consecutive and K != 1 and list(steps) != list(
+            range(steps[0], steps[0] + len(steps))
+        ):
+            form.append(f"steps {list(steps)} are not a run of consecutive steps, but "
+                        "config.consecutive is true")
+        if form:
+            add("deletions", "; ".join(form), "perturbation.steps")
+
+        self.check_ids(sp, i, e, seen, steps, named, add)
+
+        # the table
+        if sp.table_index is not None and _is_id(oid):
+            k = sp.table_index.get(oid)
+            if k is None:
+                add("unknown_original", f"{okey} {oid!r} is not an input path of split "
+                    f"{sp.name} ({sp.table_file} does not list it)", okey)
+            elif sp.table_valid[k]:
+                rec, issues = sp.table[k], []
+                if rec["scan"] != scan:
+                    issues.append(f"scan is {scan}, the table's entry {k} has {rec['scan']}")
+                if rec["path"] != orig:
+                    issues.append(f"original_path is not the path of the table's entry {k}")
+                if not isinstance(rec.get("sets"), list):
+                    issues.append(f"the table's entry {k} lists no sets")
+                else:
+                    x = sp.sets_of(k).get(steps)
+                    if x is None:
+                        issues.append(f"the table's entry {k} has no set {list(steps)}")
+                    elif x["reason"] is not None:
+                        issues.append(f"the table marks set {list(steps)} of path {oid!r} not "
+                                      f"deletable ({x['reason']})")
+                    elif x["new_path_id"] != nid:
+                        issues.append(f"the table gives set {list(steps)} of path {oid!r} the "
+                                      f"id {x['new_path_id']!r}")
+                if issues:
+                    add("opa_mismatch", "; ".join(issues))
+
+        # the episode on its own
+        on_path = len(edges) == len(steps)
+        if not on_path:
+            add("deleted_edge_not_on_path", f"{len(edges)} deleted_edges for {len(steps)} steps",
+                "perturbation.deleted_edges")
+        for q, (t, edge) in enumerate(zip(steps, edges)):
+            if not (t < n - 1 and [orig[t], orig[t + 1]] == edge):
+                on_path = False
+                step = (f"step {t} of the original path is {[orig[t], orig[t + 1]]}"
+                        if t < n - 1 else
+                        f"the original path of {n} viewpoints has no step {t}")
+                add("deleted_edge_not_on_path", f"deleted_edges[{q}] is {edge}, but {step}",
+                    f"perturbation.deleted_edges[{q}]")
+        if path[0] != orig[0] or path[-1] != orig[-1]:
+            add("endpoints", f"path runs {path[0]} -> {path[-1]}, the original path "
+                f"{orig[0]} -> {orig[-1]}", "path")
+        # the cut edges: those of the deleted steps (the recorded ones where a step is none)
+        cut = set()
+        for a, b in ([orig[t], orig[t + 1]] for t in steps) if max(steps) < n - 1 else edges:
+            cut.update(((a, b), (b, a)))
+        used = next((k for k in range(len(path) - 1) if (path[k], path[k + 1]) in cut), None)
+        if used is not None:
+            k = used
+            add("uses_deleted_edge", f"path[{k}] -> path[{k + 1}] ({path[k]} -> {path[k + 1]}) "
+                "walks along a deleted edge", f"path[{k}]")
+
+        # the detours: the walk along the original path leaves it at the first deleted step,
+        # then, from each rejoin index on, at the next deleted edge it meets
+        issues, shaped, pos, lost = [], [], 0, False
+        for j, d in enumerate(detours):
+            s, m, dpath, mine = d["step"], d["rejoin_index"], d["path"], []
+            where, unchecked = f"detours[{j}]", lost
+            if j == 0:
+                if s != min(steps):
+                    mine.append(f"{where} leaves at step {s}, but the first deleted step is "
+                                f"{min(steps)}")
+            elif not lost:
+                want = next((q for q in range(pos, n - 1) if (orig[q], orig[q + 1]) in cut),
+                            None)
+                if want is None:
+                    mine.append(f"{where} leaves at step {s}, but from original_path[{pos}] on "
+                                "the original path walks along no deleted edge")
+                elif s != want:
+                    mine.append(f"{where} leaves at step {s}, but from original_path[{pos}] on "
+                                f"the original path meets a deleted edge first at step {want}")
+            if not s < m < n:
+                mine.append(f"{where}.rejoin_index {m} is not an index of the original path "
+                            f"after step {s}")
+                lost = True
+            elif d["rejoin_node"] != orig[m]:
+                mine.append(f"{where}.rejoin_node {d['rejoin_node']} is not "
+                            f"original_path[{m}] {orig[m]}")
+            if s < n and dpath[0] != orig[s]:
+                mine.append(f"{where} starts at {dpath[0]}, not at original_path[{s}] {orig[s]}")
+            if dpath[-1] != d["rejoin_node"]:
+                mine.append(f"{where} ends at {dpath[-1]}, not at its rejoin_node "
+                            f"{d['rejoin_node']}")
+            shaped.append(not (mine or unchecked))
+            issues += mine
+            pos = max(pos, m)
+        if not lost:
+            left = next((q for q in range(pos, n - 1) if (orig[q], orig[q + 1]) in cut), None)
+            if left is not None:
+                issues.append(f"after the last detour (rejoin index {pos}) the original path "
+                              f"walks along the deleted edge of step {left}, but no detour "
+                              "leaves it there")
+        try:
+            spliced = splice(orig, [Detour(d["step"], d["rejoin_index"], d["rejoin_node"],
+                                           tuple(d["path"]), d["length"]) for d in detours])
+        except ValueError as err:
+            issues.append(f"the detours overlap: {err}")
+        else:
+            if path != spliced:
+                issues.append("path is not the original path with the detours spliced in "
+                              "(original_path[:s_1] + detours[0].path[:-1] + "
+                              "original_path[m_1:s_2] + ... + original_path[m_last:])")
+        if issues:
+            add("composition", "; ".join(issues), "perturbation.detours")
+        if self.gt_policy is not None and pert["policy"] != self.gt_policy:
+            add("policy", f"perturbation.policy is {pert['policy']}, but the manifest's "
+                f"config.gt_policy is {self.gt_policy}", "perturbation.policy")
+
+        # the radius rule, per deleted step, as recorded
+        radius_issues = []
+        want_r, r = self.expected_radius(scan), pert["radius"]
+        if want_r is not _UNKNOWN and r != want_r:
+            radius_issues.append(f"perturbation.radius is {_fmt(r)}, but the manifest's r for "
+                                 f"scan {scan} is {_fmt(want_r)}")
+            r = want_r
+        alts = list(pert["nearest_alternatives"])
+        if len(alts) != len(edges):
+            radius_issues.append(f"{len(alts)} nearest_alternatives for {len(edges)} deleted "
+                                 "edges")
+            alts = (alts + [None] * len(edges))[:len(edges)]
+
+        # on the graph
+        G = self.graph(scan)
+        if G is not None:
+            walks = {"path": path}
+            walks.update((f"perturbation.detours[{j}].path", d["path"])
+                         for j, d in enumerate(detours))
+            if not _is_id(oid) or orig != self.table_path(sp, oid):  # else checked there
+                walks["original_path"] = orig
+            ok = {}
+            for name, p in walks.items():
+                bad = _walk_problem(G, p)
+                ok[name] = bad is None
+                if bad is not None:
+                    add("walk", f"{name}[{bad[0]}]: {bad[1]}", f"{name}[{bad[0]}]")
+            in_graph = True
+            for q, (a, b) in enumerate(edges):
+                if not G.has_edge(a, b):
+                    in_graph = False
+                    add("deleted_edge_not_in_graph", f"({a}, {b}) is not an edge of scan {scan}",
+                        f"perturbation.deleted_edges[{q}]")
+            if ok["path"]:
+                length = _length(G, path)
+                if abs(e["distance"] - length) > LENGTH_TOLERANCE:
+                    add("distance", f"distance is {_fmt(e['distance'])}, but the path is "
+                        f"{_fmt(length)} m long", "distance")
+            dlengths = []
+            for j, d in enumerate(detours):
+                dlengths.append(None)
+                if ok[f"perturbation.detours[{j}].path"]:
+                    dlengths[j] = _length(G, d["path"])
+                    if abs(d["length"] - dlengths[j]) > LENGTH_TOLERANCE:
+                        add("detour_length", f"detours[{j}].length is {_fmt(d['length'])}, but "
+                            f"the detour is {_fmt(dlengths[j])} m long",
+                            f"perturbation.detours[{j}].length")
+            for q, (a, b) in enumerate(edges):
+                if a in G and b in G:
+                    real = _nearest_alternative(G, a, b)
+                    alt = alts[q]
+                    if (real is None) != (alt is None) or (
+                        real is not None and abs(real - alt) > LENGTH_TOLERANCE
+                    ):
+                        radius_issues.append(f"nearest_alternatives[{q}] is {_fmt(alt)}, but the "
+                                             f"nearest other neighbour of {a} lies {_fmt(real)} "
+                                             f"m from {b}")
+                    alts[q] = real
+            if on_path and in_graph:
+                bad = self.unreached(scan, G, orig, steps)
+                if bad is not None:
+                    add("reachability", f"without the {len(steps)} deleted edges the goal "
+                        f"{orig[-1]} cannot be reached from original_path[{bad}] {orig[bad]}, "
+                        f"the cut point of step {bad}", "perturbation.steps")
+            if all(ok.values()) and in_graph and on_path:
+                def weight(a, b, d):
+                    return None if (a, b) in cut else d.get("weight", 1)
+
+                for j, d in enumerate(detours):
+                    if not shaped[j]:
+                        continue
+                    s, dpath = d["step"], d["path"]
+                    own = {(orig[s], orig[s + 1]), (orig[s + 1], orig[s])}
+                    along = [(a, b) for a, b in zip(dpath, dpath[1:]) if (a, b) in cut]
+                    if any(x in own for x in along):
+                        continue  # no detour at all: uses_deleted_edge says so
+                    self.check_detour(sp.file, i, nid if _is_id(nid) else None, G, orig, s,
+                                      d["rejoin_index"], dlengths[j], weight,
+                                      f"perturbation.detours[{j}].path",
+                                      f"perturbation.detours[{j}].rejoin_index",
+                                      "without the deleted edges", f"the edge of step {s}",
+                                      along[0] if along else None)
+        if r is not None and r is not _UNKNOWN:
+            for (a, b), alt in zip(edges, alts):
+                if alt is None or not alt < r:
+                    radius_issues.append(f"no other neighbour of {a} lies within r = {_fmt(r)} m "
+                                         f"of {b} (the nearest: {_fmt(alt)} m)")
+        if radius_issues:
+            add("radius", "; ".join(radius_issues), "perturbation")
+
+    def check_ids(self, sp: _Split, i: int, e: dict, seen: dict, key, named: str, add) -> None:
+        """An episode's ids: present, unique, no input id, the id scheme's for the original id
+        and ``key`` (the step, or the tuple of steps; ``named`` says it for a person)."""
+        idf, okey = self.id_field, self.original_key
+        nid, oid = e.get(idf), e.get(okey)
+        if not (_is_id(nid) and _is_id(oid)):
+            bad = idf if not _is_id(nid) else okey
+            add("id_scheme", f"field '{bad}' is missing or not an integer or string id "
+                f"(config.id_field is {idf})", bad)
+            return
+        if nid in seen and sp.table_count[oid] < 2:
+            add("duplicate_id", f"{idf} {nid} is also that of entry {seen[nid]}", idf)
+        seen.setdefault(nid, i)
+        if nid in self.input_ids:
+            add("id_clash", f"{idf} {nid!r} is also the id of an input path", idf)
+        want = self.new_id(oid, key)
+        if nid != want:
+            add("id_scheme", f"{idf} {nid!r} is not the id scheme's {want!r} for "
+                f"{okey} {oid!r} and {named}", idf)
+        if idf != "path_id" and _is_id(e.get("original_path_id")):
+            want = self.new_id(e["original_path_id"], key)
+            if e.get("path_id") != want:
+                add("id_scheme", f"path_id {e.get('path_id')!r} is not the id scheme's "
+                    f"{want!r} for original_path_id {e['original_path_id']!r} and {named}",
+                    "path_id")
+        sp.episodes[(oid, key)] += 1
+
     def table_path(self, sp: _Split, oid):
         k = (sp.table_index or {}).get(oid)
         return sp.table[k]["path"] if k is not None and sp.table_valid[k] else None
@@ -1169,27 +1589,49 @@ class _Checker:
     def check_nearest(self, sp: _Split, i: int, e: dict, G: nx.Graph, dlength: float) -> None:
         """Eq. 2-3: the detour is shortest and the rejoin node the policy's (for ``rejoin``, the
         nearest), in G minus the edge."""
-        pert, orig = e["perturbation"], e["original_path"]
-        t, m = pert["step"], pert["rejoin_index"]
+        pert = e["perturbation"]
         u, v = pert["deleted_edge"]
-        nid = e.get(self.id_field)
 
         def weight(a, b, d):
             return None if {a, b} == {u, v} else d.get("weight", 1)
 
+        self.check_detour(sp.file, i, e.get(self.id_field), G, e["original_path"], pert["step"],
+                          pert["rejoin_index"], dlength, weight, "perturbation.detour",
+                          "perturbation.rejoin_index", "without the edge")
+
+    def check_detour(self, file: str, i: int, nid, G: nx.Graph, orig, t: int, m: int,
+                     dlength: float, weight, detour_field: str, rejoin_field: str,
+                     without: str, edge_name: str = "the deleted edge",
+                     crossing: tuple | None = None) -> None:
+        """A detour from ``orig[t]`` to ``orig[m]`` of length ``dlength`` is a shortest path, and
+        ``m`` the policy's rejoin index, in ``G`` with the edges ``weight`` hides (``without``
+        says which, and ``edge_name`` names the edge of step ``t``, for a person). ``crossing``:
+        a deleted edge the detour walks along (not that of step ``t``), which makes it no path
+        of that graph at all."""
+        u = orig[t]
         # every node nearer to u than the end of the detour is settled within this cutoff
         dist = nx.single_source_dijkstra_path_length(
-            G, u, cutoff=dlength + LENGTH_TOLERANCE, weight=weight
+            G, u, cutoff=None if crossing else dlength + LENGTH_TOLERANCE, weight=weight
         )
         target = orig[m]
-        if dlength > dist[target] + LENGTH_TOLERANCE:
+        if crossing is not None:
+            if target in dist:
+                best = nx.dijkstra_path(G, u, target, weight=weight)
+                shortest = f"the shortest is {' -> '.join(best)}, {_fmt(dist[target])} m"
+            else:
+                shortest = f"{target} cannot be reached from {u} at all"
+            self.add(file, "detour_not_shortest",
+                     f"the detour from {u} to {target} walks along the deleted edge "
+                     f"({crossing[0]}, {crossing[1]}), so it is no path {without}: {shortest}",
+                     i, nid, detour_field)
+        elif dlength > dist[target] + LENGTH_TOLERANCE:
             best = nx.dijkstra_path(G, u, target, weight=weight)
-            self.add(sp.file, "detour_not_shortest",
+            self.add(file, "detour_not_shortest",
                      f"the detour from {u} to {target} is {_fmt(dlength)} m, but "
-                     f"{' -> '.join(best)} is {_fmt(dist[target])} m without the edge",
-                     i, nid, "perturbation.detour")
+                     f"{' -> '.join(best)} is {_fmt(dist[target])} m {without}",
+                     i, nid, detour_field)
         # rejoin candidates: indices j > t whose remaining path does not use the edge again
-        cut = {(u, v), (v, u)}
+        cut = {(u, orig[t + 1]), (orig[t + 1], u)}
         admissible, tail_cut = [], False
         for j in range(len(orig) - 1, t, -1):
             if j < len(orig) - 1 and (orig[j], orig[j + 1]) in cut:
@@ -1210,20 +1652,20 @@ class _Checker:
                 nearest = min(d for d, _ in reach)
                 expected = min(j for d, j in reach if d <= nearest + LENGTH_TOL)
         if expected != m and policy != "rejoin":
-            self.add(sp.file, "rejoin_not_nearest",
+            self.add(file, "rejoin_not_nearest",
                      f"rejoins at original_path[{m}] {orig[m]}, but the {policy} policy "
                      f"rejoins at original_path[{expected}] {orig[expected]}",
-                     i, nid, "perturbation.rejoin_index")
+                     i, nid, rejoin_field)
         elif expected != m:
             why = [] if m in admissible else [
-                f"index {m} is no candidate (the original path uses the deleted edge after it)"]
+                f"index {m} is no candidate (the original path uses {edge_name} after it)"]
             if expected is not None:
                 why.insert(0, f"original_path[{expected}] {orig[expected]} is nearer to {u} "
-                           f"without the edge ({_fmt(dist[orig[expected]])} m, the detour "
+                           f"{without} ({_fmt(dist[orig[expected]])} m, the detour "
                            f"{_fmt(dlength)} m)")
-            self.add(sp.file, "rejoin_not_nearest",
+            self.add(file, "rejoin_not_nearest",
                      f"rejoins at original_path[{m}] {orig[m]}, but " + "; ".join(why),
-                     i, nid, "perturbation.rejoin_index")
+                     i, nid, rejoin_field)
 
     def check_table_covered(self, sp: _Split) -> None:
         """Every deletable step of the table has its episode in the split file."""
@@ -1232,6 +1674,19 @@ class _Checker:
         left = Counter(sp.episodes)
         for k, rec in enumerate(sp.table):
             if not sp.table_valid[k]:
+                continue
+            if self.is_multi(rec):
+                for q, x in enumerate(rec.get("sets") or ()):
+                    if x["reason"] is not None:
+                        continue
+                    key = (rec["path_id"], tuple(x["steps"]))
+                    if left[key] > 0:
+                        left[key] -= 1
+                    else:
+                        self.add(sp.table_file, "opa_mismatch",
+                                 f"set {x['steps']} qualifies (episode {x['new_path_id']!r}), "
+                                 f"but {sp.file} has no episode for it", k, rec["path_id"],
+                                 f"sets[{q}]", "path_id")
                 continue
             for j, s in enumerate(rec["steps"]):
                 if not s["deletable"]:
@@ -1266,18 +1721,33 @@ class _Checker:
         compare("num_input_paths", len(sp.table), f"{sp.table_file} lists")
         if not all(sp.table_valid):
             return
-        perturbable, skipped, rejected = 0, Counter(), Counter()
+        perturbable, skipped, rejected, sets_rejected = 0, Counter(), Counter(), Counter()
         for r in sp.table:
             n = sum(s["deletable"] for s in r["steps"])
-            perturbable += n > 0
-            if len(r["path"]) == 1:
-                skipped[_SKIP_SINGLE] += 1
-            elif n == 0:
-                skipped[_SKIP_NONE_DELETABLE] += 1
+            if self.is_multi(r):  # an episode per qualifying set
+                sets = r.get("sets") or ()
+                made = sum(x["reason"] is None for x in sets)
+                sets_rejected.update(x["reason"] for x in sets if x["reason"] is not None)
+                perturbable += made > 0
+                if len(r["path"]) == 1:
+                    skipped[_SKIP_SINGLE] += 1
+                elif not made:
+                    skipped[_SKIP_NO_SET if n else _SKIP_NONE_DELETABLE] += 1
+            else:
+                perturbable += n > 0
+                if len(r["path"]) == 1:
+                    skipped[_SKIP_SINGLE] += 1
+                elif n == 0:
+                    skipped[_SKIP_NONE_DELETABLE] += 1
             rejected.update(s["reason"] for s in r["steps"] if not s["deletable"])
         compare("num_perturbable_paths", perturbable, f"{sp.table_file} has")
         compare("paths_skipped", dict(sorted(skipped.items())), f"{sp.table_file} gives")
         compare("steps_rejected", dict(sorted(rejected.items())), f"{sp.table_file} gives")
+        compare("sets_rejected", dict(sorted(sets_rejected.items())), f"{sp.table_file} gives")
+        if self.deletions is not None and self.deletions >= 2 and "sets_rejected" not in rec:
+            self.add("manifest.json", "count", f"{where}.sets_rejected is missing, but "
+                     f"config.deletions is {self.deletions} and {sp.table_file} gives "
+                     f"{dict(sorted(sets_rejected.items()))}", field=f"{where}.sets_rejected")
 
     # -- input annotations
 
