@@ -30,6 +30,8 @@ def path_length(G, path):
 def baseline_step(G, path, t, r):
     """``(reason, Perturbation)`` for step ``t`` of ``path``: copy, remove, has_path, Dijkstras."""
     u, v = path[t], path[t + 1]
+    if {u, v} in [{a, b} for a, b in zip(path[:t], path[1:t + 1])]:
+        return "edge_walked_before", None
     H = G.copy()
     H.remove_edge(u, v)
     if not nx.has_path(H, u, path[-1]):

@@ -32,6 +32,9 @@ Pinned choices
 * If ``p`` visits a node twice, the rejoin index is the earliest index ``> t`` of that node, and
   a node whose remaining path would use the deleted edge again is no rejoin candidate.
 * Reachability is tested before the radius rule; a step failing both is ``goal_unreachable``.
+* On a walk that goes along an edge twice, only its first step along it can be deleted: a
+  later one is ``edge_walked_before`` (the path up to ``v_t``, which the new path keeps, would
+  walk the deleted edge; the first step already cuts that edge).
 * For ``local-detour`` on a path that uses the deleted edge again later, ``m`` is the first
   candidate (the index just after the edge's last use), so that the new path never walks along
   the deleted edge; for a simple path that is ``t + 1``.
@@ -65,6 +68,7 @@ __all__ = [
     "POLICIES",
     "GOAL_UNREACHABLE",
     "OUTSIDE_RADIUS",
+    "EDGE_WALKED_BEFORE",
     "Perturbation",
     "MultiPerturbation",
     "Perturber",
@@ -104,6 +108,10 @@ GOAL_UNREACHABLE = "goal_unreachable"
 
 OUTSIDE_RADIUS = "outside_radius"
 """Rejection reason: no other neighbour of ``v_t`` lies within ``r`` of ``v_{t+1}``."""
+
+EDGE_WALKED_BEFORE = "edge_walked_before"
+"""Rejection reason: the walk went along the same edge before step ``t`` (only on walks that
+repeat an edge)."""
 
 
 class Perturbation(NamedTuple):
@@ -413,6 +421,9 @@ class Perturber:
             i, j = idx[step], idx[step + 1]
             first = step + 1
             if not simple:  # candidates whose way on to the goal avoids the cut edge
+                if any({idx[k], idx[k + 1]} == {i, j} for k in range(step)):
+                    out.append((EDGE_WALKED_BEFORE, None))
+                    continue
                 for k in range(last - 1, step, -1):
                     if {idx[k], idx[k + 1]} == {i, j}:
                         first = k + 1

@@ -139,8 +139,10 @@ RULES: dict[str, str] = {
     "input_mismatch": "an episode or table record differs from its input annotation entry",
     "opa_mismatch": "the deletable-edge table and the split file disagree (for K >= 2: a "
     "qualifying set without its episode, an episode of a set the table lacks or rejects)",
-    "table": "a deletable-edge record contradicts itself (for K >= 2: sets not every candidate "
-    "set of K of its deletable steps in order, a per-step new_path_id that is not null)",
+    "table": "a deletable-edge record contradicts itself (a step along an edge the walk took "
+    "before that is not edge_walked_before, or the reverse; for K >= 2: sets not every "
+    "candidate set of K of its deletable steps in order, a per-step new_path_id that is not "
+    "null)",
     "deletions": "an entry's perturbation does not have the form config.deletions K asks for: "
     "the singular form for K = 1, the plural form with K sorted, distinct steps for K >= 2 (a "
     "run of consecutive steps with config.consecutive)",
@@ -1086,8 +1088,15 @@ class _Checker:
             if t >= len(path) - 1:
                 continue
             u, v = path[t], path[t + 1]
-            ok = self.reachable(scan, G, u, v, goal)
             reason, fld = s["reason"], f"steps[{j}]"
+            walked = {u, v} in [{a, b} for a, b in zip(path[:t], path[1:t + 1])]
+            if walked != (reason == "edge_walked_before"):
+                add("table", f"step {t} ({u}, {v}) is marked {reason or 'deletable'}, but the "
+                    f"walk goes along that edge {'before' if walked else 'first at'} step {t} "
+                    "(a later step along an edge already walked is edge_walked_before)", fld)
+            if walked:
+                continue
+            ok = self.reachable(scan, G, u, v, goal)
             if s["deletable"] and not ok:
                 add("reachability", f"step {t} ({u}, {v}) is marked deletable, but without that "
                     f"edge the goal {goal} cannot be reached from {u}", fld)

@@ -183,13 +183,11 @@ def check_policies(G, path):
             continue
         for q, r in got.items():
             new, m = r.path, r.rejoin_index
-            # a walk from the start to the goal that never uses the cut edge from v_t on (a
-            # walk may have crossed that edge before step t: p[0..t] is kept as it is)
+            # a walk from the start to the goal that never uses the cut edge (a step along an
+            # edge the walk took before is not deletable: p[0..t] is kept as it is)
             assert new[0] == path[0] and new[-1] == path[-1]
             assert all(G.has_edge(a, b) for a, b in zip(new, new[1:]))
-            assert {u, v} not in [{a, b} for a, b in zip(new[t:], new[t + 1:])], q
-            if {u, v} not in [{a, b} for a, b in zip(path[:t], path[1:t + 1])]:
-                assert {u, v} not in [{a, b} for a, b in zip(new, new[1:])], q
+            assert {u, v} not in [{a, b} for a, b in zip(new, new[1:])], q
             # p[0..t-1] + detour + p[m+1..N], the detour a shortest v_t - p[m] path without it
             assert new == (*path[:t], *r.detour, *path[m + 1:])
             assert r.detour[0] == u and r.detour[-1] == path[m] == r.rejoin_node
@@ -396,3 +394,22 @@ def test_real_val_unseen_builds_validate_clean(real_data, tmp_path, policy):
     else:
         assert all(e["perturbation"]["rejoin_index"] == e["perturbation"]["step"] + 1
                    for e in entries)
+
+
+def test_a_walk_along_an_edge_twice():
+    """House, a-b-f-b-c: the walk goes b-f and back.
+
+    step 0 (a, b): from a, f is nearest (2 m, a-e-f): a-e-f-b-c.
+    step 1 (b, f): the rest f-b-c walks the edge again, so the candidates start at index 3,
+      b itself, 0 m away: the one-node detour (b), and the path a-b-c.
+    step 2 (f, b): the walk went along this edge at step 1: edge_walked_before.
+    step 3 (b, c): from b, c is 3 m away (b-f-g-c): a-b-f-b-f-g-c.
+    """
+    G = graph(HOUSE, HOUSE_EDGES)
+    got = Perturber(G).evaluate_path(["a", "b", "f", "b", "c"])
+    assert [reason for reason, _ in got] == [None, None, "edge_walked_before", None]
+    assert [(r.path, r.rejoin_index, r.detour, r.length) for _, r in got if r] == [
+        (("a", "e", "f", "b", "c"), 2, ("a", "e", "f"), 4.0),
+        (("a", "b", "c"), 3, ("b",), 2.0),
+        (("a", "b", "f", "b", "f", "g", "c"), 4, ("b", "f", "g", "c"), 6.0),
+    ]

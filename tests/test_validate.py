@@ -25,7 +25,7 @@ from pp_r2r.errors import ValidationError
 from pp_r2r.jsonio import dumps_meta
 from pp_r2r.validate import RULES, format_json, format_text, validate_dataset
 
-from conftest import HOUSE, HOUSE_EDGES, write_scan
+from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -674,3 +674,22 @@ def test_real_builds_validate_clean(real_data, tmp_path, radius):
     assert report.scans_checked == 90 and report.input_paths_checked == 4675 + 340 + 783 + 1391
     episodes = sum(s["num_examples"] for s in result.manifest["splits"])
     assert report.entries_checked == episodes == (22981 if radius == "none" else 16723)
+
+
+@pytest.mark.parametrize("k", [1, 2])
+def test_walk_along_an_edge_twice_validates_clean(tmp_path, k):
+    """a-b-f-b-c: step 2 (f, b) is edge_walked_before; a table that says otherwise is caught."""
+    write_scan(tmp_path / "conn", "house", HOUSE, HOUSE_EDGES)
+    f = write_json(tmp_path / "R2R_train.json", [house_entry(1, ["a", "b", "f", "b", "c"])])
+    r = build_dataset(tmp_path / "conn", [parse_annotation_arg(str(f))], tmp_path / "out",
+                      radius="none", deletions=k)
+    report = validate_dataset(r.directory, connectivity=tmp_path / "conn")
+    assert report.valid, format_text(report)
+    table = r.directory / "deletable_edges" / "R2R_train.json"
+    records = orjson.loads(table.read_bytes())
+    assert records[0]["steps"][2]["reason"] == "edge_walked_before"
+    records[0]["steps"][1]["reason"] = "edge_walked_before"  # step 1 is the edge's first walk
+    records[0]["steps"][1]["deletable"] = False
+    table.write_bytes(orjson.dumps(records))
+    report = validate_dataset(r.directory, connectivity=tmp_path / "conn")
+    assert any(p.rule == "table" and "first at step 1" in p.detail for p in report.problems)
