@@ -761,6 +761,8 @@ def dataset_stats(directory: str | os.PathLike, *, connectivity=None) -> dict:
         config.update(deletions=deletions, consecutive=consecutive, gt_policy=policy)
         definitions = {"table2": SETS_DEFINITION, "table3": TABLE3_DEFINITION_MULTI,
                        "detours": DETOURS_DEFINITION_MULTI}
+    elif policy != "rejoin":  # the paper's ground truth is rejoin: say when it is another
+        config.update(gt_policy=policy)
     return {
         "schema": STATS_SCHEMA_ID,
         "schema_version": STATS_SCHEMA_VERSION,
@@ -942,7 +944,8 @@ def compare_with_paper(stats: dict) -> list[dict]:
     paths, the same whatever ``K``); the other rows keep ``computed`` and ``published`` but
     have no ``difference`` and no ``match`` (``None``).
     """
-    multi = deletion_setting(stats["config"])[0] > 1
+    k, _, policy = deletion_setting(stats["config"])
+    multi = k > 1
     by_name = {s["name"]: s for s in stats["splits"]}
     rows = []
     for p in PUBLISHED:
@@ -951,7 +954,10 @@ def compare_with_paper(stats: dict) -> list[dict]:
         if section is None:
             continue
         computed = _lookup(section, p.metric)
-        comparable = not multi or (p.table == "1" and p.metric.startswith("r2r."))
+        if multi:
+            comparable = p.table == "1" and p.metric.startswith("r2r.")
+        else:  # another ground truth changes the new paths, not which steps are deletable
+            comparable = policy == "rejoin" or p.metric not in _PATH_METRICS
         known = computed is not None and comparable
         row = {
             "table": p.table,
@@ -963,7 +969,7 @@ def compare_with_paper(stats: dict) -> list[dict]:
             "difference": computed - p.value if known else None,
             "match": _fixed(computed, p.decimals) == p.text if known else None,
         }
-        if multi:
+        if multi or policy != "rejoin":
             row["comparable"] = comparable
         rows.append(row)
     return rows
@@ -1040,18 +1046,25 @@ def _signed(x: float, d: int) -> str:
 
 
 def _setting(stats: dict) -> str:
-    """What a title adds for a ``--deletions K >= 2`` dataset (nothing for ``K = 1``).
+    """What a title adds for a ``--deletions K >= 2`` dataset, or for another ground truth than
+    the paper's (nothing for the paper's setting, ``K = 1`` and ``rejoin``).
 
     >>> _setting({"config": {"radius": "none"}})
     ''
     >>> _setting({"config": {"deletions": 2, "consecutive": True, "gt_policy": "replan"}})
     ' (K = 2 consecutive deletions per episode, ground truth replan)'
+    >>> _setting({"config": {"radius": "none", "gt_policy": "local-detour"}})
+    ' (ground truth local-detour)'
     """
     k, consecutive, policy = deletion_setting(stats["config"])
     if k == 1:
-        return ""
+        return "" if policy == "rejoin" else f" (ground truth {policy})"
     kind = " consecutive" if consecutive else ""
     return f" (K = {k}{kind} deletions per episode, ground truth {policy})"
+
+
+_PATH_METRICS = ("pp_r2r.steps.mean", "pp_r2r.distance.mean")
+"""Published cells that measure the new paths (and so depend on the ground-truth policy)."""
 
 
 def _multi(stats: dict) -> bool:
@@ -1216,12 +1229,15 @@ def _comparison(stats: dict, rows: list[dict], table: str) -> DisplayTable:
     if table == "2":
         notes += ("The paper gives min / max / mean deletable steps (1 / 6 / 4) once for all "
                   "of PP-R2R; they are compared with each split.",)
-    if _multi(stats):
-        k = deletion_setting(stats["config"])[0]
+    k, _, policy = deletion_setting(stats["config"])
+    if k > 1:
         which = ("only its R2R cells (the input paths) are compared" if table == "1"
                  else "none of its cells is comparable")
         notes += (f"The paper's figures are for one deleted edge per episode (K = 1); this "
                   f"dataset deletes K = {k}, so {which}.",)
+    elif policy != "rejoin" and table == "1":
+        notes += (f"The paper's ground truth is rejoin (Eq. 2-3); this dataset's is {policy}, "
+                  "so its PP-R2R steps and distance are not compared.",)
     return DisplayTable(
         f"{table}-paper", f"Table {table} beside the paper" + _setting(stats),
         ("split", "quantity", "computed", "paper", "difference", "equal"),

@@ -729,3 +729,20 @@ def test_cli_build_options_for_r2r_input(house_k2):
     assert data["config"]["deletions"] == 2 and data["tables"] == built["tables"]
     bad = invoke("stats", directory, "-k", "2")
     assert bad.exit_code == 2 and "--deletions applies to R2R input only" in bad.output
+
+
+def test_one_deletion_with_another_policy_says_so(house_k2):
+    """K = 1 under replan: the same deletable steps as the paper's rejoin, other new paths."""
+    stats = dataset_stats(house_k2("replan", k=1))
+    paper = dataset_stats(house_k2(k=1))
+    assert stats["config"] == {"radius": "none", "gt_policy": "replan"}
+    assert "gt_policy" not in paper["config"]
+    rows = {(r["table"], r["metric"]): r for r in compare_with_paper(stats)}
+    assert rows["1", "pp_r2r.distance.mean"]["comparable"] is False
+    assert rows["1", "pp_r2r.distance.mean"]["difference"] is None
+    assert rows["1", "pp_r2r.trajectories"]["comparable"] is True
+    assert all(r["comparable"] for (t, _), r in rows.items() if t in ("2", "3"))
+    assert all("comparable" not in r for r in compare_with_paper(paper))
+    text = render(stats, compare="paper")
+    assert "### Table 1. R2R and PP-R2R: trajectories, steps and distance (ground truth replan)" in text
+    assert "this dataset's is replan, so its PP-R2R steps and distance are not compared" in text
