@@ -331,15 +331,18 @@ def validate(dataset_dir, connectivity, annotations, fmt):
     problem is reported (file, entry, path_id, rule, detail) on stdout; the
     exit status is 0 when there is none, 1 otherwise. The graph checks (walks,
     distances, shortest detours, nearest rejoin nodes, Algorithm 1's verdicts)
-    need --connectivity.
+    need --connectivity (found by checksum for the bundled demo sample).
 
     \b
     Example:
         pp-r2r validate out/pp_r2r/1.0.0 --connectivity data/connectivity
         pp-r2r validate out/pp_r2r/1.0.0 --format json > report.json
     """
+    from pp_r2r.evaluate import default_connectivity
     from pp_r2r.validate import format_json, format_text, validate_dataset
 
+    if connectivity is None:
+        connectivity = default_connectivity(dataset_dir)
     try:
         report = validate_dataset(dataset_dir, connectivity=connectivity, annotations=annotations)
     except PPR2RError as err:

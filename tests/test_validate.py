@@ -693,3 +693,12 @@ def test_walk_along_an_edge_twice_validates_clean(tmp_path, k):
     table.write_bytes(orjson.dumps(records))
     report = validate_dataset(r.directory, connectivity=tmp_path / "conn")
     assert any(p.rule == "table" and "first at step 1" in p.detail for p in report.problems)
+
+
+def test_cli_finds_the_demo_connectivity(tmp_path):
+    """The demo dataset's connectivity folder is found by its checksums, as eval does."""
+    built = CliRunner().invoke(cli, ["build", "-q", "--out", str(tmp_path)])
+    assert built.exit_code == 0, built.output
+    r = invoke(built.stdout.strip())
+    assert r.exit_code == 0, r.output
+    assert r.stdout.endswith("; graph checks on 3 scans\n")  # the demo's three scans
