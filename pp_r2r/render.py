@@ -537,9 +537,11 @@ def _titles(match_split: str, entries: Sequence[dict], G, id_field: str) -> tupl
             continue
         dlen = _num(p.get("detour_length"), _length(G, p["detour"]))
         t = p.get("step")
+        policy = p.get("policy", "rejoin")  # the paper's rejoin goes unsaid, as before
         panels.append(
             f"{id_field} {e.get(id_field)}: step {t} deleted "
-            f"(viewpoints {t}-{t + 1 if isinstance(t, int) else '?'})\n"
+            f"(viewpoints {t}-{t + 1 if isinstance(t, int) else '?'})"
+            + (f" · policy {policy}" if policy != "rejoin" else "") + "\n"
             f"perturbation-aware path: {len(e['path'])} viewpoints, {plen:.2f} m "
             f"({plen - olen:+.2f} m)\n"
             f"detour {dlen:.2f} m, rejoins at viewpoint {p.get('rejoin_index')}"

@@ -411,3 +411,20 @@ def test_real_val_unseen_episode_renders(real_data, tmp_path):
     assert result.exit_code == 0, result.output
     el = svg_elements(out)
     assert {"original-path", "detour", "deleted-edge", "other-floors-viewpoints"} <= set(el)
+
+
+def test_one_deletion_title_names_a_policy_other_than_rejoin(tmp_path):
+    """The paper's rejoin goes unsaid (titles as before); another policy is named."""
+    from pp_r2r.render import _titles
+
+    write_scan(tmp_path, "house", HOUSE, HOUSE_EDGES)
+    G = ConnectivityStore(tmp_path).graph("house")
+    base = house_entry(1000000001000, ["a", "e", "f", "b", "c"], original_path=["a", "b", "c"],
+                       original_distance=2.0)
+    pert = {"step": 0, "deleted_edge": ["a", "b"], "rejoin_index": 1, "rejoin_node": "b",
+            "detour": ["a", "e", "f", "b"], "detour_length": 3.0}
+    titles = {q: _titles("train", [{**base, "perturbation": {**pert, "policy": q}}], G,
+                         "path_id")[1][0] for q in ("rejoin", "local-detour")}
+    assert titles["rejoin"].split("\n")[0] == "path_id 1000000001000: step 0 deleted (viewpoints 0-1)"
+    assert titles["local-detour"].split("\n")[0] == (
+        "path_id 1000000001000: step 0 deleted (viewpoints 0-1) · policy local-detour")
