@@ -172,10 +172,12 @@ def build(annotations, connectivity, radius, gt_policy, deletions, consecutive, 
             )
         for s in result.splits:
             skipped = ", ".join(f"{k} {v}" for k, v in sorted(s.paths_skipped.items()))
+            sets = ", ".join(f"{k} {v}" for k, v in sorted(s.sets_rejected.items()))
             click.echo(
                 f"{s.source.split}: {s.num_perturbable_paths} of {s.num_input_paths} paths "
                 f"perturbable, {s.num_examples} episodes"
-                + (f" (skipped: {skipped})" if skipped else ""),
+                + (f" (skipped: {skipped})" if skipped else "")
+                + (f" (candidate sets rejected: {sets})" if sets else ""),
                 err=True,
             )
     click.echo(str(result.directory))

@@ -287,3 +287,17 @@ def test_string_ids_list_the_steps(tmp_path):
     r = build_dataset(conn, sources([f]), tmp_path / "out", radius="none", deletions=2,
                       id_field="instr_id")
     assert [e["instr_id"] for e in load(r.directory / "R2R_val.json")] == ["p_1-p0-2", "p_1-p1-2"]
+
+
+def test_cli_summary_counts_rejected_sets(loop_inputs, tmp_path):
+    conn, files = loop_inputs
+    run = CliRunner().invoke(cli, ["build", "--connectivity", str(conn), str(files[0]),
+                                   "--radius", "none", "-k", "2", "--out", str(tmp_path / "o")])
+    assert run.exit_code == 0, run.output
+    m = orjson.loads((tmp_path / "o" / "pp_r2r" / "1.0.0" / "manifest.json").read_bytes())
+    split = m["splits"][0]
+    assert split["sets_rejected"]["goal_unreachable"] >= 1  # loop's (0, 1) at least
+    assert (f"train: {split['num_perturbable_paths']} of 3 paths perturbable, "
+            f"{split['num_examples']} episodes (skipped: no_deletion_set 1) (candidate sets "
+            f"rejected: goal_unreachable {split['sets_rejected']['goal_unreachable']})"
+            ) in run.stderr
