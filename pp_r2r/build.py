@@ -75,8 +75,7 @@ T = TypeVar("T")
 ID_OFFSET = 10**12
 """Every new integer id is at least this large, so it never equals an input id below it."""
 ID_STRIDE = 1000
-"""Episodes per original path the id scheme can number (``t < ID_STRIDE`` for one deletion,
-``set_rank(steps) < ID_STRIDE`` for several)."""
+"""Steps per original path the id scheme can number (``t < ID_STRIDE``)."""
 MAX_ORIGINAL_ID = 10**9
 """Integer input ids must lie in ``[0, MAX_ORIGINAL_ID)`` for the scheme to stay injective."""
 
@@ -88,14 +87,19 @@ ID_SCHEME = {
     "stride": ID_STRIDE,
 }
 
+ID_STRIDE_MULTI = 10**6
+"""Sets of steps per original path the scheme numbers with ``--deletions K >= 2``
+(``set_rank(steps) < ID_STRIDE_MULTI``: any two steps up to step 1413, any three up to 181).
+The largest id, about ``1.001e15``, is still exact as a JavaScript number (below ``2**53``)."""
+
 ID_SCHEME_MULTI = {
     "name": "offset-stride-colex",
-    "formula": f"{ID_OFFSET} + original_id * {ID_STRIDE} + rank(steps)",
+    "formula": f"{ID_OFFSET} + original_id * {ID_STRIDE_MULTI} + rank(steps)",
     "string_formula": "{original_id}-p{t_1}-{t_2}-...-{t_K}",
     "rank": "sum of C(t_i, i) over the deleted steps t_1 < ... < t_K (colexicographic rank; "
             "the step itself for one deletion)",
     "offset": ID_OFFSET,
-    "stride": ID_STRIDE,
+    "stride": ID_STRIDE_MULTI,
 }
 
 
@@ -159,12 +163,13 @@ def new_id(original: int | str, step: int | Sequence[int]) -> int | str:
     """The new id for an integer id (:func:`episode_id`) or a string id (``"{id}-p{step}"``).
 
     ``step`` is the deleted step, or the sorted deleted steps of a ``--deletions K`` episode:
-    an integer id then numbers the set by :func:`set_rank`, a string id lists the steps.
+    an integer id is then ``ID_OFFSET + original * ID_STRIDE_MULTI + set_rank(steps)`` (the
+    last six digits number the set), a string id lists the steps.
     A string id keeps its underscores, so loaders that split ``instr_id`` on ``_`` still find
     the same number of parts.
 
     >>> new_id(12, 0), new_id("4774_17", 3), new_id(12, (1, 3)), new_id("4774_17", (1, 3))
-    (1000000012000, '4774_17-p3', 1000000012004, '4774_17-p1-3')
+    (1000000012000, '4774_17-p3', 1000012000004, '4774_17-p1-3')
     """
     if isinstance(step, int):
         return f"{original}-p{step}" if isinstance(original, str) else episode_id(original, step)
@@ -172,7 +177,12 @@ def new_id(original: int | str, step: int | Sequence[int]) -> int | str:
         return new_id(original, step[0])
     if isinstance(original, str):
         return f"{original}-p" + "-".join(map(str, step))
-    return episode_id(original, set_rank(step))
+    if not 0 <= original < MAX_ORIGINAL_ID:
+        raise ValueError(f"path_id {original} is outside [0, {MAX_ORIGINAL_ID})")
+    rank = set_rank(step)
+    if rank >= ID_STRIDE_MULTI:
+        raise ValueError(f"steps {list(step)} have rank {rank}, outside [0, {ID_STRIDE_MULTI})")
+    return ID_OFFSET + original * ID_STRIDE_MULTI + rank
 
 
 def parse_radius(value: str | float | None) -> str | float:
@@ -334,11 +344,11 @@ class _Worker:
             singles, sets = perturber.evaluate_sets(path, self.config.deletions,
                                                     self.config.consecutive)
             for steps, _, result in sets:
-                if result is not None and set_rank(steps) >= ID_STRIDE:
+                if result is not None and set_rank(steps) >= ID_STRIDE_MULTI:
                     raise AnnotationError(
                         f"{where()}: field 'path': deleting steps {list(steps)} needs id rank "
-                        f"{set_rank(steps)}, beyond the id scheme's {ID_STRIDE} per path (the "
-                        "path is too long for this many deletions with integer ids)"
+                        f"{set_rank(steps)}, beyond the id scheme's {ID_STRIDE_MULTI} per path "
+                        "(the path is too long for this many deletions with integer ids)"
                     )
             hit = (singles, sets, perturber.length(path))
             if len(self.memo) >= MEMO_PATHS:

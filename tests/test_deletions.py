@@ -143,7 +143,11 @@ def test_ids_for_sets():
     ranks = [set_rank(s) for s in deletion_sets(range(5), 2)]
     assert sorted(ranks) == list(range(10))
     assert [set_rank(s) for s in deletion_sets(range(4), 3)] == [0, 1, 2, 3]
-    assert new_id(7, (0, 2)) == 10**12 + 7 * 1000 + 1
+    assert new_id(7, (0, 2)) == 10**12 + 7 * 10**6 + 1
+    # the largest original id with the largest rank stays exact as a JavaScript number
+    assert new_id(10**9 - 1, (1412, 1413)) == 10**12 + (10**9 - 1) * 10**6 + 998_990 < 2**53
+    with pytest.raises(ValueError, match="rank 1000404"):
+        new_id(7, (1413, 1414))
     assert new_id("x_1", (0, 2, 5)) == "x_1-p0-2-5" and new_id(7, (4,)) == new_id(7, 4)
 
 

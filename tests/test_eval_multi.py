@@ -48,7 +48,7 @@ def plural(policy, detours):
 
 
 REJOIN = house_entry(
-    1000000001000, REJOIN_PATH, distance=7.0, original_path_id=1, original_path=ORIGINAL,
+    1000001000000, REJOIN_PATH, distance=7.0, original_path_id=1, original_path=ORIGINAL,
     original_distance=3.0, instructions=INSTRUCTIONS,
     perturbation=plural("rejoin", [
         {"step": 0, "rejoin_index": 1, "rejoin_node": "b", "path": ["a", "e", "f", "b"],
@@ -58,7 +58,7 @@ REJOIN = house_entry(
     ]),
 )
 REPLAN = house_entry(
-    1000000001000, REPLAN_PATH, distance=5.0, original_path_id=1, original_path=ORIGINAL,
+    1000001000000, REPLAN_PATH, distance=5.0, original_path_id=1, original_path=ORIGINAL,
     original_distance=3.0, instructions=INSTRUCTIONS,
     perturbation=plural("replan", [
         {"step": 0, "rejoin_index": 3, "rejoin_node": "d", "path": REPLAN_PATH, "length": 5.0},
@@ -313,7 +313,7 @@ def test_bad_plural_entries_name_the_field(conn, tmp_path, change, message):
     split = write_json(tmp_path / "bad_val_seen.json", [entry])
     r = run("--dataset", split, "--oracle", "--connectivity", conn)
     assert r.exit_code == 1
-    assert r.stderr == f"Error: {split}: entry 0 (path_id 1000000001000): {message}\n"
+    assert r.stderr == f"Error: {split}: entry 0 (path_id 1000001000000): {message}\n"
 
 
 def test_cli_reports_the_groups(conn, tmp_path):

@@ -6,7 +6,7 @@
     e --- f --- g
 
 Path 1 = a b c d: its only pair of deletable steps is {0, 1} (step 2, (c, d), is a bridge), the
-episode 1000000001000 (set rank 0). Without (a, b) and (b, c):
+episode 1000001000000 (set rank 0, ``new_id(1, (0, 1))``). Without (a, b) and (b, c):
 
 * ``rejoin`` and ``local-detour``: a-e-f-b to b (index 1), then b-f-g-c to c (index 2);
 * ``replan``: a-e-f-g-c-d to the goal, one detour.
@@ -27,6 +27,7 @@ import pytest
 from click.testing import CliRunner
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan
+from pp_r2r.build import new_id
 from pp_r2r.cli import cli
 from pp_r2r.connectivity import ConnectivityStore
 from pp_r2r.errors import InputError
@@ -101,7 +102,7 @@ def test_every_deleted_edge_and_detour_is_drawn(k2, tmp_path, policy):
     build, conn = k2
     dataset = build(policy)
     out = tmp_path / "k2.svg"
-    r = run("render", dataset, "--id", "1000000001000", "-o", out, "--connectivity", conn)
+    r = run("render", dataset, "--id", new_id(1, (0, 1)), "-o", out, "--connectivity", conn)
     assert r.exit_code == 0, r.output
     el = svg_elements(out)
     m = Map(polyline(el["original-path"]), "a", "b")
@@ -144,7 +145,7 @@ def test_every_deleted_edge_and_detour_is_drawn(k2, tmp_path, policy):
 def test_a_detour_that_passes_a_later_cut(k2, tmp_path, policy, detours, rejoins):
     build, conn = k2
     out = tmp_path / "p4.svg"
-    r = run("render", build(policy), "--id", "1000000004000", "-o", out, "--connectivity", conn)
+    r = run("render", build(policy), "--id", new_id(4, (0, 1)), "-o", out, "--connectivity", conn)
     assert r.exit_code == 0, r.output
     el = svg_elements(out)
     m = Map(polyline(el["original-path"]), "e", "f")
