@@ -27,7 +27,7 @@ import math
 import multiprocessing
 import os
 import re
-import tempfile
+import shutil
 from collections import Counter, deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -117,9 +117,6 @@ SKIP_SINGLE = "single_viewpoint"
 SKIP_NONE_DELETABLE = "no_deletable_step"
 SKIP_NO_SET = "no_deletion_set"
 """``--deletions K``: the path has deletable steps, but no set of ``K`` of them qualifies."""
-
-SPILL_ROOT = "/dev/shm"
-"""Where worker processes leave their chunks' bytes (see ``_spill_folder``), if it exists."""
 
 CHUNK = 4000
 """Entries per unit of work."""
@@ -289,7 +286,7 @@ class _Chunk:
     ids: list = field(default_factory=list)
     """``(id, key)`` of each entry, for :meth:`AnnotationReader.register`."""
     spill: tuple[str, int] | None = None
-    """``(file, length of the episodes)`` while the bytes wait in a shared-memory file."""
+    """``(file, length of the episodes)`` while a worker's bytes wait in a file."""
 
 
 class _Worker:
@@ -569,38 +566,23 @@ def _no_gc() -> Iterator[None]:
 def _run_chunk(args) -> _Chunk:
     file, start, data, jsonl, lines, spill = args
     chunk = _WORKER.run(file, start, data if lines else orjson.loads(data), jsonl)
-    if spill is not None:  # hand the bytes over through shared memory, not the result pipe
-        with open(spill, "wb") as f:
-            f.write(chunk.episodes)
-            f.write(chunk.opa)
-        chunk.spill = (spill, len(chunk.episodes))
-        chunk.episodes = chunk.opa = b""
+    with open(spill, "wb") as f:  # the bytes go through a file, not the result pipe
+        f.write(chunk.episodes)
+        f.write(chunk.opa)
+    chunk.spill = (spill, len(chunk.episodes))
+    chunk.episodes = chunk.opa = b""
     return chunk
 
 
 def _unspill(chunk: _Chunk) -> _Chunk:
-    if chunk.spill is not None:
-        path, split = chunk.spill
-        with open(path, "rb") as f:
-            data = memoryview(f.read())
-        os.unlink(path)
-        chunk.episodes, chunk.opa, chunk.spill = data[:split], data[split:], None
+    """The chunk with the bytes its worker left in a file (see :func:`_results`), which is
+    deleted."""
+    path, split = chunk.spill
+    with open(path, "rb") as f:
+        data = memoryview(f.read())
+    os.unlink(path)
+    chunk.episodes, chunk.opa, chunk.spill = data[:split], data[split:], None
     return chunk
-
-
-@contextlib.contextmanager
-def _spill_folder() -> Iterator[str | None]:
-    """A private folder in shared memory (tmpfs) for chunk outputs, or ``None`` without one.
-
-    A chunk's output (about 15 MB of JSON for 4000 entries) written to a tmpfs file by the
-    worker and read back by the main process is copied twice; returned through the pool's
-    result pipe it is pickled, pushed through a 64 KB pipe buffer, read and unpickled.
-    """
-    if not (os.path.isdir(SPILL_ROOT) and os.access(SPILL_ROOT, os.W_OK)):
-        yield None
-        return
-    with tempfile.TemporaryDirectory(prefix="pp_r2r-", dir=SPILL_ROOT) as folder:
-        yield folder
 
 
 def _chunks(splits: list[AnnotationReader]) -> Iterator[tuple[int, str, int, list, bool]]:
@@ -610,8 +592,16 @@ def _chunks(splits: list[AnnotationReader]) -> Iterator[tuple[int, str, int, lis
             yield s, file, start, chunk, jsonl
 
 
-def _results(config: _Config, splits: list[AnnotationReader], workers: int):
-    """``(split index, chunk)`` in input order, computed here or by ``workers`` processes."""
+def _results(config: _Config, splits: list[AnnotationReader], workers: int, spill: Path):
+    """``(split index, chunk)`` in input order, computed here or by ``workers`` processes.
+
+    A worker leaves a chunk's output bytes (about 15 MB of JSON for 4000 entries) in a file of
+    the folder ``spill`` (made here, inside the dataset's temporary folder, and removed at the
+    end) and returns only the counts: the bytes are copied twice, where returned through the
+    pool's result pipe they were pickled, pushed through its 64 KB buffer, read and unpickled
+    (BENCHMARKS.md: about a fifth of the CPU time of a large build). Each file is deleted as
+    soon as it is read, so the folder holds at most the chunks in flight.
+    """
     jobs = _chunks(splits)
     if workers <= 1:
         worker = _Worker(config)
@@ -620,22 +610,24 @@ def _results(config: _Config, splits: list[AnnotationReader], workers: int):
         return
     method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
     ctx = multiprocessing.get_context(method)
-    with (ctx.Pool(workers, initializer=_init_worker, initargs=(config,)) as pool,
-          _spill_folder() as folder):
-        # a bounded window of chunks in flight keeps memory flat however large the input
-        window: deque = deque()
-        for s, file, start, entries, jsonl in jobs:
-            lines = isinstance(entries, bytes)
-            data = entries if lines else orjson.dumps(entries)
-            spill = None if folder is None else os.path.join(folder, f"{s}-{start}")
-            window.append((s, pool.apply_async(
-                _run_chunk, ((file, start, data, jsonl, lines, spill),))))
-            if len(window) >= 4 * workers:
+    spill.mkdir()
+    try:
+        with ctx.Pool(workers, initializer=_init_worker, initargs=(config,)) as pool:
+            # a bounded window of chunks in flight keeps memory flat however large the input
+            window: deque = deque()
+            for s, file, start, entries, jsonl in jobs:
+                lines = isinstance(entries, bytes)
+                data = entries if lines else orjson.dumps(entries)
+                args = (file, start, data, jsonl, lines, str(spill / f"{s}-{start}"))
+                window.append((s, pool.apply_async(_run_chunk, (args,))))
+                if len(window) >= 4 * workers:
+                    s0, pending = window.popleft()
+                    yield s0, _unspill(pending.get())
+            while window:
                 s0, pending = window.popleft()
                 yield s0, _unspill(pending.get())
-        while window:
-            s0, pending = window.popleft()
-            yield s0, _unspill(pending.get())
+    finally:
+        shutil.rmtree(spill, ignore_errors=True)
 
 
 # --- writing ---------------------------------------------------------------------------------
@@ -803,7 +795,8 @@ def build_dataset(
     with atomic_directory(target, force=force) as tmp, contextlib.ExitStack() as stack, _no_gc():
         (tmp / "deletable_edges").mkdir()
         writers = [stack.enter_context(_SplitWriter(tmp, r)) for r in results]
-        chunks = stack.enter_context(contextlib.closing(_results(config, splits, workers)))
+        chunks = stack.enter_context(contextlib.closing(
+            _results(config, splits, workers, tmp / ".chunks")))
         for s, chunk in progress(chunks, "perturbing"):
             splits[s].register(chunk.start, chunk.ids)
             writers[s].add(chunk)

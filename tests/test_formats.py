@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import contextlib
-
 import gzip
+import os
 import random
 
 import orjson
@@ -186,35 +185,29 @@ def test_workers_give_identical_bytes(conn, tmp_path, workers, monkeypatch):
         assert (one / rel).read_bytes() == (many / rel).read_bytes()
 
 
-@pytest.mark.parametrize("shm", ["empty", "missing"])
-def test_workers_hand_chunks_over_shared_memory_or_the_pipe(conn, tmp_path, shm, monkeypatch):
-    """Workers leave chunk bytes in a private folder of SPILL_ROOT (tmpfs), removed as they
-    are read; without SPILL_ROOT they go through the pool's pipe. The bytes are the same."""
+def test_workers_hand_chunks_over_files_in_the_temporary_folder(conn, tmp_path, monkeypatch):
+    """Workers leave each chunk's bytes in a file under the dataset's temporary folder, which
+    the main process reads and deletes; the folder is gone from the finished dataset."""
     monkeypatch.setattr("pp_r2r.build.CHUNK", 5)
-    root = tmp_path / "shm"
-    if shm == "empty":
-        root.mkdir()
-    monkeypatch.setattr("pp_r2r.build.SPILL_ROOT", str(root))
-    made = []
-    real_folder = pp_r2r.build._spill_folder
+    seen = []
+    real = pp_r2r.build._unspill
 
-    @contextlib.contextmanager
-    def watched():
-        with real_folder() as folder:
-            made.append(folder)
-            yield folder
-    monkeypatch.setattr("pp_r2r.build._spill_folder", watched)
+    def watched(chunk):
+        path = chunk.spill[0]
+        seen.append((path, os.path.getsize(path)))
+        out = real(chunk)
+        assert not os.path.exists(path)  # deleted once read
+        return out
+    monkeypatch.setattr("pp_r2r.build._unspill", watched)
     entries = [r2r(i, PATHS[i % len(PATHS)]) for i in range(1, 40)]
     f = write(tmp_path / "R2R_train.json", entries)
     one = build(conn, [f], tmp_path / "one", workers=1).directory
     two = build(conn, [f], tmp_path / "two", workers=2).directory
     for rel in ("R2R_train.json", "deletable_edges/R2R_train.json", "manifest.json"):
         assert (one / rel).read_bytes() == (two / rel).read_bytes()
-    if shm == "empty":
-        assert made[0] is not None and made[0].startswith(str(root))
-        assert list(root.iterdir()) == []  # every chunk file and the folder are gone
-    else:
-        assert made == [None]
+    assert len(seen) == 8 and all(size > 0 for _, size in seen)  # 39 entries, 5 a chunk
+    assert all(f"{os.sep}.chunks{os.sep}" in path and ".incomplete" in path for path, _ in seen)
+    assert sorted(p.name for p in two.iterdir()) == sorted(p.name for p in one.iterdir())
 
 
 def test_real_rxr_style_guides_match_r2r(real_data, tmp_path):
