@@ -3,6 +3,7 @@
 from pp_r2r._version import __version__
 from pp_r2r.build import BuildResult, build_dataset, episode_id
 from pp_r2r.connectivity import ConnectivityStore, load_scan_graph, parse_connectivity
+from pp_r2r.cuts import Cuts, cuts_of
 from pp_r2r.episodes import AnnotationFile, parse_annotation_arg, read_annotations, split_name
 from pp_r2r.errors import (
     AnnotationError,
@@ -13,9 +14,11 @@ from pp_r2r.errors import (
 )
 from pp_r2r.perturb import (
     POLICIES,
+    MultiPerturbation,
     Perturbation,
     Perturber,
     deletable_steps,
+    deletion_sets,
     is_deletable,
     perturbations,
     perturbed_gt_path,
@@ -48,14 +51,18 @@ __all__ = [
     "BuildResult",
     "ConnectivityError",
     "ConnectivityStore",
+    "Cuts",
     "InputError",
+    "MultiPerturbation",
     "OutputError",
     "POLICIES",
     "PPR2RError",
     "Perturbation",
     "Perturber",
     "build_dataset",
+    "cuts_of",
     "deletable_steps",
+    "deletion_sets",
     "episode_id",
     "is_deletable",
     "load_scan_graph",
