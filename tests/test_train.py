@@ -289,6 +289,14 @@ class TestRolloutPerturbation:
 # ------------------------------------------------------------------------- Algorithm 2
 
 
+def test_pool_item_of_an_entry_without_distance_measures_the_original(house):
+    """As the build does: original_distance is the input path's length (3 m on the grid)."""
+    env, table = house
+    bare = {k: v for k, v in PER_FREE.items() if k != "distance"}
+    new = table.item(item(bare), table.step(bare, 1))
+    assert new.entry["original_distance"] == 3.0 and "distance" in new.entry
+
+
 def test_pool_grows_only_from_gt_matched_trajectories(house):
     env, table = house
     pool = PerturbedPool()

@@ -116,7 +116,9 @@ class PerturbationTable:
 
     def item(self, item: Item, p: Perturbation) -> Item:
         """:func:`perturbed_item` with the scan's radius and the table's policy."""
-        return perturbed_item(item, p, self.radius(item.entry["scan"]), self.policy)
+        scan = item.entry["scan"]
+        return perturbed_item(item, p, self.radius(scan), self.policy,
+                              self.perturber(scan).length(item.entry["path"]))
 
 
 def cut_entry(entry: Mapping, p: Perturbation) -> dict:
@@ -130,25 +132,27 @@ def cut_entry(entry: Mapping, p: Perturbation) -> dict:
 
 
 def perturbed_entry(entry: Mapping, p: Perturbation, radius: float | None,
-                    policy: str = "rejoin") -> dict:
+                    policy: str = "rejoin", original_length: float | None = None) -> dict:
     """The PP-R2R entry of ``entry`` with step ``p.step`` deleted, as ``pp-r2r build
     --gt-policy policy`` writes it (:func:`pp_r2r.build.episode_entry`).
 
     ``p`` must come from a :class:`~pp_r2r.perturb.Perturber` of the same ``policy`` (as
     :meth:`PerturbationTable.of` of a table with that policy gives it): the policy shapes
-    ``p.path``, and ``policy`` is recorded in ``perturbation.policy``.
+    ``p.path``, and ``policy`` is recorded in ``perturbation.policy``. ``original_length`` is
+    the length of ``entry["path"]``, the ``original_distance`` of an entry without a
+    ``distance`` (as the build measures it).
     """
-    return episode_entry(dict(entry), "path_id", p.step, p, entry.get("distance"), radius,
+    return episode_entry(dict(entry), "path_id", p.step, p, original_length, radius,
                          check_policy(policy))
 
 
 def perturbed_item(item: Item, p: Perturbation, radius: float | None,
-                   policy: str = "rejoin") -> Item:
+                   policy: str = "rejoin", original_length: float | None = None) -> Item:
     """The per-based item of a per-free ``item`` with step ``p.step`` deleted (see
     :func:`perturbed_entry`)."""
     if item.perturbed:
         raise ValueError(f"{item.instr_id} is perturbed already")
-    entry = perturbed_entry(item.entry, p, radius, policy)
+    entry = perturbed_entry(item.entry, p, radius, policy, original_length)
     k = item.instr_id.rsplit("_", 1)[1]
     return Item(f"{entry['path_id']}_{k}", entry, item.instruction, item.group, p.step)
 
