@@ -6,9 +6,10 @@ The directory ``OUT/NAME/VERSION/`` holds, for every input annotation file:
   in, ``R2R_val_seen.json`` out; JSON Lines in, JSON Lines out; gzip in, gzip out): one entry per
   perturbed episode, every input field kept, ``path`` and ``distance`` replaced by the
   perturbation-aware path and its length, new ids (see :func:`new_id`), and the fields of
-  :data:`ADDED_FIELDS`;
+  :data:`ADDED_FIELDS` (``perturbation`` in either form of :mod:`pp_r2r.cuts`);
 * ``deletable_edges/<name>.json``: Algorithm 1's ``OPA`` for that split, one record per input
-  path with every step, whether it is deletable and, if not, why;
+  path with every step, whether it is deletable and, if not, why (and with ``deletions >= 2``
+  every candidate set of deletable steps, its verdict and its episode's id);
 * ``manifest.json``, written last (see :mod:`pp_r2r.manifest`).
 
 The directory is assembled under a temporary name and renamed into place, so a finished dataset
