@@ -310,48 +310,41 @@ class _Worker:
             )
         return p
 
-    def steps(self, scan: str, path: list[str], where: Callable[[], str]):
-        """``[(step, reason, perturbation)]`` for every step of ``path``, then the path's length
-        (once per path)."""
-        key = (scan, tuple(path))
-        hit = self.memo.get(key)
-        if hit is None:
-            perturber = self.perturber(scan)
-            if len(path) - 1 >= ID_STRIDE:
-                raise AnnotationError(f"{where()}: field 'path' has more than {ID_STRIDE} steps")
-            try:
-                rows = perturber.evaluate_path(path)
-            except Exception:
-                _check_walk(self.store.scan(scan), perturber, path, where)  # says what is wrong
-                raise
-            hit = [(t, *r) for t, r in enumerate(rows)]
-            hit.append(perturber.length(path))
-            if len(self.memo) >= MEMO_PATHS:
-                self.memo.clear()
-            self.memo[key] = hit
-        return hit
+    def evaluate(self, scan: str, path: list[str], where: Callable[[], str]):
+        """What ``path`` gives, once per path (a per-worker memo).
 
-    def sets(self, scan: str, path: list[str], where: Callable[[], str]):
-        """``(singles, sets, length)`` of :meth:`Perturber.evaluate_sets` for ``--deletions K``
-        (once per path)."""
+        With one deletion ``[(step, reason, perturbation)]`` for every step, then the path's
+        length; with ``config.deletions`` K >= 2 ``(singles, sets, length)`` of
+        :meth:`Perturber.evaluate_sets`. A path that is not a walk of the scan is an error
+        naming the field.
+        """
         key = (scan, tuple(path))
         hit = self.memo.get(key)
-        if hit is None:
-            perturber = self.perturber(scan)
-            _check_walk(self.store.scan(scan), perturber, path, where)
-            singles, sets = perturber.evaluate_sets(path, self.config.deletions,
-                                                    self.config.consecutive)
-            for steps, _, result in sets:
-                if result is not None and set_rank(steps) >= ID_STRIDE_MULTI:
-                    raise AnnotationError(
-                        f"{where()}: field 'path': deleting steps {list(steps)} needs id rank "
-                        f"{set_rank(steps)}, beyond the id scheme's {ID_STRIDE_MULTI} per path "
-                        "(the path is too long for this many deletions with integer ids)"
-                    )
-            hit = (singles, sets, perturber.length(path))
-            if len(self.memo) >= MEMO_PATHS:
-                self.memo.clear()
-            self.memo[key] = hit
+        if hit is not None:
+            return hit
+        perturber, k = self.perturber(scan), self.config.deletions
+        if k == 1 and len(path) - 1 >= ID_STRIDE:
+            raise AnnotationError(f"{where()}: field 'path' has more than {ID_STRIDE} steps")
+        try:
+            if k == 1:
+                hit = [(t, *r) for t, r in enumerate(perturber.evaluate_path(path))]
+                hit.append(perturber.length(path))
+            else:
+                singles, sets = perturber.evaluate_sets(path, k, self.config.consecutive)
+                hit = (singles, sets, perturber.length(path))
+        except Exception:
+            _check_walk(self.store.scan(scan), perturber, path, where)  # says what is wrong
+            raise
+        for steps, _, result in hit[1] if k > 1 else ():
+            if result is not None and set_rank(steps) >= ID_STRIDE_MULTI:
+                raise AnnotationError(
+                    f"{where()}: field 'path': deleting steps {list(steps)} needs id rank "
+                    f"{set_rank(steps)}, beyond the id scheme's {ID_STRIDE_MULTI} per path "
+                    "(the path is too long for this many deletions with integer ids)"
+                )
+        if len(self.memo) >= MEMO_PATHS:
+            self.memo.clear()
+        self.memo[key] = hit
         return hit
 
     def run(self, file: str, start: int, chunk: bytes | list, jsonl: bool) -> _Chunk:
@@ -371,7 +364,7 @@ class _Worker:
             if self.config.deletions > 1:
                 self._add_sets(out, entry, where, episodes, opa)
                 continue
-            *steps, original_length = self.steps(entry["scan"], entry["path"], where)
+            *steps, original_length = self.evaluate(entry["scan"], entry["path"], where)
             table, made = [], 0
             for t, reason, perturbation in steps:
                 nid = None
@@ -406,7 +399,7 @@ class _Worker:
                   episodes: list[bytes], opa: list[bytes]) -> None:
         """One entry of a ``--deletions K`` build (``K >= 2``): an episode per qualifying set."""
         config, path = self.config, entry["path"]
-        singles, sets, original_length = self.sets(entry["scan"], path, where)
+        singles, sets, original_length = self.evaluate(entry["scan"], path, where)
         table = [{"step": t, "edge": [path[t], path[t + 1]], "deletable": p is not None,
                   "reason": reason, "new_path_id": None}
                  for t, (reason, p) in enumerate(singles)]

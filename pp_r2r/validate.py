@@ -1218,28 +1218,17 @@ class _Checker:
         self.check_ids(sp, i, e, seen, t, f"step {t}", add)
 
         # the table
-        if sp.table_index is not None and _is_id(oid):
-            k = sp.table_index.get(oid)
-            if k is None:
-                add("unknown_original", f"{okey} {oid!r} is not an input path of split "
-                    f"{sp.name} ({sp.table_file} does not list it)", okey)
-            elif sp.table_valid[k]:
-                rec, issues = sp.table[k], []
-                if rec["scan"] != scan:
-                    issues.append(f"scan is {scan}, the table's entry {k} has {rec['scan']}")
-                if rec["path"] != orig:
-                    issues.append(f"original_path is not the path of the table's entry {k}")
-                s = next((s for s in rec["steps"] if s["step"] == t), None)
-                if s is None:
-                    issues.append(f"the table's entry {k} has no step {t}")
-                elif not s["deletable"]:
-                    issues.append(f"the table marks step {t} of path {oid!r} not deletable "
-                                  f"({s['reason']})")
-                elif s["new_path_id"] != nid:
-                    issues.append(f"the table gives step {t} of path {oid!r} the id "
-                                  f"{s['new_path_id']!r}")
-                if issues:
-                    add("opa_mismatch", "; ".join(issues))
+        def step_issues(rec: dict, k: int) -> list[str]:
+            s = next((s for s in rec["steps"] if s["step"] == t), None)
+            if s is None:
+                return [f"the table's entry {k} has no step {t}"]
+            if not s["deletable"]:
+                return [f"the table marks step {t} of path {oid!r} not deletable ({s['reason']})"]
+            if s["new_path_id"] != nid:
+                return [f"the table gives step {t} of path {oid!r} the id {s['new_path_id']!r}"]
+            return []
+
+        self.check_table_link(sp, e, add, step_issues)
 
         # the episode on its own
         on_path = t < len(orig) - 1 and [orig[t], orig[t + 1]] == edge
@@ -1333,6 +1322,29 @@ class _Checker:
         if radius_issues:
             add("radius", "; ".join(radius_issues), "perturbation")
 
+    def check_table_link(self, sp: _Split, e: dict, add, episode_issues) -> None:
+        """``unknown_original`` / ``opa_mismatch``: the table's record of an episode's original
+        path holds its scan and path, and ``episode_issues(record, index)`` says what is wrong
+        with the record's step (or set) of the episode."""
+        oid, scan = e.get(self.original_key), e["scan"]
+        if sp.table_index is None or not _is_id(oid):
+            return
+        k = sp.table_index.get(oid)
+        if k is None:
+            add("unknown_original", f"{self.original_key} {oid!r} is not an input path of split "
+                f"{sp.name} ({sp.table_file} does not list it)", self.original_key)
+            return
+        if not sp.table_valid[k]:
+            return
+        rec, issues = sp.table[k], []
+        if rec["scan"] != scan:
+            issues.append(f"scan is {scan}, the table's entry {k} has {rec['scan']}")
+        if rec["path"] != e["original_path"]:
+            issues.append(f"original_path is not the path of the table's entry {k}")
+        issues += episode_issues(rec, k)
+        if issues:
+            add("opa_mismatch", "; ".join(issues))
+
     def check_multi_entry(self, sp: _Split, i: int, e: dict, seen: dict) -> None:
         """:meth:`check_entry` for the plural form of ``--deletions K``: every deleted edge, the
         detours in the order the walk along the original path meets them, and each detour
@@ -1366,31 +1378,21 @@ class _Checker:
         self.check_ids(sp, i, e, seen, steps, named, add)
 
         # the table
-        if sp.table_index is not None and _is_id(oid):
-            k = sp.table_index.get(oid)
-            if k is None:
-                add("unknown_original", f"{okey} {oid!r} is not an input path of split "
-                    f"{sp.name} ({sp.table_file} does not list it)", okey)
-            elif sp.table_valid[k]:
-                rec, issues = sp.table[k], []
-                if rec["scan"] != scan:
-                    issues.append(f"scan is {scan}, the table's entry {k} has {rec['scan']}")
-                if rec["path"] != orig:
-                    issues.append(f"original_path is not the path of the table's entry {k}")
-                if not isinstance(rec.get("sets"), list):
-                    issues.append(f"the table's entry {k} lists no sets")
-                else:
-                    x = sp.sets_of(k).get(steps)
-                    if x is None:
-                        issues.append(f"the table's entry {k} has no set {list(steps)}")
-                    elif x["reason"] is not None:
-                        issues.append(f"the table marks set {list(steps)} of path {oid!r} not "
-                                      f"deletable ({x['reason']})")
-                    elif x["new_path_id"] != nid:
-                        issues.append(f"the table gives set {list(steps)} of path {oid!r} the "
-                                      f"id {x['new_path_id']!r}")
-                if issues:
-                    add("opa_mismatch", "; ".join(issues))
+        def set_issues(rec: dict, k: int) -> list[str]:
+            if not isinstance(rec.get("sets"), list):
+                return [f"the table's entry {k} lists no sets"]
+            x = sp.sets_of(k).get(steps)
+            if x is None:
+                return [f"the table's entry {k} has no set {list(steps)}"]
+            if x["reason"] is not None:
+                return [f"the table marks set {list(steps)} of path {oid!r} not deletable "
+                        f"({x['reason']})"]
+            if x["new_path_id"] != nid:
+                return [f"the table gives set {list(steps)} of path {oid!r} the id "
+                        f"{x['new_path_id']!r}"]
+            return []
+
+        self.check_table_link(sp, e, add, set_issues)
 
         # the episode on its own
         on_path = len(edges) == len(steps)
