@@ -253,6 +253,23 @@ class _Search:
                     self.counter += 1
         return best
 
+    def pick(self, targets: list[int], d_min: float) -> tuple[int, list[int], list[float]]:
+        """After :meth:`nearest` gave ``d_min``: the offset in ``targets`` of the earliest target
+        within :data:`LENGTH_TOL` of it, and the search's path to that target (node indices from
+        ``i``, and the length of each edge)."""
+        dist, pred, pred_w = self.dist, self.pred, self.pred_w
+        limit = d_min + LENGTH_TOL
+        offset = next(k for k, x in enumerate(targets) if dist[x] <= limit)
+        x = targets[offset]
+        chain, chain_w = [x], []
+        while x != self.i:
+            chain_w.append(pred_w[x])
+            x = pred[x]
+            chain.append(x)
+        chain.reverse()
+        chain_w.reverse()
+        return offset, chain, chain_w
+
 
 class Perturber:
     """Algorithm 1 and Eq. 2-3 on one scan graph, sharing work between paths.
@@ -413,27 +430,15 @@ class Perturber:
             ) from None
         last = len(path) - 1
         simple = len(set(idx)) == len(idx)
-        policy = self.policy
         out, steps_seen = [], self._steps
         if len(steps_seen) > 400_000:  # bounded: about 150 MB
             steps_seen.clear()
         for step in range(last) if steps is None else steps:
             i, j = idx[step], idx[step + 1]
-            first = step + 1
-            if not simple:  # candidates whose way on to the goal avoids the cut edge
-                if any({idx[k], idx[k + 1]} == {i, j} for k in range(step)):
-                    out.append((EDGE_WALKED_BEFORE, None))
-                    continue
-                for k in range(last - 1, step, -1):
-                    if {idx[k], idx[k + 1]} == {i, j}:
-                        first = k + 1
-                        break
-            if policy == "rejoin":
-                targets = idx[first:]
-            elif policy == "local-detour":
-                targets = [idx[first]]
-            else:  # replan: the goal, always a candidate
-                first, targets = last, [idx[last]]
+            if not simple and any({idx[k], idx[k + 1]} == {i, j} for k in range(step)):
+                out.append((EDGE_WALKED_BEFORE, None))
+                continue
+            first, targets = self._candidates(idx, step, simple)
             key = (i, j, *targets)
             known = steps_seen.get(key)
             if known is None:
@@ -493,22 +498,12 @@ class Perturber:
         key = frozenset(frozenset((idx[t], idx[t + 1])) for t in steps)
         adj = None  # the adjacency lists without the deleted edges, made when first needed
         last = len(path) - 1
-        nodes, policy = self._nodes, self.policy
+        nodes = self._nodes
         detours, pieces, pos = [], [], 0
         s = steps[0]  # the walk is kept as it is up to the first deleted step (as for k = 1)
         while s is not None:
-            i, j = idx[s], idx[s + 1]
-            first = s + 1
-            for q in range(last - 1, s, -1):  # the edge used again later: rejoin after that
-                if {idx[q], idx[q + 1]} == {i, j}:
-                    first = q + 1
-                    break
-            if policy == "rejoin":
-                targets = idx[first:]
-            elif policy == "local-detour":
-                targets = [idx[first]]
-            else:
-                first, targets = last, [idx[last]]
+            i = idx[s]
+            first, targets = self._candidates(idx, s)
             search = self._multi.get((i, key))
             if search is None:
                 if len(self._multi) > 100_000:
@@ -521,13 +516,8 @@ class Perturber:
             d_min = search.nearest(targets)
             if d_min is None:  # only for a path that revisits a cut point's far end
                 return GOAL_UNREACHABLE, None
-            limit = d_min + LENGTH_TOL
-            m = first + next(q for q, x in enumerate(targets) if search.dist[x] <= limit)
-            chain, x = [idx[m]], idx[m]
-            while x != i:
-                x = search.pred[x]
-                chain.append(x)
-            chain.reverse()
+            offset, chain, _ = search.pick(targets, d_min)
+            m = first + offset
             detour = tuple(nodes[x] for x in chain)
             detours.append(Detour(s, m, path[m], detour, search.dist[idx[m]]))
             pieces.extend(path[pos:s])
@@ -558,6 +548,24 @@ class Perturber:
                     stack.append(y)
         return reach
 
+    def _candidates(self, idx: list[int], s: int, simple: bool = False) -> tuple[int, list[int]]:
+        """``(first, targets)`` for a cut at step ``s`` of the path of node indices ``idx``: the
+        policy's rejoin candidates, ``targets == idx[first:]`` for ``rejoin``. Candidates start
+        after the cut edge's last use (on a ``simple`` path, at ``s + 1``)."""
+        last = len(idx) - 1
+        first = s + 1
+        if not simple:  # candidates whose way on to the goal avoids the cut edge
+            i, j = idx[s], idx[s + 1]
+            for k in range(last - 1, s, -1):
+                if {idx[k], idx[k + 1]} == {i, j}:
+                    first = k + 1
+                    break
+        if self.policy == "rejoin":
+            return first, idx[first:]
+        if self.policy == "local-detour":
+            return first, [idx[first]]
+        return last, [idx[last]]  # replan: the goal, always a candidate
+
     def _step(self, i: int, j: int, targets: list[int], u, v):
         """A rejection reason, or ``(offset in targets, detour, its edge lengths, its length,
         nearest alternative)``: everything about a step that depends only on the edge and on the
@@ -571,19 +579,9 @@ class Perturber:
         alt = self.nearest_alternative(u, v) if self._has_positions else None
         if self.radius is not None and (alt is None or not alt < self.radius):
             return OUTSIDE_RADIUS
-        dist, pred, pred_w = search.dist, search.pred, search.pred_w
-        limit = d_min + LENGTH_TOL
-        offset = next(k for k, x in enumerate(targets) if dist[x] <= limit)
-        m = x = targets[offset]
-        chain, chain_w = [m], []
-        while x != i:
-            chain_w.append(pred_w[x])
-            x = pred[x]
-            chain.append(x)
-        chain.reverse()
-        chain_w.reverse()
+        offset, chain, chain_w = search.pick(targets, d_min)
         nodes = self._nodes
-        return offset, tuple([nodes[x] for x in chain]), chain_w, dist[m], alt
+        return offset, tuple([nodes[x] for x in chain]), chain_w, search.dist[chain[-1]], alt
 
 
 def deletion_sets(deletable: Sequence[int], k: int,
