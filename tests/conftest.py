@@ -49,6 +49,13 @@ def write_scan(directory: Path, scan: str, positions: dict, edges, **kw) -> Path
     return path
 
 
+def sources(paths) -> list:
+    """:class:`~pp_r2r.episodes.AnnotationFile` of each path, as the CLI reads its arguments."""
+    from pp_r2r.episodes import parse_annotation_arg
+
+    return [parse_annotation_arg(str(p)) for p in paths]
+
+
 def write_json(path: Path, obj) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_bytes(orjson.dumps(obj))

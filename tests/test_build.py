@@ -21,11 +21,7 @@ from pp_r2r.episodes import AnnotationFile, parse_annotation_arg, split_name
 from pp_r2r.errors import OutputError
 from pp_r2r.schemas import load_schema
 
-from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan
-
-
-def sources(paths):
-    return [parse_annotation_arg(str(p)) for p in paths]
+from conftest import HOUSE, HOUSE_EDGES, house_entry, sources, write_json, write_scan
 
 
 def load(path):

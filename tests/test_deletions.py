@@ -37,9 +37,9 @@ from pp_r2r.cli import cli
 from pp_r2r.cuts import cuts_of, splice
 from pp_r2r.perturb import GOAL_UNREACHABLE, POLICIES, Perturber, deletion_sets, path_length
 
-from conftest import write_json, write_scan
+from conftest import sources, write_json, write_scan
 from test_perturb import graph_and_path
-from test_policies import LOOP, LOOP_EDGES, graph, load, sources
+from test_policies import LOOP, LOOP_EDGES, graph, load
 
 S2, S5, SX = math.sqrt(2), math.sqrt(5), math.sqrt(3.25)
 JUMP = {"a": (0, 0), "b": (1, 0), "c": (2, 0), "d": (3, 0), "e": (4, 0), "x": (1.5, -1),

@@ -15,7 +15,6 @@ and the ``house`` of ``conftest.py`` (unit grid), where equal-length routes meet
 
 from __future__ import annotations
 
-import copy
 import math
 
 import networkx as nx
@@ -27,7 +26,6 @@ from hypothesis import strategies as st
 
 from pp_r2r.build import build_dataset, episode_id
 from pp_r2r.cli import cli
-from pp_r2r.episodes import parse_annotation_arg
 from pp_r2r.perturb import (
     LENGTH_TOL,
     POLICIES,
@@ -39,7 +37,7 @@ from pp_r2r.perturb import (
 from pp_r2r.stats import dataset_stats
 from pp_r2r.validate import validate_dataset
 
-from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan
+from conftest import HOUSE, HOUSE_EDGES, house_entry, sources, write_json, write_scan
 from test_perturb import graph_and_path
 from test_validate import Dataset
 
@@ -55,10 +53,6 @@ def graph(positions, edges):
     for a, b in edges:
         G.add_edge(a, b, weight=math.dist(positions[a], positions[b]))
     return G
-
-
-def sources(paths):
-    return [parse_annotation_arg(str(p)) for p in paths]
 
 
 def load(path):

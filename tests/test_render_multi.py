@@ -19,40 +19,22 @@ e-a-b-c-g-f, then from f must reach b: f-g-c-b; two detours.
 
 from __future__ import annotations
 
-import re
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan
+from test_render import marker_positions, polyline, svg_elements
 from pp_r2r.build import new_id
 from pp_r2r.cli import cli
 from pp_r2r.connectivity import ConnectivityStore
 from pp_r2r.errors import InputError
 from pp_r2r.render import draw_episodes, find_episodes
 
-SVG = "{http://www.w3.org/2000/svg}"
-
 
 def run(*args):
     return CliRunner().invoke(cli, [str(a) for a in args])
-
-
-def svg_elements(path: Path) -> dict:
-    root = ET.parse(path).getroot()
-    return {e.get("id"): e for e in root.iter() if e.get("id")}
-
-
-def polyline(group) -> list[tuple[float, float]]:
-    d = group.find(f"{SVG}path").get("d")
-    nums = [float(v) for v in re.findall(r"-?\d+(?:\.\d+)?(?:e-?\d+)?", d)]
-    return list(zip(nums[::2], nums[1::2]))
-
-
-def marker_positions(group) -> list[tuple[float, float]]:
-    return [(float(u.get("x")), float(u.get("y"))) for u in group.iter(f"{SVG}use")]
 
 
 @pytest.fixture

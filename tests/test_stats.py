@@ -52,13 +52,9 @@ from pp_r2r.stats import (
 )
 from pp_r2r.jsonio import write_atomic
 
-from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan
+from conftest import HOUSE, HOUSE_EDGES, house_entry, sources, write_json, write_scan
 
 B, M, E = "beginning", "middle", "end"
-
-
-def sources(paths):
-    return [parse_annotation_arg(str(p)) for p in paths]
 
 
 def S(count, mean, lo, med, hi):

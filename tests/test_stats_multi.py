@@ -90,7 +90,7 @@ from pp_r2r.stats import (
     set_bin,
 )
 
-from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan
+from conftest import HOUSE, HOUSE_EDGES, house_entry, sources, write_json, write_scan
 from test_stats import by_name, check_latex, md_tables
 
 B, M, E = "beginning", "middle", "end"
@@ -117,10 +117,6 @@ def H(**counts):
 
 def pct(count, total):
     return {"count": count, "pct": pytest.approx(100 * count / total)}
-
-
-def sources(paths):
-    return [parse_annotation_arg(str(p)) for p in paths]
 
 
 @pytest.fixture

@@ -17,9 +17,9 @@ from pp_r2r.connectivity import ConnectivityStore  # noqa: E402
 from pp_r2r.demo import demo_inputs  # noqa: E402
 from pp_r2r.jsonio import read_entries  # noqa: E402
 from pp_r2r.train.augment import (  # noqa: E402
-    PerturbationTable, PerturbedPool, PoolRecord, gt_matched, perturbed_entry, perturbed_item,
+    PerturbationTable, PerturbedPool, PoolRecord, gt_matched, perturbed_item,
     plan_perturbations)
-from pp_r2r.train.data import Item, make_items  # noqa: E402
+from pp_r2r.train.data import make_items  # noqa: E402
 from pp_r2r.train.env import STOP, TrainEnv  # noqa: E402
 from pp_r2r.train.features import read_features, view_index, write_features  # noqa: E402
 from pp_r2r.train.loop import TrainConfig, load_agent, train  # noqa: E402
@@ -46,6 +46,19 @@ PER_BASED = house_entry(1000000001000, ["a", "e", "f", "b", "c", "d"],
 
 def item(entry, k=0, text="go"):
     return make_items([dict(entry, instructions=[text] * (k + 1))])[k]
+
+
+def teacher_route(batch) -> list[str]:
+    """Where the teacher takes the first episode of ``batch``, step by step, never by a
+    blocked move."""
+    route = []
+    while not batch.done:
+        obs = batch.observe()
+        a = batch.teacher()
+        assert not obs.blocked[0, a[0]]
+        route.append("stop" if a[0] == STOP else batch.candidates(0)[a[0] - 1])
+        batch.step(a)
+    return route
 
 
 @pytest.fixture
@@ -260,15 +273,7 @@ class TestRolloutPerturbation:
 
     def test_teacher_follows_the_perturbation_aware_path(self, house):
         env, _ = house
-        batch = env.batch([item(PER_BASED)])
-        route = []
-        while not batch.done:
-            obs = batch.observe()
-            a = batch.teacher()
-            assert not obs.blocked[0, a[0]]
-            route.append("stop" if a[0] == STOP else batch.candidates(0)[a[0] - 1])
-            batch.step(a)
-        assert route == ["e", "f", "b", "c", "d", "stop"]
+        assert teacher_route(env.batch([item(PER_BASED)])) == ["e", "f", "b", "c", "d", "stop"]
 
     def test_candidate_features(self, house):
         env, _ = house

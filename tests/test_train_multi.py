@@ -17,12 +17,12 @@ from pp_r2r.perturb import POLICIES  # noqa: E402
 from pp_r2r.train.augment import (  # noqa: E402
     PerturbationTable, PerturbedPool, PoolRecord, perturbed_item)
 from pp_r2r.train.data import make_items  # noqa: E402
-from pp_r2r.train.env import STOP, TrainEnv  # noqa: E402
+from pp_r2r.train.env import TrainEnv  # noqa: E402
 from pp_r2r.train.loop import TrainConfig, train  # noqa: E402
 from pp_r2r.train.rollout import greedy_rollout, sample_rollout  # noqa: E402
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, write_scan  # noqa: E402
-from test_train import Prefers, instructions, item  # noqa: E402
+from test_train import Prefers, instructions, item, teacher_route  # noqa: E402
 
 # The house of conftest (unit grid, metres):
 #
@@ -101,17 +101,6 @@ def test_both_deleted_edges_are_blocked(env):
         batch.cut(0, 1 + batch.candidates(0).index("f"))
     # the reward of a move is measured in G': b-f brings the agent closer (4 m -> 3 m)
     assert batch.step([1 + batch.candidates(0).index("f")]).tolist() == [1.0]
-
-
-def teacher_route(batch):
-    route = []
-    while not batch.done:
-        obs = batch.observe()
-        a = batch.teacher()
-        assert not obs.blocked[0, a[0]]
-        route.append("stop" if a[0] == STOP else batch.candidates(0)[a[0] - 1])
-        batch.step(a)
-    return route
 
 
 def test_teacher_avoids_both_edges(env):

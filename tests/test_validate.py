@@ -25,13 +25,9 @@ from pp_r2r.errors import ValidationError
 from pp_r2r.jsonio import dumps_meta
 from pp_r2r.validate import RULES, format_json, format_text, validate_dataset
 
-from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan
+from conftest import HOUSE, HOUSE_EDGES, house_entry, sources, write_json, write_scan
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def sources(paths):
-    return [parse_annotation_arg(str(p)) for p in paths]
 
 
 def load(path: Path):

@@ -8,7 +8,6 @@ import copy
 import hashlib
 import math
 
-import orjson
 import pytest
 
 from pp_r2r.build import build_dataset, episode_id, new_id
