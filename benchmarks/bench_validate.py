@@ -51,14 +51,14 @@ def main() -> None:
             for radius in ("none", "mean"):
                 built = build_dataset(conn, files, Path(tmp) / radius, radius=radius)
                 datasets.append((built.directory, args.data / "R2R" if radius == "none" else None))
-        for directory, annotations in datasets:
+        for directory, inputs in datasets:
             full, report = timed(args.repeat, lambda: validate_dataset(
-                directory, connectivity=conn, annotations=annotations))
+                directory, connectivity=conn, annotations=inputs))
             bare, _ = timed(args.repeat, lambda: validate_dataset(directory))
             status = "valid" if report.valid else f"{len(report.problems)} problems"
             print(f"{directory}: {status}, {report.entries_checked} episodes, "
                   f"{report.input_paths_checked} input paths")
-            print(f"  with graphs{' and inputs' if annotations else ''}: median {full:.2f} s "
+            print(f"  with graphs{' and inputs' if inputs else ''}: median {full:.2f} s "
                   f"over {args.repeat} runs; without graphs: median {bare:.2f} s")
 
 

@@ -62,7 +62,7 @@ import numpy as np
 from pp_r2r import metrics
 from pp_r2r.connectivity import ConnectivityStore
 from pp_r2r.episodes import describe_entry, split_name
-from pp_r2r.errors import AnnotationError, ConnectivityError, EvalError, InputError, OutputError
+from pp_r2r.errors import AnnotationError, ConnectivityError, EvalError, InputError
 from pp_r2r.env import NavEpisode, ScanTables
 from pp_r2r.jsonio import dumps_data, dumps_meta, read_entries, write_atomic
 

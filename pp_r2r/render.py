@@ -683,7 +683,7 @@ def _panel(ax, G, floor, entry: dict, title: str, suffix: str) -> dict:
     ax.set_ylabel("y (m)")
     n_floors = len(set(floor.values()))
     if n_floors > 1:
-        title += (f"\nfloors (by height, F0 lowest): path on "
+        title += ("\nfloors (by height, F0 lowest): path on "
                   + ", ".join(f"F{f}" for f in sorted(floors)) + f" of {n_floors}"
                   + ("; the others faded" if len(floors) < n_floors else ""))
     ax.set_title(title, loc="left")

@@ -97,7 +97,7 @@ import orjson
 
 from pp_r2r._version import __version__
 from pp_r2r.cuts import Cuts, cuts_of
-from pp_r2r.errors import InputError, OutputError
+from pp_r2r.errors import InputError
 from pp_r2r.jsonio import dumps_meta, read_entries, sha256_bytes, write_atomic
 from pp_r2r.paper import PUBLISHED
 
