@@ -14,7 +14,6 @@ builds with ``K`` deleted edges per episode (every edge removed from the episode
 
 from __future__ import annotations
 
-import argparse
 import random
 import statistics
 import tempfile
@@ -23,8 +22,7 @@ from pathlib import Path
 
 import orjson
 
-from pp_r2r.build import build_dataset
-from pp_r2r.episodes import parse_annotation_arg
+from common import val_unseen_dataset, val_unseen_options
 from pp_r2r.env import NavEnv
 from pp_r2r.evaluate import evaluate
 
@@ -44,22 +42,11 @@ def random_predictions(entries, env, seed=0):
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[1].parent
-                    / "shared" / "data")
-    ap.add_argument("--dataset", type=Path, help="a built dataset directory with val_unseen")
-    ap.add_argument("--deletions", type=int, default=1,
-                    help="deleted edges per episode of the build [default: 1]")
-    ap.add_argument("--repeat", type=int, default=5)
-    args = ap.parse_args()
+    args = val_unseen_options(__doc__.splitlines()[0]).parse_args()
     conn = args.data / "connectivity"
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        dataset = args.dataset
-        if dataset is None:
-            src = parse_annotation_arg(str(args.data / "R2R" / "R2R_val_unseen.json"))
-            dataset = build_dataset(conn, [src], tmp / "out", radius="none",
-                                    deletions=args.deletions).directory
+        dataset = val_unseen_dataset(args, tmp)
         entries = orjson.loads((dataset / "R2R_val_unseen.json").read_bytes())
         preds = tmp / "preds.json"
         preds.write_bytes(orjson.dumps(random_predictions(entries, NavEnv(conn))))

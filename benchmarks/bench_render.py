@@ -15,7 +15,6 @@ detours' total length).
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import subprocess
 import sys
@@ -25,9 +24,8 @@ from pathlib import Path
 
 import orjson
 
-from pp_r2r.build import build_dataset
+from common import val_unseen_dataset, val_unseen_options
 from pp_r2r.cuts import cuts_of
-from pp_r2r.episodes import parse_annotation_arg
 from pp_r2r.render import render_episodes
 
 
@@ -37,23 +35,13 @@ def detour_length(entry: dict) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[1].parent
-                    / "shared" / "data")
-    ap.add_argument("--dataset", type=Path, help="a built dataset directory with val_unseen")
+    ap = val_unseen_options(__doc__.splitlines()[0])
     ap.add_argument("--id", help="the path_id to render [default: the median detour]")
-    ap.add_argument("--deletions", type=int, default=1,
-                    help="deleted edges per episode of the build [default: 1]")
-    ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
     conn = args.data / "connectivity"
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        dataset = args.dataset
-        if dataset is None:
-            src = parse_annotation_arg(str(args.data / "R2R" / "R2R_val_unseen.json"))
-            dataset = build_dataset(conn, [src], tmp / "out", radius="none",
-                                    deletions=args.deletions).directory
+        dataset = val_unseen_dataset(args, tmp)
         episode_id = args.id
         if episode_id is None:
             entries = orjson.loads((dataset / "R2R_val_unseen.json").read_bytes())
