@@ -371,16 +371,8 @@ class _Worker:
                 if perturbation is None:
                     out.steps_rejected[reason] += 1
                 else:
-                    episode = episode_entry(entry, id_field, t, perturbation, original_length,
-                                       self.radius[entry["scan"]], self.config.gt_policy)
-                    nid = episode[id_field]
-                    if isinstance(nid, str):
-                        out.string_ids.append(nid)
-                    episodes.append(orjson.dumps(episode))
+                    nid = self._emit(out, episodes, entry, t, perturbation, original_length)
                     made += 1
-                    instructions = entry.get("instructions")
-                    if isinstance(instructions, list):
-                        out.num_instructions += len(instructions)
                 table.append({"step": t, "edge": [entry["path"][t], entry["path"][t + 1]],
                               "deletable": perturbation is not None, "reason": reason,
                               "new_path_id": nid})
@@ -394,6 +386,21 @@ class _Worker:
                 out.num_perturbable_paths += 1
             out.num_episodes += made
         return self._finish(out, episodes, opa, jsonl)
+
+    def _emit(self, out: _Chunk, episodes: list[bytes], entry: dict, t, perturbation,
+              original_length: float):
+        """Serialise the episode of ``entry`` that deletes step(s) ``t``, count it; its id."""
+        config = self.config
+        episode = episode_entry(entry, config.id_field, t, perturbation, original_length,
+                                self.radius[entry["scan"]], config.gt_policy)
+        nid = episode[config.id_field]
+        if isinstance(nid, str):
+            out.string_ids.append(nid)
+        episodes.append(orjson.dumps(episode))
+        instructions = entry.get("instructions")
+        if isinstance(instructions, list):
+            out.num_instructions += len(instructions)
+        return nid
 
     def _add_sets(self, out: _Chunk, entry: dict, where: Callable[[], str],
                   episodes: list[bytes], opa: list[bytes]) -> None:
@@ -410,17 +417,8 @@ class _Worker:
             if perturbation is None:
                 out.sets_rejected[reason] += 1
             else:
-                episode = episode_entry(entry, config.id_field, steps, perturbation,
-                                        original_length, self.radius[entry["scan"]],
-                                        config.gt_policy)
-                nid = episode[config.id_field]
-                if isinstance(nid, str):
-                    out.string_ids.append(nid)
-                episodes.append(orjson.dumps(episode))
+                nid = self._emit(out, episodes, entry, steps, perturbation, original_length)
                 made += 1
-                instructions = entry.get("instructions")
-                if isinstance(instructions, list):
-                    out.num_instructions += len(instructions)
             records.append({"steps": list(steps), "reason": reason, "new_path_id": nid})
         opa.append(orjson.dumps({"path_id": entry[config.id_field], "scan": entry["scan"],
                                  "path": path, "steps": table, "sets": records}))

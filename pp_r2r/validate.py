@@ -1265,17 +1265,8 @@ class _Checker:
         composed = not issues
         if issues:
             add("composition", "; ".join(issues), "perturbation")
-        if "policy" in pert and self.gt_policy is not None and pert["policy"] != self.gt_policy:
-            add("policy", f"perturbation.policy is {pert['policy']}, but the manifest's "
-                f"config.gt_policy is {self.gt_policy}", "perturbation.policy")
-
-        # the radius rule, as recorded
-        radius_issues = []
-        want_r, r = self.expected_radius(scan), pert["radius"]
-        if want_r is not _UNKNOWN and r != want_r:
-            radius_issues.append(f"perturbation.radius is {_fmt(r)}, but the manifest's r for "
-                                 f"scan {scan} is {_fmt(want_r)}")
-            r = want_r
+        # the policy and the radius rule, as recorded
+        radius_issues, r = self.check_recorded(scan, pert, add)
         alt = pert["nearest_alternative"]
 
         # on the graph
@@ -1321,6 +1312,21 @@ class _Checker:
                                  f"{v} (the nearest: {_fmt(alt)} m)")
         if radius_issues:
             add("radius", "; ".join(radius_issues), "perturbation")
+
+    def check_recorded(self, scan: str, pert: dict, add) -> tuple[list[str], float | None]:
+        """``policy``: an entry's ``perturbation.policy`` is the manifest's. Returns the radius
+        issues so far (``perturbation.radius`` not the manifest's ``r`` for the scan) and the
+        ``r`` to check the rule with (the manifest's, where it is known)."""
+        if "policy" in pert and self.gt_policy is not None and pert["policy"] != self.gt_policy:
+            add("policy", f"perturbation.policy is {pert['policy']}, but the manifest's "
+                f"config.gt_policy is {self.gt_policy}", "perturbation.policy")
+        radius_issues = []
+        want_r, r = self.expected_radius(scan), pert["radius"]
+        if want_r is not _UNKNOWN and r != want_r:
+            radius_issues.append(f"perturbation.radius is {_fmt(r)}, but the manifest's r for "
+                                 f"scan {scan} is {_fmt(want_r)}")
+            r = want_r
+        return radius_issues, r
 
     def check_table_link(self, sp: _Split, e: dict, add, episode_issues) -> None:
         """``unknown_original`` / ``opa_mismatch``: the table's record of an episode's original
@@ -1472,17 +1478,8 @@ class _Checker:
                               "original_path[m_1:s_2] + ... + original_path[m_last:])")
         if issues:
             add("composition", "; ".join(issues), "perturbation.detours")
-        if self.gt_policy is not None and pert["policy"] != self.gt_policy:
-            add("policy", f"perturbation.policy is {pert['policy']}, but the manifest's "
-                f"config.gt_policy is {self.gt_policy}", "perturbation.policy")
-
-        # the radius rule, per deleted step, as recorded
-        radius_issues = []
-        want_r, r = self.expected_radius(scan), pert["radius"]
-        if want_r is not _UNKNOWN and r != want_r:
-            radius_issues.append(f"perturbation.radius is {_fmt(r)}, but the manifest's r for "
-                                 f"scan {scan} is {_fmt(want_r)}")
-            r = want_r
+        # the policy and the radius rule, per deleted step, as recorded
+        radius_issues, r = self.check_recorded(scan, pert, add)
         alts = list(pert["nearest_alternatives"])
         if len(alts) != len(edges):
             radius_issues.append(f"{len(alts)} nearest_alternatives for {len(edges)} deleted "
