@@ -553,6 +553,17 @@ def _walk_problem(G: nx.Graph, path) -> tuple[int, str] | None:
     return None
 
 
+def _check_walks(G: nx.Graph, walks: dict, add) -> dict[str, bool]:
+    """``walk``: each of ``walks`` (field name -> path) is a walk on ``G``; which ones are."""
+    ok = {}
+    for name, p in walks.items():
+        bad = _walk_problem(G, p)
+        ok[name] = bad is None
+        if bad is not None:
+            add("walk", f"{name}[{bad[0]}]: {bad[1]}", f"{name}[{bad[0]}]")
+    return ok
+
+
 def _length(G: nx.Graph, path) -> float:
     return math.fsum(G[a][b].get("weight", 1) for a, b in zip(path, path[1:]))
 
@@ -1275,12 +1286,7 @@ class _Checker:
             walks = {"path": path, "perturbation.detour": detour}
             if not _is_id(oid) or orig != self.table_path(sp, oid):  # else checked there
                 walks["original_path"] = orig
-            ok = {}
-            for name, p in walks.items():
-                bad = _walk_problem(G, p)
-                ok[name] = bad is None
-                if bad is not None:
-                    add("walk", f"{name}[{bad[0]}]: {bad[1]}", f"{name}[{bad[0]}]")
+            ok = _check_walks(G, walks, add)
             in_graph = G.has_edge(u, v)
             if not in_graph:
                 add("deleted_edge_not_in_graph", f"({u}, {v}) is not an edge of scan {scan}",
@@ -1494,12 +1500,7 @@ class _Checker:
                          for j, d in enumerate(detours))
             if not _is_id(oid) or orig != self.table_path(sp, oid):  # else checked there
                 walks["original_path"] = orig
-            ok = {}
-            for name, p in walks.items():
-                bad = _walk_problem(G, p)
-                ok[name] = bad is None
-                if bad is not None:
-                    add("walk", f"{name}[{bad[0]}]: {bad[1]}", f"{name}[{bad[0]}]")
+            ok = _check_walks(G, walks, add)
             in_graph = True
             for q, (a, b) in enumerate(edges):
                 if not G.has_edge(a, b):
