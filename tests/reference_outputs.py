@@ -1,0 +1,263 @@
+"""The outputs of pp-r2r at commit 0959174 on the real data, to show that later code keeps them.
+
+The layered redesign (package tree, validate as rule registry, jsonschema-rs) was to leave every
+output as it was: the dataset directories of ``build`` (radius ``none`` and ``mean``, one and two
+deletions, every ground-truth policy), ``stats`` in every format, the ``validate`` reports,
+``eval``'s JSON and per-episode records and ``render``'s SVG. :data:`CASES` runs each command
+in a scratch folder where ``data`` links to ``../shared/data``, so that every path the outputs
+mention is the same on every machine; every file a case writes is hashed (SHA-256) after
+:func:`normalise`.
+
+``python tests/reference_outputs.py record`` runs the cases with the code of commit 0959174
+(checked out with ``git worktree`` into a temporary folder) and writes
+``tests/data/reference_outputs.json``; ``tests/test_reference_outputs.py`` runs them with the
+code of the working tree and compares.
+
+Changes made on purpose since, each by an issue, are not differences: a case may give newer
+code other options (``argv_new``: today's behaviour of a command whose default changed), and
+:func:`normalise` drops, on both sides, only what an issue added or replaced (listed there).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+REAL_DATA = ROOT.parent / "shared" / "data"
+RECORD = ROOT / "tests" / "data" / "reference_outputs.json"
+COMMIT = "0959174"
+
+VAL = ["data/R2R/R2R_val_seen.json", "data/R2R/R2R_val_unseen.json"]
+ALL = ["data/R2R/R2R_train.json", *VAL, "data/R2R/R2R_test.json"]
+CONN = ["--connectivity", "data/connectivity"]
+
+
+@dataclass(frozen=True)
+class Case:
+    """One command; ``outputs`` are the files (or folders) it writes, relative to the scratch
+    folder, ``stdout`` whether its standard output is an output too."""
+
+    name: str
+    argv: tuple[str, ...]
+    outputs: tuple[str, ...] = ()
+    stdout: bool = False
+    argv_new: tuple[str, ...] | None = None
+    exit_code: int = 0
+
+
+def _build(name: str, inputs: list[str], *options: str) -> Case:
+    return Case(f"build-{name}", ("build", *CONN, *inputs, "--out", "out", "--name", name,
+                                  "--quiet", *options), (f"out/{name}",))
+
+
+def _ds(name: str) -> str:
+    return f"out/{name}/1.0.0"
+
+
+BUILDS = [
+    _build("none", ALL, "--radius", "none"),
+    _build("mean", ALL),
+    _build("local", VAL, "--gt-policy", "local-detour"),
+    _build("replan", VAL, "--gt-policy", "replan", "--radius", "none"),
+    _build("k2", VAL, "--deletions", "2"),
+    _build("k2-replan", VAL, "--deletions", "2", "--gt-policy", "replan", "--radius", "none"),
+    _build("k2-consecutive", VAL, "--deletions", "2", "--consecutive", "--gt-policy",
+           "local-detour"),
+    _build("k3", ["data/R2R/R2R_val_seen.json"], "--deletions", "3", "--radius", "none"),
+]
+
+STATS = [
+    *(Case(f"stats-none-{fmt}", ("stats", _ds("none"), *CONN, "--compare", "paper", "--format",
+                                 fmt, "--quiet"), stdout=True)
+      for fmt in ("markdown", "csv", "latex", "json")),
+    *(Case(f"stats-{name}-{fmt}", ("stats", _ds(name), *CONN, "--format", fmt, "--quiet"),
+           stdout=True)
+      for name in ("mean", "local", "k2", "k2-replan", "k3") for fmt in ("markdown", "json")),
+    Case("stats-k2-compare", ("stats", _ds("k2"), "--compare", "paper", "--quiet"),
+         stdout=True),
+    Case("stats-r2r-files", ("stats", *CONN, *VAL, "--radius", "none", "--format", "json",
+                             "--quiet"), stdout=True),
+    Case("stats-r2r-files-k2", ("stats", *CONN, VAL[0], "--deletions", "2", "--gt-policy",
+                                "replan", "--format", "markdown", "--quiet"), stdout=True),
+]
+
+VALIDATE = [
+    *(Case(f"validate-{name}-{fmt}", ("validate", _ds(name), *CONN, "--annotations",
+                                      "data/R2R", "--format", fmt), stdout=True)
+      for name in ("none", "mean") for fmt in ("text", "json")),
+    *(Case(f"validate-{name}", ("validate", _ds(name), *CONN, "--annotations", "data/R2R"),
+           stdout=True)
+      for name in ("local", "replan", "k2", "k2-replan", "k2-consecutive", "k3")),
+    Case("validate-k2-nographs", ("validate", _ds("k2"), "--format", "json"), stdout=True),
+]
+
+
+def _eval(name: str, ds: str, split: str, *options: str, argv_new=None) -> Case:
+    per = f"eval/{name}.jsonl"
+    argv = ("eval", "--dataset", _ds(ds), "--split", split, *CONN, "--format", "json",
+            "--per-episode", per, "--quiet", *options)
+    return Case(f"eval-{name}", argv, (per,), stdout=True,
+                argv_new=None if argv_new is None else (*argv, *argv_new))
+
+
+EVAL = [
+    _eval("none-unseen-oracle", "none", "val_unseen", "--oracle"),
+    _eval("none-unseen-stop", "none", "val_unseen", "--stop"),
+    _eval("none-seen-oracle-full", "none", "val_seen", "--oracle", "--graph", "full"),
+    _eval("mean-seen-oracle", "mean", "val_seen", "--oracle"),
+    _eval("k2-seen-oracle", "k2", "val_seen", "--oracle"),
+    _eval("k2-unseen-stop", "k2", "val_unseen", "--stop"),
+    _eval("k2-replan-seen-oracle-full", "k2-replan", "val_seen", "--oracle", "--graph", "full"),
+    # trajectories along the original R2R paths, through the deleted edge: scored by today's
+    # rule ("count") since the refusal of deleted-edge moves became the default
+    _eval("none-unseen-original", "none", "val_unseen", "--results", "preds/original.json",
+          argv_new=("--invalid-moves", "count")),
+    _eval("k2-seen-original", "k2", "val_seen", "--results", "preds/original-k2.json",
+          argv_new=("--invalid-moves", "count")),
+    _eval("none-seen-original-full", "none", "val_seen", "--results",
+          "preds/original-seen.json", "--graph", "full", argv_new=("--invalid-moves", "count")),
+    Case("eval-r2r-file-oracle", ("eval", "--dataset", "data/R2R/R2R_val_seen.json", *CONN,
+                                  "--oracle", "--format", "json", "--quiet"), stdout=True),
+    Case("eval-none-seen-table", ("eval", "--dataset", _ds("none"), "--split", "val_seen",
+                                  *CONN, "--oracle", "--quiet"), stdout=True),
+]
+
+
+def _render(name: str, ds: str, episode: str, *options: str) -> Case:
+    out = f"figures/{name}.svg"
+    return Case(f"render-{name}", ("render", _ds(ds), "--id", episode, "-o", out, *CONN,
+                                   "--quiet", *options), (out,))
+
+
+RENDER = [
+    _render("episode", "none", "1000005593002"),
+    _render("path", "none", "5593"),
+    _render("episode-mean", "mean", "1000004332002", "--split", "val_unseen"),
+    _render("k2-episode", "k2", "1005593000001"),
+    _render("k2-path", "k2", "5593", "--size", "1800x700"),
+    _render("local-path", "local", "5593"),
+]
+
+CASES = [*BUILDS, *STATS, *VALIDATE, *EVAL, *RENDER]
+
+
+def _predictions(work: Path) -> None:
+    """Trajectories that walk each PP-R2R entry's ``original_path`` (through its deleted edge)."""
+    (work / "preds").mkdir(exist_ok=True)
+    for name, ds, split in (("original", "none", "R2R_val_unseen.json"),
+                            ("original-k2", "k2", "R2R_val_seen.json"),
+                            ("original-seen", "none", "R2R_val_seen.json")):
+        entries = json.loads((work / _ds(ds) / split).read_bytes())
+        preds = [{"instr_id": f"{e['path_id']}_{k}",
+                  "trajectory": [[v, 0.0, 0.0] for v in e["original_path"]]}
+                 for e in entries for k in range(len(e["instructions"]))]
+        (work / "preds" / f"{name}.json").write_text(json.dumps(preds))
+
+
+def normalise(rel: str, data: bytes) -> bytes:
+    """``data`` without what issues changed on purpose since 0959174 (both sides alike).
+
+    * ``manifest.json``: ``generator`` (the builder's versions: a new release records a new
+      version), and the fields later issues add: ``inputs.annotations[].release``.
+    * eval summaries: ``invalid_moves.policy`` (the option that chooses the rule, added with
+      the refusal of deleted-edge moves).
+    """
+    if rel.endswith("manifest.json"):
+        m = json.loads(data)
+        m.pop("generator", None)
+        for a in m.get("inputs", {}).get("annotations", []):
+            a.pop("release", None)
+        return json.dumps(m, sort_keys=True).encode()
+    if rel.startswith("stdout/eval-") and not rel.endswith("table"):
+        s = json.loads(data)
+        if isinstance(s.get("invalid_moves"), dict):
+            s["invalid_moves"].pop("policy", None)
+        return json.dumps(s, sort_keys=True).encode()
+    return data
+
+
+def _env(code: Path | None) -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "CI")}
+    env["SOURCE_DATE_EPOCH"] = ""
+    env.pop("SOURCE_DATE_EPOCH")
+    if code is not None:
+        env["PYTHONPATH"] = str(code)
+    env["PYTHONHASHSEED"] = "0"
+    return env
+
+
+def run_cases(work: Path, code: Path | None = None, cases=CASES, new: bool = True) -> dict:
+    """Run ``cases`` in ``work`` with the package at ``code`` (default: the installed one);
+    ``{output name: sha256}``. ``new`` uses each case's :attr:`Case.argv_new`."""
+    work.mkdir(parents=True, exist_ok=True)
+    link = work / "data"
+    if not link.exists():
+        link.symlink_to(REAL_DATA.resolve())
+    (work / "eval").mkdir(exist_ok=True)
+    (work / "figures").mkdir(exist_ok=True)
+    env = _env(code)
+    digests: dict[str, str] = {}
+    for case in cases:
+        if case.name.startswith("eval-") and not (work / "preds").is_dir():
+            _predictions(work)
+        argv = case.argv_new if (new and case.argv_new is not None) else case.argv
+        done = subprocess.run([sys.executable, "-m", "pp_r2r", *argv], cwd=work, env=env,
+                              capture_output=True)
+        if done.returncode != case.exit_code:
+            raise RuntimeError(f"{case.name}: exit {done.returncode}\n{done.stderr.decode()}")
+        if case.stdout:
+            rel = f"stdout/{case.name}"
+            digests[rel] = hashlib.sha256(normalise(rel, done.stdout)).hexdigest()
+        for out in case.outputs:
+            path = work / out
+            files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+            for f in files:
+                rel = f.relative_to(work).as_posix()
+                digests[rel] = hashlib.sha256(normalise(rel, f.read_bytes())).hexdigest()
+    return digests
+
+
+def record() -> None:
+    """Run the cases with the code of :data:`COMMIT` and write :data:`RECORD`."""
+    with tempfile.TemporaryDirectory() as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree),
+                        COMMIT], check=True, capture_output=True)
+        try:
+            digests = run_cases(Path(tmp) / "work", tree, new=False)
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)],
+                           check=True)
+    RECORD.parent.mkdir(parents=True, exist_ok=True)
+    RECORD.write_text(json.dumps({"commit": COMMIT, "sha256": digests}, indent=1,
+                                 sort_keys=True) + "\n")
+    print(f"{len(digests)} outputs recorded in {RECORD}")
+
+
+def check(new: bool = True) -> int:
+    """Run the cases with the working tree's code; print each output that differs."""
+    recorded = json.loads(RECORD.read_text())["sha256"]
+    with tempfile.TemporaryDirectory() as tmp:
+        digests = run_cases(Path(tmp), ROOT, new=new)
+    changed = sorted(k for k in recorded.keys() | digests.keys()
+                     if digests.get(k) != recorded.get(k))
+    for k in changed:
+        print(f"differs: {k}")
+    print(f"{len(recorded) - len(changed)} of {len(recorded)} outputs as recorded")
+    return 1 if changed else 0
+
+
+if __name__ == "__main__":
+    if sys.argv[1:] == ["record"]:
+        record()
+    elif sys.argv[1:2] == ["check"] and set(sys.argv[2:]) <= {"--old-argv"}:
+        sys.exit(check(new="--old-argv" not in sys.argv[2:]))
+    else:
+        sys.exit(f"usage: {sys.argv[0]} record | check [--old-argv]")
