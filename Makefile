@@ -43,7 +43,7 @@ bench: install
 
 # Rewrite pp_r2r/demo_data from its generator (a test checks it is up to date).
 demo-data: install
-	$(BIN)/python -m pp_r2r.demo
+	$(BIN)/python -m pp_r2r.io.demo
 
 # Regenerate the README's two example figures (docs/img/) from the bundled demo sample, built
 # with --radius none into $(OUT)/figures: one episode on a two-floor scan, and every

@@ -17,10 +17,13 @@ from pathlib import Path
 import networkx as nx
 import orjson
 
-from pp_r2r.build import episode_entry, new_id, opa_file_name, parse_radius
-from pp_r2r.connectivity import ConnectivityStore
-from pp_r2r.episodes import parse_annotation_arg, read_annotations
-from pp_r2r.perturb import LENGTH_TOL, Perturbation, scan_radius
+from pp_r2r.core.entry import episode_entry
+from pp_r2r.core.ids import new_id
+from pp_r2r.core.perturb import parse_radius
+from pp_r2r.io.dataset import table_file
+from pp_r2r.io.connectivity import ConnectivityStore
+from pp_r2r.io.annotations import parse_annotation_arg, read_annotations
+from pp_r2r.core.perturb import LENGTH_TOL, Perturbation, scan_radius
 
 
 def path_length(G, path):
@@ -84,7 +87,7 @@ def baseline_build(connectivity, annotation_args, out, radius="mean", id_field="
                           "steps": steps})
         name = ann.source.path.name
         (out / name).write_bytes(orjson.dumps(episodes) + b"\n")
-        (out / opa_file_name(name)).write_bytes(orjson.dumps(table) + b"\n")
+        (out / table_file(name)).write_bytes(orjson.dumps(table) + b"\n")
 
 
 def main(argv=None):

@@ -23,7 +23,8 @@ from pathlib import Path
 import orjson
 
 from common import val_unseen_dataset, val_unseen_options
-from pp_r2r.env import NavEnv
+from pp_r2r.core.navigation import NavEnv
+from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.evaluate import evaluate
 
 
@@ -49,7 +50,7 @@ def main() -> None:
         dataset = val_unseen_dataset(args, tmp)
         entries = orjson.loads((dataset / "R2R_val_unseen.json").read_bytes())
         preds = tmp / "preds.json"
-        preds.write_bytes(orjson.dumps(random_predictions(entries, NavEnv(conn))))
+        preds.write_bytes(orjson.dumps(random_predictions(entries, NavEnv(ConnectivityStore(conn)))))
         for graph in ("episode", "full"):
             times = []
             for _ in range(args.repeat):

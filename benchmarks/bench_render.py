@@ -25,7 +25,7 @@ from pathlib import Path
 import orjson
 
 from common import val_unseen_dataset, val_unseen_options
-from pp_r2r.cuts import cuts_of
+from pp_r2r.core.entry import cuts_of
 from pp_r2r.render import render_episodes
 
 

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 from pp_r2r.build import build_dataset
-from pp_r2r.episodes import parse_annotation_arg
+from pp_r2r.io.annotations import parse_annotation_arg
 from pp_r2r.validate import validate_dataset
 
 SPLITS = ("train", "val_seen", "val_unseen", "test")

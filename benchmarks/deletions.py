@@ -18,10 +18,10 @@ import tempfile
 from pathlib import Path
 
 from pp_r2r.build import build_dataset
-from pp_r2r.cuts import cuts_of
-from pp_r2r.episodes import parse_annotation_arg
-from pp_r2r.jsonio import read_entries
-from pp_r2r.perturb import POLICIES
+from pp_r2r.core.entry import cuts_of
+from pp_r2r.io.annotations import parse_annotation_arg
+from pp_r2r.io.jsonio import read_entries
+from pp_r2r.core.perturb import POLICIES
 from pp_r2r.validate import validate_dataset
 
 SPLITS = ("train", "val_seen", "val_unseen")

@@ -16,7 +16,7 @@ from pathlib import Path
 import networkx as nx
 import orjson
 
-from pp_r2r.connectivity import ConnectivityStore
+from pp_r2r.io.connectivity import ConnectivityStore
 
 WORDS = ("walk past the table", "turn left at the door", "go up the stairs",
          "stop by the sofa", "exit the bedroom", "wait near the plant")

@@ -1,10 +1,12 @@
 """pp-r2r: build, check and use PP-R2R, the path-perturbed Room-to-Room benchmark."""
 
 from pp_r2r._version import __version__
-from pp_r2r.build import BuildResult, build_dataset, episode_id
-from pp_r2r.connectivity import ConnectivityStore, load_scan_graph, parse_connectivity
-from pp_r2r.cuts import Cuts, cuts_of
-from pp_r2r.episodes import AnnotationFile, parse_annotation_arg, read_annotations, split_name
+from pp_r2r.build import BuildResult, build_dataset
+from pp_r2r.core.ids import episode_id
+from pp_r2r.core.graph import parse_connectivity
+from pp_r2r.io.connectivity import ConnectivityStore, load_scan_graph
+from pp_r2r.core.entry import Cuts, cuts_of
+from pp_r2r.io.annotations import AnnotationFile, parse_annotation_arg, read_annotations, split_name
 from pp_r2r.errors import (
     AnnotationError,
     ConnectivityError,
@@ -12,7 +14,7 @@ from pp_r2r.errors import (
     OutputError,
     PPR2RError,
 )
-from pp_r2r.perturb import (
+from pp_r2r.core.perturb import (
     POLICIES,
     MultiPerturbation,
     Perturbation,
@@ -29,7 +31,7 @@ from pp_r2r.perturb import (
 _LAZY = {
     "validate_dataset": "pp_r2r.validate",
     "evaluate": "pp_r2r.evaluate",
-    "NavEnv": "pp_r2r.env",
+    "NavEnv": "pp_r2r.core.navigation",
     "dataset_stats": "pp_r2r.stats",
     "r2r_stats": "pp_r2r.stats",
     "download_data": "pp_r2r.download",

@@ -4,7 +4,7 @@ Inputs
 ------
 * A **split**: a dataset directory and a split name (the manifest's ``splits[].name`` gives the
   file), or a split file directly (a JSON array, JSON Lines or gzipped; see
-  :func:`pp_r2r.jsonio.read_entries`). An entry with a ``perturbation`` is a **per-based**
+  :func:`pp_r2r.io.jsonio.read_entries`). An entry with a ``perturbation`` is a **per-based**
   episode (PP-R2R); one without is **per-free** (plain R2R). Each entry has one instruction id
   ``f"{path_id}_{k}"`` per instruction ``k``, as the R2R and EnvDrop loaders build them.
 * **Predictions** in the R2R submission format:
@@ -14,8 +14,8 @@ Inputs
 
 Scoring
 -------
-Every metric is defined in :mod:`pp_r2r.metrics`. Distances are shortest-path lengths on the
-episode's graph (see :mod:`pp_r2r.env`): the scan's graph for a per-free episode, the scan's
+Every metric is defined in :mod:`pp_r2r.core.metrics`. Distances are shortest-path lengths on the
+episode's graph (see :mod:`pp_r2r.core.navigation`): the scan's graph for a per-free episode, the scan's
 graph without the deleted edge for a per-based one (without *every* deleted edge,
 ``perturbation.deleted_edges``, for an entry of a build with ``--deletions K``, whatever its
 ground-truth policy); with ``graph="full"`` per-based episodes are scored on the scan's whole
@@ -57,14 +57,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
 
-from pp_r2r import metrics
-from pp_r2r.connectivity import ConnectivityStore
-from pp_r2r.episodes import describe_entry, split_name
-from pp_r2r.errors import AnnotationError, ConnectivityError, EvalError, InputError
-from pp_r2r.env import NavEpisode, ScanTables
-from pp_r2r.jsonio import dumps_data, dumps_meta, read_entries, write_atomic
+from pp_r2r.core import metrics
+from pp_r2r.core.navigation import NavEpisode, ScanTables
+from pp_r2r.core.scoring import Scorer
+from pp_r2r.errors import AnnotationError, EvalError, InputError
+from pp_r2r.io.annotations import describe_entry
+from pp_r2r.io.connectivity import ConnectivityStore
+from pp_r2r.io.dataset import Split, check_connectivity, default_connectivity, load_split
+from pp_r2r.io.jsonio import dumps_data, dumps_meta, read_entries, write_atomic
 
 __all__ = [
     "METRICS",
@@ -73,11 +74,7 @@ __all__ = [
     "GRAPHS",
     "PER_FREE",
     "PER_BASED",
-    "Split",
     "EvalResult",
-    "split_files",
-    "load_split",
-    "default_connectivity",
     "evaluate",
     "render_table",
 ]
@@ -101,16 +98,6 @@ _PER_EPISODE_RATES = {
 }
 
 
-@dataclass(frozen=True)
-class Split:
-    """The entries of one split file, with the dataset manifest when there is one."""
-
-    name: str
-    path: Path
-    entries: list
-    manifest: dict | None = None
-
-
 @dataclass
 class EvalResult:
     """The summary (see :func:`evaluate`) and one record per scored instruction."""
@@ -122,105 +109,6 @@ class EvalResult:
     @property
     def num_invalid_moves(self) -> int:
         return self.summary["invalid_moves"]["total"]
-
-
-# --------------------------------------------------------------------------------- inputs
-
-
-def _read_manifest(path: Path) -> dict:
-    import orjson
-
-    try:
-        manifest = orjson.loads(path.read_bytes())
-    except (OSError, orjson.JSONDecodeError) as err:
-        raise InputError(f"{path}: cannot read the manifest: {err}") from err
-    if not isinstance(manifest, dict) or not isinstance(manifest.get("splits"), list):
-        raise InputError(f"{path}: not a pp-r2r manifest (no 'splits' list)")
-    return manifest
-
-
-def split_files(dataset: str | os.PathLike, split: str | None = None):
-    """``(manifest or None, [(split name, file, split record or None)])`` of a dataset or file.
-
-    ``dataset`` is a dataset directory (every split of its manifest, or those whose name or file
-    name is ``split``) or a split file (``split`` is then only a label; the manifest next to it,
-    if it lists the file, comes with it).
-
-    Raises
-    ------
-    InputError
-        A missing directory, manifest or file, an unknown split, or an unreadable manifest.
-    """
-    source = Path(dataset)
-    if source.is_dir():
-        mpath = source / "manifest.json"
-        if not mpath.is_file():
-            raise InputError(
-                f"{source}: not a dataset directory (no manifest.json) - pass the OUT/NAME/VERSION "
-                "folder that pp-r2r build wrote, or a split file"
-            )
-        manifest = _read_manifest(mpath)
-        splits = [s for s in manifest["splits"] if isinstance(s, dict)]
-        names = [str(s.get("name")) for s in splits]
-        if split is not None:
-            splits = [s for s in splits if split in (s.get("name"), s.get("file"))]
-            if not splits:
-                raise InputError(
-                    f"{mpath}: no split named '{split}' - the splits are: {', '.join(names)}"
-                )
-        return manifest, [(str(s.get("name")), source / str(s.get("file")), s) for s in splits]
-    if not source.exists():
-        raise InputError(f"{source}: no such dataset directory or split file")
-    manifest = None
-    mpath = source.parent / "manifest.json"
-    if mpath.is_file():
-        m = _read_manifest(mpath)
-        if any(isinstance(s, dict) and s.get("file") == source.name for s in m["splits"]):
-            manifest = m
-    return manifest, [(split or split_name(source), source, None)]
-
-
-def load_split(dataset: str | os.PathLike, split: str | None = None) -> Split:
-    """The split to score (see :func:`split_files`); a dataset directory needs ``split``.
-
-    Raises
-    ------
-    InputError
-        A missing directory, manifest or file, an unknown or unnamed split, or an unreadable file.
-    """
-    manifest, files = split_files(dataset, split)
-    if Path(dataset).is_dir() and split is None:
-        names = ", ".join(name for name, _, _ in files)
-        raise InputError(f"{dataset}: name the split to score, one of: {names}")
-    name, file, _ = files[0]
-    return Split(name, file, read_entries(file), manifest)
-
-
-def default_connectivity(dataset: str | os.PathLike) -> Path | None:
-    """The connectivity folder a dataset's manifest locates, or ``None``.
-
-    A manifest records each connectivity file's SHA-256, not its folder; the bundled demo
-    sample's folder is found by those checksums. Any other dataset needs ``--connectivity``.
-    """
-    from pp_r2r.demo import DEMO_DIR
-    from pp_r2r.jsonio import sha256_bytes
-
-    path = Path(dataset)
-    mpath = path / "manifest.json" if path.is_dir() else path.parent / "manifest.json"
-    if not mpath.is_file():
-        return None
-    try:
-        recorded = _read_manifest(mpath)["inputs"]["connectivity"]
-    except (InputError, KeyError, TypeError):
-        return None
-    demo = DEMO_DIR / "connectivity"
-    if not recorded:
-        return None
-    for item in recorded:
-        candidate = demo / str(item.get("file", ""))
-        if not candidate.is_file() or sha256_bytes(candidate.read_bytes()) != item.get("sha256"):
-            return None
-    return demo
 
 
 _Deleted = tuple[tuple[tuple[str, str], str], ...]
@@ -383,107 +271,6 @@ def _short(x) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-# -------------------------------------------------------------------------------- scoring
-
-
-class _Scorer:
-    """Scores trajectories of one episode, sharing the reference's distance rows."""
-
-    def __init__(self, ep: NavEpisode):
-        self.ep = ep
-        T = self.T = ep.tables
-        self.dist = ep.distances
-        self.R = [T.index[v] for v in ep.reference]
-        self.rows = np.stack([self.dist.row(r) for r in self.R])  # |R| x n
-        self.goal_row = self.rows[-1]
-        self.start = self.R[0]
-        self.shortest = float(self.goal_row[self.start])
-        self.ref_length = math.fsum(T.weights[a][b] for a, b in zip(self.R, self.R[1:]))
-        self.deleted = frozenset(
-            frozenset((T.index[u], T.index[v])) for u, v in ep.original_deleted_edges
-        )
-
-    def _euclid(self, a, b) -> float:
-        return float(np.linalg.norm(self.T.positions[a] - self.T.positions[b]))
-
-    def score(self, traj: list, where: str) -> dict:
-        T, ep = self.T, self.ep
-        raw = []
-        for k, step in enumerate(traj):
-            i = T.index.get(step[0])
-            if i is None:
-                what = "an excluded" if step[0] in T.G.graph.get("excluded", ()) else "not a"
-                raise EvalError(
-                    f"{where}: field 'trajectory[{k}]': {step[0]} is {what} viewpoint of scan "
-                    f"{ep.scan}"
-                )
-            raw.append(i)
-        if raw[0] != self.start:
-            raise EvalError(
-                f"{where}: field 'trajectory[0]': {traj[0][0]} is not the episode's start "
-                f"{ep.start} - trajectories must include the start viewpoint"
-            )
-        # Merge stays, remembering at which trajectory step each move arrives.
-        P, arrive = [raw[0]], [0]
-        for k, i in enumerate(raw[1:], 1):
-            if i != P[-1]:
-                P.append(i)
-                arrive.append(k)
-        invalid, deleted_moves = [], 0
-        has_edge, weights = self.dist.has_edge, T.weights
-
-        def move_length(a: int, b: int) -> float:
-            if has_edge(a, b):
-                return weights[a][b]
-            d = float(self.dist.row(a)[b])  # a jump: charged its shortest-path distance
-            return d if math.isfinite(d) else self._euclid(a, b)
-
-        for n in range(1, len(P)):
-            a, b = P[n - 1], P[n]
-            along_deleted = frozenset((a, b)) in self.deleted
-            deleted_moves += along_deleted
-            if not has_edge(a, b):
-                invalid.append({
-                    "step": arrive[n], "from": T.nodes[a], "to": T.nodes[b],
-                    "reason": "deleted_edge" if along_deleted else "not_neighbour",
-                })
-        tl = metrics.trajectory_length(P, move_length)
-        to_goal = self.goal_row[P]
-        reachable = np.isfinite(to_goal)
-        final_reachable = bool(reachable[-1])
-        ne = float(to_goal[-1]) if final_reachable else self._euclid(P[-1], self.R[-1])
-        oe = float(to_goal[reachable].min())  # the start always reaches the goal
-        succeeded = final_reachable and metrics.success(ne)
-        costs = self.rows[:, P].T
-        if not np.isfinite(costs).all():
-            eu = np.linalg.norm(
-                T.positions[P][:, None, :] - T.positions[self.R][None, :, :], axis=2
-            )
-            costs = np.where(np.isfinite(costs), costs, eu)
-        costs = costs.tolist()
-        nd = metrics.ndtw(costs)
-        return {
-            "trajectory_length": tl,
-            "nav_error": ne,
-            "oracle_error": oe,
-            "success": succeeded,
-            "oracle_success": metrics.success(oe),
-            "spl": metrics.spl(succeeded, self.shortest, tl),
-            "spl_gt": metrics.spl(succeeded, self.ref_length, tl),
-            "ndtw": nd,
-            "sdtw": metrics.sdtw(succeeded, nd),
-            "cls": metrics.cls(costs, tl, self.ref_length),
-            "shortest_distance": self.shortest,
-            "reference_length": self.ref_length,
-            "goal_reachable": final_reachable,
-            "steps": len(traj) - 1,
-            "moves": len(P) - 1,
-            "invalid_moves": invalid,
-            "num_invalid_moves": len(invalid),
-            "deleted_edge_moves": deleted_moves,
-        }
-
-
 def _check_viewpoints(T: ScanTables, e: _Episode) -> None:
     for k, v in enumerate(e.entry["path"]):
         if v not in T.index:
@@ -518,24 +305,6 @@ def _check_deleted_edges(T: ScanTables, e: _Episode) -> None:
             raise AnnotationError(
                 f"{e.where}: field '{name}': ({edge[0]}, {edge[1]}) is not an edge of scan "
                 f"{T.scan}"
-            )
-
-
-def _check_connectivity(split: Split, store: ConnectivityStore) -> None:
-    if split.manifest is None:
-        return
-    recorded = {
-        c.get("scan"): c.get("sha256")
-        for c in split.manifest.get("inputs", {}).get("connectivity", [])
-        if isinstance(c, dict)
-    }
-    for f in store.files:
-        if f.scan in recorded and recorded[f.scan] != f.sha256:
-            raise ConnectivityError(
-                f"{store.directory / f.file}: differs from the connectivity file the dataset was "
-                f"built with (SHA-256 {f.sha256[:12]}... against "
-                f"{str(recorded[f.scan])[:12]}...) - pass the --connectivity folder used for the "
-                "build"
             )
 
 
@@ -614,7 +383,7 @@ def evaluate(
             )
     store = ConnectivityStore(connectivity)
     tables = {s: ScanTables(store.graph(s)) for s in sorted({e.entry["scan"] for e in episodes})}
-    _check_connectivity(sp, store)
+    check_connectivity(sp, store)
 
     records: list[dict] = []
     for e in episodes:
@@ -623,7 +392,7 @@ def evaluate(
         _check_deleted_edges(T, e)
         nav = NavEpisode(T, e.entry, graph)
         _check_walk(nav, e)
-        scorer = _Scorer(nav)
+        scorer = Scorer(nav)
         for iid in e.instr_ids:
             if baseline == "oracle":
                 traj, where = nav.trajectory(nav.reference), f"oracle ({iid})"

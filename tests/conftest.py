@@ -50,8 +50,8 @@ def write_scan(directory: Path, scan: str, positions: dict, edges, **kw) -> Path
 
 
 def sources(paths) -> list:
-    """:class:`~pp_r2r.episodes.AnnotationFile` of each path, as the CLI reads its arguments."""
-    from pp_r2r.episodes import parse_annotation_arg
+    """:class:`~pp_r2r.io.annotations.AnnotationFile` of each path, as the CLI reads its arguments."""
+    from pp_r2r.io.annotations import parse_annotation_arg
 
     return [parse_annotation_arg(str(p)) for p in paths]
 

@@ -14,12 +14,14 @@ import orjson
 import pytest
 from click.testing import CliRunner
 
-from pp_r2r.build import ID_OFFSET, build_dataset, episode_id, parse_radius
+from pp_r2r.build import build_dataset
+from pp_r2r.core.ids import ID_OFFSET, episode_id
+from pp_r2r.core.perturb import parse_radius
 from pp_r2r.cli import cli
-from pp_r2r.demo import DEMO_DIR, generate_demo
-from pp_r2r.episodes import AnnotationFile, parse_annotation_arg, split_name
+from pp_r2r.io.demo import DEMO_DIR, generate_demo
+from pp_r2r.io.annotations import AnnotationFile, parse_annotation_arg, split_name
 from pp_r2r.errors import OutputError
-from pp_r2r.schemas import load_schema
+from pp_r2r.io.schemas import load_schema
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, sources, write_json, write_scan
 
@@ -306,5 +308,5 @@ def test_killed_build_leaves_no_dataset(tmp_path):
 
 
 def test_demo_files_are_generated():
-    """pp_r2r/demo_data is exactly what generate_demo() writes (python -m pp_r2r.demo)."""
+    """pp_r2r/demo_data is exactly what generate_demo() writes (python -m pp_r2r.io.demo)."""
     assert tree_bytes(DEMO_DIR) == generate_demo()

@@ -7,7 +7,8 @@ import math
 import orjson
 import pytest
 
-from pp_r2r.connectivity import ConnectivityStore, parse_connectivity
+from pp_r2r.core.graph import parse_connectivity
+from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.errors import ConnectivityError
 
 from conftest import connectivity_items, write_scan

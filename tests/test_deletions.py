@@ -32,10 +32,11 @@ from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pp_r2r.build import build_dataset, new_id, set_rank
+from pp_r2r.build import build_dataset
+from pp_r2r.core.ids import new_id, set_rank
 from pp_r2r.cli import cli
-from pp_r2r.cuts import cuts_of, splice
-from pp_r2r.perturb import GOAL_UNREACHABLE, POLICIES, Perturber, deletion_sets, path_length
+from pp_r2r.core.entry import cuts_of, splice
+from pp_r2r.core.perturb import GOAL_UNREACHABLE, POLICIES, Perturber, deletion_sets, path_length
 
 from conftest import sources, write_json, write_scan
 from test_perturb import graph_and_path

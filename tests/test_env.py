@@ -1,4 +1,4 @@
-"""The navigation environment of ``pp_r2r.env`` on the hand-drawn house and on random graphs."""
+"""The navigation environment of ``pp_r2r.core.navigation`` on the hand-drawn house and on random graphs."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pp_r2r.connectivity import ConnectivityStore
-from pp_r2r.env import NavEnv, ScanTables, heading_elevation
+from pp_r2r.io.connectivity import ConnectivityStore
+from pp_r2r.core.navigation import NavEnv, ScanTables, heading_elevation
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, write_scan
 
@@ -31,7 +31,7 @@ PER_FREE = house_entry(1, ["a", "b", "c", "d"])
 @pytest.fixture
 def env(tmp_path):
     write_scan(tmp_path / "conn", "house", HOUSE, HOUSE_EDGES)
-    return NavEnv(tmp_path / "conn")
+    return NavEnv(ConnectivityStore(tmp_path / "conn"))
 
 
 class TestHeadingElevation:
@@ -83,7 +83,7 @@ class TestNeighbours:
 
     def test_candidate_elevation(self, tmp_path):
         write_scan(tmp_path / "c", "stairs", {"x": (0, 0, 0), "y": (1, 0, 1)}, [("x", "y")])
-        ep = NavEnv(tmp_path / "c").episode({"scan": "stairs", "path": ["x", "y"]})
+        ep = NavEnv(ConnectivityStore(tmp_path / "c")).episode({"scan": "stairs", "path": ["x", "y"]})
         (c,) = ep.candidates("x", elevation=0.25)
         assert c.elevation == pytest.approx(math.pi / 4 - 0.25, abs=1e-15)
         assert c.distance == pytest.approx(math.sqrt(2), abs=1e-15)
@@ -108,7 +108,7 @@ class TestDistances:
 
     def test_unreachable(self, tmp_path):
         write_scan(tmp_path / "c", "two", {"x": (0, 0), "y": (1, 0), "z": (5, 5)}, [("x", "y")])
-        ep = NavEnv(tmp_path / "c").episode({"scan": "two", "path": ["x", "y"]})
+        ep = NavEnv(ConnectivityStore(tmp_path / "c")).episode({"scan": "two", "path": ["x", "y"]})
         assert ep.distance("x", "z") == math.inf
         assert ep.teacher("z") is None
         with pytest.raises(nx.NetworkXNoPath):
@@ -146,7 +146,7 @@ class TestTablesComputedOnce:
         # An equilateral triangle x, y, z (1 m sides): no shortest path from x uses y-z.
         tri = {"x": (0, 0), "y": (1, 0), "z": (0.5, math.sqrt(3) / 2)}
         write_scan(tmp_path / "c", "tri", tri, [("x", "y"), ("x", "z"), ("y", "z")])
-        ep = NavEnv(tmp_path / "c").episode(
+        ep = NavEnv(ConnectivityStore(tmp_path / "c")).episode(
             {"scan": "tri", "path": ["x", "y"], "perturbation": {"deleted_edge": ["y", "z"]}})
         T = ep.tables
         assert np.shares_memory(ep.distances.row(T.index["x"]), T.dist)  # not recomputed

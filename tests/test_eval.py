@@ -12,9 +12,9 @@ from click.testing import CliRunner
 
 from pp_r2r.build import build_dataset
 from pp_r2r.cli import cli
-from pp_r2r.connectivity import ConnectivityStore
-from pp_r2r.demo import demo_inputs
-from pp_r2r.episodes import parse_annotation_arg
+from pp_r2r.io.connectivity import ConnectivityStore
+from pp_r2r.io.demo import demo_inputs
+from pp_r2r.io.annotations import parse_annotation_arg
 from pp_r2r.evaluate import METRICS, evaluate
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan

@@ -11,11 +11,12 @@ import pytest
 from click.testing import CliRunner
 
 import pp_r2r.build
-from pp_r2r.build import build_dataset, episode_id
+from pp_r2r.build import build_dataset
+from pp_r2r.core.ids import episode_id
 from pp_r2r.cli import cli
-from pp_r2r.episodes import parse_annotation_arg
-from pp_r2r.jsonio import read_entries
-from pp_r2r.perturb import Perturber
+from pp_r2r.io.annotations import parse_annotation_arg
+from pp_r2r.io.jsonio import read_entries
+from pp_r2r.core.perturb import Perturber
 
 from conftest import HOUSE, HOUSE_EDGES, write_scan
 

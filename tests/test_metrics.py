@@ -1,4 +1,4 @@
-"""The metric functions of ``pp_r2r.metrics`` on hand-worked numbers."""
+"""The metric functions of ``pp_r2r.core.metrics`` on hand-worked numbers."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import networkx as nx
 import pytest
 
-from pp_r2r import metrics as M
+from pp_r2r.core import metrics as M
 
 
 def line(n):

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pp_r2r.perturb import (
+from pp_r2r.core.perturb import (
     GOAL_UNREACHABLE,
     OUTSIDE_RADIUS,
     LENGTH_TOL,
@@ -253,7 +253,7 @@ def test_insertion_order_does_not_matter(case, rnd):
 
 def test_from_scan_matches_networkx_order(real_data):
     """Perturber.from_scan sees each node's neighbours in networkx's order: same ties."""
-    from pp_r2r.connectivity import ConnectivityStore
+    from pp_r2r.io.connectivity import ConnectivityStore
 
     store = ConnectivityStore(real_data / "connectivity")
     for scan in ("17DRP5sb8fy", "1LXtFkjw3qL", "zsNo4HB9uLZ"):

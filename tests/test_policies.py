@@ -24,9 +24,10 @@ from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pp_r2r.build import build_dataset, episode_id
+from pp_r2r.build import build_dataset
+from pp_r2r.core.ids import episode_id
 from pp_r2r.cli import cli
-from pp_r2r.perturb import (
+from pp_r2r.core.perturb import (
     LENGTH_TOL,
     POLICIES,
     Perturber,
@@ -282,7 +283,7 @@ def test_validate_catches_a_policy_mismatch(loop_inputs, tmp_path):
     m["config"]["gt_policy"] = "rejoin"
     import hashlib
 
-    from pp_r2r.jsonio import dumps_meta
+    from pp_r2r.io.jsonio import dumps_meta
     m["config_sha256"] = hashlib.sha256(dumps_meta(m["config"])).hexdigest()
     ds.write_manifest(m)
     # Under rejoin (by hand): house a-b-c-d step 0 rejoins at b (1, replan: 3), step 1 at c
@@ -322,7 +323,7 @@ def test_validate_reads_an_old_manifest_as_rejoin(loop_inputs, tmp_path):
     del m["config"]["gt_policy"]
     import hashlib
 
-    from pp_r2r.jsonio import dumps_meta
+    from pp_r2r.io.jsonio import dumps_meta
     m["config_sha256"] = hashlib.sha256(dumps_meta(m["config"])).hexdigest()
     ds.write_manifest(m)
 

@@ -14,8 +14,8 @@ import orjson
 import pytest
 
 from pp_r2r.build import build_dataset
-from pp_r2r.episodes import parse_annotation_arg
-from pp_r2r.schemas import load_schema
+from pp_r2r.io.annotations import parse_annotation_arg
+from pp_r2r.io.schemas import load_schema
 
 SPLITS = ("train", "val_seen", "val_unseen", "test")
 

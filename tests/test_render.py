@@ -24,7 +24,7 @@ from click.testing import CliRunner
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan
 from pp_r2r.cli import cli
-from pp_r2r.connectivity import ConnectivityStore
+from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.errors import InputError
 from pp_r2r.render import draw_episodes, find_episodes, floor_labels
 
@@ -401,7 +401,7 @@ def test_stats_plot_needs_a_dataset_directory(house_inputs, tmp_path):
 @pytest.mark.realdata
 def test_real_val_unseen_episode_renders(real_data, tmp_path):
     from pp_r2r.build import build_dataset
-    from pp_r2r.episodes import parse_annotation_arg
+    from pp_r2r.io.annotations import parse_annotation_arg
 
     conn = real_data / "connectivity"
     src = parse_annotation_arg(str(real_data / "R2R" / "R2R_val_unseen.json"))

@@ -26,9 +26,9 @@ from click.testing import CliRunner
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan
 from test_render import marker_positions, polyline, svg_elements
-from pp_r2r.build import new_id
+from pp_r2r.core.ids import new_id
 from pp_r2r.cli import cli
-from pp_r2r.connectivity import ConnectivityStore
+from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.errors import InputError
 from pp_r2r.render import draw_episodes, find_episodes
 
@@ -221,7 +221,7 @@ def test_bad_plural_entry_names_the_field(k2, change, message):
 @pytest.fixture(scope="module")
 def real_k2(real_data, tmp_path_factory):
     from pp_r2r.build import build_dataset
-    from pp_r2r.episodes import parse_annotation_arg
+    from pp_r2r.io.annotations import parse_annotation_arg
 
     src = parse_annotation_arg(str(real_data / "R2R" / "R2R_val_seen.json"))
     return build_dataset(real_data / "connectivity", [src], tmp_path_factory.mktemp("k2"),

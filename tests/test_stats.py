@@ -26,10 +26,10 @@ from click.testing import CliRunner
 
 from pp_r2r.build import build_dataset
 from pp_r2r.cli import cli
-from pp_r2r.episodes import parse_annotation_arg
+from pp_r2r.io.annotations import parse_annotation_arg
 from pp_r2r.errors import InputError, OutputError
-from pp_r2r.paper import PUBLISHED
-from pp_r2r.schemas import load_schema
+from pp_r2r.core.paper import PUBLISHED
+from pp_r2r.io.schemas import load_schema
 from pp_r2r.stats import (
     CSV_COLUMNS,
     TABLE3_DEFINITION,
@@ -50,7 +50,7 @@ from pp_r2r.stats import (
     summary,
     viewpoint_thirds,
 )
-from pp_r2r.jsonio import write_atomic
+from pp_r2r.io.jsonio import write_atomic
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, sources, write_json, write_scan
 

@@ -66,12 +66,12 @@ from click.testing import CliRunner
 
 from pp_r2r.build import build_dataset
 from pp_r2r.cli import cli
-from pp_r2r.connectivity import ConnectivityStore
-from pp_r2r.episodes import parse_annotation_arg
+from pp_r2r.io.connectivity import ConnectivityStore
+from pp_r2r.io.annotations import parse_annotation_arg
 from pp_r2r.errors import InputError
-from pp_r2r.jsonio import read_entries
-from pp_r2r.paper import PUBLISHED
-from pp_r2r.schemas import load_schema
+from pp_r2r.io.jsonio import read_entries
+from pp_r2r.core.paper import PUBLISHED
+from pp_r2r.io.schemas import load_schema
 from pp_r2r.stats import (
     DETOURS_DEFINITION_MULTI,
     SET_BINS,

@@ -13,9 +13,9 @@ torch = pytest.importorskip("torch")
 from click.testing import CliRunner  # noqa: E402
 
 from pp_r2r.cli import cli  # noqa: E402
-from pp_r2r.connectivity import ConnectivityStore  # noqa: E402
-from pp_r2r.demo import demo_inputs  # noqa: E402
-from pp_r2r.jsonio import read_entries  # noqa: E402
+from pp_r2r.io.connectivity import ConnectivityStore  # noqa: E402
+from pp_r2r.io.demo import demo_inputs  # noqa: E402
+from pp_r2r.io.jsonio import read_entries  # noqa: E402
 from pp_r2r.train.augment import (  # noqa: E402
     PerturbationTable, PerturbedPool, PoolRecord, gt_matched, perturbed_item,
     plan_perturbations)

@@ -10,10 +10,10 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from pp_r2r.build import build_dataset  # noqa: E402
-from pp_r2r.connectivity import ConnectivityStore  # noqa: E402
-from pp_r2r.episodes import parse_annotation_arg  # noqa: E402
-from pp_r2r.jsonio import read_entries  # noqa: E402
-from pp_r2r.perturb import POLICIES  # noqa: E402
+from pp_r2r.io.connectivity import ConnectivityStore  # noqa: E402
+from pp_r2r.io.annotations import parse_annotation_arg  # noqa: E402
+from pp_r2r.io.jsonio import read_entries  # noqa: E402
+from pp_r2r.core.perturb import POLICIES  # noqa: E402
 from pp_r2r.train.augment import (  # noqa: E402
     PerturbationTable, PerturbedPool, PoolRecord, perturbed_item)
 from pp_r2r.train.data import make_items  # noqa: E402

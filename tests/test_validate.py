@@ -18,11 +18,12 @@ import pytest
 from click.testing import CliRunner
 
 import pp_r2r.validate as validate_module
-from pp_r2r.build import build_dataset, episode_id
+from pp_r2r.build import build_dataset
+from pp_r2r.core.ids import episode_id
 from pp_r2r.cli import cli
-from pp_r2r.episodes import parse_annotation_arg
+from pp_r2r.io.annotations import parse_annotation_arg
 from pp_r2r.errors import ValidationError
-from pp_r2r.jsonio import dumps_meta
+from pp_r2r.io.jsonio import dumps_meta
 from pp_r2r.validate import RULES, format_json, format_text, validate_dataset
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, sources, write_json, write_scan
@@ -634,7 +635,7 @@ def test_installed_wheel_validates_with_its_own_schemas(ds, tmp_path):
     outside.mkdir()
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
     where = subprocess.run(
-        [str(python), "-c", "import pp_r2r, pp_r2r.schemas as s; print(pp_r2r.__file__); "
+        [str(python), "-c", "import pp_r2r, pp_r2r.io.schemas as s; print(pp_r2r.__file__); "
          "print(s.schema_dir())"], cwd=outside, env=env, capture_output=True, text=True,
         check=True).stdout.split()
     assert all(Path(p).is_relative_to(env_dir) for p in where), where

@@ -10,9 +10,10 @@ import math
 
 import pytest
 
-from pp_r2r.build import build_dataset, episode_id, new_id
-from pp_r2r.episodes import parse_annotation_arg
-from pp_r2r.jsonio import dumps_meta
+from pp_r2r.build import build_dataset
+from pp_r2r.core.ids import episode_id, new_id
+from pp_r2r.io.annotations import parse_annotation_arg
+from pp_r2r.io.jsonio import dumps_meta
 from pp_r2r.validate import RULES, format_text, validate_dataset
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan

@@ -21,7 +21,7 @@ Pinned choices
 * **perturbed entries** are the PP-R2R entries ``pp-r2r build --gt-policy POLICY`` writes for
   the same step (:func:`perturbed_entry`: same ``path_id``, ``path``, ``perturbation``), so a
   pool item is an episode of the benchmark's train split. The ground-truth policy
-  (:data:`pp_r2r.perturb.POLICIES`) is the table's (:class:`PerturbationTable`); the training
+  (:data:`pp_r2r.core.perturb.POLICIES`) is the table's (:class:`PerturbationTable`); the training
   loop takes the dataset's (its manifest's ``config.gt_policy``) unless told otherwise.
 * **one cut per rollout**: an online cut deletes one edge, as in the paper, whatever the
   dataset's ``--deletions K``. ``K`` only shapes the PP-R2R episodes the agent trains on (the
@@ -36,9 +36,9 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from pp_r2r.build import episode_entry
-from pp_r2r.connectivity import ConnectivityStore
-from pp_r2r.perturb import Perturbation, Perturber, check_policy, scan_radius
+from pp_r2r.core.entry import episode_entry
+from pp_r2r.io.connectivity import ConnectivityStore
+from pp_r2r.core.perturb import Perturbation, Perturber, check_policy, scan_radius
 from pp_r2r.train.data import Item
 
 __all__ = [
@@ -62,7 +62,7 @@ class PerturbationTable:
     connectivity : path or ConnectivityStore
     radius : mapping or str or float or None
         ``r`` per scan (a manifest's ``radius_per_scan``), or a setting for
-        :func:`~pp_r2r.perturb.scan_radius` (``"mean"``, metres, ``None``).
+        :func:`~pp_r2r.core.perturb.scan_radius` (``"mean"``, metres, ``None``).
     policy : {"rejoin", "local-detour", "replan"}
         The ground-truth policy of the perturbation-aware paths (``pp-r2r build
         --gt-policy``).
@@ -123,7 +123,7 @@ class PerturbationTable:
 
 def cut_entry(entry: Mapping, p: Perturbation) -> dict:
     """``entry`` with step ``p.step`` deleted: the perturbation-aware path as its ``path`` and
-    ``perturbation.deleted_edge``; what :class:`~pp_r2r.env.NavEnv` needs to run it."""
+    ``perturbation.deleted_edge``; what :class:`~pp_r2r.core.navigation.NavEnv` needs to run it."""
     out = dict(entry)
     out["path"] = list(p.path)
     out["perturbation"] = {"step": p.step, "deleted_edge": list(p.deleted_edge)}
@@ -134,9 +134,9 @@ def cut_entry(entry: Mapping, p: Perturbation) -> dict:
 def perturbed_entry(entry: Mapping, p: Perturbation, radius: float | None,
                     policy: str = "rejoin", original_length: float | None = None) -> dict:
     """The PP-R2R entry of ``entry`` with step ``p.step`` deleted, as ``pp-r2r build
-    --gt-policy policy`` writes it (:func:`pp_r2r.build.episode_entry`).
+    --gt-policy policy`` writes it (:func:`pp_r2r.core.entry.episode_entry`).
 
-    ``p`` must come from a :class:`~pp_r2r.perturb.Perturber` of the same ``policy`` (as
+    ``p`` must come from a :class:`~pp_r2r.core.perturb.Perturber` of the same ``policy`` (as
     :meth:`PerturbationTable.of` of a table with that policy gives it): the policy shapes
     ``p.path``, and ``policy`` is recorded in ``perturbation.policy``. ``original_length`` is
     the length of ``entry["path"]``, the ``original_distance`` of an entry without a

@@ -24,7 +24,7 @@ from typing import Mapping, Sequence
 import orjson
 
 from pp_r2r.errors import InputError, TrainError
-from pp_r2r.jsonio import read_entries
+from pp_r2r.io.jsonio import read_entries
 
 __all__ = [
     "EVAL_SPLITS",
@@ -138,7 +138,7 @@ def resolve_sources(
              if v is not None]
     if not given:
         from pp_r2r.build import build_dataset
-        from pp_r2r.demo import demo_inputs
+        from pp_r2r.io.demo import demo_inputs
 
         if work_dir is None:
             raise TrainError("the demo sample needs a work_dir to build its PP-R2R split into")
@@ -223,7 +223,7 @@ class Item:
 def make_items(entries: Sequence[Mapping], where: str = "<entries>") -> list[Item]:
     """One :class:`Item` per instruction of each entry, in entry order.
 
-    A PP-R2R entry's ``perturbation`` may have either form of :mod:`pp_r2r.cuts`: the
+    A PP-R2R entry's ``perturbation`` may have either form of :mod:`pp_r2r.core.entry`: the
     singular one (``step``) gives the item that step, the plural one (``steps``, several
     deleted edges) the tuple of its steps.
     """

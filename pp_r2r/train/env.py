@@ -1,7 +1,7 @@
-"""A batched training environment on :mod:`pp_r2r.env`, with perturbations that block (no torch).
+"""A batched training environment on :mod:`pp_r2r.core.navigation`, with perturbations that block (no torch).
 
 Each episode of a :class:`NavBatch` is an :class:`~pp_r2r.train.data.Item` on the library's
-:class:`~pp_r2r.env.NavEpisode`: its graph is the scan's less the deleted edges of a per-based
+:class:`~pp_r2r.core.navigation.NavEpisode`: its graph is the scan's less the deleted edges of a per-based
 entry (one for the paper's PP-R2R, ``K`` for a ``pp-r2r build --deletions K`` dataset), and its
 distances (rewards, success) are shortest paths in that graph.
 
@@ -36,14 +36,16 @@ a deleted edge raises :class:`RuntimeError`: it never happens.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
 
-from pp_r2r.env import NavEnv, NavEpisode, ScanTables, heading_elevation
-from pp_r2r.metrics import SUCCESS_DISTANCE
-from pp_r2r.perturb import Perturbation
+from pp_r2r.core.navigation import NavEnv, NavEpisode, ScanTables, heading_elevation
+from pp_r2r.io.connectivity import ConnectivityStore
+from pp_r2r.core.metrics import SUCCESS_DISTANCE
+from pp_r2r.core.perturb import Perturbation
 from pp_r2r.train.augment import cut_entry
 from pp_r2r.train.data import Item
 from pp_r2r.train.features import FeatureStore, view_index
@@ -119,17 +121,19 @@ class _Geometry:
 
 
 class TrainEnv:
-    """Batches of episodes over a connectivity folder (or :class:`~pp_r2r.env.NavEnv`).
+    """Batches of episodes over a connectivity folder (or :class:`~pp_r2r.core.navigation.NavEnv`).
 
     Parameters
     ----------
     graphs : path, ConnectivityStore, mapping or NavEnv
-        Where the scan graphs come from (see :class:`~pp_r2r.env.NavEnv`).
+        Where the scan graphs come from (see :class:`~pp_r2r.core.navigation.NavEnv`).
     features : FeatureStore, optional
         Image features; without them the candidates have geometric features only.
     """
 
     def __init__(self, graphs, features: FeatureStore | None = None):
+        if isinstance(graphs, (str, os.PathLike)):
+            graphs = ConnectivityStore(graphs)
         self.nav = graphs if isinstance(graphs, NavEnv) else NavEnv(graphs)
         self.features = features
         self._geometry: dict[tuple[str, int], _Geometry] = {}
@@ -304,7 +308,7 @@ class NavBatch:
 
         The reward (EnvDrop's) of a move is +1 when it brings the agent closer to the goal in
         the episode's graph, -1 when farther, 0 otherwise; of stop +2 within
-        :data:`~pp_r2r.metrics.SUCCESS_DISTANCE` of the goal, else -2; 0 once ended.
+        :data:`~pp_r2r.core.metrics.SUCCESS_DISTANCE` of the goal, else -2; 0 once ended.
         """
         rewards = np.zeros(len(self.episodes), dtype=np.float32)
         for b, e in enumerate(self.episodes):

@@ -40,10 +40,10 @@ from typing import Callable, Iterable, Iterator, Sequence, TypeVar
 
 import numpy as np
 
-from pp_r2r.connectivity import ConnectivityStore
+from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.errors import TrainError
-from pp_r2r.jsonio import dumps_data, dumps_meta, read_entries
-from pp_r2r.perturb import POLICIES
+from pp_r2r.io.jsonio import dumps_data, dumps_meta, read_entries
+from pp_r2r.core.perturb import POLICIES
 from pp_r2r.train import LAMBDA_F, LAMBDA_IL, LAMBDA_P, TAU, VARIANTS, require_torch
 from pp_r2r.train.augment import PerturbationTable, PerturbedPool, PoolRecord, plan_perturbations
 from pp_r2r.train.data import EVAL_SPLITS, Item, Sources, make_items, read_items, resolve_sources
@@ -90,7 +90,7 @@ class TrainConfig:
     eval_limit: int | None = None
     """Score only the first N entries of each evaluation split (``None``: all)."""
     gt_policy: str | None = None
-    """Ground-truth policy of the Algorithm 2 pool (:data:`pp_r2r.perturb.POLICIES`);
+    """Ground-truth policy of the Algorithm 2 pool (:data:`pp_r2r.core.perturb.POLICIES`);
     ``None``: the dataset's. :func:`train` records the one it used in ``config.json``."""
 
     def __post_init__(self):

@@ -19,7 +19,7 @@ from typing import Sequence
 import orjson
 
 from pp_r2r.errors import TrainError
-from pp_r2r.jsonio import dumps_meta
+from pp_r2r.io.jsonio import dumps_meta
 
 __all__ = ["TABLES", "load_run", "table4", "table8", "render_report"]
 

@@ -21,7 +21,7 @@ from typing import Iterable, Sequence
 import orjson
 
 from pp_r2r.errors import InputError
-from pp_r2r.jsonio import dumps_meta
+from pp_r2r.io.jsonio import dumps_meta
 
 __all__ = ["PAD", "UNK", "MAX_LENGTH", "tokenize", "Vocab"]
 

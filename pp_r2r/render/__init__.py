@@ -19,7 +19,7 @@ perturbation of that path, in step order; an entry without ``perturbation`` (pla
 with its path only.
 
 An entry of a build with ``--deletions K`` (the plural ``perturbation``, see
-:mod:`pp_r2r.cuts`) is drawn the same way with every deleted edge, every detour of its ground
+:mod:`pp_r2r.core.entry`) is drawn the same way with every deleted edge, every detour of its ground
 truth (there may be fewer than ``K``: a detour can pass a later cut) and each detour's rejoin
 node; its panel's title names the deleted steps, ``K`` and the ground-truth policy, the legend
 says ``deleted edges (K = ...)`` and ``detours (policy ...)``. Panels of one original path come
@@ -67,7 +67,7 @@ from pathlib import Path
 from typing import Sequence
 
 from pp_r2r.errors import InputError, MissingDependency, OutputError
-from pp_r2r.jsonio import write_atomic
+from pp_r2r.io.jsonio import write_atomic
 
 __all__ = [
     "FORMATS",
@@ -301,7 +301,7 @@ def find_episodes(
         table knows the path, why it has no episode), entries of several splits have it (pass
         ``split``), or a file is missing or malformed.
     """
-    from pp_r2r.evaluate import split_files
+    from pp_r2r.io.dataset import split_files
 
     source = Path(source)
     key = str(episode_id).strip()
@@ -314,7 +314,7 @@ def find_episodes(
     # A cheap test on the bytes before parsing a file (safe for ids JSON writes verbatim).
     needle = key.encode() if re.fullmatch(r"[\w.:-]+", key) else None
 
-    from pp_r2r.jsonio import parse_entries, read_bytes
+    from pp_r2r.io.jsonio import parse_entries, read_bytes
 
     found: dict[str, list[tuple[str, Path, list[dict]]]] = {"id": [], "original": []}
     for name, file, _ in files:
@@ -354,7 +354,7 @@ def _step(entry: dict) -> tuple[int, ...]:
 
 
 def _not_found(source: Path, key: str, id_field: str, files) -> str:
-    from pp_r2r.jsonio import read_entries
+    from pp_r2r.io.jsonio import read_entries
 
     for name, file, record in files:
         table = record.get("deletable_edges") if isinstance(record, dict) else None
@@ -755,7 +755,7 @@ def draw_episodes(
         PP-R2R entries (with ``perturbation``) or plain R2R entries, all of the scan ``graph``
         is of.
     graph : networkx.Graph
-        The scan's navigation graph (:meth:`pp_r2r.connectivity.ConnectivityStore.graph`).
+        The scan's navigation graph (:meth:`pp_r2r.io.connectivity.ConnectivityStore.graph`).
     fmt : {"png", "svg"}
     size : (int, int), optional
         Width and height in pixels. By default each panel is :data:`PANEL_WIDTH` wide and as
@@ -881,8 +881,8 @@ def render_episodes(
     MissingDependency
         matplotlib is not installed.
     """
-    from pp_r2r.connectivity import ConnectivityStore
-    from pp_r2r.evaluate import Split, _check_connectivity
+    from pp_r2r.io.connectivity import ConnectivityStore
+    from pp_r2r.io.dataset import Split, check_connectivity
 
     out = Path(out) if out is not None else Path(_default_name(episode_id))
     try:
@@ -896,7 +896,7 @@ def render_episodes(
         raise InputError(f"{match.file}: {match.id_field} {episode_id}: field 'scan' is missing")
     store = ConnectivityStore(connectivity)
     graph = store.graph(scan)
-    _check_connectivity(Split(match.split, match.file, [], match.manifest), store)
+    check_connectivity(Split(match.split, match.file, [], match.manifest), store)
     try:
         data = draw_episodes(match.entries, graph, fmt=fmt, size=size, split=match.split,
                              id_field=match.id_field)
@@ -993,7 +993,7 @@ def plot_stats(
     PlotReport
         Splits without perturbed episodes (a test split) get no plots and are listed as skipped.
     """
-    from pp_r2r.jsonio import read_entries
+    from pp_r2r.io.jsonio import read_entries
     from pp_r2r.stats import dataset_stats
 
     directory = Path(directory)

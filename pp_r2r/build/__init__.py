@@ -6,11 +6,11 @@ The directory ``OUT/NAME/VERSION/`` holds, for every input annotation file:
   in, ``R2R_val_seen.json`` out; JSON Lines in, JSON Lines out; gzip in, gzip out): one entry per
   perturbed episode, every input field kept, ``path`` and ``distance`` replaced by the
   perturbation-aware path and its length, new ids (see :func:`new_id`), and the fields of
-  :data:`ADDED_FIELDS` (``perturbation`` in either form of :mod:`pp_r2r.cuts`);
+  :data:`ADDED_FIELDS` (``perturbation`` in either form of :mod:`pp_r2r.core.entry`);
 * ``deletable_edges/<name>.json``: Algorithm 1's ``OPA`` for that split, one record per input
   path with every step, whether it is deletable and, if not, why (and with ``deletions >= 2``
   every candidate set of deletable steps, its verdict and its episode's id);
-* ``manifest.json``, written last (see :mod:`pp_r2r.manifest`).
+* ``manifest.json``, written last (see :mod:`pp_r2r.build.manifest`).
 
 The directory is assembled under a temporary name and renamed into place, so a finished dataset
 is never half-written. Entries are processed in chunks, by ``workers`` processes when asked;
@@ -24,7 +24,6 @@ import contextlib
 import gc
 import gzip
 import hashlib
-import math
 import multiprocessing
 import os
 import re
@@ -36,8 +35,9 @@ from typing import BinaryIO, Callable, Iterable, Iterator, Sequence, TypeVar
 
 import orjson
 
-from pp_r2r.connectivity import ConnectivityStore, ScanGraph
-from pp_r2r.episodes import (
+from pp_r2r.core.graph import ScanGraph
+from pp_r2r.io.connectivity import ConnectivityStore
+from pp_r2r.io.annotations import (
     AnnotationFile,
     AnnotationReader,
     check_entry,
@@ -45,74 +45,25 @@ from pp_r2r.episodes import (
     parse_lines,
 )
 from pp_r2r.errors import AnnotationError, InputError, OutputError
-from pp_r2r.jsonio import atomic_directory, dumps_meta, is_gzip, is_jsonl
-from pp_r2r.manifest import build_manifest
-from pp_r2r.perturb import (
-    MultiPerturbation,
-    Perturbation,
+from pp_r2r.io.jsonio import atomic_directory, dumps_meta, is_gzip, is_jsonl
+from pp_r2r.build.manifest import build_manifest
+from pp_r2r.core.entry import ADDED_FIELDS, episode_entry
+from pp_r2r.core.ids import ID_STRIDE, ID_STRIDE_MULTI, MAX_ORIGINAL_ID, id_scheme, set_rank
+from pp_r2r.io.dataset import table_file
+from pp_r2r.core.perturb import (
     Perturber,
     check_policy,
+    parse_radius,
     scan_radius,
 )
 
 __all__ = [
-    "ADDED_FIELDS",
-    "ID_OFFSET",
-    "ID_STRIDE",
-    "ID_SCHEME",
     "BuildResult",
     "SplitResult",
-    "episode_id",
-    "episode_entry",
-    "id_scheme",
-    "new_id",
-    "set_rank",
-    "parse_radius",
     "build_dataset",
 ]
 
 T = TypeVar("T")
-
-ID_OFFSET = 10**12
-"""Every new integer id is at least this large, so it never equals an input id below it."""
-ID_STRIDE = 1000
-"""Steps per original path the id scheme can number (``t < ID_STRIDE``)."""
-MAX_ORIGINAL_ID = 10**9
-"""Integer input ids must lie in ``[0, MAX_ORIGINAL_ID)`` for the scheme to stay injective."""
-
-ID_SCHEME = {
-    "name": "offset-stride",
-    "formula": f"{ID_OFFSET} + original_id * {ID_STRIDE} + step",
-    "string_formula": "{original_id}-p{step}",
-    "offset": ID_OFFSET,
-    "stride": ID_STRIDE,
-}
-
-ID_STRIDE_MULTI = 10**6
-"""Sets of steps per original path the scheme numbers with ``--deletions K >= 2``
-(``set_rank(steps) < ID_STRIDE_MULTI``: any two steps up to step 1413, any three up to 181).
-The largest id, about ``1.001e15``, is still exact as a JavaScript number (below ``2**53``)."""
-
-ID_SCHEME_MULTI = {
-    "name": "offset-stride-colex",
-    "formula": f"{ID_OFFSET} + original_id * {ID_STRIDE_MULTI} + rank(steps)",
-    "string_formula": "{original_id}-p{t_1}-{t_2}-...-{t_K}",
-    "rank": "sum of C(t_i, i) over the deleted steps t_1 < ... < t_K (colexicographic rank; "
-            "the step itself for one deletion)",
-    "offset": ID_OFFSET,
-    "stride": ID_STRIDE_MULTI,
-}
-
-
-def id_scheme(deletions: int = 1) -> dict:
-    """The manifest's ``config.id_scheme`` for a build with ``deletions`` edges per episode."""
-    return ID_SCHEME if deletions == 1 else ID_SCHEME_MULTI
-
-
-ADDED_FIELDS = ("original_path_id", "original_path", "original_distance", "perturbation")
-"""Fields a build adds to each entry (an input entry that already has one is rejected)."""
-
-RADIUS_MODES = ("none", "mean", "median")
 
 SKIP_SINGLE = "single_viewpoint"
 SKIP_NONE_DELETABLE = "no_deletable_step"
@@ -124,97 +75,6 @@ CHUNK = 4000
 MEMO_PATHS = 250_000
 """Distinct paths whose results a worker keeps: RxR's guides share a path between lines, and
 augmentation sets repeat paths (the 1M-path benchmark set has about 211k distinct ones)."""
-
-
-def episode_id(original_path_id: int, step: int) -> int:
-    """The integer id of the episode that deletes step ``step`` of path ``original_path_id``.
-
-    ``ID_OFFSET + original_path_id * ID_STRIDE + step``: injective, stable, and readable (the
-    last three digits are the step, the digits before them after the leading ``1`` the original
-    id). It is disjoint from every original id below ``ID_OFFSET``.
-
-    >>> episode_id(5593, 2)
-    1000005593002
-    >>> divmod(episode_id(5593, 2) - ID_OFFSET, ID_STRIDE)
-    (5593, 2)
-    """
-    if not 0 <= original_path_id < MAX_ORIGINAL_ID:
-        raise ValueError(f"path_id {original_path_id} is outside [0, {MAX_ORIGINAL_ID})")
-    if not 0 <= step < ID_STRIDE:
-        raise ValueError(f"step {step} is outside [0, {ID_STRIDE})")
-    return ID_OFFSET + original_path_id * ID_STRIDE + step
-
-
-def set_rank(steps: Sequence[int]) -> int:
-    """The colexicographic rank of a set of steps: ``sum(C(t_i, i))`` over ``t_1 < ... < t_K``.
-
-    A bijection between the ``K``-sets of steps and ``0, 1, 2, ...`` that does not depend on
-    the path's length; the rank of one step is the step itself.
-
-    >>> set_rank([4]), set_rank([0, 1]), set_rank([0, 2]), set_rank([1, 2]), set_rank([0, 1, 2])
-    (4, 0, 1, 2, 0)
-    """
-    return sum(math.comb(t, i) for i, t in enumerate(sorted(steps), 1))
-
-
-def new_id(original: int | str, step: int | Sequence[int]) -> int | str:
-    """The new id for an integer id (:func:`episode_id`) or a string id (``"{id}-p{step}"``).
-
-    ``step`` is the deleted step, or the sorted deleted steps of a ``--deletions K`` episode:
-    an integer id is then ``ID_OFFSET + original * ID_STRIDE_MULTI + set_rank(steps)`` (the
-    last six digits number the set), a string id lists the steps.
-    A string id keeps its underscores, so loaders that split ``instr_id`` on ``_`` still find
-    the same number of parts.
-
-    >>> new_id(12, 0), new_id("4774_17", 3), new_id(12, (1, 3)), new_id("4774_17", (1, 3))
-    (1000000012000, '4774_17-p3', 1000012000004, '4774_17-p1-3')
-    """
-    if isinstance(step, int):
-        return f"{original}-p{step}" if isinstance(original, str) else episode_id(original, step)
-    if len(step) == 1:
-        return new_id(original, step[0])
-    if isinstance(original, str):
-        return f"{original}-p" + "-".join(map(str, step))
-    if not 0 <= original < MAX_ORIGINAL_ID:
-        raise ValueError(f"path_id {original} is outside [0, {MAX_ORIGINAL_ID})")
-    rank = set_rank(step)
-    if rank >= ID_STRIDE_MULTI:
-        raise ValueError(f"steps {list(step)} have rank {rank}, outside [0, {ID_STRIDE_MULTI})")
-    return ID_OFFSET + original * ID_STRIDE_MULTI + rank
-
-
-def parse_radius(value: str | float | None) -> str | float:
-    """Normalise a ``--radius`` value: ``none``, ``mean``, ``median`` or positive metres.
-
-    >>> parse_radius("Mean"), parse_radius("1.5"), parse_radius(None)
-    ('mean', 1.5, 'none')
-    """
-    if value is None:
-        return "none"
-    if isinstance(value, str):
-        text = value.strip().lower()
-        if text in RADIUS_MODES:
-            return text
-        try:
-            value = float(text)
-        except ValueError:
-            raise ValueError(
-                f"{value!r} is not a radius: use none, mean, median or a distance in metres"
-            ) from None
-    value = float(value)
-    if not value > 0 or value == math.inf:
-        raise ValueError(f"radius {value} must be a positive, finite number of metres")
-    return value
-
-
-def opa_file_name(split_file: str) -> str:
-    """``deletable_edges/`` file of a split file: always a JSON array.
-
-    >>> opa_file_name("R2R_train.json"), opa_file_name("rxr_val.jsonl.gz")
-    ('deletable_edges/R2R_train.json', 'deletable_edges/rxr_val.json')
-    """
-    stem = split_file.removesuffix(".gz").removesuffix(".jsonl").removesuffix(".json")
-    return f"deletable_edges/{stem}.json"
 
 
 @dataclass
@@ -478,56 +338,6 @@ def _check_ids(entry: dict, id_field: str, where: Callable[[], str]) -> None:
         )
 
 
-def episode_entry(entry: dict, id_field: str, t: int | tuple[int, ...],
-                  p: Perturbation | MultiPerturbation, original_length: float,
-                  r: float | None, policy: str = "rejoin") -> dict:
-    """The PP-R2R entry for deleting step ``t`` of ``entry``, as a split file holds it.
-
-    ``p`` is the step's :class:`~pp_r2r.perturb.Perturbation` (``perturbation`` in the
-    singular form of :mod:`pp_r2r.cuts`), or for several deleted steps ``t`` (a tuple) their
-    :class:`~pp_r2r.perturb.MultiPerturbation` (the plural form). ``original_length`` is the
-    input path's length (for ``original_distance`` when the input has no ``distance``), ``r``
-    the scan's radius and ``policy`` the ground-truth policy. The training pool builds its
-    entries with it too, so that a pool item is exactly the benchmark's entry.
-    """
-    out = dict(entry)
-    out[id_field] = new_id(entry[id_field], t)
-    if id_field != "path_id" and isinstance(entry.get("path_id"), (int, str)):
-        # the path changed, so the id of the path changes with it
-        out["path_id"] = new_id(entry["path_id"], t)
-    out["path"] = list(p.path)
-    out["distance"] = p.length
-    if id_field != "path_id":
-        out[f"original_{id_field}"] = entry[id_field]
-    out["original_path_id"] = entry.get("path_id")
-    out["original_path"] = entry["path"]
-    out["original_distance"] = entry.get("distance", original_length)
-    if isinstance(p, MultiPerturbation):
-        out["perturbation"] = {
-            "steps": list(p.steps),
-            "deleted_edges": [list(e) for e in p.deleted_edges],
-            "nearest_alternatives": list(p.nearest_alternatives),
-            "detours": [{"step": d.step, "rejoin_index": d.rejoin_index,
-                         "rejoin_node": d.rejoin_node, "path": list(d.path),
-                         "length": d.length} for d in p.detours],
-            "radius": r,
-            "policy": policy,
-        }
-        return out
-    out["perturbation"] = {
-        "step": p.step,
-        "deleted_edge": list(p.deleted_edge),
-        "rejoin_index": p.rejoin_index,
-        "rejoin_node": p.rejoin_node,
-        "detour": list(p.detour),
-        "detour_length": p.detour_length,
-        "radius": r,
-        "nearest_alternative": p.nearest_alternative,
-        "policy": policy,
-    }
-    return out
-
-
 _WORKER: _Worker | None = None
 
 
@@ -655,7 +465,7 @@ class _SplitWriter:
             gzip.GzipFile(filename="", mode="wb", fileobj=self._hash, mtime=0)
             if is_gzip(result.file) else self._hash
         )
-        self._opa_raw = open(directory / opa_file_name(result.file), "wb")
+        self._opa_raw = open(directory / table_file(result.file), "wb")
         self._opa = _HashingWriter(self._opa_raw)
         if not self.jsonl:
             self._out.write(b"[")
@@ -692,7 +502,7 @@ class _SplitWriter:
         self._opa_raw.close()
         return {
             self.result.file: (self._hash.size, self._hash.sha.hexdigest()),
-            opa_file_name(self.result.file): (self._opa.size, self._opa.sha.hexdigest()),
+            table_file(self.result.file): (self._opa.size, self._opa.sha.hexdigest()),
         }
 
 
@@ -719,14 +529,14 @@ def build_dataset(
     connectivity : path
         Folder of ``{scan}_connectivity.json`` files; only the scans the annotations use are read.
     annotations : sequence of AnnotationFile
-        The input splits (see :func:`pp_r2r.episodes.parse_annotation_arg`): JSON arrays or JSON
+        The input splits (see :func:`pp_r2r.io.annotations.parse_annotation_arg`): JSON arrays or JSON
         Lines, gzipped or not.
     out : path
         Parent folder; the dataset is written to ``out/name/version``.
     radius : {"none", "mean", "median"} or float
-        The neighbour-distance rule of Section C.2 (see :func:`pp_r2r.perturb.scan_radius`).
+        The neighbour-distance rule of Section C.2 (see :func:`pp_r2r.core.perturb.scan_radius`).
     gt_policy : {"rejoin", "local-detour", "replan"}
-        The ground-truth policy (see :data:`pp_r2r.perturb.POLICIES`): ``rejoin`` (Eq. 2-3, the
+        The ground-truth policy (see :data:`pp_r2r.core.perturb.POLICIES`): ``rejoin`` (Eq. 2-3, the
         default) rejoins the original path at its node nearest to ``v_t``, ``local-detour`` at
         ``v_{t+1}`` (the shortest way round the cut edge), ``replan`` at the goal (the shortest
         way from ``v_t`` to it). The same steps are deletable under each. Recorded in the
@@ -735,8 +545,8 @@ def build_dataset(
         ``K``, the edges deleted per episode (``config.deletions``). With ``K = 1`` (the paper)
         each deletable step is one episode; with ``K >= 2`` each set of ``K`` deletable steps
         whose joint removal keeps the goal reachable from every cut point (see
-        :meth:`pp_r2r.perturb.Perturber.evaluate_sets`), written in the plural form of
-        :mod:`pp_r2r.cuts`.
+        :meth:`pp_r2r.core.perturb.Perturber.evaluate_sets`), written in the plural form of
+        :mod:`pp_r2r.core.entry`.
     consecutive : bool
         With ``K >= 2``, only runs of ``K`` consecutive steps (R2R-UNO's choice).
     name, version : str
@@ -844,14 +654,14 @@ def _read_all(annotations: Sequence[AnnotationFile], id_field: str) -> list[Anno
                 f"{a.path}: split name '{a.split}' is also that of {splits[a.split].path} - "
                 "name them with NAME=PATH"
             )
-        if opa_file_name(a.path.name) in opa:
+        if table_file(a.path.name) in opa:
             raise InputError(
                 f"{a.path}: its deletable-edge table would overwrite that of "
-                f"{opa[opa_file_name(a.path.name)].path}; rename one of them"
+                f"{opa[table_file(a.path.name)].path}; rename one of them"
             )
         if a.path.name == "manifest.json":
             raise InputError(f"{a.path}: an input may not be called manifest.json")
-        names[a.path.name] = splits[a.split] = opa[opa_file_name(a.path.name)] = a
+        names[a.path.name] = splits[a.split] = opa[table_file(a.path.name)] = a
         if not a.path.is_file():
             raise InputError(f"{a.path}: annotation file not found")
     return [AnnotationReader(a, id_field) for a in annotations]

@@ -4,7 +4,7 @@ Nothing here comes from Matterport3D or R2R. :func:`generate_demo` lays out each
 jittered grid of viewpoints (one scan has two floors joined by a staircase), with a dead-end
 corridor whose edges are bridges, one excluded viewpoint, and R2R-style shortest paths of 4-7
 viewpoints with template instructions. The files in ``pp_r2r/demo_data/`` are its output
-(``python -m pp_r2r.demo`` rewrites them; a test checks they are up to date).
+(``python -m pp_r2r.io.demo`` rewrites them; a test checks they are up to date).
 """
 
 from __future__ import annotations
@@ -15,12 +15,12 @@ import random
 from pathlib import Path
 
 
-from pp_r2r.episodes import AnnotationFile
-from pp_r2r.jsonio import dumps_data
+from pp_r2r.io.annotations import AnnotationFile
+from pp_r2r.io.jsonio import dumps_data
 
 __all__ = ["DEMO_DIR", "demo_inputs", "generate_demo"]
 
-DEMO_DIR = Path(__file__).parent / "demo_data"
+DEMO_DIR = Path(__file__).parent.parent / "demo_data"
 
 _SCANS = (
     # scan id, grid columns, rows, floors
@@ -157,7 +157,7 @@ def _entry(scan, path_id, path, G, rng) -> dict:
 
 def demo_inputs() -> tuple[Path, list[AnnotationFile]]:
     """The demo's connectivity folder and its annotation files (train, val_seen, test)."""
-    from pp_r2r.episodes import split_name
+    from pp_r2r.io.annotations import split_name
 
     files = sorted((DEMO_DIR / "R2R").glob("R2R_*.json"))
     return DEMO_DIR / "connectivity", [AnnotationFile(split_name(f), f) for f in files]

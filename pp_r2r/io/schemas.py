@@ -14,8 +14,8 @@ SCHEMA_NAMES = ("entry", "manifest", "deletable_edges")
 
 def schema_dir() -> Path:
     """``pp_r2r/schemas`` in an installed wheel; the repository's ``schemas/`` in a checkout."""
-    installed = Path(__file__).parent / "schemas"
-    return installed if installed.is_dir() else Path(__file__).parent.parent / "schemas"
+    installed = Path(__file__).parent.parent / "schemas"
+    return installed if installed.is_dir() else Path(__file__).parent.parent.parent / "schemas"
 
 
 @cache

@@ -1,4 +1,5 @@
-"""The deleted edges and detours of a PP-R2R entry, whatever the number of deletions ``K``.
+"""A PP-R2R entry: its deleted edges and detours, read in one shape whatever the number of
+deletions ``K`` (:func:`cuts_of`), and written by :func:`episode_entry`.
 
 A build with ``--deletions 1`` (the paper's PP-R2R, the default) writes the singular
 ``perturbation`` of Section C.2::
@@ -31,9 +32,17 @@ deleted steps. :func:`cuts_of` reads either form into one :class:`Cuts`, so that
 
 from __future__ import annotations
 
-from typing import Mapping, NamedTuple, Sequence
+from typing import TYPE_CHECKING, Mapping, NamedTuple, Sequence
 
-__all__ = ["Detour", "Cuts", "cuts_of", "splice"]
+from pp_r2r.core.ids import new_id
+
+if TYPE_CHECKING:  # pragma: no cover
+    from pp_r2r.core.perturb import MultiPerturbation, Perturbation
+
+__all__ = ["ADDED_FIELDS", "Detour", "Cuts", "cuts_of", "splice", "episode_entry"]
+
+ADDED_FIELDS = ("original_path_id", "original_path", "original_distance", "perturbation")
+"""Fields a build adds to each entry (an input entry that already has one is rejected)."""
 
 
 class Detour(NamedTuple):
@@ -128,4 +137,54 @@ def splice(original: Sequence[str], detours: Sequence[Detour]) -> list[str]:
         out.extend(d.path[:-1])
         pos = d.rejoin_index
     out.extend(original[pos:])
+    return out
+
+
+def episode_entry(entry: dict, id_field: str, t: int | tuple[int, ...],
+                  p: Perturbation | MultiPerturbation, original_length: float,
+                  r: float | None, policy: str = "rejoin") -> dict:
+    """The PP-R2R entry for deleting step ``t`` of ``entry``, as a split file holds it.
+
+    ``p`` is the step's :class:`~pp_r2r.core.perturb.Perturbation` (``perturbation`` in the
+    singular form of :mod:`pp_r2r.core.entry`), or for several deleted steps ``t`` (a tuple) their
+    :class:`~pp_r2r.core.perturb.MultiPerturbation` (the plural form). ``original_length`` is the
+    input path's length (for ``original_distance`` when the input has no ``distance``), ``r``
+    the scan's radius and ``policy`` the ground-truth policy. The training pool builds its
+    entries with it too, so that a pool item is exactly the benchmark's entry.
+    """
+    out = dict(entry)
+    out[id_field] = new_id(entry[id_field], t)
+    if id_field != "path_id" and isinstance(entry.get("path_id"), (int, str)):
+        # the path changed, so the id of the path changes with it
+        out["path_id"] = new_id(entry["path_id"], t)
+    out["path"] = list(p.path)
+    out["distance"] = p.length
+    if id_field != "path_id":
+        out[f"original_{id_field}"] = entry[id_field]
+    out["original_path_id"] = entry.get("path_id")
+    out["original_path"] = entry["path"]
+    out["original_distance"] = entry.get("distance", original_length)
+    if hasattr(p, "steps"):  # a MultiPerturbation
+        out["perturbation"] = {
+            "steps": list(p.steps),
+            "deleted_edges": [list(e) for e in p.deleted_edges],
+            "nearest_alternatives": list(p.nearest_alternatives),
+            "detours": [{"step": d.step, "rejoin_index": d.rejoin_index,
+                         "rejoin_node": d.rejoin_node, "path": list(d.path),
+                         "length": d.length} for d in p.detours],
+            "radius": r,
+            "policy": policy,
+        }
+        return out
+    out["perturbation"] = {
+        "step": p.step,
+        "deleted_edge": list(p.deleted_edge),
+        "rejoin_index": p.rejoin_index,
+        "rejoin_node": p.rejoin_node,
+        "detour": list(p.detour),
+        "detour_length": p.detour_length,
+        "radius": r,
+        "nearest_alternative": p.nearest_alternative,
+        "policy": policy,
+    }
     return out

@@ -25,11 +25,7 @@ Pinned choices
 
 from __future__ import annotations
 
-import hashlib
-import os
 from dataclasses import dataclass
-from pathlib import Path
-
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -40,20 +36,7 @@ from pp_r2r.errors import ConnectivityError
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
 
-__all__ = [
-    "ConnectivityStore",
-    "ScanFile",
-    "ScanGraph",
-    "parse_scan",
-    "connectivity_path",
-    "parse_connectivity",
-    "load_scan_graph",
-]
-
-
-def connectivity_path(directory: str | os.PathLike, scan: str) -> Path:
-    """Path of the connectivity file of ``scan`` inside ``directory``."""
-    return Path(directory) / f"{scan}_connectivity.json"
+__all__ = ["ScanGraph", "parse_scan", "parse_connectivity"]
 
 
 def _bad(file: str, index: int, item: object, field: str, how: str) -> ConnectivityError:
@@ -196,66 +179,3 @@ def parse_scan(data: bytes, scan: str, file: str = "<bytes>") -> ScanGraph:
             tuple(sorted((ids[i], ids[j]))) for i, j in zip(*np.nonzero(asym))
         )),
     )
-
-
-def load_scan_graph(directory: str | os.PathLike, scan: str) -> nx.Graph:
-    """Read ``{scan}_connectivity.json`` from ``directory`` and build its navigation graph."""
-    return ConnectivityStore(directory).graph(scan)
-
-
-@dataclass(frozen=True)
-class ScanFile:
-    """A connectivity file the build read: recorded in the manifest as provenance."""
-
-    scan: str
-    file: str
-    num_bytes: int
-    sha256: str
-
-
-class ConnectivityStore:
-    """Lazily loads and caches the navigation graph of each scan of a connectivity folder.
-
-    Only the scans that are asked for are read, each once; :attr:`files` lists what was read.
-    """
-
-    def __init__(self, directory: str | os.PathLike):
-        self.directory = Path(directory)
-        if not self.directory.is_dir():
-            raise ConnectivityError(
-                f"connectivity folder {self.directory} does not exist or is not a folder - "
-                "pass --connectivity with the Matterport3D connectivity folder"
-            )
-        self._scans: dict[str, ScanGraph] = {}
-        self._graphs: dict[str, nx.Graph] = {}
-        self._files: dict[str, ScanFile] = {}
-
-    def graph(self, scan: str) -> nx.Graph:
-        """The navigation graph of ``scan`` as a :class:`networkx.Graph` (read on first use)."""
-        if scan not in self._graphs:
-            self._graphs[scan] = self.scan(scan).to_networkx()
-        return self._graphs[scan]
-
-    def scan(self, scan: str) -> ScanGraph:
-        """The navigation graph of ``scan`` as a :class:`ScanGraph` (read on first use)."""
-        if scan not in self._scans:
-            path = connectivity_path(self.directory, scan)
-            try:
-                data = path.read_bytes()
-            except FileNotFoundError as err:
-                raise ConnectivityError(
-                    f"scan {scan}: {path} not found - pass --connectivity with the folder that "
-                    f"holds {path.name}"
-                ) from err
-            except OSError as err:
-                raise ConnectivityError(f"scan {scan}: cannot read {path}: {err}") from err
-            self._scans[scan] = parse_scan(data, scan, str(path))
-            self._files[scan] = ScanFile(
-                scan, path.name, len(data), hashlib.sha256(data).hexdigest()
-            )
-        return self._scans[scan]
-
-    @property
-    def files(self) -> list[ScanFile]:
-        """The connectivity files read so far, sorted by scan."""
-        return [self._files[s] for s in sorted(self._files)]

@@ -14,7 +14,7 @@ from typing import Iterator
 import orjson
 
 from pp_r2r.errors import AnnotationError, InputError
-from pp_r2r.jsonio import is_gzip, is_jsonl, parse_entries, read_bytes
+from pp_r2r.io.jsonio import is_gzip, is_jsonl, parse_entries, read_bytes
 
 __all__ = [
     "AnnotationFile",

@@ -54,17 +54,19 @@ from statistics import median
 from itertools import combinations
 from typing import TYPE_CHECKING, NamedTuple, Sequence
 
-from pp_r2r.cuts import Detour
+from pp_r2r.core.entry import Detour
 
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
 
-    from pp_r2r.connectivity import ScanGraph
+    from pp_r2r.core.graph import ScanGraph
 
 # networkx is imported where it is used, so that a build (which runs on ScanGraph) starts fast.
 
 __all__ = [
     "LENGTH_TOL",
+    "RADIUS_MODES",
+    "parse_radius",
     "POLICIES",
     "GOAL_UNREACHABLE",
     "OUTSIDE_RADIUS",
@@ -166,6 +168,35 @@ def path_length(G: nx.Graph, path: Sequence[str], weight: str = "weight") -> flo
     return math.fsum(G[a][b].get(weight, 1) for a, b in zip(path, path[1:]))
 
 
+RADIUS_MODES = ("none", "mean", "median")
+"""The radius settings that are not a number of metres."""
+
+
+
+def parse_radius(value: str | float | None) -> str | float:
+    """Normalise a ``--radius`` value: ``none``, ``mean``, ``median`` or positive metres.
+
+    >>> parse_radius("Mean"), parse_radius("1.5"), parse_radius(None)
+    ('mean', 1.5, 'none')
+    """
+    if value is None:
+        return "none"
+    if isinstance(value, str):
+        text = value.strip().lower()
+        if text in RADIUS_MODES:
+            return text
+        try:
+            value = float(text)
+        except ValueError:
+            raise ValueError(
+                f"{value!r} is not a radius: use none, mean, median or a distance in metres"
+            ) from None
+    value = float(value)
+    if not value > 0 or value == math.inf:
+        raise ValueError(f"radius {value} must be a positive, finite number of metres")
+    return value
+
+
 def scan_radius(
     G: nx.Graph | ScanGraph, mode: str | float | None, weight: str = "weight"
 ) -> float | None:
@@ -174,7 +205,7 @@ def scan_radius(
     ``None`` or ``"none"`` gives ``None`` (no constraint); ``"mean"`` the mean edge length of
     ``G`` (the paper's choice); ``"median"`` the median edge length; a number is used as is.
     A graph without edges has no mean: ``r`` is then ``0.0`` and nothing passes the test.
-    ``G`` is a :class:`networkx.Graph` or a :class:`~pp_r2r.connectivity.ScanGraph`.
+    ``G`` is a :class:`networkx.Graph` or a :class:`~pp_r2r.core.graph.ScanGraph`.
 
     >>> import networkx as nx
     >>> G = nx.Graph([(0, 1, {"weight": 1.0}), (1, 2, {"weight": 2.0}), (2, 3, {"weight": 6.0})])
@@ -334,7 +365,7 @@ class Perturber:
     @classmethod
     def from_scan(cls, scan: ScanGraph, radius: float | None = None,
                   policy: str = "rejoin") -> Perturber:
-        """A Perturber on a :class:`~pp_r2r.connectivity.ScanGraph`: the same answers as on
+        """A Perturber on a :class:`~pp_r2r.core.graph.ScanGraph`: the same answers as on
         ``scan.to_networkx()``, without building the networkx graph."""
         adj: list[list[tuple[int, float]]] = [[] for _ in scan.nodes]
         # Row-major edges (i < j) reach each node's list in increasing neighbour order, which

@@ -1,7 +1,7 @@
 """A navigation environment on the connectivity graphs, with the episode's deleted edges removed.
 
 No simulator and no images: an agent stands on a viewpoint of a scan's navigation graph (see
-:mod:`pp_r2r.connectivity`) and may stay or move to a navigable neighbour. For a **per-based**
+:mod:`pp_r2r.io.connectivity`) and may stay or move to a navigable neighbour. For a **per-based**
 episode (a PP-R2R entry, which has a ``perturbation``) the deleted edge
 ``perturbation.deleted_edge`` (or every edge of ``perturbation.deleted_edges``, for a build with
 ``--deletions K``) is removed in both directions for the whole episode; a **per-free** episode
@@ -19,7 +19,7 @@ Conventions
   a deleted edge only the rows that are asked for and that the edge can change are recomputed
   (see :class:`EdgeDeletedTables`; several edges are removed one after the other), and kept in
   a small per-scan cache.
-* **Ties** between equally short routes (within :data:`pp_r2r.perturb.LENGTH_TOL`) go to the
+* **Ties** between equally short routes (within :data:`pp_r2r.core.perturb.LENGTH_TOL`) go to the
   first neighbour in the graph's adjacency order (the connectivity file's order), so
   :meth:`NavEpisode.shortest_path` and :meth:`NavEpisode.teacher` are deterministic.
 
@@ -37,9 +37,9 @@ The house of the tests, with the first step of ``a-b-c`` deleted::
 ...     G.add_node(name, position=(float(xy[0]), float(xy[1]), 1.5))
 >>> for u, v in [("a", "b"), ("b", "c"), ("a", "e"), ("e", "f"), ("f", "b")]:
 ...     G.add_edge(u, v, weight=1.0)
->>> env = NavEnv({"house": G})
->>> ep = env.episode({"scan": "house", "path_id": 1, "path": ["a", "e", "f", "b", "c"],
-...                   "perturbation": {"deleted_edge": ["a", "b"]}})
+>>> ep = NavEpisode(ScanTables(G), {"scan": "house", "path_id": 1,
+...                                  "path": ["a", "e", "f", "b", "c"],
+...                                  "perturbation": {"deleted_edge": ["a", "b"]}})
 >>> ep.neighbours("a"), ep.is_navigable("b", "a")
 (['e'], False)
 >>> ep.distance("a", "c"), ep.shortest_path("a", "c"), ep.teacher("a")
@@ -51,7 +51,6 @@ The house of the tests, with the first step of ``a-b-c`` deleted::
 from __future__ import annotations
 
 import math
-import os
 from collections import OrderedDict
 from dataclasses import dataclass
 from heapq import heappop, heappush
@@ -60,14 +59,14 @@ from typing import Mapping, Sequence
 import networkx as nx
 import numpy as np
 
-from pp_r2r.perturb import LENGTH_TOL
+from pp_r2r.core.perturb import LENGTH_TOL
 
 __all__ = [
     "Candidate",
+    "NavEnv",
     "ScanTables",
     "EdgeDeletedTables",
     "NavEpisode",
-    "NavEnv",
     "heading_elevation",
     "deleted_edge_of",
     "deleted_edges_of",
@@ -467,16 +466,13 @@ class NavEnv:
 
     Parameters
     ----------
-    graphs : path, ConnectivityStore or mapping of scan -> networkx.Graph
-        Where the scan graphs come from; a folder is read through
-        :class:`pp_r2r.connectivity.ConnectivityStore`, one scan at a time, when first used.
+    graphs : mapping of scan -> networkx.Graph, or ConnectivityStore
+        Where the scan graphs come from: a mapping, or anything with ``graph(scan)``, such as
+        :class:`pp_r2r.io.connectivity.ConnectivityStore`, which reads a connectivity folder one
+        scan at a time, when first used.
     """
 
     def __init__(self, graphs):
-        from pp_r2r.connectivity import ConnectivityStore
-
-        if isinstance(graphs, (str, os.PathLike)):
-            graphs = ConnectivityStore(graphs)
         self._source = graphs
         self._tables: dict[str, ScanTables] = {}
 

@@ -96,10 +96,10 @@ from typing import Callable, Iterable, Sequence, TypeVar
 import orjson
 
 from pp_r2r._version import __version__
-from pp_r2r.cuts import Cuts, cuts_of
+from pp_r2r.core.entry import Cuts, cuts_of
 from pp_r2r.errors import InputError
-from pp_r2r.jsonio import dumps_meta, read_entries, sha256_bytes, write_atomic
-from pp_r2r.paper import PUBLISHED
+from pp_r2r.io.jsonio import dumps_meta, read_entries, sha256_bytes, write_atomic
+from pp_r2r.core.paper import PUBLISHED
 
 __all__ = [
     "STATS_SCHEMA_ID",
@@ -390,7 +390,7 @@ def _check_record(rec, where: str, k: int = 1) -> tuple[list[int], list[tuple]]:
 
 
 def _episode_cuts(e, where: str) -> Cuts:
-    """The :class:`~pp_r2r.cuts.Cuts` of one episode, after checking the fields used."""
+    """The :class:`~pp_r2r.core.entry.Cuts` of one episode, after checking the fields used."""
     if not isinstance(e, dict):
         raise InputError(f"{where}: expected an object, got {type(e).__name__}")
     for key, kind in (("path", "list"), ("distance", "number"), ("original_path", "list"),
@@ -398,7 +398,7 @@ def _episode_cuts(e, where: str) -> Cuts:
         _field(e, key, kind, where)
     p = e["perturbation"]
     pre = "perturbation."
-    if "steps" in p:  # several deletions (pp_r2r.cuts)
+    if "steps" in p:  # several deletions (pp_r2r.core.entry)
         ts = _field(p, "steps", "list", where, pre)
         if not ts or not all(_is(t, "integer") for t in ts):
             raise InputError(f"{where}: field 'perturbation.steps' is not a list of step numbers")
@@ -433,7 +433,7 @@ def _schema_path(err) -> str:
 def _read_manifest(directory: Path) -> tuple[dict, bytes, Path]:
     import jsonschema
 
-    from pp_r2r.schemas import load_schema
+    from pp_r2r.io.schemas import load_schema
 
     if not directory.exists():
         raise InputError(
@@ -472,7 +472,7 @@ class _GraphLengths:
     """Path lengths on the connectivity graph, from the files the manifest records."""
 
     def __init__(self, connectivity, manifest: dict, manifest_path: Path):
-        from pp_r2r.connectivity import ConnectivityStore
+        from pp_r2r.io.connectivity import ConnectivityStore
 
         self.store = ConnectivityStore(connectivity)
         self.recorded = {f["scan"]: f for f in manifest["inputs"]["connectivity"]}
@@ -480,7 +480,7 @@ class _GraphLengths:
         self.checked: set[str] = set()
 
     def __call__(self, scan: str, path: list, where: str) -> float:
-        from pp_r2r.perturb import path_length
+        from pp_r2r.core.perturb import path_length
 
         G = self.store.graph(scan)
         if scan not in self.checked:
@@ -875,7 +875,7 @@ def collect_stats(
 
     The build options (``None``: not given, the build's default) are for R2R input only.
     """
-    from pp_r2r.episodes import parse_annotation_arg
+    from pp_r2r.io.annotations import parse_annotation_arg
 
     kind = input_kind(inputs, connectivity, radius, deletions=deletions,
                       consecutive=consecutive, gt_policy=gt_policy)
@@ -931,7 +931,7 @@ def _fixed(x: float, d: int) -> str:
 
 
 def compare_with_paper(stats: dict) -> list[dict]:
-    """Each published cell of Tables 1-3 (:data:`pp_r2r.paper.PUBLISHED`) beside the computed one.
+    """Each published cell of Tables 1-3 (:data:`pp_r2r.core.paper.PUBLISHED`) beside the computed one.
 
     One row per published cell whose split (by name) and table are in ``stats``:
     ``table``, ``split``, ``metric``, ``computed`` (full precision, ``None`` if unknown),

@@ -14,12 +14,13 @@ from typing import TYPE_CHECKING
 from importlib.metadata import version as _dist_version
 
 from pp_r2r._version import __version__
-from pp_r2r.jsonio import dumps_meta, sha256_bytes
+from pp_r2r.io.dataset import table_file
+from pp_r2r.io.jsonio import dumps_meta, sha256_bytes
 
 if TYPE_CHECKING:  # pragma: no cover
     from pp_r2r.build import SplitResult
-    from pp_r2r.connectivity import ScanFile
-    from pp_r2r.episodes import AnnotationReader
+    from pp_r2r.io.annotations import AnnotationReader
+    from pp_r2r.io.connectivity import ScanFile
 
 __all__ = ["SCHEMA_VERSION", "MANIFEST_SCHEMA_ID", "ENTRY_SCHEMA_ID", "build_manifest"]
 
@@ -38,9 +39,7 @@ def _created() -> str | None:
 
 
 def _split(s: SplitResult, files: dict[str, tuple[int, str]], deletions: int) -> dict:
-    from pp_r2r.build import opa_file_name
-
-    opa = opa_file_name(s.file)
+    opa = table_file(s.file)
     return {
         "name": s.source.split,
         "file": s.file,

@@ -1,0 +1,11 @@
+"""The ``pp-r2r`` command line: each command parses its options, calls one library function,
+prints, and maps the library's errors to exit codes (see :mod:`pp_r2r.errors`)."""
+
+from pp_r2r.cli._common import cli, progress
+from pp_r2r.cli import build, download, evaluate, render, stats, train, validate  # noqa: F401
+
+__all__ = ["cli", "progress", "main"]
+
+
+def main() -> None:  # pragma: no cover
+    cli(prog_name="pp-r2r")

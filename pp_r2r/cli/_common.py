@@ -1,0 +1,44 @@
+"""The click group and what every command shares: the progress bar and option callbacks."""
+
+from __future__ import annotations
+
+import sys
+from typing import Iterable, TypeVar
+
+import click
+
+from pp_r2r._version import __version__
+
+T = TypeVar("T")
+
+
+def progress(iterable: Iterable[T], label: str, enabled: bool) -> Iterable[T]:
+    """A tqdm bar on stderr when ``enabled`` and stderr is a terminal, else the iterable."""
+    if not (enabled and sys.stderr.isatty()):
+        return iterable
+    from tqdm import tqdm
+
+    return tqdm(iterable, desc=label, file=sys.stderr, leave=False)
+
+
+def _radius(ctx, param, value):
+    from pp_r2r.core.perturb import parse_radius
+
+    try:
+        return parse_radius(value)
+    except ValueError as err:
+        raise click.BadParameter(str(err)) from None
+
+
+def _semver(ctx, param, value):
+    import re
+
+    if not re.fullmatch(r"\d+\.\d+\.\d+", value):
+        raise click.BadParameter(f"{value!r} is not MAJOR.MINOR.PATCH, e.g. 1.0.0")
+    return value
+
+
+@click.group()
+@click.version_option(__version__, prog_name="pp-r2r")
+def cli():
+    """Build, check and use PP-R2R, the path-perturbed Room-to-Room benchmark (PROPER)."""

@@ -1,0 +1,128 @@
+"""Score predictions: ``pp-r2r eval``."""
+
+from __future__ import annotations
+
+import click
+
+from pp_r2r.cli._common import cli
+from pp_r2r.errors import PPR2RError
+
+
+@cli.command("eval")
+@click.option(
+    "--dataset",
+    required=True,
+    type=click.Path(),
+    help="A dataset directory (with --split) or a split file (R2R or PP-R2R).",
+)
+@click.option(
+    "--split", default=None, help="Split name in the dataset's manifest, e.g. val_unseen."
+)
+@click.option(
+    "--results",
+    type=click.Path(dir_okay=False),
+    help="Predictions in the R2R submission format (instr_id, trajectory).",
+)
+@click.option("--oracle", is_flag=True, help="Score the oracle baseline (walk the reference path).")
+@click.option("--stop", is_flag=True, help="Score the stop baseline (stay at the start).")
+@click.option(
+    "--connectivity",
+    type=click.Path(file_okay=False),
+    help="Folder of {scan}_connectivity.json [default: located by the manifest (demo only)].",
+)
+@click.option(
+    "--graph",
+    type=click.Choice(["episode", "full"]),
+    default="episode",
+    show_default=True,
+    help="Score per-based episodes on their perturbed graph, or on the full scan graph.",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["table", "json"]),
+    default="table",
+    show_default=True,
+    help="Summary on stdout as a Markdown table or as JSON.",
+)
+@click.option(
+    "--per-episode",
+    "per_episode",
+    type=click.Path(dir_okay=False),
+    help="Write one record per instruction to this file (JSON; JSON Lines for .jsonl).",
+)
+@click.option("--strict", is_flag=True, help="Exit with status 1 if there are invalid moves.")
+@click.option("-q", "--quiet", is_flag=True, help="No summary on stderr.")
+def eval_command(
+    dataset, split, results, oracle, stop, connectivity, graph, fmt, per_episode, strict, quiet
+):
+    """Score predicted trajectories on an R2R or PP-R2R split.
+
+    Reports TL, NE, SR, OSR, SPL, SPL_gt, nDTW, SDTW and CLS. Entries with a
+    perturbation are per-based episodes: scored on the scan's graph without
+    the deleted edges (or on the full graph with --graph full); plain R2R
+    entries are per-free. A step to a viewpoint that is not a navigable
+    neighbour (a move along a deleted edge included) is an invalid move.
+
+    \b
+    Example:
+        pp-r2r eval --dataset out/pp_r2r/1.0.0 --split val_unseen \\
+            --results preds.json --connectivity data/connectivity
+        pp-r2r eval --dataset out/pp_r2r/1.0.0 --split val_unseen --oracle \\
+            --connectivity data/connectivity --format json
+    """
+    from pathlib import Path
+
+    from pp_r2r.evaluate import evaluate, render_table
+    from pp_r2r.io.dataset import default_connectivity
+    from pp_r2r.io.jsonio import dumps_meta
+
+    chosen = [name for name, on in (("--results", results is not None), ("--oracle", oracle),
+                                    ("--stop", stop)) if on]
+    if len(chosen) != 1:
+        raise click.UsageError(
+            "Give exactly one of --results, --oracle and --stop"
+            + (f" (got {', '.join(chosen)})." if chosen else ".")
+        )
+    if Path(dataset).is_dir() and split is None:
+        raise click.UsageError("Missing option '--split' (needed with a dataset directory).")
+    if connectivity is None:
+        connectivity = default_connectivity(dataset)
+        if connectivity is None:
+            raise click.UsageError(
+                "Missing option '--connectivity' (the dataset's manifest does not locate its "
+                "connectivity graphs)."
+            )
+    try:
+        result = evaluate(
+            dataset,
+            split,
+            results,
+            connectivity=connectivity,
+            graph=graph,
+            baseline="oracle" if oracle else "stop" if stop else None,
+            per_episode=per_episode,
+        )
+    except PPR2RError as err:
+        raise click.ClickException(str(err)) from err
+    s = result.summary
+    if fmt == "json":
+        click.echo(dumps_meta(s).decode(), nl=False)
+    else:
+        click.echo(render_table(s))
+    inv = s["invalid_moves"]
+    if not quiet:
+        m = s["metrics"]
+        click.echo(
+            f"{s['split']} ({s['setting']}, {s['graph']} graph): {s['num_episodes']} episodes "
+            f"scored, SR {m['SR']:.2f}, SPL {m['SPL']:.2f}; {inv['total']} invalid moves in "
+            f"{inv['episodes']} episodes",
+            err=True,
+        )
+        if result.per_episode is not None:
+            click.echo(f"Per-episode records: {result.per_episode}", err=True)
+    if strict and inv["total"]:
+        raise click.ClickException(
+            f"{inv['total']} invalid moves in {inv['episodes']} episodes "
+            f"({inv['deleted_edge']} along deleted edges) - --strict allows none"
+        )

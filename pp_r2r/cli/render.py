@@ -1,0 +1,100 @@
+"""Draw episodes: ``pp-r2r render``."""
+
+from __future__ import annotations
+
+import click
+
+from pp_r2r.cli._common import cli
+from pp_r2r.errors import PPR2RError
+
+
+def _size(ctx, param, value):
+    from pp_r2r.render import parse_size
+
+    if value is None:
+        return None
+    try:
+        return parse_size(value)
+    except ValueError as err:
+        raise click.BadParameter(str(err)) from None
+
+
+def _figure_file(ctx, param, value):
+    from pp_r2r.render import figure_format
+
+    if value is not None:
+        try:
+            figure_format(value)
+        except ValueError as err:
+            raise click.BadParameter(str(err)) from None
+    return value
+
+
+@cli.command("render")
+@click.argument("dataset", type=click.Path(exists=True), metavar="DATASET_DIR | SPLIT_FILE")
+@click.option(
+    "--id",
+    "episode_id",
+    required=True,
+    help="An episode's path_id, or an original path_id: then one panel per perturbation.",
+)
+@click.option(
+    "-o",
+    "--out",
+    type=click.Path(dir_okay=False),
+    callback=_figure_file,
+    help="Figure file, .png or .svg [default: ID.png].",
+)
+@click.option(
+    "--connectivity",
+    type=click.Path(file_okay=False),
+    help="Folder of {scan}_connectivity.json [default: located by the manifest (demo only)].",
+)
+@click.option("--split", default=None, help="Search only this split (name or file name).")
+@click.option(
+    "--size",
+    callback=_size,
+    metavar="WxH",
+    help="Figure size in pixels [default: 900 wide per panel, as high as the view asks].",
+)
+@click.option("-q", "--quiet", is_flag=True, help="No note on stderr.")
+def render_command(dataset, episode_id, out, connectivity, split, size, quiet):
+    """Draw an episode from above: its graph, paths, deleted edges and detours.
+
+    DATASET_DIR is a dataset directory (every split is searched) or one split
+    file, PP-R2R or plain R2R. The view is top-down (x-y, metres): the
+    navigation graph faint, other floors faded, the original path, the deleted
+    edge, the detour, the rejoin node, start and goal, a legend and a scale
+    bar. Needs matplotlib: pip install 'pp-r2r[viz]'.
+
+    \b
+    Example:
+        pp-r2r render out/pp_r2r/1.0.0 --id 1000005593002 -o episode.svg \\
+            --connectivity data/connectivity
+        pp-r2r render out/pp_r2r/1.0.0 --id 5593 --size 1800x760 \\
+            --connectivity data/connectivity
+    """
+    from pp_r2r.io.dataset import default_connectivity
+    from pp_r2r.render import render_episodes
+
+    if connectivity is None:
+        connectivity = default_connectivity(dataset)
+        if connectivity is None:
+            raise click.UsageError(
+                "Missing option '--connectivity' (the dataset's manifest does not locate its "
+                "connectivity graphs)."
+            )
+    try:
+        result = render_episodes(
+            dataset, episode_id, out, connectivity=connectivity, split=split, size=size
+        )
+    except PPR2RError as err:
+        raise click.ClickException(str(err)) from err
+    if not quiet:
+        what = "episode" if result.by == "id" else f"{len(result.ids)} episodes of path"
+        click.echo(
+            f"{result.id_field} {episode_id}: {what} in split {result.split} "
+            f"({result.file.name}), scan {result.scan}",
+            err=True,
+        )
+    click.echo(str(result.path))

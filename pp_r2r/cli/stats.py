@@ -1,0 +1,125 @@
+"""Statistics of a dataset or of R2R files: ``pp-r2r stats``."""
+
+from __future__ import annotations
+
+import click
+
+from pp_r2r.core.perturb import POLICIES
+from pp_r2r.cli._common import cli, progress, _radius
+from pp_r2r.errors import PPR2RError
+
+
+def _stats_radius(ctx, param, value):
+    return None if value is None else _radius(ctx, param, value)
+
+
+@cli.command("stats")
+@click.argument("inputs", nargs=-1, metavar="DATASET_DIR | ANNOTATION...")
+@click.option(
+    "--connectivity",
+    type=click.Path(file_okay=False),
+    help="Connectivity folder: needed for R2R files; with a DATASET_DIR it gives the R2R "
+    "distance of paths that were not perturbed.",
+)
+@click.option(
+    "--radius",
+    default=None,
+    callback=_stats_radius,
+    help="For R2R files: none, mean, median or metres, as build [default: mean].",
+)
+@click.option("--deletions", "-k", type=click.IntRange(min=1), default=None,
+              help="For R2R files: edges deleted per episode, as build [default: 1].")
+@click.option("--consecutive", is_flag=True,
+              help="For R2R files, with --deletions K >= 2: as build.")
+@click.option("--gt-policy", type=click.Choice(POLICIES),
+              default=None,
+              help="For R2R files: the ground-truth policy, as build [default: rejoin].")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["markdown", "csv", "latex", "json"]),
+    default="markdown",
+    show_default=True,
+    help="Markdown (GitHub), tidy CSV, LaTeX booktabs tabulars, or JSON (schemas/stats.schema.json).",
+)
+@click.option(
+    "--table",
+    type=click.Choice(["1", "2", "3", "detours", "scans", "all"]),
+    default="all",
+    show_default=True,
+    help="The paper's Table 1, 2 or 3, the detour statistics, the per-scan counts, or all.",
+)
+@click.option(
+    "--compare",
+    type=click.Choice(["paper"]),
+    default=None,
+    help="Print the published value of Tables 1-3 beside each computed one, with the difference.",
+)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Write to FILE (atomically) instead of stdout.",
+)
+@click.option(
+    "--plot",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Also write PNG histograms per split into DIR (dataset directory only; needs "
+    "pp-r2r[viz]).",
+)
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no notes on stderr.")
+def stats_command(inputs, connectivity, radius, deletions, consecutive, gt_policy, fmt, table,
+                  compare, out, plot, quiet):
+    """Tables 1-3 of the paper, and more, for a dataset or for R2R files.
+
+    Give a dataset directory (OUT/NAME/VERSION, as build writes it), or
+    --connectivity and R2R-format files, which are built first (into a temporary
+    folder, with --radius). Steps count viewpoints; every mean comes with its
+    min / median / max.
+
+    \b
+    Example:
+        pp-r2r stats out/pp_r2r/1.0.0 --compare paper
+        pp-r2r stats out/pp_r2r/1.0.0 --table 2 --format latex --out table2.tex
+        pp-r2r stats --connectivity data/connectivity data/R2R/R2R_val_seen.json \\
+            --radius none --format json
+    """
+    from pp_r2r.render import plot_stats, require_matplotlib
+    from pp_r2r.stats import input_kind, stats_report
+
+    try:
+        kind = input_kind(inputs, connectivity, radius, deletions=deletions,
+                          consecutive=consecutive or None, gt_policy=gt_policy)
+        if kind != "dataset" and plot is not None:
+            raise ValueError("--plot needs a dataset directory (build the R2R files first)")
+    except ValueError as err:
+        raise click.UsageError(str(err)) from None
+    try:
+        if plot is not None:
+            require_matplotlib()
+        report = stats_report(
+            inputs,
+            connectivity=connectivity,
+            radius=radius,
+            deletions=deletions,
+            consecutive=consecutive or None,
+            gt_policy=gt_policy,
+            fmt=fmt,
+            table=table,
+            compare=compare,
+            out=out,
+            progress=lambda it, label: progress(it, label, not quiet),
+        )
+        plots = None if plot is None else plot_stats(inputs[0], plot, stats=report.stats)
+    except PPR2RError as err:
+        raise click.ClickException(str(err)) from err
+    if not quiet:
+        for note in report.notes:
+            click.echo(f"Note: {note}", err=True)
+    if out is None:
+        click.echo(report.text, nl=False)
+    elif not quiet:
+        click.echo(f"Wrote {out}", err=True)
+    if plots is not None and not quiet:
+        click.echo(plots.summary(), err=True)

@@ -1,0 +1,60 @@
+"""Check a dataset directory: ``pp-r2r validate``."""
+
+from __future__ import annotations
+
+import click
+
+from pp_r2r.cli._common import cli
+from pp_r2r.errors import PPR2RError
+
+
+@cli.command()
+@click.argument("dataset_dir", type=click.Path(exists=True, file_okay=False))
+@click.option(
+    "--connectivity",
+    type=click.Path(exists=True, file_okay=False),
+    help="Folder of {scan}_connectivity.json: also check paths, detours and distances on the "
+    "navigation graphs.",
+)
+@click.option(
+    "--annotations",
+    type=click.Path(exists=True, file_okay=False),
+    help="Folder holding the input annotation files the manifest names: also check the "
+    "dataset against them.",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["text", "json"]),
+    default="text",
+    show_default=True,
+    help="Report for a person (one line per problem) or for a program (JSON).",
+)
+def validate(dataset_dir, connectivity, annotations, fmt):
+    """Check a built dataset: schemas, checksums, counts and every path invariant.
+
+    DATASET_DIR is OUT/NAME/VERSION, the folder with manifest.json. Every
+    problem is reported (file, entry, path_id, rule, detail) on stdout; the
+    exit status is 0 when there is none, 1 otherwise. The graph checks (walks,
+    distances, shortest detours, nearest rejoin nodes, Algorithm 1's verdicts)
+    need --connectivity (found by checksum for the bundled demo sample).
+
+    \b
+    Example:
+        pp-r2r validate out/pp_r2r/1.0.0 --connectivity data/connectivity
+        pp-r2r validate out/pp_r2r/1.0.0 --format json > report.json
+    """
+    from pp_r2r.io.dataset import default_connectivity
+    from pp_r2r.validate import format_json, format_text, validate_dataset
+
+    if connectivity is None:
+        connectivity = default_connectivity(dataset_dir)
+    try:
+        report = validate_dataset(dataset_dir, connectivity=connectivity, annotations=annotations)
+    except PPR2RError as err:
+        raise click.ClickException(str(err)) from err
+    click.echo(format_json(report) if fmt == "json" else format_text(report), nl=False)
+    try:
+        report.raise_if_invalid()
+    except PPR2RError as err:
+        raise click.ClickException(str(err)) from err
