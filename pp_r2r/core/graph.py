@@ -25,8 +25,9 @@ Pinned choices
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable, Collection, Protocol, Sequence
 
 import numpy as np
 import orjson
@@ -36,7 +37,8 @@ from pp_r2r.errors import ConnectivityError
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
 
-__all__ = ["ScanGraph", "parse_scan", "parse_connectivity"]
+__all__ = ["ScanGraph", "parse_scan", "parse_connectivity", "Walkable", "walk_problem",
+           "path_length"]
 
 
 def _bad(file: str, index: int, item: object, field: str, how: str) -> ConnectivityError:
@@ -179,3 +181,49 @@ def parse_scan(data: bytes, scan: str, file: str = "<bytes>") -> ScanGraph:
             tuple(sorted((ids[i], ids[j]))) for i, j in zip(*np.nonzero(asym))
         )),
     )
+
+
+class Walkable(Protocol):
+    """What :func:`walk_problem` needs of a graph (a :class:`networkx.Graph` has both)."""
+
+    def __contains__(self, node) -> bool: ...
+
+    def has_edge(self, a, b) -> bool: ...
+
+
+def walk_problem(G: Walkable, path: Sequence[str], scan: str | None = None,
+                 excluded: Collection[str] = ()) -> tuple[int, str] | None:
+    """``(index, why)`` of the first place ``path`` leaves the graph ``G``, or ``None`` when it
+    is a walk of ``G`` (every viewpoint a node, every step an edge).
+
+    ``index`` is the index in ``path`` of the viewpoint that is wrong: the unknown viewpoint, or
+    the far end of a step that is not an edge; ``excluded`` names viewpoints the scan's file
+    lists as not included (said so in ``why``).
+
+    >>> import networkx as nx
+    >>> G = nx.Graph([("a", "b"), ("b", "c")])
+    >>> walk_problem(G, ["a", "b", "c"]) is None
+    True
+    >>> walk_problem(G, ["a", "c"], scan="toy")
+    (1, 'c is not a navigable neighbour of a in scan toy')
+    >>> walk_problem(G, ["a", "x"], scan="toy", excluded={"x"})
+    (1, 'x is an excluded viewpoint of scan toy')
+    """
+    for k, vp in enumerate(path):
+        if vp not in G:
+            what = "an excluded" if vp in excluded else "not a"
+            return k, f"{vp} is {what} viewpoint of scan {scan}"
+    for k in range(1, len(path)):
+        if not G.has_edge(path[k - 1], path[k]):
+            return k, f"{path[k]} is not a navigable neighbour of {path[k - 1]} in scan {scan}"
+    return None
+
+
+def path_length(length: Callable[[str, str], float], path: Sequence[str]) -> float:
+    """The length of ``path``: ``length(a, b)`` summed over its steps (``math.fsum``); 0 for a
+    single viewpoint.
+
+    >>> path_length(lambda a, b: 1.5, ["a", "b", "a"])
+    3.0
+    """
+    return math.fsum(length(a, b) for a, b in zip(path, path[1:]))

@@ -8,6 +8,7 @@ step(s): injective, stable, disjoint from every input id (the manifest records t
 from __future__ import annotations
 
 import math
+import re
 from typing import Sequence
 
 __all__ = [
@@ -21,6 +22,9 @@ __all__ = [
     "episode_id",
     "set_rank",
     "new_id",
+    "instr_id",
+    "instr_ids",
+    "check_version",
 ]
 
 ID_OFFSET = 10**12
@@ -114,3 +118,38 @@ def new_id(original: int | str, step: int | Sequence[int]) -> int | str:
     if rank >= ID_STRIDE_MULTI:
         raise ValueError(f"steps {list(step)} have rank {rank}, outside [0, {ID_STRIDE_MULTI})")
     return ID_OFFSET + original * ID_STRIDE_MULTI + rank
+
+
+def instr_id(path_id: int | str, k: int) -> str:
+    """The id of instruction ``k`` of the entry ``path_id``, as R2R loaders build it.
+
+    >>> instr_id(5593, 2), instr_id(1000005593002, 0)
+    ('5593_2', '1000005593002_0')
+    """
+    return f"{path_id}_{k}"
+
+
+def instr_ids(path_id: int | str, num_instructions: int) -> list[str]:
+    """The ids of every instruction of an entry (see :func:`instr_id`).
+
+    >>> instr_ids(7, 3)
+    ['7_0', '7_1', '7_2']
+    """
+    return [instr_id(path_id, k) for k in range(num_instructions)]
+
+
+_SEMVER = re.compile(r"\d+\.\d+\.\d+")
+
+
+def check_version(version: str) -> str:
+    """``version`` if it is a semantic version ``MAJOR.MINOR.PATCH``, else :class:`ValueError`.
+
+    >>> check_version("1.2.0")
+    '1.2.0'
+    >>> check_version("1.2")
+    Traceback (most recent call last):
+    ValueError: '1.2' is not MAJOR.MINOR.PATCH, e.g. 1.0.0
+    """
+    if not isinstance(version, str) or not _SEMVER.fullmatch(version):
+        raise ValueError(f"{version!r} is not MAJOR.MINOR.PATCH, e.g. 1.0.0")
+    return version

@@ -19,6 +19,7 @@ __all__ = [
     "dumps_data",
     "dumps_meta",
     "sha256_bytes",
+    "file_sha256",
     "atomic_directory",
     "write_atomic",
     "is_jsonl",
@@ -46,6 +47,17 @@ def dumps_meta(obj) -> bytes:
 def sha256_bytes(data: bytes) -> str:
     """Hex SHA-256 of ``data``."""
     return hashlib.sha256(data).hexdigest()
+
+
+def file_sha256(path: str | os.PathLike, chunk: int = 1 << 20) -> tuple[int, str]:
+    """``(num_bytes, hex SHA-256)`` of a file, read in chunks of ``chunk`` bytes."""
+    h = hashlib.sha256()
+    size = 0
+    with open(path, "rb") as f:
+        while block := f.read(chunk):
+            h.update(block)
+            size += len(block)
+    return size, h.hexdigest()
 
 
 def write_atomic(path: str | os.PathLike, data: bytes) -> None:
