@@ -1,0 +1,122 @@
+"""Names taken from inputs, checked before they touch the file system.
+
+Datasets, annotation files and mirrors come from other people, and every name they hold is a
+path waiting to happen: a scan id is joined into ``{scan}_connectivity.json``, a manifest names
+its split files, a mirror answers with file names. One rule holds for all of them, here:
+
+* a **file name** is a plain relative name inside its folder: not empty, no NUL or other
+  control character, not absolute, no ``..`` or ``.`` part, no backslash, and no ``/`` unless
+  the place allows a sub-folder (a manifest's ``deletable_edges/R2R_train.json``);
+* once joined to its folder, the path must not lead out of it through a symbolic link;
+* a **scan id** or **viewpoint id** has the shape of Matterport3D's (``17DRP5sb8fy``,
+  ``0b22fa63d0f54a529c525afbf2e8bb25``): letters, digits, ``_`` and ``-``, 1 to 64 of them,
+  which is what :data:`ID_PATTERN` accepts and the entry schema says.
+
+Each check raises :class:`UnsafeName`, an :class:`~pp_r2r.errors.InputError` whose one-line
+message names the file, the entry and the field it came from (``where``) and says what is
+accepted.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path, PurePosixPath
+
+from pp_r2r.errors import InputError
+
+__all__ = ["ID_PATTERN", "ID_SHAPE", "UnsafeName", "name_problem", "check_name", "inside",
+           "check_id"]
+
+ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}$"
+"""The shape of a scan or viewpoint id (also in ``schemas/entry.schema.json``)."""
+ID_SHAPE = "letters, digits, '_' and '-' (1 to 64), as Matterport3D's 17DRP5sb8fy"
+_ID = re.compile(r"[A-Za-z0-9_-]{1,64}")
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+
+
+class UnsafeName(InputError):
+    """A name from an input that would reach outside its folder, or is not a name at all."""
+
+
+def _show(name: object) -> str:
+    text = repr(name)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def name_problem(name: object, *, subfolders: bool = False) -> str | None:
+    """Why ``name`` is not a plain relative file name, or ``None`` when it is one.
+
+    >>> name_problem("R2R_train.json") is None, name_problem("deletable_edges/a.json") is None
+    (True, False)
+    >>> name_problem("deletable_edges/a.json", subfolders=True) is None
+    True
+    >>> name_problem("../x.json"), name_problem("/etc/passwd"), name_problem("a\\x00b")
+    ("has a '..' part", 'is an absolute path', 'holds a control character')
+    """
+    if not isinstance(name, str):
+        return f"is a {type(name).__name__}, not a file name"
+    if not name:
+        return "is empty"
+    if _CONTROL.search(name):
+        return "holds a control character"
+    if "\\" in name:
+        return "holds a backslash"
+    if name.startswith("/"):
+        return "is an absolute path"
+    parts = name.split("/")
+    if ".." in parts:
+        return "has a '..' part"
+    if any(p in ("", ".") for p in parts):
+        return "has an empty or '.' part"
+    if len(parts) > 1 and not subfolders:
+        return "holds a '/' (a plain file name is expected)"
+    if PurePosixPath(name).is_absolute():  # pragma: no cover - caught above
+        return "is an absolute path"
+    return None
+
+
+def check_name(name: object, where: str, *, subfolders: bool = False) -> str:
+    """``name`` if it is a plain relative file name (see :func:`name_problem`), else
+    :class:`UnsafeName` naming ``where`` (file, entry and field)."""
+    why = name_problem(name, subfolders=subfolders)
+    if why is not None:
+        raise UnsafeName(f"{where}: {_show(name)} {why} - only a plain relative file name "
+                         "inside its folder is accepted")
+    return name
+
+
+def inside(folder: str | os.PathLike, name: object, where: str, *,
+           subfolders: bool = False) -> Path:
+    """``folder / name``, checked: ``name`` is a plain relative name and the path, symbolic
+    links followed, stays inside ``folder``.
+
+    The path itself need not exist; where it does (or a folder on the way does), links are
+    followed to where they lead.
+    """
+    check_name(name, where, subfolders=subfolders)
+    base = Path(folder)
+    path = base / name
+    real_base = base.resolve()
+    real = path.resolve()
+    if real != real_base and real_base not in real.parents:
+        raise UnsafeName(f"{where}: {_show(name)} leads out of {base} (through a symbolic link "
+                         f"to {real}) - only files inside the folder are read")
+    return path
+
+
+def check_id(value: object, where: str, kind: str = "scan id") -> str:
+    """``value`` if it has the shape of a Matterport3D id (:data:`ID_PATTERN`), else
+    :class:`UnsafeName` naming ``where`` and saying what is accepted.
+
+    >>> check_id("17DRP5sb8fy", "x: field 'scan'")
+    '17DRP5sb8fy'
+    >>> try:
+    ...     check_id("../etc", "R2R_train.json: entry 3: field 'scan'")
+    ... except UnsafeName as err:
+    ...     print(err)
+    R2R_train.json: entry 3: field 'scan': '../etc' is not a scan id - letters, digits, '_' and '-' (1 to 64), as Matterport3D's 17DRP5sb8fy
+    """
+    if isinstance(value, str) and _ID.fullmatch(value):
+        return value
+    raise UnsafeName(f"{where}: {_show(value)} is not a {kind} - {ID_SHAPE}")
