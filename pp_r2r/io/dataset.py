@@ -26,14 +26,16 @@ from pathlib import Path
 
 import orjson
 
-from pp_r2r.errors import ConnectivityError, InputError
+from pp_r2r.errors import ChecksumMismatch, ConnectivityError, InputError
 from pp_r2r.io.annotations import split_name
 from pp_r2r.io.connectivity import ConnectivityStore
-from pp_r2r.io.jsonio import parse_entries, read_bytes, read_entries
+from pp_r2r.io.jsonio import parse_entries, read_bytes, read_entries, sha256_bytes
+from pp_r2r.io.names import inside
 
 __all__ = [
     "MANIFEST",
     "TABLES",
+    "CONNECTIVITY_ENV",
     "Dataset",
     "SplitFile",
     "Split",
@@ -50,6 +52,9 @@ MANIFEST = "manifest.json"
 """The manifest's file name: a directory without one is not a finished dataset."""
 TABLES = "deletable_edges"
 """The folder of the deletable-edge tables."""
+CONNECTIVITY_ENV = "PP_R2R_CONNECTIVITY"
+"""An environment variable naming a connectivity folder to look in first (see
+:meth:`Dataset.connectivity`)."""
 
 
 def table_file(split_file: str) -> str:
@@ -71,13 +76,8 @@ class SplitFile:
     path: Path
     record: dict | None = None
     """The manifest's record of the split (``file``, ``sha256``, counts...), if there is one."""
-
-    @property
-    def table(self) -> Path | None:
-        """The split's deletable-edge table, for a split of a dataset."""
-        if self.record is None:
-            return None
-        return self.path.parent / table_file(self.path.name)
+    table: Path | None = None
+    """The split's deletable-edge table, for a split of a dataset."""
 
 
 @dataclass(frozen=True)
@@ -107,16 +107,21 @@ def read_manifest(path: Path) -> dict:
 class Dataset:
     """A finished dataset directory, read through its manifest.
 
-    Use :meth:`open`; ``manifest`` is the parsed ``manifest.json``.
+    Use :meth:`open`; ``manifest`` is the parsed ``manifest.json``. Every file name the
+    manifest gives is checked before it is used (:func:`pp_r2r.io.names.inside`: no name leads
+    out of the directory). With ``verify``, every split file and table is checked, as it is
+    read, to be the one the manifest lists: same size and SHA-256 (:class:`ChecksumMismatch`
+    otherwise, naming the file, both checksums and the remedy).
     """
 
-    def __init__(self, directory: Path, manifest: dict):
+    def __init__(self, directory: Path, manifest: dict, *, verify: bool = False):
         self.directory = directory
         self.manifest = manifest
+        self.verify = verify
 
     @classmethod
-    def open(cls, directory: str | os.PathLike) -> Dataset:
-        """The dataset at ``directory`` (``OUT/NAME/VERSION``).
+    def open(cls, directory: str | os.PathLike, *, verify: bool = False) -> Dataset:
+        """The dataset at ``directory`` (``OUT/NAME/VERSION``); see the class for ``verify``.
 
         Raises
         ------
@@ -138,7 +143,7 @@ class Dataset:
                 f"{directory}: not a dataset directory (no {MANIFEST}) - pass the "
                 "OUT/NAME/VERSION folder that pp-r2r build wrote, or a split file"
             )
-        return cls(directory, read_manifest(path))
+        return cls(directory, read_manifest(path), verify=verify)
 
     @property
     def manifest_path(self) -> Path:
@@ -162,9 +167,25 @@ class Dataset:
 
     @property
     def splits(self) -> list[SplitFile]:
-        """Every split the manifest lists, in its order."""
-        return [SplitFile(str(s.get("name")), self.directory / str(s.get("file")), s)
-                for s in self.manifest["splits"] if isinstance(s, dict)]
+        """Every split the manifest lists, in its order, its file name checked.
+
+        Raises :class:`~pp_r2r.io.names.UnsafeName` for a file name that would lead out of
+        the directory.
+        """
+        out = []
+        for i, s in enumerate(self.manifest["splits"]):
+            if not isinstance(s, dict):
+                continue
+            where = f"{self.manifest_path}: splits[{i}]: field"
+            path = inside(self.directory, s.get("file"), f"{where} 'file'")
+            table = s.get("deletable_edges")
+            if isinstance(table, dict):
+                table = inside(self.directory, table.get("file"),
+                               f"{where} 'deletable_edges.file'", subfolders=True)
+            else:
+                table = self.directory / table_file(path.name)
+            out.append(SplitFile(str(s.get("name")), path, s, table))
+        return out
 
     def split(self, name: str) -> SplitFile:
         """The split named ``name`` (its name or its file name).
@@ -182,11 +203,13 @@ class Dataset:
 
     def read_entries(self, split: str | SplitFile) -> list:
         """The entries of a split file (a JSON array or JSON Lines, maybe gzipped)."""
-        return read_entries(self._split(split).path)
+        split = self._split(split)
+        return parse_entries(self.read_bytes(split), split.path)
 
     def read_bytes(self, split: str | SplitFile) -> bytes:
-        """The (decompressed) bytes of a split file, unparsed."""
-        return read_bytes(self._split(split).path)[1]
+        """The (decompressed) bytes of a split file, unparsed, verified (see the class)."""
+        split = self._split(split)
+        return self._read(split.path, split.record, "splits")
 
     def parse(self, split: str | SplitFile, data: bytes) -> list:
         """The entries in ``data``, the bytes :meth:`read_bytes` gave for ``split``."""
@@ -194,22 +217,55 @@ class Dataset:
 
     def read_table(self, split: str | SplitFile) -> list:
         """The deletable-edge table of a split: one record per input path."""
-        return read_entries(self._split(split).table)
+        split = self._split(split)
+        record = split.record.get("deletable_edges") if split.record else None
+        return parse_entries(self._read(split.table, record, "deletable_edges"), split.table)
+
+    def _read(self, path: Path, record: dict | None, what: str) -> bytes:
+        """The file's (decompressed) bytes; with :attr:`verify`, its stored bytes checked
+        against the size and SHA-256 of ``record`` (a manifest record)."""
+        if path.exists() and not path.is_file():
+            raise InputError(f"{path}: not a regular file (a folder, a pipe or a device) - "
+                             f"the manifest lists it as a file; check the dataset with "
+                             f"pp-r2r validate {self.directory}")
+        raw, data = read_bytes(path)
+        if self.verify and isinstance(record, dict):
+            want, size = record.get("sha256"), record.get("num_bytes")
+            got = sha256_bytes(raw)
+            if got != want or len(raw) != size:
+                raise ChecksumMismatch(
+                    f"{path}: not the file the manifest lists (rule 'checksum': {len(raw)} bytes,"
+                    f" SHA-256 {got}; the manifest's {what} record says {size} bytes, SHA-256 "
+                    f"{want}) - the file changed after the build: check the dataset with "
+                    f"pp-r2r validate {self.directory}, or pass --no-verify to use it anyway"
+                )
+        return data
 
     def connectivity(self) -> Path | None:
         """The connectivity folder this dataset was built from, where it can be found.
 
-        A manifest records each connectivity file's SHA-256; a folder whose files have those
-        checksums is the one (the bundled demo sample's is found this way). ``None`` when none
-        is found: pass ``--connectivity``.
+        The manifest records each connectivity file's SHA-256 (``inputs.connectivity``) and the
+        folder the build read them from (``inputs.connectivity_folder``). The first of these
+        folders that holds every recorded file with its SHA-256 is the one:
+
+        1. the folder named by the environment variable :data:`CONNECTIVITY_ENV`;
+        2. the folder the build read;
+        3. the bundled demo sample's.
+
+        ``None`` when none does: pass ``--connectivity``.
         """
         from pp_r2r.io.demo import DEMO_DIR
 
-        recorded = (self.manifest.get("inputs") or {}).get("connectivity")
+        inputs = self.manifest.get("inputs") or {}
+        recorded = inputs.get("connectivity")
         if not isinstance(recorded, list) or not recorded:
             return None
-        demo = DEMO_DIR / "connectivity"
-        return demo if _holds(demo, recorded) else None
+        candidates = [os.environ.get(CONNECTIVITY_ENV), inputs.get("connectivity_folder"),
+                      DEMO_DIR / "connectivity"]
+        for folder in candidates:
+            if isinstance(folder, (str, Path)) and str(folder) and _holds(Path(folder), recorded):
+                return Path(folder)
+        return None
 
     def check_connectivity(self, store: ConnectivityStore) -> None:
         """Refuse a connectivity file of ``store`` that is not the one the build read.
@@ -244,13 +300,13 @@ def _holds(folder: Path, recorded: list) -> bool:
     return True
 
 
-def open_source(source: str | os.PathLike,
-                split: str | None = None) -> tuple[Dataset | None, list[SplitFile]]:
+def open_source(source: str | os.PathLike, split: str | None = None, *,
+                verify: bool = False) -> tuple[Dataset | None, list[SplitFile]]:
     """``(dataset or None, splits)`` of a dataset directory or of one split file.
 
     A directory gives every split of its manifest, or the one named ``split``; a split file
     gives itself (``split`` is then only its label), with the dataset around it when the
-    manifest next to it lists the file.
+    manifest next to it lists the file. ``verify`` is :class:`Dataset`'s.
 
     Raises
     ------
@@ -259,16 +315,16 @@ def open_source(source: str | os.PathLike,
     """
     path = Path(source)
     if path.is_dir():
-        ds = Dataset.open(path)
+        ds = Dataset.open(path, verify=verify)
         return ds, ds.splits if split is None else [ds.split(split)]
     if not path.exists():
         raise InputError(f"{path}: no such dataset directory or split file")
     ds = None
     if (path.parent / MANIFEST).is_file():
-        around = Dataset(path.parent, read_manifest(path.parent / MANIFEST))
+        around = Dataset(path.parent, read_manifest(path.parent / MANIFEST), verify=verify)
         for s in around.splits:
             if s.path.name == path.name:
-                return around, [SplitFile(split or s.name, path, s.record)]
+                return around, [SplitFile(split or s.name, path, s.record, s.table)]
     return ds, [SplitFile(split or split_name(path), path)]
 
 
