@@ -6,7 +6,7 @@ DATA   ?= ../shared/data
 OUT    ?= out
 SPLITS := train val_seen val_unseen test
 
-.PHONY: data install test bench demo-data clean
+.PHONY: data install test bench demo-data clean mattersim
 
 # The main job: the paper's setting (--radius none) and the default (--radius mean) from
 # $(DATA) when it holds the connectivity graphs and R2R splits, else the bundled demo sample.
@@ -34,6 +34,13 @@ $(VENV)/.installed: pyproject.toml
 
 test: install
 	$(BIN)/python -m pytest
+
+# The Matterport3D simulator's Python module (import MatterSim), built with rendering off from
+# its source into $(VENV), for the tests that run the agent codebases (tests/test_agents.py).
+# Needs the Debian/Ubuntu packages that tools/mattersim.sh names; about 15 s.
+MATTERSIM_SRC ?= ../shared/peers/Matterport3DSimulator
+mattersim: install
+	VENV=$(VENV) tools/mattersim.sh "$(MATTERSIM_SRC)"
 
 # Speed and memory of the build against the straightforward baseline and the I/O floor, and
 # the synthetic 10k/100k/1M scale series (see benchmarks/run.py); prints a table and records it

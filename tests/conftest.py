@@ -108,3 +108,16 @@ def real_data() -> Path:
             pytest.fail(f"CI needs the real data at {REAL_DATA}")
         pytest.skip(f"real data not found at {REAL_DATA}")
     return REAL_DATA
+
+
+@pytest.fixture(scope="session")
+def mattersim():
+    """The Matterport3D simulator's Python module (``make mattersim``): skipped when it is not
+    installed, except in CI, where it must be."""
+    try:
+        import MatterSim
+    except ImportError as err:
+        if os.environ.get("CI"):
+            pytest.fail(f"CI needs MatterSim (make mattersim): {err}")
+        pytest.skip(f"MatterSim is not installed (make mattersim builds it): {err}")
+    return MatterSim

@@ -1,0 +1,41 @@
+"""PP-R2R inside the agent codebases (EnvDrop, Recurrent-VLN-BERT, HAMT, DUET): the few calls
+that a 2-5 line patch of each needs (see ``docs/agents/``). Importing this needs neither torch
+nor the simulator.
+
+* :func:`deleted_edges`, :func:`is_blocked`: an item's deleted edges (both entry forms,
+  ``--deletions K`` included; a per-free item blocks nothing);
+* :func:`filter_candidates`: the candidates a codebase's ``make_candidate`` returned, less those
+  along a deleted edge (candidate dicts or MatterSim ``ViewPoint`` objects, each kept whole);
+* :class:`EpisodeGraphs`: per-episode ``distances(item)[a][b]`` and ``paths(item)[a][b]`` that
+  drop in for ``shortest_distances[scan]`` / ``shortest_paths[scan]``, and the teacher
+  (:meth:`EpisodeGraphs.teacher`: the PP-R2R path by step index, else a shortest path to the
+  goal on the episode's graph), and :class:`MoveCounter`, its step index where an environment
+  does not count steps;
+* :class:`PerturbedSimulator`, a MatterSim v0.2 simulator that blocks each batch slot's deleted
+  edges, and :mod:`pp_r2r.adapters.mattersim_v01`, the v0.1 API on a v0.2 build.
+
+>>> from pp_r2r import adapters
+>>> item = {"scan": "s", "path": ["a", "e", "b"],
+...         "perturbation": {"deleted_edge": ["a", "b"], "step": 0, "rejoin_index": 1,
+...                          "rejoin_node": "b", "detour": ["a", "e", "b"], "detour_length": 2}}
+>>> adapters.is_blocked(item, "b", "a"), adapters.filter_candidates(item, "a", [{"viewpointId": "b"}])
+(True, [])
+"""
+
+from pp_r2r.adapters.edges import candidate_viewpoint, deleted_edges, filter_candidates, is_blocked
+from pp_r2r.adapters.graphs import Distances, EpisodeGraphs, MoveCounter, Paths
+from pp_r2r.adapters.simulator import BlockedMoveError, PerturbedSimulator, SimulatorV01
+
+__all__ = [
+    "BlockedMoveError",
+    "Distances",
+    "EpisodeGraphs",
+    "MoveCounter",
+    "Paths",
+    "PerturbedSimulator",
+    "SimulatorV01",
+    "candidate_viewpoint",
+    "deleted_edges",
+    "filter_candidates",
+    "is_blocked",
+]

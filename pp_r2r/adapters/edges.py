@@ -1,0 +1,74 @@
+"""An episode's deleted edges, and the candidates an agent may be offered in it.
+
+An *item* is an R2R-family entry as the codebases load it (a PP-R2R entry, or one of the
+per-instruction copies EnvDrop, HAMT and DUET make of it: every field is kept). A PP-R2R item
+has a ``perturbation`` in either form (:func:`pp_r2r.core.entry.cuts_of`: one deleted edge,
+or ``K`` of them for a build with ``--deletions K``); its deleted edges are blocked in both
+directions for the whole episode. A plain R2R item (per-free) blocks nothing.
+
+>>> item = {"perturbation": {"steps": [0, 2], "deleted_edges": [["a", "b"], ["c", "d"]],
+...                          "nearest_alternatives": [1.0, 1.0], "detours": [],
+...                          "radius": None}}
+>>> deleted_edges(item), is_blocked(item, "d", "c"), is_blocked({"path": ["a", "b"]}, "a", "b")
+((('a', 'b'), ('c', 'd')), True, False)
+>>> cands = [{"viewpointId": "b", "idx": 1, "pointId": 13}, {"viewpointId": "x", "idx": 2,
+...          "pointId": 20}]
+>>> filter_candidates(item, "a", cands)
+[{'viewpointId': 'x', 'idx': 2, 'pointId': 20}]
+"""
+
+from __future__ import annotations
+
+from typing import Mapping, Sequence, TypeVar
+
+from pp_r2r.core.entry import cuts_of
+
+__all__ = ["deleted_edges", "is_blocked", "filter_candidates", "candidate_viewpoint"]
+
+C = TypeVar("C")
+
+
+def deleted_edges(item: Mapping) -> tuple[tuple[str, str], ...]:
+    """The deleted edges of ``item``, as the entry lists them; ``()`` for a per-free item.
+
+    Raises ``KeyError`` / ``TypeError`` / ``ValueError`` for a malformed ``perturbation``
+    (``pp-r2r validate`` says which part is wrong).
+    """
+    p = item.get("perturbation")
+    if p is None:
+        return ()
+    return cuts_of(p).deleted_edges
+
+
+def is_blocked(item: Mapping, a: str, b: str) -> bool:
+    """Whether the move ``a -> b`` runs along one of ``item``'s deleted edges (either way)."""
+    return a != b and any((a, b) == e or (b, a) == e for e in deleted_edges(item))
+
+
+def candidate_viewpoint(candidate) -> str:
+    """The viewpoint a candidate leads to: a dict's ``viewpointId`` (the candidate dicts of
+    EnvDrop, Recurrent-VLN-BERT, HAMT and DUET), else the ``viewpointId`` attribute (a
+    MatterSim ``ViewPoint`` of ``navigableLocations``)."""
+    if isinstance(candidate, Mapping):
+        return candidate["viewpointId"]
+    return candidate.viewpointId
+
+
+def filter_candidates(item: Mapping, viewpoint: str, candidates: Sequence[C]) -> list[C]:
+    """``candidates`` at ``viewpoint`` less those along a deleted edge of ``item``.
+
+    Each kept candidate is the same object, with all its fields: a candidate dict's ``idx``
+    and ``pointId`` index the simulator's unfiltered ``navigableLocations`` and its 36 views,
+    so the codebases' ``make_equiv_action`` works unchanged on the filtered list. A
+    ``navigableLocations`` list keeps its first element (the current viewpoint itself).
+
+    Filter the list a codebase's ``make_candidate`` *returns*, per episode: its
+    ``buffered_state_dict`` cache is keyed by scan and viewpoint and shared by every episode,
+    so a filter placed before the cache leaks one episode's deleted edges into the others.
+    """
+    edges = deleted_edges(item)
+    if not edges:
+        return list(candidates)
+    blocked = {b for a, b in edges if a == viewpoint} | {a for a, b in edges if b == viewpoint}
+    blocked.discard(viewpoint)
+    return [c for c in candidates if candidate_viewpoint(c) not in blocked]

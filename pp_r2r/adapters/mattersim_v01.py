@@ -1,0 +1,21 @@
+"""``import MatterSim`` for code written for MatterSim v0.1 (EnvDrop, Recurrent-VLN-BERT), on a
+v0.2 build: replace ``import MatterSim`` with::
+
+    from pp_r2r.adapters import mattersim_v01 as MatterSim
+
+``MatterSim.Simulator()`` is then a :class:`~pp_r2r.adapters.simulator.SimulatorV01` (the v0.1
+API: ``init()``, scalar ``newEpisode``/``makeAction``, one state from ``getState()``) around a
+v0.2 ``MatterSim.Simulator``; every other name is the real module's.
+"""
+
+from pp_r2r.adapters.simulator import SimulatorV01 as Simulator
+
+__all__ = ["Simulator"]
+
+
+def __getattr__(name: str):
+    if name.startswith("__"):
+        raise AttributeError(name)
+    import MatterSim
+
+    return getattr(MatterSim, name)

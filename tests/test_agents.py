@@ -1,0 +1,350 @@
+"""PP-R2R inside the real code of EnvDrop, Recurrent-VLN-BERT and HAMT, with the real simulator.
+
+Each codebase is copied from ``../shared/peers/`` to a temporary folder, its patch
+(``docs/agents/*.diff``) is applied with ``git apply``, its model modules are stubbed, and its
+own environment, teacher, ``make_equiv_action`` and evaluator run on the real MatterSim (built
+by ``make mattersim``) over PP-R2R val_unseen episodes of a few scans and the R2R episodes of
+the same paths, mixed in the same batches. At every step the offered candidates must be the
+navigable neighbours of the episode's graph (none missing, none extra); the teacher must never
+walk a deleted edge and must reach the goal; the codebase's evaluator must equal ``pp-r2r
+eval`` on the same trajectories (the teacher's, and a random walker's). The unpatched code
+(only made to run on a v0.2 build) must fail these checks.
+
+Each run is a subprocess (``python tests/test_agents.py CODEBASE WORK DATA OUT``): the
+codebases share module names (``env``, ``utils``, ``agent``), MatterSim's navigation graph is one
+per process, and the stubs must not leak into other tests.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import shutil
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PEERS = ROOT.parent / "shared" / "peers"
+CODEBASES = {
+    # name: (peers folder, source folder inside it, diff)
+    "envdrop": ("R2R-EnvDrop", "r2r_src", "envdrop.diff"),
+    "recurrent-vln-bert": ("Recurrent-VLN-BERT", "r2r_src", "recurrent-vln-bert.diff"),
+    "hamt": ("VLN-HAMT", "finetune_src", "hamt.diff"),
+}
+SCANS = ("8194nk5LbLH", "pLe4wQe7qrG")
+"""The two val_unseen scans with the fewest PP-R2R episodes (26 and 28 with --radius none)."""
+BATCH = 16
+STEP_LIMIT = 60
+FEATURE_SIZE = 8
+
+
+# ----------------------------------------------------------------------------------------------
+# The run inside a subprocess: the codebase's own code, step by step.
+
+def _install_mattersim_v01() -> None:
+    """Unpatched EnvDrop/VLN-BERT ``import MatterSim`` for the v0.1 API: give them the shim
+    (the only change made to the unpatched code, so that it runs on a v0.2 build)."""
+    import MatterSim as real
+
+    from pp_r2r.adapters import SimulatorV01
+
+    shim = types.ModuleType("MatterSim")
+    shim.Simulator = lambda: SimulatorV01(real.Simulator())
+    sys.modules["MatterSim"] = shim
+
+
+def _stub(*names: str) -> None:
+    for name in names:
+        sys.modules[name] = types.ModuleType(name)
+
+
+def _setup(codebase: str, work: Path, data: dict, patched: bool):
+    """Copy, patch and import the codebase; return ``(env, agent, evaluate, step)``."""
+    import numpy as np
+    import torch
+
+    torch.Tensor.cuda = lambda self, *a, **k: self  # no GPU: the tensors stay on the CPU
+    folder, src, diff = CODEBASES[codebase]
+    repo = work / folder
+    shutil.copytree(PEERS / folder, repo)
+    if patched:
+        subprocess.run(["git", "apply", str(ROOT / "docs" / "agents" / diff)], cwd=repo,
+                       check=True)
+    conn = Path(data["connectivity"])
+    os.chdir(repo)
+    sys.path.insert(0, str(repo / src))
+    sys.argv = ["train.py"]
+    split = "val_unseen"
+    if codebase in ("envdrop", "recurrent-vln-bert"):
+        (repo / "connectivity").symlink_to(conn)
+        # where each loads R2R_{split}.json from
+        folder = repo / ("tasks/R2R/data" if codebase == "envdrop" else "data")
+        folder.mkdir(parents=True, exist_ok=True)
+        shutil.copy(data["split"], folder / "R2R_val_unseen.json")
+        if not patched:
+            _install_mattersim_v01()
+        if codebase == "envdrop":
+            _stub("model")
+        else:
+            _stub("model_OSCAR", "model_PREVALENT")
+        import agent as agent_mod
+        import env as env_mod
+        import eval as eval_mod
+
+        features = {f"{s}_{v}": np.zeros((36, FEATURE_SIZE), np.float32)
+                    for s, vps in data["viewpoints"].items() for v in vps}
+        tok = _BertTokenizer() if codebase == "recurrent-vln-bert" else None
+        env = env_mod.R2RBatch(features if codebase == "envdrop" else None, batch_size=BATCH,
+                               splits=[split], tokenizer=tok)
+        agent = agent_mod.Seq2SeqAgent.__new__(agent_mod.Seq2SeqAgent)
+        agent.env = env
+        evaluation = eval_mod.Evaluation([split], None, None)
+        return env, agent, lambda preds: _score_r2r(evaluation, preds), lambda t: env._get_obs()
+    _stub("h5py", "jsonlines", "models.model_HAMT")
+    sys.modules["models.model_HAMT"].VLNBertCMT = sys.modules["models.model_HAMT"].Critic = None
+    from r2r.agent_cmt import Seq2SeqCMTAgent
+    from r2r.data_utils import construct_instrs
+    from r2r.env import R2RBatch
+
+    instr_data = construct_instrs(data["annotations"], "r2r", [split])
+    env = R2RBatch(_Features(), instr_data, str(conn), batch_size=BATCH, name="val_unseen")
+    agent = Seq2SeqCMTAgent.__new__(Seq2SeqCMTAgent)
+    agent.env, agent.args = env, types.SimpleNamespace(ignoreid=-100)
+    return env, agent, lambda preds: _score_hamt(env, preds), lambda t: env._get_obs(t=t)
+
+
+class _Features:
+    """HAMT's image feature store, without images."""
+
+    def get_image_feature(self, scan, viewpoint):
+        import numpy as np
+
+        return np.zeros((36, FEATURE_SIZE), np.float32)
+
+
+class _BertTokenizer:
+    """What Recurrent-VLN-BERT's R2RBatch asks of its BERT tokenizer."""
+
+    def tokenize(self, text):
+        return text.lower().split()
+
+    def convert_tokens_to_ids(self, tokens):
+        return [len(t) for t in tokens]
+
+
+def _score_r2r(evaluation, preds) -> dict:
+    """EnvDrop's / VLN-BERT's ``Evaluation.score``, per instruction."""
+    _, scores = evaluation.score(preds)
+    out = {}
+    ids = [p["instr_id"] for p in preds]
+    for k, iid in enumerate(ids):
+        ne, tl, sp = (scores[n][k] for n in ("nav_errors", "trajectory_lengths",
+                                             "shortest_lengths"))
+        out[iid] = {"nav_error": ne, "oracle_error": scores["oracle_errors"][k],
+                    "trajectory_length": tl, "spl": float(ne < 3.0) * sp / max(sp, tl, 0.01)}
+    return out
+
+
+def _score_hamt(env, preds) -> dict:
+    """HAMT's ``eval_metrics``, per instruction (its SPL is on the reference's length)."""
+    _, m = env.eval_metrics(preds)
+    names = {"nav_error": "nav_error", "oracle_error": "oracle_error",
+             "trajectory_lengths": "trajectory_length", "success": "success",
+             "spl": "spl_gt", "nDTW": "ndtw", "SDTW": "sdtw", "CLS": "cls"}
+    return {iid: {ours: float(m[theirs][k]) for theirs, ours in names.items()}
+            for k, iid in enumerate(m["instr_id"])}
+
+
+def _teacher_actions(agent, obs, ended) -> tuple[list[int], list[bool]]:
+    """The codebase's ``_teacher_action``, slot by slot (so that one slot's assertion does
+    not hide the others): ``-1`` for stop or ended, and which slots crashed."""
+    actions, crashed = [], []
+    for ob, done in zip(obs, ended):
+        try:
+            a = int(agent._teacher_action([ob], [done])[0])
+        except AssertionError:  # its teacher's target is not among the candidates
+            actions.append(-1)
+            crashed.append(True)
+            continue
+        actions.append(-1 if done or a < 0 or a == len(ob["candidate"]) else a)
+        crashed.append(False)
+    return actions, crashed
+
+
+def _random_actions(rng, obs, ended, t) -> list[int]:
+    return [-1 if done or (t > 0 and rng.random() < 0.2) else rng.randrange(len(ob["candidate"]))
+            for ob, done in zip(obs, ended)]
+
+
+def _run(codebase, env, agent, observe, policy: str) -> dict:
+    """Every episode of the split once, batch by batch; the checks and the trajectories."""
+    from pp_r2r.adapters import is_blocked
+    from pp_r2r.core.navigation import NavEnv
+    from pp_r2r.io.connectivity import ConnectivityStore
+
+    nav = NavEnv(ConnectivityStore("connectivity" if codebase != "hamt" else env.connectivity_dir))
+    rng = random.Random(7)
+    report = {"steps": 0, "missing": 0, "extra": 0, "teacher_crashes": 0,
+              "deleted_edge_moves": 0, "not_reached": 0, "trajectories": {}}
+    env.reset_epoch()
+    items = {x["instr_id"]: x for x in env.data}
+    while len(report["trajectories"]) < len(items):
+        obs = env.reset()
+        batch = list(env.batch)
+        traj = [{"path": [(ob["viewpoint"], ob["heading"], ob["elevation"])]} for ob in obs]
+        ended = [False] * len(obs)
+        for t in range(STEP_LIMIT):
+            for ob, item, done in zip(obs, batch, ended):
+                if done:
+                    continue
+                offered = {c["viewpointId"] for c in ob["candidate"]}
+                graph = set(nav.episode(item).neighbours(ob["viewpoint"]))
+                report["missing"] += len(graph - offered)
+                report["extra"] += len(offered - graph)
+                report["steps"] += 1
+            if policy == "teacher":
+                actions, crashed = _teacher_actions(agent, obs, ended)
+                report["teacher_crashes"] += sum(c and not d for c, d in zip(crashed, ended))
+            else:
+                actions = _random_actions(rng, obs, ended, t)
+            before = [ob["viewpoint"] for ob in obs]
+            if codebase == "hamt":
+                agent.make_equiv_action(actions, obs, traj)
+            else:
+                agent.make_equiv_action(actions, obs, None, traj)
+            obs = observe(t + 1)
+            for i, (a, ob, item) in enumerate(zip(before, obs, batch)):
+                report["deleted_edge_moves"] += is_blocked(item, a, ob["viewpoint"])
+                ended[i] = ended[i] or actions[i] == -1
+            if all(ended):
+                break
+        for item, ob, tr in zip(batch, obs, traj):
+            if item["instr_id"] in report["trajectories"]:
+                continue
+            if policy == "teacher" and ob["viewpoint"] != item["path"][-1]:
+                report["not_reached"] += 1
+            report["trajectories"][item["instr_id"]] = [list(s) for s in tr["path"]]
+    return report
+
+
+def harness(codebase: str, work: Path, data_file: Path, out: Path, patched: bool) -> None:
+    """The subprocess: run the codebase's code and write what it did to ``out``."""
+    data = json.loads(data_file.read_text())
+    sys.path.insert(0, str(ROOT))
+    env, agent, evaluate, observe = _setup(codebase, work, data, patched)
+    result = {}
+    for policy in ("teacher", "random"):
+        report = _run(codebase, env, agent, observe, policy)
+        preds = [{"instr_id": k, "trajectory": v} for k, v in report["trajectories"].items()]
+        report["scores"] = evaluate(preds)
+        result[policy] = report
+    out.write_text(json.dumps(result))
+
+
+# ----------------------------------------------------------------------------------------------
+# The tests.
+
+import pytest  # noqa: E402
+
+pytestmark = pytest.mark.realdata
+
+
+@pytest.fixture(scope="module")
+def agent_data(real_data, mattersim, tmp_path_factory):
+    """The real PP-R2R val_unseen (--radius none) of :data:`SCANS` and the R2R episodes of the
+    same paths in one split file, its ``_enc`` twin for HAMT, and the run's ``data.json``."""
+    from pp_r2r.build import build_dataset
+    from pp_r2r.io.annotations import parse_annotation_arg
+
+    tmp = tmp_path_factory.mktemp("agents")
+    r2r = real_data / "R2R" / "R2R_val_unseen.json"
+    ds = build_dataset(real_data / "connectivity", [parse_annotation_arg(str(r2r))], tmp / "out",
+                       radius="none").directory
+    pp = [e for e in json.loads((ds / "R2R_val_unseen.json").read_text()) if e["scan"] in SCANS]
+    free = [e for e in json.loads(r2r.read_text()) if e["scan"] in SCANS]
+    assert {e["original_path_id"] for e in pp} <= {e["path_id"] for e in free}
+    data = tmp / "data"
+    data.mkdir()
+    split = data / "R2R_val_unseen.json"
+    split.write_text(json.dumps(pp + free))
+    enc = [dict(e, instr_encodings=[[101, len(i), 102] for i in e["instructions"]])
+           for e in pp + free]
+    (data / "R2R_val_unseen_enc.json").write_text(json.dumps(enc))
+    conn = real_data / "connectivity"
+    viewpoints = {s: [x["image_id"] for x in json.loads((conn / f"{s}_connectivity.json")
+                                                         .read_text()) if x["included"]]
+                  for s in SCANS}
+    spec = tmp / "data.json"
+    spec.write_text(json.dumps({"connectivity": str(conn), "split": str(split),
+                                "annotations": str(data), "viewpoints": viewpoints}))
+    return {"spec": spec, "split": split, "connectivity": conn, "tmp": tmp,
+            "num_per_based": len(pp), "num_per_free": len(free)}
+
+
+_RUNS: dict = {}
+
+
+def _harness(agent_data, codebase: str, patched: bool) -> dict:
+    key = (codebase, patched)
+    if key not in _RUNS:
+        work = agent_data["tmp"] / f"{codebase}-{'patched' if patched else 'stock'}"
+        work.mkdir()
+        out = work / "result.json"
+        run = subprocess.run(
+            [sys.executable, __file__, codebase, str(work), str(agent_data["spec"]), str(out),
+             "patched" if patched else "stock"], capture_output=True, text=True)
+        if run.returncode:
+            pytest.fail(f"{codebase} ({'patched' if patched else 'stock'}) failed:\n"
+                        f"{run.stderr[-3000:]}")
+        _RUNS[key] = json.loads(out.read_text())
+    return _RUNS[key]
+
+
+def _eval_differences(agent_data, report: dict) -> list[str]:
+    """Where the codebase's evaluator and ``pp-r2r eval`` disagree on the same trajectories."""
+    from pp_r2r.evaluate import evaluate
+
+    preds = [{"instr_id": k, "trajectory": v} for k, v in report["trajectories"].items()]
+    ours = {r["instr_id"]: r for r in evaluate(agent_data["split"], results=preds,
+                                                connectivity=agent_data["connectivity"]).episodes}
+    out = []
+    for iid, theirs in sorted(report["scores"].items()):
+        for name, value in theirs.items():
+            if abs(float(ours[iid][name]) - value) > 1e-6:
+                out.append(f"{iid} {name}: theirs {value}, pp-r2r eval {ours[iid][name]}")
+    return out
+
+
+@pytest.mark.parametrize("codebase", sorted(CODEBASES))
+def test_patched_codebase_never_uses_a_deleted_edge(agent_data, codebase):
+    result = _harness(agent_data, codebase, patched=True)
+    for policy, report in result.items():
+        counts = {k: report[k] for k in ("missing", "extra", "deleted_edge_moves",
+                                         "teacher_crashes", "not_reached")}
+        assert counts == dict.fromkeys(counts, 0), policy
+        assert report["steps"] > len(report["trajectories"])
+        assert _eval_differences(agent_data, report) == [], policy
+    ids = {k.rsplit("_", 1)[0] for k in result["teacher"]["trajectories"]}
+    based = sum(int(i) >= 10**6 for i in ids)  # PP-R2R ids are disjoint from R2R's
+    assert (based, len(ids) - based) == (agent_data["num_per_based"], agent_data["num_per_free"])
+
+
+@pytest.mark.parametrize("codebase", sorted(CODEBASES))
+def test_stock_codebase_fails_the_same_checks(agent_data, codebase):
+    result = _harness(agent_data, codebase, patched=False)
+    teacher, walker = result["teacher"], result["random"]
+    assert teacher["extra"] > 0 and walker["extra"] > 0  # the deleted edges are offered
+    assert teacher["missing"] == 0
+    if codebase != "hamt":  # their shortest-path teacher walks the deleted edge
+        assert teacher["deleted_edge_moves"] > 0
+    assert walker["deleted_edge_moves"] > 0
+    # its evaluator measures on the scan's whole graph
+    assert _eval_differences(agent_data, walker) != []
+
+
+if __name__ == "__main__":
+    harness(sys.argv[1], Path(sys.argv[2]), Path(sys.argv[3]), Path(sys.argv[4]),
+            patched=sys.argv[5] == "patched")
