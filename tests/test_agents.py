@@ -270,8 +270,16 @@ def agent_data(real_data, mattersim, tmp_path_factory):
     data.mkdir()
     split = data / "R2R_val_unseen.json"
     split.write_text(json.dumps(pp + free))
-    enc = [dict(e, instr_encodings=[[101, len(i), 102] for i in e["instructions"]])
-           for e in pp + free]
+    # HAMT reads R2R_val_unseen_enc.json: the R2R file with its encodings (made up here: the
+    # models are stubs), and PP-R2R's made by `pp-r2r export --to r2r-enc` from it
+    from pp_r2r.export import export
+
+    base = [dict(e, instr_encodings=[[101, len(i), 102] for i in e["instructions"]])
+            for e in json.loads(r2r.read_text())]
+    (tmp / "R2R_val_unseen_enc.json").write_text(json.dumps(base))
+    export(ds, "r2r-enc", tmp / "enc", enc=[tmp / "R2R_val_unseen_enc.json"])
+    enc = [e for e in json.loads((tmp / "enc" / "R2R_val_unseen_enc.json").read_text())
+           if e["scan"] in SCANS] + [e for e in base if e["scan"] in SCANS]
     (data / "R2R_val_unseen_enc.json").write_text(json.dumps(enc))
     conn = real_data / "connectivity"
     viewpoints = {s: [x["image_id"] for x in json.loads((conn / f"{s}_connectivity.json")

@@ -2,7 +2,9 @@
 prints, and maps the library's errors to exit codes (see :mod:`pp_r2r.errors`)."""
 
 from pp_r2r.cli._common import cli, progress
-from pp_r2r.cli import build, download, evaluate, render, stats, train, validate  # noqa: F401
+from pp_r2r.cli import (  # noqa: F401
+    build, download, evaluate, export, render, stats, train, validate,
+)
 
 __all__ = ["cli", "progress", "main"]
 

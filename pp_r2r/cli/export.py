@@ -1,0 +1,52 @@
+"""Write a dataset in other codebases' files: ``pp-r2r export``."""
+
+from __future__ import annotations
+
+import click
+
+from pp_r2r.cli._common import cli
+from pp_r2r.errors import PPR2RError
+
+
+@cli.command("export")
+@click.argument("dataset", type=click.Path(file_okay=False))
+@click.option("--to", "to", required=True, type=click.Choice(["r2r-uno", "r2r-enc"]),
+              help="r2r-uno: R2R-UNO's block_{K}_edge_list.json; r2r-enc: the "
+                   "R2R_{split}_enc.json of HAMT and DUET (needs --enc).")
+@click.option("--out", required=True, type=click.Path(), help="Folder to write the files to.")
+@click.option("--split", "splits", multiple=True,
+              help="Only this split (repeatable) [default: every split of the dataset].")
+@click.option("--enc", multiple=True, type=click.Path(dir_okay=False, exists=True),
+              help="The codebase's R2R_{split}_enc.json (repeatable, one per split): the "
+                   "instr_encodings of each entry's original (r2r-enc).")
+@click.option("--force", is_flag=True, help="Replace files that exist.")
+@click.option("-q", "--quiet", is_flag=True, help="No summary on stderr.")
+def export_command(dataset, to, out, splits, enc, force, quiet):
+    """Write a PP-R2R dataset in the files another codebase reads.
+
+    r2r-uno writes R2R-UNO's block_{K}_edge_list.json ({scan: {R2R path_id:
+    [[deleted edges, path, original path, path], ...]}}), every split in one
+    file, so that its DUET fork runs PP-R2R unchanged. r2r-enc writes each
+    split's R2R_{split}_enc.json for HAMT and DUET: the PP-R2R entries with
+    the instr_encodings of their original R2R entry, read from the
+    codebase's own _enc file. See docs/agents/README.md.
+
+    \b
+    Example:
+        pp-r2r export out/pp_r2r/1.0.0 --to r2r-uno --out uno/
+        pp-r2r export out/pp_r2r/1.0.0 --to r2r-enc --out hamt/ \\
+            --enc datasets/R2R/annotations/R2R_val_unseen_enc.json
+    """
+    from pp_r2r.export import export
+
+    if enc and to != "r2r-enc":
+        raise click.UsageError("--enc goes with --to r2r-enc.")
+    if to == "r2r-enc" and not enc:
+        raise click.UsageError("Missing option '--enc' (needed with --to r2r-enc).")
+    try:
+        result = export(dataset, to, out, splits=splits, enc=enc, force=force)
+    except PPR2RError as err:
+        raise click.ClickException(str(err)) from err
+    if not quiet:
+        for path in result.files:
+            click.echo(f"wrote {path} ({result.counts[path.name]} entries)", err=True)
