@@ -1,0 +1,194 @@
+"""``pp_r2r.adapters`` on hand-drawn graphs: both entry forms, K >= 2, revisiting paths, and the
+cross-episode cache trap of the codebases' ``make_candidate``."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import networkx as nx
+import pytest
+
+from conftest import HOUSE, HOUSE_EDGES, write_scan
+from pp_r2r.adapters import (
+    EpisodeGraphs,
+    MoveCounter,
+    deleted_edges,
+    filter_candidates,
+    is_blocked,
+)
+
+# The house of the tests (unit grid, metres):
+#
+#   a --- b --- c --- d --- t
+#   |     |     |
+#   e --- f --- g
+#
+# (c, d) and (d, t) are bridges.
+
+
+def house() -> nx.Graph:
+    G = nx.Graph()
+    for name, (x, y) in HOUSE.items():
+        G.add_node(name, position=(float(x), float(y), 1.5))
+    for u, v in HOUSE_EDGES:
+        G.add_edge(u, v, weight=1.0)
+    return G
+
+
+ONE = {"scan": "house", "path_id": 1000000, "path": ["a", "e", "f", "b", "c", "d"],
+       "perturbation": {"step": 0, "deleted_edge": ["a", "b"], "rejoin_index": 1,
+                        "rejoin_node": "b", "detour": ["a", "e", "f", "b"], "detour_length": 3.0,
+                        "radius": None, "nearest_alternative": 1.0}}
+TWO = {"scan": "house", "path_id": 2000001, "path": ["a", "e", "f", "g", "c", "d"],
+       "perturbation": {"steps": [0, 1], "deleted_edges": [["a", "b"], ["b", "c"]],
+                        "nearest_alternatives": [1.0, 1.0], "radius": None, "policy": "rejoin",
+                        "detours": [{"step": 0, "rejoin_index": 2, "rejoin_node": "c",
+                                     "path": ["a", "e", "f", "g", "c"], "length": 4.0}]}}
+FREE = {"scan": "house", "path_id": 1, "path": ["a", "b", "c", "d"]}
+# A path that revisits b: with (b, c) deleted, from b it goes to f and back to b before
+# giving up on c (a rejoin detour that an agent backtracking would walk).
+LOOP = {"scan": "house", "path_id": 3000000, "path": ["a", "b", "f", "b", "f", "g", "c"],
+        "perturbation": {"step": 1, "deleted_edge": ["b", "c"], "rejoin_index": 2,
+                         "rejoin_node": "c", "detour": ["b", "f", "b", "f", "g", "c"],
+                         "detour_length": 5.0}}
+
+
+def test_deleted_edges_and_is_blocked_both_forms():
+    assert deleted_edges(ONE) == (("a", "b"),)
+    assert deleted_edges(TWO) == (("a", "b"), ("b", "c"))
+    assert deleted_edges(FREE) == ()
+    assert [is_blocked(TWO, *e) for e in [("a", "b"), ("b", "a"), ("c", "b"), ("c", "d")]] == \
+        [True, True, True, False]
+    assert not is_blocked(FREE, "a", "b") and not is_blocked(ONE, "a", "a")
+
+
+class ViewPoint:
+    """What filter_candidates reads of a MatterSim ViewPoint."""
+
+    def __init__(self, viewpointId):
+        self.viewpointId = viewpointId
+
+
+def test_filter_candidates_keeps_each_candidate_whole():
+    cands = [{"viewpointId": v, "idx": k + 1, "pointId": 12 + k} for k, v in enumerate("cfa")]
+    kept = filter_candidates(TWO, "b", cands)
+    assert kept == [cands[1]] and kept[0] is cands[1]  # idx and pointId unchanged
+    assert filter_candidates(FREE, "b", cands) == cands
+    nav = [ViewPoint(v) for v in "bacf"]  # navigableLocations: the viewpoint itself first
+    assert [v.viewpointId for v in filter_candidates(TWO, "b", nav)] == ["b", "f"]
+    assert filter_candidates(ONE, "c", cands) == cands  # no deleted edge at c
+
+
+def test_filter_after_the_scan_viewpoint_cache_is_exact():
+    """A ``make_candidate`` cache keyed by scan and viewpoint, shared by all episodes (as in
+    EnvDrop, VLN-BERT, HAMT and DUET): filtering inside it, before the cache, leaks one
+    episode's deleted edge into the next; filtering what it returns does not."""
+    G = house()
+
+    def make_candidate(cache, scan, vp, item=None):
+        key = f"{scan}_{vp}"
+        if key not in cache:
+            cands = [{"viewpointId": n} for n in G.adj[vp]]
+            cache[key] = filter_candidates(item, vp, cands) if item else cands
+        return cache[key]
+
+    inside, after = {}, {}
+    for item in (ONE, FREE, TWO, FREE):
+        leaked = {c["viewpointId"] for c in make_candidate(inside, "house", "b", item)}
+        exact = {c["viewpointId"] for c in
+                 filter_candidates(item, "b", make_candidate(after, "house", "b"))}
+        want = {n for n in G.adj["b"] if not is_blocked(item, "b", n)}
+        assert exact == want
+        if item is not ONE:
+            assert leaked != want  # the first episode's deletion of (a, b) stuck in the cache
+
+
+@pytest.fixture(params=["graphs", "folder"])
+def graphs(request, tmp_path):
+    if request.param == "graphs":
+        return EpisodeGraphs({"house": house()})
+    write_scan(tmp_path, "house", HOUSE, HOUSE_EDGES)
+    return EpisodeGraphs(tmp_path)
+
+
+def test_distances_and_paths_per_episode(graphs):
+    d1, d2, d0 = (graphs.distances(x) for x in (ONE, TWO, FREE))
+    assert (d0["a"]["b"], d1["a"]["b"], d2["a"]["b"]) == (1.0, 3.0, 3.0)
+    assert (d0["b"]["c"], d1["b"]["c"], d2["b"]["c"]) == (1.0, 1.0, 3.0)
+    assert d1["b"]["a"] == 3.0 and d2["a"]["c"] == 4.0
+    assert graphs.paths(ONE)["a"]["b"] == ["a", "e", "f", "b"]
+    assert graphs.paths(TWO)["a"]["c"] == ["a", "e", "f", "g", "c"]
+    assert graphs.paths(FREE)["a"]["c"] == ["a", "b", "c"]
+    assert sorted(d2["a"]) == sorted(HOUSE) and len(d2["a"]) == len(HOUSE)
+    assert dict(d1["d"])["t"] == 1.0 and d1["d"].get("zz") is None
+
+
+def test_views_raise_key_error_as_networkx_dicts_do(graphs):
+    G = house()
+    G.remove_edge("d", "t")  # a deleted bridge: t unreachable
+    nx_dist = dict(nx.all_pairs_dijkstra_path_length(G))
+    cut = {"scan": "house", "path": ["d", "t"], "perturbation": {
+        "step": 0, "deleted_edge": ["d", "t"], "rejoin_index": 1, "rejoin_node": "t",
+        "detour": ["d", "t"], "detour_length": 1.0}}
+    view = graphs.distances(cut)
+    for container, a, b in ((nx_dist, "a", "t"), (view, "a", "t"), (view, "zz", "a")):
+        with pytest.raises(KeyError):
+            container[a][b]
+    assert "t" not in view["a"] and "t" in nx_dist["t"] and "t" in view["t"]
+    with pytest.raises(KeyError):
+        graphs.paths(cut)["a"]["t"]
+    assert {k: view["a"][k] for k in view["a"]} == nx_dist["a"]
+
+
+def test_views_are_cached_per_scan_and_deleted_edges(graphs):
+    d1 = graphs.distances(ONE)
+    first = d1["a"]["b"], d1["b"]["c"]
+    d0, d2 = graphs.distances(FREE), graphs.distances(TWO)
+    # the cross-episode trap: another episode of the scan never changes this one's numbers
+    assert (d0["a"]["b"], d2["b"]["c"]) == (1.0, 3.0)
+    assert (d1["a"]["b"], d1["b"]["c"]) == first == (3.0, 1.0)
+    assert graphs.distances(dict(ONE, path_id=9)) is d1  # same scan, same deleted edge
+    swapped = dict(TWO, perturbation=dict(TWO["perturbation"],
+                                          deleted_edges=[["c", "b"], ["b", "a"]]))
+    assert graphs.distances(swapped) is d2
+    assert graphs.distances(FREE) is not d1
+
+
+def test_teacher_follows_the_path_by_step_index(graphs):
+    # path.index("b") would send the agent back to f at its second visit of b
+    path = LOOP["path"]
+    assert [graphs.teacher(LOOP, v, t) for t, v in enumerate(path)] == path[1:] + ["c"]
+    walk, vp = ["a"], "a"
+    for t in range(10):
+        nxt = graphs.teacher(LOOP, vp, t)
+        if nxt == vp:
+            break
+        assert not is_blocked(LOOP, vp, nxt)
+        walk.append(nxt)
+        vp = nxt
+    assert walk == path
+
+
+def test_teacher_off_the_path_takes_a_shortest_path_of_the_episode(graphs):
+    # at a, after a step off the path, in each form; never across a deleted edge
+    assert graphs.teacher(ONE, "a", t=3) == "e"
+    assert graphs.teacher(ONE, "a") == "e"  # step unknown
+    assert graphs.teacher(TWO, "b", t=1) == "f"  # b-c deleted too
+    assert graphs.teacher(FREE, "e", t=1) == "a"
+    assert graphs.teacher(ONE, "d", t=2) == "d"  # at the goal: stop
+    assert graphs.teacher(FREE, "b", t=1) == "c"  # on the path: its next viewpoint
+
+
+def test_move_counter_counts_moves_not_observations():
+    moves = MoveCounter(["a", "e"])
+    assert [moves(0, v) for v in "aabbab"] == [0, 0, 1, 1, 2, 3]
+    assert moves(1, "e") == 0
+
+
+def test_importing_adapters_needs_neither_torch_nor_mattersim():
+    code = ("import sys, pp_r2r.adapters, pp_r2r.adapters.mattersim_v01; "
+            "print(sorted(m for m in ('torch', 'MatterSim') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout == "[]\n"
