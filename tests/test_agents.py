@@ -56,12 +56,33 @@ def _install_mattersim_v01() -> None:
     sys.modules["MatterSim"] = shim
 
 
+def _filter_inside_the_cache(env_py: Path) -> None:
+    """The pitfall: the patch's candidate filter moved *inside* ``make_candidate``, before its
+    ``buffered_state_dict`` cache (keyed by scan and viewpoint, shared by every episode)."""
+    text = env_py.read_bytes().decode().replace("\r\n", "\n")
+    for old, new in (
+        ("            # PP-R2R: after make_candidate's cache (shared by every episode), never "
+         "inside it\n            candidate = adapters.filter_candidates(item, "
+         "state.location.viewpointId, candidate)\n", ""),
+        ("state.location.viewpointId, state.viewIndex)\n",
+         "state.location.viewpointId, state.viewIndex, item)\n"),
+        ("def make_candidate(self, feature, scanId, viewpointId, viewId):",
+         "def make_candidate(self, feature, scanId, viewpointId, viewId, item=None):"),
+        ("            candidate = list(adj_dict.values())\n",
+         "            candidate = adapters.filter_candidates(item, viewpointId, "
+         "list(adj_dict.values()))\n"),
+    ):
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    env_py.write_text(text)
+
+
 def _stub(*names: str) -> None:
     for name in names:
         sys.modules[name] = types.ModuleType(name)
 
 
-def _setup(codebase: str, work: Path, data: dict, patched: bool):
+def _setup(codebase: str, work: Path, data: dict, patched: bool, leaky: bool = False):
     """Copy, patch and import the codebase; return ``(env, agent, evaluate, step)``."""
     import numpy as np
     import torch
@@ -73,6 +94,8 @@ def _setup(codebase: str, work: Path, data: dict, patched: bool):
     if patched:
         subprocess.run(["git", "apply", str(ROOT / "docs" / "agents" / diff)], cwd=repo,
                        check=True)
+    if leaky:
+        _filter_inside_the_cache(repo / src / ("r2r/env.py" if codebase == "hamt" else "env.py"))
     conn = Path(data["connectivity"])
     os.chdir(repo)
     sys.path.insert(0, str(repo / src))
@@ -230,11 +253,13 @@ def _run(codebase, env, agent, observe, policy: str) -> dict:
     return report
 
 
-def harness(codebase: str, work: Path, data_file: Path, out: Path, patched: bool) -> None:
-    """The subprocess: run the codebase's code and write what it did to ``out``."""
+def harness(codebase: str, work: Path, data_file: Path, out: Path, mode: str) -> None:
+    """The subprocess: run the codebase's code (``mode``: ``patched``, ``stock`` or ``leaky``,
+    the patch with its filter inside the cache) and write what it did to ``out``."""
     data = json.loads(data_file.read_text())
     sys.path.insert(0, str(ROOT))
-    env, agent, evaluate, observe = _setup(codebase, work, data, patched)
+    env, agent, evaluate, observe = _setup(codebase, work, data, mode != "stock",
+                                           mode == "leaky")
     result = {}
     for policy in ("teacher", "random"):
         report = _run(codebase, env, agent, observe, policy)
@@ -295,18 +320,17 @@ def agent_data(real_data, mattersim, tmp_path_factory):
 _RUNS: dict = {}
 
 
-def _harness(agent_data, codebase: str, patched: bool) -> dict:
-    key = (codebase, patched)
+def _harness(agent_data, codebase: str, mode: str) -> dict:
+    key = (codebase, mode)
     if key not in _RUNS:
-        work = agent_data["tmp"] / f"{codebase}-{'patched' if patched else 'stock'}"
+        work = agent_data["tmp"] / f"{codebase}-{mode}"
         work.mkdir()
         out = work / "result.json"
-        run = subprocess.run(
-            [sys.executable, __file__, codebase, str(work), str(agent_data["spec"]), str(out),
-             "patched" if patched else "stock"], capture_output=True, text=True)
+        run = subprocess.run([sys.executable, __file__, codebase, str(work),
+                              str(agent_data["spec"]), str(out), mode],
+                             capture_output=True, text=True)
         if run.returncode:
-            pytest.fail(f"{codebase} ({'patched' if patched else 'stock'}) failed:\n"
-                        f"{run.stderr[-3000:]}")
+            pytest.fail(f"{codebase} ({mode}) failed:\n{run.stderr[-3000:]}")
         _RUNS[key] = json.loads(out.read_text())
     return _RUNS[key]
 
@@ -328,7 +352,7 @@ def _eval_differences(agent_data, report: dict) -> list[str]:
 
 @pytest.mark.parametrize("codebase", sorted(CODEBASES))
 def test_patched_codebase_never_uses_a_deleted_edge(agent_data, codebase):
-    result = _harness(agent_data, codebase, patched=True)
+    result = _harness(agent_data, codebase, "patched")
     for policy, report in result.items():
         counts = {k: report[k] for k in ("missing", "extra", "deleted_edge_moves",
                                          "teacher_crashes", "not_reached")}
@@ -342,7 +366,7 @@ def test_patched_codebase_never_uses_a_deleted_edge(agent_data, codebase):
 
 @pytest.mark.parametrize("codebase", sorted(CODEBASES))
 def test_stock_codebase_fails_the_same_checks(agent_data, codebase):
-    result = _harness(agent_data, codebase, patched=False)
+    result = _harness(agent_data, codebase, "stock")
     teacher, walker = result["teacher"], result["random"]
     assert teacher["extra"] > 0 and walker["extra"] > 0  # the deleted edges are offered
     assert teacher["missing"] == 0
@@ -353,6 +377,15 @@ def test_stock_codebase_fails_the_same_checks(agent_data, codebase):
     assert _eval_differences(agent_data, walker) != []
 
 
+
+def test_a_filter_inside_the_candidate_cache_leaks_across_episodes(agent_data):
+    """The pitfall docs/agents/README.md describes, on EnvDrop's real code: a neighbour one
+    episode deletes stays missing for every later episode at that viewpoint (and the teacher's
+    target may then not be among the candidates: its assertion fails), and a deleted edge is
+    offered wherever another episode filled the cache first."""
+    result = _harness(agent_data, "envdrop", "leaky")["teacher"]
+    assert result["missing"] > 0 and result["teacher_crashes"] > 0 and result["extra"] > 0
+
+
 if __name__ == "__main__":
-    harness(sys.argv[1], Path(sys.argv[2]), Path(sys.argv[3]), Path(sys.argv[4]),
-            patched=sys.argv[5] == "patched")
+    harness(sys.argv[1], Path(sys.argv[2]), Path(sys.argv[3]), Path(sys.argv[4]), sys.argv[5])
