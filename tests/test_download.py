@@ -1,7 +1,10 @@
 """pp-r2r download, against a local HTTP server on 127.0.0.1 serving copies of ../shared/data.
 
 No test contacts any other address: every download goes through ``--mirror`` (``mirror=``)
-pointing at the server that the ``server`` fixture starts and stops.
+pointing at the server that the ``server`` fixture starts and stops, at a folder on disk
+(``file:///``), or at a name that cannot resolve (``.invalid``, RFC 2606) or a port that
+refuses connections (tests/test_download_offline.py). The other modules of the download tests
+import :class:`MirrorServer`, :func:`run` and the fixtures from here.
 """
 
 from __future__ import annotations
@@ -17,26 +20,41 @@ from click.testing import CliRunner
 from pp_r2r import download as dl
 from pp_r2r.cli import cli
 from pp_r2r.errors import ChecksumMismatch, DownloadError, OutputError
+from pp_r2r.io.names import UnsafeName
 
 ALL_FILES = 95  # 90 connectivity files + scans.txt + 4 R2R splits
-REMEDY = (
-    "pass --mirror URL (a base URL serving connectivity/{scan}_connectivity.json and "
-    "R2R/R2R_{split}.json), or place the file by hand at %s (SHA-256 %s) and run again"
-)
+CHECKSUMS = Path(dl.__file__).parent.parent / "checksums"
+
+
+def remedy(to, *leads: str) -> str:
+    """The last line of every failure message."""
+    leads = leads or ("the address may have moved or serve another file",)
+    return (
+        f"What to do: {'; '.join(leads)}; or pass --mirror with a copy in the same layout "
+        "(a URL, or file:///PATH for a folder); or place the files by hand under "
+        f"{to} as listed (names, sizes and SHA-256 in {CHECKSUMS}) and run again."
+    )
 
 
 class MirrorServer:
     """A ThreadingHTTPServer on 127.0.0.1 serving ``root`` under ``/mirror/``.
 
     ``behaviour`` maps a relative path (``R2R/R2R_test.json``) to how it misbehaves:
-    ``404``, ``503-once``, ``corrupt`` (one byte changed), ``html`` (a web page instead),
-    ``stall`` (no answer at all) or ``stall-body`` (headers and half the body, then nothing).
-    ``requests`` lists the relative paths asked for, in order.
+    ``404``, ``503-once``, ``corrupt`` (one byte changed), ``html`` (a web page instead, of
+    unannounced length),
+    ``html-type`` (the file, labelled ``Content-Type: text/html``), ``stall`` (no answer at
+    all), ``stall-body`` (headers and half the body, then nothing), ``huge-length`` (announces
+    10 GB, then sends zeros), ``endless`` (zeros without a ``Content-Length``, until the client
+    hangs up), ``short`` (the first 100 bytes, announced as such), ``short-unannounced`` (the
+    same without ``Content-Length``), ``redirect:LOCATION`` (a 302 there) and
+    ``disposition:VALUE`` (the file, with that ``Content-Disposition``). ``extra`` maps paths
+    to bytes served as if in ``root``. ``requests`` lists the relative paths asked for.
     """
 
     def __init__(self, root: Path):
         self.root = root
         self.behaviour: dict[str, str] = {}
+        self.extra: dict[str, bytes] = {}
         self.requests: list[str] = []
         self.release = threading.Event()
         server = self
@@ -48,39 +66,75 @@ class MirrorServer:
             def do_GET(self):
                 rel = self.path.removeprefix("/mirror/")
                 server.requests.append(rel)
-                mode = server.behaviour.get(rel)
-                file = server.root / rel
-                if mode == "stall":
-                    server.release.wait()
-                    return
-                if mode == "404" or not self.path.startswith("/mirror/") or not file.is_file():
-                    self.send_error(404)
-                    return
-                if mode == "503-once":
-                    del server.behaviour[rel]
-                    self.send_error(503)
-                    return
-                body = file.read_bytes()
-                if mode == "corrupt":
-                    mid = len(body) // 2
-                    body = body[:mid] + bytes([body[mid] ^ 1]) + body[mid + 1 :]
-                elif mode == "html":
-                    body = b"<!DOCTYPE html><html><body>Moved</body></html>"
-                self.send_response(200)
-                self.send_header("Content-Length", str(len(body)))
-                self.end_headers()
-                if mode == "stall-body":
-                    self.wfile.write(body[: len(body) // 2])
-                    self.wfile.flush()
-                    server.release.wait()
-                    return
-                self.wfile.write(body)
+                try:
+                    server.answer(self, rel, server.behaviour.get(rel, ""))
+                except (BrokenPipeError, ConnectionResetError):
+                    pass  # the client hung up, as it should on a refused answer
 
         self.httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
         self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}/mirror"
         self.thread = threading.Thread(
             target=self.httpd.serve_forever, args=(0.05,), daemon=True
         )
+
+    def body(self, rel: str) -> bytes | None:
+        if rel in self.extra:
+            return self.extra[rel]
+        file = self.root / rel
+        return file.read_bytes() if file.is_file() else None
+
+    def answer(self, h, rel: str, mode: str) -> None:
+        mode, _, arg = mode.partition(":")
+        body = self.body(rel)
+        if mode == "stall":
+            self.release.wait()
+            return
+        if mode == "redirect":
+            h.send_response(302)
+            h.send_header("Location", arg)
+            h.send_header("Content-Length", "0")
+            h.end_headers()
+            return
+        if mode == "404" or not h.path.startswith("/mirror/") or body is None:
+            h.send_error(404)
+            return
+        if mode == "503-once":
+            del self.behaviour[rel]
+            h.send_error(503)
+            return
+        if mode in ("huge-length", "endless"):
+            self.stream_zeros(h, announce=mode == "huge-length")
+            return
+        if mode == "corrupt":
+            mid = len(body) // 2
+            body = body[:mid] + bytes([body[mid] ^ 1]) + body[mid + 1 :]
+        elif mode == "html":
+            body = b"<!DOCTYPE html><html><body>Moved</body></html>"
+        elif mode.startswith("short"):
+            body = body[:100]
+        h.send_response(200)
+        if mode not in ("short-unannounced", "html"):
+            h.send_header("Content-Length", str(len(body)))
+        if mode == "html-type":
+            h.send_header("Content-Type", "text/html; charset=utf-8")
+        if mode == "disposition":
+            h.send_header("Content-Disposition", arg)
+        h.end_headers()
+        if mode == "stall-body":
+            h.wfile.write(body[: len(body) // 2])
+            h.wfile.flush()
+            self.release.wait()
+            return
+        h.wfile.write(body)
+
+    def stream_zeros(self, h, announce: bool) -> None:
+        h.send_response(200)
+        if announce:
+            h.send_header("Content-Length", str(10**10))
+        h.end_headers()
+        chunk = bytes(1 << 16)
+        while not self.release.is_set():
+            h.wfile.write(chunk)
 
     def __enter__(self):
         self.thread.start()
@@ -112,8 +166,13 @@ def run(*args):
     return CliRunner().invoke(cli, ["download", *map(str, args)])
 
 
-def all_paths() -> list[str]:
-    return sorted(f.path for f in dl.remote_files())
+def all_paths(datasets=dl.DEFAULT_DATASETS) -> list[str]:
+    return sorted(f.path for f in dl.remote_files(datasets))
+
+
+def tree(directory: Path) -> list[str]:
+    """Everything under ``directory`` (files, folders, hidden ones), relative, sorted."""
+    return sorted(str(p.relative_to(directory)) for p in directory.rglob("*"))
 
 
 def leftovers(directory: Path) -> list[str]:
@@ -122,22 +181,27 @@ def leftovers(directory: Path) -> list[str]:
 
 
 def sha(name: str) -> str:
-    return next(f.sha256 for f in dl.remote_files() if f.path == name)
+    return next(f.sha256 for f in dl.remote_files(["connectivity", "r2r", "ndh"]) if f.path == name)
 
 
 # --- what ships with the package ---
 
 
-def test_shipped_checksums_are_those_of_the_known_good_files(real_data):
-    for dataset, (_, listing) in dl.DATASETS.items():
-        assert dl.load_checksums(dataset) == dl.parse_checksums(
-            (real_data / listing).read_text()
-        ), listing
+@pytest.mark.parametrize("dataset", sorted(dl.DATASETS))
+def test_shipped_checksums_and_sizes_are_those_of_the_known_good_files(real_data, dataset):
+    listing = dl.DATASETS[dataset].listing
+    sums = dl.load_checksums(dataset)
+    assert sums == dl.parse_checksums((real_data / f"{listing}.sha256").read_text())
+    folder = real_data / dl.DATASETS[dataset].folder
+    assert dl.load_sizes(dataset) == {name: (folder / name).stat().st_size for name in sums}
+    for name in sums:  # the shipped lists are those of the files themselves
+        assert hashlib.sha256((folder / name).read_bytes()).hexdigest() == sums[name], name
 
 
 def test_remote_files_default_addresses():
     files = dl.remote_files()
     assert len(files) == ALL_FILES
+    assert all(f.verified and f.size > 0 and f.folder is None for f in files)
     conn = [f for f in files if f.dataset == "connectivity"]
     assert len(conn) == 91
     assert all(
@@ -158,9 +222,30 @@ def test_remote_files_default_addresses():
     }
 
 
-def test_parse_checksums_rejects_a_bad_line():
+def test_parse_checksums_rejects_a_bad_line_and_a_name_that_leaves_its_folder():
     with pytest.raises(ValueError, match=r"^x.sha256: line 2: not a 'SHA256  NAME' line"):
         dl.parse_checksums("0" * 64 + "  a.json\nnot a checksum\n", "x.sha256")
+    with pytest.raises(ValueError, match=r"^x.size: line 1: not a 'BYTES  NAME' line"):
+        dl.parse_sizes("12 kB  a.json\n", "x.size")
+    with pytest.raises(UnsafeName, match=r"^x.sha256: line 1: '../a.json' has a '..' part"):
+        dl.parse_checksums("0" * 64 + "  ../a.json\n", "x.sha256")
+
+
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        ("ftp://127.0.0.1/x", "'ftp://127.0.0.1/x' is not an http://, https:// or file:/// URL"),
+        ("lab.example.org/x", "'lab.example.org/x' is not an http://, https:// or file:/// URL"),
+        ("http:///x", "'http:///x' is not an http://, https:// or file:/// URL"),
+        ("file://server/srv/x",
+         "'file://server/srv/x' is not a folder on this machine: write file:///ABSOLUTE/PATH"),
+        ("file:data", "'file:data' is not a folder on this machine: write file:///ABSOLUTE/PATH"),
+    ],
+)
+def test_parse_mirror_refuses(value, message):
+    with pytest.raises(ValueError) as info:
+        dl.parse_mirror(value)
+    assert str(info.value) == message
 
 
 # --- the acceptance cases, through the CLI ---
@@ -191,9 +276,11 @@ def test_resumed_download_fetches_only_what_is_missing_or_bad(server, real_data,
     server.behaviour.update(dict.fromkeys(missing, "404"))
     first = run("r2r", "connectivity", "--to", to, "--mirror", server.url)
     assert first.exit_code == 1
-    assert first.stderr.startswith(
+    assert first.stderr == (
         f"{to}: 92 fetched, 0 skipped (already verified), 3 failed\n"
         f"Error: 3 of 95 files not downloaded into {to}:\n"
+        + "".join(f"  {rel}: {server.url}/{rel} answered 404 Not Found\n" for rel in missing)
+        + remedy(to) + "\n"
     )
     assert not any((to / rel).exists() for rel in missing)
     damaged = to / "R2R/R2R_val_seen.json"
@@ -227,26 +314,22 @@ def test_corrupted_file_is_a_checksum_error_and_not_kept(server, real_data, tmp_
         f"{to}: 3 fetched, 0 skipped (already verified), 1 failed\n"
         f"Error: 1 of 4 files not downloaded into {to}:\n"
         f"  R2R/R2R_val_seen.json: {server.url}/R2R/R2R_val_seen.json sent a file with "
-        f"SHA-256 {got}, expected {want}; not kept - the address may have moved or serve "
-        f"another version: " + REMEDY % (dest, want) + "\n"
+        f"SHA-256 {got}, expected {want}\n" + remedy(to) + "\n"
     )
     assert not dest.exists()
-    assert sorted(p.name for p in (to / "R2R").iterdir()) == [
-        "R2R_test.json", "R2R_train.json", "R2R_val_unseen.json",
-    ]
-    assert not (to / "connectivity").exists()
+    assert tree(to) == ["R2R", "R2R/R2R_test.json", "R2R/R2R_train.json",
+                        "R2R/R2R_val_unseen.json"]
 
 
-def test_404_names_the_url_the_mirror_option_and_the_place_by_hand(server, tmp_path):
+def test_404_names_the_url_and_what_to_do(server, tmp_path):
     to = tmp_path / "data"
     server.behaviour["R2R/R2R_test.json"] = "404"
     result = run("r2r", "--to", to, "--mirror", server.url + "/", "--quiet")
     assert result.exit_code == 1
-    dest = to / "R2R" / "R2R_test.json"
     assert result.stderr == (
         f"Error: 1 of 4 files not downloaded into {to}:\n"
-        f"  R2R/R2R_test.json: {server.url}/R2R/R2R_test.json answered 404 Not Found - "
-        f"the address may have moved: " + REMEDY % (dest, sha("R2R/R2R_test.json")) + "\n"
+        f"  R2R/R2R_test.json: {server.url}/R2R/R2R_test.json answered 404 Not Found\n"
+        + remedy(to) + "\n"
     )
     assert server.requests.count("R2R/R2R_test.json") == 1  # a 404 is not retried
     assert result.stdout == ""
@@ -258,40 +341,87 @@ def test_stalling_server_times_out_with_a_clear_message(server, tmp_path, mode):
     server.behaviour["R2R/R2R_test.json"] = mode
     result = run("r2r", "--to", to, "--mirror", server.url, "--timeout", "0.3", "--retries", "0")
     assert result.exit_code == 1
-    dest = to / "R2R" / "R2R_test.json"
     assert result.stderr == (
         f"{to}: 3 fetched, 0 skipped (already verified), 1 failed\n"
         f"Error: 1 of 4 files not downloaded into {to}:\n"
         f"  R2R/R2R_test.json: no answer from {server.url}/R2R/R2R_test.json within 0.3 s "
-        "(1 try) - check the network or pass a larger --timeout; if the address is down or "
-        "has moved, " + REMEDY % (dest, sha("R2R/R2R_test.json")) + "\n"
+        "(1 try)\n" + remedy(to, "try again later or pass a larger --timeout") + "\n"
     )
-    assert not dest.exists()
+    assert not (to / "R2R" / "R2R_test.json").exists()
     assert leftovers(to) == []  # the half-received file is not kept under any name
+
+
+def test_a_redirect_within_the_scheme_is_followed(server, real_data, tmp_path):
+    """A mirror may move its files (Dropbox's addresses redirect too): the hop is checked and
+    followed, and the file lands where the checksum list puts it, not at the new name."""
+    server.behaviour["R2R/R2R_val_seen.json"] = "redirect:/mirror/moved/val_seen.json"
+    server.extra["moved/val_seen.json"] = (real_data / "R2R/R2R_val_seen.json").read_bytes()
+    result = run("r2r", "--to", tmp_path, "--mirror", server.url, "-q")
+    assert result.exit_code == 0, result.stderr
+    assert "moved/val_seen.json" in server.requests
+    assert tree(tmp_path) == ["R2R", "R2R/R2R_test.json", "R2R/R2R_train.json",
+                              "R2R/R2R_val_seen.json", "R2R/R2R_val_unseen.json"]
+
+
+def test_progress_bar_on_a_terminal_only(server, tmp_path, monkeypatch):
+    monkeypatch.setattr("pp_r2r.cli.download._is_terminal", lambda: True)
+    shown = run("r2r", "--to", tmp_path / "a", "--mirror", server.url)
+    assert shown.exit_code == 0, shown.stderr
+    bar, summary = shown.stderr.rsplit("\r", 1)[0], shown.stderr.splitlines()[-1]
+    assert bar.startswith("\rdownloading 4 files:   0%|          | 0.00/5.55M [")  # bytes, total
+    assert summary.endswith(f"{tmp_path / 'a'}: 4 fetched, 0 skipped (already verified), 0 failed")
+    quiet = run("r2r", "--to", tmp_path / "b", "--mirror", server.url, "-q")
+    assert (quiet.exit_code, quiet.stderr) == (0, "")
 
 
 # --- library behaviour ---
 
 
-def test_interrupted_download_resumes(server, real_data, tmp_path):
+class Recorder(dl.Progress):
+    """Records what download_data reports; raises KeyboardInterrupt after ``stop`` bytes."""
+
+    def __init__(self, stop: int | None = None):
+        self.started, self.updates, self.finished, self.stop = None, [], False, stop
+
+    def start(self, files, total_bytes):
+        self.started = (files, total_bytes)
+
+    def update(self, nbytes):
+        self.updates.append(nbytes)
+        if self.stop is not None and sum(self.updates) > self.stop:
+            raise KeyboardInterrupt
+
+    def finish(self):
+        self.finished = True
+
+
+def test_progress_counts_every_byte_once(server, real_data, tmp_path):
+    server.behaviour["R2R/R2R_val_unseen.json"] = "stall-body"  # half of it, then a retry
+    server.behaviour["R2R/R2R_test.json"] = "404"
+    sizes = dl.load_sizes("r2r")
+    progress = Recorder()
+    with pytest.raises(DownloadError):
+        dl.download_data(tmp_path, ["r2r"], mirror=server.url, timeout=0.3, retries=1,
+                         backoff=0, progress=progress)
+    assert progress.started == (4, sum(sizes.values()))
+    assert sum(progress.updates) == sum(sizes.values())  # failed files count their size too
+    assert min(progress.updates) < 0  # the half of the failed try, taken back
+    assert progress.finished
+
+
+def test_interrupted_download_resumes_and_leaves_nothing_behind(server, real_data, tmp_path):
     to = tmp_path / "data"
-
-    def interrupt_after_ten(files, label):
-        for n, f in enumerate(files):
-            if n == 10:
-                raise KeyboardInterrupt
-            yield f
-
-    with pytest.raises(KeyboardInterrupt):
-        dl.download_data(to, mirror=server.url, progress=interrupt_after_ten)
-    assert len(server.requests) == 10
+    first = dl.load_sizes("r2r")["R2R_test.json"]
+    with pytest.raises(KeyboardInterrupt):  # in the middle of the second file
+        dl.download_data(to, ["r2r"], mirror=server.url, progress=Recorder(first + 70000))
+    assert tree(to) == ["R2R", "R2R/R2R_test.json"]  # no partial file under any name
+    with pytest.raises(KeyboardInterrupt):  # in the middle of the first file: nothing at all
+        dl.download_data(tmp_path / "other", ["connectivity"], mirror=server.url,
+                         progress=Recorder(1000))
+    assert not (tmp_path / "other").exists()
     server.requests.clear()
-    labels = []
-    report = dl.download_data(
-        to, mirror=server.url, progress=lambda it, label: labels.append(label) or it
-    )
-    assert labels == ["downloading"]
-    assert (len(report.fetched), len(report.skipped), report.failed) == (85, 10, [])
+    report = dl.download_data(to, mirror=server.url)
+    assert (len(report.fetched), len(report.skipped), report.failed) == (94, 1, [])
     assert sorted(server.requests) == sorted(f.path for f in report.fetched)
     assert leftovers(to) == []
 
@@ -309,17 +439,16 @@ def test_transient_errors_are_retried(server, tmp_path):
     assert server.requests.count("R2R/R2R_test.json") == 2
     [(remote, err)] = report.failed
     assert remote.path == "R2R/R2R_test.json"
-    assert type(err) is DownloadError
-    assert "within 0.3 s (2 tries)" in str(err)
+    assert type(err) is dl.Unanswered
+    assert str(err).endswith("within 0.3 s (2 tries)")
 
 
-def test_web_page_instead_of_the_file_is_named(server, tmp_path):
-    server.behaviour["R2R/R2R_train.json"] = "html"
+def test_corrupt_file_is_a_checksum_mismatch(server, tmp_path):
+    server.behaviour["R2R/R2R_train.json"] = "corrupt"
     with pytest.raises(DownloadError) as info:
         dl.download_data(tmp_path, ["r2r"], mirror=server.url, backoff=0)
     [(remote, err)] = info.value.report.failed
-    assert isinstance(err, ChecksumMismatch)
-    assert "(it looks like an HTML page, not the file)" in str(err)
+    assert type(err) is ChecksumMismatch
     assert not (tmp_path / "R2R" / "R2R_train.json").exists()
 
 
@@ -332,6 +461,14 @@ def test_file_placed_by_hand_is_verified_and_skipped(server, real_data, tmp_path
     assert sorted(server.requests) == ["R2R/R2R_val_seen.json", "R2R/R2R_val_unseen.json"]
 
 
+def test_fetch_file_alone(server, real_data, tmp_path):
+    [remote] = [f for f in dl.remote_files(["r2r"], mirror=server.url)
+                if f.path == "R2R/R2R_val_seen.json"]
+    outcome = dl.fetch_file(remote, tmp_path)
+    assert (outcome.fetched, outcome.size, outcome.sha256) == (True, remote.size, remote.sha256)
+    assert dl.fetch_file(remote, tmp_path).fetched is False
+
+
 # --- usage errors ---
 
 
@@ -339,10 +476,14 @@ def test_file_placed_by_hand_is_verified_and_skipped(server, real_data, tmp_path
     "args, message",
     [
         (["--mirror", "ftp://127.0.0.1/x"],
-         "Invalid value for '--mirror': 'ftp://127.0.0.1/x' is not an http:// or https:// URL"),
+         "Invalid value for '--mirror': 'ftp://127.0.0.1/x' is not an http://, https:// or "
+         "file:/// URL"),
+        (["--mirror", "file:///nonexistent/vln-data"],
+         "Invalid value for '--mirror': 'file:///nonexistent/vln-data': there is no folder "
+         "/nonexistent/vln-data"),
         (["--timeout", "0"], "Invalid value for '--timeout': 0.0 is not in the range x>0."),
-        (["scans"], "Invalid value for '[connectivity] [r2r]': 'scans' is not one of "
-                    "'connectivity', 'r2r'."),
+        (["scans"], "Invalid value for '[connectivity] [r2r] [ndh]': 'scans' is not one of "
+                    "'connectivity', 'r2r', 'ndh'."),
     ],
 )
 def test_usage_errors_exit_2(args, message, tmp_path):
@@ -354,5 +495,16 @@ def test_usage_errors_exit_2(args, message, tmp_path):
 
 def test_target_that_cannot_be_a_folder(tmp_path):
     (tmp_path / "data").write_text("a file")
-    with pytest.raises(OutputError, match=rf"^cannot create {tmp_path / 'data'}: "):
+    with pytest.raises(OutputError, match=rf"^cannot create {tmp_path / 'data'}: it is a file"):
         dl.download_data(tmp_path / "data", mirror="http://127.0.0.1:9/unused")
+
+
+def test_missing_mirror_folder_from_python(tmp_path):
+    with pytest.raises(DownloadError) as info:
+        dl.download_data(tmp_path / "to", mirror=(tmp_path / "none").as_uri())
+    assert str(info.value) == (
+        f"the mirror folder {tmp_path / 'none'} is not there (--mirror "
+        f"{(tmp_path / 'none').as_uri()}) - pass file:///PATH of a folder holding "
+        "connectivity/, R2R/ or NDH/"
+    )
+    assert list(tmp_path.iterdir()) == []

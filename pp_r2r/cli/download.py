@@ -2,26 +2,63 @@
 
 from __future__ import annotations
 
+import sys
+
 import click
 
-from pp_r2r.cli._common import cli, progress
+from pp_r2r.cli._common import cli
 from pp_r2r.errors import PPR2RError
 
 
 def _mirror(ctx, param, value):
-    import re
+    if value is None:
+        return None
+    from pp_r2r.download import parse_mirror
 
-    if value is not None and not re.match(r"https?://[^/\s]+", value):
-        raise click.BadParameter(f"{value!r} is not an http:// or https:// URL")
+    try:
+        mirror = parse_mirror(value)
+    except ValueError as err:
+        raise click.BadParameter(str(err)) from None
+    if mirror.folder is not None and not mirror.folder.is_dir():
+        raise click.BadParameter(f"{value!r}: there is no folder {mirror.folder}")
     return value
+
+
+def _is_terminal() -> bool:
+    return sys.stderr.isatty()
+
+
+def _bar(enabled: bool):
+    """A bar of the bytes on stderr when ``enabled`` and stderr is a terminal, else nothing."""
+    from pp_r2r.download import Progress
+
+    if not (enabled and _is_terminal()):
+        return Progress()
+
+    class Bar(Progress):
+        def start(self, files, total_bytes):
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total_bytes, desc=f"downloading {files} files", unit="B",
+                            unit_scale=True, unit_divisor=1024, file=sys.stderr, leave=False)
+
+        def update(self, nbytes):
+            if self.bar.n + nbytes > self.bar.total:  # a file of unknown size
+                self.bar.total = self.bar.n + nbytes
+            self.bar.update(nbytes)
+
+        def finish(self):
+            self.bar.close()
+
+    return Bar()
 
 
 @cli.command("download")
 @click.argument(
     "datasets",
     nargs=-1,
-    type=click.Choice(["connectivity", "r2r"], case_sensitive=False),
-    metavar="[connectivity] [r2r]",
+    type=click.Choice(["connectivity", "r2r", "ndh"], case_sensitive=False),
+    metavar="[connectivity] [r2r] [ndh]",
 )
 @click.option(
     "--to",
@@ -29,21 +66,23 @@ def _mirror(ctx, param, value):
     default="data",
     show_default=True,
     type=click.Path(file_okay=False),
-    help="Target folder; gets connectivity/ and R2R/.",
+    help="Target folder; gets connectivity/, R2R/ and NDH/.",
 )
 @click.option(
     "--mirror",
     metavar="URL",
     callback=_mirror,
-    help="Base URL serving connectivity/... and R2R/... in the same layout, "
-    "used instead of the original addresses.",
+    help="A copy in the same layout (URL/connectivity/..., URL/R2R/..., URL/NDH/...), used "
+    "instead of the original addresses: an http:// or https:// base URL, or file:///PATH "
+    "for a folder on this machine.",
 )
 @click.option(
     "--timeout",
     default=30.0,
     show_default=True,
     type=click.FloatRange(min=0, min_open=True),
-    help="Seconds to wait for the server before a try counts as failed.",
+    help="Seconds to wait for each answer before a try counts as failed (connecting: at "
+    "most 10).",
 )
 @click.option(
     "--retries",
@@ -52,23 +91,37 @@ def _mirror(ctx, param, value):
     type=click.IntRange(min=0),
     help="Further tries per file after a timeout, a dropped connection or a 5xx answer.",
 )
-@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
-def download_command(datasets, to, mirror, timeout, retries, quiet):
-    """Fetch the connectivity graphs and R2R splits, verified by SHA-256.
+@click.option(
+    "--unverified",
+    is_flag=True,
+    help="Also fetch the files whose SHA-256 is not known (NDH train and test), reported as "
+    "unverified with the SHA-256 received.",
+)
+@click.option(
+    "-q", "--quiet", is_flag=True,
+    help="No progress bar and no summary (the notes on unverified files remain).",
+)
+def download_command(datasets, to, mirror, timeout, retries, unverified, quiet):
+    """Fetch the connectivity graphs, R2R and NDH splits, verified by SHA-256.
 
     Fetches the 90 Matterport3D connectivity files (and scans.txt) from the
-    simulator repository at a pinned commit, and the four R2R splits from the
-    addresses the R2R authors publish, into TO/connectivity and TO/R2R: the
-    layout that build reads. Every file is checked against the SHA-256 list
-    shipped with pp-r2r and kept only if it matches; files already present and
-    verified are skipped, so running again resumes. With no argument, both sets
-    are fetched. If an address has moved, pass --mirror, or place the file by
-    hand where the error message says and run again.
+    simulator repository at a pinned commit and the four R2R splits from the
+    addresses the R2R authors publish (both by default), and with `ndh` CVDN's
+    NDH splits, into TO/connectivity, TO/R2R and TO/NDH: the layout that build
+    reads. Every file must have the size and SHA-256 shipped with pp-r2r and is
+    kept only if it does; files already present and verified are skipped, so
+    running again resumes. NDH train and test have no known SHA-256: they are
+    fetched only with --unverified. A host that cannot be reached is not asked
+    again: without a network, the command stops in seconds and says what to
+    do: pass --mirror (a copy on a server or on disk), or place the files by
+    hand where the message says and run again.
 
     \b
     Example:
         pp-r2r download --to data
-        pp-r2r download r2r --mirror https://example.org/vln-data
+        pp-r2r download r2r --mirror https://lab.example.org/vln-data
+        pp-r2r download --mirror file:///srv/vln-data --to data
+        pp-r2r download ndh --unverified --to data
         pp-r2r build --connectivity data/connectivity data/R2R/R2R_*.json
     """
     from pp_r2r.download import download_data
@@ -81,14 +134,22 @@ def download_command(datasets, to, mirror, timeout, retries, quiet):
             mirror=mirror,
             timeout=timeout,
             retries=retries,
-            progress=lambda it, label: progress(it, label, not quiet),
+            unverified=unverified,
+            progress=_bar(not quiet),
         )
     except DownloadError as err:
-        if not quiet and err.report is not None:
-            click.echo(err.report.summary(), err=True)
+        if err.report is not None:
+            _tell(err.report, quiet)
         raise click.ClickException(str(err)) from err
     except PPR2RError as err:
         raise click.ClickException(str(err)) from err
+    _tell(report, quiet)
+    click.echo(str(report.directory))
+
+
+def _tell(report, quiet: bool) -> None:
+    """The summary (unless ``quiet``) and the notes on unverified files (always) on stderr."""
     if not quiet:
         click.echo(report.summary(), err=True)
-    click.echo(str(report.directory))
+    for line in report.notes():
+        click.echo(line, err=True)
