@@ -1,12 +1,23 @@
 """``pp_r2r.render``, ``pp-r2r render`` and ``pp-r2r stats --plot`` on the house scan of
-``conftest.py`` (built with ``--radius none``):
+``conftest.py`` (unit grid, metres), built with ``--radius none`` and ``--deletions K`` for
+``K`` = 1 and 2 (one deletion is the case ``K = 1`` of the same code)::
 
     a --- b --- c --- d --- t
     |     |     |
     e --- f --- g
 
-Episode 1000000001000 deletes step 0 (a, b) of path 1 = a b c d: the detour is a e f b, which
-rejoins at b (index 1). Path 1's other episode deletes step 1 (b, c); (c, d) is a bridge.
+Path 1 = a b c d. With one deletion, episode 1000000001000 deletes step 0 (a, b): the detour is
+a e f b, which rejoins at b (index 1); episode 1000000001001 deletes step 1 (b, c): b f g c to c
+(index 2); (c, d) is a bridge. With two deletions its only pair is {0, 1}, the episode
+1000001000000 (set rank 0, ``new_id(1, (0, 1))``); without (a, b) and (b, c):
+
+* ``rejoin`` and ``local-detour``: a-e-f-b to b (index 1), then b-f-g-c to c (index 2);
+* ``replan``: a-e-f-g-c-d to the goal, one detour.
+
+Path 4 = e f b c has three pairs, {0, 1}, {0, 2}, {1, 2} (ranks 0, 1, 2). For {0, 1}, without
+(e, f) and (f, b): ``rejoin`` goes e-a-b to b (index 2), the nearest of f (5 m: e-a-b-c-g-f),
+b (2 m) and c (3 m), passing the cut at step 1: one detour. ``local-detour`` must reach f:
+e-a-b-c-g-f, then from f must reach b: f-g-c-b; two detours.
 """
 
 from __future__ import annotations
@@ -24,13 +35,14 @@ from click.testing import CliRunner
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan
 from pp_r2r.cli import cli
-from pp_r2r.io.connectivity import ConnectivityStore
+from pp_r2r.core.ids import new_id
 from pp_r2r.errors import InputError
+from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.render import draw_episodes, find_episodes, floor_labels
 
 SVG = "{http://www.w3.org/2000/svg}"
-XLINK = "{http://www.w3.org/1999/xlink}"
 EPISODE = "1000000001000"
+BLUE, VERMILLION, ORANGE = (0x00, 0x72, 0xB2), (0xD5, 0x5E, 0x00), (0xE6, 0x9F, 0x00)
 
 
 def run(*args):
@@ -38,13 +50,31 @@ def run(*args):
 
 
 @pytest.fixture
-def house(tmp_path, house_inputs):
-    """``(dataset directory, connectivity folder, R2R train file)`` of the house scan."""
-    conn, (train, val) = house_inputs
-    result = run("build", "--connectivity", conn, train, val, "--radius", "none",
-                 "--out", tmp_path / "out", "-q")
-    assert result.exit_code == 0, result.output
-    return Path(result.stdout.strip()), conn, train
+def house(tmp_path):
+    """``build(deletions=1, policy="rejoin") -> dataset directory``, with ``.conn`` (the
+    connectivity folder) and ``.train`` (the R2R train file: paths 1-4; val_seen holds 7)."""
+    conn = tmp_path / "connectivity"
+    write_scan(conn, "house", HOUSE, HOUSE_EDGES)
+    train = write_json(tmp_path / "R2R_train.json", [
+        house_entry(1, ["a", "b", "c", "d"]),
+        house_entry(2, ["e", "f", "g"]),
+        house_entry(3, ["d", "t"]),  # only a bridge: not perturbable
+        house_entry(4, ["e", "f", "b", "c"]),
+    ])
+    val = write_json(tmp_path / "R2R_val_seen.json", [house_entry(7, ["f", "b", "c"])])
+    built: dict = {}
+
+    def build(deletions: int = 1, policy: str = "rejoin") -> Path:
+        if (deletions, policy) not in built:
+            out = tmp_path / f"k{deletions}-{policy}"
+            r = run("build", "--connectivity", conn, train, val, "--radius", "none",
+                    "--deletions", deletions, "--gt-policy", policy, "--out", out, "-q")
+            assert r.exit_code == 0, r.output
+            built[deletions, policy] = Path(r.stdout.strip())
+        return built[deletions, policy]
+
+    build.conn, build.train = conn, train
+    return build
 
 
 def svg_elements(path: Path) -> dict:
@@ -69,76 +99,173 @@ def png_size(data: bytes) -> tuple[int, int]:
     return struct.unpack(">II", data[16:24])
 
 
-# --- the acceptance tests -------------------------------------------------------------------------
+def has_colours(png: Path, *colours) -> None:
+    """Each of ``colours`` (RGB bytes) covers more than 20 pixels of ``png``."""
+    import matplotlib.image
+
+    rgb = matplotlib.image.imread(png)[..., :3]
+    for colour in colours:
+        target = [c / 255 for c in colour]
+        assert (abs(rgb - target).max(axis=-1) < 0.02).sum() > 20, colour
 
 
-def test_svg_holds_named_elements_at_the_right_coordinates(house, tmp_path):
-    dataset, conn, _ = house
+def mark(base: str, i: int, k: int, panel: str = "") -> str:
+    """The SVG id of mark ``i`` of a panel with ``k`` deleted edges (indexed when ``k > 1``)."""
+    return f"{base}-{i}{panel}" if k > 1 else f"{base}{panel}"
+
+
+class Map:
+    """Metres to SVG units, fixed by the original path's first two vertices: one scale (equal
+    aspect), y pointing down."""
+
+    def __init__(self, orig, first: str, second: str):
+        (X0, Y0), (X1, Y1) = orig[0], orig[1]
+        (x0, y0), (x1, y1) = HOUSE[first], HOUSE[second]
+        self.origin, self.at = (X0, Y0), (x0, y0)
+        self.s = (X1 - X0) / (x1 - x0) if x1 != x0 else (Y0 - Y1) / (y1 - y0)
+        assert self.s > 0
+
+    def __call__(self, node: str) -> tuple[float, float]:
+        x, y = HOUSE[node]
+        return (self.origin[0] + self.s * (x - self.at[0]),
+                self.origin[1] - self.s * (y - self.at[1]))
+
+    def close(self, points, nodes):
+        assert len(points) == len(nodes), (points, nodes)
+        for p, n in zip(points, nodes):
+            assert p == pytest.approx(self(n), abs=0.01), n
+
+    def midpoint(self, u: str, v: str):
+        return tuple((p + q) / 2 for p, q in zip(self(u), self(v)))
+
+
+# --- every deleted edge, detour and rejoin node at its coordinates -----------------------------
+
+PATH1 = [
+    # K, policy, episode, deleted edges, detours, rejoin nodes, title lines
+    (1, "rejoin", 1000000001000, ["ab"], ["aefb"], ["b"], [
+        "path_id 1000000001000: step 0 deleted (viewpoints 0-1)",
+        "perturbation-aware path: 6 viewpoints, 5.00 m (+2.00 m)",
+        "detour 3.00 m, rejoins at viewpoint 1"]),
+    *((2, policy, new_id(1, (0, 1)), ["ab", "bc"], ["aefb", "bfgc"], ["b", "c"], [
+        f"path_id 1000001000000: steps 0, 1 deleted (viewpoints 0-1, 1-2) · K = 2, policy "
+        f"{policy}",
+        "perturbation-aware path: 8 viewpoints, 7.00 m (+4.00 m)",
+        "2 detours (3.00 m, 3.00 m), rejoining at viewpoints 1, 2"])
+      for policy in ("rejoin", "local-detour")),
+    (2, "replan", new_id(1, (0, 1)), ["ab", "bc"], ["aefgcd"], ["d"], [
+        "path_id 1000001000000: steps 0, 1 deleted (viewpoints 0-1, 1-2) · K = 2, policy replan",
+        "perturbation-aware path: 6 viewpoints, 5.00 m (+2.00 m)",
+        "1 detour (5.00 m), rejoining at viewpoint 3"]),
+]
+
+
+@pytest.mark.parametrize("k, policy, episode, edges, detours, rejoins, lines", PATH1)
+def test_svg_holds_every_mark_at_its_coordinates(house, tmp_path, k, policy, episode, edges,
+                                                 detours, rejoins, lines):
+    dataset = house(k, policy)
     out = tmp_path / "episode.svg"
-    result = run("render", dataset, "--id", EPISODE, "-o", out, "--connectivity", conn)
+    result = run("render", dataset, "--id", episode, "-o", out, "--connectivity", house.conn)
     assert result.exit_code == 0, result.output
     assert result.stdout == f"{out}\n"
     assert result.stderr == (
-        f"path_id {EPISODE}: episode in split train (R2R_train.json), scan house\n"
+        f"path_id {episode}: episode in split train (R2R_train.json), scan house\n"
     )
     el = svg_elements(out)
-    # The original path a b c d fixes the map from metres to SVG units: one scale (equal
-    # aspect), y pointing down.
-    orig = polyline(el["original-path"])
-    assert len(orig) == 4
-    (X0, Y0), (X1, _) = orig[0], orig[1]
-    s = (X1 - X0) / (HOUSE["b"][0] - HOUSE["a"][0])
-    assert s > 0
-
-    def svg(node):
-        x, y = HOUSE[node]
-        return (X0 + s * (x - HOUSE["a"][0]), Y0 - s * (y - HOUSE["a"][1]))
-
-    def close(points, nodes):
-        assert len(points) == len(nodes)
-        for p, n in zip(points, nodes):
-            assert p == pytest.approx(svg(n), abs=0.01), n
-
-    close(orig, "abcd")
-    close(polyline(el["deleted-edge"]), "ab")
-    close(polyline(el["detour"]), "aefb")
-    close(marker_positions(el["start"]), "a")
-    close(marker_positions(el["goal"]), "d")
-    close(marker_positions(el["rejoin-node"]), "b")
-    (mid,) = marker_positions(el["deleted-edge-marker"])
-    assert mid == pytest.approx(tuple((p + q) / 2 for p, q in zip(svg("a"), svg("b"))), abs=0.01)
-    assert "navigation-graph" in el and "scale-bar" in el and "legend" in el
+    m = Map(polyline(el["original-path"]), "a", "b")
+    m.close(polyline(el["original-path"]), "abcd")
+    for i, edge in enumerate(edges):
+        m.close(polyline(el[mark("deleted-edge", i, k)]), edge)
+        (mid,) = marker_positions(el[mark("deleted-edge-marker", i, k)])
+        assert mid == pytest.approx(m.midpoint(*edge), abs=0.01)
+    for i, (detour, node) in enumerate(zip(detours, rejoins)):
+        m.close(polyline(el[mark("detour", i, k)]), detour)
+        m.close(marker_positions(el[mark("rejoin-node", i, k)]), node)
+    m.close(marker_positions(el["start"]), "a")
+    m.close(marker_positions(el["goal"]), "d")
+    assert {"navigation-graph", "viewpoints", "scale-bar", "legend"} <= set(el)
     assert "other-floors-viewpoints" not in el  # one floor
-    assert "scan house · split train · original path 1: 4 viewpoints, 3.00 m" in out.read_text()
+    # no mark beyond those: the other form's ids are not used, nor a further index
+    assert mark("detour", len(detours), 2) not in el and "deleted-edge-2" not in el
+    assert mark("rejoin-node", len(rejoins), 2) not in el
+    assert not ({"deleted-edge", "detour", "rejoin-node"} if k > 1 else
+                {"deleted-edge-0", "detour-0", "rejoin-node-0"}) & set(el)
+    text = out.read_text()
+    assert "scan house · split train · original path 1: 4 viewpoints, 3.00 m" in text
+    for line in lines:
+        assert line in text, line
+    if k == 1:
+        assert "deleted edges (K" not in text and "detours (policy" not in text
+    else:
+        assert "deleted edges (K = 2)" in text and f"detours (policy {policy})" in text
+
+
+@pytest.mark.parametrize("policy, detours, rejoins", [
+    ("rejoin", ["eab"], ["b"]),
+    ("local-detour", ["eabcgf", "fgcb"], ["f", "b"]),
+])
+def test_a_detour_that_passes_a_later_cut(house, tmp_path, policy, detours, rejoins):
+    out = tmp_path / "p4.svg"
+    r = run("render", house(2, policy), "--id", new_id(4, (0, 1)), "-o", out, "--connectivity",
+            house.conn)
+    assert r.exit_code == 0, r.output
+    el = svg_elements(out)
+    m = Map(polyline(el["original-path"]), "e", "f")
+    m.close(polyline(el["deleted-edge-0"]), "ef")
+    m.close(polyline(el["deleted-edge-1"]), "fb")
+    for i, (d, node) in enumerate(zip(detours, rejoins)):
+        m.close(polyline(el[f"detour-{i}"]), d)
+        m.close(marker_positions(el[f"rejoin-node-{i}"]), node)
+    assert f"detour-{len(detours)}" not in el
+
+
+def test_one_deletion_title_names_a_policy_other_than_rejoin(tmp_path):
+    """The paper's rejoin goes unsaid (titles as before policies existed); another is named."""
+    from pp_r2r.render.marks import check_entry, titles
+
+    write_scan(tmp_path, "house", HOUSE, HOUSE_EDGES)
+    G = ConnectivityStore(tmp_path).graph("house")
+    base = house_entry(1000000001000, ["a", "e", "f", "b", "c"], original_path=["a", "b", "c"],
+                       original_path_id=1, original_distance=2.0)
+    pert = {"step": 0, "deleted_edge": ["a", "b"], "rejoin_index": 1, "rejoin_node": "b",
+            "detour": ["a", "e", "f", "b"], "detour_length": 3.0, "radius": None,
+            "nearest_alternative": 1.0}
+    first = {}
+    for q in ("rejoin", "local-detour"):
+        entry = {**base, "perturbation": {**pert, "policy": q}}
+        first[q] = titles("train", [check_entry(entry, "e", G)], G, "path_id")[1][0]
+    assert first["rejoin"].split("\n")[0] == (
+        "path_id 1000000001000: step 0 deleted (viewpoints 0-1)")
+    assert first["local-detour"].split("\n")[0] == (
+        "path_id 1000000001000: step 0 deleted (viewpoints 0-1) · policy local-detour")
+
+
+# --- formats, sizes, determinism -----------------------------------------------------------------
 
 
 def test_png_has_the_requested_size_and_is_not_blank(house, tmp_path):
     import matplotlib.image
 
-    dataset, conn, _ = house
     out = tmp_path / "episode.png"
-    result = run("render", dataset, "--id", EPISODE, "-o", out, "--connectivity", conn,
+    result = run("render", house(), "--id", EPISODE, "-o", out, "--connectivity", house.conn,
                  "--size", "640x480")
     assert result.exit_code == 0, result.output
-    data = out.read_bytes()
-    assert png_size(data) == (640, 480)
+    assert png_size(out.read_bytes()) == (640, 480)
     pixels = matplotlib.image.imread(out)
     assert pixels.shape[:2] == (480, 640)
-    rgb = pixels[..., :3]
-    assert (rgb < 0.9).any(axis=-1).mean() > 0.01  # a fair share of ink
-    # the original path's blue (#0072B2) and the deleted edge's vermillion (#D55E00) are there
-    for colour in ((0x00, 0x72, 0xB2), (0xD5, 0x5E, 0x00)):
-        target = [c / 255 for c in colour]
-        assert (abs(rgb - target).max(axis=-1) < 0.02).sum() > 20, colour
+    assert (pixels[..., :3] < 0.9).any(axis=-1).mean() > 0.01  # a fair share of ink
+    has_colours(out, BLUE, VERMILLION)  # the original path and the deleted edge
 
 
+@pytest.mark.parametrize("k, episode, size", [(1, EPISODE, "500x400"), (2, "4", "1500x500")])
 @pytest.mark.parametrize("suffix", ["png", "svg"])
-def test_two_renders_are_byte_identical_and_carry_no_version_or_date(house, tmp_path, suffix):
-    dataset, conn, _ = house
-    files = [tmp_path / f"{k}.{suffix}" for k in (1, 2)]
+def test_two_renders_are_byte_identical_and_carry_no_version_or_date(house, tmp_path, k,
+                                                                     episode, size, suffix):
+    dataset = house(k, "local-detour")
+    files = [tmp_path / f"{n}.{suffix}" for n in (1, 2)]
     for f in files:
-        assert run("render", dataset, "--id", EPISODE, "-o", f, "--connectivity", conn,
-                   "--size", "500x400").exit_code == 0
+        assert run("render", dataset, "--id", episode, "-o", f, "--connectivity", house.conn,
+                   "--size", size, "-q").exit_code == 0
     a, b = (f.read_bytes() for f in files)
     assert a == b
     assert b"Software" not in a and b"atplotlib v" not in a and b"<dc:date>" not in a
@@ -147,13 +274,13 @@ def test_two_renders_are_byte_identical_and_carry_no_version_or_date(house, tmp_
 
 def test_renders_in_separate_processes_are_byte_identical(house, tmp_path):
     """No output depends on the process: set order (hash seeds), fonts or time."""
-    dataset, conn, _ = house
+    dataset = house()
     outs = []
     for seed in ("1", "2"):
         out = tmp_path / f"seed{seed}.svg"
         done = subprocess.run(
             [sys.executable, "-m", "pp_r2r", "render", dataset, "--id", "1", "-o", out,
-             "--connectivity", conn, "-q"],
+             "--connectivity", house.conn, "-q"],
             capture_output=True, text=True, env={**os.environ, "PYTHONHASHSEED": seed},
             cwd=Path(__file__).resolve().parents[1],
         )
@@ -165,27 +292,59 @@ def test_renders_in_separate_processes_are_byte_identical(house, tmp_path):
 # --- ids, splits, entries ------------------------------------------------------------------------
 
 
-def test_original_id_gives_one_panel_per_perturbation(house, tmp_path):
-    dataset, conn, _ = house
-    out = tmp_path / "path1.svg"
-    result = run("render", dataset, "--id", "1", "-o", out, "--connectivity", conn)
-    assert result.exit_code == 0, result.output
-    assert result.stderr == (
-        "path_id 1: 2 episodes of path in split train (R2R_train.json), scan house\n"
-    )
+PANELS = [
+    # K, original id, the panels' (deleted edges, detours), their words
+    (1, 1, [(["ab"], ["aefb"]), (["bc"], ["bfgc"])], ["step 0 deleted", "step 1 deleted"]),
+    # {0, 1}: e-a-b; {0, 2}: e-a-b to b, then b-f-g-c; {1, 2}: f-g-c to c (the nearest of b,
+    # 3 m, and c, 2 m), passing the cut at step 2
+    (2, 4, [(["ef", "fb"], ["eab"]), (["ef", "bc"], ["eab", "bfgc"]), (["fb", "bc"], ["fgc"])],
+     ["steps 0, 1 deleted", "steps 0, 2 deleted", "steps 1, 2 deleted"]),
+]
+
+
+@pytest.mark.parametrize("k, original, panels, words", PANELS)
+def test_original_id_gives_one_panel_per_perturbation_in_step_order(house, tmp_path, k,
+                                                                    original, panels, words):
+    dataset = house(k)
+    match = find_episodes(dataset, original)
+    assert match.by == "original"
+    steps = [[0], [1]] if k == 1 else [[0, 1], [0, 2], [1, 2]]
+    form = (lambda p: [p["step"]]) if k == 1 else (lambda p: p["steps"])
+    assert [form(e["perturbation"]) for e in match.entries] == steps
+    out = tmp_path / "panels.svg"
+    r = run("render", dataset, "--id", original, "-o", out, "--connectivity", house.conn)
+    assert r.exit_code == 0, r.output
+    assert r.stderr == (f"path_id {original}: {len(panels)} episodes of path in split train "
+                        "(R2R_train.json), scan house\n")
     el = svg_elements(out)
-    assert {"deleted-edge-1", "deleted-edge-2", "detour-1", "detour-2"} <= set(el)
-    assert "deleted-edge" not in el and "deleted-edge-3" not in el
-    assert "step 0 deleted" in out.read_text() and "step 1 deleted" in out.read_text()
-    # by default two panels side by side, each 900 wide and as high as the house's 5.5 x 2.5 m
-    # view (with 0.75 m of padding) asks, plus 160 pixels: 900 * 2.5 / 5.5 + 160 = 569
+    # the index of the edge (several deleted edges), then the panel's number:
+    # deleted-edge-1-3 is edge 1 of panel 3
+    orig = "abcd" if original == 1 else "efbc"
+    for n, (edges, detours) in enumerate(panels, 1):
+        m = Map(polyline(el[f"original-path-{n}"]), orig[0], orig[1])
+        for i, edge in enumerate(edges):
+            m.close(polyline(el[mark("deleted-edge", i, k, f"-{n}")]), edge)
+        for i, d in enumerate(detours):
+            m.close(polyline(el[mark("detour", i, k, f"-{n}")]), d)
+        assert mark("detour", len(detours), 2, f"-{n}") not in el
+    assert mark("deleted-edge", 0, k, f"-{len(panels) + 1}") not in el
+    assert mark("deleted-edge", 0, 3 - k) not in el and "deleted-edge" not in el
+    text = out.read_text()
+    for w in words:
+        assert w in text
+
+
+def test_panels_tile_and_size_follows_the_view(house, tmp_path):
+    # two panels side by side, each 900 wide and as high as the house's 5.5 x 2.5 m view (with
+    # 0.75 m of padding) asks, plus 160 pixels: 900 * 2.5 / 5.5 + 160 = 569
     png = tmp_path / "path1.png"
-    assert run("render", dataset, "--id", "1", "-o", png, "--connectivity", conn).exit_code == 0
+    assert run("render", house(), "--id", "1", "-o", png, "--connectivity",
+               house.conn).exit_code == 0
     assert png_size(png.read_bytes()) == (1800, 569)
 
 
 def test_find_episodes_by_id_and_by_original_id(house):
-    dataset, _, _ = house
+    dataset = house()
     m = find_episodes(dataset, EPISODE)
     assert (m.split, m.by, [e["path_id"] for e in m.entries]) == ("train", "id", [1000000001000])
     m = find_episodes(dataset, 2)
@@ -196,20 +355,19 @@ def test_find_episodes_by_id_and_by_original_id(house):
 
 
 def test_plain_r2r_entry_renders_from_a_split_file(house, tmp_path):
-    _, conn, train = house
     out = tmp_path / "plain.svg"
-    result = run("render", train, "--id", "1", "-o", out, "--connectivity", conn)
+    result = run("render", house.train, "--id", "1", "-o", out, "--connectivity", house.conn)
     assert result.exit_code == 0, result.output
     el = svg_elements(out)
     assert len(polyline(el["original-path"])) == 4
-    assert not {"deleted-edge", "detour", "rejoin-node"} & set(el)
+    assert not {"deleted-edge", "detour", "rejoin-node", "deleted-edge-0"} & set(el)
     assert "R2R, no perturbation" in out.read_text()
 
 
 def test_default_output_name_is_the_id(house, tmp_path, monkeypatch):
-    dataset, conn, _ = house
+    dataset = house()
     monkeypatch.chdir(tmp_path)
-    result = run("render", dataset, "--id", EPISODE, "--connectivity", conn, "-q")
+    result = run("render", dataset, "--id", EPISODE, "--connectivity", house.conn, "-q")
     assert result.exit_code == 0 and result.stderr == ""
     assert result.stdout == f"{EPISODE}.png\n"
     assert png_size((tmp_path / f"{EPISODE}.png").read_bytes()) == (900, 569)
@@ -228,9 +386,9 @@ def test_demo_dataset_needs_no_connectivity(tmp_path):
 
 
 def test_unknown_id_is_exit_1_naming_what_was_searched(house, tmp_path):
-    dataset, conn, _ = house
+    dataset = house()
     result = run("render", dataset, "--id", "999", "-o", tmp_path / "x.png",
-                 "--connectivity", conn)
+                 "--connectivity", house.conn)
     assert result.exit_code == 1
     assert result.stderr == (
         f"Error: {dataset}: no entry has path_id or original_path_id 999 "
@@ -239,9 +397,11 @@ def test_unknown_id_is_exit_1_naming_what_was_searched(house, tmp_path):
     assert not list(tmp_path.glob("x.png*")) and not list(tmp_path.glob(".x.png*"))
 
 
-def test_path_without_deletable_step_says_why(house, tmp_path):
-    dataset, conn, _ = house
-    result = run("render", dataset, "--id", "3", "-o", tmp_path / "x.png", "--connectivity", conn)
+@pytest.mark.parametrize("k", [1, 2])
+def test_path_without_deletable_step_says_why(house, tmp_path, k):
+    dataset = house(k)
+    result = run("render", dataset, "--id", "3", "-o", tmp_path / "x.png", "--connectivity",
+                 house.conn)
     assert result.exit_code == 1
     assert result.stderr == (
         f"Error: {dataset}: path 3 of split train has no deletable step (goal_unreachable; "
@@ -269,10 +429,9 @@ def test_id_in_several_splits_needs_split(tmp_path):
 
 
 def test_connectivity_of_another_build_is_refused(house, tmp_path):
-    dataset, _, _ = house
+    dataset = house()
     other = tmp_path / "other"
-    moved = dict(HOUSE, t=(4, 0.5))
-    write_scan(other, "house", moved, HOUSE_EDGES)
+    write_scan(other, "house", dict(HOUSE, t=(4, 0.5)), HOUSE_EDGES)
     result = run("render", dataset, "--id", EPISODE, "-o", tmp_path / "x.png",
                  "--connectivity", other)
     assert result.exit_code == 1
@@ -291,24 +450,22 @@ def test_connectivity_of_another_build_is_refused(house, tmp_path):
     ],
 )
 def test_bad_options_are_usage_errors(house, args, message):
-    dataset, conn, _ = house
-    result = run("render", dataset, "--id", EPISODE, "--connectivity", conn, *args)
+    result = run("render", house(), "--id", EPISODE, "--connectivity", house.conn, *args)
     assert result.exit_code == 2
     assert message in result.stderr
 
 
 def test_connectivity_is_required_outside_the_demo(house):
-    dataset, _, _ = house
-    result = run("render", dataset, "--id", EPISODE)
+    result = run("render", house(), "--id", EPISODE)
     assert result.exit_code == 2
     assert "Missing option '--connectivity'" in result.stderr
 
 
 def test_missing_matplotlib_names_the_extra(house, tmp_path, monkeypatch):
-    dataset, conn, _ = house
+    dataset = house()
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     result = run("render", dataset, "--id", EPISODE, "-o", tmp_path / "x.png",
-                 "--connectivity", conn)
+                 "--connectivity", house.conn)
     assert result.exit_code == 1
     assert result.stderr == (
         "Error: figures need matplotlib, which is not installed - pip install 'pp-r2r[viz]'\n"
@@ -329,11 +486,86 @@ def test_the_package_imports_without_matplotlib():
     assert done.stdout == "ok\n", done.stderr
 
 
-def test_bad_entry_names_the_field(house):
-    _, conn, _ = house
-    G = ConnectivityStore(conn).graph("house")
-    entry = {"scan": "house", "path_id": 5, "path": ["a", "zz"]}
-    with pytest.raises(InputError, match=r"entry 5: field 'path\[1\]': viewpoint zz is not"):
+# Well-formed entries of both forms (they pass the entry schema and draw), and what breaking
+# one field of each says: the schema's words for a type, a walk's for a viewpoint.
+ONE = house_entry(
+    1000000001000, ["a", "e", "f", "b", "c", "d"], original_path=["a", "b", "c", "d"],
+    original_path_id=1, original_distance=3.0,
+    perturbation={"step": 0, "deleted_edge": ["a", "b"], "rejoin_index": 1, "rejoin_node": "b",
+                  "detour": ["a", "e", "f", "b"], "detour_length": 3.0, "radius": None,
+                  "nearest_alternative": 1.0},
+)
+TWO = house_entry(
+    1000001000000, ["a", "e", "f", "b", "f", "g", "c", "d"], original_path=["a", "b", "c", "d"],
+    original_path_id=1, original_distance=3.0,
+    perturbation={"steps": [0, 1], "deleted_edges": [["a", "b"], ["b", "c"]],
+                  "nearest_alternatives": [1.0, 1.0], "radius": None, "policy": "rejoin",
+                  "detours": [{"step": 0, "rejoin_index": 1, "rejoin_node": "b",
+                               "path": ["a", "e", "f", "b"], "length": 3.0},
+                              {"step": 1, "rejoin_index": 2, "rejoin_node": "c",
+                               "path": ["b", "f", "g", "c"], "length": 3.0}]},
+)
+SCHEMA = r" \(see schemas/entry\.schema\.json; pp-r2r validate lists every problem\)$"
+GRAPH = r" - pass the --connectivity folder the dataset was built from$"
+TWO_DETOURS = TWO["perturbation"]["detours"]
+
+
+@pytest.mark.parametrize("entry, change, message", [
+    (ONE, {"deleted_edge": ["a", "zz"]},
+     r"field 'perturbation\.deleted_edge\[1\]': zz is not a viewpoint of scan house" + GRAPH),
+    (ONE, {"deleted_edge": ["a"]}, r"field 'perturbation\.deleted_edge': \['a'\] is too short"
+     + SCHEMA),
+    (ONE, {"detour": "aefb"}, r"field 'perturbation\.detour': 'aefb' is not of type 'array'"
+     + SCHEMA),
+    (ONE, {"detour": ["a", "f", "b"]},
+     r"field 'perturbation\.detour\[1\]': f is not a navigable neighbour of a in scan house"
+     + GRAPH),
+    (ONE, {"rejoin_node": "q"},
+     r"field 'perturbation\.rejoin_node': q is not a viewpoint of scan house" + GRAPH),
+    (ONE, {"rejoin_node": None}, r"field 'perturbation\.rejoin_node': None is not of type "
+     r"'string'" + SCHEMA),
+    (TWO, {"deleted_edges": [["a", "b"], ["b", "zz"]]},
+     r"field 'perturbation\.deleted_edges\[1\]\[1\]': zz is not a viewpoint of scan house"
+     + GRAPH),
+    (TWO, {"deleted_edges": [["a", "b"], ["b", "c", "d"]]},
+     r"field 'perturbation\.deleted_edges\[1\]': \['b', 'c', 'd'\] is too long" + SCHEMA),
+    (TWO, {"deleted_edges": []}, r"field 'perturbation\.deleted_edges': \[\] is too short"
+     + SCHEMA),
+    (TWO, {"detours": [{"path": ["a", "e", "f", "b"]}]},
+     r"field 'perturbation\.detours\[0\]': 'step' is a required property" + SCHEMA),
+    (TWO, {"detours": [TWO_DETOURS[0], dict(TWO_DETOURS[1], path=["b", "q"])]},
+     r"field 'perturbation\.detours\[1\]\.path\[1\]': q is not a viewpoint of scan house"
+     + GRAPH),
+    (TWO, {"detours": [TWO_DETOURS[0], dict(TWO_DETOURS[1], rejoin_node="q")]},
+     r"field 'perturbation\.detours\[1\]\.rejoin_node': q is not a viewpoint of scan house"
+     + GRAPH),
+])
+def test_bad_entry_names_the_field(entry, change, message, tmp_path):
+    write_scan(tmp_path, "house", HOUSE, HOUSE_EDGES)
+    G = ConnectivityStore(tmp_path).graph("house")
+    draw_episodes([entry], G, fmt="svg", size=(400, 300))  # the entry itself is fine
+    bad = dict(entry, perturbation=dict(entry["perturbation"], **change))
+    with pytest.raises(InputError, match=rf"^entry {entry['path_id']}: {message}"):
+        draw_episodes([bad], G)
+
+
+@pytest.mark.parametrize("entry, message", [
+    ({"scan": "house", "path_id": 5, "path": ["a", "zz"]},
+     r"^entry 5: field 'path\[1\]': zz is not a viewpoint of scan house" + GRAPH),
+    ({"scan": "house", "path_id": 5, "path": ["a", "c"]},
+     r"^entry 5: field 'path\[1\]': c is not a navigable neighbour of a in scan house" + GRAPH),
+    ({"path_id": 5, "path": ["a", "b"]}, r"^entry 5: field 'scan' is missing or not a string$"),
+    ({"scan": "house", "path_id": 5, "path": "ab"},
+     r"^entry 5: field 'path' is missing or not a list of viewpoint ids$"),
+    ({k: v for k, v in ONE.items() if k != "scan"},
+     r"^entry 1000000001000: 'scan' is a required property" + SCHEMA),
+    (dict(ONE, original_path=["a", "c", "d"]),
+     r"^entry 1000000001000: field 'original_path\[1\]': c is not a navigable neighbour of a"),
+])
+def test_bad_entry_outside_the_perturbation_names_the_field(entry, message, tmp_path):
+    write_scan(tmp_path, "house", HOUSE, HOUSE_EDGES)
+    G = ConnectivityStore(tmp_path).graph("house")
+    with pytest.raises(InputError, match=message):
         draw_episodes([entry], G)
 
 
@@ -369,10 +601,11 @@ def test_other_floors_are_faded(tmp_path):
 # --- stats --plot ---------------------------------------------------------------------------------
 
 
-def test_stats_plot_writes_histograms_per_split(house, tmp_path):
+@pytest.mark.parametrize("k", [1, 2])
+def test_stats_plot_writes_histograms_per_split(house, tmp_path, k):
     import matplotlib.image
 
-    dataset, _, _ = house
+    dataset = house(k)
     plots = tmp_path / "plots"
     result = run("stats", dataset, "--plot", plots, "--table", "2")
     assert result.exit_code == 0, result.output
@@ -388,9 +621,8 @@ def test_stats_plot_writes_histograms_per_split(house, tmp_path):
     assert (plots / "train_extra_steps.png").read_bytes() == first
 
 
-def test_stats_plot_needs_a_dataset_directory(house_inputs, tmp_path):
-    conn, (train, _) = house_inputs
-    result = run("stats", "--connectivity", conn, train, "--plot", tmp_path / "plots")
+def test_stats_plot_needs_a_dataset_directory(house, tmp_path):
+    result = run("stats", "--connectivity", house.conn, house.train, "--plot", tmp_path / "plots")
     assert result.exit_code == 2
     assert "--plot needs a dataset directory" in result.stderr
 
@@ -398,33 +630,56 @@ def test_stats_plot_needs_a_dataset_directory(house_inputs, tmp_path):
 # --- real data ------------------------------------------------------------------------------------
 
 
-@pytest.mark.realdata
-def test_real_val_unseen_episode_renders(real_data, tmp_path):
+@pytest.fixture(scope="module")
+def real_builds(real_data, tmp_path_factory):
+    """``build(split, K) -> dataset directory`` of one real split, ``--radius none``."""
     from pp_r2r.build import build_dataset
     from pp_r2r.io.annotations import parse_annotation_arg
 
+    built: dict = {}
+
+    def build(split: str, k: int) -> Path:
+        if (split, k) not in built:
+            src = parse_annotation_arg(str(real_data / "R2R" / f"R2R_{split}.json"))
+            built[split, k] = build_dataset(real_data / "connectivity", [src],
+                                            tmp_path_factory.mktemp(f"k{k}"), radius="none",
+                                            deletions=k).directory
+        return built[split, k]
+
+    return build
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("split, k, detours, episode, floors", [
+    ("val_unseen", 1, 1, 1000006966001, True),  # a two-floor scan
+    ("val_seen", 2, 1, None, False),
+    ("val_seen", 2, 2, None, False),
+])
+def test_real_episode_renders(real_data, real_builds, tmp_path, split, k, detours, episode,
+                              floors):
+    from pp_r2r.core.entry import cuts_of
+    import orjson
+
+    dataset = real_builds(split, k)
+    entries = orjson.loads((dataset / f"R2R_{split}.json").read_bytes())
+    e = next(x for x in entries if (x["path_id"] == episode if episode else
+                                    len(cuts_of(x["perturbation"]).detours) == detours))
     conn = real_data / "connectivity"
-    src = parse_annotation_arg(str(real_data / "R2R" / "R2R_val_unseen.json"))
-    dataset = build_dataset(conn, [src], tmp_path / "out", radius="none").directory
-    out = tmp_path / "real.svg"
-    result = run("render", dataset, "--id", "1000006966001", "-o", out, "--connectivity", conn)
-    assert result.exit_code == 0, result.output
-    el = svg_elements(out)
-    assert {"original-path", "detour", "deleted-edge", "other-floors-viewpoints"} <= set(el)
-
-
-def test_one_deletion_title_names_a_policy_other_than_rejoin(tmp_path):
-    """The paper's rejoin goes unsaid (titles as before); another policy is named."""
-    from pp_r2r.render import _titles
-
-    write_scan(tmp_path, "house", HOUSE, HOUSE_EDGES)
-    G = ConnectivityStore(tmp_path).graph("house")
-    base = house_entry(1000000001000, ["a", "e", "f", "b", "c"], original_path=["a", "b", "c"],
-                       original_distance=2.0)
-    pert = {"step": 0, "deleted_edge": ["a", "b"], "rejoin_index": 1, "rejoin_node": "b",
-            "detour": ["a", "e", "f", "b"], "detour_length": 3.0}
-    titles = {q: _titles("train", [{**base, "perturbation": {**pert, "policy": q}}], G,
-                         "path_id")[1][0] for q in ("rejoin", "local-detour")}
-    assert titles["rejoin"].split("\n")[0] == "path_id 1000000001000: step 0 deleted (viewpoints 0-1)"
-    assert titles["local-detour"].split("\n")[0] == (
-        "path_id 1000000001000: step 0 deleted (viewpoints 0-1) · policy local-detour")
+    svg = tmp_path / "real.svg"
+    r = run("render", dataset, "--id", e["path_id"], "-o", svg, "--connectivity", conn)
+    assert r.exit_code == 0, r.output
+    el = svg_elements(svg)
+    want = {"original-path", "start", "goal", "legend"}
+    want |= {mark(b, i, k) for b in ("deleted-edge", "deleted-edge-marker") for i in range(k)}
+    want |= {mark(b, i, k) for b in ("detour", "rejoin-node") for i in range(detours)}
+    if floors:
+        want.add("other-floors-viewpoints")
+    assert want <= set(el)
+    assert mark("detour", detours, 2) not in el and f"deleted-edge-{k}" not in el
+    for i, d in enumerate(cuts_of(e["perturbation"]).detours):
+        assert len(polyline(el[mark("detour", i, k)])) == len(d.path)  # every viewpoint a vertex
+    assert (f"K = {k}, policy rejoin" in svg.read_text()) == (k > 1)
+    png = tmp_path / "real.png"
+    r = run("render", dataset, "--id", e["path_id"], "-o", png, "--connectivity", conn, "-q")
+    assert r.exit_code == 0, r.output
+    has_colours(png, BLUE, VERMILLION, ORANGE)

@@ -66,3 +66,25 @@ def schema_problems(name: str, instance) -> list[SchemaProblem]:
     errors = list(_validator(name).iter_errors(instance))
     errors.sort(key=jsonschema.exceptions.relevance, reverse=True)
     return [SchemaProblem(_field_path(e.absolute_path), e.message) for e in errors]
+
+
+def first_problem(name: str, instance) -> SchemaProblem | None:
+    """The one problem to name first when ``instance`` breaks the schema ``name``, or ``None``.
+
+    The most relevant error (as :func:`schema_problems` orders them), followed into the
+    alternatives of a ``oneOf`` down to the deepest failing field of the alternative that got
+    furthest, so that a one-line message can name that field (``schema_problems`` reports such
+    an error at the ``oneOf`` itself).
+
+    >>> first_problem("manifest", {"name": 1}).message
+    "'version' is a required property"
+    """
+    import jsonschema
+
+    key = jsonschema.exceptions.relevance
+    best = max(_validator(name).iter_errors(instance), key=key, default=None)
+    if best is None:
+        return None
+    while best.context:
+        best = min(best.context, key=key)
+    return SchemaProblem(_field_path(best.absolute_path), best.message)

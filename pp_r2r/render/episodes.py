@@ -1,0 +1,106 @@
+"""``pp-r2r render``: find the entries an id names, draw them, write the figure."""
+
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from pp_r2r.errors import InputError, OutputError
+from pp_r2r.io.connectivity import ConnectivityStore
+from pp_r2r.io.dataset import Split, check_connectivity
+from pp_r2r.io.jsonio import write_atomic
+from pp_r2r.render.common import figure_format, require_matplotlib
+from pp_r2r.render.draw import draw_episodes
+from pp_r2r.render.find import find_episodes
+
+__all__ = ["RenderResult", "render_episodes"]
+
+
+@dataclass(frozen=True)
+class RenderResult:
+    """What :func:`render_episodes` wrote: the file, and where the entries were found."""
+
+    path: Path
+    format: str
+    split: str
+    file: Path
+    by: str
+    id_field: str
+    ids: tuple
+    scan: str
+
+
+def _default_name(episode_id: str) -> str:
+    return re.sub(r"[^\w.-]", "_", str(episode_id)) + ".png"
+
+
+def render_episodes(
+    source: str | os.PathLike,
+    episode_id: str | int,
+    out: str | os.PathLike | None = None,
+    *,
+    connectivity: str | os.PathLike,
+    split: str | None = None,
+    size: tuple[int, int] | None = None,
+) -> RenderResult:
+    """Find ``episode_id`` (:func:`~pp_r2r.render.find_episodes`), draw it
+    (:func:`~pp_r2r.render.draw_episodes`), write it.
+
+    Parameters
+    ----------
+    source : path
+        A dataset directory or a split file.
+    episode_id : str or int
+        A new or an original id; an original id gives one panel per perturbation.
+    out : path, optional
+        ``.png`` or ``.svg`` [default: ``ID.png`` in the working folder]. Written through a
+        temporary file renamed into place; its folder must exist.
+    connectivity : path
+        The connectivity folder. When the dataset's manifest records the scan's file, the file
+        must have the SHA-256 recorded there.
+    split : str, optional
+        Search only this split.
+    size : (int, int), optional
+        Width and height in pixels.
+
+    Returns
+    -------
+    RenderResult
+
+    Raises
+    ------
+    InputError
+        The id matches nothing (or entries of several splits), or an input is missing or
+        malformed.
+    ConnectivityError
+        The scan's connectivity file is missing, malformed or not the one the build read.
+    OutputError
+        ``out`` cannot be written.
+    MissingDependency
+        matplotlib is not installed.
+    """
+    out = Path(out) if out is not None else Path(_default_name(episode_id))
+    try:
+        fmt = figure_format(out)
+    except ValueError as err:
+        raise OutputError(str(err)) from None
+    require_matplotlib()
+    match = find_episodes(source, episode_id, split=split)
+    scan = match.entries[0].get("scan")
+    if not isinstance(scan, str):
+        raise InputError(f"{match.file}: {match.id_field} {episode_id}: field 'scan' is missing")
+    store = ConnectivityStore(connectivity)
+    graph = store.graph(scan)
+    check_connectivity(Split(match.split, match.file, [], match.manifest), store)
+    try:
+        data = draw_episodes(match.entries, graph, fmt=fmt, size=size, split=match.split,
+                             id_field=match.id_field)
+    except InputError as err:
+        raise InputError(f"{match.file}: {err}") from err
+    write_atomic(out, data)
+    return RenderResult(
+        out, fmt, match.split, match.file, match.by, match.id_field,
+        tuple(e.get(match.id_field) for e in match.entries), scan,
+    )
