@@ -5,7 +5,9 @@ then times, for the episode ``--id`` (a new ``path_id``; default: the one with t
 detour length), the whole command in a fresh process (``python -m pp_r2r render ...``: Python,
 pp_r2r and matplotlib imports, finding the id in the split files, loading the scan's graph,
 drawing, writing the PNG), and :func:`pp_r2r.render.render_episodes` in this process (imports
-already done), PNG and SVG. It prints the median over ``--repeat`` runs of each.
+already done), PNG, SVG and PDF in each view (``path``, the default, places the viewpoint
+numbers after a layout pass; ``floor`` does not). It prints the median over ``--repeat`` runs
+of each.
 ``--deletions K`` builds with ``K`` deleted edges per episode (the median is then over the
 detours' total length).
 
@@ -26,7 +28,7 @@ import orjson
 
 from common import val_unseen_dataset, val_unseen_options
 from pp_r2r.core.entry import cuts_of
-from pp_r2r.render import render_episodes
+from pp_r2r.render import FORMATS, VIEWS, render_episodes
 
 
 def detour_length(entry: dict) -> float:
@@ -59,14 +61,17 @@ def main() -> None:
             cold.append(time.perf_counter() - t0)
         print(f"val_unseen episode {episode_id}, fresh process (pp-r2r render, PNG, default size): "
               f"median {statistics.median(cold):.3f} s over {args.repeat}")
-        for suffix in ("png", "svg"):
-            warm = []
-            for _ in range(args.repeat):
-                t0 = time.perf_counter()
-                render_episodes(dataset, episode_id, tmp / f"warm.{suffix}", connectivity=conn)
-                warm.append(time.perf_counter() - t0)
-            print(f"val_unseen episode {episode_id}, render_episodes in process ({suffix.upper()}):"
-                  f" median {statistics.median(warm):.3f} s over {args.repeat}")
+        for view in VIEWS:
+            for suffix in FORMATS:
+                warm = []
+                for _ in range(args.repeat):
+                    t0 = time.perf_counter()
+                    render_episodes(dataset, episode_id, tmp / f"warm.{suffix}",
+                                    connectivity=conn, view=view)
+                    warm.append(time.perf_counter() - t0)
+                print(f"val_unseen episode {episode_id}, render_episodes in process "
+                      f"({suffix.upper()}, --view {view}): median "
+                      f"{statistics.median(warm):.3f} s over {args.repeat}")
 
 
 if __name__ == "__main__":

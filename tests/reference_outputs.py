@@ -131,9 +131,11 @@ EVAL = [
 
 
 def _render(name: str, ds: str, episode: str, *options: str) -> Case:
+    # the view fitted to the whole of the path's floors: the default until the path view
+    # (fitted to the paths with a margin) became the default
     out = f"figures/{name}.svg"
-    return Case(f"render-{name}", ("render", _ds(ds), "--id", episode, "-o", out, *CONN,
-                                   "--quiet", *options), (out,))
+    argv = ("render", _ds(ds), "--id", episode, "-o", out, *CONN, "--quiet", *options)
+    return Case(f"render-{name}", argv, (out,), argv_new=(*argv, "--view", "floor"))
 
 
 RENDER = [

@@ -1,6 +1,7 @@
 """``pp_r2r.render``, ``pp-r2r render`` and ``pp-r2r stats --plot`` on the house scan of
 ``conftest.py`` (unit grid, metres), built with ``--radius none`` and ``--deletions K`` for
-``K`` = 1 and 2 (one deletion is the case ``K = 1`` of the same code)::
+``K`` = 1 and 2 (one deletion is the case ``K = 1`` of the same code), in the default path view
+unless a test says ``--view floor`` (the drawing of the recorded reference outputs)::
 
     a --- b --- c --- d --- t
     |     |     |
@@ -32,6 +33,8 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan
 from pp_r2r.cli import cli
@@ -39,6 +42,7 @@ from pp_r2r.core.ids import new_id
 from pp_r2r.errors import InputError
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.render import draw_episodes, find_episodes, floor_labels
+from pp_r2r.render.labels import Box, Disc, place_labels
 
 SVG = "{http://www.w3.org/2000/svg}"
 EPISODE = "1000000001000"
@@ -97,6 +101,46 @@ def marker_positions(group) -> list[tuple[float, float]]:
 def png_size(data: bytes) -> tuple[int, int]:
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR"
     return struct.unpack(">II", data[16:24])
+
+
+def path_box(group) -> tuple[float, float, float, float]:
+    """``(x0, y0, x1, y1)`` of every vertex and control point of the first path in a group."""
+    d = next(group.iter(f"{SVG}path")).get("d")
+    nums = [float(v) for v in re.findall(r"-?\d+(?:\.\d+)?(?:e-?\d+)?", d)]
+    return min(nums[::2]), min(nums[1::2]), max(nums[::2]), max(nums[1::2])
+
+
+def axes_box(el: dict) -> tuple[float, float, float, float]:
+    """The first axes' rectangle in SVG units."""
+    return path_box(el["axes_1"])
+
+
+def label_boxes(el: dict) -> dict:
+    """``{first index: white box}`` of each viewpoint number of the path view."""
+    return {int(k.rsplit("-", 1)[1]): path_box(g) for k, g in el.items()
+            if re.fullmatch(r"viewpoint-label-\d+", k)}
+
+
+def assert_apart(labels: dict, vertices, frame) -> None:
+    """No two labels meet, none covers a vertex of the path, all lie inside ``frame``."""
+    boxes = list(labels.values())
+    for i, (a0, b0, a1, b1) in enumerate(boxes):
+        for c0, d0, c1, d1 in boxes[i + 1:]:
+            assert a1 <= c0 or c1 <= a0 or b1 <= d0 or d1 <= b0, (boxes[i], (c0, d0, c1, d1))
+        for x, y in vertices:
+            assert not (a0 < x < a1 and b0 < y < b1), ((x, y), boxes[i])
+        assert frame[0] <= a0 and a1 <= frame[2] and frame[1] <= b0 and b1 <= frame[3]
+
+
+def metres_across(el: dict, G, orig: list[str]) -> float:
+    """The width of the first axes in metres, by the scale of the original path's vertices."""
+    import math
+
+    pts = polyline(el["original-path"])
+    svg = math.dist(pts[0], pts[-1])
+    metres = math.dist(G.nodes[orig[0]]["position"][:2], G.nodes[orig[-1]]["position"][:2])
+    x0, _, x1, _ = axes_box(el)
+    return (x1 - x0) * metres / svg
 
 
 def has_colours(png: Path, *colours) -> None:
@@ -289,6 +333,159 @@ def test_renders_in_separate_processes_are_byte_identical(house, tmp_path):
     assert outs[0] == outs[1]
 
 
+def test_pdf_is_deterministic_and_as_large_as_asked(house, tmp_path):
+    files = [tmp_path / f"{n}.pdf" for n in (1, 2)]
+    for f in files:
+        r = run("render", house(), "--id", EPISODE, "-o", f, "--connectivity", house.conn,
+                "--size", "900x1000", "-q")
+        assert r.exit_code == 0, r.output
+    a, b = (f.read_bytes() for f in files)
+    assert a == b and a.startswith(b"%PDF-")
+    assert b"/CreationDate" not in a and b"/Producer" not in a and b"atplotlib" not in a
+    assert b"/MediaBox [ 0 0 648 720 ]" in a  # 900 x 1000 pixels at 100 per inch, in points
+    assert b"/FontFile2" in a  # the font embedded as TrueType (pdf.fonttype 42)
+
+
+# --- the two views, and the path view's numbers ---------------------------------------------------
+
+
+def test_path_view_fits_the_path_and_floor_view_the_floor(tmp_path):
+    """A room 50 m away: the floor view spans it, the path view the 3 x 1 m path and 1 m
+    more each way."""
+    pos = dict(HOUSE, u=(40, 30), w=(50, 40))
+    write_scan(tmp_path, "house", pos, [*HOUSE_EDGES, ("t", "u"), ("u", "w")])
+    G = ConnectivityStore(tmp_path).graph("house")
+    svgs = {}
+    for view in ("path", "floor"):
+        svgs[view] = tmp_path / f"{view}.svg"
+        svgs[view].write_bytes(draw_episodes([ONE], G, fmt="svg", view=view))
+    path, floor = svg_elements(svgs["path"]), svg_elements(svgs["floor"])
+    assert metres_across(floor, G, ONE["original_path"]) > 50
+    # the box -1.5 .. 4.5 by -3.5 .. 2.5 m, its shorter side in the panel widened to fill it:
+    # 6 m one way, at least 6 m the other, centred on the paths (1.5 m wide, 0.5 m high)
+    m = Map(polyline(path["original-path"]), "a", "b")
+    x0, y0, x1, y1 = axes_box(path)
+    wide, high = (x1 - x0) / m.s, (y1 - y0) / m.s
+    assert min(wide, high) == pytest.approx(6, abs=0.01) and max(wide, high) >= 6
+    assert (m("a")[0] + m("d")[0]) / 2 == pytest.approx((x0 + x1) / 2, abs=0.01)
+    assert (m("a")[1] + m("e")[1]) / 2 == pytest.approx((y0 + y1) / 2, abs=0.01)
+    assert "viewpoint-label-0" in path and "viewpoint-label-0" not in floor
+    with pytest.raises(ValueError, match="unknown view 'scan'"):
+        draw_episodes([ONE], G, view="scan")
+
+
+def test_path_view_numbers_every_viewpoint_apart(tmp_path):
+    """A path through viewpoints 0.3 m apart that comes back to one: each viewpoint gets one
+    number (``1, 3`` for the revisited one), and no number covers another or a viewpoint."""
+    pos = {"a": (0, 0), "b": (0.3, 0.1), "c": (0.6, 0), "d": (0.9, 0.1), "e": (1.2, 0),
+           "f": (0.3, -0.3), "g": (0.6, -0.3)}
+    edges = [("a", "b"), ("b", "c"), ("c", "d"), ("d", "e"), ("b", "f"), ("f", "g"), ("g", "c")]
+    write_scan(tmp_path, "tight", pos, edges)
+    G = ConnectivityStore(tmp_path).graph("tight")
+    entry = {"scan": "tight", "path_id": 1, "path": ["a", "b", "c", "b", "f", "g", "c", "d",
+                                                      "e"]}
+    svg = tmp_path / "tight.svg"
+    svg.write_bytes(draw_episodes([entry], G, fmt="svg", size=(500, 400)))
+    el = svg_elements(svg)
+    labels = label_boxes(el)
+    assert sorted(labels) == [0, 1, 2, 4, 5, 7, 8]  # b at 1 and 3, c at 2 and 6
+    text = svg.read_text()
+    assert ">1, 3<" in text and ">2, 6<" in text
+    assert_apart(labels, polyline(el["original-path"]), axes_box(el))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 9), st.integers(0, 9)), min_size=1, max_size=30,
+                unique=True),
+       st.lists(st.tuples(st.floats(4, 30), st.floats(4, 12)), min_size=30, max_size=30))
+def test_labels_of_viewpoints_far_apart_go_north_east(cells, sizes):
+    """Viewpoints 60 pixels apart on a grid, labels at most 30 x 12: each label goes next to
+    its viewpoint, north-east, and none meets another or a viewpoint's mark."""
+    anchors = [(60.0 * i + 30, 60.0 * j + 30) for i, j in cells]
+    marks = [Disc(x, y, 5) for x, y in anchors]
+    frame = Box(0, 0, 610, 610)  # room for the last column's labels
+    spots = place_labels(anchors, sizes[:len(anchors)], marks, frame)
+    for (box, ring), (x, y), (w, h) in zip(spots, anchors, sizes):
+        assert ring == 1
+        d = 5 / 2 ** 0.5 + 1  # the corner of the box just outside the mark
+        assert (box.x0, box.y0) == pytest.approx((x + d, y + d))
+        assert (box.x1 - box.x0, box.y1 - box.y0) == pytest.approx((w, h))
+        assert box.inside(frame) and not any(m.meets(box) for m in marks)
+    boxes = [b for b, _ in spots]
+    assert not any(a.meets(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(0, 200), st.floats(0, 200)), min_size=1, max_size=25),
+       st.floats(2, 20))
+def test_a_label_meets_another_only_where_every_spot_is_taken(anchors, size):
+    """However crowded, a label is placed over another label or a mark only when every one of
+    its spots is covered or outside the frame (checked against the spots ``place_labels``
+    tries, each ring out to the fourth)."""
+    from pp_r2r.render.labels import _RINGS, _SPOTS, _spot
+
+    frame = Box(0, 0, 200, 200)
+    marks = [Disc(x, y, 3) for x, y in anchors]
+    spots = place_labels(anchors, [(size, size)] * len(anchors), marks, frame)
+    for i, ((box, ring), (x, y)) in enumerate(zip(spots, anchors)):
+        before = [b for b, _ in spots[:i]]
+
+        def clear(b):
+            return b.inside(frame) and not any(m.meets(b) for m in marks) and not any(
+                p.meets(b) for p in before)
+
+        if not clear(box):
+            first = max(4.0, 3 / 2 ** 0.5 + 1)
+            assert not any(clear(_spot(x, y, size, size, ux, uy, first + (r - 1) * 7.0))
+                           for r in range(1, _RINGS + 1) for ux, uy in _SPOTS)
+
+
+def test_several_panels_report_progress_one_step_each_and_one_to_write(house, tmp_path):
+    G = ConnectivityStore(house.conn).graph("house")
+    seen = []
+
+    def progress(steps, label):
+        seen.append((label, list(steps)))
+        return iter(seen[-1][1])
+
+    entries = find_episodes(house(), 1).entries
+    draw_episodes(entries, G, fmt="svg", progress=progress)
+    assert seen == [("drawing", [0, 1, 2])]
+    draw_episodes(entries[:1], G, fmt="svg", progress=progress)  # one panel: no bar
+    assert len(seen) == 1
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="needs a pseudo-terminal")
+@pytest.mark.parametrize("quiet", [False, True])
+def test_a_bar_on_a_terminal_unless_quiet(house, tmp_path, quiet):
+    import pty
+
+    out = tmp_path / "panels.png"
+    master, slave = pty.openpty()
+    import fcntl
+    import termios
+
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # 100 columns
+    done = subprocess.run(
+        [sys.executable, "-m", "pp_r2r", "render", house(), "--id", "1", "-o", out,
+         "--connectivity", house.conn, *(["-q"] if quiet else [])],
+        stdout=subprocess.PIPE, stderr=slave, cwd=Path(__file__).resolve().parents[1])
+    os.close(slave)
+    seen = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:  # the terminal closed
+            break
+        if not chunk:
+            break
+        seen += chunk
+    os.close(master)
+    assert done.returncode == 0
+    assert (b"drawing" in seen and b"3/3" in seen) != quiet
+    assert (b"2 episodes of path" in seen) != quiet
+
+
 # --- ids, splits, entries ------------------------------------------------------------------------
 
 
@@ -334,13 +531,18 @@ def test_original_id_gives_one_panel_per_perturbation_in_step_order(house, tmp_p
         assert w in text
 
 
-def test_panels_tile_and_size_follows_the_view(house, tmp_path):
-    # two panels side by side, each 900 wide and as high as the house's 5.5 x 2.5 m view (with
-    # 0.75 m of padding) asks, plus 160 pixels: 900 * 2.5 / 5.5 + 160 = 569
+@pytest.mark.parametrize("view, size", [
+    # two panels side by side, each 900 wide and as high as the house's 5.5 x 2.5 m floor view
+    # (with 0.75 m of padding) asks, plus 160 pixels: 900 * 2.5 / 5.5 + 160 = 569
+    ("floor", (1800, 569)),
+    # the path view of both panels' paths (a b c d, a e f b, b f g c: 3 x 1 m) is 6 x 6 m
+    ("path", (1800, 1000)),
+])
+def test_panels_tile_and_size_follows_the_view(house, tmp_path, view, size):
     png = tmp_path / "path1.png"
-    assert run("render", house(), "--id", "1", "-o", png, "--connectivity",
-               house.conn).exit_code == 0
-    assert png_size(png.read_bytes()) == (1800, 569)
+    assert run("render", house(), "--id", "1", "-o", png, "--connectivity", house.conn,
+               "--view", view).exit_code == 0
+    assert png_size(png.read_bytes()) == size
 
 
 def test_find_episodes_by_id_and_by_original_id(house):
@@ -370,7 +572,9 @@ def test_default_output_name_is_the_id(house, tmp_path, monkeypatch):
     result = run("render", dataset, "--id", EPISODE, "--connectivity", house.conn, "-q")
     assert result.exit_code == 0 and result.stderr == ""
     assert result.stdout == f"{EPISODE}.png\n"
-    assert png_size((tmp_path / f"{EPISODE}.png").read_bytes()) == (900, 569)
+    # the path view of a b c d and its detour a e f b, 3 x 1 m: at least 4 m a side, plus
+    # max(1 m, 15 % of 4 m) each way, 6 x 6 m: as high as wide, within 400-1000 pixels
+    assert png_size((tmp_path / f"{EPISODE}.png").read_bytes()) == (900, 1000)
 
 
 def test_demo_dataset_needs_no_connectivity(tmp_path):
@@ -446,7 +650,9 @@ def test_connectivity_of_another_build_is_refused(house, tmp_path):
     [
         (["--size", "640"], "Invalid value for '--size': '640' is not WIDTHxHEIGHT in pixels"),
         (["--size", "50x50"], "Invalid value for '--size': '50x50': width and height must lie"),
-        (["-o", "x.pdf"], "Invalid value for '-o' / '--out': 'x.pdf': the file name must end"),
+        (["-o", "x.jpg"], "Invalid value for '-o' / '--out': 'x.jpg': the file name must end "
+         "in .png, .svg or .pdf"),
+        (["--view", "scan"], "Invalid value for '--view': 'scan' is not one of 'path', 'floor'"),
     ],
 )
 def test_bad_options_are_usage_errors(house, args, message):
@@ -651,7 +857,7 @@ def real_builds(real_data, tmp_path_factory):
 
 @pytest.mark.realdata
 @pytest.mark.parametrize("split, k, detours, episode, floors", [
-    ("val_unseen", 1, 1, 1000006966001, True),  # a two-floor scan
+    ("val_unseen", 1, 1, 1000000057001, True),  # a 7 m path on a 41 x 23 m floor, of two
     ("val_seen", 2, 1, None, False),
     ("val_seen", 2, 2, None, False),
 ])
@@ -679,6 +885,16 @@ def test_real_episode_renders(real_data, real_builds, tmp_path, split, k, detour
     for i, d in enumerate(cuts_of(e["perturbation"]).detours):
         assert len(polyline(el[mark("detour", i, k)])) == len(d.path)  # every viewpoint a vertex
     assert (f"K = {k}, policy rejoin" in svg.read_text()) == (k > 1)
+    labels = label_boxes(el)
+    assert len(labels) == len(set(e["original_path"]))
+    assert_apart(labels, polyline(el["original-path"]), axes_box(el))
+    if episode == 1000000057001:  # the path view spans metres, not the whole floor
+        G = ConnectivityStore(conn).graph(e["scan"])
+        assert metres_across(el, G, e["original_path"]) < 12
+        floor = tmp_path / "floor.svg"
+        assert run("render", dataset, "--id", episode, "-o", floor, "--connectivity", conn,
+                   "--view", "floor", "-q").exit_code == 0
+        assert metres_across(svg_elements(floor), G, e["original_path"]) > 40
     png = tmp_path / "real.png"
     r = run("render", dataset, "--id", e["path_id"], "-o", png, "--connectivity", conn, "-q")
     assert r.exit_code == 0, r.output

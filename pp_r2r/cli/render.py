@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import click
 
-from pp_r2r.cli._common import cli
+from pp_r2r.cli._common import cli, progress
 from pp_r2r.errors import PPR2RError
+from pp_r2r.render.view import VIEWS
 
 
 def _size(ctx, param, value):
@@ -43,7 +44,7 @@ def _figure_file(ctx, param, value):
     "--out",
     type=click.Path(dir_okay=False),
     callback=_figure_file,
-    help="Figure file, .png or .svg [default: ID.png].",
+    help="Figure file, .png, .svg or .pdf [default: ID.png].",
 )
 @click.option(
     "--connectivity",
@@ -57,22 +58,32 @@ def _figure_file(ctx, param, value):
     metavar="WxH",
     help="Figure size in pixels [default: 900 wide per panel, as high as the view asks].",
 )
-@click.option("-q", "--quiet", is_flag=True, help="No note on stderr.")
-def render_command(dataset, episode_id, out, connectivity, split, size, quiet):
+@click.option(
+    "--view",
+    type=click.Choice(VIEWS),
+    default=VIEWS[0],
+    show_default=True,
+    help="Fit each panel to the paths with a margin, or to the whole of their floors.",
+)
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no note on stderr.")
+def render_command(dataset, episode_id, out, connectivity, split, size, view, quiet):
     """Draw an episode from above: its graph, paths, deleted edges and detours.
 
     DATASET_DIR is a dataset directory (every split is searched) or one split
     file, PP-R2R or plain R2R. The view is top-down (x-y, metres): the
-    navigation graph faint, other floors faded, the original path, the deleted
-    edge, the detour, the rejoin node, start and goal, a legend and a scale
-    bar. Needs matplotlib: pip install 'pp-r2r[viz]'.
+    navigation graph faint, other floors faded, the original path (its
+    viewpoints numbered from 0), the deleted edges, the detours, the rejoin
+    nodes, start and goal, a legend and a scale bar. Needs matplotlib:
+    pip install 'pp-r2r[viz]'.
+
+    Several panels (an original path_id) show a progress bar on a terminal.
 
     \b
     Example:
-        pp-r2r render out/pp_r2r/1.0.0 --id 1000005593002 -o episode.svg \\
-            --connectivity data/connectivity
-        pp-r2r render out/pp_r2r/1.0.0 --id 5593 --size 1800x760 \\
-            --connectivity data/connectivity
+        pp-r2r render out/pp_r2r_radius-none/1.0.0 --id 1000005593002 \\
+            -o episode.pdf --connectivity data/connectivity
+        pp-r2r render out/pp_r2r_radius-none/1.0.0 --id 5593 --view floor \\
+            --size 1800x760 --connectivity data/connectivity
     """
     from pp_r2r.io.dataset import default_connectivity
     from pp_r2r.render import render_episodes
@@ -86,7 +97,8 @@ def render_command(dataset, episode_id, out, connectivity, split, size, quiet):
             )
     try:
         result = render_episodes(
-            dataset, episode_id, out, connectivity=connectivity, split=split, size=size
+            dataset, episode_id, out, connectivity=connectivity, split=split, size=size,
+            view=view, progress=lambda it, label: progress(it, label, not quiet),
         )
     except PPR2RError as err:
         raise click.ClickException(str(err)) from err

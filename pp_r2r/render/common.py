@@ -8,8 +8,9 @@ Determinism
 -----------
 The same inputs and options give byte-identical files: PNG, SVG and PDF are written without the
 software version or a date (:data:`METADATA`), SVG ids are hashed with a fixed salt
-(``svg.hashsalt``), text stays text in an SVG (``svg.fonttype`` ``none``, DejaVu Sans, shipped
-with matplotlib), and paths are not simplified, so every viewpoint is a vertex.
+(``svg.hashsalt``), text stays text (in an SVG ``svg.fonttype`` ``none``; in a PDF the font is
+embedded as TrueType, ``pdf.fonttype`` 42; DejaVu Sans, shipped with matplotlib), and paths
+are not simplified, so every viewpoint is a vertex.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from pp_r2r.errors import MissingDependency
 __all__ = ["FORMATS", "PANEL_WIDTH", "DPI", "RC", "METADATA", "require_matplotlib", "parse_size",
            "figure_format", "scale_length", "new_figure", "save"]
 
-FORMATS = ("png", "svg")
+FORMATS = ("png", "svg", "pdf")
 """Figure formats, chosen by the output file's suffix."""
 PANEL_WIDTH = 900
 """Default width of one panel in pixels; its height follows the view's aspect (see
@@ -43,11 +44,13 @@ RC = {
     "ytick.labelsize": 8,
     "legend.fontsize": 8,
     "figure.titlesize": 10,
+    "pdf.fonttype": 42,
 }
 """The style of every figure (``matplotlib.rc_context``)."""
 METADATA = {
     "png": {"Software": None},
     "svg": {"Date": None, "Creator": None},
+    "pdf": {"Creator": None, "Producer": None, "CreationDate": None},
 }
 """What each format's file records of its making: nothing."""
 # Okabe-Ito colours: told apart with every common colour-vision deficiency.
@@ -88,14 +91,15 @@ def parse_size(text: str) -> tuple[int, int]:
 
 
 def figure_format(path: str | os.PathLike) -> str:
-    """The format of a figure file by its suffix, ``png`` or ``svg``; ``ValueError`` otherwise.
+    """The format of a figure file by its suffix, one of :data:`FORMATS`; ``ValueError``
+    otherwise.
 
-    >>> figure_format("fig/episode.SVG")
-    'svg'
+    >>> figure_format("fig/episode.SVG"), figure_format("episode.pdf")
+    ('svg', 'pdf')
     """
     suffix = Path(path).suffix.lower().lstrip(".")
     if suffix not in FORMATS:
-        raise ValueError(f"{os.fspath(path)!r}: the file name must end in .png or .svg")
+        raise ValueError(f"{os.fspath(path)!r}: the file name must end in .png, .svg or .pdf")
     return suffix
 
 

@@ -11,13 +11,15 @@ deleted edges the marks of each edge and each detour are numbered from 0 in path
 of ``deleted-edge``, ``deleted-edge-marker``, ``detour`` and ``rejoin-node``:
 ``deleted-edge-0``, ``deleted-edge-1``, ``deleted-edge-marker-0``, ..., ``detour-0``,
 ``rejoin-node-0`` (detour 0's rejoin node), ...; with several panels the panel's number
-follows, ``deleted-edge-1-3`` being edge 1 of panel 3.
+follows, ``deleted-edge-1-3`` being edge 1 of panel 3. In the path view each viewpoint number
+is a group ``viewpoint-label-K``, ``K`` the first index it lists (``viewpoint-label-1-2`` in
+panel 2). The floor view draws exactly what versions before the views existed drew.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import Callable, Iterable, Sequence
 
 from pp_r2r.core.entry import Cuts
 from pp_r2r.errors import InputError
@@ -25,7 +27,8 @@ from pp_r2r.render.common import (BLUE, FADED, FORMATS, GRAPH, GREEN, ORANGE, PA
                                   PURPLE, RC, VERMILLION, new_figure, require_matplotlib, save,
                                   scale_length)
 from pp_r2r.render.marks import Marked, check_entry, legend_labels, titles
-from pp_r2r.render.view import floor_labels, floor_view
+from pp_r2r.render.pathview import ExactView, Numbers, viewpoint_numbers
+from pp_r2r.render.view import VIEWS, floor_labels, view_of
 
 __all__ = ["draw_episodes"]
 
@@ -67,6 +70,18 @@ class _Panel:
     def __init__(self, ax, G, floor: dict, suffix: str):
         self.ax, self.G, self.floor, self.suffix = ax, G, floor, suffix
         self.pos = {n: G.nodes[n]["position"] for n in G}
+        # what the path view's numbers must not cover (metres; widths and radii in pixels)
+        self.lines: list[tuple[list, float]] = []
+        self.discs: list[tuple[float, float, float]] = []
+
+    def keep_clear(self, pts, line: float = 0.0, mark: float = 0.0) -> None:
+        """Note the line through ``pts`` (of half-width ``line`` pixels), or marks of radius
+        ``mark`` pixels at ``pts``, arrowheads at the middle of each segment of a line."""
+        if line:
+            self.lines.append((pts, line))
+            self.discs += [((a + c) / 2, (b + d) / 2, 5.0) for (a, b), (c, d) in zip(pts, pts[1:])]
+        if mark:
+            self.discs += [(x, y, mark) for x, y in pts]
 
     def xy(self, nodes):
         return [(self.pos[n][0], self.pos[n][1]) for n in nodes]
@@ -93,12 +108,14 @@ class _Panel:
                 zorder=1.3)
         return {"graph": True, "faded": bool(far_e) or len(near) < len(G)}
 
-    def original(self, orig: list[str], several_floors: bool) -> None:
-        """The original path with arrows, its viewpoints numbered from 0."""
+    def original(self, orig: list[str], several_floors: bool, labels: bool) -> None:
+        """The original path with arrows; its viewpoints numbered from 0 north-east of each
+        when ``labels`` (else :meth:`labels` numbers them)."""
         o = _line(self.ax, self.xy(orig), f"original-path{self.suffix}", 3, color=BLUE, lw=3.2,
                   alpha=0.85)
         _arrows(self.ax, o, BLUE, 3.1)
-        for k, (x, y) in enumerate(o):
+        self.keep_clear(o, line=3.0)
+        for k, (x, y) in enumerate(o if labels else ()):
             text = f"{k} F{self.floor[orig[k]]}" if several_floors else str(k)
             self.ax.annotate(text, (x, y), xytext=(5, 5), textcoords="offset points",
                              fontsize=7, color="#1b3a57", zorder=7)
@@ -113,14 +130,19 @@ class _Panel:
         for i, d in enumerate(cuts.detours):
             pts = _line(ax, self.xy(d.path), gid("detour", i), 4, color=ORANGE, lw=2.2)
             _arrows(ax, pts, ORANGE, 4.1)
+            self.keep_clear(pts, line=2.5)
         for i, edge in enumerate(cuts.deleted_edges):
             (a, b) = _line(ax, self.xy(edge), gid("deleted-edge", i), 6.4, color=VERMILLION,
                            lw=3, dash_capstyle="butt", ls=(0, (2.5, 1.5)))
-            _points(ax, [((a[0] + b[0]) / 2, (a[1] + b[1]) / 2)], gid("deleted-edge-marker", i),
-                    marker="X", ms=11, mfc=VERMILLION, mec="white", mew=1.2, zorder=6.5)
+            mid = [((a[0] + b[0]) / 2, (a[1] + b[1]) / 2)]
+            _points(ax, mid, gid("deleted-edge-marker", i), marker="X", ms=11, mfc=VERMILLION,
+                    mec="white", mew=1.2, zorder=6.5)
+            self.keep_clear(mid, mark=8.0)
         for i, d in enumerate(cuts.detours):
-            _points(ax, self.xy([d.rejoin_node]), gid("rejoin-node", i), marker="D", ms=13,
-                    mfc="none", mec=ORANGE, mew=2.2, zorder=6)
+            pts = self.xy([d.rejoin_node])
+            _points(ax, pts, gid("rejoin-node", i), marker="D", ms=13, mfc="none", mec=ORANGE,
+                    mew=2.2, zorder=6)
+            self.keep_clear(pts, mark=10.0)
 
     def ends(self, path: list[str]) -> None:
         """The start (green disc) and the goal (star)."""
@@ -129,10 +151,24 @@ class _Panel:
                 mew=1, zorder=6.2)
         _points(self.ax, [g], f"goal{self.suffix}", marker="*", ms=16, mfc=PURPLE, mec="black",
                 mew=1, zorder=6.3)
+        self.keep_clear([s], mark=8.0)
+        self.keep_clear([g], mark=11.0)
 
-    def frame(self, box, floors: list[int], title: str) -> None:
-        """The view (the box, the longer side widened to fill the panel), the axes' labels,
-        the title (with the floors when the scan has several) and the scale bar."""
+    def numbers(self, orig: list[str], several_floors: bool) -> None:
+        """The path view's viewpoint numbers, placed when the figure is drawn: one label per
+        viewpoint, listing every index the path visits it at."""
+        at: dict[str, list[int]] = {}
+        for k, v in enumerate(orig):
+            at.setdefault(v, []).append(k)
+        texts = [", ".join(map(str, ks)) + (f" F{self.floor[v]}" if several_floors else "")
+                 for v, ks in at.items()]
+        viewpoint_numbers(self.ax, Numbers(texts, self.xy(at), [ks[0] for ks in at.values()],
+                                           self.lines, self.discs, self.suffix))
+
+    def frame(self, box, floors: list[int], title: str, exact: bool) -> None:
+        """The view (the box, the shorter side widened to fill the panel; ``exact``: by
+        :class:`~pp_r2r.render.pathview.ExactView`), the axes' labels, the title (with the
+        floors when the scan has several) and the scale bar."""
         import numpy as np
         from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
@@ -142,6 +178,8 @@ class _Panel:
         ax.margins(0)
         ax.autoscale_view()
         ax.set_aspect("equal", adjustable="datalim")
+        if exact:
+            ax.set_axes_locator(ExactView(box))
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
         n_floors = len(set(self.floor.values()))
@@ -161,17 +199,21 @@ class _Panel:
         ax.add_artist(bar)
 
 
-def _panel(ax, G, floor: dict, m: Marked, title: str, suffix: str) -> dict:
-    """Draw one episode on ``ax``; returns which legend entries it used."""
-    floors, near, box = floor_view(G, floor, m.entry)
+def _panel(ax, G, floor: dict, m: Marked, title: str, suffix: str, view: str,
+           fit: Sequence[str]) -> dict:
+    """Draw one episode on ``ax`` (the path view fitted to the viewpoints ``fit``); returns
+    which legend entries it used."""
+    floors, near, box = view_of(view)(G, floor, m.entry, fit)
     panel = _Panel(ax, G, floor, suffix)
     used = panel.graph(near)
-    panel.original(m.original, len(floors) > 1)
+    panel.original(m.original, len(floors) > 1, labels=view == "floor")
     if m.cuts is not None:
         used["detour"] = used["deleted"] = used["rejoin"] = True
         panel.cuts(m.cuts)
     panel.ends(m.entry["path"])
-    panel.frame(box, floors, title)
+    panel.frame(box, floors, title, exact=view == "path")
+    if view == "path":
+        panel.numbers(m.original, len(floors) > 1)
     return used
 
 
@@ -225,8 +267,10 @@ def draw_episodes(
     size: tuple[int, int] | None = None,
     split: str = "?",
     id_field: str = "path_id",
+    view: str = "path",
+    progress: Callable[[Iterable, str], Iterable] | None = None,
 ) -> bytes:
-    """The figure of ``entries`` (one panel each, all of one scan) as PNG or SVG bytes.
+    """The figure of ``entries`` (one panel each, all of one scan) as PNG, SVG or PDF bytes.
 
     Parameters
     ----------
@@ -235,16 +279,24 @@ def draw_episodes(
         is of.
     graph : networkx.Graph
         The scan's navigation graph (:meth:`pp_r2r.io.connectivity.ConnectivityStore.graph`).
-    fmt : {"png", "svg"}
+    fmt : {"png", "svg", "pdf"}
     size : (int, int), optional
         Width and height in pixels. By default each panel is :data:`PANEL_WIDTH` wide and as
         high as the view's aspect asks, plus 160 pixels for the titles and the legend, within
-        400 to 1000; panels tile a grid of up to three columns (two for four panels). SVG gets
-        the same size in points at 100 pixels per inch.
+        400 to 1000; panels tile a grid of up to three columns (two for four panels). SVG and
+        PDF get the same size in points at 100 pixels per inch.
     split : str
         Split name, for the title.
     id_field : str
         The field holding the entries' ids, for the title.
+    view : {"path", "floor"}
+        What each panel is fitted to (:mod:`pp_r2r.render.view`): the paths with a margin,
+        their viewpoints numbered where the numbers cover neither each other nor a mark; or
+        the whole of the path's floors, numbered north-east of each viewpoint (the drawing of
+        versions before ``view`` existed).
+    progress : callable, optional
+        ``progress(iterable, label)`` wraps the steps of a figure of several panels (one per
+        panel, one for the writing), e.g. to show a bar.
 
     Raises
     ------
@@ -255,32 +307,55 @@ def draw_episodes(
         matplotlib is not installed.
     """
     if fmt not in FORMATS:
-        raise ValueError(f"unknown format {fmt!r}: expected png or svg")
+        raise ValueError(f"unknown format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    if view not in VIEWS:
+        raise ValueError(f"unknown view {view!r}: expected one of {', '.join(VIEWS)}")
     if not entries:
         raise ValueError("nothing to draw: no entries")
     marked = _checked(entries, graph, id_field)
     matplotlib = require_matplotlib()
     nodes = list(graph)
     floor = dict(zip(nodes, floor_labels([graph.nodes[n]["position"][2] for n in nodes])))
-    n = len(marked)
-    rows, cols = _grid(n)
+    rows, cols = _grid(len(marked))
+    fit = _fit(marked)
     if size is None:
-        size = _default_size([floor_view(graph, floor, m.entry).box for m in marked], rows, cols)
-    w, _ = size
-    head, panel_titles = titles(split, marked, graph, id_field)
+        boxes = [view_of(view)(graph, floor, m.entry, fit).box for m in marked]
+        size = _default_size(boxes, rows, cols)
+    steps = range(len(marked) + 1)
+    ticks = iter(progress(steps, "drawing") if progress and len(marked) > 1 else steps)
     with matplotlib.rc_context(RC):
         fig = new_figure(*size)
-        axes = fig.subplots(rows, cols, squeeze=False).ravel()
-        used: dict = {}
-        for k, (ax, m) in enumerate(zip(axes, marked)):
-            suffix = f"-{k + 1}" if n > 1 else ""
-            for key, on in _panel(ax, graph, floor, m, panel_titles[k], suffix).items():
-                used[key] = used.get(key, False) or on
-        for ax in axes[n:]:
-            fig.delaxes(ax)
-        fig.suptitle(head)
-        handles, names = _legend_handles(used, legend_labels(marked))
-        legend = fig.legend(handles, names, loc="outside lower center", frameon=False,
-                            ncols=min(len(handles), max(2, w // 170)))
-        legend.set_gid("legend")
-        return save(fig, fmt)
+        _draw(fig, (rows, cols, size[0]), graph, floor, marked,
+              titles(split, marked, graph, id_field), (view, fit), ticks)
+        next(ticks)
+        data = save(fig, fmt)
+    next(ticks, None)  # the end of the steps (a bar closes)
+    return data
+
+
+def _fit(marked: Sequence[Marked]) -> list[str]:
+    """The viewpoints the path view of a figure is fitted to: every panel's paths."""
+    return list(dict.fromkeys(v for m in marked for v in (*m.entry["path"], *m.original)))
+
+
+def _draw(fig, grid: tuple[int, int, int], graph, floor: dict, marked: list[Marked], words,
+          view: tuple[str, list[str]], ticks) -> None:
+    """Every panel (a step of ``ticks`` each), the figure's title and the legend; ``grid``
+    is ``(rows, columns, width in pixels)``, ``view`` the view and the viewpoints it fits."""
+    head, panel_titles = words
+    n = len(marked)
+    rows, cols, width = grid
+    axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    used: dict = {}
+    for k, (ax, m) in enumerate(zip(axes, marked)):
+        next(ticks)
+        suffix = f"-{k + 1}" if n > 1 else ""
+        for key, on in _panel(ax, graph, floor, m, panel_titles[k], suffix, *view).items():
+            used[key] = used.get(key, False) or on
+    for ax in axes[n:]:
+        fig.delaxes(ax)
+    fig.suptitle(head)
+    handles, names = _legend_handles(used, legend_labels(marked))
+    legend = fig.legend(handles, names, loc="outside lower center", frameon=False,
+                        ncols=min(len(handles), max(2, width // 170)))
+    legend.set_gid("legend")

@@ -6,6 +6,7 @@ import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable, Iterable
 
 from pp_r2r.errors import InputError, OutputError
 from pp_r2r.io.connectivity import ConnectivityStore
@@ -44,6 +45,8 @@ def render_episodes(
     connectivity: str | os.PathLike,
     split: str | None = None,
     size: tuple[int, int] | None = None,
+    view: str = "path",
+    progress: Callable[[Iterable, str], Iterable] | None = None,
 ) -> RenderResult:
     """Find ``episode_id`` (:func:`~pp_r2r.render.find_episodes`), draw it
     (:func:`~pp_r2r.render.draw_episodes`), write it.
@@ -55,8 +58,8 @@ def render_episodes(
     episode_id : str or int
         A new or an original id; an original id gives one panel per perturbation.
     out : path, optional
-        ``.png`` or ``.svg`` [default: ``ID.png`` in the working folder]. Written through a
-        temporary file renamed into place; its folder must exist.
+        ``.png``, ``.svg`` or ``.pdf`` [default: ``ID.png`` in the working folder]. Written
+        through a temporary file renamed into place; its folder must exist.
     connectivity : path
         The connectivity folder. When the dataset's manifest records the scan's file, the file
         must have the SHA-256 recorded there.
@@ -64,6 +67,11 @@ def render_episodes(
         Search only this split.
     size : (int, int), optional
         Width and height in pixels.
+    view : {"path", "floor"}
+        Each panel fitted to the paths with a margin, or to the whole of their floors (see
+        :func:`~pp_r2r.render.draw_episodes`).
+    progress : callable, optional
+        ``progress(iterable, label)``, for a bar while several panels are drawn.
 
     Returns
     -------
@@ -96,7 +104,7 @@ def render_episodes(
     check_connectivity(Split(match.split, match.file, [], match.manifest), store)
     try:
         data = draw_episodes(match.entries, graph, fmt=fmt, size=size, split=match.split,
-                             id_field=match.id_field)
+                             id_field=match.id_field, view=view, progress=progress)
     except InputError as err:
         raise InputError(f"{match.file}: {err}") from err
     write_atomic(out, data)
