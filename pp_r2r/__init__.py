@@ -33,7 +33,6 @@ _LAZY = {
     "evaluate": "pp_r2r.evaluate",
     "NavEnv": "pp_r2r.core.navigation",
     "dataset_stats": "pp_r2r.stats",
-    "r2r_stats": "pp_r2r.stats",
     "download_data": "pp_r2r.download",
 }
 

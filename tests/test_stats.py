@@ -1,13 +1,62 @@
-"""``pp_r2r.stats`` and ``pp-r2r stats``: Tables 1-3 and more, on hand-drawn scans and real data.
+"""``pp_r2r.stats`` and ``pp-r2r stats``: Tables 1-3 and more, for one deleted edge per episode
+(``K = 1``, the paper's) and for several (``K >= 2``), on hand-drawn scans and on real data.
 
-Every expected number below is worked out by hand on the house scan of ``conftest.py``:
+Each test runs the one code path for every ``K``; where it is parametrised, every case's
+expected numbers are worked out by hand on the house scan of ``conftest.py`` (unit edges):
 
     a --- b --- c --- d --- t
     |     |     |
     e --- f --- g
 
-(unit edges; (c, d) and (d, t) are the only bridges, so a step is deletable exactly when its
-edge is not one of them and the goal stays on v_t's side).
+(c, d) and (d, t) are the only bridges, so a step is deletable exactly when its edge is not one
+of them and the goal stays on v_t's side. Three sets of inputs (:data:`INPUTS`), built with
+``radius none``:
+
+``house`` (K = 1)
+    train a-b-c-d (steps 0, 1 deletable), e-f-g (0, 1), d-t (a bridge); val_seen f-b-c (0, 1).
+``thirds`` (K = 1)
+    :data:`THIRDS_PATHS` for Tables 2 and 3, and a test split of one viewpoint.
+``pairs`` (K = 2, also K = 1 and 3)
+    the six train paths of :data:`PATHS`:
+
+====  ===========  =================  ============================================  ========
+path  viewpoints   deletable steps    candidate sets (all pairs)                    episodes
+====  ===========  =================  ============================================  ========
+P1    a b c d      0 (a,b), 1 (b,c)   (0,1): from a a-e-f-g-c-d, from b b-f-g-c-d   1
+P2    a b f        0 (a,b), 1 (b,f)   (0,1): from a a-e-f, from b b-c-g-f           1
+P3    d t          none (a bridge)    none                                          0
+P4    e a b c      0, 1, 2            (0,1): a loses both edges, rejected;          2
+                                      (0,2) and (1,2) qualify
+P5    f g c d      0 (f,g), 1 (g,c)   (0,1): g loses both edges, rejected           0
+P6    b c d t      0 (b,c)            none (one deletable step)                     0
+====  ===========  =================  ============================================  ========
+
+So 6 candidate sets, 2 rejected by the joint rule; 3 perturbable paths (P1, P2, P4); P5 and P6
+have deletable steps but no qualifying set (``no_deletion_set``), P3 none
+(``no_deletable_step``). Ground truths with K = 2 (the graph without both edges of the set;
+``d`` = detour ``step -> rejoin index``):
+
+=========  ====================  ==========================================  ===================
+episode    rejoin                local-detour                                replan
+=========  ====================  ==========================================  ===================
+P1 (0,1)   a e f b f g c d, 7 m  as rejoin                                   a e f g c d, 5 m
+           d 0->1 aefb (3 m),                                                d 0->3 aefgcd (5 m)
+           d 1->2 bfgc (3 m)
+P2 (0,1)   a e f, 2 m            a e f g c b c g f, 8 m                      as rejoin
+           d 0->2 aef (2 m):     d 0->1 aefgcb (5 m), d 1->2 bcgf (3 m)
+           passes step 1
+P4 (0,2)   e f b f g c, 5 m      e f b a b f g c, 7 m                        e f g c, 3 m
+           d 0->2 efb (2 m),     d 0->1 efba (3 m), d 2->3 bfgc (3 m)        d 0->3 efgc (3 m)
+           d 2->3 bfgc (3 m)
+P4 (1,2)   e a e f b f g c, 7 m  as rejoin                                   e a e f g c, 5 m
+           d 1->2 aefb (3 m),                                                d 1->3 aefgc (4 m)
+           d 2->3 bfgc (3 m)
+=========  ====================  ==========================================  ===================
+
+A detour backtracks when it passes through a viewpoint the new path had already left before
+the detour's start: P1's second detour (f, left in the first), P2's local second detour (c, g,
+f), P4 (0,2)'s second detour (f), P4 (1,2)'s first (e = p[0]) and second (f), the replan
+detour of P4 (1,2) (e).
 """
 
 from __future__ import annotations
@@ -18,64 +67,57 @@ import gzip
 import io
 import math
 import re
+import statistics
+from collections import Counter
+from itertools import combinations
 
 import jsonschema
+import networkx as nx
 import orjson
 import pytest
 from click.testing import CliRunner
 
 from pp_r2r.build import build_dataset
 from pp_r2r.cli import cli
-from pp_r2r.io.annotations import parse_annotation_arg
-from pp_r2r.errors import InputError, OutputError
+from pp_r2r.cli.stats import r2r_stats
+from pp_r2r.core.entry import cuts_of
 from pp_r2r.core.paper import PUBLISHED
+from pp_r2r.errors import ConnectivityError, InputError, OutputError
+from pp_r2r.io.annotations import parse_annotation_arg
+from pp_r2r.io.connectivity import ConnectivityStore
+from pp_r2r.io.jsonio import read_entries, write_atomic
 from pp_r2r.io.schemas import load_schema
 from pp_r2r.stats import (
     CSV_COLUMNS,
+    DETOURS_DEFINITION_MULTI,
+    SET_BINS,
+    SETS_DEFINITION,
     TABLE3_DEFINITION,
+    TABLE3_DEFINITION_MULTI,
     compare_with_paper,
     dataset_stats,
     deletable_bin,
+    deletion_setting,
     display_tables,
     input_kind,
-    r2r_stats,
     render,
     render_csv,
     render_json,
     render_latex,
     render_markdown,
     select,
+    set_bin,
     share,
     step_thirds,
     summary,
     viewpoint_thirds,
 )
-from pp_r2r.io.jsonio import write_atomic
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, sources, write_json, write_scan
 
 B, M, E = "beginning", "middle", "end"
 
-
-def S(count, mean, lo, med, hi):
-    return {"count": count, "mean": mean, "min": lo, "median": med, "max": hi}
-
-
-@pytest.fixture
-def house_ds(house_inputs, tmp_path):
-    """house_inputs built with radius none: (dataset directory, connectivity folder, inputs)."""
-    conn, files = house_inputs
-    result = build_dataset(conn, sources(files), tmp_path / "out", radius="none")
-    return result.directory, conn, files
-
-
-@pytest.fixture
-def house_stats(house_ds):
-    directory, conn, _ = house_ds
-    return dataset_stats(directory, connectivity=conn)
-
-
-# Paths for Tables 2 and 3: deletable steps (by the bridge rule) and thirds, by hand.
+# Paths for Tables 2 and 3 (K = 1): deletable steps (by the bridge rule) and thirds, by hand.
 THIRDS_PATHS = [
     # n=4, thirds of viewpoints B|M M|E; steps 0, 1 deletable -> {B, M}; k=2
     ["a", "b", "c", "d"],
@@ -95,22 +137,78 @@ THIRDS_PATHS = [
     ["t", "d", "c", "b", "a"],
 ]
 
+PATHS = [
+    ["a", "b", "c", "d"],       # P1
+    ["a", "b", "f"],            # P2
+    ["d", "t"],                 # P3
+    ["e", "a", "b", "c"],       # P4
+    ["f", "g", "c", "d"],       # P5
+    ["b", "c", "d", "t"],       # P6
+]
+
+INPUTS = {
+    "house": {"train": [house_entry(1, ["a", "b", "c", "d"]),
+                        house_entry(2, ["e", "f", "g"], extra_field={"kept": [1, 2]}),
+                        house_entry(3, ["d", "t"])],
+              "val_seen": [house_entry(7, ["f", "b", "c"])]},
+    "thirds": {"train": [house_entry(i, p) for i, p in enumerate(THIRDS_PATHS, 1)],
+               "test": [house_entry(99, ["a"])]},
+    "pairs": {"train": [house_entry(i, p) for i, p in enumerate(PATHS, 1)]},
+}
+"""The R2R-format splits of each set of inputs (see the module)."""
+
+
+def S(count, mean, lo, med, hi):
+    return {"count": count, "mean": mean, "min": lo, "median": med, "max": hi}
+
+
+def H(**counts):
+    """A histogram from ``v1=3, v2=1`` (value 1 three times, 2 once)."""
+    return [{"value": int(k[1:]), "count": n}
+            for k, n in sorted(counts.items(), key=lambda kv: int(kv[0][1:]))]
+
+
+def pct(count, total):
+    return {"count": count, "pct": pytest.approx(100 * count / total)}
+
 
 @pytest.fixture
-def thirds_stats(tmp_path):
+def house(tmp_path):
+    """``house(inputs, k=1, policy="rejoin", consecutive=False)``: the dataset directory of a
+    radius-none build of :data:`INPUTS` ``[inputs]`` (each built once); ``house.conn`` is the
+    connectivity folder, ``house.files(inputs)`` the R2R files."""
     conn = tmp_path / "connectivity"
     write_scan(conn, "house", HOUSE, HOUSE_EDGES)
-    train = write_json(tmp_path / "R2R_train.json",
-                       [house_entry(i, p) for i, p in enumerate(THIRDS_PATHS, 1)])
-    test = write_json(tmp_path / "R2R_test.json", [house_entry(99, ["a"])])
-    return r2r_stats(conn, sources([train, test]), radius="none")
+    built: dict = {}
+
+    def files(inputs):
+        return [write_json(tmp_path / inputs / f"R2R_{split}.json", entries)
+                for split, entries in INPUTS[inputs].items()]
+
+    def build(inputs="house", k=1, policy="rejoin", consecutive=False):
+        key = (inputs, k, policy, consecutive)
+        if key not in built:
+            built[key] = build_dataset(
+                conn, sources(files(inputs)), tmp_path / "out-{}-{}-{}-{}".format(*key),
+                radius="none", deletions=k, consecutive=consecutive, gt_policy=policy,
+            ).directory
+        return built[key]
+
+    build.conn, build.files = conn, files
+    return build
 
 
 def by_name(stats):
     return {s["name"]: s for s in stats["splits"]}
 
 
-# --- definitions ------------------------------------------------------------------------------
+def rewrite(path, change):
+    data = orjson.loads(path.read_bytes())
+    change(data)
+    path.write_bytes(orjson.dumps(data))
+
+
+# --- definitions --------------------------------------------------------------------------------
 
 
 def test_summary_share_and_bins():
@@ -120,6 +218,11 @@ def test_summary_share_and_bins():
     assert [deletable_bin(k) for k in range(1, 8)] == ["1-2"] * 2 + ["3-4"] * 2 + ["5+"] * 3
     with pytest.raises(ValueError):
         deletable_bin(0)
+    assert [set_bin(n) for n in (1, 2, 3, 4, 7, 8, 15, 16, 100)] == [
+        "1", "2-3", "2-3", "4-7", "4-7", "8-15", "8-15", "16+", "16+"]
+    assert SET_BINS == ("1", "2-3", "4-7", "8-15", "16+")
+    with pytest.raises(ValueError):
+        set_bin(0)
 
 
 @pytest.mark.parametrize("n, thirds", [
@@ -153,71 +256,117 @@ def test_thirds_are_contiguous_and_mirror_symmetric(n):
         assert set().union(*step_thirds(n)) == {B, M, E}
 
 
-# --- the tables on hand-made data -----------------------------------------------------------
+# --- Tables 1-3 and the detours, by hand, for every K ---------------------------------------------
 
 
-def test_table1(house_stats):
-    s = by_name(house_stats)
-    # train: a-b-c-d, e-f-g, d-t (4, 3, 2 viewpoints; 3, 2, 1 m); 4 episodes of 6, 6, 5, 5
-    # viewpoints and 5, 5, 4, 4 m (a-e-f-b-c-d, a-b-f-g-c-d, e-a-b-f-g, e-f-b-c-g)
-    assert s["train"]["table1"] == {
-        "r2r": {"trajectories": 3, "steps": S(3, 3.0, 2, 3, 4),
-                "distance": S(3, 2.0, 1.0, 2.0, 3.0)},
-        "pp_r2r": {"trajectories": 2, "episodes": 4, "steps": S(4, 5.5, 5, 5.5, 6),
-                   "distance": S(4, 4.5, 4.0, 4.5, 5.0)},
-    }
-    # val_seen: f-b-c gives f-g-c (3 viewpoints, 2 m) and f-b-f-g-c (5, 4 m)
-    assert s["val_seen"]["table1"] == {
-        "r2r": {"trajectories": 1, "steps": S(1, 3.0, 3, 3, 3),
-                "distance": S(1, 2.0, 2.0, 2.0, 2.0)},
-        "pp_r2r": {"trajectories": 1, "episodes": 2, "steps": S(2, 4.0, 3, 4, 5),
-                   "distance": S(2, 3.0, 2.0, 3.0, 4.0)},
-    }
+TABLE1 = {
+    ("house", 1): {
+        # train: a-b-c-d, e-f-g, d-t (4, 3, 2 viewpoints; 3, 2, 1 m); 4 episodes of 6, 6, 5, 5
+        # viewpoints and 5, 5, 4, 4 m (a-e-f-b-c-d, a-b-f-g-c-d, e-a-b-f-g, e-f-b-c-g)
+        "train": {"r2r": {"trajectories": 3, "steps": S(3, 3.0, 2, 3, 4),
+                          "distance": S(3, 2.0, 1.0, 2.0, 3.0)},
+                  "pp_r2r": {"trajectories": 2, "episodes": 4, "steps": S(4, 5.5, 5, 5.5, 6),
+                             "distance": S(4, 4.5, 4.0, 4.5, 5.0)}},
+        # val_seen: f-b-c gives f-g-c (3 viewpoints, 2 m) and f-b-f-g-c (5, 4 m)
+        "val_seen": {"r2r": {"trajectories": 1, "steps": S(1, 3.0, 3, 3, 3),
+                             "distance": S(1, 2.0, 2.0, 2.0, 2.0)},
+                     "pp_r2r": {"trajectories": 1, "episodes": 2, "steps": S(2, 4.0, 3, 4, 5),
+                                "distance": S(2, 3.0, 2.0, 3.0, 4.0)}},
+    },
+    ("pairs", 2): {
+        # R2R: 4, 3, 2, 4, 4, 4 viewpoints (21 / 6 = 3.5) and 3, 2, 1, 3, 3, 3 m (15 / 6 = 2.5);
+        # PP-R2R: P1, P2, P4; episodes of 8, 3, 6, 8 viewpoints (25 / 4) and 7, 2, 5, 7 m
+        "train": {"r2r": {"trajectories": 6, "steps": S(6, 3.5, 2, 4, 4),
+                          "distance": S(6, 2.5, 1.0, 3.0, 3.0)},
+                  "pp_r2r": {"trajectories": 3, "episodes": 4, "steps": S(4, 6.25, 3, 7, 8),
+                             "distance": S(4, 5.25, 2.0, 6.0, 7.0)}},
+    },
+}
 
 
-def test_r2r_distance_needs_the_graph_for_unperturbed_paths(house_ds):
-    directory, _, _ = house_ds
-    stats = dataset_stats(directory)
+@pytest.mark.parametrize("inputs, k", list(TABLE1))
+def test_table1(house, inputs, k):
+    stats = dataset_stats(house(inputs, k), connectivity=house.conn)
+    assert {name: s["table1"] for name, s in by_name(stats).items()} == TABLE1[inputs, k]
+    assert stats["notes"] == []
+
+
+@pytest.mark.parametrize("inputs, k, unknown, known", [
+    ("house", 1, "train 1 of 3", ["val_seen"]),   # d-t has no episode
+    ("pairs", 2, "train 3 of 6", []),             # P3, P5 and P6 have none
+])
+def test_r2r_distance_needs_the_graph_for_unperturbed_paths(house, inputs, k, unknown, known):
+    stats = dataset_stats(house(inputs, k))
     s = by_name(stats)
-    assert s["train"]["table1"]["r2r"]["distance"] is None  # d-t has no episode
-    assert s["val_seen"]["table1"]["r2r"]["distance"] == S(1, 2.0, 2.0, 2.0, 2.0)
+    assert s["train"]["table1"]["r2r"]["distance"] is None
+    for name in known:
+        assert s[name]["table1"]["r2r"]["distance"] == TABLE1[inputs, k][name]["r2r"]["distance"]
     assert stats["notes"] == [{"table": "1", "text": (
-        "R2R distance unknown where paths were not perturbed (train 1 of 3 paths): the dataset "
+        f"R2R distance unknown where paths were not perturbed ({unknown} paths): the dataset "
         "does not hold their length - pass --connectivity DIR to measure them on the graph")}]
     assert select(stats, "2")["notes"] == []
 
 
-def test_connectivity_must_be_the_one_built_from(house_ds, tmp_path):
-    directory, _, _ = house_ds
+def test_connectivity_must_be_the_one_built_from(house, tmp_path):
     other = tmp_path / "other"
     write_scan(other, "house", {**HOUSE, "t": (5, 0)}, HOUSE_EDGES)  # t moved: different bytes
-    with pytest.raises(InputError, match=r"house_connectivity.json: not the file .*manifest.json"):
-        dataset_stats(directory, connectivity=other)
+    with pytest.raises(ConnectivityError, match=r"other/house_connectivity.json: differs from "
+                       r"the connectivity file the dataset was built with \(SHA-256 "):
+        dataset_stats(house(), connectivity=other)
 
 
-def test_table2(thirds_stats):
-    t = by_name(thirds_stats)["train"]["table2"]
+TABLE2 = {
     # k = 2, 5, 2, 4, 3, 4, 2 over the 7 perturbable paths
-    assert t["paths"] == 7
-    assert t["deletable_steps"] == S(7, 22 / 7, 2, 3, 5)
-    assert t["histogram"] == [{"value": 2, "count": 3}, {"value": 3, "count": 1},
-                              {"value": 4, "count": 2}, {"value": 5, "count": 1}]
-    assert {b: v["count"] for b, v in t["bins"].items()} == {"1-2": 3, "3-4": 3, "5+": 1}
-    assert t["bins"]["1-2"]["pct"] == pytest.approx(300 / 7)
-    assert t["bins"]["5+"]["pct"] == pytest.approx(100 / 7)
+    ("thirds", 1): {
+        "paths": 7, "deletable_steps": S(7, pytest.approx(22 / 7), 2, 3, 5),
+        "histogram": H(v2=3, v3=1, v4=2, v5=1),
+        "bins": {"1-2": pct(3, 7), "3-4": pct(3, 7), "5+": pct(1, 7)},
+    },
+    # deletable steps of the perturbable paths: P1 2, P2 2, P4 3; qualifying sets: P1 1, P2 1,
+    # P4 2; candidates P1 1 + P2 1 + P4 3 + P5 1 + P6 0 = 6, of which P4 (0,1) and P5 (0,1)
+    # are rejected; P5 and P6 have no qualifying set
+    ("pairs", 2): {
+        "paths": 3, "deletable_steps": S(3, pytest.approx(7 / 3), 2, 2, 3),
+        "histogram": H(v2=2, v3=1),
+        "bins": {"1-2": pct(2, 3), "3-4": pct(1, 3), "5+": pct(0, 3)},
+        "sets": {
+            "per_path": S(3, pytest.approx(4 / 3), 1, 1, 2),
+            "histogram": H(v1=2, v2=1),
+            "bins": {"1": pct(2, 3), "2-3": pct(1, 3), "4-7": pct(0, 3), "8-15": pct(0, 3),
+                     "16+": pct(0, 3)},
+            "candidates": 6,
+            "rejected": pct(2, 6),
+            "rejected_by_reason": {"goal_unreachable": 2},
+            "paths_without_set": 2,
+        },
+    },
+}
 
 
-def test_table3(thirds_stats):
-    t = by_name(thirds_stats)["train"]["table3"]
+@pytest.mark.parametrize("inputs, k", list(TABLE2))
+def test_table2(house, inputs, k):
+    assert by_name(dataset_stats(house(inputs, k)))["train"]["table2"] == TABLE2[inputs, k]
+
+
+TABLE3 = {
     # beginning: all but t-d-c-b-a; middle: all 7; end: paths 2, 4, 5 and 8
-    assert {p: t[p]["count"] for p in (B, M, E)} == {B: 6, M: 7, E: 4}
-    assert t[B]["pct"] == pytest.approx(600 / 7)
-    assert t[M]["pct"] == 100
-    assert t[E]["pct"] == pytest.approx(400 / 7)
+    ("thirds", 1): {"paths": 7, B: pct(6, 7), M: pct(7, 7), E: pct(4, 7)},
+    # step thirds: 4 viewpoints [(B, M), (M,), (M, E)], 3 viewpoints [(B, M), (M, E)]. Deleted
+    # steps per path: P1 {0, 1} -> B, M; P2 {0, 1} -> B, M, E; P4 {0, 1, 2} -> B, M, E. Every
+    # deleted step of the 4 episodes: P1 0 (B M), 1 (M); P2 0 (B M), 1 (M E); P4 (0,2): 0 (B M),
+    # 2 (M E); P4 (1,2): 1 (M), 2 (M E) -> 8 steps, B 3, M 8, E 3
+    ("pairs", 2): {"paths": 3, B: pct(3, 3), M: pct(3, 3), E: pct(2, 3),
+                   "deleted_steps": {"count": 8, B: pct(3, 8), M: pct(8, 8), E: pct(3, 8)}},
+}
 
 
-def test_single_viewpoint_split(thirds_stats):
-    s = by_name(thirds_stats)["test"]
+@pytest.mark.parametrize("inputs, k", list(TABLE3))
+def test_table3(house, inputs, k):
+    assert by_name(dataset_stats(house(inputs, k)))["train"]["table3"] == TABLE3[inputs, k]
+
+
+def test_single_viewpoint_split(house):
+    s = by_name(dataset_stats(house("thirds"), connectivity=house.conn))["test"]
     assert s["table1"]["r2r"] == {"trajectories": 1, "steps": S(1, 1.0, 1, 1, 1),
                                   "distance": S(1, 0.0, 0.0, 0.0, 0.0)}
     assert s["table1"]["pp_r2r"]["episodes"] == 0
@@ -226,36 +375,181 @@ def test_single_viewpoint_split(thirds_stats):
     assert s["paths_skipped"] == {"single_viewpoint": 1}
 
 
-def test_detours(house_stats):
-    s = by_name(house_stats)
-    # train: every episode has 2 extra viewpoints and 2 extra metres, rejoins at v_{t+1};
-    # only e-f-b-c-g (step 1 of e-f-g) rejoins at the goal; none backtracks
-    assert s["train"]["detours"] == {
+DETOURS = {
+    ("house", 1, "rejoin"): {
+        # train: every episode has 2 extra viewpoints and 2 extra metres, rejoins at v_{t+1};
+        # only e-f-b-c-g (step 1 of e-f-g) rejoins at the goal; none backtracks
+        "train": {
+            "episodes": 4,
+            "extra_steps": S(4, 2.0, 2, 2, 2), "extra_steps_histogram": H(v2=4),
+            "extra_metres": S(4, 2.0, 2.0, 2.0, 2.0),
+            "rejoin_offset": S(4, 1.0, 1, 1, 1), "rejoin_offset_histogram": H(v1=4),
+            "rejoin_at_next": pct(4, 4), "rejoin_at_goal": pct(1, 4),
+            "backtracking": pct(0, 4),
+        },
+        # val_seen: f-g-c skips b (offset 2, nothing extra); f-b-f-g-c goes back through f
+        "val_seen": {
+            "episodes": 2,
+            "extra_steps": S(2, 1.0, 0, 1, 2), "extra_steps_histogram": H(v0=1, v2=1),
+            "extra_metres": S(2, 1.0, 0.0, 1.0, 2.0),
+            "rejoin_offset": S(2, 1.5, 1, 1.5, 2), "rejoin_offset_histogram": H(v1=1, v2=1),
+            "rejoin_at_next": pct(1, 2), "rejoin_at_goal": pct(2, 2),
+            "backtracking": pct(1, 2),
+        },
+    },
+    ("pairs", 2, "rejoin"): {"train": {
         "episodes": 4,
-        "extra_steps": S(4, 2.0, 2, 2, 2),
-        "extra_steps_histogram": [{"value": 2, "count": 4}],
-        "extra_metres": S(4, 2.0, 2.0, 2.0, 2.0),
-        "rejoin_offset": S(4, 1.0, 1, 1, 1),
-        "rejoin_offset_histogram": [{"value": 1, "count": 4}],
-        "rejoin_at_next": {"count": 4, "pct": 100.0},
-        "rejoin_at_goal": {"count": 1, "pct": 25.0},
-        "backtracking": {"count": 0, "pct": 0.0},
+        "extra_steps": S(4, 2.5, 0, 3, 4),                  # 4, 0, 2, 4
+        "extra_steps_histogram": H(v0=1, v2=1, v4=2),
+        "extra_metres": S(4, 2.5, 0.0, 3.0, 4.0),
+        # 7 detours: offsets P1 1, 1; P2 2; P4 (0,2) 2, 1; P4 (1,2) 1, 1
+        "rejoin_offset": S(7, pytest.approx(9 / 7), 1, 1, 2),
+        "rejoin_offset_histogram": H(v1=5, v2=2),
+        "rejoin_at_next": pct(5, 7),
+        "rejoin_at_goal": pct(3, 7),                        # P2's, both P4 second ones
+        "backtracking": pct(4, 7),
+        "detours": 7,
+        "detours_per_episode": S(4, 1.75, 1, 2, 2),         # 2, 1, 2, 2
+        "detours_per_episode_histogram": H(v1=1, v2=3),
+        "detour_length": S(7, pytest.approx(19 / 7), 2.0, 3.0, 3.0),  # 3 3 2 2 3 3 3
+    }},
+    ("pairs", 2, "local-detour"): {"train": {
+        "episodes": 4,
+        "extra_steps": S(4, 4.5, 4, 4, 6),
+        "extra_steps_histogram": H(v4=3, v6=1),
+        "extra_metres": S(4, 4.5, 4.0, 4.0, 6.0),
+        "rejoin_offset": S(8, 1.0, 1, 1, 1),                # always the far end
+        "rejoin_offset_histogram": H(v1=8),
+        "rejoin_at_next": pct(8, 8),
+        "rejoin_at_goal": pct(3, 8),                        # the second detour of P2, P4, P4
+        "backtracking": pct(5, 8),
+        "detours": 8,
+        "detours_per_episode": S(4, 2.0, 2, 2, 2),
+        "detours_per_episode_histogram": H(v2=4),
+        "detour_length": S(8, 3.25, 3.0, 3.0, 5.0),         # 3 3 5 3 3 3 3 3
+    }},
+    ("pairs", 2, "replan"): {"train": {
+        "episodes": 4,
+        "extra_steps": S(4, 1.0, 0, 1, 2),                  # 2, 0, 0, 2
+        "extra_steps_histogram": H(v0=2, v2=2),
+        "extra_metres": S(4, 1.0, 0.0, 1.0, 2.0),
+        "rejoin_offset": S(4, 2.5, 2, 2.5, 3),              # 3, 2, 3, 2
+        "rejoin_offset_histogram": H(v2=2, v3=2),
+        "rejoin_at_next": pct(0, 4),
+        "rejoin_at_goal": pct(4, 4),
+        "backtracking": pct(1, 4),
+        "detours": 4,
+        "detours_per_episode": S(4, 1.0, 1, 1, 1),
+        "detours_per_episode_histogram": H(v1=4),
+        "detour_length": S(4, 3.5, 2.0, 3.5, 5.0),          # 5, 2, 3, 4
+    }},
+}
+
+PP_R2R = {  # Table 1's PP-R2R of the pairs with K = 2, per policy
+    # episodes 8, 3, 6, 8 viewpoints, 7, 2, 5, 7 m (originals 4, 3, 4, 4 and 3, 2, 3, 3)
+    "rejoin": {"trajectories": 3, "episodes": 4, "steps": S(4, 6.25, 3, 7, 8),
+               "distance": S(4, 5.25, 2.0, 6.0, 7.0)},
+    # 8, 9, 8, 8 viewpoints; 7, 8, 7, 7 m
+    "local-detour": {"trajectories": 3, "episodes": 4, "steps": S(4, 8.25, 8, 8, 9),
+                     "distance": S(4, 7.25, 7.0, 7.0, 8.0)},
+    # 6, 3, 4, 6 viewpoints; 5, 2, 3, 5 m; one detour each, to the goal
+    "replan": {"trajectories": 3, "episodes": 4, "steps": S(4, 4.75, 3, 5, 6),
+               "distance": S(4, 3.75, 2.0, 4.0, 5.0)},
+}
+
+
+@pytest.mark.parametrize("inputs, k, policy", list(DETOURS))
+def test_detours(house, inputs, k, policy):
+    stats = dataset_stats(house(inputs, k, policy), connectivity=house.conn)
+    assert {name: s["detours"] for name, s in by_name(stats).items()} == \
+        DETOURS[inputs, k, policy]
+    if k > 1:
+        assert by_name(stats)["train"]["table1"]["pp_r2r"] == PP_R2R[policy]
+
+
+@pytest.mark.parametrize("k", [1, 2])
+@pytest.mark.parametrize("policy", ["local-detour", "replan"])
+def test_tables_2_and_3_do_not_depend_on_the_policy(house, k, policy):
+    s, rejoin = (by_name(dataset_stats(house("pairs", k, q)))["train"] for q in (policy, "rejoin"))
+    assert (s["table2"], s["table3"]) == (rejoin["table2"], rejoin["table3"])
+    assert s["table1"]["r2r"] == rejoin["table1"]["r2r"]
+
+
+@pytest.mark.parametrize("policy", list(PP_R2R))
+def test_every_policy_with_two_deletions(house, policy):
+    stats = dataset_stats(house("pairs", 2, policy), connectivity=house.conn)
+    assert stats["config"] == {"radius": "none", "deletions": 2, "consecutive": False,
+                               "gt_policy": policy}
+    assert stats["definitions"] == {"table2": SETS_DEFINITION, "table3": TABLE3_DEFINITION_MULTI,
+                                    "detours": DETOURS_DEFINITION_MULTI}
+    s = by_name(stats)["train"]
+    assert s["paths_skipped"] == {"no_deletable_step": 1, "no_deletion_set": 2}
+    assert stats["scans"] == [{"scan": "house", "splits": ["train"], "num_input_paths": 6,
+                               "num_perturbable_paths": 3, "num_episodes": 4, "radius": None}]
+
+
+def test_one_deletion_has_the_papers_sections_only(house):
+    stats = dataset_stats(house("pairs", 1))
+    assert stats["config"] == {"radius": "none"}
+    assert stats["definitions"] == {"table3": TABLE3_DEFINITION}
+    s = by_name(stats)["train"]
+    assert "sets" not in s["table2"] and "deleted_steps" not in s["table3"]
+    assert not {"detours", "detours_per_episode", "detour_length"} & set(s["detours"])
+    # one episode per deletable step: P1 2, P2 2, P4 3, P5 2, P6 1 (P3 a bridge)
+    assert s["table1"]["pp_r2r"]["episodes"] == 10
+    assert s["table2"]["paths"] == 5 and s["paths_skipped"] == {"no_deletable_step": 1}
+
+
+def test_consecutive(house):
+    stats = dataset_stats(house("pairs", 2, consecutive=True))
+    assert deletion_setting(stats["config"]) == (2, True, "rejoin")
+    s = by_name(stats)["train"]
+    # candidates are runs only: P1 (0,1), P2 (0,1), P4 (0,1) rejected and (1,2), P5 (0,1)
+    # rejected -> 5 candidates, 2 rejected, one episode each for P1, P2, P4
+    assert s["table1"]["pp_r2r"]["episodes"] == 3
+    assert s["table2"]["sets"]["candidates"] == 5
+    assert s["table2"]["sets"]["rejected"] == pct(2, 5)
+    assert s["table2"]["sets"]["per_path"] == S(3, 1.0, 1, 1, 1)
+    # P4's deleted steps are now 1 (M) and 2 (M E): no beginning; 6 deleted steps B 2 M 6 E 2
+    t = s["table3"]
+    assert (t[B], t[M], t[E]) == (pct(2, 3), pct(3, 3), pct(2, 3))
+    assert t["deleted_steps"] == {"count": 6, B: pct(2, 6), M: pct(6, 6), E: pct(2, 6)}
+    # detours: P1 1->, 1->; P2 2; P4 (1,2) 1, 1 -> 5 detours, offsets 1 1 2 1 1
+    d = s["detours"]
+    assert d["detours"] == 5 and d["rejoin_offset_histogram"] == H(v1=4, v2=1)
+    title = md_tables(render(stats, table="3"))
+    assert list(title) == [
+        "Table 3. Perturbable paths with a deleted step in each third "
+        "(K = 2 consecutive deletions per episode, ground truth rejoin)"]
+
+
+def test_three_deletions(house):
+    # K = 3: only P4 has three deletable steps, and {0, 1, 2} cuts both of a's edges: rejected.
+    # P1, P2, P5 (two deletable steps), P4 (its only set rejected) and P6 (one) have deletable
+    # steps but no set of three: no episode at all
+    stats = dataset_stats(house("pairs", 3))
+    assert stats["config"]["deletions"] == 3
+    s = by_name(stats)["train"]
+    assert s["table1"]["pp_r2r"]["episodes"] == 0 and s["table2"]["paths"] == 0
+    assert s["table2"]["sets"] == {
+        "per_path": S(0, None, None, None, None), "histogram": [],
+        "bins": {b: {"count": 0, "pct": None} for b in SET_BINS},
+        "candidates": 1, "rejected": {"count": 1, "pct": 100.0},
+        "rejected_by_reason": {"goal_unreachable": 1}, "paths_without_set": 5,
     }
-    # val_seen: f-g-c skips b (offset 2, nothing extra); f-b-f-g-c goes back through f
-    d = s["val_seen"]["detours"]
-    assert d["extra_steps"] == S(2, 1.0, 0, 1, 2)
-    assert d["extra_metres"] == S(2, 1.0, 0.0, 1.0, 2.0)
-    assert d["rejoin_offset_histogram"] == [{"value": 1, "count": 1}, {"value": 2, "count": 1}]
-    assert d["rejoin_at_next"] == {"count": 1, "pct": 50.0}
-    assert d["rejoin_at_goal"] == {"count": 2, "pct": 100.0}
-    assert d["backtracking"] == {"count": 1, "pct": 50.0}
+    assert s["table3"]["deleted_steps"] == {"count": 0, **{p: {"count": 0, "pct": None}
+                                                           for p in (B, M, E)}}
+    assert s["detours"]["detours"] == 0
+    jsonschema.validate(orjson.loads(render_json(stats, compare="paper")), load_schema("stats"))
+    assert "| train | 0 | n/a | n/a | n/a |" in render(stats, table="3")
 
 
-def test_scans_and_radius(house_stats, house_inputs):
-    assert house_stats["scans"] == [{
+def test_scans_and_radius(house, house_inputs):
+    stats = dataset_stats(house(), connectivity=house.conn)
+    assert stats["scans"] == [{
         "scan": "house", "splits": ["train", "val_seen"], "num_input_paths": 4,
         "num_perturbable_paths": 3, "num_episodes": 6, "radius": None}]
-    assert house_stats["radius"] is None and house_stats["config"] == {"radius": "none"}
+    assert stats["radius"] is None and stats["config"] == {"radius": "none"}
     conn, files = house_inputs
     # mean edge length 1 m: other neighbours of v_t are sqrt(2) or 2 m from v_{t+1}, never < 1
     mean = r2r_stats(conn, sources(files))
@@ -266,36 +560,76 @@ def test_scans_and_radius(house_stats, house_inputs):
     assert wide["scans"][0]["radius"] == 1.5 and wide["scans"][0]["num_episodes"] == 6
 
 
-def test_r2r_input_gives_the_dataset_numbers(house_ds, house_stats):
-    _, conn, files = house_ds
-    direct = r2r_stats(conn, sources(files), radius="none")
-    assert direct["source"]["kind"] == "r2r" and house_stats["source"]["kind"] == "dataset"
-    strip = lambda s: {k: v for k, v in s.items() if k != "source"}  # noqa: E731
-    assert strip(direct) == strip(house_stats)
+def strip(stats, *keys):
+    return {k: v for k, v in stats.items() if k not in keys}
 
 
-def test_input_kind(house_ds):
-    directory, conn, files = house_ds
+@pytest.mark.parametrize("inputs, k, policy", [("house", 1, "rejoin"), ("pairs", 2, "replan")])
+def test_r2r_input_gives_the_dataset_numbers(house, inputs, k, policy):
+    direct = r2r_stats(house.conn, sources(house.files(inputs)), radius="none", deletions=k,
+                       gt_policy=policy)
+    built = dataset_stats(house(inputs, k, policy), connectivity=house.conn)
+    assert direct["source"] == {"kind": "r2r", "annotations": built["source"]["annotations"]}
+    assert built["source"]["kind"] == "dataset"
+    assert strip(direct, "source") == strip(built, "source")
+
+
+@pytest.mark.parametrize("inputs, k, gz", [("house", 1, True), ("pairs", 2, False)])
+def test_any_container_and_id_scheme(house, tmp_path, inputs, k, gz):
+    # the same train paths as JSON Lines (gzipped or not), keyed by string instr_ids: same numbers
+    lines = b"".join(orjson.dumps({**e, "instr_id": f"{e.pop('path_id')}_0"}) + b"\n"
+                     for e in copy.deepcopy(INPUTS[inputs]["train"]))
+    train = tmp_path / "jsonl" / ("R2R_train.jsonl.gz" if gz else "R2R_train.jsonl")
+    train.parent.mkdir()
+    train.write_bytes(gzip.compress(lines) if gz else lines)
+    built = build_dataset(house.conn, sources([train]), tmp_path / "jsonl" / "out",
+                          radius="none", deletions=k, id_field="instr_id")
+    got = by_name(dataset_stats(built.directory, connectivity=house.conn))["train"]
+    want = by_name(dataset_stats(house(inputs, k), connectivity=house.conn))["train"]
+    assert got["file"] == train.name
+    assert strip(got, "file") == strip(want, "file")
+
+
+def test_input_kind(house):
+    directory, files = house(), house.files("house")
     assert input_kind([str(directory)]) == "dataset"
-    assert input_kind([str(directory)], conn) == "dataset"
-    assert input_kind([str(files[0])], conn) == "r2r"
+    assert input_kind([str(directory)], house.conn) == "dataset"
+    assert input_kind([str(files[0])], house.conn) == "r2r"
+    assert input_kind([str(files[0])], house.conn, deletions=2) == "r2r"
     with pytest.raises(ValueError, match="--radius applies to R2R input only"):
         input_kind([str(directory)], None, "none")
     with pytest.raises(ValueError, match="need --connectivity"):
         input_kind([str(f) for f in files])
+    with pytest.raises(ValueError, match="^--deletions applies to R2R input only; a dataset "
+                                         "directory keeps the setting it was built with"):
+        input_kind([str(directory)], deletions=2)
+    with pytest.raises(ValueError, match="^--consecutive, --gt-policy apply to R2R input only"):
+        input_kind([str(directory)], house.conn, consecutive=True, gt_policy="replan")
 
 
-# --- comparison with the paper --------------------------------------------------------------
+# --- comparison with the paper -------------------------------------------------------------------
 
 
-def test_compare_with_paper(house_stats):
-    rows = compare_with_paper(house_stats)
+@pytest.mark.parametrize("inputs, k, n_rows, first", [
     # 6 + 6 + 3 published cells per paper split; val_unseen is not in this dataset
-    assert len(rows) == 2 * 15 and {r["split"] for r in rows} == {"train", "val_seen"}
-    first = rows[0]
-    assert first == {"table": "1", "split": "train", "metric": "r2r.trajectories", "computed": 3,
-                     "published": 4675, "decimals": 0, "difference": -4672, "match": False}
-    tweaked = copy.deepcopy(house_stats)
+    ("house", 1, 2 * 15, {"table": "1", "split": "train", "metric": "r2r.trajectories",
+                          "computed": 3, "published": 4675, "decimals": 0, "difference": -4672,
+                          "match": False}),
+    # train only: its 15 published cells; only Table 1's R2R cells mean the same for K = 2
+    ("pairs", 2, 15, {"table": "1", "split": "train", "metric": "r2r.trajectories",
+                      "computed": 6, "published": 4675, "decimals": 0, "difference": -4669,
+                      "match": False, "comparable": True}),
+])
+def test_compare_with_paper(house, inputs, k, n_rows, first):
+    stats = dataset_stats(house(inputs, k), connectivity=house.conn)
+    rows = compare_with_paper(stats)
+    assert len(rows) == n_rows and rows[0] == first
+    assert {r["split"] for r in rows} == set(INPUTS[inputs])
+
+
+def test_compare_rounds_as_the_paper(house):
+    stats = dataset_stats(house(), connectivity=house.conn)
+    tweaked = copy.deepcopy(stats)
     steps = by_name(tweaked)["train"]["table1"]["r2r"]["steps"]
     steps["mean"] = 5.96  # prints as the paper's 6.0
     row = next(r for r in compare_with_paper(tweaked) if r["metric"] == "r2r.steps.mean")
@@ -303,6 +637,53 @@ def test_compare_with_paper(house_stats):
     steps["mean"] = 6.06  # prints as 6.1
     row = next(r for r in compare_with_paper(tweaked) if r["metric"] == "r2r.steps.mean")
     assert row["match"] is False
+    assert all("comparable" not in r for r in compare_with_paper(stats))
+
+
+def test_compare_paper_marks_k1_figures_not_comparable(house):
+    stats = dataset_stats(house("pairs", 2), connectivity=house.conn)
+    rows = compare_with_paper(stats)
+    comparable = [r for r in rows if r["comparable"]]
+    assert [r["metric"] for r in comparable] == ["r2r.trajectories", "r2r.steps.mean",
+                                                 "r2r.distance.mean"]
+    other = next(r for r in rows if r["metric"] == "bins.1-2.pct")
+    assert other == {"table": "2", "split": "train", "metric": "bins.1-2.pct",
+                     "computed": pytest.approx(200 / 3), "published": 12.72, "decimals": 2,
+                     "difference": None, "match": None, "comparable": False}
+    tables = md_tables(render(stats, "markdown", compare="paper"))
+    paper1 = tables["Table 1 beside the paper" + SETTING]
+    assert paper1[1] == ["train", "R2R paths", "6", "4,675", "-4669", "no"]
+    assert paper1[4] == ["train", "PP-R2R paths", "3", "4,623", "n/a", "not comparable"]
+    paper3 = tables["Table 3 beside the paper" + SETTING]
+    assert {r[-1] for r in paper3[1:]} == {"not comparable"}
+    text = render(stats, "markdown", compare="paper")
+    assert ("The paper's figures are for one deleted edge per episode (K = 1); this dataset "
+            "deletes K = 2, so only its R2R cells (the input paths) are compared.") in text
+    # CSV: the published value is kept, difference and match stay empty where not comparable
+    cell = {(r["table"], r["group"], r["metric"]): r
+            for r in csv.DictReader(io.StringIO(render_csv(stats, compare="paper")))}
+    assert (cell["2", "train", "bins.1-2.pct"]["published"],
+            cell["2", "train", "bins.1-2.pct"]["difference"],
+            cell["2", "train", "bins.1-2.pct"]["match"]) == ("12.72", "", "")
+    assert cell["1", "train", "r2r.trajectories"]["match"] == "false"
+
+
+def test_one_deletion_with_another_policy_says_so(house):
+    """K = 1 under replan: the same deletable steps as the paper's rejoin, other new paths."""
+    stats = dataset_stats(house("pairs", 1, "replan"))
+    paper = dataset_stats(house("pairs", 1))
+    assert stats["config"] == {"radius": "none", "gt_policy": "replan"}
+    assert "gt_policy" not in paper["config"]
+    rows = {(r["table"], r["metric"]): r for r in compare_with_paper(stats)}
+    assert rows["1", "pp_r2r.distance.mean"]["comparable"] is False
+    assert rows["1", "pp_r2r.distance.mean"]["difference"] is None
+    assert rows["1", "pp_r2r.trajectories"]["comparable"] is True
+    assert all(r["comparable"] for (t, _), r in rows.items() if t in ("2", "3"))
+    assert all("comparable" not in r for r in compare_with_paper(paper))
+    text = render(stats, compare="paper")
+    assert ("### Table 1. R2R and PP-R2R: trajectories, steps and distance (ground truth "
+            "replan)") in text
+    assert "this dataset's is replan, so its PP-R2R steps and distance are not compared" in text
 
 
 def test_published_values_are_the_papers():
@@ -313,7 +694,9 @@ def test_published_values_are_the_papers():
     assert len(cells) == 3 * (6 + 6 + 3)
 
 
-# --- formats ---------------------------------------------------------------------------------
+# --- formats -------------------------------------------------------------------------------------
+
+SETTING = " (K = 2 deletions per episode, ground truth rejoin)"
 
 
 def md_tables(text):
@@ -333,57 +716,118 @@ def md_tables(text):
     return out
 
 
-def test_markdown(house_stats):
-    text = render(house_stats, "markdown", compare="paper")
-    assert text == render_markdown(display_tables(house_stats, compare="paper"))
+MARKDOWN = {
+    ("house", 1): {
+        "Table 1. R2R and PP-R2R: trajectories, steps and distance": {
+            1: ["train", "3", "3.0 (2 / 3 / 4)", "2.0 (1.0 / 2.0 / 3.0)", "2", "4",
+                "5.5 (5 / 5.5 / 6)", "4.5 (4.0 / 4.5 / 5.0)"]},
+        "Table 1 beside the paper": {
+            0: ["split", "quantity", "computed", "paper", "difference", "equal"],
+            1: ["train", "R2R paths", "3", "4,675", "-4672", "no"]},
+        "Table 2. Deletable steps per perturbable path": {},
+        "Table 2 beside the paper": {},
+        "Table 3. Perturbable paths with a deletable step in each third": {},
+        "Table 3 beside the paper": {},
+        "Detours of the perturbed episodes": {},
+        "Scans": {},
+    },
+    ("pairs", 2): {
+        "Table 1. R2R and PP-R2R: trajectories, steps and distance" + SETTING: {
+            1: ["train", "6", "3.5 (2 / 4 / 4)", "2.5 (1.0 / 3.0 / 3.0)", "3", "4",
+                "6.2 (3 / 7 / 8)", "5.2 (2.0 / 6.0 / 7.0)"]},  # 6.25, 5.25: ties to even
+        "Table 1 beside the paper" + SETTING: {},
+        "Table 2. Deletable steps per perturbable path" + SETTING: {},
+        "Table 2b. Qualifying deletion sets per perturbable path" + SETTING: {
+            0: ["split", "perturbable paths", "qualifying sets", "1 (%)", "2-3 (%)", "4-7 (%)",
+                "8-15 (%)", "16+ (%)", "candidate sets", "rejected (%)", "paths without a set"],
+            1: ["train", "3", "1.33 (1 / 1 / 2)", "66.67", "33.33", "0.00", "0.00", "0.00", "6",
+                "33.33", "2"]},
+        "Table 2 beside the paper" + SETTING: {},
+        "Table 3. Perturbable paths with a deleted step in each third" + SETTING: {
+            1: ["train", "3", "100.00", "100.00", "66.67", "8", "37.50", "100.00", "37.50"]},
+        "Table 3 beside the paper" + SETTING: {},
+        "Detours of the perturbed episodes" + SETTING: {
+            0: ["split", "episodes", "detours", "detours per episode", "detour length (m)",
+                "extra steps", "extra metres", "rejoin offset", "rejoin next (%)",
+                "rejoin goal (%)", "backtracking (%)"],
+            1: ["train", "4", "7", "1.75 (1 / 2 / 2)", "2.7 (2.0 / 3.0 / 3.0)", "2.5 (0 / 3 / 4)",
+                "2.5 (0.0 / 3.0 / 4.0)", "1.3 (1 / 1 / 2)", "71.43", "42.86", "57.14"]},
+        "Scans" + SETTING: {},
+    },
+}
+
+
+@pytest.mark.parametrize("inputs, k", list(MARKDOWN))
+def test_markdown(house, inputs, k):
+    stats = dataset_stats(house(inputs, k), connectivity=house.conn)
+    text = render(stats, "markdown", compare="paper")
+    assert text == render_markdown(display_tables(stats, compare="paper"))
     tables = md_tables(text)
-    assert list(tables) == [
-        "Table 1. R2R and PP-R2R: trajectories, steps and distance", "Table 1 beside the paper",
-        "Table 2. Deletable steps per perturbable path", "Table 2 beside the paper",
-        "Table 3. Perturbable paths with a deletable step in each third",
-        "Table 3 beside the paper", "Detours of the perturbed episodes", "Scans"]
-    t1 = tables["Table 1. R2R and PP-R2R: trajectories, steps and distance"]
-    assert t1[1] == ["train", "3", "3.0 (2 / 3 / 4)", "2.0 (1.0 / 2.0 / 3.0)", "2", "4",
-                     "5.5 (5 / 5.5 / 6)", "4.5 (4.0 / 4.5 / 5.0)"]
-    paper = tables["Table 1 beside the paper"]
-    assert paper[0] == ["split", "quantity", "computed", "paper", "difference", "equal"]
-    assert paper[1] == ["train", "R2R paths", "3", "4,675", "-4672", "no"]
-    t3 = render(house_stats, "markdown", table="3")
-    assert TABLE3_DEFINITION in t3 and "Table 1" not in t3
+    assert list(tables) == list(MARKDOWN[inputs, k])
+    for title, rows in MARKDOWN[inputs, k].items():
+        for n, row in rows.items():
+            assert tables[title][n] == row
+    t3 = render(stats, "markdown", table="3")
+    definition, other = ((TABLE3_DEFINITION, TABLE3_DEFINITION_MULTI) if k == 1
+                         else (TABLE3_DEFINITION_MULTI, TABLE3_DEFINITION))
+    assert definition in t3 and other not in t3 and "Table 1" not in t3
+    assert [t.key for t in display_tables(stats, "2")] == (["2"] if k == 1 else ["2", "2-sets"])
 
 
-def test_csv_round_trip(house_stats):
-    rows = list(csv.DictReader(io.StringIO(render_csv(house_stats, compare="paper"))))
+CSV_CELLS = {
+    ("house", 1, "rejoin"): {
+        ("1", "train", "pp_r2r.steps.mean"): {"value": "5.5"},
+        ("1", "train", "r2r.trajectories"): {"published": "4675", "difference": "-4672",
+                                             "match": "false"},
+        ("1", "train", "pp_r2r.episodes"): {"value": "4", "published": ""},
+        ("detours", "val_seen", "extra_steps_histogram.0"): {"value": "1"},
+        ("detours", "val_seen", "backtracking.pct"): {"value": "50.0"},
+        ("scans", "house", "splits"): {"value": "train val_seen"},
+        ("scans", "house", "radius"): {"value": ""},
+    },
+    ("pairs", 2, "local-detour"): {
+        ("2", "train", "sets.candidates"): {"value": "6"},
+        ("2", "train", "sets.histogram.2"): {"value": "1"},
+        ("2", "train", "sets.rejected_by_reason.goal_unreachable"): {"value": "2"},
+        ("2", "train", "sets.bins.1.pct"): {"value": repr(200 / 3)},
+        ("3", "train", "deleted_steps.count"): {"value": "8"},
+        ("detours", "train", "detour_length.mean"): {"value": "3.25"},
+        ("detours", "train", "detours_per_episode_histogram.2"): {"value": "4"},
+    },
+}
+
+
+@pytest.mark.parametrize("inputs, k, policy", list(CSV_CELLS))
+def test_csv(house, inputs, k, policy):
+    stats = dataset_stats(house(inputs, k, policy), connectivity=house.conn)
+    rows = list(csv.DictReader(io.StringIO(render_csv(stats, compare="paper"))))
     assert tuple(rows[0]) == CSV_COLUMNS
     cell = {(r["table"], r["group"], r["metric"]): r for r in rows}
-    assert float(cell["1", "train", "pp_r2r.steps.mean"]["value"]) == 5.5
-    assert cell["1", "train", "r2r.trajectories"]["published"] == "4675"
-    assert float(cell["1", "train", "r2r.trajectories"]["difference"]) == -4672
-    assert cell["1", "train", "r2r.trajectories"]["match"] == "false"
-    assert cell["1", "train", "pp_r2r.episodes"]["published"] == ""
-    assert int(cell["detours", "val_seen", "extra_steps_histogram.0"]["value"]) == 1
-    assert float(cell["detours", "val_seen", "backtracking.pct"]["value"]) == 50.0
-    assert cell["scans", "house", "splits"]["value"] == "train val_seen"
-    assert cell["scans", "house", "radius"]["value"] == ""
+    for key, want in CSV_CELLS[inputs, k, policy].items():
+        assert {c: cell[key][c] for c in want} == want
     # every number of the JSON is a CSV row, at full precision
-    for s in house_stats["splits"]:
+    for s in stats["splits"]:
         assert float(cell["2", s["name"], "deletable_steps.mean"]["value"]) == \
             s["table2"]["deletable_steps"]["mean"]
-    only2 = list(csv.DictReader(io.StringIO(render_csv(house_stats, table="2"))))
+    only2 = list(csv.DictReader(io.StringIO(render_csv(stats, table="2"))))
     assert {r["table"] for r in only2} == {"2"}
 
 
+@pytest.mark.parametrize("inputs, k, policy", [("house", 1, "rejoin"), ("pairs", 2, "rejoin"),
+                                               ("pairs", 2, "local-detour")])
 @pytest.mark.parametrize("table", ["1", "2", "3", "detours", "scans", "all"])
 @pytest.mark.parametrize("compare", [None, "paper"])
-def test_json_validates(house_stats, table, compare):
-    data = orjson.loads(render_json(house_stats, table, compare))
+def test_json_validates(house, inputs, k, policy, table, compare):
+    stats = dataset_stats(house(inputs, k, policy), connectivity=house.conn)
+    data = orjson.loads(render_json(stats, table, compare))
     jsonschema.validate(data, load_schema("stats"))
     assert ("comparison" in data) == (compare == "paper")
+    assert data["config"].get("gt_policy", "rejoin") == policy
     if table == "scans":
         assert "table1" not in data["splits"][0] and data["scans"][0]["scan"] == "house"
     if table == "all":
-        assert data == {**select(house_stats), **({"comparison": compare_with_paper(house_stats)}
-                                                  if compare else {})}
+        assert data == {**select(stats), **({"comparison": compare_with_paper(stats)}
+                                            if compare else {})}
 
 
 def test_schema_has_id_and_version():
@@ -391,6 +835,13 @@ def test_schema_has_id_and_version():
     assert schema["$id"] == "https://pp-r2r.github.io/schemas/1.0.0/stats.schema.json"
     assert schema["schema_version"] == "1.0.0"
     jsonschema.Draft202012Validator.check_schema(schema)
+
+
+def test_schema_rejects_a_half_setting(house):
+    data = orjson.loads(render_json(dataset_stats(house("pairs", 2))))
+    del data["config"]["gt_policy"]
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(data, load_schema("stats"))
 
 
 def check_latex(text):
@@ -413,17 +864,22 @@ def check_latex(text):
     return blocks
 
 
-def test_latex(house_stats):
-    text = render(house_stats, "latex", compare="paper")
-    blocks = check_latex(text)
-    assert len(blocks) == 8
-    assert r"val\_seen & 1 & 3.0 (3 / 3 / 3)" in text
-    assert check_latex(render_latex(display_tables(house_stats, "2")))
+@pytest.mark.parametrize("inputs, k, policy, n_tables, line", [
+    ("house", 1, "rejoin", 8, r"val\_seen & 1 & 3.0 (3 / 3 / 3)"),
+    ("pairs", 2, "local-detour", 9, r"% Table 2b. Qualifying deletion sets per perturbable path "
+                                    "(K = 2 deletions per episode, ground truth local-detour)"),
+])
+def test_latex(house, inputs, k, policy, n_tables, line):
+    stats = dataset_stats(house(inputs, k, policy), connectivity=house.conn)
+    text = render(stats, "latex", compare="paper")
+    assert len(check_latex(text)) == n_tables
+    assert line in text
+    assert check_latex(render_latex(display_tables(stats, "2")))
 
 
-def test_outputs_are_deterministic(house_ds):
-    directory, conn, _ = house_ds
-    a, b = dataset_stats(directory, connectivity=conn), dataset_stats(directory, connectivity=conn)
+@pytest.mark.parametrize("inputs, k", [("house", 1), ("pairs", 2)])
+def test_outputs_are_deterministic(house, inputs, k):
+    a, b = (dataset_stats(house(inputs, k), connectivity=house.conn) for _ in range(2))
     for fmt in ("markdown", "csv", "latex", "json"):
         assert render(a, fmt, compare="paper") == render(b, fmt, compare="paper")
 
@@ -439,26 +895,61 @@ def test_write_atomic(tmp_path):
         write_atomic(tmp_path, b"x")
 
 
-# --- bad datasets ----------------------------------------------------------------------------
+# --- bad datasets --------------------------------------------------------------------------------
+
+BUILT_BY = " - not as pp-r2r build writes it (pp-r2r validate lists every problem)"
 
 
-def rewrite(path, change):
-    data = orjson.loads(path.read_bytes())
-    change(data)
-    path.write_bytes(orjson.dumps(data))
-
-
-def test_bad_entry_names_file_entry_and_field(house_ds):
-    directory, _, _ = house_ds
+@pytest.mark.parametrize("inputs, k, change, message", [
+    ("house", 1, lambda d: d[1].pop("distance"),
+     "entry 1: 'distance' is a required property" + BUILT_BY),
+    ("house", 1, lambda d: d[0].update(distance="5"),
+     "entry 0: field 'distance': '5' is not of type 'number'" + BUILT_BY),
+    ("pairs", 2, lambda d: d[1]["perturbation"]["detours"][0].pop("rejoin_index"),
+     "entry 1: field 'perturbation': the value is not valid under any of the given schemas"
+     + BUILT_BY),
+    ("pairs", 2, lambda d: d[0]["perturbation"]["detours"][1].update(step=0),
+     "entry 0: field 'perturbation.detours[1].step' is 0, before the previous detour's rejoin "
+     "index 1"),
+])
+def test_bad_entry_names_file_entry_and_field(house, inputs, k, change, message):
+    directory = house(inputs, k)
     split = directory / "R2R_train.json"
-    rewrite(split, lambda d: d[1].pop("distance"))
+    rewrite(split, change)
     with pytest.raises(InputError) as err:
         dataset_stats(directory)
-    assert str(err.value) == f"{split}: entry 1: field 'distance' is missing or not a finite number"
+    assert str(err.value) == f"{split}: {message}"
 
 
-def test_bad_manifest_names_the_field(house_ds):
-    directory, _, _ = house_ds
+@pytest.mark.parametrize("k, change, message", [
+    (1, lambda d: d[0]["steps"][1].update(deletable="yes"),
+     "entry 0: field 'steps[1].deletable': 'yes' is not of type 'boolean'" + BUILT_BY),
+    (1, lambda d: d[0]["steps"].pop(), "entry 0: field 'steps' has 2 items for a path of 4 "
+                                       "viewpoints"),
+    (1, lambda d: d[0]["steps"][1].update(step=2), "entry 0: field 'steps[1].step' is 2, "
+                                                   "expected 1"),
+    (2, lambda d: d[0]["sets"][0].update(steps=[1, 2]),   # step 2 of P1 is a bridge
+     "entry 0: field 'sets[0].steps' holds step 2, which field 'steps' does not mark deletable"),
+    (2, lambda d: d[0]["sets"][0].update(steps=[0]), "entry 0: field 'sets[0].steps': [0] is "
+                                                     "too short" + BUILT_BY),
+    (2, lambda d: d[0]["sets"][0].update(steps=[1, 0]), "entry 0: field 'sets[0].steps' is "
+     "[1, 0], expected 2 increasing step numbers (the manifest's config.deletions is 2)"),
+    (2, lambda d: d[1].pop("sets"), "entry 1: field 'sets' is missing (the manifest's "
+                                    "config.deletions is 2, so the table lists each path's "
+                                    "candidate sets)"),
+])
+def test_bad_table_record_names_file_entry_and_field(house, k, change, message):
+    directory = house("pairs", k)
+    table = directory / "deletable_edges" / "R2R_train.json"
+    rewrite(table, change)
+    with pytest.raises(InputError) as err:
+        dataset_stats(directory)
+    assert str(err.value) == f"{table}: {message}"
+
+
+@pytest.mark.parametrize("inputs, k", [("house", 1), ("pairs", 2)])
+def test_bad_manifest_names_the_field(house, inputs, k):
+    directory = house(inputs, k)
     rewrite(directory / "manifest.json", lambda m: m["splits"][0].update(num_examples="4"))
     with pytest.raises(InputError) as err:
         dataset_stats(directory)
@@ -466,51 +957,102 @@ def test_bad_manifest_names_the_field(house_ds):
                               "'4' is not of type 'integer'")
 
 
-def test_split_disagreeing_with_its_table(house_ds):
-    directory, _, _ = house_ds
-    opa = directory / "deletable_edges" / "R2R_train.json"
-    rewrite(opa, lambda d: d[0]["steps"][0].update(deletable=False))  # its episode is still there
-    expected = r"R2R_train.json: entry 0: expected the episode of step 1 of R2R_train.json entry 0"
-    with pytest.raises(InputError, match=expected):
+@pytest.mark.parametrize("inputs, k, file, change, message", [
+    # its episode is still there
+    ("house", 1, "deletable_edges/R2R_train.json", lambda d: d[0]["steps"][0].update(
+        deletable=False), "R2R_train.json: entry 0: expected the episode of step 1 of "
+     "R2R_train.json entry 0 - "),
+    # swap P4's two episodes: entry 2 is then (1, 2) where the table expects (0, 2)
+    ("pairs", 2, "R2R_train.json", lambda d: d.__setitem__(slice(2, 4), [d[3], d[2]]),
+     "R2R_train.json: entry 2: expected the episode of steps [0, 2] of R2R_train.json entry 3 - "),
+])
+def test_split_disagreeing_with_its_table(house, inputs, k, file, change, message):
+    directory = house(inputs, k)
+    rewrite(directory / file, change)
+    with pytest.raises(InputError) as err:
         dataset_stats(directory)
+    assert str(err.value).startswith(f"{directory / 'R2R_train.json'}: entry")
+    assert message in str(err.value)
+    assert str(err.value).endswith("the split file and its deletable-edge table disagree "
+                                   "(pp-r2r validate tells where)")
 
 
-# --- the command -----------------------------------------------------------------------------
+def test_manifest_sets_rejected_must_match_the_table(house):
+    directory = house("pairs", 2)
+    manifest = directory / "manifest.json"
+    rewrite(manifest, lambda m: m["splits"][0].update(sets_rejected={"goal_unreachable": 3}))
+    with pytest.raises(InputError) as err:
+        dataset_stats(directory)
+    assert str(err.value) == (
+        f"{manifest}: split 'train': field 'sets_rejected' is {{'goal_unreachable': 3}}, but "
+        "the sets of R2R_train.json reject {'goal_unreachable': 2} - the directory is "
+        "inconsistent (pp-r2r validate tells where)")
+
+
+@pytest.mark.parametrize("k, what", [(1, "a deletable step"), (2, "a qualifying set")])
+def test_manifest_perturbable_paths_must_match_the_table(house, k, what):
+    directory = house("pairs", k)
+    manifest = directory / "manifest.json"
+    rewrite(manifest, lambda m: m["splits"][0].update(num_perturbable_paths=9))
+    with pytest.raises(InputError) as err:
+        dataset_stats(directory)
+    n = 5 if k == 1 else 3
+    assert str(err.value) == (f"{manifest}: split 'train': num_perturbable_paths is 9, but "
+                              f"R2R_train.json has {n} paths with {what}")
+
+
+# --- the command ---------------------------------------------------------------------------------
 
 
 def invoke(*args):
     return CliRunner().invoke(cli, [str(a) for a in args])
 
 
-def test_cli_dataset(house_ds):
-    directory, conn, _ = house_ds
-    result = invoke("stats", directory, "--connectivity", conn)
+@pytest.mark.parametrize("inputs, k, policy, options", [
+    ("house", 1, "rejoin", ()), ("pairs", 2, "replan", ("--compare", "paper"))])
+def test_cli_dataset(house, inputs, k, policy, options):
+    directory = house(inputs, k, policy)
+    result = invoke("stats", directory, "--connectivity", house.conn, *options)
     assert result.exit_code == 0, result.output
     assert result.stderr == ""
-    assert result.stdout == render(dataset_stats(directory, connectivity=conn))
+    assert result.stdout == render(dataset_stats(directory, connectivity=house.conn),
+                                   compare="paper" if options else None)
+    data = orjson.loads(invoke("stats", directory, "--format", "json", "-q").stdout)
+    jsonschema.validate(data, load_schema("stats"))
+    assert data["config"].get("deletions", 1) == k
+
+
+def test_cli_dataset_notes(house):
+    directory = house()
     quiet = invoke("stats", directory, "-q", "--table", "1")
     assert quiet.exit_code == 0 and quiet.stderr == ""
     noted = invoke("stats", directory, "--table", "1")
     assert noted.stderr.startswith("Note: R2R distance unknown where paths were not perturbed")
     assert "| train | 3 | 3.0 (2 / 3 / 4) | n/a |" in noted.stdout
+    assert "(K = 2 deletions per episode, ground truth replan)" in invoke(
+        "stats", house("pairs", 2, "replan")).stdout
 
 
-def test_cli_r2r_input_json(house_ds):
-    directory, conn, files = house_ds
-    result = invoke("stats", "--connectivity", conn, *files, "--radius", "none", "--format",
-                    "json", "--compare", "paper")
+@pytest.mark.parametrize("inputs, k, policy, options", [
+    ("house", 1, "rejoin", ("--compare", "paper")),
+    ("pairs", 2, "replan", ("-k", "2", "--gt-policy", "replan")),
+])
+def test_cli_r2r_input_json(house, inputs, k, policy, options):
+    result = invoke("stats", "--connectivity", house.conn, *house.files(inputs), "--radius",
+                    "none", "--format", "json", *options)
     assert result.exit_code == 0, result.output
     data = orjson.loads(result.stdout)
     jsonschema.validate(data, load_schema("stats"))
     assert data["source"]["kind"] == "r2r" and data["config"]["radius"] == "none"
-    assert by_name(data)["val_seen"]["table1"]["pp_r2r"]["episodes"] == 2
+    built = dataset_stats(house(inputs, k, policy), connectivity=house.conn)
+    assert strip(data, "source", "comparison") == strip(built, "source")
+    assert ("comparison" in data) == ("--compare" in options)
 
 
-def test_cli_out_file(house_ds, tmp_path):
-    directory, conn, _ = house_ds
+def test_cli_out_file(house, tmp_path):
     out = tmp_path / "report" / "table2.tex"
     out.parent.mkdir()
-    result = invoke("stats", directory, "--table", "2", "--format", "latex", "--out", out)
+    result = invoke("stats", house(), "--table", "2", "--format", "latex", "--out", out)
     assert result.exit_code == 0, result.output
     assert (result.stdout, result.stderr) == ("", f"Wrote {out}\n")
     check_latex(out.read_text())
@@ -527,14 +1069,15 @@ def test_cli_missing_dataset(tmp_path):
     assert not out.exists()
 
 
-def test_cli_invalid_dataset(tmp_path, house_ds):
+def test_cli_invalid_dataset(tmp_path, house):
     empty = tmp_path / "empty"
     empty.mkdir()
     result = invoke("stats", empty)
     assert result.exit_code == 1
-    assert result.stderr == (f"Error: {empty}: no manifest.json, so not a finished dataset "
-                             "directory - build one with pp-r2r build\n")
-    directory, _, _ = house_ds
+    assert result.stderr == (f"Error: {empty}: not a dataset directory (no manifest.json) - pass "
+                             "the OUT/NAME/VERSION folder that pp-r2r build wrote, or a split "
+                             "file\n")
+    directory = house()
     (directory / "deletable_edges" / "R2R_val_seen.json").unlink()
     result = invoke("stats", directory)
     assert result.exit_code == 1
@@ -543,13 +1086,13 @@ def test_cli_invalid_dataset(tmp_path, house_ds):
     (directory / "manifest.json").write_text("{")
     result = invoke("stats", directory)
     assert result.exit_code == 1
-    assert result.stderr.startswith(f"Error: {directory / 'manifest.json'}: not valid JSON")
+    assert result.stderr.startswith(f"Error: {directory / 'manifest.json'}: cannot read the "
+                                    "manifest: ")
 
 
-def test_cli_out_folder_missing(house_ds, tmp_path):
-    directory, _, _ = house_ds
+def test_cli_out_folder_missing(house, tmp_path):
     out = tmp_path / "no" / "stats.md"
-    result = invoke("stats", directory, "-q", "--out", out)
+    result = invoke("stats", house(), "-q", "--out", out)
     assert result.exit_code == 1
     assert result.stderr == f"Error: cannot write {out}: folder {out.parent} does not exist\n"
 
@@ -558,14 +1101,14 @@ def test_cli_out_folder_missing(house_ds, tmp_path):
     ([], "give a dataset directory, or --connectivity DIR and R2R files"),
     (["a.json", "b.json"], "several inputs are R2R files, which need --connectivity DIR"),
     (["--radius", "none", "{dir}"], "--radius applies to R2R input only"),
+    (["{dir}", "-k", "2"], "--deletions applies to R2R input only"),
     (["{dir}", "--table", "4"], "Invalid value for '--table'"),
     (["{dir}", "--format", "html"], "Invalid value for '--format'"),
     (["{dir}", "--compare", "r2r"], "Invalid value for '--compare'"),
     (["--connectivity", "{conn}", "x.json", "--radius", "-1"], "Invalid value for '--radius'"),
 ])
-def test_cli_usage_errors(house_ds, args, message):
-    directory, conn, _ = house_ds
-    result = invoke("stats", *[a.format(dir=directory, conn=conn) for a in args])
+def test_cli_usage_errors(house, args, message):
+    result = invoke("stats", *[a.format(dir=house(), conn=house.conn) for a in args])
     assert result.exit_code == 2
     assert message in result.stderr
 
@@ -576,7 +1119,7 @@ def test_cli_help_has_an_example():
     assert "pp-r2r stats out/pp_r2r/1.0.0 --compare paper" in result.stdout
 
 
-# --- real data: the acceptance numbers --------------------------------------------------------
+# --- real data: the acceptance numbers, and a recount from the graphs for every K -----------------
 
 
 @pytest.fixture(scope="module")
@@ -585,12 +1128,21 @@ def real_stats(real_data, tmp_path_factory):
              for s in ("train", "val_seen", "val_unseen", "test")]
     built = build_dataset(real_data / "connectivity", files, tmp_path_factory.mktemp("stats"),
                           radius="none")
-    return dataset_stats(built.directory, connectivity=real_data / "connectivity")
+    return dataset_stats(built.directory, connectivity=real_data / "connectivity"), built.directory
+
+
+@pytest.fixture(scope="module")
+def real_k2(real_data, tmp_path_factory):
+    source = real_data / "R2R" / "R2R_val_seen.json"
+    built = build_dataset(real_data / "connectivity", [parse_annotation_arg(str(source))],
+                          tmp_path_factory.mktemp("stats-k2"), radius="none", deletions=2)
+    stats = dataset_stats(built.directory, connectivity=real_data / "connectivity")
+    return stats, built.directory
 
 
 @pytest.mark.realdata
 def test_real_table1(real_stats):
-    s = by_name(real_stats)
+    s = by_name(real_stats[0])
     got = {
         name: (t["r2r"]["trajectories"], round(t["r2r"]["steps"]["mean"], 1),
                round(t["r2r"]["distance"]["mean"], 1), t["pp_r2r"]["trajectories"],
@@ -599,7 +1151,7 @@ def test_real_table1(real_stats):
     }
     assert got == {
         "train": (4675, 6.0, 9.9, 4623, 7.8, 13.3),
-        "val_seen": (340, 6.1, 10.2, 335, 7.9, 13.6),  # the paper prints 14.6: see README
+        "val_seen": (340, 6.1, 10.2, 335, 7.9, 13.6),  # the paper prints 14.6: see docs/stats.md
         "val_unseen": (783, 6.0, 9.5, 769, 9.0, 15.9),
     }
 
@@ -610,7 +1162,7 @@ def test_real_table1(real_stats):
     ("val_unseen", (14.43, 54.10, 31.47)),
 ])
 def test_real_table2(real_stats, split, shares):
-    t = by_name(real_stats)[split]["table2"]
+    t = by_name(real_stats[0])[split]["table2"]
     d = t["deletable_steps"]
     assert (d["min"], d["max"], round(d["mean"])) == (1, 6, 4)
     assert tuple(round(t["bins"][b]["pct"], 2) for b in ("1-2", "3-4", "5+")) == shares
@@ -618,37 +1170,181 @@ def test_real_table2(real_stats, split, shares):
 
 @pytest.mark.realdata
 def test_real_compare_paper(real_stats):
-    rows = compare_with_paper(real_stats)
+    stats = real_stats[0]
+    rows = compare_with_paper(stats)
     assert len(rows) == len(PUBLISHED)
     mismatched = {(r["split"], r["metric"]) for r in rows if r["table"] in "12" and not r["match"]}
     assert mismatched == {("val_seen", "pp_r2r.distance.mean")}
-    text = render(real_stats, "markdown", table="3", compare="paper")
+    text = render(stats, "markdown", table="3", compare="paper")
     assert TABLE3_DEFINITION in text
     paper3 = md_tables(text)["Table 3 beside the paper"]
     assert [r[3] for r in paper3[1:]] == [p.text for p in PUBLISHED if p.table == "3"]
-    for s in real_stats["splits"][:3]:
+    for s in stats["splits"][:3]:
         assert all(0 <= s["table3"][p]["pct"] <= 100 for p in (B, M, E))
-    jsonschema.validate(orjson.loads(render_json(real_stats, compare="paper")),
-                        load_schema("stats"))
-    assert math.isclose(by_name(real_stats)["test"]["table1"]["r2r"]["steps"]["mean"], 1.0)
+    jsonschema.validate(orjson.loads(render_json(stats, compare="paper")), load_schema("stats"))
+    assert math.isclose(by_name(stats)["test"]["table1"]["r2r"]["steps"]["mean"], 1.0)
 
 
-def test_any_container_and_id_scheme(tmp_path, house_stats):
-    # the same train paths as JSON Lines, gzipped, keyed by string instr_ids: same numbers
+def thirds(n):
+    """The thirds of each step of an n-viewpoint path: viewpoint i in floor((6i+3)/(2n))."""
+    part = [(B, M, E)[(6 * i + 3) // (2 * n)] for i in range(n)]
+    return [{part[t], part[t + 1]} for t in range(n - 1)]
 
-    tmp_path = tmp_path / "jsonl"
-    conn = tmp_path / "connectivity"
-    write_scan(conn, "house", HOUSE, HOUSE_EDGES)
-    entries = [house_entry(1, ["a", "b", "c", "d"]), house_entry(2, ["e", "f", "g"]),
-               house_entry(3, ["d", "t"])]
-    lines = b"".join(orjson.dumps({**e, "instr_id": f"{e.pop('path_id')}_0"}) + b"\n"
-                     for e in entries)
-    train = tmp_path / "R2R_train.jsonl.gz"
-    train.write_bytes(gzip.compress(lines))
-    built = build_dataset(conn, sources([train]), tmp_path / "out", radius="none",
-                          id_field="instr_id")
-    got = by_name(dataset_stats(built.directory, connectivity=conn))["train"]
-    want = by_name(house_stats)["train"]
-    assert got["file"] == "R2R_train.jsonl.gz"
-    assert {k: v for k, v in got.items() if k != "file"} == \
-        {k: v for k, v in want.items() if k != "file"}
+
+def reaches(G, removed, sources, goal):
+    """Whether ``goal`` is reachable from every one of ``sources`` in G without ``removed``."""
+    view = nx.restricted_view(G, [], [e for u, v in removed for e in ((u, v), (v, u))])
+    return all(nx.has_path(view, s, goal) for s in sources)
+
+
+def recount(G_of, inputs, k):
+    """Algorithm 1 and the joint rule straight from the graphs (radius none: reachability
+    only): ``(deletable steps, qualifying sets, number of candidate sets)`` per path id."""
+    deletable, qualifying, candidates = {}, {}, 0
+    for entry in inputs:
+        G, p = G_of(entry["scan"]), entry["path"]
+        steps = [t for t in range(len(p) - 1)
+                 if reaches(G, [(p[t], p[t + 1])], [p[t]], p[-1])]
+        sets = list(combinations(steps, k))
+        candidates += len(sets) if k > 1 else 0
+        ok = [c for c in sets if reaches(G, [(p[t], p[t + 1]) for t in c], [p[t] for t in c],
+                                         p[-1])]
+        if ok:
+            deletable[entry["path_id"]], qualifying[entry["path_id"]] = steps, ok
+    return deletable, qualifying, candidates
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("k", [1, 2])
+def test_real_recount(real_stats, real_k2, real_data, k):
+    stats, directory = real_stats if k == 1 else real_k2
+    s = by_name(stats)["val_seen"]
+    inputs = orjson.loads((real_data / "R2R" / "R2R_val_seen.json").read_bytes())
+    episodes = read_entries(directory / "R2R_val_seen.json")
+    cuts = [cuts_of(e["perturbation"]) for e in episodes]
+    store = ConnectivityStore(real_data / "connectivity")
+    deletable, qualifying, candidates = recount(store.graph, inputs, k)
+    # ... and the split file agrees: one episode per qualifying set, in order
+    by_path: dict = {}
+    for e, c in zip(episodes, cuts):
+        by_path.setdefault(e["original_path_id"], []).append(c.steps)
+    assert by_path == qualifying
+
+    t1 = s["table1"]
+    assert t1["r2r"]["trajectories"] == len(inputs) == 340
+    assert t1["r2r"]["steps"]["mean"] == pytest.approx(
+        sum(len(e["path"]) for e in inputs) / len(inputs))
+    # R2R rounds distance to 0.01 m; unperturbed paths are measured on the graph instead
+    assert t1["r2r"]["distance"]["mean"] == pytest.approx(
+        sum(e["distance"] for e in inputs) / len(inputs), abs=0.005)
+    assert t1["pp_r2r"]["trajectories"] == len(qualifying)
+    assert t1["pp_r2r"]["episodes"] == len(episodes) == sum(map(len, qualifying.values()))
+    assert t1["pp_r2r"]["steps"]["mean"] == pytest.approx(
+        sum(len(e["path"]) for e in episodes) / len(episodes))
+    assert t1["pp_r2r"]["distance"]["mean"] == pytest.approx(
+        sum(e["distance"] for e in episodes) / len(episodes))
+
+    t2 = s["table2"]
+    ks = [len(v) for v in deletable.values()]
+    assert t2["deletable_steps"] == S(len(ks), pytest.approx(sum(ks) / len(ks)), min(ks),
+                                      statistics.median(ks), max(ks))
+    assert min(ks) >= k
+    if k > 1:
+        n_sets = [len(v) for v in qualifying.values()]
+        assert t2["sets"]["per_path"]["mean"] == pytest.approx(sum(n_sets) / len(n_sets))
+        assert (t2["sets"]["per_path"]["min"], t2["sets"]["per_path"]["max"]) == \
+            (min(n_sets), max(n_sets))
+        assert t2["sets"]["histogram"] == [{"value": v, "count": n}
+                                           for v, n in sorted(Counter(n_sets).items())]
+        assert t2["sets"]["candidates"] == candidates
+        assert t2["sets"]["rejected"]["count"] == candidates - len(episodes)
+        assert sum(v["count"] for v in t2["sets"]["bins"].values()) == len(qualifying)
+        assert s["paths_skipped"]["no_deletion_set"] == t2["sets"]["paths_without_set"]
+
+    t3 = s["table3"]
+    hit, steps_hit = Counter(), Counter()
+    for e, c in zip(episodes, cuts):
+        th = thirds(len(e["original_path"]))
+        for t in c.steps:
+            steps_hit.update(th[t])
+    for pid, sets in qualifying.items():
+        path = next(x["path"] for x in inputs if x["path_id"] == pid)
+        th = thirds(len(path))
+        hit.update(set().union(*(th[t] for c in sets for t in c)))
+    assert {p: t3[p]["count"] for p in (B, M, E)} == {p: hit[p] for p in (B, M, E)}
+    if k > 1:
+        assert t3["deleted_steps"]["count"] == k * len(episodes)
+        assert {p: t3["deleted_steps"][p]["count"] for p in (B, M, E)} == \
+            {p: steps_hit[p] for p in (B, M, E)}
+
+    d = s["detours"]
+    detours = [(e, x) for e, c in zip(episodes, cuts) for x in c.detours]
+    assert d.get("detours", d["episodes"]) == len(detours)
+    assert len(episodes) <= len(detours) <= k * len(episodes)
+    if k > 1:
+        assert d["detour_length"]["mean"] == pytest.approx(
+            sum(x.length for _, x in detours) / len(detours))
+    assert d["rejoin_at_next"]["count"] == sum(x.rejoin_index == x.step + 1 for _, x in detours)
+    assert d["rejoin_at_goal"]["count"] == sum(
+        x.rejoin_index == len(e["original_path"]) - 1 for e, x in detours)
+    back = 0
+    for e, c in zip(episodes, cuts):  # the viewpoints the new path had left before each detour
+        walked, pos = [], 0
+        for x in c.detours:
+            walked += e["original_path"][pos:x.step]
+            back += any(v in walked for v in x.path[1:])
+            walked += x.path[:-1]
+            pos = x.rejoin_index
+    assert d["backtracking"]["count"] == back
+
+
+@pytest.mark.realdata
+def test_real_k2_every_format(real_k2):
+    stats, _ = real_k2
+    s = by_name(stats)["val_seen"]
+    md = md_tables(render(stats, "markdown", compare="paper"))
+    sets = md["Table 2b. Qualifying deletion sets per perturbable path" + SETTING]
+    assert sets[1][:3] == ["val_seen", str(s["table2"]["paths"]),
+                           f"{s['table2']['sets']['per_path']['mean']:.2f} "
+                           f"({s['table2']['sets']['per_path']['min']} / "
+                           f"{s['table2']['sets']['per_path']['median']} / "
+                           f"{s['table2']['sets']['per_path']['max']})"]
+    paper1 = md["Table 1 beside the paper" + SETTING]
+    assert [r[-1] for r in paper1[1:]] == ["yes", "yes", "yes"] + ["not comparable"] * 3
+    rows = list(csv.DictReader(io.StringIO(render(stats, "csv", compare="paper"))))
+    cell = {(r["table"], r["group"], r["metric"]): r for r in rows}
+    assert float(cell["2", "val_seen", "sets.per_path.mean"]["value"]) == \
+        s["table2"]["sets"]["per_path"]["mean"]
+    assert cell["1", "val_seen", "r2r.trajectories"]["match"] == "true"
+    assert cell["1", "val_seen", "pp_r2r.trajectories"]["match"] == ""
+    assert len(check_latex(render(stats, "latex", compare="paper"))) == 9
+    data = orjson.loads(render(stats, "json", compare="paper"))
+    jsonschema.validate(data, load_schema("stats"))
+    assert data["splits"][0]["table2"]["sets"] == s["table2"]["sets"]
+    assert len(data["comparison"]) == len([p for p in PUBLISHED if p.split == "val_seen"])
+    assert math.isclose(data["splits"][0]["detours"]["detours_per_episode"]["mean"],
+                        data["splits"][0]["detours"]["detours"] / s["table1"]["pp_r2r"]["episodes"])
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("policy", ["local-detour", "replan"])
+def test_real_k2_other_policies(real_data, tmp_path, policy):
+    source = real_data / "R2R" / "R2R_val_seen.json"
+    built = build_dataset(real_data / "connectivity", [parse_annotation_arg(str(source))],
+                          tmp_path, radius="none", deletions=2, gt_policy=policy)
+    stats = dataset_stats(built.directory)
+    jsonschema.validate(orjson.loads(render_json(stats, compare="paper")), load_schema("stats"))
+    s = by_name(stats)["val_seen"]
+    episodes = read_entries(built.directory / "R2R_val_seen.json")
+    detours = [x for e in episodes for x in e["perturbation"]["detours"]]
+    assert s["table1"]["pp_r2r"]["episodes"] == len(episodes)
+    assert s["table1"]["pp_r2r"]["trajectories"] == len({e["original_path_id"] for e in episodes})
+    assert s["detours"]["detours"] == len(detours)
+    assert s["detours"]["detour_length"]["mean"] == pytest.approx(
+        sum(x["length"] for x in detours) / len(detours))
+    if policy == "replan":  # one detour, straight to the goal
+        assert len(detours) == len(episodes)
+        assert s["detours"]["rejoin_at_goal"]["pct"] == 100
+    else:  # a detour for each deleted step, to its far end
+        assert len(detours) == 2 * len(episodes)
+        assert s["detours"]["rejoin_at_next"]["pct"] == 100

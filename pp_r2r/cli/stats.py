@@ -2,11 +2,43 @@
 
 from __future__ import annotations
 
+import os
+import tempfile
+from typing import Callable, Iterable, Sequence
+
 import click
 
 from pp_r2r.core.perturb import POLICIES
 from pp_r2r.cli._common import cli, progress, _radius
 from pp_r2r.errors import PPR2RError
+
+
+def r2r_stats(
+    connectivity: str | os.PathLike,
+    annotations: Sequence,
+    *,
+    radius: str | float = "mean",
+    deletions: int = 1,
+    consecutive: bool = False,
+    gt_policy: str = "rejoin",
+    progress: Callable[[Iterable, str], Iterable] = lambda it, label: it,
+) -> dict:
+    """The statistics of the PP-R2R that R2R-format ``annotations`` give.
+
+    Builds the dataset with :func:`pp_r2r.build.build_dataset` into a temporary folder
+    (removed afterwards) and returns :func:`pp_r2r.stats.dataset_stats` of it, measured with
+    ``connectivity``; ``source.kind`` is then ``"r2r"``. ``radius``, ``deletions``,
+    ``consecutive`` and ``gt_policy`` are the build's (default ``mean``, the paper's one
+    deletion, ``rejoin``).
+    """
+    from pp_r2r.build import build_dataset
+    from pp_r2r.stats import dataset_stats
+
+    with tempfile.TemporaryDirectory(prefix="pp-r2r-stats-") as tmp:
+        result = build_dataset(connectivity, annotations, tmp, radius=radius,
+                               deletions=deletions, consecutive=consecutive,
+                               gt_policy=gt_policy, progress=progress)
+        return dataset_stats(result.directory, connectivity=connectivity, source="r2r")
 
 
 def _stats_radius(ctx, param, value):
@@ -85,8 +117,9 @@ def stats_command(inputs, connectivity, radius, deletions, consecutive, gt_polic
         pp-r2r stats --connectivity data/connectivity data/R2R/R2R_val_seen.json \\
             --radius none --format json
     """
+    from pp_r2r.io.annotations import parse_annotation_arg
     from pp_r2r.render import plot_stats, require_matplotlib
-    from pp_r2r.stats import input_kind, stats_report
+    from pp_r2r.stats import dataset_stats, input_kind, stats_report
 
     try:
         kind = input_kind(inputs, connectivity, radius, deletions=deletions,
@@ -98,19 +131,14 @@ def stats_command(inputs, connectivity, radius, deletions, consecutive, gt_polic
     try:
         if plot is not None:
             require_matplotlib()
-        report = stats_report(
-            inputs,
-            connectivity=connectivity,
-            radius=radius,
-            deletions=deletions,
-            consecutive=consecutive or None,
-            gt_policy=gt_policy,
-            fmt=fmt,
-            table=table,
-            compare=compare,
-            out=out,
-            progress=lambda it, label: progress(it, label, not quiet),
-        )
+        if kind == "dataset":
+            data = dataset_stats(inputs[0], connectivity=connectivity)
+        else:
+            data = r2r_stats(connectivity, [parse_annotation_arg(a) for a in inputs],
+                             radius=radius or "mean", deletions=deletions or 1,
+                             consecutive=consecutive, gt_policy=gt_policy or "rejoin",
+                             progress=lambda it, label: progress(it, label, not quiet))
+        report = stats_report(data, fmt=fmt, table=table, compare=compare, out=out)
         plots = None if plot is None else plot_stats(inputs[0], plot, stats=report.stats)
     except PPR2RError as err:
         raise click.ClickException(str(err)) from err

@@ -1,0 +1,147 @@
+"""The statistics as text: GitHub Markdown, LaTeX booktabs tabulars, tidy CSV and JSON
+(:func:`render`)."""
+
+from __future__ import annotations
+
+import csv
+import io
+from typing import Iterable, Sequence
+
+from pp_r2r.io.jsonio import dumps_meta
+from pp_r2r.stats.compare import comparison_rows
+from pp_r2r.stats.definitions import SECTIONS, select, tables_of
+from pp_r2r.stats.tables import DisplayTable, display_tables
+
+__all__ = ["FORMATS", "CSV_COLUMNS", "render_markdown", "render_latex", "render_csv",
+           "render_json", "render"]
+
+FORMATS = ("markdown", "csv", "latex", "json")
+
+
+def _md_row(cells: Iterable[str]) -> str:
+    return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
+
+
+def render_markdown(tables: Sequence[DisplayTable]) -> str:
+    """GitHub-flavoured Markdown: a heading, a pipe table and its notes per table."""
+    out = []
+    for t in tables:
+        out += [f"### {t.title}", "", _md_row(t.header),
+                _md_row("---" if a == "l" else "---:" for a in t.align)]
+        out += [_md_row(row) for row in t.rows]
+        for note in t.notes:
+            out += ["", note]
+        out.append("")
+    return "\n".join(out)
+
+
+_TEX = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
+        "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}"}
+
+
+def _tex(text: str) -> str:
+    r"""Escape LaTeX's special characters.
+
+    >>> print(_tex("val_seen 5% & more"))
+    val\_seen 5\% \& more
+    """
+    return "".join(_TEX.get(ch, ch) for ch in text)
+
+
+def render_latex(tables: Sequence[DisplayTable]) -> str:
+    r"""One booktabs ``tabular`` per table, titles and notes as comments.
+
+    The text is a table body: put it inside a ``table`` environment (or ``\input`` it there) of
+    a document that loads ``booktabs``.
+    """
+    blocks = ["% pp-r2r stats: booktabs tabulars (\\usepackage{booktabs})"]
+    for t in tables:
+        lines = [f"% {t.title}", *(f"% {n}" for n in t.notes)]
+        lines += [r"\begin{tabular}{" + t.align + "}", r"\toprule",
+                  " & ".join(_tex(h) for h in t.header) + r" \\", r"\midrule"]
+        lines += [" & ".join(_tex(c) for c in row) + r" \\" for row in t.rows]
+        lines += [r"\bottomrule", r"\end{tabular}"]
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks) + "\n"
+
+
+CSV_COLUMNS = ("table", "group", "metric", "value", "published", "difference", "match")
+
+
+def _flatten(value, prefix: str) -> Iterable[tuple[str, object]]:
+    if isinstance(value, dict):
+        for k, v in value.items():
+            yield from _flatten(v, f"{prefix}.{k}" if prefix else k)
+    elif isinstance(value, list) and all(isinstance(x, dict) and "value" in x for x in value):
+        for x in value:
+            yield f"{prefix}.{x['value']}", x["count"]
+    elif isinstance(value, list):
+        yield prefix, " ".join(map(str, value))
+    else:
+        yield prefix, value
+
+
+def _csv_value(x) -> str:
+    if x is None:
+        return ""
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    return repr(x) if isinstance(x, float) else str(x)
+
+
+def render_csv(stats: dict, table: str = "all", compare: str | None = None) -> str:
+    """Tidy CSV, one row per number: ``table, group, metric, value, published, difference, match``.
+
+    ``group`` is the split (Tables 1-3, detours) or the scan (``scans``; ``all`` for the radius
+    over scans); ``metric`` the dotted key of the JSON output (histograms as
+    ``histogram.VALUE``); values at full precision. ``published``, ``difference`` and ``match``
+    are filled for the paper's cells with ``compare="paper"`` (for a ``--deletions K >= 2``
+    dataset, ``difference`` and ``match`` stay empty where the cell is not comparable, see
+    :func:`compare_with_paper`).
+    """
+    chosen = tables_of(table)
+    rows = comparison_rows(stats, compare) or []
+    paper = {(c["table"], c["split"], c["metric"]): c for c in rows}
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+    for t in chosen:
+        if t == "scans":
+            for r in stats["scans"]:
+                for metric, value in _flatten({k: v for k, v in r.items() if k != "scan"}, ""):
+                    w.writerow(("scans", r["scan"], metric, _csv_value(value), "", "", ""))
+            for metric, value in _flatten({"radius": stats["radius"]}, ""):
+                w.writerow(("scans", "all", metric, _csv_value(value), "", "", ""))
+            continue
+        for s in stats["splits"]:
+            for metric, value in _flatten(s[SECTIONS[t]], ""):
+                c = paper.get((t, s["name"], metric))
+                extra = ("", "", "") if c is None else (
+                    _csv_value(c["published"]), _csv_value(c["difference"]),
+                    _csv_value(c["match"]))
+                w.writerow((t, s["name"], metric, _csv_value(value), *extra))
+    return buf.getvalue()
+
+
+def render_json(stats: dict, table: str = "all", compare: str | None = None) -> str:
+    """The statistics as indented JSON with sorted keys (``schemas/stats.schema.json``)."""
+    rows = comparison_rows(stats, compare)
+    out = dict(stats)
+    if rows is not None:
+        out["comparison"] = rows
+    return dumps_meta(select(out, table)).decode()
+
+
+def render(
+    stats: dict, fmt: str = "markdown", table: str = "all", compare: str | None = None
+) -> str:
+    """``stats`` as ``markdown``, ``csv``, ``latex`` or ``json`` text (ends with a newline)."""
+    if fmt == "markdown":
+        return render_markdown(display_tables(stats, table, compare))
+    if fmt == "latex":
+        return render_latex(display_tables(stats, table, compare))
+    if fmt == "csv":
+        return render_csv(stats, table, compare)
+    if fmt == "json":
+        return render_json(stats, table, compare)
+    raise ValueError(f"unknown format {fmt!r}: expected one of {', '.join(FORMATS)}")

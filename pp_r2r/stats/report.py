@@ -1,0 +1,91 @@
+"""What ``pp-r2r stats`` was given (:func:`input_kind`) and what it shows (:func:`stats_report`)."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+from pp_r2r.io.jsonio import write_atomic
+from pp_r2r.stats.definitions import select
+from pp_r2r.stats.formats import render
+
+__all__ = ["BUILD_OPTIONS", "input_kind", "StatsReport", "stats_report"]
+
+BUILD_OPTIONS = ("--radius", "--deletions", "--consecutive", "--gt-policy")
+"""The options of ``pp-r2r stats`` that are the build's, for R2R files only."""
+
+
+def input_kind(
+    inputs: Sequence[str],
+    connectivity=None,
+    radius=None,
+    *,
+    deletions: int | None = None,
+    consecutive: bool | None = None,
+    gt_policy: str | None = None,
+) -> str:
+    """``"dataset"`` or ``"r2r"``: what ``pp-r2r stats`` was given.
+
+    One input and no ``connectivity`` is a dataset directory; with ``connectivity``, one input
+    that is a directory is a dataset directory (the graphs then give the lengths of paths that
+    were not perturbed), anything else R2R-format files. ``ValueError`` for a combination that
+    makes no sense (a usage error): the build options ``radius``, ``deletions``,
+    ``consecutive`` and ``gt_policy`` (``None``: not given) apply to R2R input only.
+    """
+    if not inputs:
+        raise ValueError("give a dataset directory, or --connectivity DIR and R2R files")
+    if connectivity is None:
+        if len(inputs) > 1:
+            raise ValueError(
+                "several inputs are R2R files, which need --connectivity DIR "
+                "(a dataset directory is given alone)"
+            )
+        kind = "dataset"
+    else:
+        kind = "dataset" if len(inputs) == 1 and Path(inputs[0]).is_dir() else "r2r"
+    if kind == "dataset" and radius is not None:
+        raise ValueError(
+            "--radius applies to R2R input only; a dataset directory keeps the radius it was "
+            "built with"
+        )
+    given = [o for o, v in zip(BUILD_OPTIONS[1:], (deletions, consecutive, gt_policy))
+             if v is not None]
+    if kind == "dataset" and given:
+        raise ValueError(
+            f"{', '.join(given)} {'applies' if len(given) == 1 else 'apply'} to R2R input "
+            "only; a dataset directory keeps the setting it was built with (manifest config)"
+        )
+    return kind
+
+
+@dataclass(frozen=True)
+class StatsReport:
+    """What ``pp-r2r stats`` shows: the rendered text, the data, and notes for stderr.
+
+    ``notes`` are those of the tables shown (each note belongs to one table).
+    """
+
+    text: str
+    stats: dict
+    notes: tuple[str, ...]
+
+
+def stats_report(
+    stats: dict,
+    *,
+    fmt: str = "markdown",
+    table: str = "all",
+    compare: str | None = None,
+    out: str | os.PathLike | None = None,
+) -> StatsReport:
+    """Render ``stats`` (:func:`pp_r2r.stats.render`) and, with ``out``, write it atomically.
+
+    ``stats`` is what :func:`pp_r2r.stats.dataset_stats` returns. Nothing is written unless
+    the rendering succeeded.
+    """
+    text = render(stats, fmt, table, compare)
+    if out is not None:
+        write_atomic(out, text.encode())
+    return StatsReport(text, stats, tuple(n["text"] for n in select(stats, table)["notes"]))
