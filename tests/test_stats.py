@@ -1069,6 +1069,21 @@ def test_cli_missing_dataset(tmp_path):
     assert not out.exists()
 
 
+def test_cli_missing_dataset_with_connectivity(house, tmp_path):
+    """A mistyped dataset directory with --connectivity is a missing dataset, exit 1 as for the
+    other commands, not an R2R file (issue 17, point 2); a missing R2R file is still one."""
+    missing = tmp_path / "out" / "pp_r2r" / "1.0.0"
+    result = invoke("stats", missing, "--connectivity", house.conn)
+    assert (result.exit_code, result.stdout) == (1, "")
+    assert result.stderr == (f"Error: {missing}: dataset directory not found - pass the "
+                             "OUT/NAME/VERSION folder that pp-r2r build wrote\n")
+    assert input_kind([str(missing)], house.conn) == "dataset"
+    r2r = tmp_path / "R2R_val_seen.json"
+    result = invoke("stats", r2r, "--connectivity", house.conn)
+    assert (result.exit_code, result.stderr) == (1, f"Error: {r2r}: annotation file not found\n")
+    assert input_kind([f"val_seen={r2r}.gz"], house.conn) == "r2r"
+
+
 def test_cli_invalid_dataset(tmp_path, house):
     empty = tmp_path / "empty"
     empty.mkdir()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -15,6 +16,22 @@ __all__ = ["BUILD_OPTIONS", "input_kind", "StatsReport", "stats_report"]
 
 BUILD_OPTIONS = ("--radius", "--deletions", "--consecutive", "--gt-policy")
 """The options of ``pp-r2r stats`` that are the build's, for R2R files only."""
+
+
+_SPLIT_FILE = re.compile(r".*\.jsonl?(\.gz)?", re.IGNORECASE)
+
+
+def _names_a_dataset(arg: str) -> bool:
+    """Whether ``arg`` is, or would be, a dataset directory: a folder, or a path that is not
+    there and is not named like an R2R file (``.json``, ``.jsonl``, maybe ``.gz``).
+
+    >>> _names_a_dataset("out/pp_r2r/1.0.0"), _names_a_dataset("data/R2R_val_seen.json")
+    (True, False)
+    """
+    path = Path(arg)
+    if path.is_dir():
+        return True
+    return not path.exists() and not _SPLIT_FILE.fullmatch(arg.rpartition("=")[2])
 
 
 def input_kind(
@@ -30,7 +47,9 @@ def input_kind(
 
     One input and no ``connectivity`` is a dataset directory; with ``connectivity``, one input
     that is a directory is a dataset directory (the graphs then give the lengths of paths that
-    were not perturbed), anything else R2R-format files. ``ValueError`` for a combination that
+    were not perturbed), and so is one that is not there and is not named like an R2R file
+    (so that a mistyped dataset directory is said to be missing); anything else is R2R-format
+    files. ``ValueError`` for a combination that
     makes no sense (a usage error): the build options ``radius``, ``deletions``,
     ``consecutive`` and ``gt_policy`` (``None``: not given) apply to R2R input only.
     """
@@ -44,7 +63,7 @@ def input_kind(
             )
         kind = "dataset"
     else:
-        kind = "dataset" if len(inputs) == 1 and Path(inputs[0]).is_dir() else "r2r"
+        kind = "dataset" if len(inputs) == 1 and _names_a_dataset(inputs[0]) else "r2r"
     if kind == "dataset" and radius is not None:
         raise ValueError(
             "--radius applies to R2R input only; a dataset directory keeps the radius it was "
