@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -168,6 +169,7 @@ def normalise(rel: str, data: bytes) -> bytes:
       version), and the fields later issues add: ``inputs.annotations[].release``.
     * eval summaries: ``invalid_moves.policy`` (the option that chooses the rule, added with
       the refusal of deleted-edge moves).
+    * ``stats`` outputs: what issue 17 changed, see :func:`normalise_stats`.
     """
     if rel.endswith("manifest.json"):
         m = json.loads(data)
@@ -180,7 +182,36 @@ def normalise(rel: str, data: bytes) -> bytes:
         if isinstance(s.get("invalid_moves"), dict):
             s["invalid_moves"].pop("policy", None)
         return json.dumps(s, sort_keys=True).encode()
+    if rel.startswith("stdout/stats-"):
+        return normalise_stats(data)
     return data
+
+
+# --- stats: the changes of issue 17, each removed on both sides ------------------------------
+# (identity on the outputs of 0959174, which have none of them)
+
+_MD_RULE = re.compile(r"-+(:?)")
+
+
+def _unpad(line: str) -> str:
+    """A Markdown table line as stats wrote it before its columns were padded: each cell
+    stripped, each rule cell ``---`` or ``---:``."""
+    cells = [c.strip() for c in line[2:-2].split(" | ")]
+    rules = [_MD_RULE.fullmatch(c) for c in cells]
+    if all(rules):
+        cells = ["---" + m[1] for m in rules]
+    return "| " + " | ".join(cells) + " |"
+
+
+def normalise_stats(data: bytes) -> bytes:
+    """``stats`` output without what issue 17 changed on purpose:
+
+    * point 8, Markdown tables padded so that their columns line up: every table line
+      (``| ... |``) un-padded (:func:`_unpad`).
+    """
+    lines = data.decode().split("\n")
+    lines = [_unpad(ln) if ln.startswith("| ") and ln.endswith(" |") else ln for ln in lines]
+    return "\n".join(lines).encode()
 
 
 def _env(code: Path | None) -> dict:

@@ -541,7 +541,9 @@ def test_three_deletions(house):
                                                            for p in (B, M, E)}}
     assert s["detours"]["detours"] == 0
     jsonschema.validate(orjson.loads(render_json(stats, compare="paper")), load_schema("stats"))
-    assert "| train | 0 | n/a | n/a | n/a |" in render(stats, table="3")
+    assert md_tables(render(stats, table="3"))[
+        "Table 3. Perturbable paths with a deleted step in each third (K = 3 deletions per "
+        "episode, ground truth rejoin)"][1][:5] == ["train", "0", "n/a", "n/a", "n/a"]
 
 
 def test_scans_and_radius(house, house_inputs):
@@ -700,20 +702,39 @@ SETTING = " (K = 2 deletions per episode, ground truth rejoin)"
 
 
 def md_tables(text):
-    """``{title: [rows of cells]}`` of a Markdown text, checking the pipe-table structure."""
-    out, title, rows = {}, None, None
+    """``{title: [rows of cells]}`` of a Markdown text, checking the pipe-table structure: a
+    rule of dashes (``:`` last where a column is right-aligned) and columns that line up (every
+    line of a table as long as the others, its pipes at the same places)."""
+    out, title, rows, lines = {}, None, None, []
     for line in text.splitlines() + [""]:
         if line.startswith("### "):
-            title, rows = line[4:], []
+            title, rows, lines = line[4:], [], []
         elif line.startswith("|"):
             assert line.endswith(" |")
             rows.append([c.strip() for c in line[1:-1].split(" | ")])
+            lines.append(line)
         elif rows:
             header, rule, *body = rows
-            assert all(re.fullmatch(r"---:?", c) for c in rule) and len(rule) == len(header)
+            assert all(re.fullmatch(r"-{3,}:?", c) for c in rule) and len(rule) == len(header)
             assert all(len(r) == len(header) for r in body)
+            pipes = {tuple(m.start() for m in re.finditer(r"(?<!\\)\|", ln)) for ln in lines}
+            assert len(pipes) == 1, f"the columns of {title!r} do not line up"
             out[title], rows = [header, *body], None
     return out
+
+
+def test_markdown_columns_line_up():
+    from pp_r2r.stats import DisplayTable
+
+    table = DisplayTable("t", "T", ("split", "n", "x|y"), "lrl",
+                         (("train", "4,675", "a"), ("val_seen", "3", "b|c")), ("A note.",))
+    assert render_markdown([table]) == (
+        "### T\n\n"
+        "| split    |     n | x\\|y |\n"
+        "| -------- | ----: | ---- |\n"
+        "| train    | 4,675 | a    |\n"
+        "| val_seen |     3 | b\\|c |\n"
+        "\nA note.\n")
 
 
 MARKDOWN = {
@@ -1028,7 +1049,8 @@ def test_cli_dataset_notes(house):
     assert quiet.exit_code == 0 and quiet.stderr == ""
     noted = invoke("stats", directory, "--table", "1")
     assert noted.stderr.startswith("Note: R2R distance unknown where paths were not perturbed")
-    assert "| train | 3 | 3.0 (2 / 3 / 4) | n/a |" in noted.stdout
+    table1 = md_tables(noted.stdout)["Table 1. R2R and PP-R2R: trajectories, steps and distance"]
+    assert table1[1][:4] == ["train", "3", "3.0 (2 / 3 / 4)", "n/a"]
     assert "(K = 2 deletions per episode, ground truth replan)" in invoke(
         "stats", house("pairs", 2, "replan")).stdout
 
@@ -1126,6 +1148,15 @@ def test_cli_usage_errors(house, args, message):
     result = invoke("stats", *[a.format(dir=house(), conn=house.conn) for a in args])
     assert result.exit_code == 2
     assert message in result.stderr
+
+
+def test_quiet_promises_no_bar_there_is_not():
+    """Reading a dataset shows no progress bar, so -q does not say it hides one (issue 17,
+    point 8); the build of R2R files shows one on a terminal, and -q hides that."""
+    quiet = next(p for p in cli.commands["stats"].params if p.name == "quiet")
+    assert quiet.help == ("Print only errors on stderr: no notes, no 'Wrote FILE', and for R2R "
+                          "files no progress bar while they are built (a dataset directory is "
+                          "read without one).")
 
 
 def test_cli_help_has_an_example():

@@ -100,7 +100,9 @@ def _stats_radius(ctx, param, value):
     help="Also write PNG histograms per split into DIR (dataset directory only; needs "
     "pp-r2r[viz]).",
 )
-@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no notes on stderr.")
+@click.option("-q", "--quiet", is_flag=True,
+              help="Print only errors on stderr: no notes, no 'Wrote FILE', and for R2R files "
+              "no progress bar while they are built (a dataset directory is read without one).")
 def stats_command(inputs, connectivity, radius, deletions, consecutive, gt_policy, fmt, table,
                   compare, out, plot, quiet):
     """Tables 1-3 of the paper, and more, for a dataset or for R2R files.

@@ -18,17 +18,33 @@ __all__ = ["FORMATS", "CSV_COLUMNS", "render_markdown", "render_latex", "render_
 FORMATS = ("markdown", "csv", "latex", "json")
 
 
-def _md_row(cells: Iterable[str]) -> str:
-    return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
+def _md_rows(header: Sequence[str], align: str, rows: Sequence[Sequence[str]]) -> list[str]:
+    """A pipe table whose columns line up: every cell padded to its column's width, left or
+    right as the column is aligned, the rule of dashes as wide (at least three).
+
+    >>> print("\\n".join(_md_rows(("split", "n"), "lr", [("train", "4,675"), ("val", "3")])))
+    | split |     n |
+    | ----- | ----: |
+    | train | 4,675 |
+    | val   |     3 |
+    """
+    cells = [[c.replace("|", "\\|") for c in r] for r in (header, *rows)]
+    widths = [max(3, *(len(r[i]) for r in cells)) for i in range(len(align))]
+
+    def line(row):
+        return "| " + " | ".join(c.ljust(w) if a == "l" else c.rjust(w)
+                                 for c, w, a in zip(row, widths, align)) + " |"
+
+    rule = ["-" * w if a == "l" else "-" * (w - 1) + ":" for w, a in zip(widths, align)]
+    return [line(cells[0]), "| " + " | ".join(rule) + " |", *(line(r) for r in cells[1:])]
 
 
 def render_markdown(tables: Sequence[DisplayTable]) -> str:
-    """GitHub-flavoured Markdown: a heading, a pipe table and its notes per table."""
+    """GitHub-flavoured Markdown: a heading, a pipe table and its notes per table; the columns
+    of each table line up in plain text too."""
     out = []
     for t in tables:
-        out += [f"### {t.title}", "", _md_row(t.header),
-                _md_row("---" if a == "l" else "---:" for a in t.align)]
-        out += [_md_row(row) for row in t.rows]
+        out += [f"### {t.title}", "", *_md_rows(t.header, t.align, t.rows)]
         for note in t.notes:
             out += ["", note]
         out.append("")
