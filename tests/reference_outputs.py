@@ -191,6 +191,10 @@ def normalise(rel: str, data: bytes) -> bytes:
 # (identity on the outputs of 0959174, which have none of them)
 
 _MD_RULE = re.compile(r"-+(:?)")
+_RADIUS_NOTE = re.compile(
+    r"The published counts are those of a build with --radius none, which reproduces Tables 1 "
+    r"and 2; this dataset was built with --radius \S+, so its perturbable paths, episodes and "
+    r"Tables 2 and 3 are not the paper's \(build with --radius none to compare them\)\.")
 
 
 def _unpad(line: str) -> str:
@@ -203,15 +207,39 @@ def _unpad(line: str) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+def _stats_json(data: bytes) -> bytes:
+    import orjson
+
+    stats = orjson.loads(data)
+    notes = [n for n in stats.get("notes", []) if not _RADIUS_NOTE.fullmatch(n["text"])]
+    if notes == stats.get("notes", []):
+        return data
+    stats["notes"] = notes
+    return orjson.dumps(stats, option=orjson.OPT_INDENT_2 | orjson.OPT_SORT_KEYS) + b"\n"
+
+
+def _stats_text(data: bytes) -> bytes:
+    out: list[str] = []
+    for line in data.decode().split("\n"):
+        if _RADIUS_NOTE.fullmatch(line) and out and out[-1] == "":  # a Markdown note
+            out.pop()
+        elif not (line.startswith("% ") and _RADIUS_NOTE.fullmatch(line[2:])):  # LaTeX's
+            out.append(_unpad(line) if line.startswith("| ") and line.endswith(" |") else line)
+    return "\n".join(out).encode()
+
+
 def normalise_stats(data: bytes) -> bytes:
     """``stats`` output without what issue 17 changed on purpose:
 
     * point 8, Markdown tables padded so that their columns line up: every table line
-      (``| ... |``) un-padded (:func:`_unpad`).
+      (``| ... |``) un-padded (:func:`_unpad`);
+    * point 1, the note of ``--compare paper`` on a build with another radius than ``none``
+      (:data:`_RADIUS_NOTE`): its Markdown paragraph, its LaTeX comment line, its entry of the
+      JSON ``notes`` (the JSON, if changed, written again as stats writes it).
     """
-    lines = data.decode().split("\n")
-    lines = [_unpad(ln) if ln.startswith("| ") and ln.endswith(" |") else ln for ln in lines]
-    return "\n".join(lines).encode()
+    if data.startswith(b"{"):
+        return _stats_json(data)
+    return _stats_text(data)
 
 
 def _env(code: Path | None) -> dict:

@@ -688,6 +688,35 @@ def test_one_deletion_with_another_policy_says_so(house):
     assert "this dataset's is replan, so its PP-R2R steps and distance are not compared" in text
 
 
+MEAN_NOTE = (
+    "The published counts are those of a build with --radius none, which reproduces Tables 1 "
+    "and 2; this dataset was built with --radius mean, so its perturbable paths, episodes and "
+    "Tables 2 and 3 are not the paper's (build with --radius none to compare them).")
+
+
+def test_compare_paper_on_another_radius_says_the_counts_are_radius_none(house, tmp_path):
+    """Issue 17, point 1: a note on stderr and in the output, once, on the first comparison."""
+    directory = build_dataset(house.conn, sources(house.files("house")), tmp_path / "mean",
+                              radius="mean").directory
+    result = invoke("stats", directory, "--connectivity", house.conn, "--compare", "paper")
+    assert result.exit_code == 0, result.output
+    assert result.stderr == f"Note: {MEAN_NOTE}\n"
+    tables = display_tables(dataset_stats(directory, connectivity=house.conn), compare="paper")
+    assert [t.key for t in tables if MEAN_NOTE in t.notes] == ["1-paper"]
+    assert result.stdout.count(MEAN_NOTE) == 1
+    for table, first in (("all", "1"), ("3", "3")):
+        data = orjson.loads(invoke("stats", directory, "--format", "json", "--compare", "paper",
+                                   "--table", table, "-q").stdout)
+        assert {"table": first, "text": MEAN_NOTE} in data["notes"]
+        jsonschema.validate(data, load_schema("stats"))
+    latex = invoke("stats", directory, "--format", "latex", "--compare", "paper").stdout
+    assert f"% {MEAN_NOTE}" in latex
+    # without --compare, and for a radius-none build, no such note
+    assert MEAN_NOTE not in invoke("stats", directory, "--connectivity", house.conn).output
+    plain = invoke("stats", house(), "--connectivity", house.conn, "--compare", "paper")
+    assert "--radius none" not in plain.output and plain.stderr == ""
+
+
 def test_published_values_are_the_papers():
     cells = {(p.table, p.split, p.metric): p.text for p in PUBLISHED}
     assert cells["1", "val_seen", "pp_r2r.distance.mean"] == "14.6"

@@ -5,10 +5,19 @@ from __future__ import annotations
 from pp_r2r.core.paper import PUBLISHED
 from pp_r2r.stats.definitions import SECTIONS, deletion_setting
 
-__all__ = ["PATH_METRICS", "fixed", "compare_with_paper", "comparison_rows"]
+__all__ = ["PATH_METRICS", "RADIUS_NOTE", "fixed", "compare_with_paper", "comparison_notes",
+           "comparison_rows"]
 
 PATH_METRICS = ("pp_r2r.steps.mean", "pp_r2r.distance.mean")
 """Published cells that measure the new paths (and so depend on the ground-truth policy)."""
+
+
+RADIUS_NOTE = (
+    "The published counts are those of a build with --radius none, which reproduces Tables 1 "
+    "and 2; this dataset was built with --radius {radius}, so its perturbable paths, episodes "
+    "and Tables 2 and 3 are not the paper's (build with --radius none to compare them)."
+)
+"""Said beside the paper's figures for a dataset built with another radius than ``none``."""
 
 
 def fixed(x: float, d: int) -> str:
@@ -74,6 +83,19 @@ def compare_with_paper(stats: dict) -> list[dict]:
             row["comparable"] = comparable
         rows.append(row)
     return rows
+
+
+def comparison_notes(stats: dict) -> list[str]:
+    """What the comparison with the paper says once, whatever tables it shows: for a dataset
+    built with another radius than ``none``, that the published counts are those of ``none``.
+
+    >>> comparison_notes({"config": {"radius": "none"}})
+    []
+    >>> comparison_notes({"config": {"radius": 1.5}})[0].split("; ")[1][:42]
+    'this dataset was built with --radius 1.5, '
+    """
+    radius = stats["config"]["radius"]
+    return [] if radius == "none" else [RADIUS_NOTE.format(radius=radius)]
 
 
 def comparison_rows(stats: dict, compare: str | None) -> list[dict] | None:

@@ -8,12 +8,12 @@ import io
 from typing import Iterable, Sequence
 
 from pp_r2r.io.jsonio import dumps_meta
-from pp_r2r.stats.compare import comparison_rows
+from pp_r2r.stats.compare import comparison_notes, comparison_rows
 from pp_r2r.stats.definitions import SECTIONS, select, tables_of
 from pp_r2r.stats.tables import DisplayTable, display_tables
 
 __all__ = ["FORMATS", "CSV_COLUMNS", "render_markdown", "render_latex", "render_csv",
-           "render_json", "render"]
+           "render_json", "with_comparison", "render"]
 
 FORMATS = ("markdown", "csv", "latex", "json")
 
@@ -141,11 +141,21 @@ def render_csv(stats: dict, table: str = "all", compare: str | None = None) -> s
 
 def render_json(stats: dict, table: str = "all", compare: str | None = None) -> str:
     """The statistics as indented JSON with sorted keys (``schemas/stats.schema.json``)."""
+    return dumps_meta(with_comparison(stats, table, compare)).decode()
+
+
+def with_comparison(stats: dict, table: str = "all", compare: str | None = None) -> dict:
+    """``stats`` with only the sections of ``table`` and, for ``compare="paper"``, the
+    comparison rows and its notes (on the first of Tables 1-3 shown)."""
     rows = comparison_rows(stats, compare)
     out = dict(stats)
     if rows is not None:
         out["comparison"] = rows
-    return dumps_meta(select(out, table)).decode()
+        first = next((t for t in tables_of(table) if t in ("1", "2", "3")), None)
+        if first is not None:
+            out["notes"] = [*stats["notes"],
+                            *({"table": first, "text": n} for n in comparison_notes(stats))]
+    return select(out, table)
 
 
 def render(

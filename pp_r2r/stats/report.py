@@ -9,8 +9,7 @@ from pathlib import Path
 from typing import Sequence
 
 from pp_r2r.io.jsonio import write_atomic
-from pp_r2r.stats.definitions import select
-from pp_r2r.stats.formats import render
+from pp_r2r.stats.formats import render, with_comparison
 
 __all__ = ["BUILD_OPTIONS", "input_kind", "StatsReport", "stats_report"]
 
@@ -83,7 +82,8 @@ def input_kind(
 class StatsReport:
     """What ``pp-r2r stats`` shows: the rendered text, the data, and notes for stderr.
 
-    ``notes`` are those of the tables shown (each note belongs to one table).
+    ``notes`` are those of the tables shown (each note belongs to one table), with those of
+    the comparison with the paper when it is shown.
     """
 
     text: str
@@ -107,4 +107,5 @@ def stats_report(
     text = render(stats, fmt, table, compare)
     if out is not None:
         write_atomic(out, text.encode())
-    return StatsReport(text, stats, tuple(n["text"] for n in select(stats, table)["notes"]))
+    notes = with_comparison(stats, table, compare)["notes"]
+    return StatsReport(text, stats, tuple(n["text"] for n in notes))

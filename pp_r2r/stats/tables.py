@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from pp_r2r.stats.compare import comparison_rows, fixed
+from pp_r2r.stats.compare import comparison_notes, comparison_rows, fixed
 from pp_r2r.stats.definitions import (
     BINS,
     PARTS,
@@ -247,7 +247,10 @@ def _scans(stats: dict) -> list[DisplayTable]:
     )]
 
 
-def _comparison(stats: dict, rows: list[dict], table: str) -> DisplayTable:
+def _comparison(stats: dict, rows: list[dict], table: str,
+                once: tuple[str, ...] = ()) -> DisplayTable:
+    """The published values of ``table`` beside the computed ones; ``once``: the notes of the
+    whole comparison (:func:`~pp_r2r.stats.compare.comparison_notes`), on its first table."""
     out = []
     for c in rows:
         if c["table"] != table:
@@ -276,6 +279,7 @@ def _comparison(stats: dict, rows: list[dict], table: str) -> DisplayTable:
     elif policy != "rejoin" and table == "1":
         notes += (f"The paper's ground truth is rejoin (Eq. 2-3); this dataset's is {policy}, "
                   "so its PP-R2R steps and distance are not compared.",)
+    notes += once
     return DisplayTable(
         f"{table}-paper", f"Table {table} beside the paper" + _setting(stats),
         ("split", "quantity", "computed", "paper", "difference", "equal"),
@@ -292,14 +296,17 @@ def display_tables(
     """The tables :func:`render_markdown` and :func:`render_latex` draw, in order.
 
     With ``compare="paper"``, each of Tables 1-3 is followed by the published values beside the
-    computed ones (:func:`compare_with_paper`). A ``--deletions K >= 2`` dataset's Table 2 is
+    computed ones (:func:`compare_with_paper`), the first of them with the notes of the whole
+    comparison. A ``--deletions K >= 2`` dataset's Table 2 is
     followed by Table 2b, its qualifying deletion sets (``key`` ``2-sets``).
     """
     rows = comparison_rows(stats, compare)
+    once = tuple(comparison_notes(stats)) if rows is not None else ()
     out = []
     for t in tables_of(table):
         out += _BUILDERS[t](stats)
         if rows is not None and t in ("1", "2", "3"):
-            out.append(_comparison(stats, rows, t))
+            out.append(_comparison(stats, rows, t, once))
+            once = ()
     return out
 
