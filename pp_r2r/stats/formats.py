@@ -20,7 +20,7 @@ FORMATS = ("markdown", "csv", "latex", "json")
 
 def _md_rows(header: Sequence[str], align: str, rows: Sequence[Sequence[str]]) -> list[str]:
     """A pipe table whose columns line up: every cell padded to its column's width, left or
-    right as the column is aligned, the rule of dashes as wide (at least three).
+    right as the column is aligned, the rule as wide (at least three dashes).
 
     >>> print("\\n".join(_md_rows(("split", "n"), "lr", [("train", "4,675"), ("val", "3")])))
     | split |     n |
@@ -29,7 +29,8 @@ def _md_rows(header: Sequence[str], align: str, rows: Sequence[Sequence[str]]) -
     | val   |     3 |
     """
     cells = [[c.replace("|", "\\|") for c in r] for r in (header, *rows)]
-    widths = [max(3, *(len(r[i]) for r in cells)) for i in range(len(align))]
+    widths = [max(3 if a == "l" else 4, *(len(r[i]) for r in cells))
+              for i, a in enumerate(align)]
 
     def line(row):
         return "| " + " | ".join(c.ljust(w) if a == "l" else c.rjust(w)
