@@ -207,23 +207,55 @@ def _unpad(line: str) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+_ADDED_TABLES = ("Table 3 beside the paper, by the partition found by search",
+                 "Agreement with the paper")
+"""Titles of the tables ``--compare paper`` added (issue 17, point 11), setting and all."""
+
+
 def _stats_json(data: bytes) -> bytes:
     import orjson
 
     stats = orjson.loads(data)
-    notes = [n for n in stats.get("notes", []) if not _RADIUS_NOTE.fullmatch(n["text"])]
-    if notes == stats.get("notes", []):
+    before = orjson.dumps(stats)
+    stats["notes"] = [n for n in stats["notes"] if not _RADIUS_NOTE.fullmatch(n["text"])]
+    stats["definitions"].pop("table3.found_partition", None)
+    for split in stats["splits"]:
+        split.get("table3", {}).pop("found_partition", None)
+    if "comparison" in stats:
+        stats["comparison"] = [c for c in stats["comparison"]
+                               if not c["metric"].startswith("found_partition.")]
+    if orjson.dumps(stats) == before:
         return data
-    stats["notes"] = notes
     return orjson.dumps(stats, option=orjson.OPT_INDENT_2 | orjson.OPT_SORT_KEYS) + b"\n"
 
 
-def _stats_text(data: bytes) -> bytes:
+def _stats_csv(data: bytes) -> bytes:
+    """Without the rows whose metric (the third column: the first two hold no comma) is
+    ``found_partition*``."""
+    lines = data.decode().split("\n")
+    return "\n".join(ln for ln in lines
+                     if not (ln.split(",") + ["", ""])[2].startswith("found_partition")).encode()
+
+
+def _stats_latex(data: bytes) -> bytes:
+    blocks = data.decode().removesuffix("\n").split("\n\n")
+    blocks = [b for b in blocks if not b.startswith(tuple(f"% {t}" for t in _ADDED_TABLES))]
+    lines = [ln for ln in "\n\n".join(blocks).split("\n")
+             if not (ln.startswith("% ") and _RADIUS_NOTE.fullmatch(ln[2:]))]
+    return ("\n".join(lines) + "\n").encode()
+
+
+def _stats_markdown(data: bytes) -> bytes:
     out: list[str] = []
+    dropping = False
     for line in data.decode().split("\n"):
-        if _RADIUS_NOTE.fullmatch(line) and out and out[-1] == "":  # a Markdown note
+        if line.startswith("### "):
+            dropping = line[4:].startswith(_ADDED_TABLES)
+        if dropping:
+            continue
+        if _RADIUS_NOTE.fullmatch(line) and out and out[-1] == "":  # the note's paragraph
             out.pop()
-        elif not (line.startswith("% ") and _RADIUS_NOTE.fullmatch(line[2:])):  # LaTeX's
+        else:
             out.append(_unpad(line) if line.startswith("| ") and line.endswith(" |") else line)
     return "\n".join(out).encode()
 
@@ -235,11 +267,21 @@ def normalise_stats(data: bytes) -> bytes:
       (``| ... |``) un-padded (:func:`_unpad`);
     * point 1, the note of ``--compare paper`` on a build with another radius than ``none``
       (:data:`_RADIUS_NOTE`): its Markdown paragraph, its LaTeX comment line, its entry of the
-      JSON ``notes`` (the JSON, if changed, written again as stats writes it).
+      JSON ``notes``;
+    * point 11, Table 3 by the partition found by search and the count of cells that agree:
+      the two tables ``--compare paper`` adds (:data:`_ADDED_TABLES`: Markdown sections, LaTeX
+      blocks), the JSON's ``table3.found_partition``, ``definitions["table3.found_partition"]``
+      and comparison rows ``found_partition.*``, the CSV rows ``found_partition*``.
+
+    A JSON output that changed is written again as stats writes it (sorted keys, indent 2).
     """
     if data.startswith(b"{"):
         return _stats_json(data)
-    return _stats_text(data)
+    if data.startswith(b"table,group,metric,"):
+        return _stats_csv(data)
+    if data.startswith(b"% pp-r2r stats"):
+        return _stats_latex(data)
+    return _stats_markdown(data)
 
 
 def _env(code: Path | None) -> dict:

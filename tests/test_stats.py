@@ -87,9 +87,11 @@ from pp_r2r.io.annotations import parse_annotation_arg
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.io.jsonio import read_entries, write_atomic
 from pp_r2r.io.schemas import load_schema
+from pp_r2r.stats.compare import fixed
 from pp_r2r.stats import (
     CSV_COLUMNS,
     DETOURS_DEFINITION_MULTI,
+    FOUND_PARTITION_DEFINITION,
     SET_BINS,
     SETS_DEFINITION,
     TABLE3_DEFINITION,
@@ -99,6 +101,7 @@ from pp_r2r.stats import (
     deletable_bin,
     deletion_setting,
     display_tables,
+    found_step_parts,
     input_kind,
     render,
     render_csv,
@@ -256,6 +259,31 @@ def test_thirds_are_contiguous_and_mirror_symmetric(n):
         assert set().union(*step_thirds(n)) == {B, M, E}
 
 
+@pytest.mark.parametrize("n, parts", [
+    # viewpoints B B | M M (4: 2-2-0): steps 0, 1 start in B, step 2 has both ends in M
+    (4, [(B,), (B,), (M,)]),
+    # B | M M M | E (1-3-1)
+    (5, [(B,), (M,), (M,), (E,)]),
+    # B B | M M | E E (2-2-2): step 1 starts in B and ends in M, step 3 ends in E
+    (6, [(B,), (B,), (M,), (E,), (E,)]),
+    # B B | M M | E E E (2-2-3)
+    (7, [(B,), (B,), (M,), (E,), (E,), (E,)]),
+    (3, None), (8, None),  # lengths the partition does not cover
+])
+def test_found_step_parts(n, parts):
+    assert found_step_parts(n) == parts
+
+
+def test_no_count_of_table_1s_val_paths_gives_the_published_table_3():
+    """Issue 17, point 11: 84.73, 81.44, 94.90 are not k/335 (nor val_unseen's k/769) at the
+    paper's precision, for any k; with 334 and 768 each is."""
+    for split, total in (("val_seen", 335), ("val_unseen", 769)):
+        published = {p.text for p in PUBLISHED if p.table == "3" and p.split == split}
+        assert not published & {f"{100 * k / total:.2f}" for k in range(total + 1)}
+        assert published <= {f"{100 * k / (total - 1):.2f}" for k in range(total)} | {"94.90",
+                                                                                     "89.46"}
+
+
 # --- Tables 1-3 and the detours, by hand, for every K ---------------------------------------------
 
 
@@ -349,14 +377,22 @@ def test_table2(house, inputs, k):
 
 
 TABLE3 = {
-    # beginning: all but t-d-c-b-a; middle: all 7; end: paths 2, 4, 5 and 8
-    ("thirds", 1): {"paths": 7, B: pct(6, 7), M: pct(7, 7), E: pct(4, 7)},
+    # beginning: all but t-d-c-b-a; middle: all 7; end: paths 2, 4, 5 and 8. By the partition
+    # found by search (steps counting for B / M / E: n=4 [B, B, M], n=5 [B, M, M, E], n=6
+    # [B, B, M, E, E], n=7 [B, B, M, E, E, E]), all 7 paths of 4-7 viewpoints: a-b-c-d {B},
+    # e-a-b-f-g-c-d {B, M, E}, f-g-c-d-t {B, M}, a-e-f-b-c-d {B, M, E}, e-f-g-c {B, M},
+    # a-e-f-g-c-d-t {B, M, E}, t-d-c-b-a {M, E}
+    ("thirds", 1): {"paths": 7, B: pct(6, 7), M: pct(7, 7), E: pct(4, 7),
+                    "found_partition": {"paths": 7, B: 6, M: 6, E: 4}},
     # step thirds: 4 viewpoints [(B, M), (M,), (M, E)], 3 viewpoints [(B, M), (M, E)]. Deleted
     # steps per path: P1 {0, 1} -> B, M; P2 {0, 1} -> B, M, E; P4 {0, 1, 2} -> B, M, E. Every
     # deleted step of the 4 episodes: P1 0 (B M), 1 (M); P2 0 (B M), 1 (M E); P4 (0,2): 0 (B M),
     # 2 (M E); P4 (1,2): 1 (M), 2 (M E) -> 8 steps, B 3, M 8, E 3
+    # By the partition found by search: P2 (3 viewpoints) is not covered; P1 {0, 1} -> B;
+    # P4 {0, 1, 2} -> B, M
     ("pairs", 2): {"paths": 3, B: pct(3, 3), M: pct(3, 3), E: pct(2, 3),
-                   "deleted_steps": {"count": 8, B: pct(3, 8), M: pct(8, 8), E: pct(3, 8)}},
+                   "deleted_steps": {"count": 8, B: pct(3, 8), M: pct(8, 8), E: pct(3, 8)},
+                   "found_partition": {"paths": 2, B: 2, M: 1, E: 0}},
 }
 
 
@@ -481,7 +517,8 @@ def test_every_policy_with_two_deletions(house, policy):
     assert stats["config"] == {"radius": "none", "deletions": 2, "consecutive": False,
                                "gt_policy": policy}
     assert stats["definitions"] == {"table2": SETS_DEFINITION, "table3": TABLE3_DEFINITION_MULTI,
-                                    "detours": DETOURS_DEFINITION_MULTI}
+                                    "detours": DETOURS_DEFINITION_MULTI,
+                                    "table3.found_partition": FOUND_PARTITION_DEFINITION}
     s = by_name(stats)["train"]
     assert s["paths_skipped"] == {"no_deletable_step": 1, "no_deletion_set": 2}
     assert stats["scans"] == [{"scan": "house", "splits": ["train"], "num_input_paths": 6,
@@ -491,7 +528,8 @@ def test_every_policy_with_two_deletions(house, policy):
 def test_one_deletion_has_the_papers_sections_only(house):
     stats = dataset_stats(house("pairs", 1))
     assert stats["config"] == {"radius": "none"}
-    assert stats["definitions"] == {"table3": TABLE3_DEFINITION}
+    assert stats["definitions"] == {"table3": TABLE3_DEFINITION,
+                                    "table3.found_partition": FOUND_PARTITION_DEFINITION}
     s = by_name(stats)["train"]
     assert "sets" not in s["table2"] and "deleted_steps" not in s["table3"]
     assert not {"detours", "detours_per_episode", "detour_length"} & set(s["detours"])
@@ -613,12 +651,13 @@ def test_input_kind(house):
 
 
 @pytest.mark.parametrize("inputs, k, n_rows, first", [
-    # 6 + 6 + 3 published cells per paper split; val_unseen is not in this dataset
-    ("house", 1, 2 * 15, {"table": "1", "split": "train", "metric": "r2r.trajectories",
+    # 6 + 6 + 3 published cells per paper split, and Table 3's 3 again by the partition found by
+    # search; val_unseen is not in this dataset
+    ("house", 1, 2 * 18, {"table": "1", "split": "train", "metric": "r2r.trajectories",
                           "computed": 3, "published": 4675, "decimals": 0, "difference": -4672,
                           "match": False}),
-    # train only: its 15 published cells; only Table 1's R2R cells mean the same for K = 2
-    ("pairs", 2, 15, {"table": "1", "split": "train", "metric": "r2r.trajectories",
+    # train only: its 18 cells; only Table 1's R2R cells mean the same for K = 2
+    ("pairs", 2, 18, {"table": "1", "split": "train", "metric": "r2r.trajectories",
                       "computed": 6, "published": 4675, "decimals": 0, "difference": -4669,
                       "match": False, "comparable": True}),
 ])
@@ -640,6 +679,51 @@ def test_compare_rounds_as_the_paper(house):
     row = next(r for r in compare_with_paper(tweaked) if r["metric"] == "r2r.steps.mean")
     assert row["match"] is False
     assert all("comparable" not in r for r in compare_with_paper(stats))
+
+
+def test_compare_by_the_partition_found_by_search(house):
+    stats = dataset_stats(house(), connectivity=house.conn)
+    # train a-b-c-d (steps 0, 1 deletable) counts for the beginning; e-f-g, f-b-c: 3 viewpoints
+    assert by_name(stats)["train"]["table3"]["found_partition"] == {"paths": 1, B: 1, M: 0,
+                                                                   E: 0}
+    assert by_name(stats)["val_seen"]["table3"]["found_partition"] == {"paths": 0, B: 0, M: 0,
+                                                                      E: 0}
+    found = [r for r in compare_with_paper(stats) if r["metric"].startswith("found_partition.")]
+    assert [(r["split"], r["metric"]) for r in found] == [
+        (split, f"found_partition.{p}.pct") for split in ("train", "val_seen") for p in (B, M, E)]
+    assert found[0] == {"table": "3", "split": "train", "metric": "found_partition.beginning.pct",
+                        "computed": 100 / 4623, "published": 85.59, "decimals": 2,
+                        "difference": 100 / 4623 - 85.59, "match": False, "count": 1,
+                        "denominator": 4623}
+    assert found[3]["denominator"] == 334 and found[3]["computed"] == 0
+    cell = {(r["table"], r["group"], r["metric"]): r
+            for r in csv.DictReader(io.StringIO(render_csv(stats, compare="paper")))}
+    assert cell["3", "train", "found_partition.beginning"]["value"] == "1"
+    row = cell["3", "train", "found_partition.beginning.pct"]
+    assert (float(row["value"]), row["published"], row["match"]) == (100 / 4623, "85.59", "false")
+    assert [key for key in cell if key[2] == "found_partition.beginning.pct"] == [
+        ("3", "train", "found_partition.beginning.pct"),
+        ("3", "val_seen", "found_partition.beginning.pct")]
+    # K >= 2: counted over the deleted steps, and not comparable
+    k2 = compare_with_paper(dataset_stats(house("pairs", 2)))
+    assert {r["comparable"] for r in k2 if r["metric"].startswith("found_partition.")} == {False}
+
+
+def test_compare_paper_ends_with_how_many_cells_agree(house):
+    stats = dataset_stats(house(), connectivity=house.conn)
+    text = render(stats, compare="paper")
+    assert text.endswith("\nAs pinned, 0 of 30 cells agree; Table 3 by the partition found by "
+                         "search: 0 of 6 cells agree.\n")
+    assert "how the partition was found: docs/stats.md." in text
+    assert render(stats, compare="paper", table="2").endswith(
+        "\nAs pinned, 0 of 12 cells agree.\n")
+    assert [t.key for t in display_tables(stats, "3", "paper")] == [
+        "3", "3-paper", "3-found-paper", "paper"]
+    assert [t.key for t in display_tables(stats, "detours", "paper")] == ["detours"]
+    # K = 2: only Table 1's R2R cells are compared (3 of them here, none equal)
+    k2 = render(dataset_stats(house("pairs", 2), connectivity=house.conn), compare="paper")
+    assert k2.endswith("\nAs pinned, 0 of 3 cells agree; Table 3 by the partition found by "
+                       "search: 0 of 0 cells agree.\n")
 
 
 def test_compare_paper_marks_k1_figures_not_comparable(house):
@@ -714,7 +798,7 @@ def test_compare_paper_on_another_radius_says_the_counts_are_radius_none(house, 
     # without --compare, and for a radius-none build, no such note
     assert MEAN_NOTE not in invoke("stats", directory, "--connectivity", house.conn).output
     plain = invoke("stats", house(), "--connectivity", house.conn, "--compare", "paper")
-    assert "--radius none" not in plain.output and plain.stderr == ""
+    assert "The published counts are those" not in plain.output and plain.stderr == ""
 
 
 def test_published_values_are_the_papers():
@@ -778,8 +862,17 @@ MARKDOWN = {
         "Table 2 beside the paper": {},
         "Table 3. Perturbable paths with a deletable step in each third": {},
         "Table 3 beside the paper": {},
+        # train a-b-c-d counts for the beginning (the only path of 4-7 viewpoints)
+        "Table 3 beside the paper, by the partition found by search": {
+            0: ["split", "quantity", "paths", "of", "computed", "paper", "difference", "equal"],
+            1: ["train", "beginning (%)", "1", "4,623", "0.02", "85.59", "-85.57", "no"],
+            3: ["train", "end (%)", "0", "4,623", "0.00", "91.97", "-91.97", "no"],
+            4: ["val_seen", "beginning (%)", "0", "334", "0.00", "84.73", "-84.73", "no"]},
         "Detours of the perturbed episodes": {},
         "Scans": {},
+        "Agreement with the paper": {
+            1: ["Table 1", "12", "12", "0"], 2: ["Table 2", "12", "12", "0"],
+            3: ["Table 3", "6", "6", "0"], 4: ["Table 3, partition found by search", "6", "6", "0"]},
     },
     ("pairs", 2): {
         "Table 1. R2R and PP-R2R: trajectories, steps and distance" + SETTING: {
@@ -796,6 +889,8 @@ MARKDOWN = {
         "Table 3. Perturbable paths with a deleted step in each third" + SETTING: {
             1: ["train", "3", "100.00", "100.00", "66.67", "8", "37.50", "100.00", "37.50"]},
         "Table 3 beside the paper" + SETTING: {},
+        "Table 3 beside the paper, by the partition found by search" + SETTING: {
+            1: ["train", "beginning (%)", "2", "4,623", "0.04", "85.59", "n/a", "not comparable"]},
         "Detours of the perturbed episodes" + SETTING: {
             0: ["split", "episodes", "detours", "detours per episode", "detour length (m)",
                 "extra steps", "extra metres", "rejoin offset", "rejoin next (%)",
@@ -803,6 +898,9 @@ MARKDOWN = {
             1: ["train", "4", "7", "1.75 (1 / 2 / 2)", "2.7 (2.0 / 3.0 / 3.0)", "2.5 (0 / 3 / 4)",
                 "2.5 (0.0 / 3.0 / 4.0)", "1.3 (1 / 1 / 2)", "71.43", "42.86", "57.14"]},
         "Scans" + SETTING: {},
+        "Agreement with the paper" + SETTING: {
+            1: ["Table 1", "6", "3", "0"], 2: ["Table 2", "6", "0", "0"],
+            3: ["Table 3", "3", "0", "0"], 4: ["Table 3, partition found by search", "3", "0", "0"]},
     },
 }
 
@@ -915,8 +1013,8 @@ def check_latex(text):
 
 
 @pytest.mark.parametrize("inputs, k, policy, n_tables, line", [
-    ("house", 1, "rejoin", 8, r"val\_seen & 1 & 3.0 (3 / 3 / 3)"),
-    ("pairs", 2, "local-detour", 9, r"% Table 2b. Qualifying deletion sets per perturbable path "
+    ("house", 1, "rejoin", 10, r"val\_seen & 1 & 3.0 (3 / 3 / 3)"),
+    ("pairs", 2, "local-detour", 11, r"% Table 2b. Qualifying deletion sets per perturbable path "
                                     "(K = 2 deletions per episode, ground truth local-detour)"),
 ])
 def test_latex(house, inputs, k, policy, n_tables, line):
@@ -1247,7 +1345,7 @@ def test_real_table2(real_stats, split, shares):
 def test_real_compare_paper(real_stats):
     stats = real_stats[0]
     rows = compare_with_paper(stats)
-    assert len(rows) == len(PUBLISHED)
+    assert len(rows) == len(PUBLISHED) + 9  # and Table 3 by the partition found by search
     mismatched = {(r["split"], r["metric"]) for r in rows if r["table"] in "12" and not r["match"]}
     assert mismatched == {("val_seen", "pp_r2r.distance.mean")}
     text = render(stats, "markdown", table="3", compare="paper")
@@ -1258,6 +1356,50 @@ def test_real_compare_paper(real_stats):
         assert all(0 <= s["table3"][p]["pct"] <= 100 for p in (B, M, E))
     jsonschema.validate(orjson.loads(render_json(stats, compare="paper")), load_schema("stats"))
     assert math.isclose(by_name(stats)["test"]["table1"]["r2r"]["steps"]["mean"], 1.0)
+
+
+ISSUE_17_COUNTS = {  # issue 17, point 11: perturbable paths, then B / M / E by the partition
+    "train": (4623, 3957, 3843, 4252),
+    "val_seen": (335, 283, 272, 317),
+    "val_unseen": (769, 652, 624, 687),
+}
+
+
+def found_parts_by_hand(n):
+    """The issue's partition, written out again: node parts by path length and the rule for
+    the steps (B: starts in B; M: both ends in M; E: ends in E)."""
+    sizes = {4: (2, 2, 0), 5: (1, 3, 1), 6: (2, 2, 2), 7: (2, 2, 3)}[n]
+    nodes = "B" * sizes[0] + "M" * sizes[1] + "E" * sizes[2]
+    return [{p for p, hit in (("B", nodes[t] == "B"), ("M", nodes[t] + nodes[t + 1] == "MM"),
+                              ("E", nodes[t + 1] == "E")) if hit} for t in range(n - 1)]
+
+
+@pytest.mark.realdata
+def test_real_table3_by_the_partition_found_by_search(real_stats, real_data):
+    """The issue's counts, measured again from the R2R files and the graphs (networkx, no
+    radius rule), then read from the statistics and set beside the paper."""
+    store = ConnectivityStore(real_data / "connectivity")
+    for split, counts in ISSUE_17_COUNTS.items():
+        inputs = orjson.loads((real_data / "R2R" / f"R2R_{split}.json").read_bytes())
+        deletable, _, _ = recount(store.graph, inputs, 1)
+        paths = {e["path_id"]: e["path"] for e in inputs}
+        hit = Counter()
+        for pid, steps in deletable.items():
+            parts = found_parts_by_hand(len(paths[pid]))
+            hit.update(set().union(*(parts[t] for t in steps)))
+        assert (len(deletable), hit["B"], hit["M"], hit["E"]) == counts
+        found = by_name(real_stats[0])[split]["table3"]["found_partition"]
+        assert (found["paths"], found[B], found[M], found[E]) == counts
+    rows = [r for r in compare_with_paper(real_stats[0]) if r["metric"].startswith("found_")]
+    assert [(r["count"], r["denominator"]) for r in rows] == [
+        (c, d) for (_, *cs), d in zip(ISSUE_17_COUNTS.values(), (4623, 334, 768)) for c in cs]
+    # 7 of the 9 published figures exactly, the other two to 0.01
+    assert {(r["split"], r["metric"]) for r in rows if not r["match"]} == {
+        ("val_seen", "found_partition.end.pct"), ("val_unseen", "found_partition.end.pct")}
+    assert all(abs(float(fixed(r["computed"], 2)) - r["published"]) < 0.0101 for r in rows)
+    assert render(real_stats[0], compare="paper").endswith(
+        "\nAs pinned, 35 of 45 cells agree; Table 3 by the partition found by search: 7 of 9 "
+        "cells agree.\n")
 
 
 def thirds(n):
@@ -1392,11 +1534,11 @@ def test_real_k2_every_format(real_k2):
         s["table2"]["sets"]["per_path"]["mean"]
     assert cell["1", "val_seen", "r2r.trajectories"]["match"] == "true"
     assert cell["1", "val_seen", "pp_r2r.trajectories"]["match"] == ""
-    assert len(check_latex(render(stats, "latex", compare="paper"))) == 9
+    assert len(check_latex(render(stats, "latex", compare="paper"))) == 11
     data = orjson.loads(render(stats, "json", compare="paper"))
     jsonschema.validate(data, load_schema("stats"))
     assert data["splits"][0]["table2"]["sets"] == s["table2"]["sets"]
-    assert len(data["comparison"]) == len([p for p in PUBLISHED if p.split == "val_seen"])
+    assert len(data["comparison"]) == len([p for p in PUBLISHED if p.split == "val_seen"]) + 3
     assert math.isclose(data["splits"][0]["detours"]["detours_per_episode"]["mean"],
                         data["splits"][0]["detours"]["detours"] / s["table1"]["pp_r2r"]["episodes"])
 

@@ -11,6 +11,10 @@ The minimum, maximum and mean number of deletable steps (1, 6 and 4) are printed
 whole of PP-R2R (Section D.1); they are listed here for each split, which is how the data is
 compared with them.
 
+Table 3's shares are not counts of Table 1's perturbable paths: no ``k`` gives ``100 k / 335``
+or ``100 k / 769`` equal to the published val_seen and val_unseen figures (84.73 is between
+283/335 = 84.48 and 284/335 = 84.78). :data:`TABLE3_DENOMINATORS` are denominators that do.
+
 References
 ----------
 .. [1] "Towards Deviation-Robust Agent Navigation via Perturbation-Aware Contrastive Learning"
@@ -21,7 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Published", "PUBLISHED", "PAPER_SPLITS"]
+__all__ = ["Published", "PUBLISHED", "PAPER_SPLITS", "TABLE3_DENOMINATORS"]
 
 
 @dataclass(frozen=True)
@@ -102,3 +106,9 @@ def _published() -> tuple[Published, ...]:
 
 PUBLISHED: tuple[Published, ...] = _published()
 """Every published cell of Tables 1-3, table by table, split by split."""
+
+TABLE3_DENOMINATORS = {"train": 4623, "val_seen": 334, "val_unseen": 768}
+"""Denominators the published Table 3 needs: train's perturbable paths (Table 1's 4,623) and
+val_seen's and val_unseen's less one (335 - 1, 769 - 1). With them, counts of the partition
+:data:`pp_r2r.stats.definitions.FOUND_PARTITION` give 7 of the 9 published figures exactly and
+the other two to 0.01 (docs/stats.md); nothing in the paper names them."""

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from pp_r2r.core.paper import PUBLISHED
+from pp_r2r.core.paper import PUBLISHED, TABLE3_DENOMINATORS, Published
 from pp_r2r.stats.definitions import SECTIONS, deletion_setting
 
-__all__ = ["PATH_METRICS", "RADIUS_NOTE", "fixed", "compare_with_paper", "comparison_notes",
-           "comparison_rows"]
+__all__ = ["PATH_METRICS", "RADIUS_NOTE", "fixed", "compare_with_paper", "is_found", "agreement",
+           "comparison_notes", "comparison_rows"]
 
 PATH_METRICS = ("pp_r2r.steps.mean", "pp_r2r.distance.mean")
 """Published cells that measure the new paths (and so depend on the ground-truth policy)."""
@@ -39,6 +39,39 @@ def _lookup(section: dict, metric: str):
     return value
 
 
+def _row(p: Published, metric: str, computed, comparable: bool, flagged: bool) -> dict:
+    known = computed is not None and comparable
+    row = {
+        "table": p.table,
+        "split": p.split,
+        "metric": metric,
+        "computed": computed,
+        "published": p.value,
+        "decimals": p.decimals,
+        "difference": computed - p.value if known else None,
+        "match": fixed(computed, p.decimals) == p.text if known else None,
+    }
+    if flagged:
+        row["comparable"] = comparable
+    return row
+
+
+def _found_rows(by_name: dict, k: int, flagged: bool) -> list[dict]:
+    """Table 3's published cells beside the partition found by search (``found_partition``):
+    its counts over :data:`~pp_r2r.core.paper.TABLE3_DENOMINATORS`."""
+    rows = []
+    for p in PUBLISHED:
+        split = by_name.get(p.split)
+        found = (split.get("table3") or {}).get("found_partition") if split else None
+        if p.table != "3" or found is None or p.split not in TABLE3_DENOMINATORS:
+            continue
+        part, denominator = p.metric.split(".")[0], TABLE3_DENOMINATORS[p.split]
+        row = _row(p, f"found_partition.{part}.pct", 100 * found[part] / denominator, k == 1,
+                   flagged)
+        rows.append({**row, "count": found[part], "denominator": denominator})
+    return rows
+
+
 def compare_with_paper(stats: dict) -> list[dict]:
     """Each published cell of Tables 1-3 (:data:`pp_r2r.core.paper.PUBLISHED`) beside the computed one.
 
@@ -46,7 +79,9 @@ def compare_with_paper(stats: dict) -> list[dict]:
     ``table``, ``split``, ``metric``, ``computed`` (full precision, ``None`` if unknown),
     ``published``, ``decimals`` (of the published value), ``difference`` (``computed -
     published``) and ``match`` (whether the computed value, rounded as the paper rounds, is
-    the published one).
+    the published one). Then Table 3's cells again, beside the partition found by search
+    (metric ``found_partition.PART.pct``, with its ``count`` and the ``denominator`` the
+    published figure needs, :data:`~pp_r2r.core.paper.TABLE3_DENOMINATORS`).
 
     The paper's figures are for one deleted edge per episode and the rejoin ground truth. For a
     ``--deletions K >= 2`` dataset, or another ``--gt-policy``, each row also has
@@ -56,6 +91,7 @@ def compare_with_paper(stats: dict) -> list[dict]:
     have no ``difference`` and no ``match`` (``None``).
     """
     k, _, policy = deletion_setting(stats["config"])
+    flagged = k > 1 or policy != "rejoin"
     by_name = {s["name"]: s for s in stats["splits"]}
     rows = []
     for p in PUBLISHED:
@@ -63,26 +99,33 @@ def compare_with_paper(stats: dict) -> list[dict]:
         section = split.get(SECTIONS[p.table]) if split else None
         if section is None:
             continue
-        computed = _lookup(section, p.metric)
         if k > 1:
             comparable = p.table == "1" and p.metric.startswith("r2r.")
         else:  # another ground truth changes the new paths, not which steps are deletable
             comparable = policy == "rejoin" or p.metric not in PATH_METRICS
-        known = computed is not None and comparable
-        row = {
-            "table": p.table,
-            "split": p.split,
-            "metric": p.metric,
-            "computed": computed,
-            "published": p.value,
-            "decimals": p.decimals,
-            "difference": computed - p.value if known else None,
-            "match": fixed(computed, p.decimals) == p.text if known else None,
-        }
-        if k > 1 or policy != "rejoin":
-            row["comparable"] = comparable
-        rows.append(row)
-    return rows
+        rows.append(_row(p, p.metric, _lookup(section, p.metric), comparable, flagged))
+    return rows + _found_rows(by_name, k, flagged)
+
+
+def is_found(row: dict) -> bool:
+    """Whether a comparison row is one of the partition found by search."""
+    return row["metric"].startswith("found_partition.")
+
+
+def agreement(rows: list[dict]) -> dict:
+    """How many comparable cells agree: ``{"pinned": (agree, cells), "found": (agree, cells)}``,
+    the pinned definitions of Tables 1-3 and Table 3 by the partition found by search.
+
+    >>> agreement([{"metric": "r2r.trajectories", "match": True},
+    ...            {"metric": "end.pct", "match": False},
+    ...            {"metric": "found_partition.end.pct", "match": None}])
+    {'pinned': (1, 2), 'found': (0, 0)}
+    """
+    out = {}
+    for key, want in (("pinned", False), ("found", True)):
+        known = [r for r in rows if is_found(r) == want and r["match"] is not None]
+        out[key] = (sum(r["match"] for r in known), len(known))
+    return out
 
 
 def comparison_notes(stats: dict) -> list[str]:

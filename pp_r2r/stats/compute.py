@@ -3,8 +3,8 @@ dataset directory as one JSON-ready dict (:func:`dataset_stats`).
 
 One code path for every ``K``: a path's episodes are its qualifying deletion sets, one per
 deletable step when ``K = 1`` (:class:`~pp_r2r.stats.read.InputPath`), and every episode's
-perturbation is read as :class:`~pp_r2r.core.entry.Cuts`. A ``K = 1`` dataset's output keeps
-only the sections of the paper's tables (:data:`MULTI_ONLY` names the others).
+perturbation is read as :class:`~pp_r2r.core.entry.Cuts`. A ``K = 1`` dataset's output leaves
+out the fields that only ``K >= 2`` shows (:data:`MULTI_ONLY`).
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from pp_r2r.io.jsonio import file_sha256
 from pp_r2r.stats.definitions import (
     BINS,
     DETOURS_DEFINITION_MULTI,
+    FOUND_PARTITION_DEFINITION,
     PARTS,
     SET_BINS,
     SETS_DEFINITION,
@@ -26,6 +27,7 @@ from pp_r2r.stats.definitions import (
     TABLES,
     deletable_bin,
     deletion_setting,
+    found_step_parts,
     histogram,
     set_bin,
     share,
@@ -103,25 +105,36 @@ def _table2(paths: list[InputPath]) -> dict:
     }
 
 
+def _parts_hit(parts: list[tuple[str, ...]], p: InputPath) -> set[str]:
+    """The parts a perturbable path counts for: those of its deleted steps."""
+    return {part for ts in p.qualifying for t in ts for part in parts[t]}
+
+
 def _table3(paths: list[InputPath]) -> dict:
     hit: Counter = Counter()
     steps: Counter = Counter()
-    n_paths = n_steps = 0
+    found: Counter = Counter()
+    n_paths = n_steps = n_found = 0
     for p in paths:
         if not p.qualifying:
             continue
         n_paths += 1
         thirds = step_thirds(len(p.path))
-        hit.update({part for ts in p.qualifying for t in ts for part in thirds[t]})
+        hit.update(_parts_hit(thirds, p))
         for ts in p.qualifying:
             n_steps += len(ts)
             for t in ts:
                 steps.update(thirds[t])
+        found_parts = found_step_parts(len(p.path))
+        if found_parts is not None:
+            n_found += 1
+            found.update(_parts_hit(found_parts, p))
     return {
         "paths": n_paths,
         **{part: share(hit[part], n_paths) for part in PARTS},
         "deleted_steps": {"count": n_steps, **{part: share(steps[part], n_steps)
                                                for part in PARTS}},
+        "found_partition": {"paths": n_found, **{part: found[part] for part in PARTS}},
     }
 
 
@@ -206,6 +219,7 @@ def _config(config: dict) -> tuple[dict, dict]:
                        "detours": DETOURS_DEFINITION_MULTI}
     elif policy != "rejoin":  # the paper's ground truth is rejoin: say when it is another
         out.update(gt_policy=policy)
+    definitions["table3.found_partition"] = FOUND_PARTITION_DEFINITION
     return out, definitions
 
 

@@ -19,6 +19,8 @@ __all__ = [
     "SECTIONS",
     "TABLE3_DEFINITION",
     "TABLE3_DEFINITION_MULTI",
+    "FOUND_PARTITION",
+    "FOUND_PARTITION_DEFINITION",
     "SETS_DEFINITION",
     "DETOURS_DEFINITION_MULTI",
     "summary",
@@ -29,6 +31,7 @@ __all__ = [
     "deletion_setting",
     "viewpoint_thirds",
     "step_thirds",
+    "found_step_parts",
     "tables_of",
     "select",
 ]
@@ -60,6 +63,21 @@ TABLE3_DEFINITION_MULTI = (
     "episodes' sets) lies in it; deleted steps: every deleted step of every episode, counted in "
     "each third it lies in (shares of all deleted steps, so they add up to 100% or more)."
 )
+FOUND_PARTITION = {4: (2, 2, 0), 5: (1, 3, 1), 6: (2, 2, 2), 7: (2, 2, 3)}
+"""A partition of a path's viewpoints found by search, not the paper's: for a path of ``n``
+viewpoints, how many of them (in path order) are the beginning, the middle and the end. With
+:func:`found_step_parts` and the denominators of
+:data:`pp_r2r.core.paper.TABLE3_DENOMINATORS` it gives the published Table 3 (docs/stats.md)."""
+FOUND_PARTITION_DEFINITION = (
+    "Partition found by search, not the paper's stated definition (docs/stats.md): the "
+    "viewpoints of a path of 4, 5, 6 or 7 viewpoints are its beginning, middle and end as "
+    "2-2-0, 1-3-1, 2-2-2 and 2-2-3 (in path order); a path counts for the beginning when one of "
+    "its deletable steps (deleted steps, with K >= 2) starts in the beginning, for the middle "
+    "when one has both its viewpoints in the middle, for the end when one ends in the end. "
+    "Paths of other lengths are not counted. The published figures are matched with the steps "
+    "deletable in a --radius none build (no radius rule)."
+)
+
 SETS_DEFINITION = (
     "Candidate sets: every set of K deletable steps of a path (with --consecutive only runs of "
     "K consecutive steps); a set qualifies when, with all its K edges removed, the goal stays "
@@ -191,6 +209,25 @@ def step_thirds(n: int) -> list[tuple[str, ...]]:
     """
     parts = viewpoint_thirds(n)
     return [tuple(p for p in PARTS if p in (parts[t], parts[t + 1])) for t in range(n - 1)]
+
+
+def found_step_parts(n: int) -> list[tuple[str, ...]] | None:
+    """The parts each step of an ``n``-viewpoint path counts for by :data:`FOUND_PARTITION`
+    (``None`` for a length it does not cover): the beginning when the step starts there, the
+    middle when both its viewpoints are there, the end when it ends there.
+
+    >>> found_step_parts(5)
+    [('beginning',), ('middle',), ('middle',), ('end',)]
+    >>> found_step_parts(4), found_step_parts(3)
+    ([('beginning',), ('beginning',), ('middle',)], None)
+    """
+    if n not in FOUND_PARTITION:
+        return None
+    parts = [p for p, size in zip(PARTS, FOUND_PARTITION[n]) for _ in range(size)]
+    return [tuple(p for p, hit in zip(PARTS, (parts[t] == PARTS[0],
+                                               parts[t] == parts[t + 1] == PARTS[1],
+                                               parts[t + 1] == PARTS[2])) if hit)
+            for t in range(n - 1)]
 
 
 def tables_of(table: str) -> list[str]:

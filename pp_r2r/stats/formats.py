@@ -8,7 +8,7 @@ import io
 from typing import Iterable, Sequence
 
 from pp_r2r.io.jsonio import dumps_meta
-from pp_r2r.stats.compare import comparison_notes, comparison_rows
+from pp_r2r.stats.compare import comparison_notes, comparison_rows, is_found
 from pp_r2r.stats.definitions import SECTIONS, select, tables_of
 from pp_r2r.stats.tables import DisplayTable, display_tables
 
@@ -114,7 +114,8 @@ def render_csv(stats: dict, table: str = "all", compare: str | None = None) -> s
     ``histogram.VALUE``); values at full precision. ``published``, ``difference`` and ``match``
     are filled for the paper's cells with ``compare="paper"`` (for a ``--deletions K >= 2``
     dataset, ``difference`` and ``match`` stay empty where the cell is not comparable, see
-    :func:`compare_with_paper`).
+    :func:`compare_with_paper`); a compared value that is not a number of the JSON (Table 3 by
+    the partition found by search, ``found_partition.PART.pct``) follows its split's rows.
     """
     chosen = tables_of(table)
     rows = comparison_rows(stats, compare) or []
@@ -131,7 +132,10 @@ def render_csv(stats: dict, table: str = "all", compare: str | None = None) -> s
                 w.writerow(("scans", "all", metric, _csv_value(value), "", "", ""))
             continue
         for s in stats["splits"]:
-            for metric, value in _flatten(s[SECTIONS[t]], ""):
+            cells = list(_flatten(s[SECTIONS[t]], ""))
+            cells += [(c["metric"], c["computed"]) for c in rows
+                      if (c["table"], c["split"]) == (t, s["name"]) and is_found(c)]
+            for metric, value in cells:
                 c = paper.get((t, s["name"], metric))
                 extra = ("", "", "") if c is None else (
                     _csv_value(c["published"]), _csv_value(c["difference"]),

@@ -6,13 +6,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from pp_r2r.stats.compare import comparison_notes, comparison_rows, fixed
+from pp_r2r.core.paper import TABLE3_DENOMINATORS
+from pp_r2r.stats.compare import agreement, comparison_notes, comparison_rows, fixed, is_found
 from pp_r2r.stats.definitions import (
     BINS,
     PARTS,
     SET_BINS,
     SETS_DEFINITION,
     DETOURS_DEFINITION_MULTI,
+    FOUND_PARTITION_DEFINITION,
     TABLE3_DEFINITION,
     TABLE3_DEFINITION_MULTI,
     deletion_setting,
@@ -247,26 +249,31 @@ def _scans(stats: dict) -> list[DisplayTable]:
     )]
 
 
+def _cells(c: dict) -> tuple[str, str, str, str]:
+    """A comparison row as ``(computed, paper, difference, equal)``, rounded as the paper."""
+    d = c["decimals"]
+    computed = c["computed"]
+    shown = diff = equal = NA
+    if computed is not None:
+        shown = f"{computed:,}" if isinstance(computed, int) else fixed(computed, d)
+        equal = "not comparable"
+        if c.get("comparable", True):
+            diff = _signed(float(fixed(computed, d)) - c["published"], d)
+            equal = "yes" if c["match"] else "no"
+    published = f"{c['published']:,}" if d == 0 else fixed(c["published"], d)
+    return shown, published, diff, equal
+
+
+_COMPARED = "Computed values rounded as the paper rounds; difference = computed - paper."
+
+
 def _comparison(stats: dict, rows: list[dict], table: str,
                 once: tuple[str, ...] = ()) -> DisplayTable:
     """The published values of ``table`` beside the computed ones; ``once``: the notes of the
     whole comparison (:func:`~pp_r2r.stats.compare.comparison_notes`), on its first table."""
-    out = []
-    for c in rows:
-        if c["table"] != table:
-            continue
-        d = c["decimals"]
-        computed = c["computed"]
-        shown = diff = equal = NA
-        if computed is not None:
-            shown = f"{computed:,}" if isinstance(computed, int) else fixed(computed, d)
-            equal = "not comparable"
-            if c.get("comparable", True):
-                diff = _signed(float(fixed(computed, d)) - c["published"], d)
-                equal = "yes" if c["match"] else "no"
-        published = f"{c['published']:,}" if d == 0 else fixed(c["published"], d)
-        out.append((c["split"], _LABELS[c["metric"]], shown, published, diff, equal))
-    notes = ("Computed values rounded as the paper rounds; difference = computed - paper.",)
+    out = [(c["split"], _LABELS[c["metric"]], *_cells(c))
+           for c in rows if c["table"] == table and not is_found(c)]
+    notes = (_COMPARED,)
     if table == "2":
         notes += ("The paper gives min / max / mean deletable steps (1 / 6 / 4) once for all "
                   "of PP-R2R; they are compared with each split.",)
@@ -287,6 +294,53 @@ def _comparison(stats: dict, rows: list[dict], table: str,
     )
 
 
+def _found_comparison(stats: dict, rows: list[dict]) -> DisplayTable:
+    """Table 3's published values beside the partition found by search, with the counts and
+    the denominators they need."""
+    out = [(c["split"], _LABELS[c["metric"].removeprefix("found_partition.")],
+            _count(c["count"]), _count(c["denominator"]), *_cells(c))
+           for c in rows if is_found(c)]
+    notes = (FOUND_PARTITION_DEFINITION,
+             "Shares of the denominators the published figures need ("
+             + ", ".join(f"{k} {v:,}" for k, v in TABLE3_DENOMINATORS.items())
+             + ": train's perturbable paths in Table 1, val_seen's and val_unseen's less one): "
+             "no count of Table 1's 335 or 769 paths gives the published val_seen and "
+             "val_unseen figures (84.73, 81.44 and 94.90 are not k/335). " + _COMPARED)
+    if _k(stats) > 1:
+        notes += ("The partition was found for one deleted edge per episode (K = 1); this "
+                  f"dataset deletes K = {_k(stats)}, so none of its cells is comparable.",)
+    return DisplayTable(
+        "3-found-paper",
+        "Table 3 beside the paper, by the partition found by search" + _setting(stats),
+        ("split", "quantity", "paths", "of", "computed", "paper", "difference", "equal"),
+        "llrrrrrl", tuple(out), notes,
+    )
+
+
+def _agreement(stats: dict, rows: list[dict], chosen: list[str]) -> DisplayTable:
+    """How many published cells of the tables shown agree: the table that ends a comparison."""
+    groups = [(f"Table {t}", [r for r in rows if r["table"] == t and not is_found(r)])
+              for t in chosen]
+    if "3" in chosen:
+        groups.append(("Table 3, partition found by search", [r for r in rows if is_found(r)]))
+    out = tuple((name, _count(len(g)), _count(sum(r["match"] is not None for r in g)),
+                 _count(sum(r["match"] is True for r in g))) for name, g in groups)
+    shown = [r for r in rows if r["table"] in chosen]
+    counts = agreement(shown)
+    summary = "As pinned, {} of {} cells agree".format(*counts["pinned"])
+    if "3" in chosen:
+        summary += "; Table 3 by the partition found by search: {} of {} cells agree".format(
+            *counts["found"])
+    notes = ("Compared: the published cells this dataset's values can be set beside (not those "
+             "of another K, nor unknown values); agree: equal at the paper's precision. Why "
+             "cells differ, what the pinned Table 3 counts and how the partition was found: "
+             "docs/stats.md.", summary + ".")
+    return DisplayTable(
+        "paper", "Agreement with the paper" + _setting(stats),
+        ("comparison", "published cells", "compared", "agree"), "lrrr", out, notes,
+    )
+
+
 _BUILDERS = {"1": _table1, "2": _table2, "3": _table3, "detours": _detours, "scans": _scans}
 
 
@@ -297,7 +351,8 @@ def display_tables(
 
     With ``compare="paper"``, each of Tables 1-3 is followed by the published values beside the
     computed ones (:func:`compare_with_paper`), the first of them with the notes of the whole
-    comparison. A ``--deletions K >= 2`` dataset's Table 2 is
+    comparison, Table 3 also by the partition found by search (``key`` ``3-found-paper``), and
+    the tables end with how many cells agree (``key`` ``paper``). A ``--deletions K >= 2`` dataset's Table 2 is
     followed by Table 2b, its qualifying deletion sets (``key`` ``2-sets``).
     """
     rows = comparison_rows(stats, compare)
@@ -308,5 +363,10 @@ def display_tables(
         if rows is not None and t in ("1", "2", "3"):
             out.append(_comparison(stats, rows, t, once))
             once = ()
+        if rows is not None and t == "3":
+            out.append(_found_comparison(stats, rows))
+    paper = [t for t in tables_of(table) if t in ("1", "2", "3")]
+    if rows is not None and paper:
+        out.append(_agreement(stats, rows, paper))
     return out
 
