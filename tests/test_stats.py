@@ -1287,9 +1287,13 @@ def test_quiet_promises_no_bar_there_is_not():
 
 
 def test_cli_help_has_an_example():
+    """The examples name the build make data writes in the paper's setting, and --compare says
+    which build the published counts are those of (issue 17, point 1)."""
     result = invoke("stats", "--help")
     assert result.exit_code == 0
-    assert "pp-r2r stats out/pp_r2r/1.0.0 --compare paper" in result.stdout
+    assert "pp-r2r stats out/pp_r2r_radius-none/1.0.0 --compare paper" in result.stdout
+    compare = next(p for p in cli.commands["stats"].params if p.name == "compare")
+    assert compare.help.endswith("(the published counts are those of a --radius none build).")
 
 
 # --- real data: the acceptance numbers, and a recount from the graphs for every K -----------------

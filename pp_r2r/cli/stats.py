@@ -85,7 +85,8 @@ def _stats_radius(ctx, param, value):
     "--compare",
     type=click.Choice(["paper"]),
     default=None,
-    help="Print the published value of Tables 1-3 beside each computed one, with the difference.",
+    help="Print the published value of Tables 1-3 beside each computed one, with the difference "
+    "and how many cells agree (the published counts are those of a --radius none build).",
 )
 @click.option(
     "--out",
@@ -114,8 +115,8 @@ def stats_command(inputs, connectivity, radius, deletions, consecutive, gt_polic
 
     \b
     Example:
-        pp-r2r stats out/pp_r2r/1.0.0 --compare paper
-        pp-r2r stats out/pp_r2r/1.0.0 --table 2 --format latex --out table2.tex
+        pp-r2r stats out/pp_r2r_radius-none/1.0.0 --compare paper
+        pp-r2r stats out/pp_r2r_radius-none/1.0.0 --table 2 --format latex --out table2.tex
         pp-r2r stats --connectivity data/connectivity data/R2R/R2R_val_seen.json \\
             --radius none --format json
     """
