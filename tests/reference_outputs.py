@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -170,6 +171,7 @@ def normalise(rel: str, data: bytes) -> bytes:
       version), and the fields later issues add: ``inputs.annotations[].release``.
     * eval summaries: ``invalid_moves.policy`` (the option that chooses the rule, added with
       the refusal of deleted-edge moves).
+    * ``stats`` outputs: what issue 17 changed, see :func:`normalise_stats`.
     """
     if rel.endswith("manifest.json"):
         m = json.loads(data)
@@ -182,7 +184,106 @@ def normalise(rel: str, data: bytes) -> bytes:
         if isinstance(s.get("invalid_moves"), dict):
             s["invalid_moves"].pop("policy", None)
         return json.dumps(s, sort_keys=True).encode()
+    if rel.startswith("stdout/stats-"):
+        return normalise_stats(data)
     return data
+
+
+# --- stats: the changes of issue 17, each removed on both sides ------------------------------
+# (identity on the outputs of 0959174, which have none of them)
+
+_MD_RULE = re.compile(r"-+(:?)")
+_RADIUS_NOTE = re.compile(
+    r"The published counts are those of a build with --radius none, which reproduces Tables 1 "
+    r"and 2; this dataset was built with --radius \S+, so its perturbable paths, episodes and "
+    r"Tables 2 and 3 are not the paper's \(build with --radius none to compare them\)\.")
+
+
+def _unpad(line: str) -> str:
+    """A Markdown table line as stats wrote it before its columns were padded: each cell
+    stripped, each rule cell ``---`` or ``---:``."""
+    cells = [c.strip() for c in line[2:-2].split(" | ")]
+    rules = [_MD_RULE.fullmatch(c) for c in cells]
+    if all(rules):
+        cells = ["---" + m[1] for m in rules]
+    return "| " + " | ".join(cells) + " |"
+
+
+_ADDED_TABLES = ("Table 3 beside the paper, by the partition found by search",
+                 "Agreement with the paper")
+"""Titles of the tables ``--compare paper`` added (issue 17, point 11), setting and all."""
+
+
+def _stats_json(data: bytes) -> bytes:
+    import orjson
+
+    stats = orjson.loads(data)
+    before = orjson.dumps(stats)
+    stats["notes"] = [n for n in stats["notes"] if not _RADIUS_NOTE.fullmatch(n["text"])]
+    stats["definitions"].pop("table3.found_partition", None)
+    for split in stats["splits"]:
+        split.get("table3", {}).pop("found_partition", None)
+    if "comparison" in stats:
+        stats["comparison"] = [c for c in stats["comparison"]
+                               if not c["metric"].startswith("found_partition.")]
+    if orjson.dumps(stats) == before:
+        return data
+    return orjson.dumps(stats, option=orjson.OPT_INDENT_2 | orjson.OPT_SORT_KEYS) + b"\n"
+
+
+def _stats_csv(data: bytes) -> bytes:
+    """Without the rows whose metric (the third column: the first two hold no comma) is
+    ``found_partition*``."""
+    lines = data.decode().split("\n")
+    return "\n".join(ln for ln in lines
+                     if not (ln.split(",") + ["", ""])[2].startswith("found_partition")).encode()
+
+
+def _stats_latex(data: bytes) -> bytes:
+    blocks = data.decode().removesuffix("\n").split("\n\n")
+    blocks = [b for b in blocks if not b.startswith(tuple(f"% {t}" for t in _ADDED_TABLES))]
+    lines = [ln for ln in "\n\n".join(blocks).split("\n")
+             if not (ln.startswith("% ") and _RADIUS_NOTE.fullmatch(ln[2:]))]
+    return ("\n".join(lines) + "\n").encode()
+
+
+def _stats_markdown(data: bytes) -> bytes:
+    out: list[str] = []
+    dropping = False
+    for line in data.decode().split("\n"):
+        if line.startswith("### "):
+            dropping = line[4:].startswith(_ADDED_TABLES)
+        if dropping:
+            continue
+        if _RADIUS_NOTE.fullmatch(line) and out and out[-1] == "":  # the note's paragraph
+            out.pop()
+        else:
+            out.append(_unpad(line) if line.startswith("| ") and line.endswith(" |") else line)
+    return "\n".join(out).encode()
+
+
+def normalise_stats(data: bytes) -> bytes:
+    """``stats`` output without what issue 17 changed on purpose:
+
+    * point 8, Markdown tables padded so that their columns line up: every table line
+      (``| ... |``) un-padded (:func:`_unpad`);
+    * point 1, the note of ``--compare paper`` on a build with another radius than ``none``
+      (:data:`_RADIUS_NOTE`): its Markdown paragraph, its LaTeX comment line, its entry of the
+      JSON ``notes``;
+    * point 11, Table 3 by the partition found by search and the count of cells that agree:
+      the two tables ``--compare paper`` adds (:data:`_ADDED_TABLES`: Markdown sections, LaTeX
+      blocks), the JSON's ``table3.found_partition``, ``definitions["table3.found_partition"]``
+      and comparison rows ``found_partition.*``, the CSV rows ``found_partition*``.
+
+    A JSON output that changed is written again as stats writes it (sorted keys, indent 2).
+    """
+    if data.startswith(b"{"):
+        return _stats_json(data)
+    if data.startswith(b"table,group,metric,"):
+        return _stats_csv(data)
+    if data.startswith(b"% pp-r2r stats"):
+        return _stats_latex(data)
+    return _stats_markdown(data)
 
 
 def _env(code: Path | None) -> dict:
