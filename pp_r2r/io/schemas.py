@@ -1,4 +1,18 @@
-"""The JSON Schemas of ``schemas/``, as installed with the package."""
+"""The JSON Schemas of ``schemas/``, as installed with the package, and one way to check against
+them.
+
+Two validators, both draft 2020-12: **jsonschema-rs** gives the verdict (an entry in a few
+microseconds), and only when it says *invalid* does plain **jsonschema** run, to word each error
+(its messages and paths are those people know). Both read the same schema, and
+``tests/test_schemas.py`` mutates real documents to show that they agree on every verdict and
+every error path. Formats (``date-time``) are annotations, not assertions, as draft 2020-12
+has them by default, in both.
+
+>>> is_valid("manifest", {"name": 1})
+False
+>>> schema_problems("manifest", {"name": 1})[0].path
+''
+"""
 
 from __future__ import annotations
 
@@ -8,8 +22,8 @@ from typing import NamedTuple
 
 import orjson
 
-__all__ = ["SCHEMA_NAMES", "SchemaProblem", "schema_dir", "load_schema", "schema_problems",
-           "is_valid"]
+__all__ = ["SCHEMA_NAMES", "SchemaProblem", "schema_dir", "schema_names", "load_schema",
+           "schema_problems", "is_valid", "clear_cache"]
 
 SCHEMA_NAMES = ("entry", "manifest", "deletable_edges")
 
@@ -20,10 +34,18 @@ def schema_dir() -> Path:
     return installed if installed.is_dir() else Path(__file__).parent.parent.parent / "schemas"
 
 
+def schema_names() -> list[str]:
+    """The names of the schemas installed (``deletable_edges``, ``entry``, ...), sorted."""
+    return sorted(p.name.removesuffix(".schema.json") for p in schema_dir().glob("*.schema.json"))
+
+
 @cache
 def load_schema(name: str) -> dict:
     """The schema ``schemas/{name}.schema.json`` as a dict."""
-    return orjson.loads((schema_dir() / f"{name}.schema.json").read_bytes())
+    path = schema_dir() / f"{name}.schema.json"
+    if not path.is_file():
+        raise RuntimeError(f"{path.name} is not in {schema_dir()}: a broken installation")
+    return orjson.loads(path.read_bytes())
 
 
 class SchemaProblem(NamedTuple):
@@ -32,9 +54,17 @@ class SchemaProblem(NamedTuple):
     path: str
     """Where, as a field path: ``perturbation.deleted_edge[0]`` (``""`` for the whole)."""
     message: str
+    """jsonschema's message."""
+    parts: tuple[str | int, ...] = ()
+    """The same place as keys and indices: ``("perturbation", "deleted_edge", 0)``."""
 
 
-def _field_path(parts) -> str:
+def field_path(parts) -> str:
+    """``['perturbation', 'detour', 2]`` -> ``perturbation.detour[2]`` (``""`` for none).
+
+    >>> field_path(["perturbation", "detour", 2]), field_path([3, "steps"]), field_path([])
+    ('perturbation.detour[2]', '[3].steps', '')
+    """
     out = ""
     for part in parts:
         out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
@@ -42,27 +72,46 @@ def _field_path(parts) -> str:
 
 
 @cache
-def _validator(name: str):
+def _fast(name: str):
+    """The jsonschema-rs validator of ``name``: verdicts only."""
+    import jsonschema_rs
+
+    return jsonschema_rs.Draft202012Validator(load_schema(name), validate_formats=False)
+
+
+@cache
+def _plain(name: str):
+    """The jsonschema validator of ``name``: it words the errors."""
     import jsonschema
 
-    schema = load_schema(name)
-    return jsonschema.validators.validator_for(schema)(schema)
+    return jsonschema.Draft202012Validator(load_schema(name))
+
+
+def clear_cache() -> None:
+    """Forget the schemas read and the validators made (after :func:`schema_dir` changed)."""
+    for fn in (load_schema, _fast, _plain):
+        fn.cache_clear()
 
 
 def is_valid(name: str, instance) -> bool:
     """Whether ``instance`` satisfies the schema ``name`` (``entry``, ``manifest``...)."""
-    return _validator(name).is_valid(instance)
+    return _fast(name).is_valid(instance)
 
 
 def schema_problems(name: str, instance) -> list[SchemaProblem]:
     """Every way ``instance`` breaks the schema ``name``, the most relevant first; ``[]`` when
     it satisfies it.
 
-    >>> schema_problems("manifest", {"name": 1})[0].path
-    ''
+    >>> [p.path for p in schema_problems("entry", {"scan": 1})][:2]
+    ['', '']
+    >>> schema_problems("deletable_edges", [])
+    []
     """
+    if is_valid(name, instance):
+        return []
     import jsonschema
 
-    errors = list(_validator(name).iter_errors(instance))
-    errors.sort(key=jsonschema.exceptions.relevance, reverse=True)
-    return [SchemaProblem(_field_path(e.absolute_path), e.message) for e in errors]
+    errors = sorted(_plain(name).iter_errors(instance), key=jsonschema.exceptions.relevance,
+                    reverse=True)
+    return [SchemaProblem(field_path(e.absolute_path), e.message, tuple(e.absolute_path))
+            for e in errors]
