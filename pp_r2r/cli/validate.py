@@ -28,20 +28,31 @@ from pp_r2r.errors import PPR2RError
     type=click.Choice(["text", "json"]),
     default="text",
     show_default=True,
-    help="Report for a person (one line per problem) or for a program (JSON).",
+    help="Report for a person (problems grouped by rule) or for a program (JSON, every "
+    "problem).",
 )
-def validate(dataset_dir, connectivity, annotations, fmt):
+@click.option(
+    "--limit",
+    type=click.IntRange(min=0),
+    default=None,
+    metavar="N",
+    help="Show at most N problems of each rule in the text report (the counts stay complete; "
+    "--format json lists every problem).",
+)
+def validate(dataset_dir, connectivity, annotations, fmt, limit):
     """Check a built dataset: schemas, checksums, counts and every path invariant.
 
     DATASET_DIR is OUT/NAME/VERSION, the folder with manifest.json. Every
-    problem is reported (file, entry, path_id, rule, detail) on stdout; the
-    exit status is 0 when there is none, 1 otherwise. The graph checks (walks,
-    distances, shortest detours, nearest rejoin nodes, Algorithm 1's verdicts)
-    need --connectivity (found by checksum for the bundled demo sample).
+    problem is reported on stdout, grouped by rule (with its count and what the
+    rule means), one line each (file, entry, path_id, detail); the exit status
+    is 0 when there is none, 1 otherwise. The graph checks (walks, distances,
+    shortest detours, nearest rejoin nodes, Algorithm 1's verdicts) need
+    --connectivity (found by checksum for the bundled demo sample).
 
     \b
     Example:
         pp-r2r validate out/pp_r2r/1.0.0 --connectivity data/connectivity
+        pp-r2r validate out/pp_r2r/1.0.0 --limit 5
         pp-r2r validate out/pp_r2r/1.0.0 --format json > report.json
     """
     from pp_r2r.io.dataset import default_connectivity
@@ -53,7 +64,7 @@ def validate(dataset_dir, connectivity, annotations, fmt):
         report = validate_dataset(dataset_dir, connectivity=connectivity, annotations=annotations)
     except PPR2RError as err:
         raise click.ClickException(str(err)) from err
-    click.echo(format_json(report) if fmt == "json" else format_text(report), nl=False)
+    click.echo(format_json(report) if fmt == "json" else format_text(report, limit), nl=False)
     try:
         report.raise_if_invalid()
     except PPR2RError as err:

@@ -1,0 +1,131 @@
+"""The graph of one scan and what validate computes on it, independently of the build: lengths,
+nearest alternatives, shortest distances without deleted edges, and which cut points still
+reach the goal. The searches are networkx's (``nx.single_source_dijkstra_path_length``,
+``nx.dijkstra_path``, ``nx.bridges``, ``nx.node_connected_component``), run on a private copy
+of the graph from which the deleted edges are taken out for the search and put back after it;
+each result is remembered, since the same edge is deleted in many episodes of a scan.
+
+>>> import networkx as nx
+>>> G = nx.Graph(scan="toy")
+>>> G.add_nodes_from((n, {"position": (x, 0, 0)}) for n, x in [("a", 0), ("b", 1), ("c", 2)])
+>>> G.add_weighted_edges_from([("a", "b", 1.0), ("b", "c", 1.0), ("a", "c", 2.0)])
+>>> g = ScanTools(G)
+>>> g.length(["a", "b", "c"]), g.distances("a", [("a", "b")], None)["b"]
+(2.0, 3.0)
+>>> g.cut_off(["a", "b", "c"], (0, 1)), g.cut_off(["a", "b", "c"], (0,))  # b is cut off
+(1, None)
+>>> sorted(G.edges) == sorted(g.H.edges)  # every cut put back
+True
+"""
+
+from __future__ import annotations
+
+import math
+from contextlib import contextmanager
+from typing import Iterable, Iterator
+
+import networkx as nx
+
+from pp_r2r.core.graph import path_length
+
+__all__ = ["ScanTools", "undirected"]
+
+
+def undirected(a: str, b: str) -> tuple[str, str]:
+    """An edge as a sorted pair, the same for both directions."""
+    return (a, b) if a <= b else (b, a)
+
+
+class ScanTools:
+    """One scan's graph ``G`` and the computations the checks share on it."""
+
+    def __init__(self, G: nx.Graph):
+        self.G = G
+        self.scan = G.graph.get("scan")
+        self.excluded = G.graph.get("excluded", ())
+        self.H = G.copy()
+        """A private copy of ``G``: the deleted edges are taken out of it for one search."""
+        self.weights = {}
+        for a, b, w in G.edges(data="weight", default=1):
+            self.weights[a, b] = self.weights[b, a] = w
+        self._bridges: set | None = None
+        self._memo: dict = {}
+
+    def length(self, path) -> float:
+        """The length of ``path`` (a walk on the graph)."""
+        weights = self.weights
+        return path_length(lambda a, b: weights[a, b], path)
+
+    def alternative(self, u, v) -> float | None:
+        """Distance from ``v`` to the nearest neighbour of ``u`` other than ``v`` (positions)."""
+        key = ("alt", u, v)
+        if key not in self._memo:
+            nodes = self.G.nodes
+            pv = nodes[v]["position"]
+            d = [math.dist(nodes[n]["position"], pv) for n in self.G[u] if n != v]
+            self._memo[key] = min(d) if d else None
+        return self._memo[key]
+
+    @contextmanager
+    def without(self, edges: Iterable[tuple[str, str]]) -> Iterator[nx.Graph]:
+        """The private copy with ``edges`` taken out (put back on leaving)."""
+        H, gone = self.H, []
+        for a, b in edges:
+            if H.has_edge(a, b):
+                gone.append((a, b, H[a][b]))
+                H.remove_edge(a, b)
+        try:
+            yield H
+        finally:
+            H.add_edges_from(gone)
+
+    def distances(self, u, edges, cutoff: float | None) -> dict:
+        """Shortest distances from ``u`` without ``edges``: every node within ``cutoff``
+        (``None``: all), and maybe more (a search made with a larger cutoff is reused)."""
+        key = ("dist", u, frozenset(undirected(a, b) for a, b in edges))
+        done = self._memo.get(key)
+        if done is None or (done[0] is not None and (cutoff is None or cutoff > done[0])):
+            with self.without(key[2]) as H:
+                done = cutoff, nx.single_source_dijkstra_path_length(H, u, cutoff=cutoff)
+            self._memo[key] = done
+        return done[1]
+
+    def shortest_path(self, u, target, edges) -> list:
+        """A shortest path from ``u`` to ``target`` without ``edges``."""
+        with self.without(edges) as H:
+            return nx.dijkstra_path(H, u, target)
+
+    def bridges(self) -> set:
+        """The bridges of the graph (``nx.bridges``), as sorted pairs."""
+        if self._bridges is None:
+            self._bridges = {undirected(a, b) for a, b in nx.bridges(self.G)}
+        return self._bridges
+
+    def component(self, node, edges: frozenset) -> set:
+        """The nodes ``node`` reaches without ``edges`` (``nx.node_connected_component``)."""
+        key = ("reach", node, edges)
+        if key not in self._memo:
+            with self.without(edges) as H:
+                self._memo[key] = nx.node_connected_component(H, node)
+        return self._memo[key]
+
+    def cut_off(self, path, steps) -> int | None:
+        """The last of ``steps`` whose cut point ``path[t]`` cannot reach the goal ``path[-1]``
+        without the edges of all ``steps``; ``None`` when every one can.
+
+        One deleted edge cuts a node off only if it is a bridge; its two sides are then the
+        component of its first end and the rest (one search per bridge). Several edges: the
+        goal's component without them (one search per goal and set).
+        """
+        goal = path[-1]
+        edges = frozenset(undirected(path[t], path[t + 1]) for t in steps)
+        if len(edges) == 1:
+            (edge,) = edges
+            if edge not in self.bridges():
+                return None
+            side = self.component(edge[0], edges)
+            reaches = (lambda x: (x in side) == (goal in side))
+        else:
+            reach = self.component(goal, edges)
+            reaches = reach.__contains__
+        return next((t for t in sorted(steps, reverse=True) if not reaches(path[t])), None)
