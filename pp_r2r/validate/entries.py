@@ -121,6 +121,8 @@ class EntrySubject(Subject):
         edges = ([(orig[t], orig[t + 1]) for t in cuts.steps] if max(cuts.steps) < self.n - 1
                  else cuts.deleted_edges)  # the recorded ones where a step is none
         self.cut = {(a, b) for a, b in edges} | {(b, a) for a, b in edges}
+        self.cut_edges = frozenset((a, b) if a <= b else (b, a) for a, b in edges)
+        """The same edges as sorted pairs (one each)."""
         self.graph = self.run.graph(e["scan"])
 
     @property

@@ -26,15 +26,17 @@ _S = ("schema",)
 @check("entry", "walk", requires=_S, graph=True)
 def walk(s: EntrySubject) -> None:
     """The path, each detour and the original path are walks on the scan's graph."""
-    g, e = s.graph, s.e
-    walks = {"path": s.path}
-    walks.update((f"perturbation.{s.form.detour_path(j)}", d.path)
-                 for j, d in enumerate(s.cuts.detours))
-    oid = e.get(s.run.original_key)
-    if not is_checked_with_table(s, oid):
-        walks["original_path"] = s.orig
-    for name, p in walks.items():
-        bad = walk_problem(g.G, p, g.scan, g.excluded)
+    g = s.graph
+    bad = walk_problem(g.G, s.path, g.scan, g.excluded)
+    walks = {"path": bad}
+    if bad is not None or "composition" in s.failed:
+        # else each detour is a stretch of the path (composition), so a walk with it
+        walks.update((f"perturbation.{s.form.detour_path(j)}",
+                      walk_problem(g.G, d.path, g.scan, g.excluded))
+                     for j, d in enumerate(s.cuts.detours))
+    if not is_checked_with_table(s, s.e.get(s.run.original_key)):
+        walks["original_path"] = walk_problem(g.G, s.orig, g.scan, g.excluded)
+    for name, bad in walks.items():
         if bad is not None:
             s.add("walk", f"{name}[{bad[0]}]: {bad[1]}", f"{name}[{bad[0]}]")
 
@@ -111,11 +113,11 @@ def _detour_shortest(s: EntrySubject, j: int, d, crossing) -> tuple[dict, float]
     all with a ``crossing``: a deleted edge it walks along)."""
     g, u, target, dlength = s.graph, s.orig[d.step], s.orig[d.rejoin_index], s.detour_lengths[j]
     cutoff = None if crossing else dlength + LENGTH_TOLERANCE
-    dist = g.distances(u, s.cut, cutoff)
+    dist = g.distances(u, s.cut_edges, cutoff)
     field = s.field(s.form.detour_path(j))
     if crossing is not None:
         if target in dist:
-            best = g.shortest_path(u, target, s.cut)
+            best = g.shortest_path(u, target, s.cut_edges)
             shortest = f"the shortest is {' -> '.join(best)}, {fmt(dist[target])} m"
         else:
             shortest = f"{target} cannot be reached from {u} at all"
@@ -123,7 +125,7 @@ def _detour_shortest(s: EntrySubject, j: int, d, crossing) -> tuple[dict, float]
               f"edge ({crossing[0]}, {crossing[1]}), so it is no path {s.form.without}: "
               f"{shortest}", field)
     elif dlength > dist[target] + LENGTH_TOLERANCE:
-        best = g.shortest_path(u, target, s.cut)
+        best = g.shortest_path(u, target, s.cut_edges)
         s.add("detour_not_shortest", f"the detour from {u} to {target} is {fmt(dlength)} m, but "
               f"{' -> '.join(best)} is {fmt(dist[target])} m {s.form.without}", field)
     return dist, math.inf if cutoff is None else cutoff

@@ -1,16 +1,18 @@
 """The graph of one scan and what validate computes on it, independently of the build: lengths,
 nearest alternatives, shortest distances without deleted edges, and which cut points still
 reach the goal. The searches are networkx's (``nx.single_source_dijkstra_path_length``,
-``nx.dijkstra_path``, ``nx.bridges``, ``nx.node_connected_component``), run on a private copy
-of the graph from which the deleted edges are taken out for the search and put back after it;
-each result is remembered, since the same edge is deleted in many episodes of a scan.
+``nx.dijkstra_path``, ``nx.bridges``, ``nx.node_connected_component``), run on the graph
+without the deleted edges: a weight function hides them from Dijkstra, and a private copy of the
+graph, from which they are taken out for the search and put back after it, is searched for
+connected components; each result is remembered, since the same edge is deleted in many
+episodes of a scan.
 
 >>> import networkx as nx
 >>> G = nx.Graph(scan="toy")
 >>> G.add_nodes_from((n, {"position": (x, 0, 0)}) for n, x in [("a", 0), ("b", 1), ("c", 2)])
 >>> G.add_weighted_edges_from([("a", "b", 1.0), ("b", "c", 1.0), ("a", "c", 2.0)])
 >>> g = ScanTools(G)
->>> g.length(["a", "b", "c"]), g.distances("a", [("a", "b")], None)["b"]
+>>> g.length(["a", "b", "c"]), g.distances("a", frozenset([("a", "b")]), None)["b"]
 (2.0, 3.0)
 >>> g.cut_off(["a", "b", "c"], (0, 1)), g.cut_off(["a", "b", "c"], (0,))  # b is cut off
 (1, None)
@@ -36,6 +38,16 @@ def undirected(a: str, b: str) -> tuple[str, str]:
     return (a, b) if a <= b else (b, a)
 
 
+def _hiding(edges: frozenset):
+    """A networkx weight function: an edge's weight, ``None`` (no edge) for ``edges``."""
+    cut = set(edges) | {(b, a) for a, b in edges}
+
+    def weight(a, b, data):
+        return None if (a, b) in cut else data.get("weight", 1)
+
+    return weight
+
+
 class ScanTools:
     """One scan's graph ``G`` and the computations the checks share on it."""
 
@@ -44,7 +56,8 @@ class ScanTools:
         self.scan = G.graph.get("scan")
         self.excluded = G.graph.get("excluded", ())
         self.H = G.copy()
-        """A private copy of ``G``: the deleted edges are taken out of it for one search."""
+        """A private copy of ``G``: the deleted edges are taken out of it for one search of
+        its connected components."""
         self.weights = {}
         for a, b, w in G.edges(data="weight", default=1):
             self.weights[a, b] = self.weights[b, a] = w
@@ -79,21 +92,21 @@ class ScanTools:
         finally:
             H.add_edges_from(gone)
 
-    def distances(self, u, edges, cutoff: float | None) -> dict:
-        """Shortest distances from ``u`` without ``edges``: every node within ``cutoff``
-        (``None``: all), and maybe more (a search made with a larger cutoff is reused)."""
-        key = ("dist", u, frozenset(undirected(a, b) for a, b in edges))
+    def distances(self, u, edges: frozenset, cutoff: float | None) -> dict:
+        """Shortest distances from ``u`` without ``edges`` (sorted pairs): every node within
+        ``cutoff`` (``None``: all), and maybe more (a search made with a larger cutoff is
+        reused)."""
+        key = ("dist", u, edges)
         done = self._memo.get(key)
         if done is None or (done[0] is not None and (cutoff is None or cutoff > done[0])):
-            with self.without(key[2]) as H:
-                done = cutoff, nx.single_source_dijkstra_path_length(H, u, cutoff=cutoff)
+            done = cutoff, nx.single_source_dijkstra_path_length(
+                self.G, u, cutoff=cutoff, weight=_hiding(edges))
             self._memo[key] = done
         return done[1]
 
-    def shortest_path(self, u, target, edges) -> list:
-        """A shortest path from ``u`` to ``target`` without ``edges``."""
-        with self.without(edges) as H:
-            return nx.dijkstra_path(H, u, target)
+    def shortest_path(self, u, target, edges: frozenset) -> list:
+        """A shortest path from ``u`` to ``target`` without ``edges`` (sorted pairs)."""
+        return nx.dijkstra_path(self.G, u, target, weight=_hiding(edges))
 
     def bridges(self) -> set:
         """The bridges of the graph (``nx.bridges``), as sorted pairs."""
@@ -118,6 +131,10 @@ class ScanTools:
         goal's component without them (one search per goal and set).
         """
         goal = path[-1]
+        if len(steps) == 1 and undirected(path[steps[0]], path[steps[0] + 1]) not in (
+            self.bridges()
+        ):
+            return None  # the common case, said at once
         edges = frozenset(undirected(path[t], path[t + 1]) for t in steps)
         if len(edges) == 1:
             (edge,) = edges

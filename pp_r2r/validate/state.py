@@ -28,7 +28,14 @@ def is_number(x) -> bool:
 
 
 def is_id(x) -> bool:
-    return (isinstance(x, int) and not isinstance(x, bool)) or (isinstance(x, str) and x != "")
+    """An integer (not a boolean) or a non-empty string.
+
+    >>> is_id(3), is_id("p3"), is_id(""), is_id(True), is_id(None)
+    (True, True, False, False, False)
+    """
+    kind = type(x)
+    return kind is int or (kind is str and x != "") or (
+        kind is not bool and isinstance(x, (int, str)) and x != "")
 
 
 def fmt(x) -> str:
