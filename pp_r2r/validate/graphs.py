@@ -55,9 +55,7 @@ class ScanTools:
         self.G = G
         self.scan = G.graph.get("scan")
         self.excluded = G.graph.get("excluded", ())
-        self.H = G.copy()
-        """A private copy of ``G``: the deleted edges are taken out of it for one search of
-        its connected components."""
+        self._copy: nx.Graph | None = None
         self.weights = {}
         for a, b, w in G.edges(data="weight", default=1):
             self.weights[a, b] = self.weights[b, a] = w
@@ -78,6 +76,14 @@ class ScanTools:
             d = [math.dist(nodes[n]["position"], pv) for n in self.G[u] if n != v]
             self._memo[key] = min(d) if d else None
         return self._memo[key]
+
+    @property
+    def H(self) -> nx.Graph:
+        """A private copy of ``G`` (made on first use): the deleted edges are taken out of it
+        for one search of its connected components."""
+        if self._copy is None:
+            self._copy = self.G.copy()
+        return self._copy
 
     @contextmanager
     def without(self, edges: Iterable[tuple[str, str]]) -> Iterator[nx.Graph]:
