@@ -96,6 +96,7 @@ An empty folder is no dataset:
 
 from __future__ import annotations
 
+import gc
 from pathlib import Path
 
 from pp_r2r.errors import InputError
@@ -163,7 +164,15 @@ def validate_dataset(
     if annotations is not None and not Path(annotations).is_dir():
         raise InputError(f"annotation folder {annotations} does not exist or is not a folder")
     run = Run(directory, store, Path(annotations) if annotations is not None else None)
-    _drive(run)
+    # The cyclic garbage collector would walk the millions of objects of the parsed files
+    # again and again (13% of the time on the real build); validate makes next to no cycles.
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        _drive(run)
+    finally:
+        if collecting:
+            gc.enable()
     return run.report
 
 
