@@ -13,7 +13,7 @@ import pytest
 
 from pp_r2r.build import build_dataset
 from pp_r2r.io import schemas
-from pp_r2r.io.schemas import SchemaProblem, is_valid, schema_problems
+from pp_r2r.io.schemas import SchemaProblem, first_problem, is_valid, schema_problems
 from pp_r2r.stats import dataset_stats
 
 from conftest import sources
@@ -107,7 +107,8 @@ def test_mutated_documents_agree_with_plain_jsonschema(documents, kind):
     for v in variants:
         want = plain(name, v)
         got = sorted((p.path, p.message) for p in schema_problems(name, v))
-        if got != want or is_valid(name, v) != (want == []):
+        if got != want or is_valid(name, v) != (want == []) or (
+            first_problem(name, v) is None) != (want == []):
             disagree.append((v, got, want))
     assert disagree[:3] == []
     invalid = sum(not is_valid(name, v) for v in variants)

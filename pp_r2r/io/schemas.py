@@ -23,7 +23,7 @@ from typing import NamedTuple
 import orjson
 
 __all__ = ["SCHEMA_NAMES", "SchemaProblem", "schema_dir", "schema_names", "load_schema",
-           "schema_problems", "is_valid", "clear_cache"]
+           "schema_problems", "first_problem", "is_valid", "clear_cache"]
 
 SCHEMA_NAMES = ("entry", "manifest", "deletable_edges")
 
@@ -115,3 +115,27 @@ def schema_problems(name: str, instance) -> list[SchemaProblem]:
                     reverse=True)
     return [SchemaProblem(field_path(e.absolute_path), e.message, tuple(e.absolute_path))
             for e in errors]
+
+
+def first_problem(name: str, instance) -> SchemaProblem | None:
+    """The one problem to name first when ``instance`` breaks the schema ``name``, or ``None``.
+
+    The most relevant error (as :func:`schema_problems` orders them), followed into the
+    alternatives of a ``oneOf`` down to the deepest failing field of the alternative that got
+    furthest, so that a one-line message can name that field (``schema_problems`` reports such
+    an error at the ``oneOf`` itself).
+
+    >>> first_problem("manifest", {"name": 1}).message
+    "'version' is a required property"
+    """
+    if is_valid(name, instance):
+        return None
+    import jsonschema
+
+    key = jsonschema.exceptions.relevance
+    best = max(_plain(name).iter_errors(instance), key=key, default=None)
+    if best is None:
+        return None
+    while best.context:
+        best = min(best.context, key=key)
+    return SchemaProblem(field_path(best.absolute_path), best.message, tuple(best.absolute_path))
