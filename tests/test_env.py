@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pp_r2r.io.connectivity import ConnectivityStore
+from pp_r2r.core.graph import walk_problem
 from pp_r2r.core.navigation import NavEnv, ScanTables, heading_elevation
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, write_scan
@@ -60,8 +61,17 @@ class TestNeighbours:
     def test_per_free_and_full_graph_keep_it(self, env):
         assert env.episode(PER_FREE).neighbours("a") == ["b", "e"]
         full = env.episode(PER_BASED, graph="full")
-        assert full.neighbours("a") == ["b", "e"] and full.deleted_edge is None
+        assert full.neighbours("a") == ["b", "e"] and full.deleted_edges == ()
+        assert full.original_deleted_edges == (("a", "b"),)
         assert full.perturbed and full.is_deleted_edge("a", "b")
+
+    def test_an_episode_is_a_graph_walk_problem_reads(self, env):
+        ep = env.episode(PER_BASED)
+        assert "a" in ep and "zz" not in ep and ep.has_edge("a", "e")
+        assert walk_problem(ep, PER_BASED["path"], "house") is None
+        assert walk_problem(ep, ["a", "b"], "house") == (
+            1, "b is not a navigable neighbour of a in scan house")
+        assert walk_problem(env.episode(PER_FREE), ["a", "b"], "house") is None
 
     def test_candidates_relative_to_the_agent(self, env):
         ep = env.episode(PER_BASED)
@@ -227,7 +237,5 @@ def test_episode_with_two_deleted_edges(env):
     assert ep.deleted_edges == (("a", "b"), ("f", "b"))
     assert ep.is_deleted_edge("b", "f") and ep.is_deleted_edge("a", "b")
     assert not ep.is_navigable("b", "a") and not ep.is_navigable("f", "b")
-    with pytest.raises(ValueError, match="2 edges"):
-        ep.deleted_edge
     full = env.episode(entry, graph="full")
     assert full.deleted_edges == () and full.original_deleted_edges == ep.deleted_edges

@@ -1,51 +1,94 @@
-"""``evaluate`` and ``pp-r2r eval``: hand-worked scores on the house, errors, real data."""
+"""``pp_r2r.evaluate.evaluate`` and ``pp_r2r.core.scoring`` on the hand-drawn house: scores
+worked out by hand for a per-free entry and for entries with one and with two deleted edges
+(``K = 1``, the paper's PP-R2R, is the general case's first value), invalid moves, groups,
+baselines and malformed entries.
+
+The house of ``conftest.py`` plus ``z``, an included viewpoint without neighbours (unit grid,
+metres)::
+
+                          z
+    a --- b --- c --- d --- t
+    |     |     |
+    e --- f --- g
+
+Path 1 = a-b-c-d (3 m).
+
+* ``PER_FREE``: path 1 itself.
+* ``ONE`` (``K = 1``): step 0, (a, b), deleted; the perturbation-aware path is a-e-f-b-c-d (5 m).
+* ``REJOIN`` (``K = 2``, ``rejoin``): steps 0 (a, b) and 1 (b, c) deleted. The graph left is the
+  tree a-e-f-b, f-g-c-d(-t): from a, e 1, f 2, b 3, g 3, c 4, d 5. At a the nearest of b, c, d
+  is b (a-e-f-b, 3 m); at b the nearest of c, d is c (b-f-g-c, 3 m): a-e-f-b-f-g-c-d, 7 m, 2
+  detours (``local-detour`` gives the same here).
+* ``REPLAN`` (``K = 2``, ``replan``): a-e-f-g-c-d to the goal, 5 m, one detour that passes the
+  cut at step 1.
+
+The shortest start-goal distance is 5 m with either deletion (a-e-f-g-c-d), 3 m on the full
+graph (a-b-c-d).
+"""
 
 from __future__ import annotations
 
 import math
-import random
 
-import networkx as nx
 import orjson
 import pytest
-from click.testing import CliRunner
-
-from pp_r2r.build import build_dataset
-from pp_r2r.cli import cli
-from pp_r2r.io.connectivity import ConnectivityStore
-from pp_r2r.io.demo import demo_inputs
-from pp_r2r.io.annotations import parse_annotation_arg
-from pp_r2r.evaluate import METRICS, evaluate
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan
+from pp_r2r.build import build_dataset
+from pp_r2r.core.scoring import METRICS, Scorer, summarize
+from pp_r2r.evaluate import evaluate, render_table
+from pp_r2r.io.annotations import parse_annotation_arg
+from pp_r2r.io.schemas import schema_problems
 
-# The house of conftest plus z, an included viewpoint without neighbours (unit grid, metres):
-#
-#                           z
-#   a --- b --- c --- d --- t
-#   |     |     |
-#   e --- f --- g
-#
-# Per-free episode: path a-b-c-d (3 m). Per-based episode: the same path with step 0, (a, b),
-# deleted; its perturbation-aware path is a-e-f-b-c-d (5 m).
+E = math.exp
 POSITIONS = dict(HOUSE, z=(3, 1))
-PER_FREE = house_entry(1, ["a", "b", "c", "d"])
-PER_BASED = house_entry(
+ORIGINAL = ["a", "b", "c", "d"]
+REJOIN_PATH = ["a", "e", "f", "b", "f", "g", "c", "d"]
+REPLAN_PATH = ["a", "e", "f", "g", "c", "d"]
+FIVE = ["one", "two", "three", "four", "five"]
+
+PER_FREE = house_entry(1, ORIGINAL)
+ONE = house_entry(
     1000000001000, ["a", "e", "f", "b", "c", "d"], distance=5.0, original_path_id=1,
-    original_path=["a", "b", "c", "d"], original_distance=3.0,
+    original_path=ORIGINAL, original_distance=3.0,
     perturbation={"step": 0, "deleted_edge": ["a", "b"], "rejoin_index": 1, "rejoin_node": "b",
                   "detour": ["a", "e", "f", "b"], "detour_length": 3.0, "radius": None,
                   "nearest_alternative": math.sqrt(2)},
 )
 
-E = math.exp
-T1 = ["a", "e", "f", "g", "c"]  # valid everywhere; stops 1 m short of d
-T2 = ["a", "b", "c", "d"]  # the original path: along the deleted edge
-T3 = ["a"]  # stop
+
+def plural(policy, detours):
+    return {"steps": [0, 1], "deleted_edges": [["a", "b"], ["b", "c"]],
+            "nearest_alternatives": [math.sqrt(2), math.sqrt(2)], "radius": None,
+            "policy": policy, "detours": detours}
 
 
-def steps(vps):
-    return [[v, 0.0, 0.0] for v in vps]
+REJOIN = house_entry(
+    1000001000000, REJOIN_PATH, distance=7.0, original_path_id=1, original_path=ORIGINAL,
+    original_distance=3.0, instructions=FIVE,
+    perturbation=plural("rejoin", [
+        {"step": 0, "rejoin_index": 1, "rejoin_node": "b", "path": ["a", "e", "f", "b"],
+         "length": 3.0},
+        {"step": 1, "rejoin_index": 2, "rejoin_node": "c", "path": ["b", "f", "g", "c"],
+         "length": 3.0},
+    ]),
+)
+REPLAN = house_entry(
+    1000001000000, REPLAN_PATH, distance=5.0, original_path_id=1, original_path=ORIGINAL,
+    original_distance=3.0, instructions=FIVE,
+    perturbation=plural("replan", [
+        {"step": 0, "rejoin_index": 3, "rejoin_node": "d", "path": REPLAN_PATH, "length": 5.0},
+    ]),
+)
+
+TRAJECTORIES = {
+    "detour": ["a", "e", "f", "g", "c"],   # valid everywhere; stops 1 m short of d
+    "original": ORIGINAL,                  # along every deleted edge
+    "stop": ["a"],
+    "gt": REJOIN_PATH,                     # the rejoin ground truth of K = 2
+    "short": REPLAN_PATH,                  # the shortest path without the deleted edges
+    "second": ["a", "e", "f", "b", "c", "d"],  # ONE's path: along K = 2's second deleted edge
+}
 
 
 def cls_value(pc, ref_length, length):
@@ -53,122 +96,230 @@ def cls_value(pc, ref_length, length):
     return pc * epl / (epl + abs(epl - length))
 
 
-# Path coverage of T1 and of T2 against a-e-f-b-c-d: four reference nodes visited, two 1 m off
-# (b and d for T1, e and f for T2), on either graph.
-PC1 = (4 + 2 * E(-1 / 3)) / 6
+# Path coverage: a node of R that P visits counts 1, one 1 m from P e^(-1/3).
+PC_DETOUR = (4 + 2 * E(-1 / 3)) / 6  # against a-e-f-b-c-d: b, d 1 m off (and e, f for original)
+PC_ORIGINAL_K2 = (4 + 4 * E(-1 / 3)) / 8  # e, f, f, g are 1 m off a-b-c-d
+PC_ONE_OFF_K2 = (7 + E(-1 / 3)) / 8  # short misses b (1 m from f), second misses g (1 m from c)
+PC_STOP_K2 = (1 + E(-1 / 3) + 2 * E(-2 / 3) + 2 * E(-1) + E(-4 / 3) + E(-5 / 3)) / 8
+
 # DTW values by hand: the cheapest warping matches each node of P with nodes of R in order.
-EXPECTED = {
-    ("per-based", "episode"): {
-        # T1: TL 4; NE d(c, d) = 1; d_sg = d(a, d) without (a, b) = 5; DTW = 3 (f-b, g-c, c-d).
-        "T1": dict(trajectory_length=4.0, nav_error=1.0, oracle_error=1.0, success=True,
-                   oracle_success=True, spl=1.0, spl_gt=1.0, ndtw=E(-3 / 18), sdtw=E(-3 / 18),
-                   cls=cls_value(PC1, 5, 4), num_invalid_moves=0, deleted_edge_moves=0),
-        # T2: the jump a -> b is charged its detour, 3 m: TL 5; DTW = 2 (a-e, b-f).
-        "T2": dict(trajectory_length=5.0, nav_error=0.0, oracle_error=0.0, success=True,
-                   oracle_success=True, spl=1.0, spl_gt=1.0, ndtw=E(-2 / 18), sdtw=E(-2 / 18),
-                   cls=PC1 * PC1, num_invalid_moves=1, deleted_edge_moves=1),
-        # T3: NE 5; DTW = 0 + 1 + 2 + 3 + 4 + 5 = 15; LS = EPL / 2 EPL.
-        "T3": dict(trajectory_length=0.0, nav_error=5.0, oracle_error=5.0, success=False,
-                   oracle_success=False, spl=0.0, spl_gt=0.0, ndtw=E(-15 / 18), sdtw=0.0,
-                   cls=sum(E(-k / 3) for k in range(6)) / 6 / 2, num_invalid_moves=0,
-                   deleted_edge_moves=0),
-    },
-    ("per-based", "full"): {
-        # d_sg = 3 on the full graph: SPL = 3 / 4; SPL_gt keeps the 5 m reference path.
-        "T1": dict(trajectory_length=4.0, nav_error=1.0, oracle_error=1.0, success=True,
-                   oracle_success=True, spl=0.75, spl_gt=1.0, ndtw=E(-3 / 18), sdtw=E(-3 / 18),
-                   cls=cls_value(PC1, 5, 4), num_invalid_moves=0, deleted_edge_moves=0),
-        # a -> b is a valid 1 m move here: TL 3, still counted as a deleted-edge move.
-        "T2": dict(trajectory_length=3.0, nav_error=0.0, oracle_error=0.0, success=True,
-                   oracle_success=True, spl=1.0, spl_gt=1.0, ndtw=E(-2 / 18), sdtw=E(-2 / 18),
-                   cls=cls_value(PC1, 5, 3), num_invalid_moves=0, deleted_edge_moves=1),
-        # NE = d(a, d) = 3 exactly: not a success (strictly below 3 m). DTW = 0+1+2+1+2+3.
-        "T3": dict(trajectory_length=0.0, nav_error=3.0, oracle_error=3.0, success=False,
-                   oracle_success=False, spl=0.0, spl_gt=0.0, ndtw=E(-9 / 18), sdtw=0.0,
-                   cls=(1 + 2 * E(-1 / 3) + 2 * E(-2 / 3) + E(-1)) / 6 / 2,
-                   num_invalid_moves=0, deleted_edge_moves=0),
-    },
-    ("per-free", "episode"): {
+CASES = {
+    ("per-free", "episode"): (PER_FREE, {
         # R = a-b-c-d: DTW = 4 (a-a 0, e-a 1, f-b 1, g-c 1, c-c 0, c-d 1); coverage: a, c
         # visited, b and d 1 m off.
-        "T1": dict(trajectory_length=4.0, nav_error=1.0, oracle_error=1.0, success=True,
-                   oracle_success=True, spl=0.75, spl_gt=0.75, ndtw=E(-4 / 12), sdtw=E(-4 / 12),
-                   cls=cls_value((2 + 2 * E(-1 / 3)) / 4, 3, 4), num_invalid_moves=0,
-                   deleted_edge_moves=0),
-        "T2": dict(trajectory_length=3.0, nav_error=0.0, oracle_error=0.0, success=True,
-                   oracle_success=True, spl=1.0, spl_gt=1.0, ndtw=1.0, sdtw=1.0, cls=1.0,
+        "detour": dict(trajectory_length=4.0, nav_error=1.0, oracle_error=1.0, success=True,
+                       oracle_success=True, spl=0.75, spl_gt=0.75, ndtw=E(-4 / 12),
+                       sdtw=E(-4 / 12), cls=cls_value((2 + 2 * E(-1 / 3)) / 4, 3, 4),
+                       num_invalid_moves=0, deleted_edge_moves=0),
+        "original": dict(trajectory_length=3.0, nav_error=0.0, oracle_error=0.0, success=True,
+                         oracle_success=True, spl=1.0, spl_gt=1.0, ndtw=1.0, sdtw=1.0, cls=1.0,
+                         num_invalid_moves=0, deleted_edge_moves=0),
+        "stop": dict(trajectory_length=0.0, nav_error=3.0, oracle_error=3.0, success=False,
+                     oracle_success=False, spl=0.0, spl_gt=0.0, ndtw=E(-6 / 12), sdtw=0.0,
+                     cls=(1 + E(-1 / 3) + E(-2 / 3) + E(-1)) / 4 / 2, num_invalid_moves=0,
+                     deleted_edge_moves=0),
+    }),
+    ("K1", "episode"): (ONE, {
+        # TL 4; NE d(c, d) = 1; d_sg = d(a, d) without (a, b) = 5; DTW = 3 (f-b, g-c, c-d).
+        "detour": dict(trajectory_length=4.0, nav_error=1.0, oracle_error=1.0, success=True,
+                       oracle_success=True, spl=1.0, spl_gt=1.0, ndtw=E(-3 / 18),
+                       sdtw=E(-3 / 18), cls=cls_value(PC_DETOUR, 5, 4), num_invalid_moves=0,
+                       deleted_edge_moves=0),
+        # the jump a -> b is charged its detour, 3 m: TL 5; DTW = 2 (a-e, b-f).
+        "original": dict(trajectory_length=5.0, nav_error=0.0, oracle_error=0.0, success=True,
+                         oracle_success=True, spl=1.0, spl_gt=1.0, ndtw=E(-2 / 18),
+                         sdtw=E(-2 / 18), cls=PC_DETOUR * PC_DETOUR, num_invalid_moves=1,
+                         deleted_edge_moves=1),
+        # NE 5; DTW = 0 + 1 + 2 + 3 + 4 + 5 = 15; LS = EPL / 2 EPL.
+        "stop": dict(trajectory_length=0.0, nav_error=5.0, oracle_error=5.0, success=False,
+                     oracle_success=False, spl=0.0, spl_gt=0.0, ndtw=E(-15 / 18), sdtw=0.0,
+                     cls=sum(E(-k / 3) for k in range(6)) / 6 / 2, num_invalid_moves=0,
+                     deleted_edge_moves=0),
+    }),
+    ("K1", "full"): (ONE, {
+        # d_sg = 3 on the full graph: SPL = 3 / 4; SPL_gt keeps the 5 m reference path.
+        "detour": dict(trajectory_length=4.0, nav_error=1.0, oracle_error=1.0, success=True,
+                       oracle_success=True, spl=0.75, spl_gt=1.0, ndtw=E(-3 / 18),
+                       sdtw=E(-3 / 18), cls=cls_value(PC_DETOUR, 5, 4), num_invalid_moves=0,
+                       deleted_edge_moves=0),
+        # a -> b is a valid 1 m move here: TL 3, still counted as a deleted-edge move.
+        "original": dict(trajectory_length=3.0, nav_error=0.0, oracle_error=0.0, success=True,
+                         oracle_success=True, spl=1.0, spl_gt=1.0, ndtw=E(-2 / 18),
+                         sdtw=E(-2 / 18), cls=cls_value(PC_DETOUR, 5, 3), num_invalid_moves=0,
+                         deleted_edge_moves=1),
+        # NE = d(a, d) = 3 exactly: not a success (strictly below 3 m). DTW = 0+1+2+1+2+3.
+        "stop": dict(trajectory_length=0.0, nav_error=3.0, oracle_error=3.0, success=False,
+                     oracle_success=False, spl=0.0, spl_gt=0.0, ndtw=E(-9 / 18), sdtw=0.0,
+                     cls=(1 + 2 * E(-1 / 3) + 2 * E(-2 / 3) + E(-1)) / 6 / 2,
+                     num_invalid_moves=0, deleted_edge_moves=0),
+    }),
+    ("K2-rejoin", "episode"): (REJOIN, {
+        # the reference itself: 7 m against the 5 m shortest path.
+        "gt": dict(trajectory_length=7.0, nav_error=0.0, oracle_error=0.0, success=True,
+                   oracle_success=True, spl=5 / 7, spl_gt=1.0, ndtw=1.0, sdtw=1.0, cls=1.0,
                    num_invalid_moves=0, deleted_edge_moves=0),
-        "T3": dict(trajectory_length=0.0, nav_error=3.0, oracle_error=3.0, success=False,
-                   oracle_success=False, spl=0.0, spl_gt=0.0, ndtw=E(-6 / 12), sdtw=0.0,
-                   cls=(1 + E(-1 / 3) + E(-2 / 3) + E(-1)) / 4 / 2, num_invalid_moves=0,
+        # a -> b and b -> c are invalid, each charged its distance without them, 3 m; c -> d
+        # 1 m: TL 7. DTW = 4: a-a 0, a-e 1, b-f 1, b-b 0, b-f 1, c-g 1, c-c 0, d-d 0; |R| = 8.
+        "original": dict(trajectory_length=7.0, nav_error=0.0, oracle_error=0.0, success=True,
+                         oracle_success=True, spl=5 / 7, spl_gt=1.0, ndtw=E(-4 / 24),
+                         sdtw=E(-4 / 24), cls=cls_value(PC_ORIGINAL_K2, 7, 7),
+                         num_invalid_moves=2, deleted_edge_moves=2),
+        # TL 5 = d_sg: SPL 1; SPL_gt = 7 / max(5, 7) = 1. DTW = 1 (b matched with f).
+        "short": dict(trajectory_length=5.0, nav_error=0.0, oracle_error=0.0, success=True,
+                      oracle_success=True, spl=1.0, spl_gt=1.0, ndtw=E(-1 / 24),
+                      sdtw=E(-1 / 24), cls=cls_value(PC_ONE_OFF_K2, 7, 5), num_invalid_moves=0,
+                      deleted_edge_moves=0),
+        # a-e-f-b valid (3 m), b -> c invalid (3 m), c -> d: TL 7. DTW = 2 (b-f, c-g).
+        "second": dict(trajectory_length=7.0, nav_error=0.0, oracle_error=0.0, success=True,
+                       oracle_success=True, spl=5 / 7, spl_gt=1.0, ndtw=E(-2 / 24),
+                       sdtw=E(-2 / 24), cls=cls_value(PC_ONE_OFF_K2, 7, 7),
+                       num_invalid_moves=1, deleted_edge_moves=1),
+        # NE = d'(a, d) = 5; DTW = 0 + 1 + 2 + 3 + 2 + 3 + 4 + 5 = 20; LS = EPL / 2 EPL.
+        "stop": dict(trajectory_length=0.0, nav_error=5.0, oracle_error=5.0, success=False,
+                     oracle_success=False, spl=0.0, spl_gt=0.0, ndtw=E(-20 / 24), sdtw=0.0,
+                     cls=PC_STOP_K2 / 2, num_invalid_moves=0, deleted_edge_moves=0),
+    }),
+    ("K2-rejoin", "full"): (REJOIN, {
+        # the deleted edges are walkable (1 m each) and d_sg = 3.
+        "gt": dict(trajectory_length=7.0, nav_error=0.0, success=True, spl=3 / 7, spl_gt=1.0,
+                   num_invalid_moves=0, deleted_edge_moves=0),
+        "original": dict(trajectory_length=3.0, nav_error=0.0, success=True, spl=1.0,
+                         spl_gt=1.0, num_invalid_moves=0, deleted_edge_moves=2),
+        "short": dict(trajectory_length=5.0, nav_error=0.0, success=True, spl=3 / 5, spl_gt=1.0,
+                      num_invalid_moves=0, deleted_edge_moves=0),
+        "second": dict(trajectory_length=5.0, nav_error=0.0, success=True, spl=3 / 5,
+                       spl_gt=1.0, num_invalid_moves=0, deleted_edge_moves=1),
+        # NE = 3 exactly: not below 3 m.
+        "stop": dict(trajectory_length=0.0, nav_error=3.0, success=False, spl=0.0, spl_gt=0.0,
+                     num_invalid_moves=0, deleted_edge_moves=0),
+    }),
+    ("K2-replan", "episode"): (REPLAN, {
+        # R = a-e-f-g-c-d (5 m) on the same graph as K2-rejoin; only the reference changes.
+        "gt": dict(trajectory_length=7.0, spl=5 / 7, spl_gt=5 / 7, num_invalid_moves=0,
                    deleted_edge_moves=0),
-    },
+        # TL 7 as above; DTW against a-e-f-g-c-d = 3 (a-e, b-f, c-g); |R| = 6.
+        "original": dict(trajectory_length=7.0, spl=5 / 7, spl_gt=5 / 7, ndtw=E(-3 / 18),
+                         num_invalid_moves=2, deleted_edge_moves=2),
+        "short": dict(trajectory_length=5.0, spl=1.0, spl_gt=1.0, ndtw=1.0, cls=1.0,
+                      num_invalid_moves=0, deleted_edge_moves=0),
+        "second": dict(trajectory_length=7.0, spl=5 / 7, spl_gt=5 / 7, num_invalid_moves=1,
+                       deleted_edge_moves=1),
+        "stop": dict(nav_error=5.0, success=False, ndtw=E(-15 / 18), num_invalid_moves=0,
+                     deleted_edge_moves=0),  # DTW 0+1+2+3+4+5
+    }),
 }
+RATES = {"SR": "success", "OSR": "oracle_success", "SPL": "spl", "SPL_gt": "spl_gt",
+         "nDTW": "ndtw", "SDTW": "sdtw", "CLS": "cls"}
+
+
+def steps(vps):
+    return [[v, 0.0, 0.0] for v in vps]
+
+
+def predictions(entry, names):
+    return [{"instr_id": f"{entry['path_id']}_{k}", "trajectory": steps(TRAJECTORIES[n])}
+            for k, n in enumerate(names)]
 
 
 @pytest.fixture
-def house(tmp_path):
-    """Connectivity folder, the two split files, and a writer of prediction files."""
-    conn = tmp_path / "connectivity"
-    write_scan(conn, "house", POSITIONS, HOUSE_EDGES)
-    free = write_json(tmp_path / "R2R_val_seen.json", [PER_FREE])
-    based = write_json(tmp_path / "PP_val_seen.json", [PER_BASED])
-    return conn, free, based
+def conn(tmp_path):
+    folder = tmp_path / "connectivity"
+    write_scan(folder, "house", POSITIONS, HOUSE_EDGES)
+    return folder
 
 
-def predictions(entry, trajectories):
-    return [{"instr_id": f"{entry['path_id']}_{k}", "trajectory": steps(t)}
-            for k, t in enumerate(trajectories)]
+def split_of(tmp_path, *entries, name="PP_val_seen.json"):
+    return write_json(tmp_path / name, list(entries))
 
 
-@pytest.mark.parametrize("setting, graph", sorted(EXPECTED))
-def test_hand_worked_values(house, setting, graph):
-    conn, free, based = house
-    entry, split = (PER_FREE, free) if setting == "per-free" else (PER_BASED, based)
-    r = evaluate(split, results=predictions(entry, [T1, T2, T3]), connectivity=conn, graph=graph)
-    for name, rec in zip(["T1", "T2", "T3"], r.episodes):
-        assert rec["setting"] == setting
-        for key, value in EXPECTED[setting, graph][name].items():
+@pytest.mark.parametrize("case, graph", sorted(CASES))
+def test_hand_worked_values(conn, tmp_path, case, graph):
+    entry, expected = CASES[case, graph]
+    r = evaluate(split_of(tmp_path, entry), results=predictions(entry, expected),
+                 connectivity=conn, graph=graph)
+    p = entry.get("perturbation")
+    k = 0 if p is None else len(p.get("deleted_edges", [p.get("deleted_edge")]))
+    for name, rec in zip(expected, r.episodes):
+        assert rec["setting"] == ("per-based" if k else "per-free")
+        for key, value in expected[name].items():
             assert rec[key] == pytest.approx(value, abs=1e-12), (name, key)
-    exp = EXPECTED[setting, graph]
-    mean = lambda k: sum(float(exp[t][k]) for t in exp) / 3  # noqa: E731
-    s = r.summary["metrics"]
-    assert s["TL"] == pytest.approx(mean("trajectory_length"), abs=1e-12)
-    assert s["NE"] == pytest.approx(mean("nav_error"), abs=1e-12)
-    for key, field in [("SR", "success"), ("OSR", "oracle_success"), ("SPL", "spl"),
-                       ("SPL_gt", "spl_gt"), ("nDTW", "ndtw"), ("SDTW", "sdtw"), ("CLS", "cls")]:
-        assert s[key] == pytest.approx(100 * mean(field), abs=1e-10), key
+        if k >= 2:  # records of several deletions say how many, and the detours
+            assert (rec["deletions"], rec["detours"]) == (k, len(entry["perturbation"]["detours"]))
+        else:
+            assert "deletions" not in rec and "detours" not in rec
+    s = r.summary
+
+    def mean(field):
+        return sum(float(x[field]) for x in expected.values()) / len(expected)
+
+    for metric, field in [("TL", "trajectory_length"), ("NE", "nav_error"), *RATES.items()]:
+        if all(field in x for x in expected.values()):  # every value is given
+            scale = 1 if metric in ("TL", "NE") else 100
+            assert s["metrics"][metric] == pytest.approx(scale * mean(field), abs=1e-10), metric
+    invalid = sum(x["num_invalid_moves"] for x in expected.values())
+    assert s["invalid_moves"] == {
+        "total": invalid, "episodes": sum(x["num_invalid_moves"] > 0 for x in expected.values()),
+        "deleted_edge": invalid, "not_neighbour": 0}
+    assert s["deleted_edge_moves"] == sum(x["deleted_edge_moves"] for x in expected.values())
+    if k >= 2:
+        (group,) = s["groups"]
+        assert (group["deletions"], group["detours"], group["num_episodes"]) == (
+            k, len(entry["perturbation"]["detours"]), len(expected))
+        assert group["metrics"] == s["metrics"]
+        assert group["invalid_moves"] == s["invalid_moves"]["total"]
+        assert group["deleted_edge_moves"] == s["deleted_edge_moves"]
+    else:
+        assert "groups" not in s and len(render_table(s).splitlines()) == 3
 
 
-def test_invalid_move_record(house):
-    conn, _, based = house
-    r = evaluate(based, results=predictions(PER_BASED, [T2, T1, ["a", "e", "e", "b"]]),
-                 connectivity=conn)
-    assert r.episodes[0]["invalid_moves"] == [
-        {"step": 1, "from": "a", "to": "b", "reason": "deleted_edge"}]
-    assert r.episodes[2]["invalid_moves"] == [
-        {"step": 3, "from": "e", "to": "b", "reason": "not_neighbour"}]
+@pytest.mark.parametrize("entry, vps, moves, tl", [
+    (ONE, ORIGINAL, [{"step": 1, "from": "a", "to": "b", "reason": "deleted_edge"}], 5.0),
+    (ONE, ["a", "e", "e", "b"], [{"step": 3, "from": "e", "to": "b", "reason": "not_neighbour"}],
+     1 + 2.0),  # e -> b is charged d(e, b) = 2 (e-f-b)
+    (REJOIN, ORIGINAL, [{"step": 1, "from": "a", "to": "b", "reason": "deleted_edge"},
+                        {"step": 2, "from": "b", "to": "c", "reason": "deleted_edge"}], 7.0),
+    (REJOIN, TRAJECTORIES["second"],
+     [{"step": 4, "from": "b", "to": "c", "reason": "deleted_edge"}], 7.0),
+    # 6 m along R to c, then c -> b (edge 1, reversed) and b -> c charged 3 m each, c -> d 1 m
+    (REJOIN, ["a", "e", "f", "b", "f", "g", "c", "b", "c", "d"],
+     [{"step": 7, "from": "c", "to": "b", "reason": "deleted_edge"},
+      {"step": 8, "from": "b", "to": "c", "reason": "deleted_edge"}], 13.0),
+], ids=["K1-along", "K1-jump", "K2-both", "K2-second", "K2-back-and-forth"])
+def test_invalid_move_records(conn, tmp_path, entry, vps, moves, tl):
+    preds = [{"instr_id": f"{entry['path_id']}_{k}", "trajectory": steps(vps if k == 0 else
+                                                                          entry["path"])}
+             for k in range(len(entry["instructions"]))]
+    r = evaluate(split_of(tmp_path, entry), results=preds, connectivity=conn)
+    rec = r.episodes[0]
+    assert rec["invalid_moves"] == moves and rec["num_invalid_moves"] == len(moves)
+    along = sum(m["reason"] == "deleted_edge" for m in moves)
+    assert rec["deleted_edge_moves"] == along
+    assert rec["trajectory_length"] == pytest.approx(tl, abs=1e-12)
     assert r.summary["invalid_moves"] == {
-        "total": 2, "episodes": 2, "deleted_edge": 1, "not_neighbour": 1}
-    assert r.summary["deleted_edge_moves"] == 1
+        "total": len(moves), "episodes": 1, "deleted_edge": along,
+        "not_neighbour": len(moves) - along}
+    assert all(x["num_invalid_moves"] == 0 for x in r.episodes[1:])
 
 
-def test_stays_do_not_change_the_path_metrics(house):
-    conn, _, based = house
+@pytest.mark.parametrize("entry", [ONE, REJOIN], ids=["K1", "K2"])
+def test_stays_do_not_change_the_path_metrics(conn, tmp_path, entry):
     turning = ["a", "a", "e", "f", "f", "f", "g", "c", "c"]
-    r = evaluate(based, results=predictions(PER_BASED, [T1, turning, T1]), connectivity=conn)
+    preds = predictions(entry, ["detour"] * len(entry["instructions"]))
+    preds[1]["trajectory"] = steps(turning)
+    r = evaluate(split_of(tmp_path, entry), results=preds, connectivity=conn)
     a, b = r.episodes[0], r.episodes[1]
     assert (a["steps"], b["steps"]) == (4, 8) and a["moves"] == b["moves"] == 4
     for key in ("trajectory_length", "nav_error", "spl", "ndtw", "cls"):
         assert a[key] == b[key]
 
 
-def test_unreachable_viewpoint_is_finite(house):
+def test_unreachable_viewpoint_is_finite(conn, tmp_path):
     # c -> z is a jump to a viewpoint with no path to anything: charged the straight-line
     # distance sqrt(2); NE is |z - d| = 1, but the goal cannot be reached from z: no success.
-    conn, free, _ = house
-    r = evaluate(free, results=predictions(PER_FREE, [["a", "b", "c", "z"], T2, T2]),
-                 connectivity=conn)
+    free = split_of(tmp_path, PER_FREE, name="R2R_val_seen.json")
+    preds = predictions(PER_FREE, ["original"] * 3)
+    preds[0]["trajectory"] = steps(["a", "b", "c", "z"])
+    r = evaluate(free, results=preds, connectivity=conn)
     rec = r.episodes[0]
     assert rec["trajectory_length"] == pytest.approx(2 + math.sqrt(2), abs=1e-12)
     assert rec["nav_error"] == 1.0 and rec["goal_reachable"] is False
@@ -181,339 +332,180 @@ def test_unreachable_viewpoint_is_finite(house):
     assert r.summary["unreachable_goal"] == 1
     assert all(math.isfinite(v) for v in r.summary["metrics"].values())
     assert all(math.isfinite(v) for v in rec.values() if isinstance(v, float))
-    preds = write_json(free.parent / "preds.json",
-                       predictions(PER_FREE, [["a", "b", "c", "z"], T2, T2]))
-    out = run("--dataset", free, "--results", preds, "--connectivity", conn, "--format", "json",
-              "--per-episode", free.parent / "per.json")
-    text = out.stdout + (free.parent / "per.json").read_text()
-    assert out.exit_code == 0 and "NaN" not in text and "Infinity" not in text
 
 
 @pytest.mark.parametrize("graph", ["episode", "full"])
-@pytest.mark.parametrize("which", ["free", "based"])
-def test_oracle_and_stop_baselines(house, graph, which):
-    conn, free, based = house
-    split = free if which == "free" else based
+@pytest.mark.parametrize("entry", [PER_FREE, ONE, REJOIN, REPLAN],
+                         ids=["per-free", "K1", "K2-rejoin", "K2-replan"])
+def test_oracle_and_stop_baselines(conn, tmp_path, graph, entry):
+    split = split_of(tmp_path, entry)
     o = evaluate(split, baseline="oracle", connectivity=conn, graph=graph).summary
     assert o["metrics"]["SR"] == 100.0 and o["metrics"]["NE"] == 0.0
     assert o["metrics"]["SPL_gt"] == 100.0 and o["metrics"]["nDTW"] == 100.0
     assert o["metrics"]["CLS"] == pytest.approx(100.0, abs=1e-12)
-    assert o["invalid_moves"]["total"] == 0
+    assert o["invalid_moves"]["total"] == 0 and o["deleted_edge_moves"] == 0
     s = evaluate(split, baseline="stop", connectivity=conn, graph=graph).summary
     assert s["metrics"]["TL"] == 0.0 and s["metrics"]["SR"] == 0.0
+    assert s["num_episodes"] == len(entry["instructions"]) and s["num_paths"] == 1
 
 
-# ---------------------------------------------------------------------------------- CLI
+def test_groups_split_a_mixed_split_by_k_and_detours(conn, tmp_path):
+    three = ONE["instructions"]
+    entries = [dict(ONE, path_id=1000000011000), dict(REJOIN, path_id=1000012000000,
+                                                       instructions=three),
+               dict(REPLAN, path_id=1000013000000, instructions=three)]
+    preds = [p for e in entries for p in predictions(e, ["original", "short", "stop"])]
+    r = evaluate(split_of(tmp_path, *entries), results=preds, connectivity=conn)
+    assert "deletions" not in r.episodes[0]  # the one-deletion entry's records are as before
+    groups = r.summary["groups"]
+    assert [(g["deletions"], g["detours"], g["num_episodes"]) for g in groups] == [
+        (1, 1, 3), (2, 1, 3), (2, 2, 3)]
+    # the original path walks the single deleted edge once, the two deleted edges twice
+    assert [g["deleted_edge_moves"] for g in groups] == [1, 2, 2]
+    for g, pid in zip(groups, (1000000011000, 1000013000000, 1000012000000)):
+        recs = [x for x in r.episodes if x["path_id"] == pid]
+        assert g["metrics"]["TL"] == pytest.approx(
+            sum(x["trajectory_length"] for x in recs) / 3, abs=1e-12)
+        assert g["metrics"]["SPL_gt"] == pytest.approx(
+            100 * sum(x["spl_gt"] for x in recs) / 3, abs=1e-10)
+    rows = render_table(r.summary).splitlines()
+    assert len(rows) == 6
+    assert rows[3].startswith("| val_seen | per-based, K 1, 1 detour | episode | 3 |")
+    assert rows[5].startswith("| val_seen | per-based, K 2, 2 detours | episode | 3 |")
 
 
-def run(*args):
-    return CliRunner().invoke(cli, ["eval", *map(str, args)])
-
-
-def test_cli_table_and_json(house, tmp_path):
-    conn, _, based = house
-    preds = write_json(tmp_path / "preds.json", predictions(PER_BASED, [T1, T2, T3]))
-    r = run("--dataset", based, "--results", preds, "--connectivity", conn)
-    assert r.exit_code == 0, r.output
-    lines = r.stdout.splitlines()
-    assert lines[0].startswith("| split | setting | graph | episodes | TL | NE | SR | OSR | SPL |")
-    assert lines[2].startswith("| val_seen | per-based | episode | 3 | 3.00 | 2.00 | 66.67 |")
-    assert lines[2].endswith("| 1 |")
-    assert r.stderr == (
-        "val_seen (per-based, episode graph): 3 episodes scored, SR 66.67, SPL 66.67; "
-        "1 invalid moves in 1 episodes\n")
-    r = run("--dataset", based, "--results", preds, "--connectivity", conn, "--format", "json",
-            "--graph", "full", "-q")
-    assert r.exit_code == 0 and r.stderr == ""
-    summary = orjson.loads(r.stdout)
-    assert summary["graph"] == "full" and summary["num_episodes"] == 3
-    assert list(summary["metrics"]) == sorted(METRICS)
-    assert summary["metrics"]["SPL"] == pytest.approx(100 * (0.75 + 1) / 3, abs=1e-10)
-
-
-def test_cli_per_episode_file(house, tmp_path):
-    conn, _, based = house
-    preds = write_json(tmp_path / "preds.json", predictions(PER_BASED, [T1, T2, T3]))
-    out = tmp_path / "per.json"
-    r = run("--dataset", based, "--results", preds, "--connectivity", conn, "--per-episode", out)
-    assert r.exit_code == 0
-    records = orjson.loads(out.read_bytes())
-    assert [x["instr_id"] for x in records] == [f"1000000001000_{k}" for k in range(3)]
-    assert records[1]["num_invalid_moves"] == 1
-    jl = tmp_path / "per.jsonl"
-    assert run("--dataset", based, "--results", preds, "--connectivity", conn,
-               "--per-episode", jl).exit_code == 0
-    assert [orjson.loads(x) for x in jl.read_bytes().splitlines()] == records
-
-
-def test_cli_strict(house, tmp_path):
-    conn, _, based = house
-    preds = write_json(tmp_path / "preds.json", predictions(PER_BASED, [T1, T2, T3]))
-    r = run("--dataset", based, "--results", preds, "--connectivity", conn, "--strict", "-q")
-    assert r.exit_code == 1
-    assert r.stdout.startswith("| split |")
-    assert r.stderr == (
-        "Error: 1 invalid moves in 1 episodes (1 along deleted edges) - --strict allows none\n")
-    ok = write_json(tmp_path / "ok.json", predictions(PER_BASED, [T1, T1, T3]))
-    assert run("--dataset", based, "--results", ok, "--connectivity", conn,
-               "--strict").exit_code == 0
-
-
-def test_cli_oracle_on_a_dataset_directory(house_inputs, tmp_path):
+@pytest.mark.parametrize("deletions", [1, 2])
+@pytest.mark.parametrize("policy", ["rejoin", "local-detour", "replan"])
+def test_every_policy_of_a_house_build(house_inputs, tmp_path, deletions, policy):
+    """Built with --deletions K: the oracle scores 100 % with no invalid move, and walking the
+    original path meets every deleted edge once (for K = 2, path 1's ground truth is the
+    hand-derived one)."""
     conn, files = house_inputs
     d = build_dataset(conn, [parse_annotation_arg(str(f)) for f in files], tmp_path / "out",
-                      radius="none").directory
+                      radius="none", deletions=deletions, gt_policy=policy).directory
+    entries = orjson.loads((d / "R2R_train.json").read_bytes())
+    if deletions == 2:
+        (one,) = [e for e in entries if e["original_path_id"] == 1]
+        assert one["path"] == (REPLAN_PATH if policy == "replan" else REJOIN_PATH)
     for graph in ("episode", "full"):
-        r = run("--dataset", d, "--split", "train", "--oracle", "--connectivity", conn,
-                "--graph", graph, "--format", "json")
-        assert r.exit_code == 0, r.output
-        s = orjson.loads(r.stdout)
-        assert (s["metrics"]["SR"], s["metrics"]["NE"], s["num_episodes"]) == (100.0, 0.0, 12)
-        assert s["setting"] == "per-based" and s["file"] == str(d / "R2R_train.json")
-    r = run("--dataset", d, "--split", "val_unseen", "--oracle", "--connectivity", conn)
-    assert r.exit_code == 1
-    assert r.stderr == (
-        f"Error: {d / 'manifest.json'}: no split named 'val_unseen' - the splits are: "
-        "train, val_seen\n")
-
-
-def test_cli_demo_needs_no_connectivity(tmp_path):
-    conn, sources = demo_inputs()
-    d = build_dataset(conn, sources, tmp_path / "out", radius="mean", name="demo").directory
-    r = run("--dataset", d, "--split", "val_seen", "--oracle", "--format", "json", "-q")
-    assert r.exit_code == 0, r.output
-    s = orjson.loads(r.stdout)
-    assert s["metrics"]["SR"] == 100.0 and s["metrics"]["NE"] == 0.0
-
-
-def test_cli_connectivity_must_match_the_manifest(house_inputs, tmp_path):
-    conn, files = house_inputs
-    d = build_dataset(conn, [parse_annotation_arg(str(f)) for f in files], tmp_path / "out",
-                      radius="none").directory
-    other = tmp_path / "other"
-    write_scan(other, "house", dict(HOUSE, a=(0, 0.5)), HOUSE_EDGES)
-    r = run("--dataset", d, "--split", "train", "--oracle", "--connectivity", other)
-    assert r.exit_code == 1
-    assert r.stderr.startswith(f"Error: {other / 'house_connectivity.json'}: differs from the "
-                               "connectivity file the dataset was built with (SHA-256 ")
-
-
-@pytest.mark.parametrize(
-    "args, message",
-    [
-        ([], "Give exactly one of --results, --oracle and --stop."),
-        (["--oracle", "--stop"], "Give exactly one of --results, --oracle and --stop "
-                                 "(got --oracle, --stop)."),
-    ],
-)
-def test_cli_usage_errors(house, args, message):
-    conn, _, based = house
-    r = run("--dataset", based, "--connectivity", conn, *args)
-    assert r.exit_code == 2 and r.stderr.endswith(f"Error: {message}\n")
-
-
-def test_cli_directory_needs_split_and_plain_file_needs_connectivity(house, tmp_path):
-    conn, _, based = house
-    (tmp_path / "ds").mkdir()
-    r = run("--dataset", tmp_path / "ds", "--oracle", "--connectivity", conn)
-    assert r.exit_code == 2
-    assert r.stderr.endswith("Error: Missing option '--split' (needed with a dataset directory).\n")
-    r = run("--dataset", based, "--oracle")
-    assert r.exit_code == 2
-    assert "Missing option '--connectivity'" in r.stderr
-
-
-def bad_prediction_cases():
-    good = predictions(PER_BASED, [T1, T1, T1])
-    yield "missing", good[:2], "1 of 3 instructions of split val_seen have no prediction: " \
-        "1000000001000_2"
-    yield "unknown", good + [{"instr_id": "7_0", "trajectory": steps(T1)}], \
-        "entry 3 (instr_id 7_0): not an instruction of split val_seen ({split}) - ids are " \
-        "'<path_id>_<k>' for each instruction k of an entry"
-    yield "duplicate", good + [good[1]], \
-        "entry 3 (instr_id 1000000001000_1): instr_id repeats entry 1"
-    yield "no id", good + [{"trajectory": []}], \
-        "entry 3: field 'instr_id' is missing or not a string"
-    yield "empty", [dict(good[0], trajectory=[])] + good[1:], \
-        "entry 0 (instr_id 1000000001000_0): field 'trajectory' is missing or not a non-empty list"
-    yield "bare step", [dict(good[0], trajectory=[["a", 0, 0], "e"])] + good[1:], \
-        "entry 0 (instr_id 1000000001000_0): field 'trajectory[1]' is 'e', expected " \
-        "[viewpoint, heading, elevation] (a viewpoint id and finite numbers)"
-    yield "heading", [dict(good[0], trajectory=[["a", "north", 0]])] + good[1:], \
-        "entry 0 (instr_id 1000000001000_0): field 'trajectory[0]' is ['a', 'north', 0], " \
-        "expected [viewpoint, heading, elevation] (a viewpoint id and finite numbers)"
-    yield "unknown viewpoint", [dict(good[0], trajectory=steps(["a", "e", "zz"]))] + good[1:], \
-        "entry 0 (instr_id 1000000001000_0): field 'trajectory[2]': zz is not a viewpoint of " \
-        "scan house"
-    yield "wrong start", good[:2] + [dict(good[2], trajectory=steps(["e", "f"]))], \
-        "entry 2 (instr_id 1000000001000_2): field 'trajectory[0]': e is not the episode's " \
-        "start a - trajectories must include the start viewpoint"
-
-
-@pytest.mark.parametrize("case", list(bad_prediction_cases()), ids=lambda c: c[0])
-def test_cli_bad_predictions(house, tmp_path, case):
-    _, items, message = case
-    conn, _, based = house
-    preds = write_json(tmp_path / "preds.json", items)
-    out = tmp_path / "per.json"
-    r = run("--dataset", based, "--results", preds, "--connectivity", conn, "--per-episode", out)
-    assert r.exit_code == 1
-    assert r.stderr == f"Error: {preds}: {message.format(split=based)}\n"
-    assert not out.exists() and [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
-
-
-def test_cli_missing_results_file(house, tmp_path):
-    conn, _, based = house
-    r = run("--dataset", based, "--results", tmp_path / "nope.json", "--connectivity", conn)
-    assert r.exit_code == 1 and r.stderr == f"Error: {tmp_path / 'nope.json'}: file not found\n"
-
-
-@pytest.mark.parametrize(
-    "change, message",
-    [
-        ({"perturbation": {"deleted_edge": ["a", "c"]}},
-         "field 'perturbation.deleted_edge': (a, c) is not an edge of scan house"),
-        ({"perturbation": {"deleted_edge": ["a"]}},
-         "field 'perturbation.deleted_edge' is missing or not a pair of viewpoint ids"),
-        ({"path": ["a", "b", "c", "d"]},
-         "field 'path[1]': b is not a navigable neighbour of path[0] a in the episode's graph "
-         "of scan house (it is the deleted edge)"),
-        ({"path": ["a", "q"]}, "field 'path[1]': q is not a viewpoint of scan house"),
-        ({"instructions": "go"}, "field 'instructions' is missing or not a list"),
-    ],
-)
-def test_cli_bad_dataset_entries(house, tmp_path, change, message):
-    conn, _, _ = house
-    split = write_json(tmp_path / "bad_val_seen.json", [dict(PER_BASED, **change)])
-    r = run("--dataset", split, "--oracle", "--connectivity", conn)
-    assert r.exit_code == 1
-    assert r.stderr == f"Error: {split}: entry 0 (path_id 1000000001000): {message}\n"
-
-
-def test_cli_help_lists_every_option():
-    r = CliRunner().invoke(cli, ["eval", "--help"])
-    assert r.exit_code == 0
-    for option in ("--dataset", "--split", "--results", "--oracle", "--stop", "--connectivity",
-                   "--graph", "--format", "--per-episode", "--strict"):
-        assert option in r.stdout
-
-
-# ------------------------------------------------------------------------------ real data
-
-
-@pytest.fixture(scope="module")
-def real_pp(real_data, tmp_path_factory):
-    files = [parse_annotation_arg(str(real_data / "R2R" / f"R2R_{s}.json"))
-             for s in ("val_seen", "val_unseen")]
-    out = tmp_path_factory.mktemp("pp")
-    return build_dataset(real_data / "connectivity", files, out, radius="none").directory
-
-
-@pytest.mark.realdata
-@pytest.mark.parametrize("graph", ["episode", "full"])
-def test_real_val_unseen_oracle(real_data, real_pp, graph):
-    conn = real_data / "connectivity"
-    for dataset, split in ((real_pp, "val_unseen"), (real_data / "R2R" / "R2R_val_unseen.json",
-                                                     None)):
-        s = evaluate(dataset, split, baseline="oracle", connectivity=conn, graph=graph).summary
-        assert s["metrics"]["SR"] == 100.0 and s["metrics"]["NE"] == 0.0
-        assert s["metrics"]["nDTW"] == 100.0 and s["invalid_moves"]["total"] == 0
-        assert s["num_episodes"] == (3012 * 3 if split else 2349)
-
-
-# The independent implementation: networkx and plain loops, sharing no code with pp_r2r.
-
-
-def independent_scores(G, entry, vps, cut):
-    H = G.copy()
-    if cut:
-        H.remove_edge(*entry["perturbation"]["deleted_edge"])
-    rows = {}
-
-    def d(a, b):
-        if a not in rows:
-            rows[a] = nx.single_source_dijkstra_path_length(H, a, weight="weight")
-        return rows[a][b]
-
-    P = [v for i, v in enumerate(vps) if i == 0 or v != vps[i - 1]]
-    R = entry["path"]
-    goal = R[-1]
-    tl = sum(H[a][b]["weight"] if H.has_edge(a, b) else d(a, b) for a, b in zip(P, P[1:]))
-    invalid = sum(not H.has_edge(a, b) for a, b in zip(P, P[1:]))
-    ne = d(P[-1], goal)
-    oe = min(d(p, goal) for p in P)
-    sr = ne < 3.0
-    d_sg = d(R[0], goal)
-    l_gt = sum(H[a][b]["weight"] for a, b in zip(R, R[1:]))
-    table = [[math.inf] * (len(R) + 1) for _ in range(len(P) + 1)]
-    table[0][0] = 0.0
-    for i in range(1, len(P) + 1):
-        for j in range(1, len(R) + 1):
-            table[i][j] = d(P[i - 1], R[j - 1]) + min(
-                table[i - 1][j], table[i][j - 1], table[i - 1][j - 1])
-    ndtw = math.exp(-table[-1][-1] / (3.0 * len(R)))
-    pc = sum(math.exp(-min(d(r, p) for p in P) / 3.0) for r in R) / len(R)
-    epl = pc * l_gt
-    return {
-        "trajectory_length": tl, "nav_error": ne, "oracle_error": oe, "success": sr,
-        "oracle_success": oe < 3.0, "spl": sr * d_sg / max(tl, d_sg),
-        "spl_gt": sr * l_gt / max(tl, l_gt), "ndtw": ndtw, "sdtw": sr * ndtw,
-        "cls": pc * epl / (epl + abs(epl - tl)), "num_invalid_moves": invalid,
-    }
-
-
-def make_trajectories(G, entry, rng):
-    """Shortest on the full graph, shortest avoiding the deleted edge, and a random walk."""
-    H = G.copy()
-    if "perturbation" in entry:
-        H.remove_edge(*entry["perturbation"]["deleted_edge"])
-    start, goal = entry["path"][0], entry["path"][-1]
-    walk = [start]
-    for _ in range(rng.randint(0, 12)):
-        here = walk[-1]
-        x = rng.random()
-        if x < 0.15:
-            walk.append(here)  # turn in place
-        elif x < 0.25:
-            walk.append(rng.choice(sorted(nx.node_connected_component(H, here))))  # a jump
-        elif x < 0.35 and "perturbation" in entry and here in entry["perturbation"]["deleted_edge"]:
-            u, v = entry["perturbation"]["deleted_edge"]
-            walk.append(v if here == u else u)  # along the deleted edge
+        s = evaluate(d, "train", baseline="oracle", connectivity=conn, graph=graph).summary
+        assert (s["metrics"]["SR"], s["metrics"]["NE"], s["metrics"]["SPL_gt"]) == (
+            100.0, 0.0, 100.0)
+        assert s["invalid_moves"]["total"] == 0 and s["deleted_edge_moves"] == 0
+        if deletions == 2:
+            assert sum(g["num_episodes"] for g in s["groups"]) == s["num_episodes"]
         else:
-            walk.append(rng.choice(sorted(H[here])))
-    return [nx.dijkstra_path(G, start, goal), nx.dijkstra_path(H, start, goal), walk]
+            assert "groups" not in s
+    preds = [{"instr_id": f"{e['path_id']}_{k}", "trajectory": steps(e["original_path"])}
+             for e in entries for k in range(len(e["instructions"]))]
+    r = evaluate(d, "train", results=preds, connectivity=conn)
+    for rec in r.episodes:
+        e = next(x for x in entries if x["path_id"] == rec["path_id"])
+        p = e["perturbation"]
+        cut = [frozenset(x) for x in p.get("deleted_edges", [p.get("deleted_edge")])]
+        walked = sum(frozenset(s) in cut for s in zip(e["original_path"], e["original_path"][1:]))
+        assert walked == deletions
+        assert rec["num_invalid_moves"] == rec["deleted_edge_moves"] == deletions
+        assert {m["reason"] for m in rec["invalid_moves"]} == {"deleted_edge"}
+        assert rec["success"] and rec["nav_error"] == 0.0
 
 
-@pytest.mark.realdata
-@pytest.mark.parametrize("kind, graph", [("pp", "episode"), ("pp", "full"), ("r2r", "episode")])
-def test_real_val_seen_against_independent_implementation(real_data, real_pp, tmp_path, kind,
-                                                           graph):
-    rng = random.Random(f"{kind}-{graph}")
-    source = (real_pp / "R2R_val_seen.json" if kind == "pp"
-              else real_data / "R2R" / "R2R_val_seen.json")
-    entries = rng.sample(orjson.loads(source.read_bytes()), 100 if kind == "pp" else 60)
-    split = write_json(tmp_path / "R2R_val_seen.json", entries)
-    store = ConnectivityStore(real_data / "connectivity")
-    preds, expected = [], []
-    for entry in entries:
-        G = store.graph(entry["scan"])
-        trajs = make_trajectories(G, entry, rng)
-        for k in range(len(entry["instructions"])):
-            vps = trajs[k % 3]
-            preds.append({"instr_id": f"{entry['path_id']}_{k}",
-                          "trajectory": [[v, rng.uniform(0, 6.28), 0.0] for v in vps]})
-            expected.append(independent_scores(G, entry, vps, kind == "pp" and graph == "episode"))
-    r = evaluate(split, results=preds, connectivity=real_data / "connectivity", graph=graph)
-    assert len(r.episodes) == len(expected)
-    assert sum(x["num_invalid_moves"] for x in expected) > 0  # jumps were exercised
-    for rec, exp in zip(r.episodes, expected):
-        for key, value in exp.items():
-            assert rec[key] == pytest.approx(value, abs=1e-9), (rec["instr_id"], key)
-    n = len(expected)
-    means = {k: sum(float(e[k]) for e in expected) / n for k in expected[0]}
-    m = r.summary["metrics"]
-    assert m["TL"] == pytest.approx(means["trajectory_length"], abs=1e-9)
-    assert m["NE"] == pytest.approx(means["nav_error"], abs=1e-9)
-    for key, field in [("SR", "success"), ("OSR", "oracle_success"), ("SPL", "spl"),
-                       ("SPL_gt", "spl_gt"), ("nDTW", "ndtw"), ("SDTW", "sdtw"), ("CLS", "cls")]:
-        assert m[key] == pytest.approx(100 * means[field], abs=1e-7), key
+def test_scoring_needs_no_files(conn):
+    """``Scorer`` and ``summarize`` are the whole of the scoring: records of two episodes of
+    different K summarised as ``evaluate`` summarises them."""
+    from pp_r2r.core.navigation import NavEnv
+    from pp_r2r.io.connectivity import ConnectivityStore
+
+    env = NavEnv(ConnectivityStore(conn))
+    records = []
+    for entry in (ONE, REJOIN):
+        scorer = Scorer(env.episode(entry), len(entry["perturbation"].get("detours", [0])))
+        records += [scorer.record(f"{entry['path_id']}_{k}", steps(TRAJECTORIES[n]))
+                    for k, n in enumerate(["original", "stop"])]
+    s = summarize(records)
+    assert (s["num_episodes"], s["num_paths"], s["setting"]) == (4, 2, "per-based")
+    assert s["invalid_moves"]["deleted_edge"] == 3 and s["deleted_edge_moves"] == 3
+    assert [(g["deletions"], g["num_episodes"]) for g in s["groups"]] == [(1, 2), (2, 2)]
+    assert list(s["metrics"]) == list(METRICS)
+    assert s["metrics"]["SR"] == 50.0
+    with pytest.raises(ValueError, match="no records"):
+        summarize([])
+
+
+# ------------------------------------------------------------------------ malformed entries
+
+
+def schema_message(entry):
+    """What ``eval`` says of an entry that breaks ``schemas/entry.schema.json``: the schema's
+    first problem, with its field."""
+    p = schema_problems("entry", entry)[0]
+    text = p.message if len(p.message) <= 200 else p.message[:197] + "..."
+    return p.path, f"field '{p.path}': {text}"
+
+
+def with_perturbation(entry, **change):
+    return dict(entry, perturbation=dict(entry["perturbation"], **change))
+
+
+BAD_ENTRIES = [
+    # found by the checks of eval itself
+    (with_perturbation(ONE, deleted_edge=["a", "c"]),
+     "field 'perturbation.deleted_edge': (a, c) is not an edge of scan house"),
+    (with_perturbation(REJOIN, deleted_edges=[["a", "b"], ["b", "zz"]]),
+     "field 'perturbation.deleted_edges[1][1]': zz is not a viewpoint of scan house"),
+    (with_perturbation(REJOIN, deleted_edges=[["a", "b"], ["a", "c"]]),
+     "field 'perturbation.deleted_edges[1]': (a, c) is not an edge of scan house"),
+    (with_perturbation(REJOIN, deleted_edges=[["a", "b"], ["b", "a"]]),
+     "field 'perturbation.deleted_edges[1]': (b, a) repeats perturbation.deleted_edges[0]"),
+    (dict(ONE, path=ORIGINAL),
+     "field 'path[1]': b is not a navigable neighbour of a in the episode's graph of scan "
+     "house: it is the deleted edge perturbation.deleted_edge"),
+    (dict(REJOIN, path=TRAJECTORIES["second"]),  # walks edge 1 (b, c)
+     "field 'path[4]': c is not a navigable neighbour of b in the episode's graph of scan "
+     "house: it is the deleted edge perturbation.deleted_edges[1]"),
+    (dict(ONE, path=["a", "q"]), "field 'path[1]': q is not a viewpoint of scan house"),
+    (dict(PER_FREE, path=["a", "c"]),
+     "field 'path[1]': c is not a navigable neighbour of a in scan house"),
+    (dict(PER_FREE, instructions="go"), "field 'instructions' is missing or not a list"),
+    (dict(ONE, path_id=None), "field 'path_id' is missing or not an integer or string id"),
+    (dict(PER_FREE, scan=7), "field 'scan' is missing or not a string"),
+]
+# found by the entry schema (both forms of the perturbation)
+SCHEMA_BROKEN = [
+    ("perturbation", with_perturbation(ONE, deleted_edge=["a"])),
+    ("perturbation", with_perturbation(REJOIN, deleted_edges=[["a", "b"], ["b"]])),
+    ("perturbation", with_perturbation(REJOIN, deleted_edges=[])),
+    ("perturbation", with_perturbation(REJOIN, detours=None)),
+    ("instructions", dict(ONE, instructions="go")),
+    ("heading", dict(REJOIN, heading="north")),
+]
+
+
+@pytest.mark.parametrize("entry, message", BAD_ENTRIES + [
+    (e, schema_message(e)[1]) for _, e in SCHEMA_BROKEN])
+def test_malformed_entries_name_file_entry_and_field(conn, tmp_path, entry, message):
+    split = split_of(tmp_path, entry, name="bad_val_seen.json")
+    with pytest.raises(Exception) as info:
+        evaluate(split, baseline="oracle", connectivity=conn)
+    pid = f" (path_id {entry['path_id']})" if entry.get("path_id") is not None else ""
+    assert str(info.value) == f"{split}: entry 0{pid}: {message}"
+    assert type(info.value).__name__ == "AnnotationError"
+
+
+@pytest.mark.parametrize("field, entry", SCHEMA_BROKEN)
+def test_the_schema_names_the_field(field, entry):
+    assert schema_message(entry)[0] == field
+
+
+def test_a_repeated_path_id(conn, tmp_path):
+    split = split_of(tmp_path, ONE, ONE)
+    with pytest.raises(Exception, match=r"entry 1 \(path_id 1000000001000\): field 'path_id' "
+                                        r"repeats the path_id of entry 0$"):
+        evaluate(split, baseline="oracle", connectivity=conn)
+
+
+def test_string_path_ids(conn, tmp_path):
+    """A build of string ids writes ``"{id}-p{step}"``: the instruction ids follow it."""
+    entry = dict(ONE, path_id="house1-p0")
+    r = evaluate(split_of(tmp_path, entry), baseline="oracle", connectivity=conn)
+    assert [x["instr_id"] for x in r.episodes] == ["house1-p0_0", "house1-p0_1", "house1-p0_2"]

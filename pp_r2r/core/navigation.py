@@ -68,7 +68,6 @@ __all__ = [
     "EdgeDeletedTables",
     "NavEpisode",
     "heading_elevation",
-    "deleted_edge_of",
     "deleted_edges_of",
 ]
 
@@ -114,18 +113,6 @@ def deleted_edges_of(entry: Mapping) -> tuple[tuple[str, str], ...]:
         return tuple((u, v) for u, v in p["deleted_edges"])
     u, v = p["deleted_edge"]
     return ((u, v),)
-
-
-def deleted_edge_of(entry: Mapping) -> tuple[str, str] | None:
-    """The deleted edge of a one-deletion PP-R2R entry, or ``None`` for a plain R2R entry
-    (per-free); :class:`ValueError` for an entry with several (see :func:`deleted_edges_of`)."""
-    return _only(deleted_edges_of(entry))
-
-
-def _only(edges: tuple[tuple[str, str], ...]) -> tuple[str, str] | None:
-    if len(edges) > 1:
-        raise ValueError(f"the episode deletes {len(edges)} edges: use deleted_edges")
-    return edges[0] if edges else None
 
 
 @dataclass(frozen=True)
@@ -315,9 +302,6 @@ class NavEpisode:
         PP-R2R, ``K`` for a build with ``--deletions K``.
     original_deleted_edges : tuple of (str, str)
         The entry's deleted edges, whatever the ``graph``.
-    deleted_edge, original_deleted_edge : tuple of str or None
-        The only one of those (``None`` if there is none; :class:`ValueError` if there are
-        several).
     perturbed : bool
         Whether the entry is a PP-R2R (per-based) entry, whatever the ``graph``.
     """
@@ -348,14 +332,6 @@ class NavEpisode:
             self.distances = tables.without_edges(pairs)
         self._goal = self._idx(self.goal)
 
-    @property
-    def deleted_edge(self) -> tuple[str, str] | None:
-        return _only(self.deleted_edges)
-
-    @property
-    def original_deleted_edge(self) -> tuple[str, str] | None:
-        return _only(self.original_deleted_edges)
-
     def _idx(self, viewpoint: str) -> int:
         try:
             return self.tables.index[viewpoint]
@@ -371,6 +347,13 @@ class NavEpisode:
     def is_navigable(self, a: str, b: str) -> bool:
         """Whether ``b`` is a navigable neighbour of ``a`` in this episode."""
         return self.distances.has_edge(self._idx(a), self._idx(b))
+
+    has_edge = is_navigable
+    """The episode's graph as :func:`pp_r2r.core.graph.walk_problem` reads a graph."""
+
+    def __contains__(self, viewpoint: str) -> bool:
+        """Whether ``viewpoint`` is a viewpoint of the scan (an included one)."""
+        return viewpoint in self.tables.index
 
     def is_deleted_edge(self, a: str, b: str) -> bool:
         """Whether ``(a, b)`` is one of the entry's deleted edges (in either direction)."""

@@ -1,12 +1,76 @@
-"""Score a trajectory on a navigation episode: every metric of :mod:`pp_r2r.core.metrics` at once.
+"""Score trajectories on navigation episodes, and summarise the scores: the evaluator's library.
 
-See :mod:`pp_r2r.evaluate` for the pinned choices (agent path, invalid moves, unreachable
-viewpoints) that :class:`Scorer` implements.
+Pure (no file I/O): :class:`Scorer` scores the trajectories of one
+:class:`~pp_r2r.core.navigation.NavEpisode` with every metric of :mod:`pp_r2r.core.metrics`
+and gives one record per instruction; :func:`summarize` aggregates such records into the
+summary that ``pp-r2r eval`` reports (:mod:`pp_r2r.evaluate` reads the files and calls both).
+Training code scores its own rollouts with the same two calls.
+
+Scoring
+-------
+Distances are shortest-path lengths on the episode's graph: the scan's graph for a per-free
+episode, the scan's graph without every deleted edge for a per-based one (one edge for the
+paper's PP-R2R, ``K`` for a build with ``--deletions K``); with ``graph="full"`` per-based
+episodes are scored on the scan's whole graph, which is what evaluators that know nothing of
+deleted edges compute on PP-R2R files. The reference path ``R`` is the entry's ``path`` (the
+perturbation-aware path of a PP-R2R entry); ``SPL``'s reference length is the shortest
+start-goal distance in the scoring graph, ``SPL_gt``'s the length of ``R``.
+
+Pinned choices
+--------------
+* **Agent path.** ``P`` is the trajectory's viewpoints with consecutive repeats merged (turning
+  in place is not moving); TL, nDTW and CLS are computed on it.
+* **Invalid moves.** A step to a viewpoint that is neither the current one nor a navigable
+  neighbour in the scoring graph is an *invalid move*, reason ``deleted_edge`` (a move along
+  any of the episode's deleted edges) or ``not_neighbour``. It is scored as the Matterport3D
+  evaluator scores any step, as a jump charged its shortest-path distance, and counted per
+  episode and in the summary. Under ``graph="full"`` a move along a deleted edge is valid, and
+  is still counted as a ``deleted_edge_move``.
+* **Several deletions.** Records of an entry with ``K >= 2`` deleted edges carry ``deletions``
+  (``K``) and ``detours`` (the number of detours of the ground truth: fewer than ``K`` where a
+  detour passes beyond a later deleted step, one for ``replan``); where there are such records
+  the summary gains ``groups``: the per-based records split by ``(K, detours)``, a one-deletion
+  record in ``(1, 1)``. Records and summaries of one-deletion splits carry neither, as the
+  paper's PP-R2R is reported.
+* **Unreachable viewpoints.** Where the scoring graph has no path between two viewpoints (only
+  after an invalid move: to an isolated viewpoint, or across a deleted bridge) the distance is
+  the straight-line distance between their positions, so that no output is ever infinite or NaN;
+  a viewpoint from which the goal cannot be reached never counts as within 3 m of it (SR, OSR
+  and SDTW), and is not a candidate for the oracle error.
+* **Rates** in the summary (SR, OSR, SPL, SPL_gt, nDTW, SDTW, CLS) are percentages, means over
+  instructions; TL and NE are means in metres. The records keep fractions.
+
+Examples
+--------
+The house of the tests without its edge ``a-b``; the reference is ``a-e-f-b``::
+
+    a -x- b
+    |     |
+    e --- f
+
+>>> import networkx as nx
+>>> from pp_r2r.core.navigation import NavEpisode, ScanTables
+>>> G = nx.Graph()
+>>> for name, xy in {"a": (0, 0), "b": (1, 0), "e": (0, -1), "f": (1, -1)}.items():
+...     G.add_node(name, position=(float(xy[0]), float(xy[1]), 1.5))
+>>> G.add_weighted_edges_from([("a", "b", 1.0), ("a", "e", 1.0), ("e", "f", 1.0),
+...                            ("f", "b", 1.0)])
+>>> ep = NavEpisode(ScanTables(G), {"scan": "house", "path_id": 7, "path": ["a", "e", "f", "b"],
+...                                 "perturbation": {"deleted_edge": ["a", "b"]}})
+>>> scorer = Scorer(ep)
+>>> walked = scorer.record("7_0", [["a", 0, 0], ["e", 0, 0], ["f", 0, 0], ["b", 0, 0]])
+>>> jumped = scorer.record("7_1", [["a", 0, 0], ["b", 0, 0]])  # along the deleted edge
+>>> walked["spl"], jumped["trajectory_length"], jumped["invalid_moves"][0]["reason"]
+(1.0, 3.0, 'deleted_edge')
+>>> s = summarize([walked, jumped])
+>>> s["metrics"]["SR"], s["invalid_moves"]["total"], s["num_paths"]
+(100.0, 1, 1)
 """
 
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import numpy as np
 
@@ -14,13 +78,39 @@ from pp_r2r.core import metrics
 from pp_r2r.core.navigation import NavEpisode
 from pp_r2r.errors import EvalError
 
-__all__ = ["Scorer"]
+__all__ = ["METRICS", "UNITS", "PER_FREE", "PER_BASED", "Scorer", "summarize", "metric_means"]
+
+METRICS = ("TL", "NE", "SR", "OSR", "SPL", "SPL_gt", "nDTW", "SDTW", "CLS")
+"""Summary metrics, in reporting order."""
+UNITS = {m: ("m" if m in ("TL", "NE") else "%") for m in METRICS}
+PER_FREE = "per-free"
+PER_BASED = "per-based"
+
+_RATES = {
+    "SR": "success",
+    "OSR": "oracle_success",
+    "SPL": "spl",
+    "SPL_gt": "spl_gt",
+    "nDTW": "ndtw",
+    "SDTW": "sdtw",
+    "CLS": "cls",
+}
+"""Summary rate -> the record field it is the mean of."""
 
 
 class Scorer:
-    """Scores trajectories of one episode, sharing the reference's distance rows."""
+    """Scores trajectories of one episode, sharing the reference's distance rows.
 
-    def __init__(self, ep: NavEpisode):
+    Parameters
+    ----------
+    ep : NavEpisode
+        The episode (its graph is the scoring graph: see the module's Scoring).
+    detours : int
+        The number of detours of the entry's ground truth (``len(cuts.detours)``), recorded
+        with ``deletions`` for an entry with several deleted edges.
+    """
+
+    def __init__(self, ep: NavEpisode, detours: int = 1):
         self.ep = ep
         T = self.T = ep.tables
         self.dist = ep.distances
@@ -33,14 +123,43 @@ class Scorer:
         self.deleted = frozenset(
             frozenset((T.index[u], T.index[v])) for u, v in ep.original_deleted_edges
         )
+        self.group = (len(ep.original_deleted_edges), detours)
 
-    def _euclid(self, a, b) -> float:
-        return float(np.linalg.norm(self.T.positions[a] - self.T.positions[b]))
+    def record(self, instr_id: str, trajectory: Sequence, where: str = "<trajectory>") -> dict:
+        """The record of one instruction: its ids and setting, then :meth:`score`'s fields."""
+        ep = self.ep
+        rec = {"instr_id": instr_id, "path_id": ep.path_id, "scan": ep.scan,
+               "setting": PER_BASED if ep.perturbed else PER_FREE}
+        if self.group[0] >= 2:
+            rec["deletions"], rec["detours"] = self.group
+        rec.update(self.score(trajectory, where))
+        return rec
 
-    def score(self, traj: list, where: str) -> dict:
+    def score(self, trajectory: Sequence, where: str = "<trajectory>") -> dict:
+        """Every metric of ``trajectory`` (``[[viewpoint, heading, elevation], ...]``).
+
+        Raises :class:`~pp_r2r.errors.EvalError` (prefixed with ``where``) for a viewpoint
+        that is not one of the scan's, or a trajectory that does not begin at the start.
+        """
+        P, arrive = self._path(trajectory, where)
+        invalid, deleted_moves = self._moves(P, arrive)
+        out = self._path_scores(P)
+        out.update({
+            "steps": len(trajectory) - 1,
+            "moves": len(P) - 1,
+            "invalid_moves": invalid,
+            "num_invalid_moves": len(invalid),
+            "deleted_edge_moves": deleted_moves,
+        })
+        return out
+
+    def _path(self, trajectory: Sequence, where: str) -> tuple[list[int], list[int]]:
+        """``(P, arrive)``: the viewpoint indices with stays merged, and at which trajectory
+        step each of them is reached."""
         T, ep = self.T, self.ep
-        raw = []
-        for k, step in enumerate(traj):
+        P: list[int] = []
+        arrive: list[int] = []
+        for k, step in enumerate(trajectory):
             i = T.index.get(step[0])
             if i is None:
                 what = "an excluded" if step[0] in T.G.graph.get("excluded", ()) else "not a"
@@ -48,27 +167,20 @@ class Scorer:
                     f"{where}: field 'trajectory[{k}]': {step[0]} is {what} viewpoint of scan "
                     f"{ep.scan}"
                 )
-            raw.append(i)
-        if raw[0] != self.start:
-            raise EvalError(
-                f"{where}: field 'trajectory[0]': {traj[0][0]} is not the episode's start "
-                f"{ep.start} - trajectories must include the start viewpoint"
-            )
-        # Merge stays, remembering at which trajectory step each move arrives.
-        P, arrive = [raw[0]], [0]
-        for k, i in enumerate(raw[1:], 1):
-            if i != P[-1]:
+            if not P or i != P[-1]:
                 P.append(i)
                 arrive.append(k)
+        if P[0] != self.start:
+            raise EvalError(
+                f"{where}: field 'trajectory[0]': {trajectory[0][0]} is not the episode's start "
+                f"{ep.start} - trajectories must include the start viewpoint"
+            )
+        return P, arrive
+
+    def _moves(self, P: list[int], arrive: list[int]) -> tuple[list[dict], int]:
+        """The invalid moves of ``P`` (records) and its number of moves along deleted edges."""
+        T, has_edge = self.T, self.dist.has_edge
         invalid, deleted_moves = [], 0
-        has_edge, weights = self.dist.has_edge, T.weights
-
-        def move_length(a: int, b: int) -> float:
-            if has_edge(a, b):
-                return weights[a][b]
-            d = float(self.dist.row(a)[b])  # a jump: charged its shortest-path distance
-            return d if math.isfinite(d) else self._euclid(a, b)
-
         for n in range(1, len(P)):
             a, b = P[n - 1], P[n]
             along_deleted = frozenset((a, b)) in self.deleted
@@ -78,7 +190,21 @@ class Scorer:
                     "step": arrive[n], "from": T.nodes[a], "to": T.nodes[b],
                     "reason": "deleted_edge" if along_deleted else "not_neighbour",
                 })
-        tl = metrics.trajectory_length(P, move_length)
+        return invalid, deleted_moves
+
+    def _euclid(self, a, b) -> float:
+        return float(np.linalg.norm(self.T.positions[a] - self.T.positions[b]))
+
+    def _move_length(self, a: int, b: int) -> float:
+        if self.dist.has_edge(a, b):
+            return self.T.weights[a][b]
+        d = float(self.dist.row(a)[b])  # a jump: charged its shortest-path distance
+        return d if math.isfinite(d) else self._euclid(a, b)
+
+    def _path_scores(self, P: list[int]) -> dict:
+        """TL, NE, the oracle error, SR, OSR, SPL, SPL_gt, nDTW, SDTW and CLS of the walk ``P``."""
+        T = self.T
+        tl = metrics.trajectory_length(P, self._move_length)
         to_goal = self.goal_row[P]
         reachable = np.isfinite(to_goal)
         final_reachable = bool(reachable[-1])
@@ -107,9 +233,95 @@ class Scorer:
             "shortest_distance": self.shortest,
             "reference_length": self.ref_length,
             "goal_reachable": final_reachable,
-            "steps": len(traj) - 1,
-            "moves": len(P) - 1,
-            "invalid_moves": invalid,
-            "num_invalid_moves": len(invalid),
-            "deleted_edge_moves": deleted_moves,
         }
+
+
+def _mean(values) -> float:
+    values = list(values)
+    return math.fsum(values) / len(values)
+
+
+def metric_means(records: Sequence[dict]) -> dict:
+    """:data:`METRICS` over ``records``: TL and NE means in metres, the rates in percent.
+
+    >>> metric_means([{"trajectory_length": 4.0, "nav_error": 1.0, "success": True,
+    ...                "oracle_success": True, "spl": 0.5, "spl_gt": 1.0, "ndtw": 0.5,
+    ...                "sdtw": 0.5, "cls": 0.25}])["SPL"]
+    50.0
+    """
+    m = {
+        "TL": _mean(r["trajectory_length"] for r in records),
+        "NE": _mean(r["nav_error"] for r in records),
+    }
+    for key, field_ in _RATES.items():
+        m[key] = 100.0 * _mean(float(r[field_]) for r in records)
+    return {k: m[k] for k in METRICS}
+
+
+def _groups(records: Sequence[dict]) -> list[dict]:
+    """The per-based records split by ``(K, detours)``: one summary per group, in order."""
+    by: dict[tuple[int, int], list[dict]] = {}
+    for r in records:
+        if r["setting"] == PER_BASED:
+            by.setdefault((r.get("deletions", 1), r.get("detours", 1)), []).append(r)
+    return [
+        {
+            "deletions": k,
+            "detours": d,
+            "num_episodes": len(rs),
+            "metrics": metric_means(rs),
+            "invalid_moves": sum(r["num_invalid_moves"] for r in rs),
+            "deleted_edge_moves": sum(r["deleted_edge_moves"] for r in rs),
+        }
+        for (k, d), rs in sorted(by.items())
+    ]
+
+
+def summarize(records: Sequence[dict], *, num_paths: int | None = None) -> dict:
+    """The summary of scored records (:meth:`Scorer.record`), at least one.
+
+    Parameters
+    ----------
+    records : sequence of dict
+        One record per instruction.
+    num_paths : int, optional
+        The number of entries scored; default the number of distinct ``path_id``.
+
+    Returns
+    -------
+    dict
+        ``setting`` (``per-free``, ``per-based`` or ``mixed``), the counts (``num_episodes``
+        instructions, ``num_paths`` entries, ``num_per_free`` and ``num_per_based``
+        instructions), ``metrics`` (:data:`METRICS` in :data:`UNITS`), ``units``,
+        ``success_distance``, ``invalid_moves`` (``total``, ``episodes`` with one, and per
+        reason), ``deleted_edge_moves``, ``unreachable_goal`` (instructions that end where the
+        goal cannot be reached); ``groups`` where a record has ``deletions`` (see the module's
+        Pinned choices).
+    """
+    if not records:
+        raise ValueError("no records to summarise")
+    settings = {r["setting"] for r in records}
+    reasons = {"deleted_edge": 0, "not_neighbour": 0}
+    for r in records:
+        for mv in r["invalid_moves"]:
+            reasons[mv["reason"]] += 1
+    summary = {
+        "setting": settings.pop() if len(settings) == 1 else "mixed",
+        "num_episodes": len(records),
+        "num_paths": len({r["path_id"] for r in records}) if num_paths is None else num_paths,
+        "num_per_free": sum(r["setting"] == PER_FREE for r in records),
+        "num_per_based": sum(r["setting"] == PER_BASED for r in records),
+        "metrics": metric_means(records),
+        "units": dict(UNITS),
+        "success_distance": metrics.SUCCESS_DISTANCE,
+        "invalid_moves": {
+            "total": sum(r["num_invalid_moves"] for r in records),
+            "episodes": sum(r["num_invalid_moves"] > 0 for r in records),
+            **reasons,
+        },
+        "deleted_edge_moves": sum(r["deleted_edge_moves"] for r in records),
+        "unreachable_goal": sum(not r["goal_reachable"] for r in records),
+    }
+    if any("deletions" in r for r in records):
+        summary["groups"] = _groups(records)
+    return summary

@@ -1,0 +1,258 @@
+"""``pp-r2r eval``: its output (table, JSON, per-episode records), ``--strict``, usage errors and
+error messages, on the house of ``test_eval.py`` (one and two deleted edges)."""
+
+from __future__ import annotations
+
+import orjson
+import pytest
+from click.testing import CliRunner
+
+from conftest import HOUSE, HOUSE_EDGES, write_json, write_scan
+from pp_r2r.build import build_dataset
+from pp_r2r.cli import cli
+from pp_r2r.core.scoring import METRICS
+from pp_r2r.io.annotations import parse_annotation_arg
+from pp_r2r.io.demo import demo_inputs
+from test_eval import ONE, PER_FREE, POSITIONS, REJOIN, TRAJECTORIES, predictions, steps
+
+
+def run(*args):
+    return CliRunner().invoke(cli, ["eval", *map(str, args)])
+
+
+@pytest.fixture
+def house(tmp_path):
+    """Connectivity folder, and a writer of split and prediction files."""
+    conn = tmp_path / "connectivity"
+    write_scan(conn, "house", POSITIONS, HOUSE_EDGES)
+
+    def files(entry, names, split="PP_val_seen.json"):
+        return (write_json(tmp_path / split, [entry]),
+                write_json(tmp_path / "preds.json", predictions(entry, names)))
+
+    return conn, files
+
+
+@pytest.mark.parametrize("entry, names, row, groups", [
+    # TL (4 + 5 + 0) / 3 = 3; NE (1 + 0 + 5) / 3 = 2; SR 2 of 3
+    (ONE, ["detour", "original", "stop"],
+     "| val_seen | per-based | episode | 3 | 3.00 | 2.00 | 66.67 |", []),
+    # TL (7 + 7 + 5 + 7 + 0) / 5 = 5.2; NE 5 / 5 = 1; SR 4 of 5
+    (REJOIN, ["gt", "original", "short", "second", "stop"],
+     "| val_seen | per-based | episode | 5 | 5.20 | 1.00 | 80.00 |",
+     ["| val_seen | per-based, K 2, 2 detours | episode | 5 | 5.20 |"]),
+], ids=["K1", "K2"])
+def test_table_and_json(house, entry, names, row, groups):
+    conn, files = house
+    split, preds = files(entry, names)
+    r = run("--dataset", split, "--results", preds, "--connectivity", conn)
+    assert r.exit_code == 0, r.output
+    lines = r.stdout.splitlines()
+    assert lines[0].startswith("| split | setting | graph | episodes | TL | NE | SR | OSR | SPL |")
+    assert lines[2].startswith(row)
+    invalid = 1 if entry is ONE else 3
+    assert lines[2].endswith(f"| {invalid} |")
+    assert len(lines) == 3 + len(groups)
+    for line, start in zip(lines[3:], groups):
+        assert line.startswith(start) and line.endswith(f"| {invalid} |")
+    sr = "66.67" if entry is ONE else "80.00"
+    spl = "66.67" if entry is ONE else "62.86"  # (5/7 + 5/7 + 1 + 5/7 + 0) / 5 = 0.6285...
+    assert r.stderr == (
+        f"val_seen (per-based, episode graph): {len(names)} episodes scored, SR {sr}, "
+        f"SPL {spl}; {invalid} invalid moves in {1 if entry is ONE else 2} episodes\n")
+    r = run("--dataset", split, "--results", preds, "--connectivity", conn, "--format", "json",
+            "--graph", "full", "-q")
+    assert r.exit_code == 0 and r.stderr == ""
+    summary = orjson.loads(r.stdout)
+    assert summary["graph"] == "full" and summary["num_episodes"] == len(names)
+    assert list(summary["metrics"]) == sorted(METRICS)
+    if entry is ONE:
+        assert summary["metrics"]["SPL"] == pytest.approx(100 * (0.75 + 1) / 3, abs=1e-10)
+        assert "groups" not in summary
+    else:
+        assert [g["detours"] for g in summary["groups"]] == [2]
+
+
+@pytest.mark.parametrize("entry", [ONE, REJOIN], ids=["K1", "K2"])
+def test_per_episode_file(house, tmp_path, entry):
+    conn, files = house
+    names = ["detour", "original", "stop", "short", "gt"][:len(entry["instructions"])]
+    split, preds = files(entry, names)
+    out = tmp_path / "per.json"
+    r = run("--dataset", split, "--results", preds, "--connectivity", conn, "--per-episode", out)
+    assert r.exit_code == 0
+    records = orjson.loads(out.read_bytes())
+    assert [x["instr_id"] for x in records] == [f"{entry['path_id']}_{k}"
+                                                for k in range(len(names))]
+    assert records[1]["num_invalid_moves"] == (1 if entry is ONE else 2)
+    if entry is REJOIN:
+        assert [(x["deletions"], x["detours"]) for x in records] == [(2, 2)] * 5
+    jl = tmp_path / "per.jsonl"
+    assert run("--dataset", split, "--results", preds, "--connectivity", conn,
+               "--per-episode", jl).exit_code == 0
+    assert [orjson.loads(x) for x in jl.read_bytes().splitlines()] == records
+
+
+def test_strict(house, tmp_path):
+    conn, files = house
+    split, preds = files(ONE, ["detour", "original", "stop"])
+    r = run("--dataset", split, "--results", preds, "--connectivity", conn, "--strict", "-q")
+    assert r.exit_code == 1
+    assert r.stdout.startswith("| split |")
+    assert r.stderr == (
+        "Error: 1 invalid moves in 1 episodes (1 along deleted edges) - --strict allows none\n")
+    ok = write_json(tmp_path / "ok.json", predictions(ONE, ["detour", "detour", "stop"]))
+    assert run("--dataset", split, "--results", ok, "--connectivity", conn,
+               "--strict").exit_code == 0
+
+
+def test_unreachable_viewpoint_gives_no_nan(house, tmp_path):
+    conn, files = house
+    split, _ = files(PER_FREE, [], split="R2R_val_seen.json")
+    preds = predictions(PER_FREE, ["original"] * 3)
+    preds[0]["trajectory"] = steps(["a", "b", "c", "z"])
+    preds = write_json(tmp_path / "preds.json", preds)
+    out = run("--dataset", split, "--results", preds, "--connectivity", conn, "--format", "json",
+              "--per-episode", tmp_path / "per.json")
+    text = out.stdout + (tmp_path / "per.json").read_text()
+    assert out.exit_code == 0 and "NaN" not in text and "Infinity" not in text
+
+
+@pytest.mark.parametrize("deletions", [1, 2])
+def test_oracle_on_a_dataset_directory(house_inputs, tmp_path, deletions):
+    conn, files = house_inputs
+    d = build_dataset(conn, [parse_annotation_arg(str(f)) for f in files], tmp_path / "out",
+                      radius="none", deletions=deletions).directory
+    for graph in ("episode", "full"):
+        r = run("--dataset", d, "--split", "train", "--oracle", "--connectivity", conn,
+                "--graph", graph, "--format", "json")
+        assert r.exit_code == 0, r.output
+        s = orjson.loads(r.stdout)
+        # three instructions each: K = 1, paths 1 and 2 give two episodes each; K = 2, one
+        n = 12 if deletions == 1 else 6
+        assert (s["metrics"]["SR"], s["metrics"]["NE"], s["num_episodes"]) == (100.0, 0.0, n)
+        assert s["setting"] == "per-based" and s["file"] == str(d / "R2R_train.json")
+    r = run("--dataset", d, "--split", "val_unseen", "--oracle", "--connectivity", conn)
+    assert r.exit_code == 1
+    assert r.stderr == (
+        f"Error: {d / 'manifest.json'}: no split named 'val_unseen' - the splits are: "
+        "train, val_seen\n")
+
+
+def test_demo_needs_no_connectivity(tmp_path):
+    conn, sources = demo_inputs()
+    d = build_dataset(conn, sources, tmp_path / "out", radius="mean", name="demo").directory
+    r = run("--dataset", d, "--split", "val_seen", "--oracle", "--format", "json", "-q")
+    assert r.exit_code == 0, r.output
+    s = orjson.loads(r.stdout)
+    assert s["metrics"]["SR"] == 100.0 and s["metrics"]["NE"] == 0.0
+
+
+def test_connectivity_must_match_the_manifest(house_inputs, tmp_path):
+    conn, files = house_inputs
+    d = build_dataset(conn, [parse_annotation_arg(str(f)) for f in files], tmp_path / "out",
+                      radius="none").directory
+    other = tmp_path / "other"
+    write_scan(other, "house", dict(HOUSE, a=(0, 0.5)), HOUSE_EDGES)
+    r = run("--dataset", d, "--split", "train", "--oracle", "--connectivity", other)
+    assert r.exit_code == 1
+    assert r.stderr.startswith(f"Error: {other / 'house_connectivity.json'}: differs from the "
+                               "connectivity file the dataset was built with (SHA-256 ")
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        ([], "Give exactly one of --results, --oracle and --stop."),
+        (["--oracle", "--stop"], "Give exactly one of --results, --oracle and --stop "
+                                 "(got --oracle, --stop)."),
+    ],
+)
+def test_usage_errors(house, args, message):
+    conn, files = house
+    split, _ = files(ONE, [])
+    r = run("--dataset", split, "--connectivity", conn, *args)
+    assert r.exit_code == 2 and r.stderr.endswith(f"Error: {message}\n")
+
+
+def test_directory_needs_split_and_plain_file_needs_connectivity(house, tmp_path):
+    conn, files = house
+    split, _ = files(ONE, [])
+    (tmp_path / "ds").mkdir()
+    r = run("--dataset", tmp_path / "ds", "--oracle", "--connectivity", conn)
+    assert r.exit_code == 2
+    assert r.stderr.endswith("Error: Missing option '--split' (needed with a dataset directory).\n")
+    r = run("--dataset", split, "--oracle")
+    assert r.exit_code == 2
+    assert "Missing option '--connectivity'" in r.stderr
+
+
+def bad_prediction_cases():
+    good = predictions(ONE, ["detour"] * 3)
+    yield "missing", good[:2], "1 of 3 instructions of split val_seen have no prediction: " \
+        "1000000001000_2"
+    yield "unknown", good + [{"instr_id": "7_0", "trajectory": steps(["a"])}], \
+        "entry 3 (instr_id 7_0): not an instruction of split val_seen ({split}) - ids are " \
+        "'<path_id>_<k>' for each instruction k of an entry"
+    yield "duplicate", good + [good[1]], \
+        "entry 3 (instr_id 1000000001000_1): instr_id repeats entry 1"
+    yield "no id", good + [{"trajectory": []}], \
+        "entry 3: field 'instr_id' is missing or not a string"
+    yield "empty", [dict(good[0], trajectory=[])] + good[1:], \
+        "entry 0 (instr_id 1000000001000_0): field 'trajectory' is missing or not a non-empty list"
+    yield "bare step", [dict(good[0], trajectory=[["a", 0, 0], "e"])] + good[1:], \
+        "entry 0 (instr_id 1000000001000_0): field 'trajectory[1]' is 'e', expected " \
+        "[viewpoint, heading, elevation] (a viewpoint id and finite numbers)"
+    yield "heading", [dict(good[0], trajectory=[["a", "north", 0]])] + good[1:], \
+        "entry 0 (instr_id 1000000001000_0): field 'trajectory[0]' is ['a', 'north', 0], " \
+        "expected [viewpoint, heading, elevation] (a viewpoint id and finite numbers)"
+    yield "unknown viewpoint", [dict(good[0], trajectory=steps(["a", "e", "zz"]))] + good[1:], \
+        "entry 0 (instr_id 1000000001000_0): field 'trajectory[2]': zz is not a viewpoint of " \
+        "scan house"
+    yield "wrong start", good[:2] + [dict(good[2], trajectory=steps(["e", "f"]))], \
+        "entry 2 (instr_id 1000000001000_2): field 'trajectory[0]': e is not the episode's " \
+        "start a - trajectories must include the start viewpoint"
+
+
+@pytest.mark.parametrize("case", list(bad_prediction_cases()), ids=lambda c: c[0])
+def test_bad_predictions(house, tmp_path, case):
+    _, items, message = case
+    conn, files = house
+    split, _ = files(ONE, [])
+    preds = write_json(tmp_path / "preds.json", items)
+    out = tmp_path / "per.json"
+    r = run("--dataset", split, "--results", preds, "--connectivity", conn, "--per-episode", out)
+    assert r.exit_code == 1
+    assert r.stderr == f"Error: {preds}: {message.format(split=split)}\n"
+    assert not out.exists() and [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+def test_missing_results_file(house, tmp_path):
+    conn, files = house
+    split, _ = files(ONE, [])
+    r = run("--dataset", split, "--results", tmp_path / "nope.json", "--connectivity", conn)
+    assert r.exit_code == 1 and r.stderr == f"Error: {tmp_path / 'nope.json'}: file not found\n"
+
+
+@pytest.mark.parametrize("entry, message", [
+    (dict(ONE, path=TRAJECTORIES["original"]),
+     "field 'path[1]': b is not a navigable neighbour of a in the episode's graph of scan "
+     "house: it is the deleted edge perturbation.deleted_edge"),
+    (dict(REJOIN, path=TRAJECTORIES["second"]),
+     "field 'path[4]': c is not a navigable neighbour of b in the episode's graph of scan "
+     "house: it is the deleted edge perturbation.deleted_edges[1]"),
+], ids=["K1", "K2"])
+def test_bad_dataset_entries(house, tmp_path, entry, message):
+    conn, _ = house
+    split = write_json(tmp_path / "bad_val_seen.json", [entry])
+    r = run("--dataset", split, "--oracle", "--connectivity", conn)
+    assert r.exit_code == 1
+    assert r.stderr == f"Error: {split}: entry 0 (path_id {entry['path_id']}): {message}\n"
+
+
+def test_help_lists_every_option():
+    r = CliRunner().invoke(cli, ["eval", "--help"])
+    assert r.exit_code == 0
+    for option in ("--dataset", "--split", "--results", "--oracle", "--stop", "--connectivity",
+                   "--graph", "--format", "--per-episode", "--strict"):
+        assert option in r.stdout

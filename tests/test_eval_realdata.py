@@ -1,0 +1,231 @@
+"""``evaluate`` on the real val splits, built with one and with two deleted edges per episode:
+ground-truth paths score full marks, every score equals an independent implementation (networkx
+and plain loops), and walks along the original R2R paths meet every deleted edge."""
+
+from __future__ import annotations
+
+import math
+import random
+
+import networkx as nx
+import orjson
+import pytest
+
+from conftest import write_json
+from pp_r2r.build import build_dataset
+from pp_r2r.evaluate import evaluate
+from pp_r2r.io.annotations import parse_annotation_arg
+from pp_r2r.io.connectivity import ConnectivityStore
+
+pytestmark = pytest.mark.realdata
+
+
+@pytest.fixture(scope="module")
+def real(real_data, tmp_path_factory):
+    """``{K: dataset}``: val_seen and val_unseen with one deletion, val_seen with two, each
+    with --radius none; ``{"k2-" + policy: dataset}`` for every ground-truth policy of K = 2."""
+    r2r = real_data / "R2R"
+    out = tmp_path_factory.mktemp("pp")
+    conn = real_data / "connectivity"
+    both = [parse_annotation_arg(str(r2r / f"R2R_{s}.json")) for s in ("val_seen", "val_unseen")]
+    seen = both[:1]
+    built = {1: build_dataset(conn, both, out / "k1", radius="none").directory}
+    for policy in ("rejoin", "local-detour", "replan"):
+        built[f"k2-{policy}"] = build_dataset(conn, seen, out / policy, radius="none",
+                                              deletions=2, gt_policy=policy).directory
+    built[2] = built["k2-rejoin"]
+    return built
+
+
+def steps(vps):
+    return [[v, 0.0, 0.0] for v in vps]
+
+
+def along(entries, field):
+    return [{"instr_id": f"{e['path_id']}_{k}", "trajectory": steps(e[field])}
+            for e in entries for k in range(len(e["instructions"]))]
+
+
+def deleted_edges(entry):
+    p = entry.get("perturbation")
+    if p is None:
+        return []
+    return p["deleted_edges"] if "deleted_edges" in p else [p["deleted_edge"]]
+
+
+@pytest.mark.parametrize("graph", ["episode", "full"])
+def test_the_oracle_on_val_unseen(real_data, real, graph):
+    conn = real_data / "connectivity"
+    for dataset, split in ((real[1], "val_unseen"),
+                           (real_data / "R2R" / "R2R_val_unseen.json", None)):
+        s = evaluate(dataset, split, baseline="oracle", connectivity=conn, graph=graph).summary
+        assert s["metrics"]["SR"] == 100.0 and s["metrics"]["NE"] == 0.0
+        assert s["metrics"]["nDTW"] == 100.0 and s["invalid_moves"]["total"] == 0
+        assert s["num_episodes"] == (3012 * 3 if split else 2349)
+
+
+@pytest.mark.parametrize("name", ["k2-rejoin", "k2-local-detour", "k2-replan"])
+def test_ground_truth_paths_of_two_deletions_score_full_marks(real_data, real, tmp_path, name):
+    d = real[name]
+    entries = orjson.loads((d / "R2R_val_seen.json").read_bytes())
+    assert entries and all(len(e["perturbation"]["deleted_edges"]) == 2 for e in entries)
+    preds = write_json(tmp_path / "gt.json", along(entries, "path"))
+    # the deleted edges do not depend on the policy (only the ground truth does), so the
+    # full graph is scored for one policy
+    for graph in ("episode", "full") if name == "k2-rejoin" else ("episode",):
+        s = evaluate(d, "val_seen", preds, connectivity=real_data / "connectivity",
+                     graph=graph).summary
+        m = s["metrics"]
+        assert (m["SR"], m["NE"], m["SPL_gt"], m["nDTW"]) == (100.0, 0.0, 100.0, 100.0)
+        assert s["invalid_moves"]["total"] == 0 and s["deleted_edge_moves"] == 0
+        assert s["num_episodes"] == sum(len(e["instructions"]) for e in entries)
+        want: dict = {}
+        for e in entries:
+            key = (2, len(e["perturbation"]["detours"]))
+            want[key] = want.get(key, 0) + len(e["instructions"])
+        assert {(g["deletions"], g["detours"]): g["num_episodes"] for g in s["groups"]} == want
+        if name == "k2-replan":
+            assert list(want) == [(2, 1)]
+
+
+# The independent implementation: networkx and plain loops, sharing no code with pp_r2r.
+
+
+def independent_scores(G, entry, vps, cut):
+    H = G.copy()
+    if cut:
+        H.remove_edges_from(deleted_edges(entry))
+    rows = {}
+
+    def d(a, b):
+        if a not in rows:
+            rows[a] = nx.single_source_dijkstra_path_length(H, a, weight="weight")
+        return rows[a][b]
+
+    P = [v for i, v in enumerate(vps) if i == 0 or v != vps[i - 1]]
+    R = entry["path"]
+    goal = R[-1]
+    tl = sum(H[a][b]["weight"] if H.has_edge(a, b) else d(a, b) for a, b in zip(P, P[1:]))
+    invalid = sum(not H.has_edge(a, b) for a, b in zip(P, P[1:]))
+    ne = d(P[-1], goal)
+    oe = min(d(p, goal) for p in P)
+    sr = ne < 3.0
+    d_sg = d(R[0], goal)
+    l_gt = sum(H[a][b]["weight"] for a, b in zip(R, R[1:]))
+    table = [[math.inf] * (len(R) + 1) for _ in range(len(P) + 1)]
+    table[0][0] = 0.0
+    for i in range(1, len(P) + 1):
+        for j in range(1, len(R) + 1):
+            table[i][j] = d(P[i - 1], R[j - 1]) + min(
+                table[i - 1][j], table[i][j - 1], table[i - 1][j - 1])
+    ndtw = math.exp(-table[-1][-1] / (3.0 * len(R)))
+    pc = sum(math.exp(-min(d(r, p) for p in P) / 3.0) for r in R) / len(R)
+    epl = pc * l_gt
+    return {
+        "trajectory_length": tl, "nav_error": ne, "oracle_error": oe, "success": sr,
+        "oracle_success": oe < 3.0, "spl": sr * d_sg / max(tl, d_sg),
+        "spl_gt": sr * l_gt / max(tl, l_gt), "ndtw": ndtw, "sdtw": sr * ndtw,
+        "cls": pc * epl / (epl + abs(epl - tl)), "num_invalid_moves": invalid,
+    }
+
+
+def make_trajectories(G, entry, rng):
+    """Shortest on the full graph, shortest avoiding the deleted edges, and a random walk."""
+    H = G.copy()
+    cut = deleted_edges(entry)
+    H.remove_edges_from(cut)
+    start, goal = entry["path"][0], entry["path"][-1]
+    walk = [start]
+    for _ in range(rng.randint(0, 12)):
+        here = walk[-1]
+        x = rng.random()
+        ends = [e for e in cut if here in e]
+        if x < 0.15:
+            walk.append(here)  # turn in place
+        elif x < 0.25:
+            walk.append(rng.choice(sorted(nx.node_connected_component(H, here))))  # a jump
+        elif x < 0.35 and ends:
+            u, v = rng.choice(ends)
+            walk.append(v if here == u else u)  # along a deleted edge
+        else:
+            walk.append(rng.choice(sorted(H[here])))
+    return [nx.dijkstra_path(G, start, goal), nx.dijkstra_path(H, start, goal), walk]
+
+
+@pytest.mark.parametrize("kind, graph", [(1, "episode"), (1, "full"), ("r2r", "episode"),
+                                         (2, "episode"), (2, "full")])
+def test_val_seen_against_an_independent_implementation(real_data, real, tmp_path, kind,
+                                                        graph):
+    rng = random.Random(f"{kind}-{graph}")
+    source = (real_data / "R2R" / "R2R_val_seen.json" if kind == "r2r"
+              else real[kind] / "R2R_val_seen.json")
+    entries = rng.sample(orjson.loads(source.read_bytes()), 60 if kind == "r2r" else 100)
+    split = write_json(tmp_path / "R2R_val_seen.json", entries)
+    store = ConnectivityStore(real_data / "connectivity")
+    preds, expected = [], []
+    for entry in entries:
+        G = store.graph(entry["scan"])
+        trajs = make_trajectories(G, entry, rng)
+        for k in range(len(entry["instructions"])):
+            vps = trajs[k % 3]
+            preds.append({"instr_id": f"{entry['path_id']}_{k}",
+                          "trajectory": [[v, rng.uniform(0, 6.28), 0.0] for v in vps]})
+            expected.append(independent_scores(G, entry, vps, graph == "episode"))
+    r = evaluate(split, results=preds, connectivity=real_data / "connectivity", graph=graph)
+    assert len(r.episodes) == len(expected)
+    assert sum(x["num_invalid_moves"] for x in expected) > 0  # jumps were exercised
+    for rec, exp in zip(r.episodes, expected):
+        for key, value in exp.items():
+            assert rec[key] == pytest.approx(value, abs=1e-9), (rec["instr_id"], key)
+    n = len(expected)
+    means = {k: sum(float(e[k]) for e in expected) / n for k in expected[0]}
+    m = r.summary["metrics"]
+    assert m["TL"] == pytest.approx(means["trajectory_length"], abs=1e-9)
+    assert m["NE"] == pytest.approx(means["nav_error"], abs=1e-9)
+    for key, field in [("SR", "success"), ("OSR", "oracle_success"), ("SPL", "spl"),
+                       ("SPL_gt", "spl_gt"), ("nDTW", "ndtw"), ("SDTW", "sdtw"), ("CLS", "cls")]:
+        assert m[key] == pytest.approx(100 * means[field], abs=1e-7), key
+
+
+@pytest.mark.parametrize("k", [1, 2])
+def test_the_original_path_walks_every_deleted_edge(real_data, real, tmp_path, k):
+    """Every move along one of the deleted edges is an invalid ``deleted_edge`` move, charged
+    its shortest-path distance in the scan graph without them (networkx, on a sample).
+    The deleted edges of a set do not depend on the policy: ``rejoin`` stands for all."""
+    d = real[k]
+    entries = orjson.loads((d / "R2R_val_seen.json").read_bytes())
+    preds = write_json(tmp_path / "orig.json", along(entries, "original_path"))
+    conn = real_data / "connectivity"
+    r = evaluate(d, "val_seen", preds, connectivity=conn)
+    by_id = {e["path_id"]: e for e in entries}
+    total = 0
+    for rec in r.episodes:
+        e = by_id[rec["path_id"]]
+        cut = {frozenset(x) for x in deleted_edges(e)}
+        p = e["original_path"]
+        moves = [{"step": i + 1, "from": a, "to": b, "reason": "deleted_edge"}
+                 for i, (a, b) in enumerate(zip(p, p[1:])) if frozenset((a, b)) in cut]
+        assert len(moves) >= k  # every deleted edge is a step of the original path
+        assert rec["invalid_moves"] == moves and rec["deleted_edge_moves"] == len(moves)
+        assert rec["success"] and rec["nav_error"] == 0.0
+        total += len(moves)
+    s = r.summary
+    assert s["invalid_moves"] == {"total": total, "episodes": len(r.episodes),
+                                  "deleted_edge": total, "not_neighbour": 0}
+    assert s["deleted_edge_moves"] == total
+    store = ConnectivityStore(conn)
+    for e in random.Random(0).sample(entries, 60):
+        H = store.graph(e["scan"]).copy()
+        H.remove_edges_from(deleted_edges(e))
+        p = e["original_path"]
+        tl = sum(H[a][b]["weight"] if H.has_edge(a, b)
+                 else nx.dijkstra_path_length(H, a, b, weight="weight") for a, b in zip(p, p[1:]))
+        rec = next(x for x in r.episodes if x["path_id"] == e["path_id"])
+        assert rec["trajectory_length"] == pytest.approx(tl, abs=1e-9)
+        assert rec["shortest_distance"] == pytest.approx(
+            nx.dijkstra_path_length(H, p[0], p[-1], weight="weight"), abs=1e-9)
+        assert rec["reference_length"] == pytest.approx(e["distance"], abs=1e-6)
+    # on the full graph the same walk is valid, and still counted along the deleted edges
+    f = evaluate(d, "val_seen", preds, connectivity=conn, graph="full").summary
+    assert f["invalid_moves"]["total"] == 0 and f["deleted_edge_moves"] == total
+    assert f["metrics"]["SR"] == 100.0
