@@ -31,7 +31,15 @@ from pp_r2r.core.entry import Cuts, cuts_of
 from pp_r2r.core.graph import walk_problem
 from pp_r2r.core.ids import instr_ids
 from pp_r2r.core.navigation import NavEpisode, ScanTables
-from pp_r2r.core.scoring import METRICS, PER_BASED, PER_FREE, UNITS, Scorer, summarize
+from pp_r2r.core.scoring import (
+    INVALID_MOVES,
+    METRICS,
+    PER_BASED,
+    PER_FREE,
+    UNITS,
+    Scorer,
+    summarize,
+)
 from pp_r2r.errors import AnnotationError, EvalError, InputError
 from pp_r2r.io.annotations import check_entry, describe_entry
 from pp_r2r.io.connectivity import ConnectivityStore
@@ -44,6 +52,7 @@ __all__ = [
     "UNITS",
     "BASELINES",
     "GRAPHS",
+    "INVALID_MOVES",
     "PER_FREE",
     "PER_BASED",
     "EvalResult",
@@ -247,7 +256,7 @@ def _tables(sp: _Split, episodes: list[_Episode], connectivity) -> dict[str, Sca
     return tables
 
 
-def _score(episodes, tables, found, source, baseline, graph) -> list[dict]:
+def _score(episodes, tables, found, source, baseline, graph, policy) -> list[dict]:
     records: list[dict] = []
     for e in episodes:
         T = tables[e.entry["scan"]]
@@ -255,7 +264,7 @@ def _score(episodes, tables, found, source, baseline, graph) -> list[dict]:
         _check_deleted_edges(T, e)
         nav = NavEpisode(T, e.entry, graph)
         _check_walk(nav, e, T.scan)
-        scorer = Scorer(nav, 1 if e.cuts is None else len(e.cuts.detours))
+        scorer = Scorer(nav, 1 if e.cuts is None else len(e.cuts.detours), policy)
         for iid in e.instr_ids:
             if baseline == "oracle":
                 traj, where = nav.trajectory(nav.reference), f"oracle ({iid})"
@@ -287,6 +296,7 @@ def evaluate(
     graph: str = "episode",
     baseline: str | None = None,
     per_episode: str | os.PathLike | None = None,
+    invalid_moves: str = "refuse",
 ) -> EvalResult:
     """Score predictions (or a baseline) on a split.
 
@@ -307,6 +317,11 @@ def evaluate(
     per_episode : path, optional
         Write one record per instruction there (a JSON array, or JSON Lines for ``.jsonl``),
         atomically, once everything is scored.
+    invalid_moves : {"refuse", "fail", "count"}
+        What a move along a deleted edge does to the scores: refused, the trajectory scored
+        as if the agent had stopped where the move began (default); the same stop and every
+        rate zero; or only counted, the move charged its detour (see
+        :mod:`pp_r2r.core.scoring`).
 
     Returns
     -------
@@ -331,6 +346,8 @@ def evaluate(
         raise ValueError("give either results or a baseline")
     if baseline is not None and baseline not in BASELINES:
         raise ValueError(f"baseline must be one of {BASELINES}, not {baseline!r}")
+    if invalid_moves not in INVALID_MOVES:
+        raise ValueError(f"invalid_moves must be one of {INVALID_MOVES}, not {invalid_moves!r}")
     sp = _open_split(dataset, split)
     episodes = _episodes(sp)
     known = {iid: ep for ep in episodes for iid in ep.instr_ids}
@@ -338,10 +355,10 @@ def evaluate(
         raise EvalError(f"{sp.path}: split {sp.name} has no instructions to score")
     source, found = (None, {}) if results is None else _read_predictions(results, known, sp)
     tables = _tables(sp, episodes, connectivity)
-    records = _score(episodes, tables, found, source, baseline, graph)
+    records = _score(episodes, tables, found, source, baseline, graph, invalid_moves)
     summary = {"split": sp.name, "file": str(sp.path), "dataset": str(dataset),
                "results": source, "baseline": baseline, "graph": graph,
-               **summarize(records, num_paths=len(episodes))}
+               **summarize(records, invalid_moves=invalid_moves, num_paths=len(episodes))}
     written = None if per_episode is None else _write_records(per_episode, records)
     return EvalResult(summary, records, written)
 

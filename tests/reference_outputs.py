@@ -169,8 +169,7 @@ def normalise(rel: str, data: bytes) -> bytes:
 
     * ``manifest.json``: ``generator`` (the builder's versions: a new release records a new
       version), and the fields later issues add: ``inputs.annotations[].release``.
-    * eval summaries: ``invalid_moves.policy`` (the option that chooses the rule, added with
-      the refusal of deleted-edge moves).
+    * eval: see :func:`_normalise_eval`.
     * ``stats`` outputs: what issue 17 changed, see :func:`normalise_stats`.
     """
     if rel.endswith("manifest.json"):
@@ -179,11 +178,8 @@ def normalise(rel: str, data: bytes) -> bytes:
         for a in m.get("inputs", {}).get("annotations", []):
             a.pop("release", None)
         return json.dumps(m, sort_keys=True).encode()
-    if rel.startswith("stdout/eval-") and not rel.endswith("table"):
-        s = json.loads(data)
-        if isinstance(s.get("invalid_moves"), dict):
-            s["invalid_moves"].pop("policy", None)
-        return json.dumps(s, sort_keys=True).encode()
+    if rel.startswith(("stdout/eval-", "eval/")):
+        return _normalise_eval(rel, data)
     if rel.startswith("stdout/stats-"):
         return normalise_stats(data)
     return data
@@ -284,6 +280,41 @@ def normalise_stats(data: bytes) -> bytes:
     if data.startswith(b"% pp-r2r stats"):
         return _stats_latex(data)
     return _stats_markdown(data)
+
+
+# --- eval -----------------------------------------------------------------------------------
+
+
+def _normalise_eval(rel: str, data: bytes) -> bytes:
+    """An eval output (JSON summary or Markdown table on stdout, ``--per-episode`` records)
+    brought back to the form of 0959174: what later issues added is removed and what they
+    reworded is put back, so that an output of 0959174 comes out byte for byte as it went in
+    (and its recorded SHA-256 stays valid) and a newer one comes out the same when only those
+    changes were made.
+
+    * issue 14 item 3, the refusal of moves along a deleted edge (``--invalid-moves``): the
+      summary's ``invalid_moves.policy`` (the rule chosen) and ``invalid_moves.refused``,
+      ``deleted_edge_trajectories`` and ``groups[].refused_moves`` (counts); each record's
+      ``refused_moves``. With ``--invalid-moves count`` (the cases along the original paths)
+      or no move along a deleted edge (the baselines) nothing else changes.
+    """
+    if rel.endswith("table"):
+        return data
+    if rel.startswith("eval/"):  # JSON Lines, one record a line, as evaluate writes them
+        import orjson
+
+        records = [orjson.loads(line) for line in data.splitlines()]
+        for r in records:
+            r.pop("refused_moves", None)
+        return b"".join(orjson.dumps(r) + b"\n" for r in records)
+    s = json.loads(data)
+    if isinstance(s.get("invalid_moves"), dict):
+        s["invalid_moves"].pop("policy", None)
+        s["invalid_moves"].pop("refused", None)
+    s.pop("deleted_edge_trajectories", None)
+    for g in s.get("groups", []):
+        g.pop("refused_moves", None)
+    return json.dumps(s, sort_keys=True).encode()
 
 
 def _env(code: Path | None) -> dict:

@@ -24,6 +24,9 @@ Path 1 = a-b-c-d (3 m).
 
 The shortest start-goal distance is 5 m with either deletion (a-e-f-g-c-d), 3 m on the full
 graph (a-b-c-d).
+
+``CASES`` holds the scores of ``--invalid-moves count`` (a move along a deleted edge charged its
+detour); ``REFUSED`` those that differ under ``refuse``, where such a move ends the trajectory.
 """
 
 from __future__ import annotations
@@ -208,6 +211,31 @@ CASES = {
                      deleted_edge_moves=0),  # DTW 0+1+2+3+4+5
     }),
 }
+# Under refuse (and fail) a move along a deleted edge ends the walk where it began: the
+# trajectory scores as the walk up to there.
+REFUSED = {
+    # a -> b refused at a: the stop's scores
+    "K1": {"original": dict(CASES["K1", "episode"][1]["stop"], num_invalid_moves=1,
+                            deleted_edge_moves=1, refused_moves=1)},
+    "K2-rejoin": {
+        "original": dict(CASES["K2-rejoin", "episode"][1]["stop"], num_invalid_moves=2,
+                         deleted_edge_moves=2, refused_moves=1),
+        # b -> c refused at b: P = a-e-f-b, 3 m. NE d'(b, d) = 4 (b-f-g-c-d); the oracle error
+        # 3 at f (f-g-c-d): neither is below 3 m. DTW: a, e matched exactly, f with f-b-f-g-c
+        # (0 + 1 + 0 + 1 + 2), the last b with d (4): 8 (b matched with b would leave it f, g,
+        # c, d: 10). Coverage: g, c, d are 1, 2, 3 m from P.
+        "second": dict(trajectory_length=3.0, nav_error=4.0, oracle_error=3.0, success=False,
+                       oracle_success=False, spl=0.0, spl_gt=0.0, ndtw=E(-8 / 24), sdtw=0.0,
+                       cls=cls_value((5 + E(-1 / 3) + E(-2 / 3) + E(-1)) / 8, 7, 3),
+                       num_invalid_moves=1, deleted_edge_moves=1, refused_moves=1),
+    },
+    "K2-replan": {
+        "original": dict(CASES["K2-replan", "episode"][1]["stop"], num_invalid_moves=2,
+                         deleted_edge_moves=2, refused_moves=1),
+        "second": dict(trajectory_length=3.0, nav_error=4.0, success=False, spl=0.0,
+                       num_invalid_moves=1, deleted_edge_moves=1, refused_moves=1),
+    },
+}
 RATES = {"SR": "success", "OSR": "oracle_success", "SPL": "spl", "SPL_gt": "spl_gt",
          "nDTW": "ndtw", "SDTW": "sdtw", "CLS": "cls"}
 
@@ -232,11 +260,25 @@ def split_of(tmp_path, *entries, name="PP_val_seen.json"):
     return write_json(tmp_path / name, list(entries))
 
 
-@pytest.mark.parametrize("case, graph", sorted(CASES))
-def test_hand_worked_values(conn, tmp_path, case, graph):
+def expected_scores(case, graph, policy):
     entry, expected = CASES[case, graph]
+    if policy == "count" or graph == "full":
+        return entry, {n: dict(x, refused_moves=0) for n, x in expected.items()}
+    out = {n: dict(x, refused_moves=0) for n, x in expected.items()}
+    out.update(REFUSED.get(case, {}))
+    if policy == "fail":  # every rate of a refused trajectory is zero
+        for x in out.values():
+            if x["refused_moves"]:
+                x.update({k: 0.0 for k in x if k in RATES.values()})
+    return entry, out
+
+
+@pytest.mark.parametrize("policy", ["refuse", "fail", "count"])
+@pytest.mark.parametrize("case, graph", sorted(CASES))
+def test_hand_worked_values(conn, tmp_path, case, graph, policy):
+    entry, expected = expected_scores(case, graph, policy)
     r = evaluate(split_of(tmp_path, entry), results=predictions(entry, expected),
-                 connectivity=conn, graph=graph)
+                 connectivity=conn, graph=graph, invalid_moves=policy)
     p = entry.get("perturbation")
     k = 0 if p is None else len(p.get("deleted_edges", [p.get("deleted_edge")]))
     for name, rec in zip(expected, r.episodes):
@@ -257,48 +299,85 @@ def test_hand_worked_values(conn, tmp_path, case, graph):
             scale = 1 if metric in ("TL", "NE") else 100
             assert s["metrics"][metric] == pytest.approx(scale * mean(field), abs=1e-10), metric
     invalid = sum(x["num_invalid_moves"] for x in expected.values())
+    refused = sum(x["refused_moves"] for x in expected.values())
     assert s["invalid_moves"] == {
         "total": invalid, "episodes": sum(x["num_invalid_moves"] > 0 for x in expected.values()),
-        "deleted_edge": invalid, "not_neighbour": 0}
+        "deleted_edge": invalid, "not_neighbour": 0, "refused": refused, "policy": policy}
     assert s["deleted_edge_moves"] == sum(x["deleted_edge_moves"] for x in expected.values())
+    assert s["deleted_edge_trajectories"] == sum(
+        x["deleted_edge_moves"] > 0 for x in expected.values())
     if k >= 2:
         (group,) = s["groups"]
         assert (group["deletions"], group["detours"], group["num_episodes"]) == (
             k, len(entry["perturbation"]["detours"]), len(expected))
         assert group["metrics"] == s["metrics"]
         assert group["invalid_moves"] == s["invalid_moves"]["total"]
+        assert group["refused_moves"] == refused
         assert group["deleted_edge_moves"] == s["deleted_edge_moves"]
     else:
         assert "groups" not in s and len(render_table(s).splitlines()) == 3
 
 
-@pytest.mark.parametrize("entry, vps, moves, tl", [
-    (ONE, ORIGINAL, [{"step": 1, "from": "a", "to": "b", "reason": "deleted_edge"}], 5.0),
+REFUSED_MOVE = {"refused": True}
+
+
+@pytest.mark.parametrize("entry, vps, moves, tl_count, tl_refused", [
+    (ONE, ORIGINAL, [{"step": 1, "from": "a", "to": "b", "reason": "deleted_edge"}], 5.0, 0.0),
+    # e -> b is charged d(e, b) = 2 (e-f-b) by every policy: it is no move along a deleted edge
     (ONE, ["a", "e", "e", "b"], [{"step": 3, "from": "e", "to": "b", "reason": "not_neighbour"}],
-     1 + 2.0),  # e -> b is charged d(e, b) = 2 (e-f-b)
+     1 + 2.0, 1 + 2.0),
     (REJOIN, ORIGINAL, [{"step": 1, "from": "a", "to": "b", "reason": "deleted_edge"},
-                        {"step": 2, "from": "b", "to": "c", "reason": "deleted_edge"}], 7.0),
+                        {"step": 2, "from": "b", "to": "c", "reason": "deleted_edge"}], 7.0, 0.0),
     (REJOIN, TRAJECTORIES["second"],
-     [{"step": 4, "from": "b", "to": "c", "reason": "deleted_edge"}], 7.0),
-    # 6 m along R to c, then c -> b (edge 1, reversed) and b -> c charged 3 m each, c -> d 1 m
+     [{"step": 4, "from": "b", "to": "c", "reason": "deleted_edge"}], 7.0, 3.0),
+    # 6 m along R to c, then c -> b (edge 1, reversed) and b -> c charged 3 m each, c -> d 1 m;
+    # refused at c after 6 m
     (REJOIN, ["a", "e", "f", "b", "f", "g", "c", "b", "c", "d"],
      [{"step": 7, "from": "c", "to": "b", "reason": "deleted_edge"},
-      {"step": 8, "from": "b", "to": "c", "reason": "deleted_edge"}], 13.0),
+      {"step": 8, "from": "b", "to": "c", "reason": "deleted_edge"}], 13.0, 6.0),
 ], ids=["K1-along", "K1-jump", "K2-both", "K2-second", "K2-back-and-forth"])
-def test_invalid_move_records(conn, tmp_path, entry, vps, moves, tl):
+@pytest.mark.parametrize("policy", ["refuse", "fail", "count"])
+def test_invalid_move_records(conn, tmp_path, entry, vps, moves, tl_count, tl_refused, policy):
     preds = [{"instr_id": f"{entry['path_id']}_{k}", "trajectory": steps(vps if k == 0 else
                                                                           entry["path"])}
              for k in range(len(entry["instructions"]))]
-    r = evaluate(split_of(tmp_path, entry), results=preds, connectivity=conn)
+    r = evaluate(split_of(tmp_path, entry), results=preds, connectivity=conn,
+                 invalid_moves=policy)
     rec = r.episodes[0]
-    assert rec["invalid_moves"] == moves and rec["num_invalid_moves"] == len(moves)
     along = sum(m["reason"] == "deleted_edge" for m in moves)
-    assert rec["deleted_edge_moves"] == along
+    refused = int(along > 0 and policy != "count")
+    if refused:  # the first move along a deleted edge is the one refused
+        first = next(i for i, m in enumerate(moves) if m["reason"] == "deleted_edge")
+        moves = [dict(m, **REFUSED_MOVE) if i == first else m for i, m in enumerate(moves)]
+    assert rec["invalid_moves"] == moves and rec["num_invalid_moves"] == len(moves)
+    assert rec["deleted_edge_moves"] == along and rec["refused_moves"] == refused
+    # steps and moves describe the trajectory submitted, whatever was scored of it
+    assert rec["steps"] == len(vps) - 1
+    assert rec["moves"] == sum(a != b for a, b in zip(vps, vps[1:]))
+    tl = tl_refused if policy != "count" else tl_count
     assert rec["trajectory_length"] == pytest.approx(tl, abs=1e-12)
+    if policy == "fail" and refused:
+        assert rec["success"] is False and rec["ndtw"] == rec["cls"] == rec["spl"] == 0.0
     assert r.summary["invalid_moves"] == {
         "total": len(moves), "episodes": 1, "deleted_edge": along,
-        "not_neighbour": len(moves) - along}
+        "not_neighbour": len(moves) - along, "refused": refused, "policy": policy}
     assert all(x["num_invalid_moves"] == 0 for x in r.episodes[1:])
+
+
+def test_a_refused_trajectory_scores_as_the_walk_up_to_the_refusal(conn, tmp_path):
+    """Whatever follows a refused move is not scored: a trajectory that walks the deleted edge
+    and then on to the goal scores what one that stops there scores (K = 1 and K = 2)."""
+    for entry, cut, before in ((ONE, ["a", "b", "c", "d"], ["a"]),
+                               (REJOIN, TRAJECTORIES["second"], ["a", "e", "f", "b"])):
+        preds = [{"instr_id": f"{entry['path_id']}_{k}", "trajectory": steps(t)}
+                 for k, t in enumerate([cut, before] + [entry["path"]] * 3)][
+            :len(entry["instructions"])]
+        r = evaluate(split_of(tmp_path, entry), results=preds, connectivity=conn)
+        a, b = r.episodes[0], r.episodes[1]
+        for key in ("trajectory_length", "nav_error", "oracle_error", "success", "spl", "spl_gt",
+                    "ndtw", "sdtw", "cls", "goal_reachable"):
+            assert a[key] == b[key], key
+        assert (a["refused_moves"], b["refused_moves"]) == (1, 0)
 
 
 @pytest.mark.parametrize("entry", [ONE, REJOIN], ids=["K1", "K2"])
@@ -407,7 +486,11 @@ def test_every_policy_of_a_house_build(house_inputs, tmp_path, deletions, policy
         assert walked == deletions
         assert rec["num_invalid_moves"] == rec["deleted_edge_moves"] == deletions
         assert {m["reason"] for m in rec["invalid_moves"]} == {"deleted_edge"}
-        assert rec["success"] and rec["nav_error"] == 0.0
+        # refused where the first deleted edge begins: never at the goal
+        assert rec["refused_moves"] == 1 and not rec["success"] and rec["nav_error"] > 0
+    counted = evaluate(d, "train", results=preds, connectivity=conn, invalid_moves="count")
+    for rec in counted.episodes:
+        assert rec["refused_moves"] == 0 and rec["success"] and rec["nav_error"] == 0.0
 
 
 def test_scoring_needs_no_files(conn):
@@ -425,11 +508,15 @@ def test_scoring_needs_no_files(conn):
     s = summarize(records)
     assert (s["num_episodes"], s["num_paths"], s["setting"]) == (4, 2, "per-based")
     assert s["invalid_moves"]["deleted_edge"] == 3 and s["deleted_edge_moves"] == 3
+    assert s["invalid_moves"]["refused"] == 2 and s["invalid_moves"]["policy"] == "refuse"
+    assert s["deleted_edge_trajectories"] == 2
     assert [(g["deletions"], g["num_episodes"]) for g in s["groups"]] == [(1, 2), (2, 2)]
     assert list(s["metrics"]) == list(METRICS)
-    assert s["metrics"]["SR"] == 50.0
+    assert s["metrics"]["SR"] == 0.0  # the originals are refused at the start, like the stops
     with pytest.raises(ValueError, match="no records"):
         summarize([])
+    with pytest.raises(ValueError, match="invalid_moves must be one of"):
+        Scorer(env.episode(ONE), invalid_moves="ignore")
 
 
 # ------------------------------------------------------------------------ malformed entries

@@ -33,16 +33,35 @@ def house(tmp_path):
     return conn, files
 
 
-@pytest.mark.parametrize("entry, names, row, groups", [
-    # TL (4 + 5 + 0) / 3 = 3; NE (1 + 0 + 5) / 3 = 2; SR 2 of 3
+def warning(n, total, moves, then):
+    return (f"Warning: {n} of {total} trajectories move along a deleted edge ({moves} moves): "
+            "they were made in an environment that does not block the episode's deleted "
+            "edges, so the agent never met the perturbation (see docs/agents/README.md for the "
+            f"agent codebases). {then}\n")
+
+
+REFUSE = ("The environment refused each such move: the trajectory is scored as if the agent "
+          "had stopped where the move began (--invalid-moves refuse).")
+FAIL = "Each of them scores zero (--invalid-moves fail)."
+COUNT = ("Their moves along deleted edges were only counted and charged the detour, so these "
+         "scores reward walking through a deleted edge (--invalid-moves count).")
+FULL = ("They were scored on the scan's whole graph (--graph full), where the deleted edges "
+        "are walkable.")
+
+
+@pytest.mark.parametrize("entry, names, row, groups, line", [
+    # refused: original scores as the stop. TL (4 + 0 + 0) / 3; NE (1 + 5 + 5) / 3; SR 1 of 3
     (ONE, ["detour", "original", "stop"],
-     "| val_seen | per-based | episode | 3 | 3.00 | 2.00 | 66.67 |", []),
-    # TL (7 + 7 + 5 + 7 + 0) / 5 = 5.2; NE 5 / 5 = 1; SR 4 of 5
+     "| val_seen | per-based | episode | 3 | 1.33 | 3.67 | 33.33 |", [],
+     "3 episodes scored, SR 33.33, SPL 33.33; 1 invalid moves in 1 episodes, 1 refused"),
+    # refused: original as the stop, second at b (TL 3, NE 4). TL (7 + 0 + 5 + 3 + 0) / 5 = 3;
+    # NE (0 + 5 + 0 + 4 + 5) / 5 = 2.8; SR 2 of 5; SPL (5/7 + 1) / 5 = 0.3428...
     (REJOIN, ["gt", "original", "short", "second", "stop"],
-     "| val_seen | per-based | episode | 5 | 5.20 | 1.00 | 80.00 |",
-     ["| val_seen | per-based, K 2, 2 detours | episode | 5 | 5.20 |"]),
+     "| val_seen | per-based | episode | 5 | 3.00 | 2.80 | 40.00 |",
+     ["| val_seen | per-based, K 2, 2 detours | episode | 5 | 3.00 |"],
+     "5 episodes scored, SR 40.00, SPL 34.29; 3 invalid moves in 2 episodes, 2 refused"),
 ], ids=["K1", "K2"])
-def test_table_and_json(house, entry, names, row, groups):
+def test_table_and_json(house, entry, names, row, groups, line):
     conn, files = house
     split, preds = files(entry, names)
     r = run("--dataset", split, "--results", preds, "--connectivity", conn)
@@ -53,16 +72,14 @@ def test_table_and_json(house, entry, names, row, groups):
     invalid = 1 if entry is ONE else 3
     assert lines[2].endswith(f"| {invalid} |")
     assert len(lines) == 3 + len(groups)
-    for line, start in zip(lines[3:], groups):
-        assert line.startswith(start) and line.endswith(f"| {invalid} |")
-    sr = "66.67" if entry is ONE else "80.00"
-    spl = "66.67" if entry is ONE else "62.86"  # (5/7 + 5/7 + 1 + 5/7 + 0) / 5 = 0.6285...
-    assert r.stderr == (
-        f"val_seen (per-based, episode graph): {len(names)} episodes scored, SR {sr}, "
-        f"SPL {spl}; {invalid} invalid moves in {1 if entry is ONE else 2} episodes\n")
+    for got, start in zip(lines[3:], groups):
+        assert got.startswith(start) and got.endswith(f"| {invalid} |")
+    n = 1 if entry is ONE else 2
+    assert r.stderr == (f"val_seen (per-based, episode graph): {line}\n"
+                        + warning(n, len(names), invalid, REFUSE))
     r = run("--dataset", split, "--results", preds, "--connectivity", conn, "--format", "json",
             "--graph", "full", "-q")
-    assert r.exit_code == 0 and r.stderr == ""
+    assert r.exit_code == 0 and r.stderr == warning(n, len(names), invalid, FULL)
     summary = orjson.loads(r.stdout)
     assert summary["graph"] == "full" and summary["num_episodes"] == len(names)
     assert list(summary["metrics"]) == sorted(METRICS)
@@ -71,6 +88,39 @@ def test_table_and_json(house, entry, names, row, groups):
         assert "groups" not in summary
     else:
         assert [g["detours"] for g in summary["groups"]] == [2]
+
+
+@pytest.mark.parametrize("policy, sr, spl, refused, then", [
+    ("refuse", 0.0, 0.0, 3, REFUSE),
+    ("fail", 0.0, 0.0, 3, FAIL),
+    ("count", 100.0, 100.0, 0, COUNT),
+])
+def test_invalid_moves_option(house, policy, sr, spl, refused, then):
+    """The original path of K = 1 (a-b-c-d, through the deleted a-b) for every instruction."""
+    conn, files = house
+    split, preds = files(ONE, ["original"] * 3)
+    r = run("--dataset", split, "--results", preds, "--connectivity", conn, "--format", "json",
+            "-q", "--invalid-moves", policy)
+    assert r.exit_code == 0 and r.stderr == warning(3, 3, 3, then)
+    s = orjson.loads(r.stdout)
+    assert (s["metrics"]["SR"], s["metrics"]["SPL"]) == (sr, spl)
+    assert s["invalid_moves"] == {"total": 3, "episodes": 3, "deleted_edge": 3,
+                                  "not_neighbour": 0, "refused": refused, "policy": policy}
+    assert s["deleted_edge_moves"] == s["deleted_edge_trajectories"] == 3
+    # refused at the start: TL 0 and NE d'(a, d) = 5 m, as the stop; fail zeroes nDTW too
+    assert s["metrics"]["TL"] == (5.0 if policy == "count" else 0.0)
+    assert s["metrics"]["NE"] == (0.0 if policy == "count" else 5.0)
+    assert (s["metrics"]["nDTW"] == 0.0) == (policy == "fail")
+    r = run("--dataset", split, "--results", preds, "--connectivity", conn, "-q",
+            "--invalid-moves", "skip")
+    assert r.exit_code == 2 and "Invalid value for '--invalid-moves'" in r.stderr
+
+
+def test_no_warning_without_a_deleted_edge_move(house):
+    conn, files = house
+    split, preds = files(ONE, ["detour", "stop", "detour"])
+    r = run("--dataset", split, "--results", preds, "--connectivity", conn, "-q")
+    assert r.exit_code == 0 and r.stderr == ""
 
 
 @pytest.mark.parametrize("entry", [ONE, REJOIN], ids=["K1", "K2"])
@@ -99,7 +149,7 @@ def test_strict(house, tmp_path):
     r = run("--dataset", split, "--results", preds, "--connectivity", conn, "--strict", "-q")
     assert r.exit_code == 1
     assert r.stdout.startswith("| split |")
-    assert r.stderr == (
+    assert r.stderr == warning(1, 3, 1, REFUSE) + (
         "Error: 1 invalid moves in 1 episodes (1 along deleted edges) - --strict allows none\n")
     ok = write_json(tmp_path / "ok.json", predictions(ONE, ["detour", "detour", "stop"]))
     assert run("--dataset", split, "--results", ok, "--connectivity", conn,
@@ -254,5 +304,5 @@ def test_help_lists_every_option():
     r = CliRunner().invoke(cli, ["eval", "--help"])
     assert r.exit_code == 0
     for option in ("--dataset", "--split", "--results", "--oracle", "--stop", "--connectivity",
-                   "--graph", "--format", "--per-episode", "--strict"):
+                   "--graph", "--format", "--per-episode", "--invalid-moves", "--strict"):
         assert option in r.stdout

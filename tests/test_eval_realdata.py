@@ -91,10 +91,11 @@ def test_ground_truth_paths_of_two_deletions_score_full_marks(real_data, real, t
 # The independent implementation: networkx and plain loops, sharing no code with pp_r2r.
 
 
-def independent_scores(G, entry, vps, cut):
+def independent_scores(G, entry, vps, cut, policy):
     H = G.copy()
     if cut:
         H.remove_edges_from(deleted_edges(entry))
+    blocked = {frozenset(e) for e in deleted_edges(entry)} if cut else set()
     rows = {}
 
     def d(a, b):
@@ -103,10 +104,13 @@ def independent_scores(G, entry, vps, cut):
         return rows[a][b]
 
     P = [v for i, v in enumerate(vps) if i == 0 or v != vps[i - 1]]
+    invalid = sum(not H.has_edge(a, b) for a, b in zip(P, P[1:]))
+    if policy == "refuse":  # the walk ends where its first move along a deleted edge begins
+        n = next((i for i in range(1, len(P)) if frozenset(P[i - 1:i + 1]) in blocked), len(P))
+        P = P[:n]
     R = entry["path"]
     goal = R[-1]
     tl = sum(H[a][b]["weight"] if H.has_edge(a, b) else d(a, b) for a, b in zip(P, P[1:]))
-    invalid = sum(not H.has_edge(a, b) for a, b in zip(P, P[1:]))
     ne = d(P[-1], goal)
     oe = min(d(p, goal) for p in P)
     sr = ne < 3.0
@@ -152,10 +156,12 @@ def make_trajectories(G, entry, rng):
     return [nx.dijkstra_path(G, start, goal), nx.dijkstra_path(H, start, goal), walk]
 
 
-@pytest.mark.parametrize("kind, graph", [(1, "episode"), (1, "full"), ("r2r", "episode"),
-                                         (2, "episode"), (2, "full")])
+@pytest.mark.parametrize("kind, graph, policy", [
+    (1, "episode", "refuse"), (1, "episode", "count"), (1, "full", "refuse"),
+    ("r2r", "episode", "refuse"), (2, "episode", "refuse"), (2, "episode", "count"),
+    (2, "full", "count")])
 def test_val_seen_against_an_independent_implementation(real_data, real, tmp_path, kind,
-                                                        graph):
+                                                        graph, policy):
     rng = random.Random(f"{kind}-{graph}")
     source = (real_data / "R2R" / "R2R_val_seen.json" if kind == "r2r"
               else real[kind] / "R2R_val_seen.json")
@@ -170,10 +176,13 @@ def test_val_seen_against_an_independent_implementation(real_data, real, tmp_pat
             vps = trajs[k % 3]
             preds.append({"instr_id": f"{entry['path_id']}_{k}",
                           "trajectory": [[v, rng.uniform(0, 6.28), 0.0] for v in vps]})
-            expected.append(independent_scores(G, entry, vps, graph == "episode"))
-    r = evaluate(split, results=preds, connectivity=real_data / "connectivity", graph=graph)
+            expected.append(independent_scores(G, entry, vps, graph == "episode", policy))
+    r = evaluate(split, results=preds, connectivity=real_data / "connectivity", graph=graph,
+                 invalid_moves=policy)
     assert len(r.episodes) == len(expected)
     assert sum(x["num_invalid_moves"] for x in expected) > 0  # jumps were exercised
+    if kind != "r2r" and graph == "episode" and policy == "refuse":  # and refusals
+        assert r.summary["invalid_moves"]["refused"] > 0
     for rec, exp in zip(r.episodes, expected):
         for key, value in exp.items():
             assert rec[key] == pytest.approx(value, abs=1e-9), (rec["instr_id"], key)
@@ -189,17 +198,20 @@ def test_val_seen_against_an_independent_implementation(real_data, real, tmp_pat
 
 @pytest.mark.parametrize("k", [1, 2])
 def test_the_original_path_walks_every_deleted_edge(real_data, real, tmp_path, k):
-    """Every move along one of the deleted edges is an invalid ``deleted_edge`` move, charged
-    its shortest-path distance in the scan graph without them (networkx, on a sample).
-    The deleted edges of a set do not depend on the policy: ``rejoin`` stands for all."""
+    """Every move along one of the deleted edges is an invalid ``deleted_edge`` move. Counted
+    (``--invalid-moves count``), each is charged its shortest-path distance in the scan graph
+    without them; refused (the default), the walk ends where the first one begins (networkx,
+    on a sample). The deleted edges of a set do not depend on the policy: ``rejoin`` stands
+    for all."""
     d = real[k]
     entries = orjson.loads((d / "R2R_val_seen.json").read_bytes())
     preds = write_json(tmp_path / "orig.json", along(entries, "original_path"))
     conn = real_data / "connectivity"
-    r = evaluate(d, "val_seen", preds, connectivity=conn)
+    r = evaluate(d, "val_seen", preds, connectivity=conn, invalid_moves="count")
+    refused = evaluate(d, "val_seen", preds, connectivity=conn)
     by_id = {e["path_id"]: e for e in entries}
     total = 0
-    for rec in r.episodes:
+    for rec, cut_short in zip(r.episodes, refused.episodes):
         e = by_id[rec["path_id"]]
         cut = {frozenset(x) for x in deleted_edges(e)}
         p = e["original_path"]
@@ -207,25 +219,76 @@ def test_the_original_path_walks_every_deleted_edge(real_data, real, tmp_path, k
                  for i, (a, b) in enumerate(zip(p, p[1:])) if frozenset((a, b)) in cut]
         assert len(moves) >= k  # every deleted edge is a step of the original path
         assert rec["invalid_moves"] == moves and rec["deleted_edge_moves"] == len(moves)
-        assert rec["success"] and rec["nav_error"] == 0.0
+        assert rec["success"] and rec["nav_error"] == 0.0 and rec["refused_moves"] == 0
+        assert cut_short["invalid_moves"] == [dict(moves[0], refused=True), *moves[1:]]
+        assert cut_short["refused_moves"] == 1
         total += len(moves)
-    s = r.summary
-    assert s["invalid_moves"] == {"total": total, "episodes": len(r.episodes),
-                                  "deleted_edge": total, "not_neighbour": 0}
-    assert s["deleted_edge_moves"] == total
+    for s, refused_moves in ((r.summary, 0), (refused.summary, len(r.episodes))):
+        assert s["invalid_moves"] == {
+            "total": total, "episodes": len(r.episodes), "deleted_edge": total,
+            "not_neighbour": 0, "refused": refused_moves,
+            "policy": "count" if refused_moves == 0 else "refuse"}
+        assert s["deleted_edge_moves"] == total
+        assert s["deleted_edge_trajectories"] == len(r.episodes)
     store = ConnectivityStore(conn)
+    counted = {x["path_id"]: x for x in r.episodes}
+    stopped = {x["path_id"]: x for x in refused.episodes}
     for e in random.Random(0).sample(entries, 60):
         H = store.graph(e["scan"]).copy()
         H.remove_edges_from(deleted_edges(e))
         p = e["original_path"]
         tl = sum(H[a][b]["weight"] if H.has_edge(a, b)
                  else nx.dijkstra_path_length(H, a, b, weight="weight") for a, b in zip(p, p[1:]))
-        rec = next(x for x in r.episodes if x["path_id"] == e["path_id"])
+        rec = counted[e["path_id"]]
         assert rec["trajectory_length"] == pytest.approx(tl, abs=1e-9)
         assert rec["shortest_distance"] == pytest.approx(
             nx.dijkstra_path_length(H, p[0], p[-1], weight="weight"), abs=1e-9)
         assert rec["reference_length"] == pytest.approx(e["distance"], abs=1e-6)
+        # refused: the walk up to the near end of the first deleted edge
+        t = next(i for i in range(len(p) - 1) if not H.has_edge(p[i], p[i + 1]))
+        rec = stopped[e["path_id"]]
+        assert rec["trajectory_length"] == pytest.approx(
+            sum(H[a][b]["weight"] for a, b in zip(p[:t], p[1:t + 1])), abs=1e-9)
+        ne = nx.dijkstra_path_length(H, p[t], p[-1], weight="weight")
+        assert rec["nav_error"] == pytest.approx(ne, abs=1e-9)
+        assert rec["success"] == (ne < 3.0)
     # on the full graph the same walk is valid, and still counted along the deleted edges
-    f = evaluate(d, "val_seen", preds, connectivity=conn, graph="full").summary
-    assert f["invalid_moves"]["total"] == 0 and f["deleted_edge_moves"] == total
-    assert f["metrics"]["SR"] == 100.0
+    for policy in ("refuse", "count"):
+        f = evaluate(d, "val_seen", preds, connectivity=conn, graph="full",
+                     invalid_moves=policy).summary
+        assert f["invalid_moves"]["total"] == f["invalid_moves"]["refused"] == 0
+        assert f["deleted_edge_moves"] == total and f["metrics"]["SR"] == 100.0
+
+
+def test_an_agent_that_walks_the_original_paths_of_val_unseen(real_data, real, tmp_path):
+    """The acceptance case of the refusal: trajectories along the original R2R paths of the
+    paper's val_unseen build scored SR 100 before; refused where the deleted edge begins they
+    score under 10 %, each refusal counted and warned about. ``--invalid-moves count`` gives
+    the numbers of before."""
+    from click.testing import CliRunner
+
+    from pp_r2r.cli import cli
+
+    entries = orjson.loads((real[1] / "R2R_val_unseen.json").read_bytes())
+    preds = write_json(tmp_path / "original.json", along(entries, "original_path"))
+    base = ["eval", "--dataset", str(real[1]), "--split", "val_unseen", "--connectivity",
+            str(real_data / "connectivity"), "--results", str(preds), "--format", "json", "-q"]
+
+    def run(*options):
+        result = CliRunner().invoke(cli, [*base, *options])
+        assert result.exit_code == 0, result.output
+        return orjson.loads(result.stdout), result.stderr
+
+    s, stderr = run()
+    assert s["num_episodes"] == 9036 and s["metrics"]["SR"] < 10.0
+    assert s["invalid_moves"]["refused"] == s["invalid_moves"]["total"] == 9036
+    assert s["invalid_moves"]["policy"] == "refuse"
+    assert stderr.startswith("Warning: 9036 of 9036 trajectories move along a deleted edge "
+                             "(9036 moves): ")
+    assert "scored as if the agent had stopped where the move began" in stderr
+    s, _ = run("--invalid-moves", "count")
+    m = s["metrics"]
+    assert (f"{m['SR']:.2f}", f"{m['SPL']:.2f}", s["invalid_moves"]["total"]) == (
+        "100.00", "89.56", 9036)
+    s, _ = run("--invalid-moves", "count", "--graph", "full")
+    assert (f"{s['metrics']['SPL']:.2f}", s["invalid_moves"]["total"]) == ("99.83", 0)

@@ -5,7 +5,48 @@ from __future__ import annotations
 import click
 
 from pp_r2r.cli._common import cli
+from pp_r2r.core.scoring import INVALID_MOVES
 from pp_r2r.errors import PPR2RError
+
+_AFTER_A_DELETED_EDGE = {
+    "refuse": "The environment refused each such move: the trajectory is scored as if the "
+              "agent had stopped where the move began (--invalid-moves refuse).",
+    "fail": "Each of them scores zero (--invalid-moves fail).",
+    "count": "Their moves along deleted edges were only counted and charged the detour, so "
+             "these scores reward walking through a deleted edge (--invalid-moves count).",
+    "full": "They were scored on the scan's whole graph (--graph full), where the deleted "
+            "edges are walkable.",
+}
+
+
+def deleted_edge_warning(summary: dict) -> str | None:
+    """The warning for trajectories that move along a deleted edge, or ``None``."""
+    n = summary["deleted_edge_trajectories"]
+    if not n:
+        return None
+    how = "full" if summary["graph"] == "full" else summary["invalid_moves"]["policy"]
+    return (
+        f"Warning: {n} of {summary['num_episodes']} trajectories move along a deleted edge "
+        f"({summary['deleted_edge_moves']} moves): they were made in an environment that does "
+        "not block the episode's deleted edges, so the agent never met the perturbation (see "
+        f"docs/agents/README.md for the agent codebases). {_AFTER_A_DELETED_EDGE[how]}"
+    )
+
+
+def _stderr_lines(s: dict, per_episode, quiet: bool) -> list[str]:
+    """The summary line and where the records went (unless ``quiet``), then the warning."""
+    out = []
+    if not quiet:
+        m, inv = s["metrics"], s["invalid_moves"]
+        out.append(
+            f"{s['split']} ({s['setting']}, {s['graph']} graph): {s['num_episodes']} episodes "
+            f"scored, SR {m['SR']:.2f}, SPL {m['SPL']:.2f}; {inv['total']} invalid moves in "
+            f"{inv['episodes']} episodes, {inv['refused']} refused"
+        )
+        if per_episode is not None:
+            out.append(f"Per-episode records: {per_episode}")
+    warning = deleted_edge_warning(s)
+    return out if warning is None else [*out, warning]
 
 
 @cli.command("eval")
@@ -51,10 +92,22 @@ from pp_r2r.errors import PPR2RError
     type=click.Path(dir_okay=False),
     help="Write one record per instruction to this file (JSON; JSON Lines for .jsonl).",
 )
+@click.option(
+    "--invalid-moves",
+    "invalid_moves",
+    type=click.Choice(INVALID_MOVES),
+    default=INVALID_MOVES[0],
+    show_default=True,
+    help="What a move along a deleted edge does: refuse it (the trajectory is scored as if the "
+    "agent had stopped where the move began), fail (the instruction scores zero) or count "
+    "(only counted, charged its detour, as evaluators that know nothing of deleted edges "
+    "score a jump).",
+)
 @click.option("--strict", is_flag=True, help="Exit with status 1 if there are invalid moves.")
 @click.option("-q", "--quiet", is_flag=True, help="No summary on stderr.")
 def eval_command(
-    dataset, split, results, oracle, stop, connectivity, graph, fmt, per_episode, strict, quiet
+    dataset, split, results, oracle, stop, connectivity, graph, fmt, per_episode, invalid_moves,
+    strict, quiet
 ):
     """Score predicted trajectories on an R2R or PP-R2R split.
 
@@ -102,6 +155,7 @@ def eval_command(
             graph=graph,
             baseline="oracle" if oracle else "stop" if stop else None,
             per_episode=per_episode,
+            invalid_moves=invalid_moves,
         )
     except PPR2RError as err:
         raise click.ClickException(str(err)) from err
@@ -111,16 +165,8 @@ def eval_command(
     else:
         click.echo(render_table(s))
     inv = s["invalid_moves"]
-    if not quiet:
-        m = s["metrics"]
-        click.echo(
-            f"{s['split']} ({s['setting']}, {s['graph']} graph): {s['num_episodes']} episodes "
-            f"scored, SR {m['SR']:.2f}, SPL {m['SPL']:.2f}; {inv['total']} invalid moves in "
-            f"{inv['episodes']} episodes",
-            err=True,
-        )
-        if result.per_episode is not None:
-            click.echo(f"Per-episode records: {result.per_episode}", err=True)
+    for line in _stderr_lines(s, result.per_episode, quiet):
+        click.echo(line, err=True)
     if strict and inv["total"]:
         raise click.ClickException(
             f"{inv['total']} invalid moves in {inv['episodes']} episodes "

@@ -22,10 +22,28 @@ Pinned choices
   in place is not moving); TL, nDTW and CLS are computed on it.
 * **Invalid moves.** A step to a viewpoint that is neither the current one nor a navigable
   neighbour in the scoring graph is an *invalid move*, reason ``deleted_edge`` (a move along
-  any of the episode's deleted edges) or ``not_neighbour``. It is scored as the Matterport3D
-  evaluator scores any step, as a jump charged its shortest-path distance, and counted per
-  episode and in the summary. Under ``graph="full"`` a move along a deleted edge is valid, and
-  is still counted as a ``deleted_edge_move``.
+  any of the episode's deleted edges) or ``not_neighbour``; each is listed in its record and
+  counted per instruction and in the summary, whatever the policy. What it does to the
+  scores is the policy's (:data:`INVALID_MOVES`):
+
+  - ``refuse`` (the default): the environment refuses a move along a deleted edge, as a
+    simulator that hides the edge would. The trajectory is scored as if the agent had stopped
+    where the refused move began: every metric (TL, NE, SR, OSR, SPL, SPL_gt, nDTW, SDTW, CLS)
+    is taken on the walk up to that viewpoint, and what the trajectory does after it is not
+    scored (its moves are still listed). The refusal is counted (``refused_moves``, one at
+    most per trajectory) and marked ``"refused": true`` on the move.
+  - ``fail``: the same stop, and the instruction scores zero on every rate (SR, OSR, SPL,
+    SPL_gt, nDTW, SDTW, CLS); TL and NE are those of the walk up to the stop.
+  - ``count``: the move is scored as the Matterport3D evaluator scores any step, as a jump
+    charged its shortest-path distance on the episode's graph (the detour), and only counted.
+
+  A ``not_neighbour`` move (a jump to a viewpoint that is no neighbour at all) is scored as
+  under ``count`` by every policy: it is a gap in the record of a walk (a trajectory that
+  lists some of the viewpoints walked), not evidence of a walk through a deleted edge, and
+  the distance it is charged is measured on the episode's graph, without the deleted edges,
+  so it can gain nothing by them. ``--strict`` fails either kind. Under ``graph="full"`` no
+  edge is deleted: a move along a deleted edge is valid, never refused, and still counted as
+  a ``deleted_edge_move``.
 * **Several deletions.** Records of an entry with ``K >= 2`` deleted edges carry ``deletions``
   (``K``) and ``detours`` (the number of detours of the ground truth: fewer than ``K`` where a
   detour passes beyond a later deleted step, one for ``replan``); where there are such records
@@ -57,14 +75,16 @@ The house of the tests without its edge ``a-b``; the reference is ``a-e-f-b``::
 ...                            ("f", "b", 1.0)])
 >>> ep = NavEpisode(ScanTables(G), {"scan": "house", "path_id": 7, "path": ["a", "e", "f", "b"],
 ...                                 "perturbation": {"deleted_edge": ["a", "b"]}})
->>> scorer = Scorer(ep)
+>>> scorer = Scorer(ep)  # invalid_moves="refuse"
 >>> walked = scorer.record("7_0", [["a", 0, 0], ["e", 0, 0], ["f", 0, 0], ["b", 0, 0]])
->>> jumped = scorer.record("7_1", [["a", 0, 0], ["b", 0, 0]])  # along the deleted edge
->>> walked["spl"], jumped["trajectory_length"], jumped["invalid_moves"][0]["reason"]
-(1.0, 3.0, 'deleted_edge')
->>> s = summarize([walked, jumped])
->>> s["metrics"]["SR"], s["invalid_moves"]["total"], s["num_paths"]
-(100.0, 1, 1)
+>>> cut = scorer.record("7_1", [["a", 0, 0], ["b", 0, 0]])  # along the deleted edge
+>>> walked["spl"], cut["refused_moves"], cut["trajectory_length"], cut["nav_error"]
+(1.0, 1, 0.0, 3.0)
+>>> Scorer(ep, invalid_moves="count").score([["a", 0, 0], ["b", 0, 0]])["trajectory_length"]
+3.0
+>>> s = summarize([walked, cut])
+>>> s["metrics"]["SR"], s["invalid_moves"]["refused"], s["num_paths"]
+(50.0, 1, 1)
 """
 
 from __future__ import annotations
@@ -78,13 +98,17 @@ from pp_r2r.core import metrics
 from pp_r2r.core.navigation import NavEpisode
 from pp_r2r.errors import EvalError
 
-__all__ = ["METRICS", "UNITS", "PER_FREE", "PER_BASED", "Scorer", "summarize", "metric_means"]
+__all__ = ["METRICS", "UNITS", "PER_FREE", "PER_BASED", "INVALID_MOVES", "Scorer", "summarize",
+           "metric_means"]
 
 METRICS = ("TL", "NE", "SR", "OSR", "SPL", "SPL_gt", "nDTW", "SDTW", "CLS")
 """Summary metrics, in reporting order."""
 UNITS = {m: ("m" if m in ("TL", "NE") else "%") for m in METRICS}
 PER_FREE = "per-free"
 PER_BASED = "per-based"
+INVALID_MOVES = ("refuse", "fail", "count")
+"""What a move along a deleted edge does to the scores (see the module's Pinned choices); the
+first is the default."""
 
 _RATES = {
     "SR": "success",
@@ -108,9 +132,15 @@ class Scorer:
     detours : int
         The number of detours of the entry's ground truth (``len(cuts.detours)``), recorded
         with ``deletions`` for an entry with several deleted edges.
+    invalid_moves : {"refuse", "fail", "count"}
+        What a move along a deleted edge does (see the module's Pinned choices).
     """
 
-    def __init__(self, ep: NavEpisode, detours: int = 1):
+    def __init__(self, ep: NavEpisode, detours: int = 1, invalid_moves: str = "refuse"):
+        if invalid_moves not in INVALID_MOVES:
+            raise ValueError(f"invalid_moves must be one of {INVALID_MOVES}, not "
+                             f"{invalid_moves!r}")
+        self.policy = invalid_moves
         self.ep = ep
         T = self.T = ep.tables
         self.dist = ep.distances
@@ -142,14 +172,17 @@ class Scorer:
         that is not one of the scan's, or a trajectory that does not begin at the start.
         """
         P, arrive = self._path(trajectory, where)
-        invalid, deleted_moves = self._moves(P, arrive)
-        out = self._path_scores(P)
+        invalid, deleted_moves, stop = self._moves(P, arrive)
+        out = self._path_scores(P[:stop])
+        if stop < len(P) and self.policy == "fail":
+            out.update(dict.fromkeys(_RATES.values(), 0.0), success=False, oracle_success=False)
         out.update({
             "steps": len(trajectory) - 1,
             "moves": len(P) - 1,
             "invalid_moves": invalid,
             "num_invalid_moves": len(invalid),
             "deleted_edge_moves": deleted_moves,
+            "refused_moves": int(stop < len(P)),
         })
         return out
 
@@ -177,20 +210,23 @@ class Scorer:
             )
         return P, arrive
 
-    def _moves(self, P: list[int], arrive: list[int]) -> tuple[list[dict], int]:
-        """The invalid moves of ``P`` (records) and its number of moves along deleted edges."""
+    def _moves(self, P: list[int], arrive: list[int]) -> tuple[list[dict], int, int]:
+        """``(invalid moves, moves along deleted edges, stop)`` of the walk ``P``: the records
+        of its invalid moves, and the length of the part of ``P`` that is scored (all of it,
+        unless the policy refuses a move: then up to the viewpoint the move left)."""
         T, has_edge = self.T, self.dist.has_edge
-        invalid, deleted_moves = [], 0
+        invalid, deleted_moves, stop = [], 0, len(P)
         for n in range(1, len(P)):
             a, b = P[n - 1], P[n]
             along_deleted = frozenset((a, b)) in self.deleted
             deleted_moves += along_deleted
             if not has_edge(a, b):
-                invalid.append({
-                    "step": arrive[n], "from": T.nodes[a], "to": T.nodes[b],
-                    "reason": "deleted_edge" if along_deleted else "not_neighbour",
-                })
-        return invalid, deleted_moves
+                move = {"step": arrive[n], "from": T.nodes[a], "to": T.nodes[b],
+                        "reason": "deleted_edge" if along_deleted else "not_neighbour"}
+                if along_deleted and self.policy != "count" and stop == len(P):
+                    move["refused"], stop = True, n
+                invalid.append(move)
+        return invalid, deleted_moves, stop
 
     def _euclid(self, a, b) -> float:
         return float(np.linalg.norm(self.T.positions[a] - self.T.positions[b]))
@@ -271,19 +307,24 @@ def _groups(records: Sequence[dict]) -> list[dict]:
             "num_episodes": len(rs),
             "metrics": metric_means(rs),
             "invalid_moves": sum(r["num_invalid_moves"] for r in rs),
+            "refused_moves": sum(r["refused_moves"] for r in rs),
             "deleted_edge_moves": sum(r["deleted_edge_moves"] for r in rs),
         }
         for (k, d), rs in sorted(by.items())
     ]
 
 
-def summarize(records: Sequence[dict], *, num_paths: int | None = None) -> dict:
+def summarize(records: Sequence[dict], *, invalid_moves: str = "refuse",
+              num_paths: int | None = None) -> dict:
     """The summary of scored records (:meth:`Scorer.record`), at least one.
 
     Parameters
     ----------
     records : sequence of dict
         One record per instruction.
+    invalid_moves : {"refuse", "fail", "count"}
+        The policy the records were scored under (the :class:`Scorer`'s), recorded as
+        ``invalid_moves.policy``.
     num_paths : int, optional
         The number of entries scored; default the number of distinct ``path_id``.
 
@@ -318,8 +359,11 @@ def summarize(records: Sequence[dict], *, num_paths: int | None = None) -> dict:
             "total": sum(r["num_invalid_moves"] for r in records),
             "episodes": sum(r["num_invalid_moves"] > 0 for r in records),
             **reasons,
+            "refused": sum(r["refused_moves"] for r in records),
+            "policy": invalid_moves,
         },
         "deleted_edge_moves": sum(r["deleted_edge_moves"] for r in records),
+        "deleted_edge_trajectories": sum(r["deleted_edge_moves"] > 0 for r in records),
         "unreachable_goal": sum(not r["goal_reachable"] for r in records),
     }
     if any("deletions" in r for r in records):
