@@ -264,7 +264,7 @@ def _score(episodes, tables, found, source, baseline, graph, policy) -> list[dic
         _check_deleted_edges(T, e)
         nav = NavEpisode(T, e.entry, graph)
         _check_walk(nav, e, T.scan)
-        scorer = Scorer(nav, 1 if e.cuts is None else len(e.cuts.detours), policy)
+        scorer = Scorer(nav, e.cuts, policy)
         for iid in e.instr_ids:
             if baseline == "oracle":
                 traj, where = nav.trajectory(nav.reference), f"oracle ({iid})"

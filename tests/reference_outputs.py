@@ -297,6 +297,10 @@ def _normalise_eval(rel: str, data: bytes) -> bytes:
       ``deleted_edge_trajectories`` and ``groups[].refused_moves`` (counts); each record's
       ``refused_moves``. With ``--invalid-moves count`` (the cases along the original paths)
       or no move along a deleted edge (the baselines) nothing else changes.
+    * issue 17 point 9, the numbering of an invalid move: its record says ``trajectory_step``
+      ``k`` (the move from ``trajectory[k]`` to ``trajectory[k + 1]``, numbered as
+      ``perturbation.step`` numbers path steps) and ``path_step`` (the deleted step it walks)
+      where it said ``step`` ``k + 1`` (the trajectory index it arrived at): put back.
     """
     if rel.endswith("table"):
         return data
@@ -306,6 +310,7 @@ def _normalise_eval(rel: str, data: bytes) -> bytes:
         records = [orjson.loads(line) for line in data.splitlines()]
         for r in records:
             r.pop("refused_moves", None)
+            r["invalid_moves"] = [_old_move(m) for m in r["invalid_moves"]]
         return b"".join(orjson.dumps(r) + b"\n" for r in records)
     s = json.loads(data)
     if isinstance(s.get("invalid_moves"), dict):
@@ -315,6 +320,14 @@ def _normalise_eval(rel: str, data: bytes) -> bytes:
     for g in s.get("groups", []):
         g.pop("refused_moves", None)
     return json.dumps(s, sort_keys=True).encode()
+
+
+def _old_move(move: dict) -> dict:
+    """An invalid move's record as 0959174 wrote it (see :func:`_normalise_eval`)."""
+    if "trajectory_step" not in move:
+        return move
+    rest = {k: v for k, v in move.items() if k not in ("trajectory_step", "path_step")}
+    return {"step": move["trajectory_step"] + 1, **rest}
 
 
 def _env(code: Path | None) -> dict:

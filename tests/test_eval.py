@@ -38,6 +38,7 @@ import pytest
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan
 from pp_r2r.build import build_dataset
+from pp_r2r.core.entry import cuts_of
 from pp_r2r.core.scoring import METRICS, Scorer, summarize
 from pp_r2r.evaluate import evaluate, render_table
 from pp_r2r.io.annotations import parse_annotation_arg
@@ -321,20 +322,23 @@ def test_hand_worked_values(conn, tmp_path, case, graph, policy):
 REFUSED_MOVE = {"refused": True}
 
 
+def move(trajectory_step, path_step, a, b, reason="deleted_edge"):
+    """An invalid move's record: from ``trajectory[trajectory_step]`` (``a``) to the next
+    (``b``), along the deleted step ``path_step`` of the original path."""
+    return {"trajectory_step": trajectory_step, "path_step": path_step, "from": a, "to": b,
+            "reason": reason}
+
+
 @pytest.mark.parametrize("entry, vps, moves, tl_count, tl_refused", [
-    (ONE, ORIGINAL, [{"step": 1, "from": "a", "to": "b", "reason": "deleted_edge"}], 5.0, 0.0),
+    (ONE, ORIGINAL, [move(0, 0, "a", "b")], 5.0, 0.0),
     # e -> b is charged d(e, b) = 2 (e-f-b) by every policy: it is no move along a deleted edge
-    (ONE, ["a", "e", "e", "b"], [{"step": 3, "from": "e", "to": "b", "reason": "not_neighbour"}],
-     1 + 2.0, 1 + 2.0),
-    (REJOIN, ORIGINAL, [{"step": 1, "from": "a", "to": "b", "reason": "deleted_edge"},
-                        {"step": 2, "from": "b", "to": "c", "reason": "deleted_edge"}], 7.0, 0.0),
-    (REJOIN, TRAJECTORIES["second"],
-     [{"step": 4, "from": "b", "to": "c", "reason": "deleted_edge"}], 7.0, 3.0),
+    (ONE, ["a", "e", "e", "b"], [move(2, None, "e", "b", "not_neighbour")], 1 + 2.0, 1 + 2.0),
+    (REJOIN, ORIGINAL, [move(0, 0, "a", "b"), move(1, 1, "b", "c")], 7.0, 0.0),
+    (REJOIN, TRAJECTORIES["second"], [move(3, 1, "b", "c")], 7.0, 3.0),
     # 6 m along R to c, then c -> b (edge 1, reversed) and b -> c charged 3 m each, c -> d 1 m;
     # refused at c after 6 m
     (REJOIN, ["a", "e", "f", "b", "f", "g", "c", "b", "c", "d"],
-     [{"step": 7, "from": "c", "to": "b", "reason": "deleted_edge"},
-      {"step": 8, "from": "b", "to": "c", "reason": "deleted_edge"}], 13.0, 6.0),
+     [move(6, 1, "c", "b"), move(7, 1, "b", "c")], 13.0, 6.0),
 ], ids=["K1-along", "K1-jump", "K2-both", "K2-second", "K2-back-and-forth"])
 @pytest.mark.parametrize("policy", ["refuse", "fail", "count"])
 def test_invalid_move_records(conn, tmp_path, entry, vps, moves, tl_count, tl_refused, policy):
@@ -502,7 +506,7 @@ def test_scoring_needs_no_files(conn):
     env = NavEnv(ConnectivityStore(conn))
     records = []
     for entry in (ONE, REJOIN):
-        scorer = Scorer(env.episode(entry), len(entry["perturbation"].get("detours", [0])))
+        scorer = Scorer(env.episode(entry), cuts_of(entry["perturbation"]))
         records += [scorer.record(f"{entry['path_id']}_{k}", steps(TRAJECTORIES[n]))
                     for k, n in enumerate(["original", "stop"])]
     s = summarize(records)
@@ -510,6 +514,9 @@ def test_scoring_needs_no_files(conn):
     assert s["invalid_moves"]["deleted_edge"] == 3 and s["deleted_edge_moves"] == 3
     assert s["invalid_moves"]["refused"] == 2 and s["invalid_moves"]["policy"] == "refuse"
     assert s["deleted_edge_trajectories"] == 2
+    assert [m["path_step"] for m in records[2]["invalid_moves"]] == [0, 1]  # REJOIN's steps
+    bare = Scorer(env.episode(dict(ONE, perturbation={"deleted_edge": ["a", "b"]})))
+    assert bare.score(steps(ORIGINAL))["invalid_moves"][0]["path_step"] is None
     assert [(g["deletions"], g["num_episodes"]) for g in s["groups"]] == [(1, 2), (2, 2)]
     assert list(s["metrics"]) == list(METRICS)
     assert s["metrics"]["SR"] == 0.0  # the originals are refused at the start, like the stops

@@ -213,11 +213,16 @@ def test_the_original_path_walks_every_deleted_edge(real_data, real, tmp_path, k
     total = 0
     for rec, cut_short in zip(r.episodes, refused.episodes):
         e = by_id[rec["path_id"]]
-        cut = {frozenset(x) for x in deleted_edges(e)}
+        pert = e["perturbation"]
+        step_of = {frozenset(x): t for x, t in zip(deleted_edges(e), pert.get("steps",
+                                                                          [pert.get("step")]))}
         p = e["original_path"]
-        moves = [{"step": i + 1, "from": a, "to": b, "reason": "deleted_edge"}
-                 for i, (a, b) in enumerate(zip(p, p[1:])) if frozenset((a, b)) in cut]
+        moves = [{"trajectory_step": i, "path_step": step_of[frozenset((a, b))], "from": a,
+                  "to": b, "reason": "deleted_edge"}
+                 for i, (a, b) in enumerate(zip(p, p[1:])) if frozenset((a, b)) in step_of]
         assert len(moves) >= k  # every deleted edge is a step of the original path
+        # walking the original path, the deleted step t is the trajectory's step t
+        assert set(step_of.values()) <= {m["trajectory_step"] for m in moves}
         assert rec["invalid_moves"] == moves and rec["deleted_edge_moves"] == len(moves)
         assert rec["success"] and rec["nav_error"] == 0.0 and rec["refused_moves"] == 0
         assert cut_short["invalid_moves"] == [dict(moves[0], refused=True), *moves[1:]]

@@ -23,7 +23,13 @@ Pinned choices
 * **Invalid moves.** A step to a viewpoint that is neither the current one nor a navigable
   neighbour in the scoring graph is an *invalid move*, reason ``deleted_edge`` (a move along
   any of the episode's deleted edges) or ``not_neighbour``; each is listed in its record and
-  counted per instruction and in the summary, whatever the policy. What it does to the
+  counted per instruction and in the summary, whatever the policy. Steps are numbered as
+  ``perturbation.step`` numbers them, from 0, a step being the move from one viewpoint to
+  the next: a move's ``trajectory_step`` ``k`` goes from ``trajectory[k]`` to
+  ``trajectory[k + 1]``, and its ``path_step`` is the deleted step ``t`` of
+  ``original_path`` whose edge it walks (``null`` for a ``not_neighbour`` move). An agent
+  that follows ``original_path`` without turning in place walks the deleted edge at
+  ``trajectory_step == path_step``. What it does to the
   scores is the policy's (:data:`INVALID_MOVES`):
 
   - ``refuse`` (the default): the environment refuses a move along a deleted edge, as a
@@ -95,6 +101,7 @@ from typing import Sequence
 import numpy as np
 
 from pp_r2r.core import metrics
+from pp_r2r.core.entry import Cuts
 from pp_r2r.core.navigation import NavEpisode
 from pp_r2r.errors import EvalError
 
@@ -129,14 +136,17 @@ class Scorer:
     ----------
     ep : NavEpisode
         The episode (its graph is the scoring graph: see the module's Scoring).
-    detours : int
-        The number of detours of the entry's ground truth (``len(cuts.detours)``), recorded
-        with ``deletions`` for an entry with several deleted edges.
+    cuts : Cuts, optional
+        The entry's perturbation (:func:`pp_r2r.core.entry.cuts_of`): the records of its moves
+        along a deleted edge name the deleted step (``path_step``), and those of an entry
+        with several deleted edges its number of detours. Without it (an entry that names
+        only its deleted edges), ``path_step`` is ``None`` and one detour is assumed.
     invalid_moves : {"refuse", "fail", "count"}
         What a move along a deleted edge does (see the module's Pinned choices).
     """
 
-    def __init__(self, ep: NavEpisode, detours: int = 1, invalid_moves: str = "refuse"):
+    def __init__(self, ep: NavEpisode, cuts: Cuts | None = None,
+                 invalid_moves: str = "refuse"):
         if invalid_moves not in INVALID_MOVES:
             raise ValueError(f"invalid_moves must be one of {INVALID_MOVES}, not "
                              f"{invalid_moves!r}")
@@ -153,7 +163,10 @@ class Scorer:
         self.deleted = frozenset(
             frozenset((T.index[u], T.index[v])) for u, v in ep.original_deleted_edges
         )
-        self.group = (len(ep.original_deleted_edges), detours)
+        self.group = (len(ep.original_deleted_edges), 1 if cuts is None else len(cuts.detours))
+        self.path_steps = {} if cuts is None else {
+            frozenset((T.index[u], T.index[v])): t for (u, v), t in zip(cuts.deleted_edges,
+                                                                         cuts.steps)}
 
     def record(self, instr_id: str, trajectory: Sequence, where: str = "<trajectory>") -> dict:
         """The record of one instruction: its ids and setting, then :meth:`score`'s fields."""
@@ -221,7 +234,9 @@ class Scorer:
             along_deleted = frozenset((a, b)) in self.deleted
             deleted_moves += along_deleted
             if not has_edge(a, b):
-                move = {"step": arrive[n], "from": T.nodes[a], "to": T.nodes[b],
+                move = {"trajectory_step": arrive[n] - 1,
+                        "path_step": self.path_steps.get(frozenset((a, b))),
+                        "from": T.nodes[a], "to": T.nodes[b],
                         "reason": "deleted_edge" if along_deleted else "not_neighbour"}
                 if along_deleted and self.policy != "count" and stop == len(P):
                     move["refused"], stop = True, n
