@@ -57,6 +57,7 @@ __all__ = [
     "PER_BASED",
     "EvalResult",
     "evaluate",
+    "graph_label",
     "render_table",
 ]
 
@@ -363,6 +364,19 @@ def evaluate(
     return EvalResult(summary, records, written)
 
 
+def graph_label(summary: dict) -> str:
+    """The graph a summary's instructions were scored on, in words for people: ``episode``
+    (per-based, without the deleted edges) or ``full`` (``--graph full``, or a per-free split,
+    whose episodes delete nothing), whatever the option was.
+
+    >>> graph_label({"graph": "episode", "setting": "per-free"})
+    'full'
+    """
+    if summary["graph"] == "full" or summary["setting"] == PER_FREE:
+        return "full"
+    return "episode"
+
+
 def render_table(summary: dict) -> str:
     """The summary as a Markdown table (TL, NE in metres; rates in percent): one row, and one
     more per group of ``summary["groups"]`` where there are several deletions (``K >= 2``).
@@ -382,7 +396,7 @@ def render_table(summary: dict) -> str:
     head = ["split", "setting", "graph", "episodes", *METRICS, "invalid moves"]
 
     def row(setting: str, n: int, m: dict, invalid: int) -> list[str]:
-        return [summary["split"], setting, summary["graph"], str(n),
+        return [summary["split"], setting, graph_label(summary), str(n),
                 *(f"{m[k]:.2f}" for k in METRICS), str(invalid)]
 
     rows = [row(summary["setting"], summary["num_episodes"], summary["metrics"],

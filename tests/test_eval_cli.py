@@ -53,13 +53,15 @@ FULL = ("They were scored on the scan's whole graph (--graph full), where the de
     # refused: original scores as the stop. TL (4 + 0 + 0) / 3; NE (1 + 5 + 5) / 3; SR 1 of 3
     (ONE, ["detour", "original", "stop"],
      "| val_seen | per-based | episode | 3 | 1.33 | 3.67 | 33.33 |", [],
-     "3 episodes scored, SR 33.33, SPL 33.33; 1 invalid moves in 1 episodes, 1 refused"),
+     "3 instructions of 1 path scored, SR 33.33, SPL 33.33; 1 invalid move in 1 trajectory, "
+     "1 refused"),
     # refused: original as the stop, second at b (TL 3, NE 4). TL (7 + 0 + 5 + 3 + 0) / 5 = 3;
     # NE (0 + 5 + 0 + 4 + 5) / 5 = 2.8; SR 2 of 5; SPL (5/7 + 1) / 5 = 0.3428...
     (REJOIN, ["gt", "original", "short", "second", "stop"],
      "| val_seen | per-based | episode | 5 | 3.00 | 2.80 | 40.00 |",
      ["| val_seen | per-based, K 2, 2 detours | episode | 5 | 3.00 |"],
-     "5 episodes scored, SR 40.00, SPL 34.29; 3 invalid moves in 2 episodes, 2 refused"),
+     "5 instructions of 1 path scored, SR 40.00, SPL 34.29; 3 invalid moves in 2 "
+     "trajectories, 2 refused"),
 ], ids=["K1", "K2"])
 def test_table_and_json(house, entry, names, row, groups, line):
     conn, files = house
@@ -150,10 +152,27 @@ def test_strict(house, tmp_path):
     assert r.exit_code == 1
     assert r.stdout.startswith("| split |")
     assert r.stderr == warning(1, 3, 1, REFUSE) + (
-        "Error: 1 invalid moves in 1 episodes (1 along deleted edges) - --strict allows none\n")
+        "Error: 1 invalid move in 1 trajectory (1 along deleted edges) - --strict allows none\n")
     ok = write_json(tmp_path / "ok.json", predictions(ONE, ["detour", "detour", "stop"]))
     assert run("--dataset", split, "--results", ok, "--connectivity", conn,
                "--strict").exit_code == 0
+
+
+@pytest.mark.parametrize("graph", ["episode", "full"])
+def test_a_per_free_split_is_scored_on_the_full_graph_and_says_so(house, graph):
+    """A per-free episode deletes nothing: its graph is the scan's whole graph, whatever
+    --graph says (the JSON keeps the option given)."""
+    conn, files = house
+    split, preds = files(PER_FREE, ["original", "detour", "stop"], split="R2R_val_seen.json")
+    r = run("--dataset", split, "--results", preds, "--connectivity", conn, "--graph", graph)
+    assert r.exit_code == 0, r.output
+    assert r.stdout.splitlines()[2].startswith("| val_seen | per-free | full | 3 |")
+    # SR 2 of 3; SPL (1 + 0.75 + 0) / 3
+    assert r.stderr == ("val_seen (per-free, full graph): 3 instructions of 1 path scored, "
+                        "SR 66.67, SPL 58.33; 0 invalid moves in 0 trajectories, 0 refused\n")
+    r = run("--dataset", split, "--results", preds, "--connectivity", conn, "--graph", graph,
+            "--format", "json", "-q")
+    assert orjson.loads(r.stdout)["graph"] == graph
 
 
 def test_unreachable_viewpoint_gives_no_nan(house, tmp_path):

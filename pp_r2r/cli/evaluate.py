@@ -33,15 +33,31 @@ def deleted_edge_warning(summary: dict) -> str | None:
     )
 
 
+def _n(count: int, one: str, many: str | None = None) -> str:
+    """``1 path``, ``3 paths``.
+
+    >>> _n(1, "path"), _n(3, "path"), _n(2, "trajectory", "trajectories")
+    ('1 path', '3 paths', '2 trajectories')
+    """
+    return f"{count} {one if count == 1 else many or one + 's'}"
+
+
+def _invalid(inv: dict) -> str:
+    return (f"{_n(inv['total'], 'invalid move')} in "
+            f"{_n(inv['episodes'], 'trajectory', 'trajectories')}")
+
+
 def _stderr_lines(s: dict, per_episode, quiet: bool) -> list[str]:
     """The summary line and where the records went (unless ``quiet``), then the warning."""
+    from pp_r2r.evaluate import graph_label
+
     out = []
     if not quiet:
         m, inv = s["metrics"], s["invalid_moves"]
         out.append(
-            f"{s['split']} ({s['setting']}, {s['graph']} graph): {s['num_episodes']} episodes "
-            f"scored, SR {m['SR']:.2f}, SPL {m['SPL']:.2f}; {inv['total']} invalid moves in "
-            f"{inv['episodes']} episodes, {inv['refused']} refused"
+            f"{s['split']} ({s['setting']}, {graph_label(s)} graph): "
+            f"{_n(s['num_episodes'], 'instruction')} of {_n(s['num_paths'], 'path')} scored, "
+            f"SR {m['SR']:.2f}, SPL {m['SPL']:.2f}; {_invalid(inv)}, {inv['refused']} refused"
         )
         if per_episode is not None:
             out.append(f"Per-episode records: {per_episode}")
@@ -169,6 +185,5 @@ def eval_command(
         click.echo(line, err=True)
     if strict and inv["total"]:
         raise click.ClickException(
-            f"{inv['total']} invalid moves in {inv['episodes']} episodes "
-            f"({inv['deleted_edge']} along deleted edges) - --strict allows none"
+            f"{_invalid(inv)} ({inv['deleted_edge']} along deleted edges) - --strict allows none"
         )
