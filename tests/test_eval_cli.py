@@ -325,3 +325,12 @@ def test_help_lists_every_option():
     for option in ("--dataset", "--split", "--results", "--oracle", "--stop", "--connectivity",
                    "--graph", "--format", "--per-episode", "--invalid-moves", "--strict"):
         assert option in r.stdout
+
+
+def test_help_gives_the_instruction_ids_and_the_invalid_move_rule():
+    text = " ".join(CliRunner().invoke(cli, ["eval", "--help"]).stdout.split())
+    assert '{"instr_id": "<path_id>_<k>", "trajectory": [[viewpoint, heading, elevation], ' \
+           '...]}: one per instruction k (from 0) of every entry' in text
+    assert ("A move along a deleted edge is refused (--invalid-moves refuse): the trajectory "
+            "is scored as if the agent had stopped where the move began") in text
+    assert "[default: refuse]" in text

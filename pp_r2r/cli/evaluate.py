@@ -85,7 +85,8 @@ def _stderr_lines(s: dict, per_episode, quiet: bool) -> list[str]:
 @click.option(
     "--connectivity",
     type=click.Path(file_okay=False),
-    help="Folder of {scan}_connectivity.json [default: located by the manifest (demo only)].",
+    help="Folder of {scan}_connectivity.json [default: the one the dataset was built from, "
+    "found by its SHA-256 in $PP_R2R_CONNECTIVITY, where the build read it, or the demo's].",
 )
 @click.option(
     "--graph",
@@ -128,17 +129,29 @@ def eval_command(
     """Score predicted trajectories on an R2R or PP-R2R split.
 
     Reports TL, NE, SR, OSR, SPL, SPL_gt, nDTW, SDTW and CLS. Entries with a
-    perturbation are per-based episodes: scored on the scan's graph without
-    the deleted edges (or on the full graph with --graph full); plain R2R
-    entries are per-free. A step to a viewpoint that is not a navigable
-    neighbour (a move along a deleted edge included) is an invalid move.
+    perturbation are per-based episodes, scored on the scan's graph without
+    their deleted edges (on the whole graph with --graph full); plain R2R
+    entries are per-free.
+
+    Predictions are in the R2R submission format, a JSON list of
+    {"instr_id": "<path_id>_<k>", "trajectory": [[viewpoint, heading,
+    elevation], ...]}: one per instruction k (from 0) of every entry, each
+    trajectory starting at the episode's start.
+
+    A move to a viewpoint that is not a navigable neighbour is an invalid
+    move. A move along a deleted edge is refused (--invalid-moves refuse):
+    the trajectory is scored as if the agent had stopped where the move
+    began; fail scores the instruction zero; count only counts the move and
+    charges its detour. A jump to a viewpoint that is no neighbour at all is
+    charged its shortest path without the deleted edges. --strict fails on
+    any invalid move. The manual: docs/eval.md.
 
     \b
     Example:
-        pp-r2r eval --dataset out/pp_r2r/1.0.0 --split val_unseen \\
-            --results preds.json --connectivity data/connectivity
-        pp-r2r eval --dataset out/pp_r2r/1.0.0 --split val_unseen --oracle \\
-            --connectivity data/connectivity --format json
+        pp-r2r eval --dataset out/pp_r2r_radius-none/1.0.0 --split val_unseen \\
+            --results preds.json --connectivity ../shared/data/connectivity
+        pp-r2r eval --dataset out/pp_r2r_radius-none/1.0.0 --split val_unseen \\
+            --oracle --connectivity ../shared/data/connectivity --format json
     """
     from pathlib import Path
 
