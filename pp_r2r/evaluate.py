@@ -378,32 +378,61 @@ def graph_label(summary: dict) -> str:
 
 
 def render_table(summary: dict) -> str:
-    """The summary as a Markdown table (TL, NE in metres; rates in percent): one row, and one
-    more per group of ``summary["groups"]`` where there are several deletions (``K >= 2``).
+    """The summary as a Markdown table, transposed and padded: one row per quantity (TL, NE in
+    metres, rates in percent), one column for the split and one per group of
+    ``summary["groups"]`` where there are several deletions (``K >= 2``).
 
-    >>> s = {"split": "val_seen", "setting": "per-based", "graph": "episode", "num_episodes": 3,
-    ...      "metrics": dict.fromkeys(METRICS, 100.0) | {"TL": 9.5, "NE": 0.0},
-    ...      "invalid_moves": {"total": 0}}
+    A row per split would grow with every metric and every group (it wrapped at about 150
+    characters); this layout stays narrow and shows every metric.
+
+    >>> s = {"split": "val_seen", "setting": "per-based", "graph": "episode", "num_paths": 1,
+    ...      "num_episodes": 3, "metrics": dict.fromkeys(METRICS, 100.0) | {"TL": 9.5, "NE": 0.0},
+    ...      "invalid_moves": {"total": 0, "refused": 0}}
     >>> print(render_table(s))
-    | split | setting | graph | episodes | TL | NE | SR | OSR | SPL | SPL_gt | nDTW | SDTW | CLS | invalid moves |
-    | --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |
-    | val_seen | per-based | episode | 3 | 9.50 | 0.00 | 100.00 | 100.00 | 100.00 | 100.00 | 100.00 | 100.00 | 100.00 | 0 |
-    >>> s["groups"] = [{"deletions": 2, "detours": 1, "num_episodes": 3, "invalid_moves": 0,
-    ...                 "metrics": s["metrics"]}]
-    >>> print(render_table(s).splitlines()[-1])
-    | val_seen | per-based, K 2, 1 detour | episode | 3 | 9.50 | 0.00 | 100.00 | 100.00 | 100.00 | 100.00 | 100.00 | 100.00 | 100.00 | 0 |
+    | val_seen      | per-based |
+    | :------------ | --------: |
+    | graph         |   episode |
+    | paths         |         1 |
+    | instructions  |         3 |
+    | TL (m)        |      9.50 |
+    | NE (m)        |      0.00 |
+    | SR (%)        |    100.00 |
+    | OSR (%)       |    100.00 |
+    | SPL (%)       |    100.00 |
+    | SPL_gt (%)    |    100.00 |
+    | nDTW (%)      |    100.00 |
+    | SDTW (%)      |    100.00 |
+    | CLS (%)       |    100.00 |
+    | invalid moves |         0 |
+    | refused moves |         0 |
+    >>> s["groups"] = [{"deletions": 2, "detours": 1, "num_paths": 1, "num_episodes": 3,
+    ...                 "invalid_moves": 0, "refused_moves": 0, "metrics": s["metrics"]}]
+    >>> for row in render_table(s).splitlines()[:3]:
+    ...     print(row)
+    | val_seen      | per-based | K 2, 1 detour |
+    | :------------ | --------: | ------------: |
+    | graph         |   episode |       episode |
     """
-    head = ["split", "setting", "graph", "episodes", *METRICS, "invalid moves"]
-
-    def row(setting: str, n: int, m: dict, invalid: int) -> list[str]:
-        return [summary["split"], setting, graph_label(summary), str(n),
-                *(f"{m[k]:.2f}" for k in METRICS), str(invalid)]
-
-    rows = [row(summary["setting"], summary["num_episodes"], summary["metrics"],
-                summary["invalid_moves"]["total"])]
+    columns = [(summary["setting"], summary["num_paths"], summary["num_episodes"],
+                summary["metrics"], summary["invalid_moves"]["total"],
+                summary["invalid_moves"]["refused"])]
     for g in summary.get("groups", ()):
         plural = "" if g["detours"] == 1 else "s"
-        rows.append(row(f"per-based, K {g['deletions']}, {g['detours']} detour{plural}",
-                        g["num_episodes"], g["metrics"], g["invalid_moves"]))
-    align = ["---"] * 3 + ["---:"] * (len(head) - 3)
-    return "\n".join("| " + " | ".join(r) + " |" for r in (head, align, *rows))
+        columns.append((f"K {g['deletions']}, {g['detours']} detour{plural}", g["num_paths"],
+                        g["num_episodes"], g["metrics"], g["invalid_moves"], g["refused_moves"]))
+    label = graph_label(summary)
+    rows = [[summary["split"], *(c[0] for c in columns)],
+            ["graph", *(label for _ in columns)],
+            ["paths", *(str(c[1]) for c in columns)],
+            ["instructions", *(str(c[2]) for c in columns)],
+            *([f"{m} ({UNITS[m]})", *(f"{c[3][m]:.2f}" for c in columns)] for m in METRICS),
+            ["invalid moves", *(str(c[4]) for c in columns)],
+            ["refused moves", *(str(c[5]) for c in columns)]]
+    widths = [max(3, *(len(r[i]) for r in rows)) for i in range(len(rows[0]))]
+
+    def line(cells) -> str:
+        return "| " + " | ".join(c.ljust(w) if i == 0 else c.rjust(w)
+                                 for i, (c, w) in enumerate(zip(cells, widths))) + " |"
+
+    align = [":" + "-" * (widths[0] - 1), *("-" * (w - 1) + ":" for w in widths[1:])]
+    return "\n".join([line(rows[0]), "| " + " | ".join(align) + " |", *map(line, rows[1:])])

@@ -301,9 +301,15 @@ def _normalise_eval(rel: str, data: bytes) -> bytes:
       ``k`` (the move from ``trajectory[k]`` to ``trajectory[k + 1]``, numbered as
       ``perturbation.step`` numbers path steps) and ``path_step`` (the deleted step it walks)
       where it said ``step`` ``k + 1`` (the trajectory index it arrived at): put back.
+    * issue 17 point 8, eval's Markdown table: transposed (one row per quantity, one column per
+      setting and group) and padded; it says ``instructions`` for ``episodes``, labels a
+      per-free split's graph ``full`` and gains ``paths`` and ``refused moves`` (and the JSON
+      summary ``groups[].num_paths``). Neither layout can be turned into the other, so both
+      are read into their numbers (:func:`_table_numbers`): this case's record is the digest
+      of 0959174's numbers.
     """
     if rel.endswith("table"):
-        return data
+        return _table_numbers(data)
     if rel.startswith("eval/"):  # JSON Lines, one record a line, as evaluate writes them
         import orjson
 
@@ -319,7 +325,30 @@ def _normalise_eval(rel: str, data: bytes) -> bytes:
     s.pop("deleted_edge_trajectories", None)
     for g in s.get("groups", []):
         g.pop("refused_moves", None)
+        g.pop("num_paths", None)
     return json.dumps(s, sort_keys=True).encode()
+
+
+_TABLE_NUMBERS = ("instructions", "TL", "NE", "SR", "OSR", "SPL", "SPL_gt", "nDTW", "SDTW", "CLS",
+                  "invalid moves")
+
+
+def _table_numbers(data: bytes) -> bytes:
+    """The numbers of an eval Markdown table, in either layout: for each row of 0959174's (one
+    per setting and group) or column of today's, the split, the setting and
+    :data:`_TABLE_NUMBERS`, as they are printed."""
+    cells = [[c.strip() for c in line.strip()[1:-1].split("|")]
+             for line in data.decode().splitlines() if line.startswith("|")]
+    head, body = cells[0], cells[2:]
+    if head[0] == "split":  # 0959174: | split | setting | graph | episodes | TL | ... |
+        names = ["split", "setting", "graph", *_TABLE_NUMBERS]
+        out = [{k: v for k, v in zip(names, row) if k != "graph"} for row in body]
+    else:  # | split | setting | group ... |, a row per quantity, "TL (m)" for TL
+        rows = {row[0].split(" (")[0]: row[1:] for row in body}
+        out = [{"split": head[0], "setting": head[1] if i == 0 else f"{head[1]}, {column}",
+                **{k: rows[k][i] for k in _TABLE_NUMBERS}}
+               for i, column in enumerate(head[1:])]
+    return json.dumps(out, sort_keys=True).encode()
 
 
 def _old_move(move: dict) -> dict:

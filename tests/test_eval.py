@@ -245,6 +245,17 @@ def steps(vps):
     return [[v, 0.0, 0.0] for v in vps]
 
 
+def parse_table(text):
+    """``(header cells, {row label: cells})`` of a Markdown table as ``render_table`` writes
+    it; every line is checked to be as wide as the others, its cells padded alike."""
+    lines = text.splitlines()
+    assert len({len(line) for line in lines}) == 1
+    bars = {tuple(i for i, ch in enumerate(line) if ch == "|") for line in lines}
+    assert len(bars) == 1  # the columns line up
+    cells = [[c.strip() for c in line.strip("|").split("|")] for line in lines]
+    return cells[0], {row[0]: row[1:] for row in cells[2:]}
+
+
 def predictions(entry, names):
     return [{"instr_id": f"{entry['path_id']}_{k}", "trajectory": steps(TRAJECTORIES[n])}
             for k, n in enumerate(names)]
@@ -316,7 +327,8 @@ def test_hand_worked_values(conn, tmp_path, case, graph, policy):
         assert group["refused_moves"] == refused
         assert group["deleted_edge_moves"] == s["deleted_edge_moves"]
     else:
-        assert "groups" not in s and len(render_table(s).splitlines()) == 3
+        assert "groups" not in s
+        assert parse_table(render_table(s))[0] == ["val_seen", s["setting"]]
 
 
 REFUSED_MOVE = {"refused": True}
@@ -451,10 +463,12 @@ def test_groups_split_a_mixed_split_by_k_and_detours(conn, tmp_path):
             sum(x["trajectory_length"] for x in recs) / 3, abs=1e-12)
         assert g["metrics"]["SPL_gt"] == pytest.approx(
             100 * sum(x["spl_gt"] for x in recs) / 3, abs=1e-10)
-    rows = render_table(r.summary).splitlines()
-    assert len(rows) == 6
-    assert rows[3].startswith("| val_seen | per-based, K 1, 1 detour | episode | 3 |")
-    assert rows[5].startswith("| val_seen | per-based, K 2, 2 detours | episode | 3 |")
+    head, rows = parse_table(render_table(r.summary))
+    assert head == ["val_seen", "per-based", "K 1, 1 detour", "K 2, 1 detour", "K 2, 2 detours"]
+    assert rows["paths"] == ["3", "1", "1", "1"] and rows["instructions"] == ["9", "3", "3", "3"]
+    assert rows["invalid moves"] == ["5", "1", "2", "2"]
+    assert rows["refused moves"] == ["3", "1", "1", "1"]
+    assert rows["TL (m)"][1:] == [f"{g['metrics']['TL']:.2f}" for g in groups]
 
 
 @pytest.mark.parametrize("deletions", [1, 2])
@@ -520,6 +534,7 @@ def test_scoring_needs_no_files(conn):
     assert [(g["deletions"], g["num_episodes"]) for g in s["groups"]] == [(1, 2), (2, 2)]
     assert list(s["metrics"]) == list(METRICS)
     assert s["metrics"]["SR"] == 0.0  # the originals are refused at the start, like the stops
+    assert [g["num_paths"] for g in s["groups"]] == [1, 1]
     with pytest.raises(ValueError, match="no records"):
         summarize([])
     with pytest.raises(ValueError, match="invalid_moves must be one of"):
@@ -603,3 +618,24 @@ def test_string_path_ids(conn, tmp_path):
     entry = dict(ONE, path_id="house1-p0")
     r = evaluate(split_of(tmp_path, entry), baseline="oracle", connectivity=conn)
     assert [x["instr_id"] for x in r.episodes] == ["house1-p0_0", "house1-p0_1", "house1-p0_2"]
+
+
+def test_the_table_is_transposed_padded_and_narrow():
+    """Every metric, one column per group: even a K = 3 split with three groups of detours and
+    numbers of five digits stays under 100 characters."""
+    m = dict.fromkeys(METRICS, 100.0) | {"TL": 12345.678, "NE": 0.0}
+    s = {"split": "val_unseen", "setting": "per-based", "graph": "episode", "num_paths": 12345,
+         "num_episodes": 37035, "metrics": m, "invalid_moves": {"total": 10, "refused": 2},
+         "groups": [{"deletions": 3, "detours": d, "num_paths": 4115, "num_episodes": 12345,
+                     "metrics": m, "invalid_moves": 3, "refused_moves": 1} for d in (1, 2, 3)]}
+    text = render_table(s)
+    head, rows = parse_table(text)
+    assert max(map(len, text.splitlines())) < 100
+    assert head == ["val_unseen", "per-based", "K 3, 1 detour", "K 3, 2 detours",
+                    "K 3, 3 detours"]
+    assert list(rows) == ["graph", "paths", "instructions", "TL (m)", "NE (m)", "SR (%)",
+                          "OSR (%)", "SPL (%)", "SPL_gt (%)", "nDTW (%)", "SDTW (%)", "CLS (%)",
+                          "invalid moves", "refused moves"]
+    assert rows["TL (m)"] == ["12345.68"] * 4 and rows["graph"] == ["episode"] * 4
+    assert text.splitlines()[1] == (
+        "| :------------ | --------: | ------------: | -------------: | -------------: |")

@@ -13,7 +13,16 @@ from pp_r2r.cli import cli
 from pp_r2r.core.scoring import METRICS
 from pp_r2r.io.annotations import parse_annotation_arg
 from pp_r2r.io.demo import demo_inputs
-from test_eval import ONE, PER_FREE, POSITIONS, REJOIN, TRAJECTORIES, predictions, steps
+from test_eval import (
+    ONE,
+    PER_FREE,
+    POSITIONS,
+    REJOIN,
+    TRAJECTORIES,
+    parse_table,
+    predictions,
+    steps,
+)
 
 
 def run(*args):
@@ -49,33 +58,32 @@ FULL = ("They were scored on the scan's whole graph (--graph full), where the de
         "are walkable.")
 
 
-@pytest.mark.parametrize("entry, names, row, groups, line", [
+@pytest.mark.parametrize("entry, names, columns, line", [
     # refused: original scores as the stop. TL (4 + 0 + 0) / 3; NE (1 + 5 + 5) / 3; SR 1 of 3
-    (ONE, ["detour", "original", "stop"],
-     "| val_seen | per-based | episode | 3 | 1.33 | 3.67 | 33.33 |", [],
+    (ONE, ["detour", "original", "stop"], {"per-based": ["1", "3", "1.33", "3.67", "33.33"]},
      "3 instructions of 1 path scored, SR 33.33, SPL 33.33; 1 invalid move in 1 trajectory, "
      "1 refused"),
     # refused: original as the stop, second at b (TL 3, NE 4). TL (7 + 0 + 5 + 3 + 0) / 5 = 3;
     # NE (0 + 5 + 0 + 4 + 5) / 5 = 2.8; SR 2 of 5; SPL (5/7 + 1) / 5 = 0.3428...
     (REJOIN, ["gt", "original", "short", "second", "stop"],
-     "| val_seen | per-based | episode | 5 | 3.00 | 2.80 | 40.00 |",
-     ["| val_seen | per-based, K 2, 2 detours | episode | 5 | 3.00 |"],
+     {"per-based": ["1", "5", "3.00", "2.80", "40.00"],
+      "K 2, 2 detours": ["1", "5", "3.00", "2.80", "40.00"]},
      "5 instructions of 1 path scored, SR 40.00, SPL 34.29; 3 invalid moves in 2 "
      "trajectories, 2 refused"),
 ], ids=["K1", "K2"])
-def test_table_and_json(house, entry, names, row, groups, line):
+def test_table_and_json(house, entry, names, columns, line):
     conn, files = house
     split, preds = files(entry, names)
     r = run("--dataset", split, "--results", preds, "--connectivity", conn)
     assert r.exit_code == 0, r.output
-    lines = r.stdout.splitlines()
-    assert lines[0].startswith("| split | setting | graph | episodes | TL | NE | SR | OSR | SPL |")
-    assert lines[2].startswith(row)
+    head, rows = parse_table(r.stdout)
+    assert head == ["val_seen", *columns]
     invalid = 1 if entry is ONE else 3
-    assert lines[2].endswith(f"| {invalid} |")
-    assert len(lines) == 3 + len(groups)
-    for got, start in zip(lines[3:], groups):
-        assert got.startswith(start) and got.endswith(f"| {invalid} |")
+    for i, (paths, instructions, tl, ne, sr) in enumerate(columns.values()):
+        assert (rows["paths"][i], rows["instructions"][i]) == (paths, instructions)
+        assert (rows["TL (m)"][i], rows["NE (m)"][i], rows["SR (%)"][i]) == (tl, ne, sr)
+        assert rows["graph"][i] == "episode" and rows["invalid moves"][i] == str(invalid)
+        assert rows["refused moves"][i] == str(1 if entry is ONE else 2)
     n = 1 if entry is ONE else 2
     assert r.stderr == (f"val_seen (per-based, episode graph): {line}\n"
                         + warning(n, len(names), invalid, REFUSE))
@@ -150,7 +158,7 @@ def test_strict(house, tmp_path):
     split, preds = files(ONE, ["detour", "original", "stop"])
     r = run("--dataset", split, "--results", preds, "--connectivity", conn, "--strict", "-q")
     assert r.exit_code == 1
-    assert r.stdout.startswith("| split |")
+    assert parse_table(r.stdout)[1]["invalid moves"] == ["1"]
     assert r.stderr == warning(1, 3, 1, REFUSE) + (
         "Error: 1 invalid move in 1 trajectory (1 along deleted edges) - --strict allows none\n")
     ok = write_json(tmp_path / "ok.json", predictions(ONE, ["detour", "detour", "stop"]))
@@ -166,7 +174,9 @@ def test_a_per_free_split_is_scored_on_the_full_graph_and_says_so(house, graph):
     split, preds = files(PER_FREE, ["original", "detour", "stop"], split="R2R_val_seen.json")
     r = run("--dataset", split, "--results", preds, "--connectivity", conn, "--graph", graph)
     assert r.exit_code == 0, r.output
-    assert r.stdout.splitlines()[2].startswith("| val_seen | per-free | full | 3 |")
+    head, rows = parse_table(r.stdout)
+    assert head == ["val_seen", "per-free"] and rows["graph"] == ["full"]
+    assert rows["instructions"] == ["3"]
     # SR 2 of 3; SPL (1 + 0.75 + 0) / 3
     assert r.stderr == ("val_seen (per-free, full graph): 3 instructions of 1 path scored, "
                         "SR 66.67, SPL 58.33; 0 invalid moves in 0 trajectories, 0 refused\n")
@@ -334,3 +344,4 @@ def test_help_gives_the_instruction_ids_and_the_invalid_move_rule():
     assert ("A move along a deleted edge is refused (--invalid-moves refuse): the trajectory "
             "is scored as if the agent had stopped where the move began") in text
     assert "[default: refuse]" in text
+

@@ -320,6 +320,7 @@ def _groups(records: Sequence[dict]) -> list[dict]:
             "deletions": k,
             "detours": d,
             "num_episodes": len(rs),
+            "num_paths": len({r["path_id"] for r in rs}),
             "metrics": metric_means(rs),
             "invalid_moves": sum(r["num_invalid_moves"] for r in rs),
             "refused_moves": sum(r["refused_moves"] for r in rs),
