@@ -25,7 +25,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Iterable, Sequence
 
 from pp_r2r.core.entry import Cuts, cuts_of
 from pp_r2r.core.graph import walk_problem
@@ -257,9 +257,9 @@ def _tables(sp: _Split, episodes: list[_Episode], connectivity) -> dict[str, Sca
     return tables
 
 
-def _score(episodes, tables, found, source, baseline, graph, policy) -> list[dict]:
+def _score(episodes, tables, found, source, baseline, graph, policy, progress) -> list[dict]:
     records: list[dict] = []
-    for e in episodes:
+    for e in progress(episodes, "scoring"):
         T = tables[e.entry["scan"]]
         _check_walk(T.G, e, T.scan, T.G.graph.get("excluded", ()))
         _check_deleted_edges(T, e)
@@ -276,6 +276,10 @@ def _score(episodes, tables, found, source, baseline, graph, policy) -> list[dic
                 where = f"{source}: entry {i} (instr_id {iid})"
             records.append(scorer.record(iid, traj, where))
     return records
+
+
+def _no_progress(items, label):
+    return items
 
 
 def _write_records(path, records: list[dict]) -> Path:
@@ -298,6 +302,7 @@ def evaluate(
     baseline: str | None = None,
     per_episode: str | os.PathLike | None = None,
     invalid_moves: str = "refuse",
+    progress: Callable[[Sequence, str], Iterable] | None = None,
 ) -> EvalResult:
     """Score predictions (or a baseline) on a split.
 
@@ -323,6 +328,9 @@ def evaluate(
         as if the agent had stopped where the move began (default); the same stop and every
         rate zero; or only counted, the move charged its detour (see
         :mod:`pp_r2r.core.scoring`).
+    progress : callable, optional
+        ``progress(paths, label)`` wraps the loop over the split's entries (a progress bar);
+        the identity by default.
 
     Returns
     -------
@@ -356,7 +364,8 @@ def evaluate(
         raise EvalError(f"{sp.path}: split {sp.name} has no instructions to score")
     source, found = (None, {}) if results is None else _read_predictions(results, known, sp)
     tables = _tables(sp, episodes, connectivity)
-    records = _score(episodes, tables, found, source, baseline, graph, invalid_moves)
+    records = _score(episodes, tables, found, source, baseline, graph, invalid_moves,
+                     progress or _no_progress)
     summary = {"split": sp.name, "file": str(sp.path), "dataset": str(dataset),
                "results": source, "baseline": baseline, "graph": graph,
                **summarize(records, invalid_moves=invalid_moves, num_paths=len(episodes))}

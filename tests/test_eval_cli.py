@@ -345,3 +345,59 @@ def test_help_gives_the_instruction_ids_and_the_invalid_move_rule():
             "is scored as if the agent had stopped where the move began") in text
     assert "[default: refuse]" in text
 
+
+# ------------------------------------------------------------------------------- progress
+
+
+def test_evaluate_reports_its_progress_over_the_entries(house):
+    from pp_r2r.evaluate import evaluate
+
+    conn, files = house
+    split, _ = files(REJOIN, [])
+    seen = []
+
+    def spy(items, label):
+        seen.append((len(items), label))
+        yield from items
+
+    r = evaluate(split, baseline="oracle", connectivity=conn, progress=spy)
+    assert seen == [(1, "scoring")] and len(r.episodes) == 5
+
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_the_command_draws_a_bar_unless_quiet(house, monkeypatch, quiet):
+    import pp_r2r.cli.evaluate as command
+
+    calls = []
+
+    def spy(items, label, enabled, unit="it"):
+        calls.append((len(items), label, enabled, unit))
+        return items
+
+    monkeypatch.setattr(command, "progress", spy)
+    conn, files = house
+    split, _ = files(ONE, [])
+    r = run("--dataset", split, "--oracle", "--connectivity", conn, *(["-q"] if quiet else []))
+    assert r.exit_code == 0 and calls == [(1, "scoring", not quiet, "path")]
+
+
+def test_the_bar_is_drawn_on_a_terminal_only(monkeypatch):
+    import io
+    import sys
+
+    from pp_r2r.cli._common import progress
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    for stream, drawn in ((Terminal(), True), (io.StringIO(), False)):
+        monkeypatch.setattr(sys, "stderr", stream)
+        assert list(progress(range(3), "scoring", True, unit="path")) == [0, 1, 2]
+        text = stream.getvalue()
+        assert ("scoring:" in text and "/3 " in text and "path/s" in text) == drawn  # a total
+        # and a unit
+        assert drawn or text == ""
+    monkeypatch.setattr(sys, "stderr", Terminal())
+    assert list(progress(range(3), "scoring", False)) == [0, 1, 2]
+    assert sys.stderr.getvalue() == ""

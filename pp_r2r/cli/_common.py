@@ -12,13 +12,14 @@ from pp_r2r._version import __version__
 T = TypeVar("T")
 
 
-def progress(iterable: Iterable[T], label: str, enabled: bool) -> Iterable[T]:
-    """A tqdm bar on stderr when ``enabled`` and stderr is a terminal, else the iterable."""
+def progress(iterable: Iterable[T], label: str, enabled: bool, unit: str = "it") -> Iterable[T]:
+    """A tqdm bar on stderr when ``enabled`` and stderr is a terminal, else the iterable;
+    ``unit`` names what is counted."""
     if not (enabled and sys.stderr.isatty()):
         return iterable
     from tqdm import tqdm
 
-    return tqdm(iterable, desc=label, file=sys.stderr, leave=False)
+    return tqdm(iterable, desc=label, file=sys.stderr, leave=False, unit=unit)
 
 
 def _radius(ctx, param, value):

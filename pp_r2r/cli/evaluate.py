@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from pp_r2r.cli._common import cli
+from pp_r2r.cli._common import cli, progress
 from pp_r2r.core.scoring import INVALID_MOVES
 from pp_r2r.errors import PPR2RError
 
@@ -121,7 +121,8 @@ def _stderr_lines(s: dict, per_episode, quiet: bool) -> list[str]:
     "score a jump).",
 )
 @click.option("--strict", is_flag=True, help="Exit with status 1 if there are invalid moves.")
-@click.option("-q", "--quiet", is_flag=True, help="No summary on stderr.")
+@click.option("-q", "--quiet", is_flag=True,
+              help="No summary line and no progress bar on stderr (warnings stay).")
 def eval_command(
     dataset, split, results, oracle, stop, connectivity, graph, fmt, per_episode, invalid_moves,
     strict, quiet
@@ -185,6 +186,7 @@ def eval_command(
             baseline="oracle" if oracle else "stop" if stop else None,
             per_episode=per_episode,
             invalid_moves=invalid_moves,
+            progress=lambda items, label: progress(items, label, not quiet, unit="path"),
         )
     except PPR2RError as err:
         raise click.ClickException(str(err)) from err
