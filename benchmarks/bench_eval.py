@@ -3,9 +3,9 @@
 It builds val_unseen with ``--radius none`` into a temporary folder (or takes ``--dataset``),
 writes one prediction per instruction (a seeded random walk of 0-12 moves on the episode's graph,
 so that every trajectory is scored in full), then times :func:`pp_r2r.evaluate.evaluate` end to
-end: reading the split and the predictions, loading the connectivity graphs, the distance tables
-and every metric. It prints the median over ``--repeat`` runs, per run and per 1000 scored
-instructions (episodes), for the perturbed graph and for ``--graph full``. ``--deletions K``
+end: reading and checking the split and the predictions, loading the connectivity graphs, the
+distance tables and every metric. It prints the median over ``--repeat`` runs, per run and per
+1000 scored instructions, for the perturbed graph and for ``--graph full``. ``--deletions K``
 builds with ``K`` deleted edges per episode (every edge removed from the episode's graph).
 
     python benchmarks/bench_eval.py [--data ../shared/data] [--dataset DIR] [--deletions K]
@@ -61,7 +61,7 @@ def main() -> None:
             med = statistics.median(times)
             print(
                 f"val_unseen, graph {graph}: {n} instructions ({len(entries)} paths), median "
-                f"{med:.3f} s per run over {args.repeat}, {1000 * med / n:.3f} s per 1000 episodes"
+                f"{med:.3f} s per run over {args.repeat}, {1000 * med / n:.3f} s per 1000 instructions"
             )
 
 

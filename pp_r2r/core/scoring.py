@@ -27,10 +27,10 @@ Pinned choices
   ``perturbation.step`` numbers them, from 0, a step being the move from one viewpoint to
   the next: a move's ``trajectory_step`` ``k`` goes from ``trajectory[k]`` to
   ``trajectory[k + 1]``, and its ``path_step`` is the deleted step ``t`` of
-  ``original_path`` whose edge it walks (``null`` for a ``not_neighbour`` move). An agent
+  ``original_path`` whose edge it walks (``None`` for a ``not_neighbour`` move). An agent
   that follows ``original_path`` without turning in place walks the deleted edge at
-  ``trajectory_step == path_step``. What it does to the
-  scores is the policy's (:data:`INVALID_MOVES`):
+  ``trajectory_step == path_step``. What a move along a deleted edge does to the scores is
+  the policy's (:data:`INVALID_MOVES`):
 
   - ``refuse`` (the default): the environment refuses a move along a deleted edge, as a
     simulator that hides the edge would. The trajectory is scored as if the agent had stopped
