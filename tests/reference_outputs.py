@@ -290,7 +290,7 @@ def _normalise_eval(rel: str, data: bytes) -> bytes:
     brought back to the form of 0959174: what later issues added is removed and what they
     reworded is put back, so that an output of 0959174 comes out byte for byte as it went in
     (and its recorded SHA-256 stays valid) and a newer one comes out the same when only those
-    changes were made.
+    changes were made. The Markdown table is the exception (the last point).
 
     * issue 14 item 3, the refusal of moves along a deleted edge (``--invalid-moves``): the
       summary's ``invalid_moves.policy`` (the rule chosen) and ``invalid_moves.refused``,
