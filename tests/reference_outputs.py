@@ -169,8 +169,7 @@ def normalise(rel: str, data: bytes) -> bytes:
 
     * ``manifest.json``: ``generator`` (the builder's versions: a new release records a new
       version), and the fields later issues add: ``inputs.annotations[].release``.
-    * eval summaries: ``invalid_moves.policy`` (the option that chooses the rule, added with
-      the refusal of deleted-edge moves).
+    * eval: see :func:`_normalise_eval`.
     * ``stats`` outputs: what issue 17 changed, see :func:`normalise_stats`.
     """
     if rel.endswith("manifest.json"):
@@ -179,11 +178,8 @@ def normalise(rel: str, data: bytes) -> bytes:
         for a in m.get("inputs", {}).get("annotations", []):
             a.pop("release", None)
         return json.dumps(m, sort_keys=True).encode()
-    if rel.startswith("stdout/eval-") and not rel.endswith("table"):
-        s = json.loads(data)
-        if isinstance(s.get("invalid_moves"), dict):
-            s["invalid_moves"].pop("policy", None)
-        return json.dumps(s, sort_keys=True).encode()
+    if rel.startswith(("stdout/eval-", "eval/")):
+        return _normalise_eval(rel, data)
     if rel.startswith("stdout/stats-"):
         return normalise_stats(data)
     return data
@@ -284,6 +280,83 @@ def normalise_stats(data: bytes) -> bytes:
     if data.startswith(b"% pp-r2r stats"):
         return _stats_latex(data)
     return _stats_markdown(data)
+
+
+# --- eval -----------------------------------------------------------------------------------
+
+
+def _normalise_eval(rel: str, data: bytes) -> bytes:
+    """An eval output (JSON summary or Markdown table on stdout, ``--per-episode`` records)
+    brought back to the form of 0959174: what later issues added is removed and what they
+    reworded is put back, so that an output of 0959174 comes out byte for byte as it went in
+    (and its recorded SHA-256 stays valid) and a newer one comes out the same when only those
+    changes were made. The Markdown table is the exception (the last point).
+
+    * issue 14 item 3, the refusal of moves along a deleted edge (``--invalid-moves``): the
+      summary's ``invalid_moves.policy`` (the rule chosen) and ``invalid_moves.refused``,
+      ``deleted_edge_trajectories`` and ``groups[].refused_moves`` (counts); each record's
+      ``refused_moves``. With ``--invalid-moves count`` (the cases along the original paths)
+      or no move along a deleted edge (the baselines) nothing else changes.
+    * issue 17 point 9, the numbering of an invalid move: its record says ``trajectory_step``
+      ``k`` (the move from ``trajectory[k]`` to ``trajectory[k + 1]``, numbered as
+      ``perturbation.step`` numbers path steps) and ``path_step`` (the deleted step it walks)
+      where it said ``step`` ``k + 1`` (the trajectory index it arrived at): put back.
+    * issue 17 point 8, eval's Markdown table: transposed (one row per quantity, one column per
+      setting and group) and padded; it says ``instructions`` for ``episodes``, labels a
+      per-free split's graph ``full`` and gains ``paths`` and ``refused moves`` (and the JSON
+      summary ``groups[].num_paths``). Neither layout can be turned into the other, so both
+      are read into their numbers (:func:`_table_numbers`): this case's record is the digest
+      of 0959174's numbers.
+    """
+    if rel.endswith("table"):
+        return _table_numbers(data)
+    if rel.startswith("eval/"):  # JSON Lines, one record a line, as evaluate writes them
+        import orjson
+
+        records = [orjson.loads(line) for line in data.splitlines()]
+        for r in records:
+            r.pop("refused_moves", None)
+            r["invalid_moves"] = [_old_move(m) for m in r["invalid_moves"]]
+        return b"".join(orjson.dumps(r) + b"\n" for r in records)
+    s = json.loads(data)
+    if isinstance(s.get("invalid_moves"), dict):
+        s["invalid_moves"].pop("policy", None)
+        s["invalid_moves"].pop("refused", None)
+    s.pop("deleted_edge_trajectories", None)
+    for g in s.get("groups", []):
+        g.pop("refused_moves", None)
+        g.pop("num_paths", None)
+    return json.dumps(s, sort_keys=True).encode()
+
+
+_TABLE_NUMBERS = ("instructions", "TL", "NE", "SR", "OSR", "SPL", "SPL_gt", "nDTW", "SDTW", "CLS",
+                  "invalid moves")
+
+
+def _table_numbers(data: bytes) -> bytes:
+    """The numbers of an eval Markdown table, in either layout: for each row of 0959174's (one
+    per setting and group) or column of today's, the split, the setting and
+    :data:`_TABLE_NUMBERS`, as they are printed."""
+    cells = [[c.strip() for c in line.strip()[1:-1].split("|")]
+             for line in data.decode().splitlines() if line.startswith("|")]
+    head, body = cells[0], cells[2:]
+    if head[0] == "split":  # 0959174: | split | setting | graph | episodes | TL | ... |
+        names = ["split", "setting", "graph", *_TABLE_NUMBERS]
+        out = [{k: v for k, v in zip(names, row) if k != "graph"} for row in body]
+    else:  # | split | setting | group ... |, a row per quantity, "TL (m)" for TL
+        rows = {row[0].split(" (")[0]: row[1:] for row in body}
+        out = [{"split": head[0], "setting": head[1] if i == 0 else f"{head[1]}, {column}",
+                **{k: rows[k][i] for k in _TABLE_NUMBERS}}
+               for i, column in enumerate(head[1:])]
+    return json.dumps(out, sort_keys=True).encode()
+
+
+def _old_move(move: dict) -> dict:
+    """An invalid move's record as 0959174 wrote it (see :func:`_normalise_eval`)."""
+    if "trajectory_step" not in move:
+        return move
+    rest = {k: v for k, v in move.items() if k not in ("trajectory_step", "path_step")}
+    return {"step": move["trajectory_step"] + 1, **rest}
 
 
 def _env(code: Path | None) -> dict:
