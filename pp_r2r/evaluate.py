@@ -45,7 +45,7 @@ from pp_r2r.io.annotations import check_entry, describe_entry
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.io.dataset import Dataset, open_source
 from pp_r2r.io.jsonio import dumps_data, dumps_meta, read_entries, write_atomic
-from pp_r2r.io.schemas import is_valid, schema_problems
+from pp_r2r.io.schemas import first_problem, is_valid
 
 __all__ = [
     "METRICS",
@@ -123,7 +123,7 @@ def _check_entry(file: str, i: int, entry) -> str:
     check_entry(file, i, entry)  # an object with a scan, a path and a path_id
     where = describe_entry(file, i, entry)
     if "perturbation" in entry and not is_valid("entry", entry):
-        p = schema_problems("entry", entry)[0]
+        p = first_problem("entry", entry)
         raise AnnotationError(f"{where}: field '{p.path}': {_short(p.message, 200)}")
     if not isinstance(entry.get("instructions"), list):
         raise AnnotationError(f"{where}: field 'instructions' is missing or not a list")

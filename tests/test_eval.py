@@ -42,7 +42,7 @@ from pp_r2r.core.entry import cuts_of
 from pp_r2r.core.scoring import METRICS, Scorer, summarize
 from pp_r2r.evaluate import evaluate, render_table
 from pp_r2r.io.annotations import parse_annotation_arg
-from pp_r2r.io.schemas import schema_problems
+from pp_r2r.io.schemas import first_problem
 
 E = math.exp
 POSITIONS = dict(HOUSE, z=(3, 1))
@@ -547,7 +547,7 @@ def test_scoring_needs_no_files(conn):
 def schema_message(entry):
     """What ``eval`` says of an entry that breaks ``schemas/entry.schema.json``: the schema's
     first problem, with its field."""
-    p = schema_problems("entry", entry)[0]
+    p = first_problem("entry", entry)
     text = p.message if len(p.message) <= 200 else p.message[:197] + "..."
     return p.path, f"field '{p.path}': {text}"
 
@@ -581,10 +581,10 @@ BAD_ENTRIES = [
 ]
 # found by the entry schema (both forms of the perturbation)
 SCHEMA_BROKEN = [
-    ("perturbation", with_perturbation(ONE, deleted_edge=["a"])),
-    ("perturbation", with_perturbation(REJOIN, deleted_edges=[["a", "b"], ["b"]])),
-    ("perturbation", with_perturbation(REJOIN, deleted_edges=[])),
-    ("perturbation", with_perturbation(REJOIN, detours=None)),
+    ("perturbation.deleted_edge", with_perturbation(ONE, deleted_edge=["a"])),
+    ("perturbation.deleted_edges[1]", with_perturbation(REJOIN, deleted_edges=[["a", "b"], ["b"]])),
+    ("perturbation.deleted_edges", with_perturbation(REJOIN, deleted_edges=[])),
+    ("perturbation.detours", with_perturbation(REJOIN, detours=None)),
     ("instructions", dict(ONE, instructions="go")),
     ("heading", dict(REJOIN, heading="north")),
 ]

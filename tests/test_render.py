@@ -482,7 +482,9 @@ def test_a_bar_on_a_terminal_unless_quiet(house, tmp_path, quiet):
         seen += chunk
     os.close(master)
     assert done.returncode == 0
-    assert (b"drawing" in seen and b"3/3" in seen) != quiet
+    # tqdm draws the bar when it starts (0/3), then at most every 0.1 s: how far it is seen
+    # to get depends on the machine's speed, that it is drawn does not
+    assert (b"drawing" in seen and b"/3" in seen) != quiet
     assert (b"2 episodes of path" in seen) != quiet
 
 

@@ -1054,7 +1054,7 @@ BUILT_BY = " - not as pp-r2r build writes it (pp-r2r validate lists every proble
     ("house", 1, lambda d: d[0].update(distance="5"),
      "entry 0: field 'distance': '5' is not of type 'number'" + BUILT_BY),
     ("pairs", 2, lambda d: d[1]["perturbation"]["detours"][0].pop("rejoin_index"),
-     "entry 1: field 'perturbation': the value is not valid under any of the given schemas"
+     "entry 1: field 'perturbation.detours[0]': 'rejoin_index' is a required property"
      + BUILT_BY),
     ("pairs", 2, lambda d: d[0]["perturbation"]["detours"][1].update(step=0),
      "entry 0: field 'perturbation.detours[1].step' is 0, before the previous detour's rejoin "

@@ -123,12 +123,14 @@ def first_problem(name: str, instance) -> SchemaProblem | None:
     The most relevant error (as :func:`schema_problems` orders them), followed into the
     alternatives of a ``oneOf`` down to the deepest failing field of the alternative that got
     furthest, so that a one-line message can name that field (``schema_problems`` reports such
-    an error at the ``oneOf`` itself). Plain jsonschema throughout (the verdict too): the
-    callers ask it of one entry at a time.
+    an error at the ``oneOf`` itself). jsonschema-rs gives the verdict; plain jsonschema words
+    the problem of an invalid instance.
 
     >>> first_problem("manifest", {"name": 1}).message
     "'version' is a required property"
     """
+    if is_valid(name, instance):
+        return None
     import jsonschema
 
     key = jsonschema.exceptions.relevance

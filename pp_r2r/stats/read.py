@@ -21,7 +21,7 @@ from pp_r2r.core.entry import Cuts, cuts_of
 from pp_r2r.core.graph import path_length, walk_problem
 from pp_r2r.errors import InputError
 from pp_r2r.io.dataset import Dataset, SplitFile
-from pp_r2r.io.schemas import is_valid, schema_problems
+from pp_r2r.io.schemas import first_problem, is_valid, schema_problems
 
 __all__ = ["InputPath", "open_dataset", "read_split", "GraphLengths"]
 
@@ -146,7 +146,7 @@ def _read_episodes(ds: Dataset, split: SplitFile) -> tuple[list, list[Cuts]]:
     episodes = ds.read_entries(split)
     for j, e in enumerate(episodes):
         if not is_valid("entry", e):
-            raise _problem(split.path, schema_problems("entry", e)[0], e, j)
+            raise _problem(split.path, first_problem("entry", e), e, j)
     cuts = [cuts_of(e["perturbation"]) for e in episodes]
     for j, c in enumerate(cuts):
         pos = 0
