@@ -45,6 +45,7 @@ from pp_r2r.io.annotations import check_entry, describe_entry
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.io.dataset import Dataset, open_source
 from pp_r2r.io.jsonio import dumps_data, dumps_meta, read_entries, write_atomic
+from pp_r2r.io.names import check_id, printable
 from pp_r2r.io.schemas import first_problem, is_valid
 
 __all__ = [
@@ -105,8 +106,8 @@ class _Split:
     dataset: Dataset | None
 
 
-def _open_split(dataset, split: str | None) -> _Split:
-    ds, splits = open_source(dataset, split)
+def _open_split(dataset, split: str | None, verify: bool) -> _Split:
+    ds, splits = open_source(dataset, split, verify=verify)
     if Path(dataset).is_dir() and split is None:
         names = ", ".join(s.name for s in splits)
         raise InputError(f"{dataset}: name the split to score, one of: {names}")
@@ -162,7 +163,7 @@ def _trajectories(
         iid = item.get("instr_id")
         if not isinstance(iid, str):
             raise EvalError(f"{source}: entry {i}: field 'instr_id' is missing or not a string")
-        where = f"{source}: entry {i} (instr_id {iid})"
+        where = f"{source}: entry {i} (instr_id {printable(iid)})"
         if iid not in known:
             raise EvalError(
                 f"{where}: not an instruction of split {split.name} ({split.path}) - ids are "
@@ -184,10 +185,11 @@ def _trajectories(
                     f"{where}: field 'trajectory[{k}]' is {_short(repr(step))}, expected "
                     "[viewpoint, heading, elevation] (a viewpoint id and finite numbers)"
                 )
+            check_id(step[0], f"{where}: field 'trajectory[{k}][0]'", "viewpoint id")
         found[iid] = (i, traj)
     missing = [iid for iid in known if iid not in found]
     if missing:
-        shown = ", ".join(missing[:5]) + (", ..." if len(missing) > 5 else "")
+        shown = ", ".join(map(printable, missing[:5])) + (", ..." if len(missing) > 5 else "")
         raise EvalError(
             f"{source}: {len(missing)} of {len(known)} instructions of split {split.name} have "
             f"no prediction: {shown}"
@@ -303,6 +305,7 @@ def evaluate(
     per_episode: str | os.PathLike | None = None,
     invalid_moves: str = "refuse",
     progress: Callable[[Sequence, str], Iterable] | None = None,
+    verify: bool = True,
 ) -> EvalResult:
     """Score predictions (or a baseline) on a split.
 
@@ -331,6 +334,10 @@ def evaluate(
     progress : callable, optional
         ``progress(paths, label)`` wraps the loop over the split's entries (a progress bar);
         the identity by default.
+    verify : bool
+        Refuse a split file of a dataset that is not the one its manifest lists (size and
+        SHA-256, :class:`pp_r2r.io.dataset.Dataset`); ``False`` reads it anyway. A split file
+        that no manifest lists is read as it is.
 
     Returns
     -------
@@ -342,6 +349,8 @@ def evaluate(
     ------
     InputError, AnnotationError, ConnectivityError
         A missing or malformed split, dataset entry or connectivity file.
+    ChecksumMismatch
+        With ``verify``: the split file is not the one the dataset's manifest lists.
     EvalError
         A missing, unknown or repeated ``instr_id``, or a malformed trajectory.
     OutputError
@@ -357,7 +366,7 @@ def evaluate(
         raise ValueError(f"baseline must be one of {BASELINES}, not {baseline!r}")
     if invalid_moves not in INVALID_MOVES:
         raise ValueError(f"invalid_moves must be one of {INVALID_MOVES}, not {invalid_moves!r}")
-    sp = _open_split(dataset, split)
+    sp = _open_split(dataset, split, verify)
     episodes = _episodes(sp)
     known = {iid: ep for ep in episodes for iid in ep.instr_ids}
     if not known:

@@ -123,23 +123,26 @@ def with_encodings(entries: Sequence[dict], source: Path, enc: Sequence, enc_pat
 
 def export(dataset: str | os.PathLike, to: str, out: str | os.PathLike, *,
            splits: Sequence[str] = (), enc: Sequence[str | os.PathLike] = (),
-           force: bool = False) -> ExportResult:
+           force: bool = False, verify: bool = True) -> ExportResult:
     """Export the splits of ``dataset`` (all of them, or ``splits``) to ``out`` as ``to``.
 
     ``enc`` are the codebase's ``R2R_{split}_enc.json`` files (``r2r-enc``: one per split to
     write). Existing files are replaced only with ``force``. Nothing is written unless every
-    file could be made.
+    file could be made. With ``verify`` (the default) a split file that is not the one the
+    manifest lists (size and SHA-256, :class:`~pp_r2r.io.dataset.Dataset`) is refused.
 
     Raises
     ------
     InputError, AnnotationError
         A missing dataset, split or ``_enc`` file, or an entry that cannot be exported.
+    ChecksumMismatch
+        With ``verify``: a split file is not the one the manifest lists.
     OutputError
         ``out`` exists and is not a folder, or a file there exists without ``force``.
     """
     if to not in FORMATS:
         raise ValueError(f"to must be one of {FORMATS}, not {to!r}")
-    ds = Dataset.open(dataset)
+    ds = Dataset.open(dataset, verify=verify)
     chosen = [ds.split(s) for s in splits] if splits else ds.splits
     files: dict[Path, bytes] = {}
     counts: dict[str, int] = {}

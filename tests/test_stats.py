@@ -1065,7 +1065,7 @@ def test_bad_entry_names_file_entry_and_field(house, inputs, k, change, message)
     split = directory / "R2R_train.json"
     rewrite(split, change)
     with pytest.raises(InputError) as err:
-        dataset_stats(directory)
+        dataset_stats(directory, verify=False)  # changed on purpose, after the build
     assert str(err.value) == f"{split}: {message}"
 
 
@@ -1091,7 +1091,7 @@ def test_bad_table_record_names_file_entry_and_field(house, k, change, message):
     table = directory / "deletable_edges" / "R2R_train.json"
     rewrite(table, change)
     with pytest.raises(InputError) as err:
-        dataset_stats(directory)
+        dataset_stats(directory, verify=False)  # changed on purpose, after the build
     assert str(err.value) == f"{table}: {message}"
 
 
@@ -1118,7 +1118,7 @@ def test_split_disagreeing_with_its_table(house, inputs, k, file, change, messag
     directory = house(inputs, k)
     rewrite(directory / file, change)
     with pytest.raises(InputError) as err:
-        dataset_stats(directory)
+        dataset_stats(directory, verify=False)  # changed on purpose, after the build
     assert str(err.value).startswith(f"{directory / 'R2R_train.json'}: entry")
     assert message in str(err.value)
     assert str(err.value).endswith("the split file and its deletable-edge table disagree "

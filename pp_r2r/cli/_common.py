@@ -22,6 +22,14 @@ def progress(iterable: Iterable[T], label: str, enabled: bool, unit: str = "it")
     return tqdm(iterable, desc=label, file=sys.stderr, leave=False, unit=unit)
 
 
+no_verify_option = click.option(
+    "--no-verify", "no_verify", is_flag=True,
+    help="Read the dataset's files even where they are not the ones its manifest lists (by "
+    "default each is checked, size and SHA-256, and refused otherwise; docs/security.md).",
+)
+"""``--no-verify``, on every command that reads a dataset directory."""
+
+
 def _radius(ctx, param, value):
     from pp_r2r.core.perturb import parse_radius
 

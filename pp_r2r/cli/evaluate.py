@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from pp_r2r.cli._common import cli, progress
+from pp_r2r.cli._common import cli, no_verify_option, progress
 from pp_r2r.core.scoring import INVALID_MOVES
 from pp_r2r.errors import PPR2RError
 
@@ -123,9 +123,10 @@ def _stderr_lines(s: dict, per_episode, quiet: bool) -> list[str]:
 @click.option("--strict", is_flag=True, help="Exit with status 1 if there are invalid moves.")
 @click.option("-q", "--quiet", is_flag=True,
               help="No summary line and no progress bar on stderr (warnings stay).")
+@no_verify_option
 def eval_command(
     dataset, split, results, oracle, stop, connectivity, graph, fmt, per_episode, invalid_moves,
-    strict, quiet
+    strict, quiet, no_verify
 ):
     """Score predicted trajectories on an R2R or PP-R2R split.
 
@@ -187,6 +188,7 @@ def eval_command(
             per_episode=per_episode,
             invalid_moves=invalid_moves,
             progress=lambda items, label: progress(items, label, not quiet, unit="path"),
+            verify=not no_verify,
         )
     except PPR2RError as err:
         raise click.ClickException(str(err)) from err

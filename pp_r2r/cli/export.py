@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from pp_r2r.cli._common import cli
+from pp_r2r.cli._common import cli, no_verify_option
 from pp_r2r.errors import PPR2RError
 
 
@@ -21,7 +21,8 @@ from pp_r2r.errors import PPR2RError
                    "instr_encodings of each entry's original (r2r-enc).")
 @click.option("--force", is_flag=True, help="Replace files that exist.")
 @click.option("-q", "--quiet", is_flag=True, help="No summary on stderr.")
-def export_command(dataset, to, out, splits, enc, force, quiet):
+@no_verify_option
+def export_command(dataset, to, out, splits, enc, force, quiet, no_verify):
     """Write a PP-R2R dataset in the files another codebase reads.
 
     r2r-uno writes R2R-UNO's block_{K}_edge_list.json ({scan: {R2R path_id:
@@ -44,7 +45,8 @@ def export_command(dataset, to, out, splits, enc, force, quiet):
     if to == "r2r-enc" and not enc:
         raise click.UsageError("Missing option '--enc' (needed with --to r2r-enc).")
     try:
-        result = export(dataset, to, out, splits=splits, enc=enc, force=force)
+        result = export(dataset, to, out, splits=splits, enc=enc, force=force,
+                        verify=not no_verify)
     except PPR2RError as err:
         raise click.ClickException(str(err)) from err
     if not quiet:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from pp_r2r.cli._common import cli, progress
+from pp_r2r.cli._common import cli, no_verify_option, progress
 from pp_r2r.errors import PPR2RError
 from pp_r2r.render.view import VIEWS
 
@@ -66,7 +66,8 @@ def _figure_file(ctx, param, value):
     help="Fit each panel to the paths with a margin, or to the whole of their floors.",
 )
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no note on stderr.")
-def render_command(dataset, episode_id, out, connectivity, split, size, view, quiet):
+@no_verify_option
+def render_command(dataset, episode_id, out, connectivity, split, size, view, quiet, no_verify):
     """Draw an episode from above: its graph, paths, deleted edges and detours.
 
     DATASET_DIR is a dataset directory (every split is searched) or one split
@@ -99,6 +100,7 @@ def render_command(dataset, episode_id, out, connectivity, split, size, view, qu
         result = render_episodes(
             dataset, episode_id, out, connectivity=connectivity, split=split, size=size,
             view=view, progress=lambda it, label: progress(it, label, not quiet),
+            verify=not no_verify,
         )
     except PPR2RError as err:
         raise click.ClickException(str(err)) from err

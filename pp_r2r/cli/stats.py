@@ -9,7 +9,7 @@ from typing import Callable, Iterable, Sequence
 import click
 
 from pp_r2r.core.perturb import POLICIES
-from pp_r2r.cli._common import cli, progress, _radius
+from pp_r2r.cli._common import cli, no_verify_option, progress, _radius
 from pp_r2r.errors import PPR2RError
 
 
@@ -104,8 +104,9 @@ def _stats_radius(ctx, param, value):
 @click.option("-q", "--quiet", is_flag=True,
               help="Print only errors on stderr: no notes, no 'Wrote FILE', and for R2R files "
               "no progress bar while they are built (a dataset directory is read without one).")
+@no_verify_option
 def stats_command(inputs, connectivity, radius, deletions, consecutive, gt_policy, fmt, table,
-                  compare, out, plot, quiet):
+                  compare, out, plot, quiet, no_verify):
     """Tables 1-3 of the paper, and more, for a dataset or for R2R files.
 
     Give a dataset directory (OUT/NAME/VERSION, as build writes it), or
@@ -135,14 +136,15 @@ def stats_command(inputs, connectivity, radius, deletions, consecutive, gt_polic
         if plot is not None:
             require_matplotlib()
         if kind == "dataset":
-            data = dataset_stats(inputs[0], connectivity=connectivity)
+            data = dataset_stats(inputs[0], connectivity=connectivity, verify=not no_verify)
         else:
             data = r2r_stats(connectivity, [parse_annotation_arg(a) for a in inputs],
                              radius=radius or "mean", deletions=deletions or 1,
                              consecutive=consecutive, gt_policy=gt_policy or "rejoin",
                              progress=lambda it, label: progress(it, label, not quiet))
         report = stats_report(data, fmt=fmt, table=table, compare=compare, out=out)
-        plots = None if plot is None else plot_stats(inputs[0], plot, stats=report.stats)
+        plots = None if plot is None else plot_stats(inputs[0], plot, stats=report.stats,
+                                                     verify=not no_verify)
     except PPR2RError as err:
         raise click.ClickException(str(err)) from err
     if not quiet:

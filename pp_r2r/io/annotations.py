@@ -14,7 +14,10 @@ from typing import Iterator
 import orjson
 
 from pp_r2r.errors import AnnotationError, InputError
-from pp_r2r.io.jsonio import is_gzip, is_jsonl, parse_entries, read_bytes
+from pp_r2r.io.jsonio import is_gzip, is_jsonl, open_regular, parse_entries, read_bytes
+from pp_r2r.io.names import check_id, is_id_shaped, printable
+
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 
 __all__ = [
     "AnnotationFile",
@@ -80,24 +83,28 @@ def describe_entry(file: str, index: int, entry: object, id_field: str = "path_i
 
 def _describe(file: str, index: int, id_field: str, pid) -> str:
     where = f"line {index + 1}" if is_jsonl(file) else f"entry {index}"
-    return f"{file}: {where}" + (f" ({id_field} {pid})" if pid is not None else "")
+    return f"{file}: {where}" + (f" ({id_field} {printable(pid)})" if pid is not None else "")
 
 
 def check_entry(file: str, index: int, entry: object, id_field: str = "path_id") -> tuple:
     """Check one entry's structure; ``(id, key)`` where ``key`` hashes its scan and path.
 
-    Raises :class:`~pp_r2r.errors.AnnotationError` naming the file, the entry and the field.
+    The scan and every viewpoint must have the shape of a Matterport3D id
+    (:data:`pp_r2r.io.names.ID_PATTERN`: a scan id becomes a file name), and a string id holds
+    no control character (ids end up in messages and file names).
+
+    Raises :class:`~pp_r2r.errors.AnnotationError` naming the file, the entry and the field
+    (:class:`~pp_r2r.io.names.UnsafeName` for an id of the wrong shape).
     """
     if isinstance(entry, dict):
         scan, path, pid = entry.get("scan"), entry.get("path"), entry.get(id_field)
         if (
-            isinstance(scan, str)
+            is_id_shaped(scan)
             and isinstance(path, list)
             and path
-            and all(isinstance(vp, str) for vp in path)
-            and isinstance(pid, (int, str))
+            and all(is_id_shaped(vp) for vp in path)
+            and (isinstance(pid, int) or isinstance(pid, str) and pid and not _CONTROL.search(pid))
             and not isinstance(pid, bool)
-            and pid != ""
         ):
             return pid, hash((scan, *path))
     where = describe_entry(file, index, entry, id_field)
@@ -105,12 +112,18 @@ def check_entry(file: str, index: int, entry: object, id_field: str = "path_id")
         raise AnnotationError(f"{where}: expected an object, got {type(entry).__name__}")
     if not isinstance(entry.get("scan"), str):
         raise AnnotationError(f"{where}: field 'scan' is missing or not a string")
+    check_id(entry["scan"], f"{where}: field 'scan'")
     path = entry.get("path")
     if not isinstance(path, list) or not path:
         raise AnnotationError(f"{where}: field 'path' is missing or not a non-empty list")
     for k, vp in enumerate(path):
         if not isinstance(vp, str):
             raise AnnotationError(f"{where}: field 'path[{k}]' is not a viewpoint id string")
+        check_id(vp, f"{where}: field 'path[{k}]'", "viewpoint id")
+    pid = entry.get(id_field)
+    if isinstance(pid, str) and _CONTROL.search(pid):
+        raise AnnotationError(f"{where}: field '{id_field}': {printable(pid)} holds a control "
+                              "character - an id is a number or a text on one line")
     raise AnnotationError(f"{where}: field '{id_field}' is missing or not an integer or string id")
 
 
@@ -179,13 +192,7 @@ class AnnotationReader:
             for start in range(0, len(entries), size):
                 yield start, entries[start : start + size]
             return
-        try:
-            f = open(path, "rb")
-        except FileNotFoundError as err:
-            raise InputError(f"{path}: file not found") from err
-        except OSError as err:
-            raise InputError(f"{path}: cannot read: {err}") from err
-        with f:
+        with open_regular(path) as (f, _):
             hasher = _HashingReader(f)
             stream = io.BufferedReader(hasher, 1 << 20)
             if is_gzip(path):

@@ -11,7 +11,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from pp_r2r.core.graph import ScanGraph, parse_scan
-from pp_r2r.errors import ConnectivityError
+from pp_r2r.errors import ConnectivityError, InputError
+from pp_r2r.io.jsonio import open_regular, read_stored
+from pp_r2r.io.names import check_id
 
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
@@ -19,9 +21,17 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["ConnectivityStore", "ScanFile", "connectivity_path", "load_scan_graph"]
 
 
-def connectivity_path(directory: str | os.PathLike, scan: str) -> Path:
-    """Path of the connectivity file of ``scan`` inside ``directory``."""
-    return Path(directory) / f"{scan}_connectivity.json"
+def connectivity_path(directory: str | os.PathLike, scan: str, where: str = "scan") -> Path:
+    """Path of the connectivity file of ``scan`` inside ``directory``.
+
+    ``scan`` is checked first to have the shape of a Matterport3D scan id
+    (:func:`pp_r2r.io.names.check_id`: :class:`~pp_r2r.io.names.UnsafeName` naming ``where``
+    otherwise), so that no scan id leads out of ``directory``.
+
+    >>> connectivity_path("conn", "17DRP5sb8fy").as_posix()
+    'conn/17DRP5sb8fy_connectivity.json'
+    """
+    return Path(directory) / f"{check_id(scan, where)}_connectivity.json"
 
 
 def load_scan_graph(directory: str | os.PathLike, scan: str) -> nx.Graph:
@@ -56,25 +66,33 @@ class ConnectivityStore:
         self._graphs: dict[str, nx.Graph] = {}
         self._files: dict[str, ScanFile] = {}
 
-    def graph(self, scan: str) -> nx.Graph:
-        """The navigation graph of ``scan`` as a :class:`networkx.Graph` (read on first use)."""
+    def graph(self, scan: str, where: str = "scan") -> nx.Graph:
+        """The navigation graph of ``scan`` as a :class:`networkx.Graph` (read on first use;
+        ``where`` as :meth:`scan`'s)."""
         if scan not in self._graphs:
-            self._graphs[scan] = self.scan(scan).to_networkx()
+            self._graphs[scan] = self.scan(scan, where).to_networkx()
         return self._graphs[scan]
 
-    def scan(self, scan: str) -> ScanGraph:
-        """The navigation graph of ``scan`` as a :class:`ScanGraph` (read on first use)."""
+    def scan(self, scan: str, where: str = "scan") -> ScanGraph:
+        """The navigation graph of ``scan`` as a :class:`ScanGraph` (read on first use).
+
+        A ``scan`` that is not shaped like a scan id is refused before anything is read
+        (:class:`~pp_r2r.io.names.UnsafeName`; ``where`` names the file, entry and field it
+        came from); so is a connectivity file that is not a regular file (a folder, a named
+        pipe), without waiting on it.
+        """
         if scan not in self._scans:
-            path = connectivity_path(self.directory, scan)
-            try:
-                data = path.read_bytes()
-            except FileNotFoundError as err:
+            path = connectivity_path(self.directory, scan, where)
+            if not path.exists():
                 raise ConnectivityError(
                     f"scan {scan}: {path} not found - pass --connectivity with the folder that "
                     f"holds {path.name}"
-                ) from err
-            except OSError as err:
-                raise ConnectivityError(f"scan {scan}: cannot read {path}: {err}") from err
+                )
+            try:
+                with open_regular(path) as (f, _):
+                    data = read_stored(f, path)
+            except InputError as err:
+                raise ConnectivityError(f"scan {scan}: {err}") from err
             self._scans[scan] = parse_scan(data, scan, str(path))
             self._files[scan] = ScanFile(
                 scan, path.name, len(data), hashlib.sha256(data).hexdigest()

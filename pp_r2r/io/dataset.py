@@ -29,8 +29,15 @@ import orjson
 from pp_r2r.errors import ChecksumMismatch, ConnectivityError, InputError
 from pp_r2r.io.annotations import split_name
 from pp_r2r.io.connectivity import ConnectivityStore
-from pp_r2r.io.jsonio import parse_entries, read_bytes, read_entries, sha256_bytes
-from pp_r2r.io.names import inside
+from pp_r2r.io.jsonio import (
+    decompressed,
+    open_regular,
+    parse_entries,
+    read_entries,
+    read_stored,
+    sha256_bytes,
+)
+from pp_r2r.io.names import check_id, inside, printable
 
 __all__ = [
     "MANIFEST",
@@ -93,11 +100,14 @@ class Split:
 def read_manifest(path: Path) -> dict:
     """The manifest at ``path``, checked to be an object with a ``splits`` list.
 
-    Raises :class:`~pp_r2r.errors.InputError` naming the file.
+    Raises :class:`~pp_r2r.errors.InputError` naming the file (a manifest that is not a
+    regular file, a named pipe say, is refused without waiting on it).
     """
+    with open_regular(path) as (f, _):
+        raw = read_stored(f, path)
     try:
-        manifest = orjson.loads(path.read_bytes())
-    except (OSError, orjson.JSONDecodeError) as err:
+        manifest = orjson.loads(raw)
+    except orjson.JSONDecodeError as err:
         raise InputError(f"{path}: cannot read the manifest: {err}") from err
     if not isinstance(manifest, dict) or not isinstance(manifest.get("splits"), list):
         raise InputError(f"{path}: not a pp-r2r manifest (no 'splits' list)")
@@ -109,9 +119,12 @@ class Dataset:
 
     Use :meth:`open`; ``manifest`` is the parsed ``manifest.json``. Every file name the
     manifest gives is checked before it is used (:func:`pp_r2r.io.names.inside`: no name leads
-    out of the directory). With ``verify``, every split file and table is checked, as it is
-    read, to be the one the manifest lists: same size and SHA-256 (:class:`ChecksumMismatch`
-    otherwise, naming the file, both checksums and the remedy).
+    out of the directory, through ``..`` or a symbolic link), no file is listed twice, and
+    only regular files are read (a folder or a named pipe is refused, without waiting on it).
+    With ``verify``, every split file and table is checked, as it is read, to be the one the
+    manifest lists: same size (looked at before reading) and SHA-256
+    (:class:`ChecksumMismatch` otherwise, naming the file, both checksums and the remedy:
+    rule ``checksum``, as ``pp-r2r validate`` names it).
     """
 
     def __init__(self, directory: Path, manifest: dict, *, verify: bool = False):
@@ -138,11 +151,12 @@ class Dataset:
         if not directory.is_dir():
             raise InputError(f"{directory}: not a dataset directory (a file, not a folder)")
         path = directory / MANIFEST
-        if not path.is_file():
+        if not path.exists():
             raise InputError(
                 f"{directory}: not a dataset directory (no {MANIFEST}) - pass the "
                 "OUT/NAME/VERSION folder that pp-r2r build wrote, or a split file"
             )
+        inside(directory, MANIFEST, f"{directory}: {MANIFEST}")
         return cls(directory, read_manifest(path), verify=verify)
 
     @property
@@ -167,12 +181,15 @@ class Dataset:
 
     @property
     def splits(self) -> list[SplitFile]:
-        """Every split the manifest lists, in its order, its file name checked.
+        """Every split the manifest lists, in its order, its file names checked.
 
         Raises :class:`~pp_r2r.io.names.UnsafeName` for a file name that would lead out of
-        the directory.
+        the directory, and :class:`~pp_r2r.errors.InputError` for a file listed twice (by two
+        splits, or as a split and a table) or a split name given twice.
         """
         out = []
+        seen: dict[str, str] = {MANIFEST: "the manifest itself"}
+        names: dict[str, int] = {}
         for i, s in enumerate(self.manifest["splits"]):
             if not isinstance(s, dict):
                 continue
@@ -180,11 +197,24 @@ class Dataset:
             path = inside(self.directory, s.get("file"), f"{where} 'file'")
             table = s.get("deletable_edges")
             if isinstance(table, dict):
-                table = inside(self.directory, table.get("file"),
-                               f"{where} 'deletable_edges.file'", subfolders=True)
+                name, field = table.get("file"), f"{where} 'deletable_edges.file'"
             else:
-                table = self.directory / table_file(path.name)
-            out.append(SplitFile(str(s.get("name")), path, s, table))
+                name, field = table_file(path.name), f"{where} 'file'"
+            table = inside(self.directory, name, field, subfolders=True)
+            for rel, what, at in ((s["file"], f"splits[{i}].file", f"{where} 'file'"),
+                                  (name, f"splits[{i}].deletable_edges.file", field)):
+                if rel in seen:
+                    raise InputError(f"{at}: {rel!r} is also {seen[rel]} - each file of a "
+                                     f"dataset is listed once; check the dataset with pp-r2r "
+                                     f"validate {self.directory}")
+                seen[rel] = what
+            split = str(s.get("name"))
+            if split in names:
+                raise InputError(f"{where} 'name': {printable(split)} is also the name of "
+                                 f"splits[{names[split]}] - check the dataset with pp-r2r "
+                                 f"validate {self.directory}")
+            names[split] = i
+            out.append(SplitFile(split, path, s, table))
         return out
 
     def split(self, name: str) -> SplitFile:
@@ -223,23 +253,41 @@ class Dataset:
 
     def _read(self, path: Path, record: dict | None, what: str) -> bytes:
         """The file's (decompressed) bytes; with :attr:`verify`, its stored bytes checked
-        against the size and SHA-256 of ``record`` (a manifest record)."""
-        if path.exists() and not path.is_file():
-            raise InputError(f"{path}: not a regular file (a folder, a pipe or a device) - "
-                             f"the manifest lists it as a file; check the dataset with "
-                             f"pp-r2r validate {self.directory}")
-        raw, data = read_bytes(path)
-        if self.verify and isinstance(record, dict):
-            want, size = record.get("sha256"), record.get("num_bytes")
+        against the size and SHA-256 of ``record`` (a manifest record): the size before they
+        are read, the SHA-256 of the bytes read."""
+        remedy = f"check the dataset with pp-r2r validate {self.directory}"
+        with open_regular(path, f" - the manifest lists it as a file; {remedy}") as (f, size):
+            if self.verify:
+                want, want_size = self._recorded(path, record, what)
+                if size != want_size:
+                    raise ChecksumMismatch(
+                        f"{path}: not the file the manifest lists (rule 'checksum': {size} "
+                        f"bytes; the manifest's {what} record says {want_size} bytes, SHA-256 "
+                        f"{want}) - the file changed after the build: {remedy}, or pass "
+                        "--no-verify to use it anyway")
+            raw = read_stored(f, path)
+        if self.verify:
             got = sha256_bytes(raw)
-            if got != want or len(raw) != size:
+            if got != want or len(raw) != want_size:
                 raise ChecksumMismatch(
                     f"{path}: not the file the manifest lists (rule 'checksum': {len(raw)} bytes,"
-                    f" SHA-256 {got}; the manifest's {what} record says {size} bytes, SHA-256 "
-                    f"{want}) - the file changed after the build: check the dataset with "
-                    f"pp-r2r validate {self.directory}, or pass --no-verify to use it anyway"
+                    f" SHA-256 {got}; the manifest's {what} record says {want_size} bytes, "
+                    f"SHA-256 {want}) - the file changed after the build: {remedy}, or pass "
+                    "--no-verify to use it anyway"
                 )
-        return data
+        return decompressed(raw, path)
+
+    def _recorded(self, path: Path, record: dict | None, what: str) -> tuple[str, int]:
+        """``(sha256, num_bytes)`` of a manifest record, or :class:`ChecksumMismatch` where
+        the manifest records none to verify ``path`` against."""
+        sha = record.get("sha256") if isinstance(record, dict) else None
+        size = record.get("num_bytes") if isinstance(record, dict) else None
+        if not isinstance(sha, str) or not isinstance(size, int) or isinstance(size, bool):
+            raise ChecksumMismatch(
+                f"{path}: the manifest records no size and SHA-256 to verify it against (rule "
+                f"'checksum': its {what} record) - check the dataset with pp-r2r validate "
+                f"{self.directory}, or pass --no-verify to use it anyway")
+        return sha, size
 
     def connectivity(self) -> Path | None:
         """The connectivity folder this dataset was built from, where it can be found.
@@ -288,15 +336,39 @@ class Dataset:
 
 
 def _holds(folder: Path, recorded: list) -> bool:
-    """Whether ``folder`` holds every recorded connectivity file, with its SHA-256."""
-    from pp_r2r.io.jsonio import sha256_bytes
+    """Whether ``folder`` holds every recorded connectivity file, with its SHA-256.
+
+    Only names of the form ``{scan}_connectivity.json``, the scan id checked, are looked for:
+    a manifest cannot make this read any other file.
+    """
+    from pp_r2r.io.jsonio import file_sha256
 
     for item in recorded:
-        candidate = folder / str(item.get("file", "")) if isinstance(item, dict) else None
-        if candidate is None or not candidate.is_file():
+        if not isinstance(item, dict) or not _connectivity_name(item.get("file")):
             return False
-        if sha256_bytes(candidate.read_bytes()) != item.get("sha256"):
+        candidate = folder / item["file"]
+        if not candidate.is_file():
             return False
+        try:
+            if file_sha256(candidate)[1] != item.get("sha256"):
+                return False
+        except InputError:
+            return False
+    return True
+
+
+def _connectivity_name(name: object) -> bool:
+    """Whether ``name`` is ``{scan}_connectivity.json`` for a scan id.
+
+    >>> _connectivity_name("17DRP5sb8fy_connectivity.json"), _connectivity_name("../x.json")
+    (True, False)
+    """
+    if not isinstance(name, str) or not name.endswith("_connectivity.json"):
+        return False
+    try:
+        check_id(name.removesuffix("_connectivity.json"), "")
+    except InputError:
+        return False
     return True
 
 
@@ -330,25 +402,32 @@ def open_source(source: str | os.PathLike, split: str | None = None, *,
 
 def split_files(dataset: str | os.PathLike, split: str | None = None):
     """``(manifest or None, [(split name, file, split record or None)])`` (see
-    :func:`open_source`)."""
+    :func:`open_source`; nothing is read but the manifest)."""
     ds, splits = open_source(dataset, split)
     return (None if ds is None else ds.manifest), [(s.name, s.path, s.record) for s in splits]
 
 
-def load_split(dataset: str | os.PathLike, split: str | None = None) -> Split:
+def load_split(dataset: str | os.PathLike, split: str | None = None, *,
+               verify: bool = True) -> Split:
     """The entries of one split (see :func:`open_source`); a dataset directory needs ``split``.
+
+    A split of a dataset is read through :class:`Dataset`, verified against its manifest
+    unless ``verify`` is false.
 
     Raises
     ------
     InputError
         A missing directory, manifest or file, an unknown or unnamed split, or an unreadable file.
+    ChecksumMismatch
+        With ``verify``: the file is not the one the manifest lists.
     """
-    ds, splits = open_source(dataset, split)
+    ds, splits = open_source(dataset, split, verify=verify)
     if Path(dataset).is_dir() and split is None:
         names = ", ".join(s.name for s in splits)
         raise InputError(f"{dataset}: name the split to score, one of: {names}")
     s = splits[0]
-    return Split(s.name, s.path, read_entries(s.path), None if ds is None else ds.manifest)
+    entries = read_entries(s.path) if ds is None else ds.read_entries(s)
+    return Split(s.name, s.path, entries, None if ds is None else ds.manifest)
 
 
 def default_connectivity(dataset: str | os.PathLike) -> Path | None:

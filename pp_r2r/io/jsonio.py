@@ -7,9 +7,10 @@ import gzip
 import hashlib
 import os
 import shutil
+import stat
 import tempfile
 from pathlib import Path
-from typing import Iterator
+from typing import BinaryIO, Iterator
 
 import orjson
 
@@ -24,6 +25,9 @@ __all__ = [
     "write_atomic",
     "is_jsonl",
     "is_gzip",
+    "open_regular",
+    "read_stored",
+    "decompressed",
     "read_bytes",
     "parse_entries",
     "read_entries",
@@ -50,10 +54,11 @@ def sha256_bytes(data: bytes) -> str:
 
 
 def file_sha256(path: str | os.PathLike, chunk: int = 1 << 20) -> tuple[int, str]:
-    """``(num_bytes, hex SHA-256)`` of a file, read in chunks of ``chunk`` bytes."""
+    """``(num_bytes, hex SHA-256)`` of a regular file (see :func:`open_regular`), read in
+    chunks of ``chunk`` bytes."""
     h = hashlib.sha256()
     size = 0
-    with open(path, "rb") as f:
+    with open_regular(path) as (f, _):
         while block := f.read(chunk):
             h.update(block)
             size += len(block)
@@ -137,16 +142,65 @@ def is_gzip(path: str | os.PathLike) -> bool:
     return Path(path).name.endswith(".gz")
 
 
-def read_bytes(path: str | os.PathLike) -> tuple[bytes, bytes]:
-    """``(raw, data)``: the file's bytes and, for ``.gz``, its decompressed content."""
-    path = Path(path)
+_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a named pipe"),
+          (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a device"), (stat.S_ISBLK, "a device"))
+
+
+@contextlib.contextmanager
+def open_regular(path: str | os.PathLike, hint: str = "") -> Iterator[tuple[BinaryIO, int]]:
+    """``(file, size)``: ``path`` opened for reading, once it is known to be a regular file.
+
+    The file is opened without blocking and then looked at (``fstat`` of what was opened, so
+    that nothing can be swapped in between): a named pipe with no writer does not hang the
+    caller, and a folder, a pipe, a socket or a device is refused with an
+    :class:`~pp_r2r.errors.InputError` naming it and what it is, followed by ``hint`` (what to
+    do). A missing file is ``"{path}: file not found"``.
+    """
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0)
     try:
-        raw = path.read_bytes()
-        return raw, (gzip.decompress(raw) if is_gzip(path) else raw)
+        fd = os.open(path, flags)
     except FileNotFoundError as err:
         raise InputError(f"{path}: file not found") from err
+    except OSError as err:
+        raise InputError(f"{path}: cannot read: {err.strerror or err}") from err
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            kind = next((k for test, k in _KINDS if test(st.st_mode)), "not a file")
+            raise InputError(f"{path}: not a regular file ({kind}){hint}")
+        f = os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+    with f:
+        yield f, st.st_size
+
+
+def read_stored(f: BinaryIO, path: str | os.PathLike) -> bytes:
+    """The bytes of ``f`` (from :func:`open_regular`), as stored, with ``path`` in errors."""
+    try:
+        return f.read()
+    except OSError as err:
+        raise InputError(f"{path}: cannot read: {err.strerror or err}") from err
+
+
+def decompressed(raw: bytes, path: str | os.PathLike) -> bytes:
+    """``raw``, decompressed when ``path`` names a ``.gz`` file."""
+    if not is_gzip(path):
+        return raw
+    try:
+        return gzip.decompress(raw)
     except (OSError, EOFError, gzip.BadGzipFile) as err:
         raise InputError(f"{path}: cannot read: {err}") from err
+
+
+def read_bytes(path: str | os.PathLike) -> tuple[bytes, bytes]:
+    """``(raw, data)``: the bytes of a regular file (see :func:`open_regular`) and, for
+    ``.gz``, its decompressed content."""
+    path = Path(path)
+    with open_regular(path) as (f, _):
+        raw = read_stored(f, path)
+    return raw, decompressed(raw, path)
 
 
 def parse_entries(data: bytes, path: str | os.PathLike) -> list:

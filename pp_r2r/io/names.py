@@ -26,10 +26,12 @@ from pathlib import Path, PurePosixPath
 from pp_r2r.errors import InputError
 
 __all__ = ["ID_PATTERN", "ID_SHAPE", "UnsafeName", "name_problem", "check_name", "inside",
-           "check_id"]
+           "check_id", "is_id_shaped", "printable"]
 
-ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}$"
-"""The shape of a scan or viewpoint id (also in ``schemas/entry.schema.json``)."""
+ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}(?!\n)$"
+"""The shape of a scan or viewpoint id, as ``schemas/entry.schema.json`` gives it (the
+``(?!\\n)`` only stops regular expression engines whose ``$`` also matches before a final
+newline, as Python's, from accepting one; :func:`is_id_shaped` matches the whole text)."""
 ID_SHAPE = "letters, digits, '_' and '-' (1 to 64), as Matterport3D's 17DRP5sb8fy"
 _ID = re.compile(r"[A-Za-z0-9_-]{1,64}")
 _CONTROL = re.compile(r"[\x00-\x1f\x7f]")
@@ -39,9 +41,32 @@ class UnsafeName(InputError):
     """A name from an input that would reach outside its folder, or is not a name at all."""
 
 
-def _show(name: object) -> str:
+def _show(name: object, limit: int = 80) -> str:
     text = repr(name)
-    return text if len(text) <= 80 else text[:77] + "..."
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def printable(value: object, limit: int = 80) -> str:
+    """``value`` as a message shows it: as it is when it is a short text without control
+    characters, else quoted (``repr``) and cut to ``limit`` characters, so that an error stays
+    one line whatever an input holds.
+
+    >>> print(printable("5593_0"), printable("a" + chr(10) + "b"), printable("x" * 100)[-6:])
+    5593_0 'a\\nb' xxx...
+    """
+    text = str(value)
+    if len(text) <= limit and not _CONTROL.search(text):
+        return text
+    return _show(value, limit)
+
+
+def is_id_shaped(value: object) -> bool:
+    """Whether ``value`` has the shape of a scan or viewpoint id (:data:`ID_PATTERN`).
+
+    >>> is_id_shaped("17DRP5sb8fy"), is_id_shaped("../x"), is_id_shaped(3)
+    (True, False, False)
+    """
+    return isinstance(value, str) and _ID.fullmatch(value) is not None
 
 
 def name_problem(name: object, *, subfolders: bool = False) -> str | None:
@@ -117,6 +142,6 @@ def check_id(value: object, where: str, kind: str = "scan id") -> str:
     ...     print(err)
     R2R_train.json: entry 3: field 'scan': '../etc' is not a scan id - letters, digits, '_' and '-' (1 to 64), as Matterport3D's 17DRP5sb8fy
     """
-    if isinstance(value, str) and _ID.fullmatch(value):
+    if is_id_shaped(value):
         return value
     raise UnsafeName(f"{where}: {_show(value)} is not a {kind} - {ID_SHAPE}")

@@ -12,6 +12,7 @@ from pp_r2r.errors import InputError, OutputError
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.io.dataset import Split, check_connectivity
 from pp_r2r.io.jsonio import write_atomic
+from pp_r2r.io.names import check_name, printable
 from pp_r2r.render.common import figure_format, require_matplotlib
 from pp_r2r.render.draw import draw_episodes
 from pp_r2r.render.find import find_episodes
@@ -34,7 +35,14 @@ class RenderResult:
 
 
 def _default_name(episode_id: str) -> str:
-    return re.sub(r"[^\w.-]", "_", str(episode_id)) + ".png"
+    """``ID.png``, every character of the id but ASCII letters, digits, ``.``, ``_`` and ``-``
+    replaced by ``_``: a plain file name in the working folder, whatever the id holds.
+
+    >>> _default_name("1000005593002"), _default_name("../../etc/x"), _default_name("a" + chr(0))
+    ('1000005593002.png', '.._.._etc_x.png', 'a_.png')
+    """
+    name = re.sub(r"[^A-Za-z0-9_.-]", "_", str(episode_id))[:200] + ".png"
+    return check_name(name, "the figure's name from --id")
 
 
 def render_episodes(
@@ -47,6 +55,7 @@ def render_episodes(
     size: tuple[int, int] | None = None,
     view: str = "path",
     progress: Callable[[Iterable, str], Iterable] | None = None,
+    verify: bool = True,
 ) -> RenderResult:
     """Find ``episode_id`` (:func:`~pp_r2r.render.find_episodes`), draw it
     (:func:`~pp_r2r.render.draw_episodes`), write it.
@@ -72,6 +81,9 @@ def render_episodes(
         :func:`~pp_r2r.render.draw_episodes`).
     progress : callable, optional
         ``progress(iterable, label)``, for a bar while several panels are drawn.
+    verify : bool
+        Read a dataset's files only when they are the ones its manifest lists (see
+        :func:`~pp_r2r.render.find_episodes`).
 
     Returns
     -------
@@ -95,12 +107,13 @@ def render_episodes(
     except ValueError as err:
         raise OutputError(str(err)) from None
     require_matplotlib()
-    match = find_episodes(source, episode_id, split=split)
+    match = find_episodes(source, episode_id, split=split, verify=verify)
     scan = match.entries[0].get("scan")
+    where = f"{match.file}: {match.id_field} {printable(episode_id)}: field 'scan'"
     if not isinstance(scan, str):
-        raise InputError(f"{match.file}: {match.id_field} {episode_id}: field 'scan' is missing")
+        raise InputError(f"{where} is missing")
     store = ConnectivityStore(connectivity)
-    graph = store.graph(scan)
+    graph = store.graph(scan, where)
     check_connectivity(Split(match.split, match.file, [], match.manifest), store)
     try:
         data = draw_episodes(match.entries, graph, fmt=fmt, size=size, split=match.split,

@@ -10,7 +10,8 @@ from pathlib import Path
 from pp_r2r.core.entry import cuts_of
 from pp_r2r.errors import InputError
 from pp_r2r.io.dataset import Dataset, SplitFile, open_source
-from pp_r2r.io.jsonio import parse_entries, read_bytes, read_entries
+from pp_r2r.io.jsonio import parse_entries, read_bytes
+from pp_r2r.io.names import printable
 
 __all__ = ["EpisodeMatch", "find_episodes"]
 
@@ -38,7 +39,8 @@ def _id_text(value) -> str | None:
 
 
 def find_episodes(
-    source: str | os.PathLike, episode_id: str | int, *, split: str | None = None
+    source: str | os.PathLike, episode_id: str | int, *, split: str | None = None,
+    verify: bool = True,
 ) -> EpisodeMatch:
     """The entries of a dataset directory or split file that ``episode_id`` names.
 
@@ -52,6 +54,9 @@ def find_episodes(
         original id (``original_path_id``): then every perturbation of that path.
     split : str, optional
         Search only this split (its name or file name).
+    verify : bool
+        Read a dataset's files only when they are the ones its manifest lists (size and
+        SHA-256, :class:`pp_r2r.io.dataset.Dataset`); ``False`` reads them anyway.
 
     Returns
     -------
@@ -63,17 +68,19 @@ def find_episodes(
         No entry has the id (the message names what was searched and, where the deletable-edge
         table knows the path, why it has no episode), entries of several splits have it (pass
         ``split``), or a file is missing or malformed.
+    ChecksumMismatch
+        With ``verify``: a file searched is not the one the manifest lists.
     """
     source = Path(source)
     key = str(episode_id).strip()
-    ds, splits = open_source(source, split)
+    ds, splits = open_source(source, split, verify=verify)
     id_field = "path_id" if ds is None else ds.id_field
-    found = _search(splits, key, id_field)
+    found = _search(ds, splits, key, id_field)
     by = "id" if found["id"] else "original"
     matches = found[by]
     if len(matches) > 1:
         raise InputError(
-            f"{source}: {id_field} {key} is in several splits ("
+            f"{source}: {id_field} {printable(key)} is in several splits ("
             + ", ".join(f"{s.name} ({s.path.name})" for s, _ in matches)
             + ") - pass --split NAME"
         )
@@ -86,16 +93,16 @@ def find_episodes(
                         None if ds is None else ds.manifest)
 
 
-def _search(splits: list[SplitFile], key: str, id_field: str) -> dict:
+def _search(ds: Dataset | None, splits: list[SplitFile], key: str, id_field: str) -> dict:
     """``{"id": [(split, entries)], "original": [...]}``: the entries of each split whose own
-    id, or whose original id, is ``key``."""
+    id, or whose original id, is ``key`` (a dataset's files read through ``ds``)."""
     own = tuple(dict.fromkeys((id_field, "path_id")))
     orig = tuple(dict.fromkeys((f"original_{id_field}", "original_path_id")))
     # A cheap test on the bytes before parsing a file (safe for ids JSON writes verbatim).
     needle = key.encode() if re.fullmatch(r"[\w.:-]+", key) else None
     found: dict[str, list[tuple[SplitFile, list[dict]]]] = {"id": [], "original": []}
     for s in splits:
-        data = read_bytes(s.path)[1]
+        data = read_bytes(s.path)[1] if ds is None else ds.read_bytes(s)
         if needle is not None and needle not in data:
             continue
         entries = [e for e in parse_entries(data, s.path) if isinstance(e, dict)]
@@ -123,21 +130,22 @@ def _not_found(source: Path, ds: Dataset | None, key: str, id_field: str,
         if table is None or not table.is_file():
             continue
         try:
-            rows = read_entries(table)
+            rows = ds.read_table(s)
         except InputError:
             continue
         for row in rows:
             if isinstance(row, dict) and _id_text(row.get("path_id")) == key:
                 reasons = sorted({
-                    str(t.get("reason")) for t in row.get("steps", []) if isinstance(t, dict)
+                    printable(t.get("reason")) for t in row.get("steps", []) if isinstance(t, dict)
                 })
                 return (
-                    f"{source}: path {key} of split {s.name} has no deletable step ("
+                    f"{source}: path {printable(key)} of split {s.name} has no deletable step ("
                     + ", ".join(reasons)
                     + f"; see {table.relative_to(ds.directory)}), so the dataset holds no "
                     "episode of it - render it from the input R2R file instead"
                 )
     searched = ", ".join(s.path.name for s in splits)
     return (
-        f"{source}: no entry has {id_field} or original_{id_field} {key} (searched {searched})"
+        f"{source}: no entry has {id_field} or original_{id_field} {printable(key)} (searched "
+        f"{searched})"
     )

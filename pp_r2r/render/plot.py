@@ -11,6 +11,7 @@ from pathlib import Path
 from pp_r2r.errors import OutputError
 from pp_r2r.io.dataset import Dataset
 from pp_r2r.io.jsonio import write_atomic
+from pp_r2r.io.names import check_name, printable
 from pp_r2r.render.common import BLUE, ORANGE, RC, VERMILLION, new_figure, require_matplotlib, save
 
 __all__ = ["PLOT_SIZE", "PLOTS", "PlotReport", "plot_stats"]
@@ -106,7 +107,7 @@ def _panels(s: dict, extra: list[float]) -> dict:
 
 
 def plot_stats(directory: str | os.PathLike, out_dir: str | os.PathLike, *,
-               stats: dict) -> PlotReport:
+               stats: dict, verify: bool = True) -> PlotReport:
     """PNG histograms per split of a dataset: :data:`PLOTS`, as ``{split}_{plot}.png``.
 
     ``deletable_steps``: deletable steps per perturbable path (Table 2's ``k``);
@@ -124,13 +125,18 @@ def plot_stats(directory: str | os.PathLike, out_dir: str | os.PathLike, *,
     stats : dict
         The statistics of ``directory`` as ``pp-r2r stats --format json`` gives them (the
         report's ``stats``): per split its ``name``, ``file``, ``table2`` and ``detours``.
+        Each figure's file name starts with the split's name, checked to be a plain file
+        name (:func:`pp_r2r.io.names.check_name`).
+    verify : bool
+        Read the split files only when they are the ones the manifest lists (see
+        :class:`~pp_r2r.io.dataset.Dataset`).
 
     Returns
     -------
     PlotReport
         Splits without perturbed episodes (a test split) get no plots and are listed as skipped.
     """
-    dataset = Dataset.open(directory)
+    dataset = Dataset.open(directory, verify=verify)
     matplotlib = require_matplotlib()
     figures: list[tuple[Path, bytes]] = []
     skipped = []
@@ -142,10 +148,12 @@ def plot_stats(directory: str | os.PathLike, out_dir: str | os.PathLike, *,
         episodes = dataset.read_entries(dataset.split(s["file"]))
         panels = _panels(s, [e["distance"] - e["original_distance"] for e in episodes])
         for plot in PLOTS:
+            name = check_name(f"{s['name']}_{plot}.png",
+                              f"{dataset.manifest_path}: split {printable(s['name'])}")
             with matplotlib.rc_context(RC):
                 fig = new_figure(*PLOT_SIZE)
                 _bars(fig, *panels[plot])
-                figures.append((out_dir / f"{s['name']}_{plot}.png", save(fig, "png")))
+                figures.append((out_dir / name, save(fig, "png")))
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as err:

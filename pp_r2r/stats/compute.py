@@ -234,7 +234,7 @@ def _source(ds, kind: str) -> dict:
 
 
 def dataset_stats(directory: str | os.PathLike, *, connectivity=None,
-                  source: str = "dataset") -> dict:
+                  source: str = "dataset", verify: bool = True) -> dict:
     """Tables 1-3, detour statistics and per-scan counts of a PP-R2R dataset directory.
 
     Parameters
@@ -249,6 +249,9 @@ def dataset_stats(directory: str | os.PathLike, *, connectivity=None,
     source : {"dataset", "r2r"}
         ``"r2r"`` when ``directory`` is a build of R2R files made only to measure them (what
         ``pp-r2r stats`` does with R2R files): ``source`` then names the annotation files only.
+    verify : bool
+        Refuse a split file or table that is not the one the manifest lists (size and SHA-256,
+        :class:`pp_r2r.io.dataset.Dataset`); ``False`` reads them anyway.
 
     Returns
     -------
@@ -267,8 +270,10 @@ def dataset_stats(directory: str | os.PathLike, *, connectivity=None,
         counts (``num_*``, ``sets_rejected``, ``paths_skipped.no_deletion_set``).
     ConnectivityError
         A connectivity file is missing, malformed or not the one the build read.
+    ChecksumMismatch
+        With ``verify``: a file is not the one the manifest lists.
     """
-    ds = open_dataset(directory)
+    ds = open_dataset(directory, verify=verify)
     manifest = ds.manifest
     k = deletion_setting(manifest["config"])[0]
     lengths = GraphLengths(ds, connectivity) if connectivity is not None else None

@@ -80,13 +80,15 @@ def _problem(file: Path, problem, instance, entry: int | None = None) -> InputEr
                       "validate lists every problem)")
 
 
-def open_dataset(directory: str | os.PathLike) -> Dataset:
-    """The dataset at ``directory``, its manifest checked against ``schemas/manifest``.
+def open_dataset(directory: str | os.PathLike, *, verify: bool = True) -> Dataset:
+    """The dataset at ``directory``, its manifest checked against ``schemas/manifest``; with
+    ``verify`` its files are checked against the manifest as they are read (see
+    :class:`~pp_r2r.io.dataset.Dataset`).
 
     Raises :class:`~pp_r2r.errors.InputError` for a missing or unfinished directory or a
     manifest that breaks its schema (naming the field).
     """
-    ds = Dataset.open(directory)
+    ds = Dataset.open(directory, verify=verify)
     problems = schema_problems("manifest", ds.manifest)
     if problems:
         p = problems[0]
@@ -266,7 +268,7 @@ class GraphLengths:
         self.checked: set[str] = set()
 
     def __call__(self, scan: str, path: list, where: str) -> float:
-        G = self.store.graph(scan)
+        G = self.store.graph(scan, f"{where}: field 'scan'")
         if scan not in self.checked:
             self.ds.check_connectivity(self.store)
             self.checked.add(scan)

@@ -18,7 +18,8 @@ def check_file(sub: Subject, rel: str, expected: dict | None, where: str | None)
     path = run.dir / rel
     if not path.is_file():
         listed = f" (manifest.json lists it at {where})" if where else ""
-        sub.add("missing_file", f"{rel} is not in the dataset directory{listed}")
+        what = "is not a regular file" if path.exists() else "is not"
+        sub.add("missing_file", f"{rel} {what} in the dataset directory{listed}")
         return False
     run.report.files_checked += 1
     if not isinstance(expected, dict):

@@ -12,11 +12,20 @@ import orjson
 from pp_r2r.core.ids import id_scheme
 from pp_r2r.core.perturb import POLICIES
 from pp_r2r.io.dataset import MANIFEST, table_file
+from pp_r2r.io.names import printable
 from pp_r2r.io.jsonio import dumps_meta, is_gzip, is_jsonl
 from pp_r2r.io.schemas import load_schema, schema_names
 from pp_r2r.validate.registry import check
 from pp_r2r.validate.schema import schema_check
-from pp_r2r.validate.state import UNKNOWN, Run, SplitState, fmt, is_number, safe_relative
+from pp_r2r.validate.state import (
+    UNKNOWN,
+    Run,
+    SplitState,
+    fmt,
+    is_number,
+    leads_out,
+    safe_relative,
+)
 
 __all__ = ["discover_splits"]
 
@@ -30,6 +39,10 @@ def manifest_file(run: Run) -> None:
     if not path.is_file():
         run.add("missing_file", "manifest.json is not there - is this a dataset directory "
                 "OUT/NAME/VERSION, and did its build finish?")
+        return
+    if leads_out(run.dir, MANIFEST):
+        run.add("unreadable", f"a symbolic link out of the dataset directory, to "
+                f"{leads_out(run.dir, MANIFEST)} - it is not read")
         return
     run.report.files_checked += 1
     raw = path.read_bytes()
@@ -161,8 +174,12 @@ def split_records(run: Run) -> None:
 def _split_record(run: Run, k: int, s: dict, seen: dict) -> SplitState | None:
     where, file = f"splits[{k}]", s.get("file")
     if not safe_relative(file) or file == MANIFEST or "/" in file:
-        run.add("manifest", f"{where}.file {file!r} is not a file name in the dataset directory",
-                f"{where}.file")
+        run.add("manifest", f"{where}.file {_shown(file)} is not a file name in the dataset "
+                "directory", f"{where}.file")
+        return None
+    if leads_out(run.dir, file):
+        run.add("manifest", f"{where}.file {file!r} is a symbolic link out of the dataset "
+                f"directory, to {leads_out(run.dir, file)} - it is not read", f"{where}.file")
         return None
     for what in ("name", "file"):
         value = s.get(what)
@@ -183,11 +200,20 @@ def _split_record(run: Run, k: int, s: dict, seen: dict) -> SplitState | None:
     table_name = table.get("file") if isinstance(table, dict) else None
     if table_name is not None and (not safe_relative(table_name)
                                    or table_name in (MANIFEST, file)):
-        run.add("manifest", f"{where}.deletable_edges.file {table_name!r} is not a file in the "
-                "dataset directory", f"{where}.deletable_edges.file")
+        run.add("manifest", f"{where}.deletable_edges.file {_shown(table_name)} is not a file in "
+                "the dataset directory", f"{where}.deletable_edges.file")
+        table_name = None
+    elif table_name is not None and leads_out(run.dir, table_name):
+        run.add("manifest", f"{where}.deletable_edges.file {table_name!r} is a symbolic link out "
+                f"of the dataset directory, to {leads_out(run.dir, table_name)} - it is not read",
+                f"{where}.deletable_edges.file")
         table_name = None
     name = s["name"] if isinstance(s.get("name"), str) else file
     return SplitState(name, file, table_name, s, k)
+
+
+def _shown(name) -> str:
+    return printable(repr(name))
 
 
 def discover_splits(run: Run) -> list[SplitState]:

@@ -6,18 +6,20 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass, field
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 from typing import Any
 
 from pp_r2r.core.ids import new_id
 from pp_r2r.errors import ConnectivityError, InputError
 from pp_r2r.io.connectivity import ConnectivityStore, connectivity_path
 from pp_r2r.io.jsonio import read_entries
+from pp_r2r.io.names import is_id_shaped, name_problem
 from pp_r2r.validate.graphs import ScanTools
 from pp_r2r.validate.registry import Subject
 from pp_r2r.validate.report import Problem, ValidationReport
 
-__all__ = ["UNKNOWN", "Run", "SplitState", "is_number", "is_id", "fmt", "safe_relative"]
+__all__ = ["UNKNOWN", "Run", "SplitState", "is_number", "is_id", "fmt", "safe_relative",
+           "leads_out"]
 
 UNKNOWN = object()
 """A radius the manifest does not make known."""
@@ -50,15 +52,22 @@ def fmt(x) -> str:
 
 
 def safe_relative(name) -> bool:
-    """Whether ``name`` is a relative path that stays inside the directory.
+    """Whether ``name`` is a relative path that stays inside the directory: the one rule of
+    :func:`pp_r2r.io.names.name_problem` (sub-folders allowed), which every command applies.
 
     >>> safe_relative("R2R_val.json"), safe_relative("../x.json"), safe_relative("/x")
     (True, False, False)
+    >>> safe_relative("deletable_edges/R2R_val.json"), safe_relative("a" + chr(0))
+    (True, False)
     """
-    if not isinstance(name, str) or not name or "\\" in name:
-        return False
-    p = PurePosixPath(name)
-    return not p.is_absolute() and ".." not in p.parts and name == str(p)
+    return name_problem(name, subfolders=True) is None
+
+
+def leads_out(directory: Path, rel: str) -> str | None:
+    """Where ``directory / rel`` leads when a symbolic link takes it out of ``directory``
+    (``None`` when it stays inside): such a file is reported, never read."""
+    real, base = (directory / rel).resolve(), directory.resolve()
+    return None if base in real.parents else str(real)
 
 
 @dataclass
@@ -170,8 +179,8 @@ class Run(Subject):
 
     def graph(self, scan) -> ScanTools | None:
         """The scan's graph, or ``None`` (reported once) when there is none to check against."""
-        if self.store is None or not isinstance(scan, str):
-            return None
+        if self.store is None or not is_id_shaped(scan):
+            return None  # a scan id of another shape is the schema's to report
         if scan not in self._graphs:
             self._graphs[scan] = self._load_graph(scan)
         return self._graphs[scan]

@@ -9,9 +9,10 @@ from collections import Counter
 from pp_r2r.core.entry import ADDED_FIELDS
 from pp_r2r.errors import InputError
 from pp_r2r.io.jsonio import file_sha256, read_entries
+from pp_r2r.io.names import name_problem, printable
 from pp_r2r.validate.entries import SplitSubject
 from pp_r2r.validate.registry import check
-from pp_r2r.validate.state import Run, SplitState, is_id, safe_relative
+from pp_r2r.validate.state import Run, SplitState, is_id
 from pp_r2r.validate.tables import sets_of
 
 __all__: list[str] = []
@@ -107,11 +108,17 @@ def inputs(s: SplitSubject) -> None:
         return
     given = run.manifest.get("inputs")
     listed = given.get("annotations") if isinstance(given, dict) else None
-    source = next((a for a in listed or () if isinstance(a, dict) and a.get("split") == sp.name
-                   and safe_relative(a.get("file"))), None)
+    source = next((a for a in listed or () if isinstance(a, dict) and a.get("split") == sp.name),
+                  None)
     if source is None:
         run.report.notes.append(f"split {sp.name}: the manifest names no input file, so it was "
                                 "not checked against one")
+        return
+    why = name_problem(source.get("file"))
+    if why is not None:
+        run.report.notes.append(f"split {sp.name}: the manifest's input file name "
+                                f"{printable(repr(source.get('file')))} {why}, so it was not "
+                                f"looked for in {run.annotations}")
         return
     path = run.annotations / source["file"]
     if not path.is_file():
