@@ -12,11 +12,8 @@ from __future__ import annotations
 
 import hashlib
 import os
-import sys
 import tempfile
-import threading
 import urllib.parse
-from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
@@ -24,7 +21,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import pp_r2r
+from hostile import confined
 from pp_r2r.download import RemoteFile, fetch_file, make_client
 from pp_r2r.download.fetch import _disposition_name
 from pp_r2r.io.names import UnsafeName, name_problem
@@ -33,47 +30,6 @@ from test_download import no_proxy, remedy, run, server, tree  # noqa: F401 (fix
 TARGET = "R2R/R2R_val_seen.json"
 SIZE = 292714  # its size in pp_r2r/checksums/R2R.size
 OTHERS = ["R2R/R2R_test.json", "R2R/R2R_train.json", "R2R/R2R_val_unseen.json"]
-
-_watch: dict = {"thread": None, "opened": None}
-
-
-def _audit(event, args):
-    if event == "open" and threading.get_ident() == _watch["thread"]:
-        path = args[0]
-        if isinstance(path, (str, bytes, os.PathLike)):
-            _watch["opened"].append(Path(os.fsdecode(path)))
-
-
-sys.addaudithook(_audit)  # cheap while no test watches (one comparison per event)
-
-
-def _snapshot(root: Path, skip: Path) -> dict:
-    out = {}
-    for p in root.rglob("*"):
-        if p == skip or skip in p.parents:
-            continue
-        st = p.lstat()
-        out[str(p.relative_to(root))] = (st.st_mode, st.st_size, st.st_mtime_ns)
-    return out
-
-
-@contextmanager
-def confined(tmp_path: Path, to: Path, *folders: Path):
-    """Asserts that the block opens no file outside ``to``, ``folders`` and the installation,
-    and changes nothing under ``tmp_path`` outside ``to``."""
-    before = _snapshot(tmp_path, to)
-    _watch.update(thread=threading.get_ident(), opened=[])
-    try:
-        yield
-    finally:
-        opened, _watch["thread"] = _watch["opened"], None
-    allowed = [to, *folders, Path(pp_r2r.__file__).parent, Path(sys.prefix),
-               Path(sys.base_prefix)]
-    outside = [p for p in opened
-               if not any(p.resolve() == a.resolve() or a.resolve() in p.resolve().parents
-                          for a in allowed)]
-    assert outside == []
-    assert _snapshot(tmp_path, to) == before
 
 
 @pytest.fixture

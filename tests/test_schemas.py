@@ -49,8 +49,9 @@ def plain_validator(name: str):
 
 
 def plain(name: str, instance) -> list[tuple[str, str]]:
-    """Plain jsonschema's errors: (field path, message), sorted."""
-    return sorted((schemas.field_path(e.absolute_path), e.message)
+    """Plain jsonschema's errors: (field path, message), sorted (an id of the wrong shape
+    worded as io.schemas words it: what is accepted, not the regular expression)."""
+    return sorted((schemas.field_path(e.absolute_path), schemas._message(e))
                   for e in plain_validator(name).iter_errors(instance))
 
 

@@ -45,7 +45,7 @@ from pp_r2r.io.annotations import (
     parse_lines,
 )
 from pp_r2r.errors import AnnotationError, InputError, OutputError
-from pp_r2r.io.jsonio import atomic_directory, dumps_meta, is_gzip, is_jsonl
+from pp_r2r.io.jsonio import atomic_directory, dumps_meta, is_gzip, is_jsonl, open_regular
 from pp_r2r.build.manifest import build_manifest
 from pp_r2r.core.entry import ADDED_FIELDS, episode_entry
 from pp_r2r.core.ids import ID_STRIDE, ID_STRIDE_MULTI, MAX_ORIGINAL_ID, id_scheme, set_rank
@@ -662,6 +662,8 @@ def _read_all(annotations: Sequence[AnnotationFile], id_field: str) -> list[Anno
         if a.path.name == "manifest.json":
             raise InputError(f"{a.path}: an input may not be called manifest.json")
         names[a.path.name] = splits[a.split] = opa[table_file(a.path.name)] = a
-        if not a.path.is_file():
+        if not a.path.exists():
             raise InputError(f"{a.path}: annotation file not found")
+        with open_regular(a.path):  # a folder or a named pipe is refused, without waiting
+            pass
     return [AnnotationReader(a, id_field) for a in annotations]

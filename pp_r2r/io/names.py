@@ -42,8 +42,17 @@ class UnsafeName(InputError):
 
 
 def _show(name: object, limit: int = 80) -> str:
+    """``repr(name)``, cut to ``limit`` characters (a text keeps its closing quote).
+
+    >>> _show("x" * 100, 12)
+    "'xxxxxxx...'"
+    """
     text = repr(name)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
+    if len(text) <= limit:
+        return text
+    if isinstance(name, str):
+        return text[: limit - 4] + "..." + text[-1]
+    return text[: limit - 3] + "..."
 
 
 def printable(value: object, limit: int = 80) -> str:
@@ -52,7 +61,7 @@ def printable(value: object, limit: int = 80) -> str:
     one line whatever an input holds.
 
     >>> print(printable("5593_0"), printable("a" + chr(10) + "b"), printable("x" * 100)[-6:])
-    5593_0 'a\\nb' xxx...
+    5593_0 'a\\nb' xx...'
     """
     text = str(value)
     if len(text) <= limit and not _CONTROL.search(text):

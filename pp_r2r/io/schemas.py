@@ -113,8 +113,22 @@ def schema_problems(name: str, instance) -> list[SchemaProblem]:
 
     errors = sorted(_plain(name).iter_errors(instance), key=jsonschema.exceptions.relevance,
                     reverse=True)
-    return [SchemaProblem(field_path(e.absolute_path), e.message, tuple(e.absolute_path))
+    return [SchemaProblem(field_path(e.absolute_path), _message(e), tuple(e.absolute_path))
             for e in errors]
+
+
+def _message(error) -> str:
+    """jsonschema's message, but for an id of the wrong shape the words of
+    :func:`pp_r2r.io.names.check_id` (what is accepted) rather than the regular expression.
+
+    >>> [p.message for p in schema_problems("entry", {"scan": "../x"}) if p.path == "scan"]
+    ["'../x' is not a Matterport3D id - letters, digits, '_' and '-' (1 to 64), as ...]
+    """
+    from pp_r2r.io.names import ID_PATTERN, ID_SHAPE, printable
+
+    if error.validator == "pattern" and error.validator_value == ID_PATTERN:
+        return f"{printable(repr(error.instance))} is not a Matterport3D id - {ID_SHAPE}"
+    return error.message
 
 
 def first_problem(name: str, instance) -> SchemaProblem | None:
@@ -139,4 +153,5 @@ def first_problem(name: str, instance) -> SchemaProblem | None:
         return None
     while best.context:
         best = min(best.context, key=key)
-    return SchemaProblem(field_path(best.absolute_path), best.message, tuple(best.absolute_path))
+    return SchemaProblem(field_path(best.absolute_path), _message(best),
+                         tuple(best.absolute_path))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pp_r2r.io.jsonio import file_sha256
 from pp_r2r.validate.registry import Subject
-from pp_r2r.validate.state import is_number
+from pp_r2r.validate.state import is_number, leads_out
 
 __all__ = ["check_file"]
 
@@ -20,6 +20,10 @@ def check_file(sub: Subject, rel: str, expected: dict | None, where: str | None)
         listed = f" (manifest.json lists it at {where})" if where else ""
         what = "is not a regular file" if path.exists() else "is not"
         sub.add("missing_file", f"{rel} {what} in the dataset directory{listed}")
+        return False
+    if leads_out(run.dir, rel):
+        sub.add("missing_file", f"{rel} is a symbolic link out of the dataset directory, to "
+                f"{leads_out(run.dir, rel)} - it is not read")
         return False
     run.report.files_checked += 1
     if not isinstance(expected, dict):

@@ -221,7 +221,8 @@ def discover_splits(run: Run) -> list[SplitState]:
     return [SplitState(p.name, p.name, table_file(p.name), None, None)
             for p in sorted(run.dir.iterdir())
             if p.is_file() and p.name not in (MANIFEST, "stats.json")
-            and p.name.removesuffix(".gz").endswith((".json", ".jsonl"))]
+            and p.name.removesuffix(".gz").endswith((".json", ".jsonl"))
+            and not leads_out(run.dir, p.name)]
 
 
 # --- the dataset as a whole ------------------------------------------------------------------
