@@ -23,11 +23,24 @@ Modules
     Progressive perturbed-trajectory augmentation (Algorithm 2).
 :mod:`~pp_r2r.train.losses`
     ``L_f`` and ``L_p`` (Eq. 4-5), ``L_IL`` (Eq. 6), A2C ``L_RL`` (Eq. 7) and Eq. 8.
+:mod:`~pp_r2r.train.config`
+    :class:`~pp_r2r.train.config.TrainConfig`, every knob of a run (``config.json``).
+:mod:`~pp_r2r.train.trainer`
+    One run's agent, optimizer, pool and generators, and one iteration.
+:mod:`~pp_r2r.train.checkpoint`
+    Checkpoints: what ``--init`` starts from and ``--resume`` continues from.
+:mod:`~pp_r2r.train.evaluation`
+    The final greedy evaluation and the periodic validation.
 :mod:`~pp_r2r.train.loop`
-    :func:`~pp_r2r.train.loop.train`: the variants, checkpoints, the log and the final
-    evaluation through :func:`pp_r2r.evaluate.evaluate`.
+    :func:`~pp_r2r.train.loop.train`: a run directory, checkpoints, resuming, the log and
+    the final evaluation.
 :mod:`~pp_r2r.train.report`
     Tables shaped like the paper's Table 4 and Table 8 from run directories.
+:mod:`~pp_r2r.train.aggregate`
+    Runs of several seeds: mean and standard deviation per cell, and each variant against the
+    baseline fine-tuned from the same checkpoint with the same seed (a t interval).
+:mod:`~pp_r2r.train.figure`
+    The paper's figure of SPL against the share of perturbed data, from the run logs.
 
 References
 ----------
@@ -58,7 +71,7 @@ def require_torch():
         import torch
     except ImportError as err:  # pragma: no cover - the tests skip without torch
         raise TrainError(
-            "PyTorch is not installed - pip install 'pp-r2r[train]' (on this project's machines "
-            "install torch==2.13.0 first, as the Makefile does)"
+            "PyTorch is not installed - from a checkout of pp-r2r: pip install -e '.[train]' "
+            "(make install does it)"
         ) from err
     return torch

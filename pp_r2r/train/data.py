@@ -2,10 +2,11 @@
 
 A run needs three things: the connectivity graphs, the R2R splits (per-free episodes) and the
 PP-R2R dataset built from those same splits (per-based episodes). With none of them given it
-uses the bundled demo sample, building its PP-R2R into the run directory; otherwise all three
-are named (``--connectivity``, ``--r2r``, ``--data``), and each R2R file must be the one the
-dataset's manifest records (same SHA-256), so that the per-free and per-based numbers are about
-the same episodes.
+uses the bundled demo sample, whose PP-R2R the caller's ``build`` function
+(:func:`pp_r2r.build.build_dataset`, passed in by the command line: no command imports another)
+builds into the run directory; otherwise all three are named (``--connectivity``, ``--r2r``,
+``--data``), and each R2R file must be the one the dataset's manifest records (same SHA-256),
+so that the per-free and per-based numbers are about the same episodes.
 
 An **item** is one instruction of one episode: ``instr_id`` ``f"{path_id}_{k}"``, as the
 evaluator and the R2R loaders number them. Its ``group`` is the *original* R2R path id (the
@@ -15,16 +16,16 @@ the contrastive losses treat as intra-, never inter-negatives.
 
 from __future__ import annotations
 
-import hashlib
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import orjson
 
 from pp_r2r.errors import InputError, TrainError
-from pp_r2r.io.jsonio import read_entries
+from pp_r2r.io.demo import demo_inputs
+from pp_r2r.io.jsonio import file_sha256, read_entries
 
 __all__ = [
     "EVAL_SPLITS",
@@ -109,6 +110,7 @@ def resolve_sources(
     *,
     work_dir: str | os.PathLike | None = None,
     gt_policy: str | None = None,
+    build: Callable | None = None,
 ) -> Sources:
     """The run's inputs: the named ones, or the demo sample when none is named.
 
@@ -125,11 +127,15 @@ def resolve_sources(
     gt_policy : str, optional
         The ground-truth policy the demo's PP-R2R is built with (``rejoin`` if not given);
         unused with a named dataset, which has its own (:attr:`Sources.gt_policy`).
+    build : callable, optional
+        :func:`pp_r2r.build.build_dataset` (or a function of its signature), which builds the
+        demo's PP-R2R; needed for the demo only.
 
     Raises
     ------
     TrainError
-        Only some of the three are given, or the demo has nowhere to be built.
+        Only some of the three are given, or the demo has nowhere to be built or nothing to
+        build it with.
     InputError
         A missing dataset, R2R file or train split, or an R2R file that is not the one the
         manifest records.
@@ -137,11 +143,9 @@ def resolve_sources(
     given = [n for n, v in (("--data", data), ("--r2r", r2r), ("--connectivity", connectivity))
              if v is not None]
     if not given:
-        from pp_r2r.build import build_dataset
-        from pp_r2r.io.demo import demo_inputs
-
-        if work_dir is None:
-            raise TrainError("the demo sample needs a work_dir to build its PP-R2R split into")
+        if work_dir is None or build is None:
+            raise TrainError("no --data, --r2r, --connectivity: the demo sample needs a work_dir "
+                             "to build its PP-R2R into and a build function to build it with")
         conn, files = demo_inputs()
         target = Path(work_dir) / "pp_r2r_demo" / "1.0.0"
         policy = gt_policy or "rejoin"
@@ -149,8 +153,7 @@ def resolve_sources(
         if (target / "manifest.json").is_file():
             built = Sources(Path(conn), target, {}, _manifest(target), demo=True)
         if built is None or built.gt_policy != policy or built.deletions != 1:
-            build_dataset(conn, files, work_dir, name="pp_r2r_demo", force=True,
-                          gt_policy=policy)
+            build(conn, files, work_dir, name="pp_r2r_demo", force=True, gt_policy=policy)
         return Sources(Path(conn), target, {f.split: Path(f.path) for f in files},
                        _manifest(target), demo=True)
     if len(given) != 3:
@@ -170,7 +173,7 @@ def resolve_sources(
                 f"{path}: R2R file of split {split} not found - pass --r2r with the folder the "
                 f"dataset {dataset} was built from"
             )
-        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        digest = file_sha256(path)[1]
         if digest != item.get("sha256"):
             raise InputError(
                 f"{path}: differs from the file dataset {dataset} was built from (SHA-256 "
