@@ -1,4 +1,4 @@
-"""Tables from finished runs, shaped like the paper's Table 4 and Table 8 (no torch).
+"""Tables from finished runs, shaped like the paper's Table 4 and Table 8, and over seeds (no torch).
 
 * **Table 4** (the paper's "navigation performance on PP-R2R"): per run, the per-free (R2R) and
   per-based (PP-R2R) validation rows, with NE (m), SR (%) and SPL (%) on val_seen and
@@ -8,6 +8,9 @@
   (contrastive) on per-free and on per-based trajectories, and how the perturbed ones come in -
   and its per-based NE / SR / SPL on val_unseen (val_seen where a run has no val_unseen, as the
   demo sample).
+* **Seeds** (:mod:`pp_r2r.train.aggregate`): per configuration, its knobs; each cell's mean and
+  standard deviation over the seeds; each seed's values; and each variant minus the baseline
+  of the same seed and starting checkpoint, with the 95% t interval of the mean difference.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from pp_r2r.io.jsonio import dumps_meta
 
 __all__ = ["TABLES", "load_run", "table4", "table8", "render_report"]
 
-TABLES = ("4", "8", "all")
+TABLES = ("4", "8", "seeds", "all")
 _TRAINING = {
     # variant: (per-free ML, per-free CL, per-based ML, per-based CL, perturbed data)
     "baseline": (True, False, False, False, "-"),
@@ -59,7 +62,8 @@ def _fmt(x: float | None, digits: int = 2) -> str:
     return "-" if x is None else f"{x:.{digits}f}"
 
 
-def _table(head: list[str], rows: list[list[str]], right_from: int) -> str:
+def markdown_table(head: list[str], rows: list[list[str]], right_from: int) -> str:
+    """A Markdown table, the columns from ``right_from`` on right-aligned."""
     align = ["---"] * right_from + ["---:"] * (len(head) - right_from)
     return "\n".join("| " + " | ".join(r) + " |" for r in (head, align, *rows))
 
@@ -105,12 +109,13 @@ def table8(runs: Sequence[dict]) -> tuple[list[str], list[list[str]], str]:
 
 def render_report(run_dirs: Sequence[str | os.PathLike], table: str = "all",
                   fmt: str = "markdown") -> str:
-    """The tables of ``run_dirs`` (Markdown), or their rows as JSON (``fmt="json"``).
+    """The tables of ``run_dirs`` (Markdown), or their rows as JSON (``fmt="json"``; the seeds
+    tables as numbers, see :func:`seeds_json`).
 
     Raises
     ------
     TrainError
-        A directory that is not a finished run.
+        A directory that is not a finished run, or two runs of one configuration and seed.
     """
     if table not in TABLES:
         raise ValueError(f"table must be one of {TABLES}, not {table!r}")
@@ -121,16 +126,162 @@ def render_report(run_dirs: Sequence[str | os.PathLike], table: str = "all",
         parts["sr_drop"] = _drops(runs)
     if table in ("8", "all"):
         parts["table8"] = table8(runs)
+    groups = _groups(runs) if table in ("seeds", "all") else None
     if fmt == "json":
-        return dumps_meta({k: [dict(zip(v[0], r)) for r in v[1]] for k, v in parts.items()}
-                          ).decode()
-    out = []
+        data = {k: [dict(zip(v[0], r)) for r in v[1]] for k, v in parts.items()}
+        if groups is not None:
+            data["seeds"] = seeds_json(groups)
+        return dumps_meta(data).decode()
+    out = [] if groups is None else [seeds_markdown(groups)]
     if "table4" in parts:
         out.append("Table 4 shape: per-free (R2R) and per-based (PP-R2R) validation\n\n"
-                   + _table(*parts["table4"], 3))
+                   + markdown_table(*parts["table4"], 3))
         out.append("Success lost under perturbation (per-free SR - per-based SR)\n\n"
-                   + _table(*parts["sr_drop"], 1))
+                   + markdown_table(*parts["sr_drop"], 1))
     if "table8" in parts:
         head, rows, split = parts["table8"]
-        out.append(f"Table 8 shape: variants, per-based {split}\n\n" + _table(head, rows, 7))
+        out.append(f"Table 8 shape: variants, per-based {split}\n\n"
+                   + markdown_table(head, rows, 7))
     return "\n\n".join(out) + "\n"
+
+
+# --- over seeds ----------------------------------------------------------------------------
+
+_CELL_HEAD = [f"{sp} {m}{u}" for sp in ("Val Seen", "Val Unseen")
+              for m, u in (("NE", " (m)"), ("SR", " (%)"), ("SPL", " (%)"))]
+_HOW = ("sd: the sample standard deviation over the seeds. Paired: the variant minus the "
+        "baseline of the same seed and starting checkpoint, the mean over the seeds "
+        "[95% t interval: mean +- t(0.975, n-1) sd / sqrt(n), t = {t}].")
+
+
+def _groups(runs: Sequence[dict]) -> list:
+    from pp_r2r.train.aggregate import group_runs
+
+    try:
+        return group_runs(runs)
+    except ValueError as err:
+        raise TrainError(str(err)) from err
+
+
+def _cells(setting: str) -> list[tuple[str, str, str]]:
+    from pp_r2r.train.aggregate import CELLS
+
+    return [c for c in CELLS if c[1] == setting]
+
+
+def _signed(x: float) -> str:
+    return f"{x:+.2f}"
+
+
+def _init_text(run: dict) -> str:
+    init = run.get("init")
+    if not init:
+        return "random"
+    name = Path(init["path"]).parent.parent.name or init["path"]
+    return f"{name} at iteration {init['iteration']} (sha256 {init['sha256'][:8]})"
+
+
+def _config_rows(groups) -> list[list[str]]:
+    rows = []
+    for g in groups:
+        c, proper = g.config, g.variant == "proper"
+        warm = f"iteration {c.get('contrastive_warmup', 0) + 1}" if proper else "-"
+        rows.append([g.label, " / ".join(map(str, g.seeds)), str(c["iters"]),
+                     _init_text(g.runs[0]), f"{c['lambda_il']:g}",
+                     f"{c['lambda_f']:g}" if proper else "-",
+                     f"{c['lambda_p']:g}" if proper else "-",
+                     f"{c['tau']:g}" if proper else "-", warm,
+                     f"{c['perturb_prob']:g}" if g.variant in ("progressive", "proper") else "-",
+                     str(c["pool_batch_size"]) if g.variant != "baseline" else "-"])
+    return rows
+
+
+def _mean_text(values) -> str:
+    from pp_r2r.train.aggregate import mean_sd
+
+    vs = [v for v in values if v is not None]
+    m, sd = mean_sd(vs)
+    return "-" if m is None else f"{m:.2f}" if sd is None else f"{m:.2f} ± {sd:.2f}"
+
+
+def _seed_text(values) -> str:
+    return " / ".join(_fmt(v) for v in values)
+
+
+def _paired_text(r: dict) -> str:
+    if r["mean"] is None:
+        return "-"
+    if r["ci"] is None:
+        return f"{_signed(r['mean'])} (n = {r['n']})"
+    lo, hi = r["ci"]
+    return f"{_signed(r['mean'])} [{_signed(lo)}, {_signed(hi)}]"
+
+
+def _pairs(groups) -> list[tuple]:
+    from pp_r2r.train.aggregate import baseline_of
+
+    return [(g, b) for g in groups if (b := baseline_of(g, groups)) is not None]
+
+
+def seeds_markdown(groups) -> str:
+    """The configurations, mean +- sd, per-seed values and paired comparisons of ``groups``."""
+    from pp_r2r.train.aggregate import comparison, t_quantile
+
+    settings = (("per-free", "Per-free"), ("per-based", "Per-based"))
+    conf_head = ["Configuration", "Seeds", "Iterations", "Starts from", "lambda_IL",
+                 "lambda_f", "lambda_p", "tau", "L_f, L_p from", "Perturb prob", "Pool batch"]
+    mean_rows, seed_rows, pair_rows, diff_rows = [], [], [], []
+    for g in groups:
+        for setting, label in settings:
+            cells = _cells(setting)
+            mean_rows.append([g.label, label, str(len(g.runs)),
+                              *(_mean_text(g.values(c)) for c in cells)])
+            seed_rows.append([g.label, label, " / ".join(map(str, g.seeds)),
+                              *(_seed_text(g.values(c)) for c in cells)])
+    ns = set()
+    for g, b in _pairs(groups):
+        for setting, label in settings:
+            rs = [comparison(g, b, c) for c in _cells(setting)]
+            ns |= {r["n"] for r in rs}
+            seeds = rs[0]["seeds"]
+            pair_rows.append([f"{g.label} - {b.label}", label, str(len(seeds)),
+                              *(_paired_text(r) for r in rs)])
+            diff_rows.append([f"{g.label} - {b.label}", label, " / ".join(map(str, seeds)),
+                              *(" / ".join(map(_signed, r["diffs"])) or "-" for r in rs)])
+    ts = ", ".join(f"{t_quantile(0.975, n - 1):.2f} for {n} seeds" for n in sorted(ns) if n > 1)
+    out = ["Configurations\n\n" + markdown_table(conf_head, _config_rows(groups), 2),
+           "Mean ± sd over the seeds\n\n"
+           + markdown_table(["Configuration", "Validation", "Seeds", *_CELL_HEAD], mean_rows, 2),
+           "Per seed\n\n"
+           + markdown_table(["Configuration", "Validation", "Seeds", *_CELL_HEAD], seed_rows, 3)]
+    if pair_rows:
+        head = ["Comparison", "Validation", "Pairs", *_CELL_HEAD]
+        out.append("Paired with the baseline: mean difference [95% t interval]\n\n"
+                   + markdown_table(head, pair_rows, 2))
+        out.append("Paired differences per seed\n\n" + markdown_table(
+            ["Comparison", "Validation", "Seeds", *_CELL_HEAD], diff_rows, 3))
+    out.append(_HOW.format(t=ts or "-"))
+    return "\n\n".join(out)
+
+
+def seeds_json(groups) -> dict:
+    """The numbers of :func:`seeds_markdown`: per configuration its seeds, knobs, each cell's
+    per-seed values, mean and sd, and the paired comparison with its baseline."""
+    from pp_r2r.train.aggregate import CELLS, baseline_of, comparison, mean_sd
+
+    out = []
+    for g in groups:
+        cells = {}
+        for c in CELLS:
+            vals = g.values(c)
+            m, sd = mean_sd([v for v in vals if v is not None])
+            cells[" ".join(c)] = {"values": vals, "mean": m, "sd": sd}
+        base = baseline_of(g, groups)
+        out.append({
+            "label": g.label, "variant": g.variant, "seeds": g.seeds, "config": g.config,
+            "init": g.runs[0].get("init"), "runs": [r.get("name") for r in g.runs],
+            "cells": cells, "baseline": None if base is None else base.label,
+            "paired": None if base is None else {" ".join(c): comparison(g, base, c)
+                                                 for c in CELLS},
+        })
+    return {"groups": out, "interval": "95% Student t over the paired per-seed differences"}
