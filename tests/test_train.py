@@ -1,18 +1,22 @@
-"""The PROPER training module: losses by hand, perturbed rollouts, Algorithm 2, seeded runs, CLI."""
+"""PROPER's pieces: losses by hand, perturbed rollouts with one or several deleted edges
+(``--deletions K``), every ground-truth policy, and the pool of Algorithm 2.
+
+Whole runs, checkpoints and the command line are in ``test_train_runs.py``; ``train-report``
+in ``test_train_report.py``."""
 
 from __future__ import annotations
 
 import math
 
+import networkx as nx
 import numpy as np
-import orjson
 import pytest
 
 torch = pytest.importorskip("torch")
 
-from click.testing import CliRunner  # noqa: E402
-
-from pp_r2r.cli import cli  # noqa: E402
+from pp_r2r.build import build_dataset  # noqa: E402
+from pp_r2r.core.perturb import POLICIES  # noqa: E402
+from pp_r2r.io.annotations import parse_annotation_arg  # noqa: E402
 from pp_r2r.io.connectivity import ConnectivityStore  # noqa: E402
 from pp_r2r.io.demo import demo_inputs  # noqa: E402
 from pp_r2r.io.jsonio import read_entries  # noqa: E402
@@ -22,7 +26,7 @@ from pp_r2r.train.augment import (  # noqa: E402
 from pp_r2r.train.data import make_items  # noqa: E402
 from pp_r2r.train.env import STOP, TrainEnv  # noqa: E402
 from pp_r2r.train.features import read_features, view_index, write_features  # noqa: E402
-from pp_r2r.train.loop import TrainConfig, load_agent, train  # noqa: E402
+from pp_r2r.train.loop import TrainConfig, train  # noqa: E402
 from pp_r2r.train.losses import (  # noqa: E402
     a2c_loss, contrastive_free, contrastive_perturbed, il_loss, info_nce, total_loss)
 from pp_r2r.train.model import Instructions  # noqa: E402
@@ -38,10 +42,45 @@ from conftest import HOUSE, HOUSE_EDGES, house_entry, write_scan  # noqa: E402
 #   e --- f --- g
 #
 # (c, d) and (d, t) are bridges. Path a-b-c-d: step 0 (a, b) and step 1 (b, c) are deletable.
-PER_FREE = house_entry(1, ["a", "b", "c", "d"])
+#
+# One deletion (K = 1): (a, b) deleted, the perturbation-aware path a-e-f-b-c-d.
+# Two deletions (K = 2): steps 0 (a, b) and 1 (b, c) both deleted. In G' (the house less both
+# edges) b keeps only f, and the shortest path from a to d is a-e-f-g-c-d (5 m).
+#   rejoin: at a the nearest node of b, c, d is b (a-e-f-b, 3 m; c is 4 m away); the walk goes
+#   on along the original path from b, meets the deleted (b, c) and leaves again for the nearest
+#   of c, d: c (b-f-g-c, 3 m). Reference a-e-f-b-f-g-c-d.
+#   replan: one detour from a to the goal, the shortest path in G': a-e-f-g-c-d.
+ORIGINAL = ["a", "b", "c", "d"]
+PER_FREE = house_entry(1, ORIGINAL)
 PER_BASED = house_entry(1000000001000, ["a", "e", "f", "b", "c", "d"],
                         perturbation={"step": 0, "deleted_edge": ["a", "b"]},
-                        original_path_id=1, original_path=["a", "b", "c", "d"])
+                        original_path_id=1, original_path=ORIGINAL)
+BOTH = [["a", "b"], ["b", "c"]]
+REJOIN_PATH = ["a", "e", "f", "b", "f", "g", "c", "d"]
+REPLAN_PATH = ["a", "e", "f", "g", "c", "d"]
+
+
+def k2_entry(path, policy="rejoin"):
+    return house_entry(1000000001000, path, original_path_id=1, original_path=ORIGINAL,
+                       perturbation={"steps": [0, 1], "deleted_edges": BOTH, "policy": policy})
+
+
+K2_REJOIN = k2_entry(REJOIN_PATH)
+K2_REPLAN = k2_entry(REPLAN_PATH, "replan")
+PERTURBED = {"K=1": (PER_BASED, [["a", "b"]]), "K=2": (K2_REJOIN, BOTH)}
+"""A per-based entry of each form, with its deleted edges."""
+
+
+def undirected(path):
+    return [{u, v} for u, v in zip(path, path[1:])]
+
+
+def house_without(edges):
+    G = nx.Graph()
+    for u, v in HOUSE_EDGES:
+        G.add_edge(u, v, weight=1.0)
+    G.remove_edges_from(edges)
+    return G
 
 
 def item(entry, k=0, text="go"):
@@ -215,16 +254,20 @@ def walks_only_navigable_edges(batch, b):
 
 
 class TestRolloutPerturbation:
-    def test_sampled_rollout_never_traverses_the_deleted_edge(self, house):
+    @pytest.mark.parametrize("form", PERTURBED)
+    def test_sampled_rollout_never_takes_a_deleted_edge(self, house, form):
         env, _ = house
-        batch = env.batch([item(PER_BASED)] * 40)
-        agent = Prefers(batch)  # always tries the deleted edge first when it stands at a or b
-        res = sample_rollout(agent, batch, instructions(40), torch.Generator().manual_seed(0), 12)
+        entry, deleted = PERTURBED[form]
+        batch = env.batch([item(entry)] * 40)
+        agent = Prefers(batch)  # tries a blocked move whenever it has one
+        res = sample_rollout(agent, batch, instructions(40), torch.Generator().manual_seed(0), 14)
         assert len(res.events) >= 40 and not any(ev.planned for ev in res.events)
+        assert {frozenset(ev.edge) for ev in res.events} == {frozenset(e) for e in deleted}
         for b in range(40):
             path = batch.path(b)
-            assert {"a", "b"} not in [{u, v} for u, v in zip(path, path[1:])]
+            assert all(set(e) not in undirected(path) for e in deleted)
             assert walks_only_navigable_edges(batch, b)
+        assert torch.isfinite(res.log_probs[res.mask]).all()
 
     def test_the_masked_action_is_never_sampled(self, house):
         env, _ = house
@@ -238,12 +281,17 @@ class TestRolloutPerturbation:
         # the log-probabilities are those of the masked distribution: never -inf
         assert torch.isfinite(res.log_probs[res.mask]).all()
 
-    def test_greedy_takes_the_best_remaining_action(self, house):
+    @pytest.mark.parametrize("entry, blocked, first", [
+        (PER_BASED, [("a", "b")], "e"),  # a's only other neighbour
+        # K = 2, starting at b, where both deleted edges meet: the only move left is f
+        (k2_entry(["b", "f", "g", "c", "d"]), [("b", "a")], "f"),  # the first of the two best
+    ], ids=["K=1", "K=2"])
+    def test_greedy_takes_the_best_remaining_action(self, house, entry, blocked, first):
         env, _ = house
-        batch = env.batch([item(PER_BASED)] * 3)
-        res = greedy_rollout(Prefers(batch), batch, instructions(3), 6)
-        assert res.events and all(ev.edge == ("a", "b") for ev in res.events[:3])
-        assert all(batch.path(b)[1] == "e" for b in range(3))  # a's only other neighbour
+        batch = env.batch([item(entry)] * 3)
+        res = greedy_rollout(Prefers(batch), batch, instructions(3), 1)
+        assert [ev.edge for ev in res.events] == blocked * 3
+        assert all(batch.path(b)[1] == first for b in range(3))
         assert all(walks_only_navigable_edges(batch, b) for b in range(3))
 
     def test_planned_cut_on_a_gt_matched_trajectory(self, house):
@@ -271,9 +319,22 @@ class TestRolloutPerturbation:
         assert res.events == [] and batch.path(0) == ["a", "e", "f", "b", "c", "d"]
         assert "perturbation" not in batch.entry(0)
 
-    def test_teacher_follows_the_perturbation_aware_path(self, house):
+    @pytest.mark.parametrize("entry, deleted", [
+        (PER_BASED, [["a", "b"]]), (K2_REJOIN, BOTH), (K2_REPLAN, BOTH),
+    ], ids=["K=1", "K=2 rejoin", "K=2 replan"])
+    def test_teacher_follows_the_perturbation_aware_path(self, house, entry, deleted):
         env, _ = house
-        assert teacher_route(env.batch([item(PER_BASED)])) == ["e", "f", "b", "c", "d", "stop"]
+        route = teacher_route(env.batch([item(entry)]))
+        assert ["a", *route[:-1]] == entry["path"] and route[-1] == "stop"
+        assert all(set(e) not in undirected(entry["path"]) for e in deleted)
+
+    def test_teacher_routes_are_shortest_detours(self):
+        # replan: the shortest path in G'; rejoin: both detours shortest paths in G'
+        G = house_without(BOTH)
+        assert nx.shortest_path(G, "a", "d", weight="weight") == REPLAN_PATH
+        assert nx.shortest_path_length(G, "a", "b") == 3 == nx.shortest_path_length(G, "b", "c")
+        G1 = house_without([("a", "b")])
+        assert nx.shortest_path(G1, "a", "b", weight="weight") == PER_BASED["path"][:4]
 
     def test_candidate_features(self, house):
         env, _ = house
@@ -319,7 +380,7 @@ def test_pool_grows_only_from_gt_matched_trajectories(house):
 
 def test_perturbed_entries_are_the_built_benchmark(tmp_path):
     result = train(TrainConfig(variant="progressive", iters=12, perturb_prob=1.0, min_count=1,
-                               batch_size=8), tmp_path / "run")
+                               batch_size=8), tmp_path / "run", build=build_dataset)
     pool = result.pool
     assert len(pool) > 0
     built = {e["path_id"]: e for e in read_entries(
@@ -344,118 +405,92 @@ def test_plans_are_deletable_steps(house):
     assert plan_perturbations(items, table, np.random.default_rng(0), 0.0) == [None] * 3
 
 
-# ----------------------------------------------------------------------------- runs
+# ------------------------------------------------- several deleted edges, every policy
 
 
-def log_without_time(log):
-    return [{k: v for k, v in r.items() if k != "seconds"} for r in log]
+def test_items_of_a_plural_entry_carry_every_step():
+    it = item(k2_entry(REJOIN_PATH), k=1)
+    assert it.perturbed and it.step == (0, 1) and it.steps == (0, 1)
+    assert it.key == (1, 1, (0, 1)) and it.group == 1
+    one = item(house_entry(5, ["a", "b"], perturbation={"step": 2, "deleted_edge": ["a", "b"]},
+                           original_path_id=1))
+    assert one.step == 2 and one.steps == (2,)
 
 
-def test_seeded_runs_repeat(tmp_path):
-    cfg = TrainConfig(variant="proper", iters=4, seed=7, min_count=1, batch_size=8)
-    a = train(cfg, tmp_path / "a")
-    b = train(cfg, tmp_path / "b")
-    assert log_without_time(a.log) == log_without_time(b.log)
-    for name in ("val_seen_per-free_predictions.json", "val_seen_per-based_predictions.json"):
-        assert (tmp_path / "a/eval" / name).read_bytes() == \
-            (tmp_path / "b/eval" / name).read_bytes()
-    ma, _, _ = load_agent(tmp_path / "a")
-    mb, _, _ = load_agent(tmp_path / "b")
-    assert all(torch.equal(x, y) for x, y in zip(ma.state_dict().values(),
-                                                 mb.state_dict().values()))
-    c = train(TrainConfig(variant="proper", iters=4, seed=8, min_count=1, batch_size=8),
-              tmp_path / "c")
-    assert log_without_time(c.log) != log_without_time(a.log)
+def test_both_deleted_edges_are_blocked(house):
+    env, _ = house
+    batch = env.batch([item(k2_entry(REJOIN_PATH))])
+    obs = batch.observe()
+    assert batch.candidates(0) == ["b", "e"]
+    assert obs.blocked[0].tolist() == [False, True, False]  # (a, b)
+    assert batch.goal_distance(0) == 5.0  # a-e-f-g-c-d: both edges gone
+    for node in ("e", "f", "b"):  # walk to b, where both deleted edges meet
+        batch.step([1 + batch.candidates(0).index(node)])
+        obs = batch.observe()
+    assert batch.candidates(0) == ["a", "c", "f"]
+    assert obs.blocked[0].tolist() == [False, True, True, False]  # (b, a) and (b, c)
+    assert obs.valid[0].all()  # seen, but blocked
+    for target in ("a", "c"):
+        with pytest.raises(RuntimeError, match="deleted edge"):
+            batch.step([1 + batch.candidates(0).index(target)])
+    ev = batch.cut(0, 1 + batch.candidates(0).index("c"))
+    assert ev.edge == ("b", "c") and not ev.planned and ev.decision == 3
+    ev = batch.cut(0, 1 + batch.candidates(0).index("a"))
+    assert ev.edge == ("b", "a") and not ev.planned
+    with pytest.raises(ValueError, match="cuts nothing"):
+        batch.cut(0, 1 + batch.candidates(0).index("f"))
+    # the reward of a move is measured in G': b-f brings the agent closer (4 m -> 3 m)
+    assert batch.step([1 + batch.candidates(0).index("f")]).tolist() == [1.0]
 
 
-def test_ci_sized_demo_run_lowers_the_training_loss(tmp_path):
-    run = tmp_path / "proper"
-    result = train(TrainConfig(variant="proper", iters=50, min_count=1), run)
-    losses = [r["loss"] for r in result.log]
-    assert np.mean(losses[-10:]) < 0.85 * np.mean(losses[:10])
-    assert result.results["train"]["last_loss"] < result.results["train"]["first_loss"]
-    assert sum(1 for _ in open(run / "log.jsonl")) == 50
-    assert (run / "checkpoints" / "last.pt").is_file() and (run / "vocab.json").is_file()
-    assert max(r["pool"] for r in result.log) > 0 and max(r["lp"] for r in result.log) > 0
-    ev = orjson.loads((run / "results.json").read_bytes())["eval"]["val_seen"]
-    assert set(ev) == {"per-free", "per-based"}
-    assert ev["per-based"]["num_per_based"] == ev["per-based"]["num_episodes"] == 6
-    assert ev["per-free"]["num_episodes"] == 12
-    for s in ev.values():
-        assert s["invalid_moves"]["total"] == 0 and s["deleted_edge_moves"] == 0
+def test_online_cuts_stay_single_edge(house):
+    pool = PerturbedPool()
+    k2 = item(k2_entry(REJOIN_PATH))
+    with pytest.raises(ValueError, match="deletes one step"):
+        pool.offer(k2, PoolRecord(1, "1_0", ("a",), "b"))
+    with pytest.raises(ValueError, match="perturbed already"):
+        perturbed_item(k2, None, None)
 
 
-def test_features_from_an_envdrop_tsv(tmp_path):
-    store = ConnectivityStore(demo_inputs()[0])
-    rng = np.random.default_rng(0)
-    feats = {}
-    for scan in ("demoLoft001", "demoHouse02", "demoOffice3"):
-        for vp in store.scan(scan).nodes:
-            feats[scan, vp] = rng.standard_normal((36, 3)).astype(np.float32)
-    tsv = tmp_path / "feats.tsv"
-    write_features(tsv, feats)
-    back = read_features(tsv)
-    assert back.dim == 3 and len(back) == len(feats)
-    key = next(iter(feats))
-    assert np.array_equal(back.panorama(*key), feats[key])
-    assert view_index(math.radians(90), 0.0) == 15 and view_index(0.0, 0.6) == 24
-    train(TrainConfig(variant="baseline", iters=2, min_count=1, features=str(tsv)),
-          tmp_path / "run")
-    model, _, _ = load_agent(tmp_path / "run")
-    assert model.config.feature_dim == 6 + 3
+# --------------------------------------------------------------------------- policies
 
 
-def test_vocab_is_deterministic(tmp_path):
-    assert tokenize("Turn LEFT, then stop.") == ["turn", "left", ",", "then", "stop", "."]
-    v = Vocab.build(["b a", "a b", "c"], min_count=1)
-    assert v.itos == ["<pad>", "<unk>", "a", "b", "c"]
-    v.save(tmp_path / "v.json")
-    assert Vocab.load(tmp_path / "v.json").itos == v.itos
+def build(inputs, tmp_path, name, **kw):
+    conn, files = inputs
+    return build_dataset(conn, [parse_annotation_arg(str(f)) for f in files], tmp_path / "out",
+                         name=name, radius="none", **kw).directory
 
 
-# ------------------------------------------------------------------------------ CLI
+# Hand-worked perturbation-aware paths where the policies differ (house, radius none):
+# e-f-g without (e, f): rejoin/local-detour rejoin at f (e-a-b-f), replan goes to g (e-a-b-c-g);
+# f-b-c without (f, b): rejoin/replan reach c (f-g-c), local-detour must reach b (f-e-a-b).
+EXPECTED = {
+    "rejoin": {1000000002000: ["e", "a", "b", "f", "g"], 1000000007000: ["f", "g", "c"]},
+    "local-detour": {1000000002000: ["e", "a", "b", "f", "g"],
+                     1000000007000: ["f", "e", "a", "b", "c"]},
+    "replan": {1000000002000: ["e", "a", "b", "c", "g"], 1000000007000: ["f", "g", "c"]},
+}
 
 
-def invoke(*args):
-    return CliRunner().invoke(cli, [*map(str, args)])
+@pytest.mark.parametrize("policy", POLICIES)
+def test_pool_items_are_the_build_entries_of_each_policy(house_inputs, tmp_path, policy):
+    conn, files = house_inputs
+    data = build(house_inputs, tmp_path, policy, gt_policy=policy)
+    table = PerturbationTable(conn, radius=None, policy=policy)
+    for f in files:
+        built = {e["path_id"]: e for e in read_entries(data / f.name)}
+        made = {}
+        for entry in read_entries(f):
+            for p in table.of(entry):
+                for it in make_items([entry]):
+                    new = table.item(it, p)
+                    assert new.step == p.step and new.key == (it.group, it.key[1], p.step)
+                    made[new.entry["path_id"]] = new.entry
+        assert made == built  # every built episode, and nothing else
+        for pid, path in EXPECTED[policy].items():
+            if pid in made:
+                assert made[pid]["path"] == path
+                assert made[pid]["perturbation"]["policy"] == policy
+    assert table.policy == policy
 
 
-def test_train_and_report_commands(tmp_path):
-    run = tmp_path / "run"
-    r = invoke("train", "--variant", "baseline", "--iters", 2, "--out", run, "--min-count", 1,
-               "-q")
-    assert r.exit_code == 0, r.output
-    assert r.stdout == f"{run}\n" and r.stderr == ""
-    r = invoke("train-report", run, run)
-    assert r.exit_code == 0
-    assert "| run (baseline) | ✗ | Per-based |" in r.stdout
-    assert "Table 8 shape: variants, per-based val_seen" in r.stdout
-    rows = orjson.loads(invoke("train-report", run, "--table", "8", "--format", "json").stdout)
-    assert rows["table8"][0]["Variant"] == "baseline"
-    r = invoke("train", "--iters", 2, "--out", run)
-    assert r.exit_code == 1
-    assert r.stderr == f"Error: {run} already exists - pass --force to replace the run there\n"
-
-
-def test_train_command_errors(tmp_path):
-    r = invoke("train", "--out", tmp_path / "x", "--data", tmp_path)
-    assert r.exit_code == 1
-    assert r.stderr == ("Error: --data given without --r2r, --connectivity - name all three, "
-                        "or none for the bundled demo sample\n")
-    assert not (tmp_path / "x").exists()
-    r = invoke("train", "--out", tmp_path / "x", "--hidden", 5)
-    assert r.exit_code == 2 and "hidden must be even" in r.stderr
-    r = invoke("train-report", tmp_path)
-    assert r.exit_code == 1
-    assert r.stderr == (f"Error: {tmp_path}: not a run (no results.json) - pass the --out of a "
-                        "finished pp-r2r train\n")
-
-
-def test_train_command_records_the_gt_policy(tmp_path):
-    run = tmp_path / "run"
-    r = invoke("train", "--variant", "progressive", "--iters", 1, "--out", run, "--min-count", 1,
-               "--gt-policy", "replan", "-q")
-    assert r.exit_code == 0, r.output
-    assert orjson.loads((run / "config.json").read_bytes())["config"]["gt_policy"] == "replan"
-    r = invoke("train", "--out", tmp_path / "x", "--gt-policy", "nearest")
-    assert r.exit_code == 2 and "'nearest' is not one of" in r.stderr
