@@ -10,11 +10,13 @@ import click
 from pp_r2r.cli._common import cli, progress
 from pp_r2r.core.perturb import POLICIES
 from pp_r2r.errors import PPR2RError
+from pp_r2r.train.config import TrainConfig
+
+_DEFAULT = TrainConfig()
+"""The defaults of every option are the library's (:class:`TrainConfig`)."""
 
 DEFAULT_OUT = "runs/{variant}-seed{seed}"
 _VARIANTS = ["baseline", "non-progressive", "progressive", "proper"]
-_RESUME_FREE = ("out", "resume", "quiet", "force")
-"""Options a ``--resume`` may change; every other one must be the run's."""
 
 
 def _seeds(ctx, param, value):
@@ -105,8 +107,8 @@ def summary_text(results: dict) -> str:
         lines.append(f"  {label} {_num(t['first'][key])} -> {_num(t['last'][key])}  ({what}{w})")
     if results["variant"] == "proper" and cfg.get("contrastive_warmup"):
         lines.append(f"  (L_f and L_p from iteration {cfg['contrastive_warmup'] + 1})")
-    lines.append(f"sampled rollouts reaching the goal on train: {100 * t['first']['sample_sr']:.1f}%"
-                 f" -> {100 * t['last']['sample_sr']:.1f}%")
+    first, last = (100 * t[k]["sample_sr"] for k in ("first", "last"))
+    lines.append(f"sampled rollouts reaching the goal on train: {first:.1f}% -> {last:.1f}%")
     return "\n".join(lines) + "\n"
 
 
@@ -116,7 +118,7 @@ def summary_text(results: dict) -> str:
     help="baseline: IL+RL on R2R; non-progressive: plus every PP-R2R train episode; "
     "progressive: plus the growing pool of Algorithm 2; proper: plus L_f and L_p.",
 )
-@click.option("--iters", default=40, show_default=True, type=click.IntRange(min=0),
+@click.option("--iters", default=_DEFAULT.iters, show_default=True, type=click.IntRange(min=0),
               help="Training iterations (one minibatch update each).")
 @click.option("--out", "out", default=DEFAULT_OUT, show_default=True,
               type=click.Path(file_okay=False),
@@ -143,45 +145,58 @@ def summary_text(results: dict) -> str:
               help="Folder of the R2R files the dataset was built from (with --data).")
 @click.option("--connectivity", type=click.Path(file_okay=False),
               help="Folder of {scan}_connectivity.json (with --data).")
-@click.option("--threads", default=1, show_default=True, type=click.IntRange(min=1),
+@click.option("--threads", default=_DEFAULT.threads, show_default=True, type=click.IntRange(min=1),
               help="CPU threads for torch.")
-@click.option("--batch-size", default=16, show_default=True, type=click.IntRange(min=1),
+@click.option("--batch-size", default=_DEFAULT.batch_size,
+              show_default=True, type=click.IntRange(min=1),
               help="R2R instructions per iteration.")
-@click.option("--pool-batch-size", default=8, show_default=True, type=click.IntRange(min=0),
+@click.option("--pool-batch-size", default=_DEFAULT.pool_batch_size,
+              show_default=True, type=click.IntRange(min=0),
               help="Perturbed items per iteration (not baseline).")
-@click.option("--max-steps", default=20, show_default=True, type=click.IntRange(min=1),
+@click.option("--max-steps", default=_DEFAULT.max_steps,
+              show_default=True, type=click.IntRange(min=1),
               help="Decisions per sampled or evaluated episode.")
-@click.option("--embed", default=64, show_default=True, type=click.IntRange(min=1),
+@click.option("--embed", default=_DEFAULT.embed, show_default=True, type=click.IntRange(min=1),
               help="Word embedding size of the agent.")
-@click.option("--hidden", default=128, show_default=True, type=click.IntRange(min=2),
+@click.option("--hidden", default=_DEFAULT.hidden, show_default=True, type=click.IntRange(min=2),
               help="Hidden size of the agent (even).")
-@click.option("--lr", default=1e-3, show_default=True, type=click.FloatRange(min=0, min_open=True),
+@click.option("--lr", default=_DEFAULT.lr,
+              show_default=True, type=click.FloatRange(min=0, min_open=True),
               help="Adam learning rate.")
-@click.option("--lambda-il", default=0.2, show_default=True, type=click.FloatRange(min=0),
+@click.option("--lambda-il", default=_DEFAULT.lambda_il,
+              show_default=True, type=click.FloatRange(min=0),
               help="Weight of L_IL in Eq. 8 (lambda_1; the paper's 0.2).")
-@click.option("--lambda-f", default=1.0, show_default=True, type=click.FloatRange(min=0),
+@click.option("--lambda-f", default=_DEFAULT.lambda_f,
+              show_default=True, type=click.FloatRange(min=0),
               help="Weight of L_f in Eq. 8 (lambda_2; the paper's 1).")
-@click.option("--lambda-p", default=1.0, show_default=True, type=click.FloatRange(min=0),
+@click.option("--lambda-p", default=_DEFAULT.lambda_p,
+              show_default=True, type=click.FloatRange(min=0),
               help="Weight of L_p in Eq. 8 (lambda_3; the paper's 1).")
-@click.option("--tau", default=0.1, show_default=True,
+@click.option("--tau", default=_DEFAULT.tau, show_default=True,
               type=click.FloatRange(min=0, min_open=True),
               help="Temperature of L_f and L_p (the paper gives none).")
-@click.option("--contrastive-warmup", default=0, show_default=True, type=click.IntRange(min=0),
+@click.option("--contrastive-warmup", default=_DEFAULT.contrastive_warmup,
+              show_default=True, type=click.IntRange(min=0),
               help="proper: leave L_f and L_p out of the first N iterations (0: from the start).")
-@click.option("--perturb-prob", default=0.5, show_default=True,
+@click.option("--perturb-prob", default=_DEFAULT.perturb_prob, show_default=True,
               type=click.FloatRange(0, 1),
               help="Chance that an R2R item is planned a perturbation (progressive, proper).")
-@click.option("--max-intra", default=4, show_default=True, type=click.IntRange(min=0),
+@click.option("--max-intra", default=_DEFAULT.max_intra,
+              show_default=True, type=click.IntRange(min=0),
               help="Intra-negatives per anchor (proper).")
-@click.option("--min-count", default=5, show_default=True, type=click.IntRange(min=1),
+@click.option("--min-count", default=_DEFAULT.min_count,
+              show_default=True, type=click.IntRange(min=1),
               help="Vocabulary: keep words seen this often in the training instructions.")
-@click.option("--save-every", default=100, show_default=True, type=click.IntRange(min=0),
+@click.option("--save-every", default=_DEFAULT.save_every,
+              show_default=True, type=click.IntRange(min=0),
               help="Write checkpoints/last.pt every N iterations (what --resume continues "
               "from; 0: only at the end).")
-@click.option("--eval-every", default=0, show_default=True, type=click.IntRange(min=0),
+@click.option("--eval-every", default=_DEFAULT.eval_every,
+              show_default=True, type=click.IntRange(min=0),
               help="Validate every N iterations into the log, for train-report --plot "
               "(0: never).")
-@click.option("--eval-paths", default=200, show_default=True, type=click.IntRange(min=1),
+@click.option("--eval-paths", default=_DEFAULT.eval_paths,
+              show_default=True, type=click.IntRange(min=1),
               help="R2R paths per split of that validation (and their PP-R2R episodes).")
 @click.option("--eval-limit", default=None, type=click.IntRange(min=1),
               help="Evaluate only the first N entries of each split at the end [default: all].")
@@ -217,7 +232,7 @@ def train_command(ctx, out, seed, seeds, resume, force, quiet, **options):
         pp-r2r train-report runs/ft/*
     """
     from pp_r2r.build import build_dataset
-    from pp_r2r.train.loop import Interrupted, TrainConfig, train
+    from pp_r2r.train.loop import Interrupted, train
 
     if seed is not None and seeds is not None:
         raise click.UsageError("give --seed or --seeds, not both")

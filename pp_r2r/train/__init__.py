@@ -13,8 +13,8 @@ Modules
 :mod:`~pp_r2r.train.features`
     The precomputed image-feature TSV of EnvDrop (optional).
 :mod:`~pp_r2r.train.env`
-    A batched environment on :mod:`pp_r2r.core.navigation`: candidate features, teacher actions, deleted
-    edges that block the agent's chosen move (no torch).
+    A batched environment on :mod:`pp_r2r.core.navigation`: candidate features, teacher
+    actions, deleted edges that block the agent's chosen move (no torch).
 :mod:`~pp_r2r.train.model`
     A sequence-to-sequence agent whose last decoder hidden state is the trajectory encoding.
 :mod:`~pp_r2r.train.rollout`

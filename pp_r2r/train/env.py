@@ -1,9 +1,10 @@
-"""A batched training environment on :mod:`pp_r2r.core.navigation`, with perturbations that block (no torch).
+"""A batched training environment on :mod:`pp_r2r.core.navigation`, with perturbations that
+block (no torch).
 
 Each episode of a :class:`NavBatch` is an :class:`~pp_r2r.train.data.Item` on the library's
-:class:`~pp_r2r.core.navigation.NavEpisode`: its graph is the scan's less the deleted edges of a per-based
-entry (one for the paper's PP-R2R, ``K`` for a ``pp-r2r build --deletions K`` dataset), and its
-distances (rewards, success) are shortest paths in that graph.
+:class:`~pp_r2r.core.navigation.NavEpisode`: its graph is the scan's less the deleted edges of a
+per-based entry (one for the paper's PP-R2R, ``K`` for a ``pp-r2r build --deletions K``
+dataset), and its distances (rewards, success) are shortest paths in that graph.
 
 Observation
 -----------

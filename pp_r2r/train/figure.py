@@ -7,9 +7,9 @@ paths per split; see :mod:`pp_r2r.train.evaluation`): its SPL, and the share of 
 in the training data at that iteration, ``|pool| / (|pool| + R2R train instructions)`` (0 for
 ``baseline``, constant for ``non-progressive``, growing with Algorithm 2's pool for
 ``progressive`` and ``proper``). A run without periodic validation gives one point, its final
-evaluation. Panels: val_seen and val_unseen (columns, those the runs have), per-free and per-based SPL (rows); one
-colour per configuration (:mod:`pp_r2r.train.aggregate`), each seed a thin line, the mean over
-the seeds at each validation a thick one.
+evaluation. Panels: val_seen and val_unseen (columns, those the runs have), per-free and
+per-based SPL (rows); one colour per configuration (:mod:`pp_r2r.train.aggregate`), each seed
+a thin line, the mean over the seeds at each validation a thick one.
 
 The output is deterministic: the same runs give the same bytes (fixed SVG ids, no dates, text
 kept as text in SVG).

@@ -29,12 +29,13 @@ run's ``config.json`` records the policy used.
 shape must be the run's), and with ``init_optimizer`` from its Adam state too; ``config.json``
 records the checkpoint's path, SHA-256 and iteration, by which ``train-report`` pairs runs.
 
-The run directory holds ``config.json``, ``vocab.json``, ``log.jsonl`` (one line per iteration;
-with ``eval_every`` some lines carry the periodic validation under ``val``), ``checkpoints/last.pt``
-(every ``save_every`` iterations and at the end: what ``resume`` continues from), ``eval/``
-(predictions and the evaluator's summary per split and setting) and, written last,
-``results.json``. A directory without ``results.json`` is an unfinished run. The log holds no
-timings, so a resumed run's log is byte for byte that of an uninterrupted one.
+The run directory holds ``config.json``, ``vocab.json``, ``log.jsonl`` (one line per
+iteration; with ``eval_every`` some lines carry the periodic validation under ``val``),
+``checkpoints/last.pt`` (every ``save_every`` iterations and at the end: what ``resume``
+continues from), ``eval/`` (predictions and the evaluator's summary per split and setting)
+and, written last, ``results.json``. A directory without ``results.json`` is an unfinished
+run. The log holds no timings, so a resumed run's log is byte for byte that of an
+uninterrupted one.
 """
 
 from __future__ import annotations
