@@ -198,6 +198,17 @@ def test_resume_takes_the_runs_options_and_leaves_a_finished_run(tmp_path, demo)
     assert fresh.resumed_from is None and fresh.log == done.log
 
 
+def test_a_stop_asked_in_the_last_iteration_leaves_the_evaluation_to_resume(tmp_path, demo):
+    cfg = config(demo, variant="baseline", iters=2)
+    train(cfg, tmp_path / "whole")
+    with pytest.raises(Interrupted) as err:
+        train(cfg, tmp_path / "run", should_stop=stop_at(2))  # asked after 1, 2 has no check
+    assert (err.value.iteration, err.value.iters) == (2, 2)
+    assert not (tmp_path / "run/results.json").exists()
+    assert train(cfg, tmp_path / "run", resume=True).resumed_from == 2
+    same_run(tmp_path / "whole", tmp_path / "run")
+
+
 def test_resume_may_change_the_number_of_iterations(tmp_path, demo):
     five = config(demo, variant="proper", iters=5, save_every=1)
     train(five, tmp_path / "whole")

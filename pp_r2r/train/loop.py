@@ -210,9 +210,9 @@ def _iterate(trainer, log: list, validation, progress, should_stop) -> None:
         for n in progress(range(trainer.done + 1, cfg.iters + 1), f"train {cfg.variant}"):
             t0 = time.perf_counter()
             rec = trainer.iteration(n)
+            trainer.seconds += time.perf_counter() - t0  # training only, not the validation
             if validation is not None and n % cfg.eval_every == 0:
                 rec["val"] = validation(trainer.model, trainer.env, trainer.encoder)
-            trainer.seconds += time.perf_counter() - t0
             log.append(rec)
             f.write(dumps_data(rec))
             f.flush()
@@ -223,6 +223,8 @@ def _iterate(trainer, log: list, validation, progress, should_stop) -> None:
                 raise Interrupted(run_dir, n, cfg.iters)
     if trainer.done == 0 or not (run_dir / "checkpoints" / "last.pt").is_file():
         trainer.checkpoint()
+    if should_stop():  # asked during the last iteration: the evaluation is left to --resume
+        raise Interrupted(run_dir, trainer.done, cfg.iters)
 
 
 def train(config: TrainConfig, out: str | Path, *, force: bool = False, resume: bool = False,
