@@ -210,7 +210,7 @@ def train_command(ctx, out, seed, seeds, resume, force, quiet, **options):
     """Train a small navigation agent with PROPER (or an ablation), then evaluate it.
 
     Needs the train extra (from a checkout: pip install -e '.[train]'). Without
-    --data the bundled demo sample is used (its PP-R2R is built into OUT/data).
+    --data the bundled demo sample is used (its PP-R2R is built into RUN/data).
     The run directory gets config.json, vocab.json, log.jsonl (one line per
     iteration), checkpoints/last.pt, eval/ and, last, results.json: the
     evaluator's summaries on val_seen and val_unseen, per-free (R2R) and
@@ -222,10 +222,10 @@ def train_command(ctx, out, seed, seeds, resume, force, quiet, **options):
 
     \b
     Example (the two-stage protocol of docs/training.md):
-        pp-r2r train --variant baseline --iters 5000 --out runs/pretrain \\
+        pp-r2r train --variant baseline --iters 3000 --out runs/pretrain \\
             --data out/pp_r2r_radius-mean/1.0.0 --r2r ../shared/data/R2R \\
             --connectivity ../shared/data/connectivity
-        pp-r2r train --variant proper --iters 2000 --seeds 0,1,2 \\
+        pp-r2r train --variant proper --iters 400 --seeds 0,1,2 \\
             --init runs/pretrain --init-optimizer --out runs/ft/{variant}-seed{seed} \\
             --data out/pp_r2r_radius-mean/1.0.0 --r2r ../shared/data/R2R \\
             --connectivity ../shared/data/connectivity
