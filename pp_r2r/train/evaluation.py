@@ -1,7 +1,8 @@
 """Greedy evaluation of the agent: the final one of a run, and the periodic validation.
 
 Each split is scored per-free (its R2R file) and per-based (the PP-R2R split of the same name)
-by the package's evaluator, as ``pp-r2r eval`` scores a submission.
+with the evaluator's library, :mod:`pp_r2r.core.scoring`, as ``pp-r2r eval`` scores a
+submission.
 
 The **periodic validation** (``eval_every``) scores a fixed subset of each validation split:
 ``eval_paths`` R2R paths taken at an even stride through the split, and the PP-R2R entries
@@ -47,12 +48,23 @@ def _predict(model, env, encoder, items: list[Item], max_steps: int, batch_size:
     return preds, encounters
 
 
-def _score(source, split: str, preds: list, connectivity) -> dict:
-    """The evaluator's summary of ``preds`` on ``split`` of ``source`` (a dataset directory or
-    a split file)."""
-    from pp_r2r.evaluate import evaluate
+def _score(env, items: list[Item], preds: list, num_paths: int) -> dict:
+    """The evaluator's summary of ``preds`` (one per item, in order), scored as ``pp-r2r eval``
+    scores them (:mod:`pp_r2r.core.scoring`: each episode on its graph, the default policy for
+    invalid moves)."""
+    from pp_r2r.core.entry import cuts_of
+    from pp_r2r.core.scoring import Scorer, summarize
 
-    return evaluate(source, split, preds, connectivity=connectivity).summary
+    scorers: dict[int, Scorer] = {}
+    records = []
+    for it, pred in zip(items, preds, strict=True):
+        scorer = scorers.get(id(it.entry))
+        if scorer is None:
+            e = it.entry
+            cuts = cuts_of(e["perturbation"]) if "perturbation" in e else None
+            scorer = scorers[id(it.entry)] = Scorer(env.nav.episode(e), cuts)
+        records.append(scorer.record(it.instr_id, pred["trajectory"], it.instr_id))
+    return summarize(records, num_paths=num_paths)
 
 
 def _jobs(sources: Sources):
@@ -71,8 +83,9 @@ def evaluate_agent(model, env, encoder, sources: Sources, out_dir: str | Path, *
 
     Returns ``{split: {setting: summary}}`` for the splits the sources have; each summary is the
     evaluator's, plus ``blocked_choices`` (how often the agent chose a deleted edge and took its
-    alternative). Predictions and summaries are written to ``out_dir``; with ``limit``, only the
-    first ``limit`` entries of each split are scored.
+    alternative), and the ``split`` and ``source`` file scored. Predictions and summaries are
+    written to ``out_dir``; with ``limit``, only the first ``limit`` entries of each split are
+    scored.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -84,16 +97,12 @@ def evaluate_agent(model, env, encoder, sources: Sources, out_dir: str | Path, *
             entries = entries[:limit]
         if not entries:
             continue
-        preds, encounters = _predict(model, env, encoder, make_items(entries, str(file)),
-                                     max_steps, batch_size)
+        items = make_items(entries, str(file))
+        preds, encounters = _predict(model, env, encoder, items, max_steps, batch_size)
         name = f"{split}_{setting}"
         (out_dir / f"{name}_predictions.json").write_bytes(dumps_data(preds))
-        source = sources.dataset if setting == "per-based" else file
-        if limit is not None:  # score the same entries: a split file of just them
-            source = out_dir / f"{name}_entries.json"
-            source.write_bytes(dumps_data(entries))
-        summary = dict(_score(source, split, preds, sources.connectivity),
-                       blocked_choices=encounters)
+        summary = dict(_score(env, items, preds, len(entries)), split=split,
+                       source=str(file), blocked_choices=encounters)
         (out_dir / f"{name}_summary.json").write_bytes(dumps_meta(summary))
         results.setdefault(split, {})[setting] = summary
     return results
@@ -138,14 +147,14 @@ class Validation:
                 if entries:
                     f = out_dir / f"{split}_{setting}_entries.json"
                     f.write_bytes(dumps_data(entries))
-                    self.jobs.append((split, setting, f, make_items(entries, str(f))))
+                    self.jobs.append((split, setting, entries, make_items(entries, str(f))))
 
     def __call__(self, model, env, encoder) -> dict:
         """``{split: {setting: {NE, SR, SPL}}}`` of the agent now."""
         model.eval()
         out: dict = {}
-        for split, setting, f, items in self.jobs:
+        for split, setting, entries, items in self.jobs:
             preds, _ = _predict(model, env, encoder, items, self.max_steps, self.batch_size)
-            m = _score(f, split, preds, self.sources.connectivity)["metrics"]
+            m = _score(env, items, preds, len(entries))["metrics"]
             out.setdefault(split, {})[setting] = {k: m[k] for k in CURVE_METRICS}
         return out
