@@ -16,6 +16,8 @@ __all__ = ["Simulator"]
 def __getattr__(name: str):
     if name.startswith("__"):
         raise AttributeError(name)
-    import MatterSim
-
+    try:
+        import MatterSim
+    except ImportError as err:  # tools probing the module's attributes must not fail on it
+        raise AttributeError(f"{name}: MatterSim is not installed (make mattersim)") from err
     return getattr(MatterSim, name)
