@@ -56,6 +56,15 @@ def test_a_lone_split_file_of_a_dataset_is_verified(house):
     assert (result.exit_code, result.stderr) == (1, f"Error: {message}\n")
 
 
+def test_a_lone_split_file_beside_a_manifest_linked_out_is_refused(house):
+    message = DATASET_CASES["manifest-symlink-out"](house)
+    house.out.mkdir()
+    argv = ["eval", "--dataset", str(house.split), "--oracle", "--connectivity", str(house.conn)]
+    with confined(house.root, house.out, *house.folders):
+        result = CliRunner().invoke(cli, argv)
+    assert (result.exit_code, result.stderr) == (1, f"Error: {message}\n")
+
+
 @pytest.mark.parametrize("scan, shown", [
     ("../../../../bait/house", "'../../../../bait/house'"),
     ("/etc/passwd", "'/etc/passwd'"),

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from pp_r2r.cli._common import cli, progress
+from pp_r2r.cli._common import cli, no_verify_option, progress
 from pp_r2r.core.perturb import POLICIES
 from pp_r2r.errors import PPR2RError
 from pp_r2r.train.config import TrainConfig
@@ -205,8 +205,9 @@ def summary_text(results: dict) -> str:
               "[default: the dataset's, from its manifest; rejoin for the demo sample].")
 @click.option("--force", is_flag=True, help="Replace the run in --out if there is one.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
+@no_verify_option
 @click.pass_context
-def train_command(ctx, out, seed, seeds, resume, force, quiet, **options):
+def train_command(ctx, out, seed, seeds, resume, force, quiet, no_verify, **options):
     """Train a small navigation agent with PROPER (or an ablation), then evaluate it.
 
     Needs the train extra (from a checkout: pip install -e '.[train]'). Without
@@ -247,7 +248,7 @@ def train_command(ctx, out, seed, seeds, resume, force, quiet, **options):
             try:
                 result = train(config, run_dir, force=force, resume=resume, build=build_dataset,
                                progress=lambda it, label: progress(it, label, not quiet),
-                               should_stop=stop)
+                               should_stop=stop, verify=not no_verify)
             except Interrupted as err:
                 click.echo(f"Stopped after iteration {err.iteration} of {err.iters}; "
                            f"checkpoint {run_dir / 'checkpoints' / 'last.pt'} - continue with "

@@ -225,8 +225,9 @@ class Dataset:
         for s in self.splits:
             if name in (s.name, s.path.name):
                 return s
-        names = ", ".join(s.name for s in self.splits)
-        raise InputError(f"{self.manifest_path}: no split named '{name}' - the splits are: {names}")
+        names = ", ".join(printable(s.name) for s in self.splits)
+        raise InputError(f"{self.manifest_path}: no split named {printable(repr(name))} - the "
+                         f"splits are: {names}")
 
     def _split(self, split: str | SplitFile) -> SplitFile:
         return split if isinstance(split, SplitFile) else self.split(split)
@@ -393,7 +394,7 @@ def open_source(source: str | os.PathLike, split: str | None = None, *,
         raise InputError(f"{path}: no such dataset directory or split file")
     ds = None
     if (path.parent / MANIFEST).is_file():
-        around = Dataset(path.parent, read_manifest(path.parent / MANIFEST), verify=verify)
+        around = Dataset.open(path.parent, verify=verify)  # a manifest linked out is refused
         for s in around.splits:
             if s.path.name == path.name:
                 return around, [SplitFile(split or s.name, path, s.record, s.table)]

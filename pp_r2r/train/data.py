@@ -21,11 +21,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
-import orjson
-
 from pp_r2r.errors import InputError, TrainError
+from pp_r2r.io.dataset import Dataset, SplitFile
 from pp_r2r.io.demo import demo_inputs
 from pp_r2r.io.jsonio import file_sha256, read_entries
+from pp_r2r.io.names import check_name
 
 __all__ = [
     "EVAL_SPLITS",
@@ -48,8 +48,15 @@ class Sources:
     """The PP-R2R dataset directory (the one with ``manifest.json``)."""
     r2r: Mapping[str, Path]
     """R2R split name -> file."""
-    manifest: dict = field(repr=False, compare=False)
+    reader: Dataset = field(repr=False, compare=False)
+    """The dataset, read through :class:`~pp_r2r.io.dataset.Dataset` (its split files
+    verified against the manifest unless the run was started with ``verify=False``)."""
     demo: bool = False
+
+    @property
+    def manifest(self) -> dict:
+        """The dataset's parsed ``manifest.json``."""
+        return self.reader.manifest
 
     @property
     def radius_per_scan(self) -> dict | None:
@@ -74,12 +81,23 @@ class Sources:
         k = config.get("deletions") if isinstance(config, dict) else None
         return k if isinstance(k, int) else 1
 
+    def _split(self, split: str) -> SplitFile | None:
+        return next((s for s in self.reader.splits if s.name == split), None)
+
     def pp_r2r_file(self, split: str) -> Path | None:
-        """The dataset's file of ``split``, or ``None`` if it has none."""
-        for s in self.manifest["splits"]:
-            if s.get("name") == split:
-                return self.dataset / s["file"]
-        return None
+        """The dataset's file of ``split`` (its name checked to stay inside the dataset), or
+        ``None`` if it has none."""
+        s = self._split(split)
+        return None if s is None else s.path
+
+    def entries(self, split: str, setting: str = "per-based") -> list:
+        """The entries of ``split``: the dataset's (``per-based``: verified, see
+        :attr:`reader`; ``[]`` if it has none) or the R2R file's (``per-free``, the file
+        :func:`resolve_sources` checked against the manifest)."""
+        if setting == "per-free":
+            return read_entries(self.r2r[split])
+        s = self._split(split)
+        return [] if s is None else self.reader.read_entries(s)
 
     def to_json(self) -> dict:
         return {"connectivity": str(self.connectivity), "dataset": str(self.dataset),
@@ -87,20 +105,17 @@ class Sources:
                 "dataset_config": self.manifest.get("config")}
 
 
-def _manifest(dataset: Path) -> dict:
-    mpath = dataset / "manifest.json"
-    try:
-        manifest = orjson.loads(mpath.read_bytes())
-    except FileNotFoundError as err:
-        raise InputError(
-            f"{dataset}: not a PP-R2R dataset directory (no manifest.json) - pass --data "
-            "OUT/NAME/VERSION as pp-r2r build writes it"
-        ) from err
-    except (OSError, orjson.JSONDecodeError) as err:
-        raise InputError(f"{mpath}: cannot read the manifest: {err}") from err
-    if not isinstance(manifest, dict) or not isinstance(manifest.get("splits"), list):
-        raise InputError(f"{mpath}: not a pp-r2r manifest (no 'splits' list)")
-    return manifest
+
+
+def _open(dataset: Path, verify: bool) -> Dataset:
+    """The dataset, its split names checked and, with ``verify``, the files of the splits a run
+    reads (train and :data:`EVAL_SPLITS`) checked against the manifest now, before training
+    (:class:`~pp_r2r.errors.ChecksumMismatch` otherwise)."""
+    reader = Dataset.open(dataset, verify=verify)
+    for s in reader.splits:
+        if verify and s.name in ("train", *EVAL_SPLITS):
+            reader.read_bytes(s)
+    return reader
 
 
 def resolve_sources(
@@ -111,6 +126,7 @@ def resolve_sources(
     work_dir: str | os.PathLike | None = None,
     gt_policy: str | None = None,
     build: Callable | None = None,
+    verify: bool = True,
 ) -> Sources:
     """The run's inputs: the named ones, or the demo sample when none is named.
 
@@ -130,6 +146,11 @@ def resolve_sources(
     build : callable, optional
         :func:`pp_r2r.build.build_dataset` (or a function of its signature), which builds the
         demo's PP-R2R; needed for the demo only.
+    verify : bool
+        Read the dataset's split files only when they are the ones its manifest lists (size
+        and SHA-256, :class:`~pp_r2r.io.dataset.Dataset`; ``ChecksumMismatch`` otherwise, when
+        they are read); ``False`` reads them anyway. The R2R files are always checked against
+        the SHA-256 the manifest records.
 
     Raises
     ------
@@ -138,7 +159,8 @@ def resolve_sources(
         build it with.
     InputError
         A missing dataset, R2R file or train split, or an R2R file that is not the one the
-        manifest records.
+        manifest records; a file name in the manifest that would lead out of its folder
+        (:class:`~pp_r2r.io.names.UnsafeName`).
     """
     given = [n for n, v in (("--data", data), ("--r2r", r2r), ("--connectivity", connectivity))
              if v is not None]
@@ -151,11 +173,11 @@ def resolve_sources(
         policy = gt_policy or "rejoin"
         built = None
         if (target / "manifest.json").is_file():
-            built = Sources(Path(conn), target, {}, _manifest(target), demo=True)
+            built = Sources(Path(conn), target, {}, Dataset.open(target), demo=True)
         if built is None or built.gt_policy != policy or built.deletions != 1:
             build(conn, files, work_dir, name="pp_r2r_demo", force=True, gt_policy=policy)
         return Sources(Path(conn), target, {f.split: Path(f.path) for f in files},
-                       _manifest(target), demo=True)
+                       _open(target, verify), demo=True)
     if len(given) != 3:
         missing = [n for n in ("--data", "--r2r", "--connectivity") if n not in given]
         raise TrainError(
@@ -163,11 +185,14 @@ def resolve_sources(
             "for the bundled demo sample"
         )
     dataset, folder = Path(data), Path(r2r)
-    manifest = _manifest(dataset)
+    reader = _open(dataset, verify)
     files: dict[str, Path] = {}
-    for item in manifest.get("inputs", {}).get("annotations", []):
+    for i, item in enumerate(reader.manifest.get("inputs", {}).get("annotations", [])):
         split, name = item.get("split"), item.get("file")
-        path = folder / str(name)
+        # a plain name in the user's own --r2r folder (a link there is theirs to make, as in
+        # the connectivity folder); its SHA-256 is checked below
+        path = folder / check_name(name, f"{reader.manifest_path}: inputs.annotations[{i}]: "
+                                   "field 'file'")
         if not path.is_file():
             raise InputError(
                 f"{path}: R2R file of split {split} not found - pass --r2r with the folder the "
@@ -183,7 +208,7 @@ def resolve_sources(
         files[split] = path
     if "train" not in files:
         raise InputError(f"{dataset}: the dataset has no train split to train on")
-    return Sources(Path(connectivity), dataset, files, manifest)
+    return Sources(Path(connectivity), dataset, files, reader)
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ import math
 from pathlib import Path
 from typing import Callable, Iterable, TypeVar
 
-from pp_r2r.io.jsonio import dumps_data, dumps_meta, read_entries
+from pp_r2r.io.jsonio import dumps_data, dumps_meta
 from pp_r2r.train.data import EVAL_SPLITS, Item, Sources, make_items
 
 __all__ = ["SETTINGS", "evaluate_agent", "Validation"]
@@ -92,7 +92,7 @@ def evaluate_agent(model, env, encoder, sources: Sources, out_dir: str | Path, *
     model.eval()
     results: dict = {}
     for split, setting, file in progress(list(_jobs(sources)), "evaluate"):
-        entries = read_entries(file)
+        entries = sources.entries(split, setting)
         if limit is not None:
             entries = entries[:limit]
         if not entries:
@@ -140,9 +140,8 @@ class Validation:
         for split in EVAL_SPLITS:
             if split not in sources.r2r:
                 continue
-            based = sources.pp_r2r_file(split)
-            free, per = subset(read_entries(sources.r2r[split]),
-                               read_entries(based) if based is not None else [], paths)
+            free, per = subset(sources.entries(split, "per-free"), sources.entries(split),
+                               paths)
             for setting, entries in (("per-free", free), ("per-based", per)):
                 if entries:
                     f = out_dir / f"{split}_{setting}_entries.json"

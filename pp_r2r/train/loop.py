@@ -151,31 +151,38 @@ def _read_log(run_dir: Path, upto: int) -> list[dict]:
     return [orjson.loads(ln) for ln in keep]
 
 
-def _start(config: TrainConfig, run_dir: Path, force: bool, resume: bool, build):
+def _start(config: TrainConfig, run_dir: Path, force: bool, resume: bool, build,
+           verify: bool = True):
     """``(config, sources, checkpoint state or None, finished results or None)``.
 
     On ``resume`` only ``iters`` may differ from the run's: a run goes on to the new number
     (or stops at it, if it is not below the iterations done), a finished one is trained on.
+    A named dataset is checked (:func:`~pp_r2r.train.data.resolve_sources`) before the run
+    directory is touched.
     """
-    if sum(x is not None for x in (config.data, config.r2r, config.connectivity)) not in (0, 3):
+    named = sum(x is not None for x in (config.data, config.r2r, config.connectivity))
+    if named not in (0, 3):
         resolve_sources(config.data, config.r2r, config.connectivity)  # raises
     recorded = _recorded(run_dir) if resume else None
     state = None
+    results = run_dir / "results.json"
     if recorded is not None:
         _check_same(run_dir, recorded, config)
-        results = run_dir / "results.json"
         if results.is_file() and recorded["config"].get("iters") == config.iters:
             return config, None, None, orjson.loads(results.read_bytes())
-        if (run_dir / "checkpoints" / "last.pt").is_file():
-            state = load_checkpoint(require_torch(), run_dir, config.device)
-            if state["iteration"] > config.iters:
-                raise TrainError(f"{run_dir}: --iters {config.iters} is below the "
-                                 f"{state['iteration']} iterations the run has done")
-            results.unlink(missing_ok=True)
+    sources = (resolve_sources(config.data, config.r2r, config.connectivity, verify=verify)
+               if named else None)
+    if recorded is not None and (run_dir / "checkpoints" / "last.pt").is_file():
+        state = load_checkpoint(require_torch(), run_dir, config.device)
+        if state["iteration"] > config.iters:
+            raise TrainError(f"{run_dir}: --iters {config.iters} is below the "
+                             f"{state['iteration']} iterations the run has done")
+        results.unlink(missing_ok=True)
     if state is None:
         _prepare_dir(run_dir, force or recorded is not None)
-    sources = resolve_sources(config.data, config.r2r, config.connectivity,
-                              work_dir=run_dir / "data", gt_policy=config.gt_policy, build=build)
+    if sources is None:  # the demo sample, its PP-R2R built into the run directory
+        sources = resolve_sources(work_dir=run_dir / "data", gt_policy=config.gt_policy,
+                                  build=build, verify=verify)
     return replace(config, gt_policy=config.gt_policy or sources.gt_policy), sources, state, None
 
 
@@ -230,7 +237,7 @@ def _iterate(trainer, log: list, validation, progress, should_stop) -> None:
 def train(config: TrainConfig, out: str | Path, *, force: bool = False, resume: bool = False,
           build: Callable | None = None,
           progress: Callable[[Iterable[T], str], Iterable[T]] = _identity,
-          should_stop: Callable[[], bool] = _never) -> TrainResult:
+          should_stop: Callable[[], bool] = _never, verify: bool = True) -> TrainResult:
     """Train one variant and evaluate it (see the module docstring).
 
     Parameters
@@ -254,6 +261,9 @@ def train(config: TrainConfig, out: str | Path, *, force: bool = False, resume: 
     should_stop : callable
         Asked after each iteration; when it answers true the run saves its checkpoint and
         raises :class:`Interrupted` (``pp-r2r train`` answers true after a Ctrl-C).
+    verify : bool
+        Read the dataset's split files only when they are the ones its manifest lists (see
+        :func:`~pp_r2r.train.data.resolve_sources`); ``False`` reads them anyway.
 
     Returns
     -------
@@ -267,6 +277,8 @@ def train(config: TrainConfig, out: str | Path, *, force: bool = False, resume: 
         ``resume`` with other options than the run's.
     InputError
         Missing or mismatched inputs (see :func:`~pp_r2r.train.data.resolve_sources`).
+    ChecksumMismatch
+        With ``verify``: a split file is not the one the dataset's manifest lists.
     Interrupted
         ``should_stop`` answered true.
     """
@@ -274,7 +286,7 @@ def train(config: TrainConfig, out: str | Path, *, force: bool = False, resume: 
     from pp_r2r.train.trainer import Trainer
 
     run_dir = Path(out)
-    config, sources, state, finished = _start(config, run_dir, force, resume, build)
+    config, sources, state, finished = _start(config, run_dir, force, resume, build, verify)
     if finished is not None:
         return TrainResult(run_dir, finished, [], None, finished["iters"])
     start = time.perf_counter()

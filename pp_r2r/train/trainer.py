@@ -18,12 +18,11 @@ import numpy as np
 
 from pp_r2r.errors import TrainError
 from pp_r2r.io.connectivity import ConnectivityStore
-from pp_r2r.io.jsonio import read_entries
 from pp_r2r.train import require_torch
 from pp_r2r.train.augment import PerturbationTable, PerturbedPool, PoolRecord, plan_perturbations
 from pp_r2r.train.checkpoint import Init, save_checkpoint, vocab_problem
 from pp_r2r.train.config import TrainConfig
-from pp_r2r.train.data import EVAL_SPLITS, Item, Sources, read_items
+from pp_r2r.train.data import EVAL_SPLITS, Item, Sources, make_items, read_items
 
 __all__ = ["Epochs", "Trainer", "r2r_item"]
 
@@ -119,7 +118,8 @@ class Trainer:
         self.env = TrainEnv(store, self._features())
         self.table = PerturbationTable(store, sources.radius_per_scan,
                                        config.gt_policy or sources.gt_policy)
-        self.pool = PerturbedPool(read_items(sources.pp_r2r_file("train"))
+        self.pool = PerturbedPool(make_items(sources.entries("train"),
+                                             str(sources.pp_r2r_file("train")))
                                   if config.variant == "non-progressive" else ())
         self.order = Epochs(len(self.train_items), config.seed)
         self.encoder = InstructionEncoder(self.vocab, self.device)
@@ -133,9 +133,9 @@ class Trainer:
 
         scans = {it.entry["scan"] for it in self.train_items}
         for split in EVAL_SPLITS:
-            for f in (self.sources.r2r.get(split), self.sources.pp_r2r_file(split)):
-                if f is not None:
-                    scans |= {e["scan"] for e in read_entries(f)}
+            if split in self.sources.r2r:
+                scans |= {e["scan"] for e in self.sources.entries(split, "per-free")}
+            scans |= {e["scan"] for e in self.sources.entries(split)}
         return read_features(self.config.features, scans)
 
     def _model(self, init: Init | None) -> None:

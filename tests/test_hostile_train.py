@@ -1,0 +1,99 @@
+"""``pp-r2r train`` on hostile inputs (issue 19): a dataset changed after its build, names that
+lead out of it or out of the ``--r2r`` folder.
+
+Each test asserts the one line of the error (exact stderr), the exit status, that the run
+directory was not made, and that nothing outside the working folders was read or written
+(:func:`hostile.confined`); a named pipe must not hang the command (:func:`hostile.no_hang`).
+The dataset is checked before the run starts: the splits a run reads (train, val_seen,
+val_unseen) are verified against the manifest then, not hours later at the evaluation.
+"""
+
+from __future__ import annotations
+
+import pytest
+from click.testing import CliRunner
+
+from hostile import ACCEPTED, DATASET_CASES, House, confined, house_dataset, no_hang
+from pp_r2r.cli import cli
+from pp_r2r.io.jsonio import sha256_bytes
+
+pytest.importorskip("torch")
+
+TINY = ["--hidden", "8", "--embed", "4", "--batch-size", "3", "--pool-batch-size", "3",
+        "--max-steps", "6", "--min-count", "1", "--eval-every", "0", "--iters", "1"]
+
+
+@pytest.fixture
+def house(tmp_path) -> House:
+    return house_dataset(tmp_path)
+
+
+def _train(house: House, *args: str):
+    r2r = house.root / "work"  # the R2R files the dataset was built from (the dataset is inside)
+    argv = ["train", "--data", str(house.ds), "--r2r", str(r2r), "--connectivity",
+            str(house.conn), "--out", str(house.out), "-q", *TINY, *args]
+    with confined(house.root, house.out, r2r, *house.folders), no_hang():
+        return CliRunner().invoke(cli, argv)
+
+
+@pytest.mark.parametrize("case", sorted(DATASET_CASES))
+def test_a_hostile_dataset_is_refused(house, case):
+    message = DATASET_CASES[case](house)
+    result = _train(house)
+    assert (result.exit_code, result.stderr) == (1, f"Error: {message}\n")
+    assert not house.out.exists()
+
+
+def test_no_verify_trains_on_a_changed_file(house):
+    DATASET_CASES["changed-byte"](house)
+    result = _train(house, "--no-verify")
+    assert result.exit_code == 0, result.stderr
+    assert (house.out / "results.json").is_file()
+
+
+def test_a_changed_validation_split_is_refused_before_the_run_starts(house):
+    val = house.ds / "R2R_val_seen.json"
+    data = val.read_bytes()
+    changed = data.replace(b'"go"', b'"gO"', 1)
+    assert len(changed) == len(data) and changed != data
+    val.write_bytes(changed)
+    want = house.read_manifest()["splits"][1]["sha256"]
+    result = _train(house)
+    assert (result.exit_code, result.stderr) == (
+        1, f"Error: {val}: not the file the manifest lists (rule 'checksum': {len(data)} bytes, "
+        f"SHA-256 {sha256_bytes(changed)}; the manifest's splits record says {len(data)} bytes, "
+        f"SHA-256 {want}) - the file changed after the build: check the dataset with pp-r2r "
+        f"validate {house.ds}, or pass --no-verify to use it anyway\n")
+    assert not house.out.exists()
+
+
+@pytest.mark.parametrize("name, problem", [
+    ("../bait/secret.json", "has a '..' part"),
+    ("/etc/passwd", "is an absolute path"),
+    ("R2R_train.json\x00", "holds a control character"),
+    ("out/pp_r2r/1.0.0/R2R_train.json", "holds a '/' (a plain file name is expected)"),
+])
+def test_an_r2r_file_name_in_the_manifest_stays_in_the_r2r_folder(house, name, problem):
+    m = house.read_manifest()
+    m["inputs"]["annotations"][0]["file"] = name
+    house.write_manifest(m)
+    result = _train(house)
+    assert (result.exit_code, result.stderr) == (
+        1, f"Error: {house.manifest}: inputs.annotations[0]: field 'file': {name!r} {problem}"
+        f"{ACCEPTED}\n")
+    assert not house.out.exists()
+
+
+def test_a_link_in_the_r2r_folder_is_followed(house):
+    """The --r2r folder is the user's own: a link there is theirs to make (the file's SHA-256
+    is checked against the manifest's record all the same)."""
+    r2r = house.root / "work" / "R2R_val_seen.json"
+    moved = house.root / "elsewhere" / r2r.name
+    moved.parent.mkdir()
+    r2r.rename(moved)
+    r2r.symlink_to(moved)
+    with confined(house.root, house.out, house.root / "work", moved.parent, *house.folders):
+        result = CliRunner().invoke(cli, [
+            "train", "--data", str(house.ds), "--r2r", str(r2r.parent), "--connectivity",
+            str(house.conn), "--out", str(house.out), "-q", *TINY])
+    assert result.exit_code == 0, result.stderr
