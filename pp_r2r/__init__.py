@@ -14,16 +14,13 @@ from pp_r2r.errors import (
     OutputError,
     PPR2RError,
 )
+from pp_r2r.core.functional import deletable_steps, is_deletable, perturbations, perturbed_gt_path
 from pp_r2r.core.perturb import (
     POLICIES,
     MultiPerturbation,
     Perturbation,
     Perturber,
-    deletable_steps,
     deletion_sets,
-    is_deletable,
-    perturbations,
-    perturbed_gt_path,
     scan_radius,
 )
 

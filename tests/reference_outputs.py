@@ -168,6 +168,9 @@ def normalise(rel: str, data: bytes) -> bytes:
       version), and the fields later issues add: ``inputs.annotations[].release``.
     * eval summaries: ``invalid_moves.policy`` (the option that chooses the rule, added with
       the refusal of deleted-edge moves).
+    * ``stats --format json``: ``source.manifest_sha256``, the SHA-256 of a manifest whose
+      ``generator`` changed (issue 15: it recorded a networkx version, though the build never
+      imports networkx; it records what the build uses).
     """
     if rel.endswith("manifest.json"):
         m = json.loads(data)
@@ -175,6 +178,11 @@ def normalise(rel: str, data: bytes) -> bytes:
         for a in m.get("inputs", {}).get("annotations", []):
             a.pop("release", None)
         return json.dumps(m, sort_keys=True).encode()
+    if rel.startswith("stdout/stats-") and rel.endswith("-json"):
+        s = json.loads(data)
+        if isinstance(s.get("source"), dict):
+            s["source"].pop("manifest_sha256", None)
+        return json.dumps(s, sort_keys=True).encode()
     if rel.startswith("stdout/eval-") and not rel.endswith("table"):
         s = json.loads(data)
         if isinstance(s.get("invalid_moves"), dict):

@@ -269,7 +269,7 @@ BAD = {
     "excluded_viewpoint": "R2R_train.json: entry 1 (path_id 2): field 'path[2]': t is an excluded viewpoint of scan house",
     "missing_scan_file": "scan elsewhere: ",
     "duplicate_path_id": "R2R_train.json: entry 1 (path_id 1): field 'path_id' repeats the path_id of entry 0 with a different path",
-    "not_neighbours": "R2R_train.json: entry 1 (path_id 2): field 'path[2]': g is not a navigable neighbour of path[1] b in scan house",
+    "not_neighbours": "R2R_train.json: entry 1 (path_id 2): field 'path[2]': g is not a navigable neighbour of b in scan house",
     "mixed_id_kinds": "R2R_train.json: entry 1 (path_id 2): field 'path_id' is a str, but earlier ids are ints",
     "bool_path_id": "R2R_train.json: entry 0 (path_id True): field 'path_id' is missing or not an integer or string id",
 }

@@ -10,7 +10,7 @@ import orjson
 import pytest
 from click.testing import CliRunner
 
-import pp_r2r.build
+import pp_r2r.build.pool
 from pp_r2r.build import build_dataset
 from pp_r2r.core.ids import episode_id
 from pp_r2r.cli import cli
@@ -149,9 +149,9 @@ def test_rxr_shared_paths_are_perturbed_once(conn, tmp_path, monkeypatch):
     lines = rxr_lines([r2r(i + 1, p) for i, p in enumerate(PATHS)])
     f = write(tmp_path / "rxr_val_seen_guide.jsonl.gz", lines)
     calls = []
-    evaluate_path = Perturber.evaluate_path
-    monkeypatch.setattr(Perturber, "evaluate_path",
-                        lambda self, path: calls.append(tuple(path)) or evaluate_path(self, path))
+    outcome = Perturber.outcome
+    monkeypatch.setattr(Perturber, "outcome", lambda self, path, *a: calls.append(tuple(path))
+                        or outcome(self, path, *a))
     result = build(conn, [f], tmp_path / "out", id_field="instruction_id")
     assert sorted(calls) == sorted(tuple(p) for p in PATHS)  # once per path, not per line
     got = read_entries(result.directory / f.name)
@@ -176,7 +176,7 @@ def test_ids_do_not_depend_on_entry_order(conn, tmp_path):
 
 @pytest.mark.parametrize("workers", [2, 3])
 def test_workers_give_identical_bytes(conn, tmp_path, workers, monkeypatch):
-    monkeypatch.setattr("pp_r2r.build.CHUNK", 7)  # many chunks from few entries
+    monkeypatch.setattr("pp_r2r.build.pool.CHUNK", 7)  # many chunks from few entries
     rnd = random.Random(0)
     entries = [r2r(i, rnd.choice(PATHS)) for i in range(1, 60)]
     f = write(tmp_path / "R2R_train.jsonl.gz", entries)
@@ -189,9 +189,9 @@ def test_workers_give_identical_bytes(conn, tmp_path, workers, monkeypatch):
 def test_workers_hand_chunks_over_files_in_the_temporary_folder(conn, tmp_path, monkeypatch):
     """Workers leave each chunk's bytes in a file under the dataset's temporary folder, which
     the main process reads and deletes; the folder is gone from the finished dataset."""
-    monkeypatch.setattr("pp_r2r.build.CHUNK", 5)
+    monkeypatch.setattr("pp_r2r.build.pool.CHUNK", 5)
     seen = []
-    real = pp_r2r.build._unspill
+    real = pp_r2r.build.pool.unspill
 
     def watched(chunk):
         path = chunk.spill[0]
@@ -199,7 +199,7 @@ def test_workers_hand_chunks_over_files_in_the_temporary_folder(conn, tmp_path, 
         out = real(chunk)
         assert not os.path.exists(path)  # deleted once read
         return out
-    monkeypatch.setattr("pp_r2r.build._unspill", watched)
+    monkeypatch.setattr("pp_r2r.build.pool.unspill", watched)
     entries = [r2r(i, PATHS[i % len(PATHS)]) for i in range(1, 40)]
     f = write(tmp_path / "R2R_train.json", entries)
     one = build(conn, [f], tmp_path / "one", workers=1).directory

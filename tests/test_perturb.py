@@ -9,16 +9,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pp_r2r.core.functional import deletable_steps, is_deletable, perturbations, perturbed_gt_path
 from pp_r2r.core.perturb import (
     GOAL_UNREACHABLE,
     OUTSIDE_RADIUS,
     LENGTH_TOL,
     Perturber,
-    deletable_steps,
-    is_deletable,
     path_length,
-    perturbations,
-    perturbed_gt_path,
     scan_radius,
 )
 

@@ -9,20 +9,22 @@ from __future__ import annotations
 
 import datetime as _dt
 import os
+import sys
 from typing import TYPE_CHECKING
 
-from importlib.metadata import version as _dist_version
+import numpy
+import orjson
 
 from pp_r2r._version import __version__
 from pp_r2r.io.dataset import table_file
 from pp_r2r.io.jsonio import dumps_meta, sha256_bytes
 
 if TYPE_CHECKING:  # pragma: no cover
-    from pp_r2r.build import SplitResult
+    from pp_r2r.build.results import SplitResult
     from pp_r2r.io.annotations import AnnotationReader
     from pp_r2r.io.connectivity import ScanFile
 
-__all__ = ["SCHEMA_VERSION", "MANIFEST_SCHEMA_ID", "ENTRY_SCHEMA_ID", "build_manifest"]
+__all__ = ["SCHEMA_VERSION", "MANIFEST_SCHEMA_ID", "ENTRY_SCHEMA_ID", "build_manifest", "generator"]
 
 SCHEMA_VERSION = "1.0.0"
 """Version of the entry and manifest schemas in ``schemas/`` this build writes."""
@@ -36,6 +38,13 @@ def _created() -> str | None:
         return None
     stamp = _dt.datetime.fromtimestamp(int(epoch), tz=_dt.timezone.utc)
     return stamp.strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def generator() -> dict[str, str]:
+    """The versions of what made the bytes: pp_r2r, the Python that ran it (``math.fsum``,
+    float formatting), orjson (serialisation) and numpy (edge lengths from positions)."""
+    return {"pp_r2r": __version__, "python": "%d.%d.%d" % sys.version_info[:3],
+            "orjson": orjson.__version__, "numpy": numpy.__version__}
 
 
 def _split(s: SplitResult, files: dict[str, tuple[int, str]], deletions: int) -> dict:
@@ -77,7 +86,7 @@ def build_manifest(
         "schema_version": SCHEMA_VERSION,
         "schema": MANIFEST_SCHEMA_ID,
         "entry_schema": ENTRY_SCHEMA_ID,
-        "generator": {"pp_r2r": __version__, "networkx": _dist_version("networkx")},
+        "generator": generator(),
         "config": config,
         "config_sha256": sha256_bytes(dumps_meta(config)),
         "inputs": {

@@ -31,11 +31,12 @@ def _radius(ctx, param, value):
 
 
 def _semver(ctx, param, value):
-    import re
+    from pp_r2r.core.ids import check_version
 
-    if not re.fullmatch(r"\d+\.\d+\.\d+", value):
-        raise click.BadParameter(f"{value!r} is not MAJOR.MINOR.PATCH, e.g. 1.0.0")
-    return value
+    try:
+        return check_version(value)
+    except ValueError as err:
+        raise click.BadParameter(str(err)) from None
 
 
 @click.group()

@@ -127,30 +127,7 @@ def parse_scan(data: bytes, scan: str, file: str = "<bytes>") -> ScanGraph:
             f"{file}: top level is a {type(items).__name__}, expected an array of viewpoints"
         )
     n = len(items)
-    ids: list[str] = []
-    seen: dict[str, int] = {}
-    for i, item in enumerate(items):
-        if not isinstance(item, dict):
-            raise ConnectivityError(f"{file}: viewpoint {i}: expected an object")
-        for field, kind in (("image_id", str), ("included", bool)):
-            if not isinstance(item.get(field), kind):
-                raise _bad(file, i, item, field, f"is missing or not a {kind.__name__}")
-        vid = item["image_id"]
-        if vid in seen:
-            raise _bad(file, i, item, "image_id", f"repeats viewpoint {seen[vid]}")
-        seen[vid] = i
-        ids.append(vid)
-        pose = item.get("pose")
-        if not (
-            isinstance(pose, list)
-            and len(pose) == 16
-            and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in pose)
-            and all(np.isfinite(pose))
-        ):
-            raise _bad(file, i, item, "pose", "is not a list of 16 finite numbers")
-        unob = item.get("unobstructed")
-        if not (isinstance(unob, list) and len(unob) == n):
-            raise _bad(file, i, item, "unobstructed", f"is not a list of {n} booleans")
+    ids = _check_items(items, file)
 
     # numpy keeps dtype bool only when every value is a boolean; look closer only if not
     unob = np.array([item["unobstructed"] for item in items])
@@ -181,6 +158,37 @@ def parse_scan(data: bytes, scan: str, file: str = "<bytes>") -> ScanGraph:
             tuple(sorted((ids[i], ids[j]))) for i, j in zip(*np.nonzero(asym))
         )),
     )
+
+
+def _check_items(items: list, file: str) -> list[str]:
+    """The viewpoint ids of a connectivity file's items, each checked for its fields (but the
+    values of ``unobstructed``, checked in bulk); :class:`ConnectivityError` if one is wrong."""
+    n = len(items)
+    ids: list[str] = []
+    seen: dict[str, int] = {}
+    for i, item in enumerate(items):
+        if not isinstance(item, dict):
+            raise ConnectivityError(f"{file}: viewpoint {i}: expected an object")
+        for field, kind in (("image_id", str), ("included", bool)):
+            if not isinstance(item.get(field), kind):
+                raise _bad(file, i, item, field, f"is missing or not a {kind.__name__}")
+        vid = item["image_id"]
+        if vid in seen:
+            raise _bad(file, i, item, "image_id", f"repeats viewpoint {seen[vid]}")
+        seen[vid] = i
+        ids.append(vid)
+        pose = item.get("pose")
+        if not (
+            isinstance(pose, list)
+            and len(pose) == 16
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in pose)
+            and all(np.isfinite(pose))
+        ):
+            raise _bad(file, i, item, "pose", "is not a list of 16 finite numbers")
+        unob = item.get("unobstructed")
+        if not (isinstance(unob, list) and len(unob) == n):
+            raise _bad(file, i, item, "unobstructed", f"is not a list of {n} booleans")
+    return ids
 
 
 class Walkable(Protocol):

@@ -49,12 +49,12 @@ References
 from __future__ import annotations
 
 import math
-from heapq import heappop, heappush
-from statistics import median
-from itertools import combinations
 from typing import TYPE_CHECKING, NamedTuple, Sequence
 
-from pp_r2r.core.entry import Detour
+from pp_r2r.core import graph
+from pp_r2r.core.radius import RADIUS_MODES, parse_radius, scan_radius
+from pp_r2r.core.search import LENGTH_TOL, Search
+from pp_r2r.core.sets import MultiPerturbation, SetWalker, deletion_sets
 
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
@@ -62,6 +62,10 @@ if TYPE_CHECKING:  # pragma: no cover
     from pp_r2r.core.graph import ScanGraph
 
 # networkx is imported where it is used, so that a build (which runs on ScanGraph) starts fast.
+# The searches live in pp_r2r.core.search, the radius in pp_r2r.core.radius and the sets of
+# several deleted edges in pp_r2r.core.sets (their names are re-exported here); the one-call
+# functions on a networkx graph (is_deletable, deletable_steps, perturbed_gt_path, perturbations)
+# in pp_r2r.core.functional.
 
 __all__ = [
     "LENGTH_TOL",
@@ -73,20 +77,13 @@ __all__ = [
     "EDGE_WALKED_BEFORE",
     "Perturbation",
     "MultiPerturbation",
+    "PathOutcome",
     "Perturber",
     "deletion_sets",
     "scan_radius",
     "path_length",
-    "deletable_steps",
-    "is_deletable",
-    "perturbed_gt_path",
-    "perturbations",
     "check_policy",
 ]
-
-LENGTH_TOL = 1e-9
-"""Two path lengths (metres) closer than this are equal."""
-
 
 POLICIES = ("rejoin", "local-detour", "replan")
 """The ground-truth policies: where the perturbation-aware path rejoins the original path
@@ -137,24 +134,6 @@ class Perturbation(NamedTuple):
     """Distance from ``original[t + 1]`` to the nearest other neighbour of ``original[t]``."""
 
 
-class MultiPerturbation(NamedTuple):
-    """One perturbed episode with several deleted steps (``--deletions K``, ``K >= 2``).
-
-    The ground truth follows the original path and, at each deleted step it meets, takes the
-    policy's detour in the graph without *all* the deleted edges (see
-    :meth:`Perturber.evaluate_sets`).
-    """
-
-    steps: tuple[int, ...]
-    """``t_1 < ... < t_K``."""
-    deleted_edges: tuple[tuple[str, str], ...]
-    detours: tuple[Detour, ...]
-    """The detours taken, in path order: one per deleted step the walk meets, so fewer than
-    ``K`` when a ``rejoin`` or ``replan`` detour passes a later deleted step."""
-    path: tuple[str, ...]
-    length: float
-    nearest_alternatives: tuple[float | None, ...]
-
 
 def path_length(G: nx.Graph, path: Sequence[str], weight: str = "weight") -> float:
     """Sum of the edge weights along ``path`` (0 for a single node; a missing weight counts 1).
@@ -165,141 +144,39 @@ def path_length(G: nx.Graph, path: Sequence[str], weight: str = "weight") -> flo
     >>> path_length(G, [0, 1, 2, 1])
     4.5
     """
-    return math.fsum(G[a][b].get(weight, 1) for a, b in zip(path, path[1:]))
+    return graph.path_length(lambda a, b: G[a][b].get(weight, 1), path)
 
 
-RADIUS_MODES = ("none", "mean", "median")
-"""The radius settings that are not a number of metres."""
+class PathOutcome(NamedTuple):
+    """Everything about one path that a build writes, in one shape for every ``K``
+    (:meth:`Perturber.outcome`)."""
+
+    steps: list[tuple[str | None, Perturbation | None]]
+    """``(reason, perturbation)`` per step, as :meth:`Perturber.evaluate_path` gives them."""
+    sets: list[tuple[tuple[int, ...], str | None, Perturbation | MultiPerturbation | None]]
+    """``(steps, reason, perturbation)`` per candidate set of deleted steps: with one deletion
+    the deletable steps, each with its :class:`Perturbation`; with ``K >= 2`` every candidate
+    set of :meth:`Perturber.evaluate_sets`."""
+    length: float
+    """The length of the path."""
 
 
+class _Step(NamedTuple):
+    """What a step gives that depends only on its edge and its rejoin candidates, so that
+    paths which share both share it (:meth:`Perturber._step`)."""
 
-def parse_radius(value: str | float | None) -> str | float:
-    """Normalise a ``--radius`` value: ``none``, ``mean``, ``median`` or positive metres.
-
-    >>> parse_radius("Mean"), parse_radius("1.5"), parse_radius(None)
-    ('mean', 1.5, 'none')
-    """
-    if value is None:
-        return "none"
-    if isinstance(value, str):
-        text = value.strip().lower()
-        if text in RADIUS_MODES:
-            return text
-        try:
-            value = float(text)
-        except ValueError:
-            raise ValueError(
-                f"{value!r} is not a radius: use none, mean, median or a distance in metres"
-            ) from None
-    value = float(value)
-    if not value > 0 or value == math.inf:
-        raise ValueError(f"radius {value} must be a positive, finite number of metres")
-    return value
+    reason: str | None
+    """The rejection reason; ``None`` for a deletable step, which has the fields below."""
+    offset: int = 0
+    """Index in the candidates of the rejoin node."""
+    detour: tuple[str, ...] = ()
+    detour_w: list[float] | tuple = ()
+    """The length of each edge of :attr:`detour`."""
+    detour_length: float = 0.0
+    alternative: float | None = None
 
 
-def scan_radius(
-    G: nx.Graph | ScanGraph, mode: str | float | None, weight: str = "weight"
-) -> float | None:
-    """The neighbour radius ``r`` of a scan for a ``radius`` setting.
-
-    ``None`` or ``"none"`` gives ``None`` (no constraint); ``"mean"`` the mean edge length of
-    ``G`` (the paper's choice); ``"median"`` the median edge length; a number is used as is.
-    A graph without edges has no mean: ``r`` is then ``0.0`` and nothing passes the test.
-    ``G`` is a :class:`networkx.Graph` or a :class:`~pp_r2r.core.graph.ScanGraph`.
-
-    >>> import networkx as nx
-    >>> G = nx.Graph([(0, 1, {"weight": 1.0}), (1, 2, {"weight": 2.0}), (2, 3, {"weight": 6.0})])
-    >>> scan_radius(G, "mean"), scan_radius(G, "median"), scan_radius(G, 2.5), scan_radius(G, "none")
-    (3.0, 2.0, 2.5, None)
-    """
-    if mode is None or mode == "none":
-        return None
-    if isinstance(mode, (int, float)) and not isinstance(mode, bool):
-        return float(mode)
-    if isinstance(G.edges, tuple):  # a ScanGraph
-        lengths = [w for _, _, w in G.edges]
-    else:
-        lengths = [w for _, _, w in G.edges(data=weight, default=1)]
-    if not lengths:
-        return 0.0
-    if mode == "mean":
-        return math.fsum(lengths) / len(lengths)
-    if mode == "median":
-        return float(median(lengths))
-    raise ValueError(f"unknown radius mode {mode!r}: expected none, mean, median or metres")
-
-
-class _Search:
-    """A Dijkstra search from ``i`` without edge ``(i, j)`` that settles nodes only on demand.
-
-    (``j = -1`` removes no edge: for several deleted edges the search runs on adjacency lists
-    without them.)
-
-    Queries on the same edge resume where the last one stopped, so each edge costs at most one
-    full search, and usually a small part of one: the detour is a few edges long. Nodes are
-    settled in exactly the order of a full Dijkstra run (ties by push order), so the answers are
-    those of a full run.
-    """
-
-    __slots__ = ("adj", "i", "j", "dist", "pred", "pred_w", "done", "heap", "counter")
-
-    def __init__(self, adj: list, i: int, j: int):
-        n = len(adj)
-        self.adj, self.i, self.j = adj, i, j
-        self.dist = [math.inf] * n
-        self.pred = [-1] * n
-        self.pred_w = [0.0] * n  # length of the edge (pred[x], x)
-        self.done = bytearray(n)
-        self.dist[i] = 0.0
-        self.heap = [(0.0, 0, i)]
-        self.counter = 1
-
-    def nearest(self, targets: list[int]) -> float | None:
-        """The distance of the nearest of ``targets``, with every target within
-        :data:`LENGTH_TOL` of it settled; ``None`` if none is reachable."""
-        done, dist, heap = self.done, self.dist, self.heap
-        best = min((dist[t] for t in targets if done[t]), default=None)
-        if best is not None and (not heap or heap[0][0] > best + LENGTH_TOL):
-            return best  # answered by what earlier queries settled
-        pred, pred_w, adj, i, j = self.pred, self.pred_w, self.adj, self.i, self.j
-        wanted = set(targets)
-        while heap:
-            if best is not None and heap[0][0] > best + LENGTH_TOL:
-                return best
-            d, _, x = heappop(heap)
-            if done[x]:
-                continue
-            done[x] = 1
-            if best is None and x in wanted:
-                best = d  # nodes settle in order of distance: the first target is the nearest
-            for y, w in adj[x]:
-                if done[y] or (x == i and y == j) or (x == j and y == i):
-                    continue
-                nd = d + w
-                if nd < dist[y]:
-                    dist[y] = nd
-                    pred[y] = x
-                    pred_w[y] = w
-                    heappush(heap, (nd, self.counter, y))
-                    self.counter += 1
-        return best
-
-    def pick(self, targets: list[int], d_min: float) -> tuple[int, list[int], list[float]]:
-        """After :meth:`nearest` gave ``d_min``: the offset in ``targets`` of the earliest target
-        within :data:`LENGTH_TOL` of it, and the search's path to that target (node indices from
-        ``i``, and the length of each edge)."""
-        dist, pred, pred_w = self.dist, self.pred, self.pred_w
-        limit = d_min + LENGTH_TOL
-        offset = next(k for k, x in enumerate(targets) if dist[x] <= limit)
-        x = targets[offset]
-        chain, chain_w = [x], []
-        while x != self.i:
-            chain_w.append(pred_w[x])
-            x = pred[x]
-            chain.append(x)
-        chain.reverse()
-        chain_w.reverse()
-        return offset, chain, chain_w
+_REJECTED = {reason: _Step(reason) for reason in (GOAL_UNREACHABLE, OUTSIDE_RADIUS)}
 
 
 class Perturber:
@@ -389,24 +266,27 @@ class Perturber:
         self._positions = positions
         self._adj = adj
         self._weights = {(nodes[i], nodes[j]): w for i, row in enumerate(adj) for j, w in row}
-        self._searches: dict[tuple[int, int], _Search] = {}
+        self._searches: dict[tuple[int, int], Search] = {}
         self._alternatives: dict[tuple[int, int], float | None] = {}
         # (i, j, *candidates) -> outcome of the step. The outcome depends only on the edge and
         # the candidate list (the policy only chooses that list), so the key is complete.
-        self._steps: dict[tuple, object] = {}
-        self._multi: dict[tuple, _Search] = {}  # (source, frozenset of cut edges) -> search
+        self._steps: dict[tuple, _Step] = {}
+        self._sets = SetWalker(nodes, adj, self._weights)  # no reference back: no cycle
 
     def __contains__(self, node) -> bool:
         return node in self._index
 
-    def is_edge(self, a, b) -> bool:
-        """Whether ``(a, b)`` is an edge of the graph."""
+    def has_edge(self, a, b) -> bool:
+        """Whether ``(a, b)`` is an edge of the graph (so that a Perturber is a
+        :class:`~pp_r2r.core.graph.Walkable`)."""
         return (a, b) in self._weights
+
+    is_edge = has_edge
 
     def length(self, path: Sequence) -> float:
         """:func:`path_length` of ``path``, from this graph's weights."""
         w = self._weights
-        return math.fsum(w[e] for e in zip(path, path[1:]))
+        return graph.path_length(lambda a, b: w[a, b], path)
 
     def nearest_alternative(self, u, v) -> float | None:
         """Euclidean distance from ``v`` to the nearest neighbour of ``u`` other than ``v``."""
@@ -445,20 +325,17 @@ class Perturber:
         The work that depends only on the path (node indices, edge lengths, whether the path is
         simple) is done once for all its steps.
         """
+        return self._evaluate(path, steps)[0]
+
+    def _evaluate(self, path: Sequence[str], steps: Sequence[int] | None = None
+                  ) -> tuple[list[tuple[str | None, Perturbation | None]], list[float]]:
+        """:meth:`evaluate_path`, and the length of each edge of ``path``."""
         index, weights = self._index, self._weights
         try:
             idx = [index[n] for n in path]
             ws = [weights[e] for e in zip(path, path[1:])]
         except KeyError:
-            import networkx as nx
-
-            bad = next((n for n in path if n not in index), None)
-            if bad is not None:
-                raise nx.NodeNotFound(f"{bad} is not a node of the graph") from None
-            k = next(k for k, e in enumerate(zip(path, path[1:])) if e not in weights)
-            raise nx.NetworkXError(
-                f"step {k} ({path[k]}, {path[k + 1]}) is not an edge of the graph"
-            ) from None
+            raise self._not_a_walk(path) from None
         last = len(path) - 1
         simple = len(set(idx)) == len(idx)
         out, steps_seen = [], self._steps
@@ -474,17 +351,17 @@ class Perturber:
             known = steps_seen.get(key)
             if known is None:
                 known = steps_seen[key] = self._step(i, j, targets, path[step], path[step + 1])
-            if known.__class__ is str:
-                out.append((known, None))
+            reason, offset, detour, chain_w, d, alt = known
+            if reason is not None:
+                out.append((reason, None))
                 continue
-            offset, detour, chain_w, d, alt = known
             best = first + offset
             out.append((None, Perturbation(
                 step, (path[step], path[step + 1]), best, path[best], detour, d,
                 (*path[:step], *detour, *path[best + 1 :]),
                 math.fsum(ws[:step] + chain_w + ws[best:]), alt,
             )))
-        return out
+        return out, ws
 
     def evaluate_sets(
         self, path: Sequence[str], k: int, consecutive: bool = False
@@ -513,71 +390,24 @@ class Perturber:
         sets = []
         idx = [self._index[n] for n in path]
         for steps in deletion_sets(deletable, k, consecutive):
-            reason, result = self._evaluate_set(path, idx, steps, singles)
-            sets.append((steps, reason, result))
+            alternatives = tuple(singles[t][1].nearest_alternative for t in steps)
+            walked = self._sets.walk(path, idx, steps, alternatives, self._candidates)
+            sets.append((steps, GOAL_UNREACHABLE if walked is None else None, walked))
         return singles, sets
 
-    def _evaluate_set(self, path, idx, steps, singles):
-        blocked: dict[int, set[int]] = {}
-        for t in steps:
-            i, j = idx[t], idx[t + 1]
-            blocked.setdefault(i, set()).add(j)
-            blocked.setdefault(j, set()).add(i)
-        reach = self._component(idx[-1], blocked)
-        if any(not reach[idx[t]] for t in steps):
-            return GOAL_UNREACHABLE, None
-        key = frozenset(frozenset((idx[t], idx[t + 1])) for t in steps)
-        adj = None  # the adjacency lists without the deleted edges, made when first needed
-        last = len(path) - 1
-        nodes = self._nodes
-        detours, pieces, pos = [], [], 0
-        s = steps[0]  # the walk is kept as it is up to the first deleted step (as for k = 1)
-        while s is not None:
-            i = idx[s]
-            first, targets = self._candidates(idx, s)
-            search = self._multi.get((i, key))
-            if search is None:
-                if len(self._multi) > 100_000:
-                    self._multi.clear()
-                if adj is None:
-                    adj = list(self._adj)
-                    for x, ys in blocked.items():
-                        adj[x] = [(y, w) for y, w in adj[x] if y not in ys]
-                search = self._multi[i, key] = _Search(adj, i, -1)
-            d_min = search.nearest(targets)
-            if d_min is None:  # only for a path that revisits a cut point's far end
-                return GOAL_UNREACHABLE, None
-            offset, chain, _ = search.pick(targets, d_min)
-            m = first + offset
-            detour = tuple(nodes[x] for x in chain)
-            detours.append(Detour(s, m, path[m], detour, search.dist[idx[m]]))
-            pieces.extend(path[pos:s])
-            pieces.extend(detour[:-1])
-            pos = m  # go on along p from the rejoin node, to the next deleted edge it meets
-            s = next((q for q in range(pos, last) if idx[q + 1] in blocked.get(idx[q], ())),
-                     None)
-        pieces.extend(path[pos:])
-        new_path = tuple(pieces)
-        return None, MultiPerturbation(
-            tuple(steps), tuple((path[t], path[t + 1]) for t in steps), tuple(detours),
-            new_path, self.length(new_path),
-            tuple(singles[t][1].nearest_alternative for t in steps),
-        )
+    def outcome(self, path: Sequence[str], k: int = 1, consecutive: bool = False) -> PathOutcome:
+        """The :class:`PathOutcome` of ``path`` with ``k`` deleted edges per episode.
 
-    def _component(self, source: int, blocked: dict[int, set[int]]) -> bytearray:
-        """``reach[x]`` is 1 where ``x`` is reachable from ``source`` without the blocked edges."""
-        adj = self._adj
-        reach = bytearray(len(adj))
-        reach[source] = 1
-        stack = [source]
-        while stack:
-            x = stack.pop()
-            cut = blocked.get(x, ())
-            for y, _ in adj[x]:
-                if not reach[y] and y not in cut:
-                    reach[y] = 1
-                    stack.append(y)
-        return reach
+        With ``k = 1`` the candidate sets are the deletable steps themselves, with their
+        :class:`Perturbation` (:meth:`evaluate_sets` would give the same ground truth, walked
+        again); with ``k >= 2`` they are those of :meth:`evaluate_sets`.
+        """
+        if k == 1:
+            steps, ws = self._evaluate(path)
+            sets = [((t,), None, p) for t, (_, p) in enumerate(steps) if p is not None]
+            return PathOutcome(steps, sets, math.fsum(ws))
+        steps, sets = self.evaluate_sets(path, k, consecutive)
+        return PathOutcome(steps, sets, self.length(path))
 
     def _candidates(self, idx: list[int], s: int, simple: bool = False) -> tuple[int, list[int]]:
         """``(first, targets)`` for a cut at step ``s`` of the path of node indices ``idx``: the
@@ -597,137 +427,30 @@ class Perturber:
             return first, [idx[first]]
         return last, [idx[last]]  # replan: the goal, always a candidate
 
-    def _step(self, i: int, j: int, targets: list[int], u, v):
-        """A rejection reason, or ``(offset in targets, detour, its edge lengths, its length,
-        nearest alternative)``: everything about a step that depends only on the edge and on the
-        rejoin candidates, so paths that share both share the answer."""
+    def _step(self, i: int, j: int, targets: list[int], u, v) -> _Step:
+        """Everything about a step that depends only on the edge ``(i, j) = (u, v)`` and on the
+        rejoin candidates ``targets``, so paths that share both share the answer."""
         search = self._searches.get((i, j))
         if search is None:
-            search = self._searches[i, j] = _Search(self._adj, i, j)
+            search = self._searches[i, j] = Search(self._adj, i, j)
         d_min = search.nearest(targets)
         if d_min is None:
-            return GOAL_UNREACHABLE
+            return _REJECTED[GOAL_UNREACHABLE]
         alt = self.nearest_alternative(u, v) if self._has_positions else None
         if self.radius is not None and (alt is None or not alt < self.radius):
-            return OUTSIDE_RADIUS
+            return _REJECTED[OUTSIDE_RADIUS]
         offset, chain, chain_w = search.pick(targets, d_min)
         nodes = self._nodes
-        return offset, tuple([nodes[x] for x in chain]), chain_w, search.dist[chain[-1]], alt
+        return _Step(None, offset, tuple([nodes[x] for x in chain]), chain_w,
+                     search.dist[chain[-1]], alt)
 
-
-def deletion_sets(deletable: Sequence[int], k: int,
-                  consecutive: bool = False) -> list[tuple[int, ...]]:
-    """The candidate sets of ``k`` steps among the ``deletable`` ones, in lexicographic order.
-
-    Every ``k``-subset, or with ``consecutive`` only the runs ``t, t+1, ..., t+k-1`` of
-    deletable steps (R2R-UNO's choice).
-
-    >>> deletion_sets([0, 1, 3], 2)
-    [(0, 1), (0, 3), (1, 3)]
-    >>> deletion_sets([0, 1, 2, 4], 2, consecutive=True)
-    [(0, 1), (1, 2)]
-    >>> deletion_sets([2, 5], 1)
-    [(2,), (5,)]
-    """
-    if k < 1:
-        raise ValueError(f"the number of deletions must be at least 1, not {k}")
-    if not consecutive:
-        return list(combinations(deletable, k))
-    have = set(deletable)
-    return [tuple(range(t, t + k)) for t in deletable if all(t + d in have for d in range(k))]
-
-
-def is_deletable(G: nx.Graph, path: Sequence[str], step: int, radius: float | None = None) -> bool:
-    """Whether step ``step`` of ``path`` is deletable (Algorithm 1, radius rule of Section C.2).
-
-    >>> import networkx as nx
-    >>> G = nx.cycle_graph(4)  # 0-1-2-3-0: every edge lies on a cycle
-    >>> nx.set_edge_attributes(G, 1.0, "weight")
-    >>> is_deletable(G, [0, 1, 2], 0)
-    True
-    >>> is_deletable(nx.path_graph(3), [0, 1, 2], 1)  # a bridge
-    False
-    """
-    return Perturber(G, radius).check(path, step) is None
-
-
-def deletable_steps(G: nx.Graph, path: Sequence[str], radius: float | None = None) -> list[int]:
-    """The deletable steps ``t`` of ``path`` (Algorithm 1's ``OPA_n``), in path order.
-
-    Parameters
-    ----------
-    G : networkx.Graph
-        The scan's navigation graph, edge lengths in ``weight``.
-    path : sequence of nodes
-        A walk on ``G``; a single-node path has no steps.
-    radius : float or None
-        Neighbour radius ``r`` (see :func:`scan_radius`); ``None`` for no constraint.
-
-    Returns
-    -------
-    list of int
-
-    Notes
-    -----
-    One Dijkstra per step: ``O(N (E + V log V))`` for a path of ``N`` steps.
-
-    Examples
-    --------
-    A triangle with a tail: the triangle's edges can be deleted, the tail (a bridge) cannot.
-
-    >>> import networkx as nx
-    >>> G = nx.Graph([(0, 1), (1, 2), (2, 0), (2, 3)])  # (2, 3) is the only bridge
-    >>> nx.set_edge_attributes(G, 1.0, "weight")
-    >>> deletable_steps(G, [0, 2, 3])
-    [0]
-    """
-    p = Perturber(G, radius)
-    return [t for t in range(len(path) - 1) if p.check(path, t) is None]
-
-
-def perturbed_gt_path(
-    G: nx.Graph, path: Sequence[str], step: int, policy: str = "rejoin"
-) -> Perturbation:
-    """The perturbation-aware ground truth for deleting step ``step`` of ``path`` (Eq. 2-3 for
-    the default ``policy``, ``rejoin``; see :data:`POLICIES`).
-
-    Raises
-    ------
-    networkx.NetworkXNoPath
-        If the goal is unreachable once the edge is removed (the step is not deletable).
-
-    Examples
-    --------
-    On a 5-cycle, deleting the first step of 0-1-2 sends the agent the other way round: the
-    nearest node of ``[1, 2]`` from 0 without edge (0, 1) is 2 (two steps via 4, 3), not 1
-    (four steps).
-
-    >>> import networkx as nx
-    >>> G = nx.cycle_graph(5)
-    >>> nx.set_edge_attributes(G, 1.0, "weight")
-    >>> r = perturbed_gt_path(G, [0, 1, 2], 0)
-    >>> r.path, r.rejoin_node, r.detour_length
-    ((0, 4, 3, 2), 2, 3.0)
-
-    ``local-detour`` must rejoin at 1, the far end of the cut edge; ``replan`` at the goal 2:
-
-    >>> perturbed_gt_path(G, [0, 1, 2], 0, "local-detour").path
-    (0, 4, 3, 2, 1, 2)
-    >>> perturbed_gt_path(G, [0, 1, 2], 0, "replan").path
-    (0, 4, 3, 2)
-    """
-    result = Perturber(G, None, policy=policy).perturb(path, step)
-    if result is None:
+    def _not_a_walk(self, path: Sequence) -> Exception:
+        """The networkx error for a ``path`` that leaves the graph: an unknown node
+        (``NodeNotFound``) or a step that is no edge (``NetworkXError``)."""
         import networkx as nx
 
-        raise nx.NetworkXNoPath(f"step {step}: the goal is unreachable without the edge")
-    return result
-
-
-def perturbations(
-    G: nx.Graph, path: Sequence[str], radius: float | None = None, policy: str = "rejoin"
-) -> list[Perturbation]:
-    """Every perturbed episode of ``path``: one :class:`Perturbation` per deletable step, its
-    ground truth chosen by ``policy`` (see :data:`POLICIES`)."""
-    p = Perturber(G, radius, policy=policy)
-    return [r for t in range(len(path) - 1) if (r := p.perturb(path, t)) is not None]
+        k, _ = graph.walk_problem(self, path)
+        if path[k] not in self:
+            return nx.NodeNotFound(f"{path[k]} is not a node of the graph")
+        return nx.NetworkXError(f"step {k - 1} ({path[k - 1]}, {path[k]}) is not an edge of the "
+                                "graph")

@@ -14,7 +14,7 @@ from typing import Iterator
 import orjson
 
 from pp_r2r.errors import AnnotationError, InputError
-from pp_r2r.io.jsonio import is_gzip, is_jsonl, parse_entries, read_bytes
+from pp_r2r.io.jsonio import is_gzip, is_jsonl, parse_entries, read_bytes, sha256_bytes
 
 __all__ = [
     "AnnotationFile",
@@ -173,7 +173,7 @@ class AnnotationReader:
         path = self.source.path
         if not is_jsonl(path):
             raw, data = read_bytes(path)
-            self.num_bytes, self.sha256 = len(raw), hashlib.sha256(raw).hexdigest()
+            self.num_bytes, self.sha256 = len(raw), sha256_bytes(raw)
             entries = parse_entries(data, path)
             del raw, data
             for start in range(0, len(entries), size):

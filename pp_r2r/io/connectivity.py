@@ -4,7 +4,6 @@ its provenance (file name, size, SHA-256). The format and the graph are defined 
 
 from __future__ import annotations
 
-import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,6 +11,7 @@ from typing import TYPE_CHECKING
 
 from pp_r2r.core.graph import ScanGraph, parse_scan
 from pp_r2r.errors import ConnectivityError
+from pp_r2r.io.jsonio import sha256_bytes
 
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
@@ -76,9 +76,7 @@ class ConnectivityStore:
             except OSError as err:
                 raise ConnectivityError(f"scan {scan}: cannot read {path}: {err}") from err
             self._scans[scan] = parse_scan(data, scan, str(path))
-            self._files[scan] = ScanFile(
-                scan, path.name, len(data), hashlib.sha256(data).hexdigest()
-            )
+            self._files[scan] = ScanFile(scan, path.name, len(data), sha256_bytes(data))
         return self._scans[scan]
 
     @property

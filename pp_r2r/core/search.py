@@ -1,0 +1,126 @@
+"""The shortest-path searches of Algorithm 1 and Eq. 2-3: a Dijkstra search that settles nodes
+only on demand and resumes where its last query stopped, and a reachability test.
+
+Both run on integer-indexed adjacency lists, ``adj[x] = [(y, length), ...]``, in the graph's
+insertion order (see :meth:`pp_r2r.core.perturb.Perturber.from_scan`).
+
+Why hand-written
+----------------
+Per deleted edge ``(v_t, v_{t+1})`` the build needs the distances from ``v_t`` only as far as
+the nearest rejoin candidate (a few edges), and later paths across the same edge ask again
+with other candidates. :class:`Search` does exactly that much work. On the build's workload it
+measured 1.5-2.5x faster than scipy (``scipy.sparse.csgraph.dijkstra``), igraph, rustworkx and
+networkx, each running a full single-source search per cut; and of those only it and networkx
+keep the pinned tie-break between equal-length paths (Dijkstra's push order, which follows the
+graph's insertion order). So it is kept.
+"""
+
+from __future__ import annotations
+
+import math
+from heapq import heappop, heappush
+
+__all__ = ["LENGTH_TOL", "Search", "reachable"]
+
+LENGTH_TOL = 1e-9
+"""Two path lengths (metres) closer than this are equal."""
+
+
+class Search:
+    """A Dijkstra search from ``i`` without edge ``(i, j)`` that settles nodes only on demand.
+
+    (``j = -1`` removes no edge: for several deleted edges the search runs on adjacency lists
+    without them.)
+
+    Queries on the same edge resume where the last one stopped, so each edge costs at most one
+    full search, and usually a small part of one: the detour is a few edges long. Nodes are
+    settled in exactly the order of a full Dijkstra run (ties by push order), so the answers are
+    those of a full run.
+
+    >>> adj = [[(1, 1.0), (2, 1.0)], [(0, 1.0), (2, 1.0)], [(0, 1.0), (1, 1.0)]]  # a triangle
+    >>> s = Search(adj, 0, 1)  # from 0 without the edge (0, 1)
+    >>> s.nearest([1])
+    2.0
+    >>> s.pick([1], 2.0)
+    (0, [0, 2, 1], [1.0, 1.0])
+    """
+
+    __slots__ = ("adj", "i", "j", "dist", "pred", "pred_w", "done", "heap", "counter")
+
+    def __init__(self, adj: list, i: int, j: int):
+        n = len(adj)
+        self.adj, self.i, self.j = adj, i, j
+        self.dist = [math.inf] * n
+        self.pred = [-1] * n
+        self.pred_w = [0.0] * n  # length of the edge (pred[x], x)
+        self.done = bytearray(n)
+        self.dist[i] = 0.0
+        self.heap = [(0.0, 0, i)]
+        self.counter = 1
+
+    def nearest(self, targets: list[int]) -> float | None:
+        """The distance of the nearest of ``targets``, with every target within
+        :data:`LENGTH_TOL` of it settled; ``None`` if none is reachable."""
+        done, dist, heap = self.done, self.dist, self.heap
+        best = min((dist[t] for t in targets if done[t]), default=None)
+        if best is not None and (not heap or heap[0][0] > best + LENGTH_TOL):
+            return best  # answered by what earlier queries settled
+        pred, pred_w, adj, i, j = self.pred, self.pred_w, self.adj, self.i, self.j
+        wanted = set(targets)
+        while heap:
+            if best is not None and heap[0][0] > best + LENGTH_TOL:
+                return best
+            d, _, x = heappop(heap)
+            if done[x]:
+                continue
+            done[x] = 1
+            if best is None and x in wanted:
+                best = d  # nodes settle in order of distance: the first target is the nearest
+            for y, w in adj[x]:
+                if done[y] or (x == i and y == j) or (x == j and y == i):
+                    continue
+                nd = d + w
+                if nd < dist[y]:
+                    dist[y] = nd
+                    pred[y] = x
+                    pred_w[y] = w
+                    heappush(heap, (nd, self.counter, y))
+                    self.counter += 1
+        return best
+
+    def pick(self, targets: list[int], d_min: float) -> tuple[int, list[int], list[float]]:
+        """After :meth:`nearest` gave ``d_min``: the offset in ``targets`` of the earliest target
+        within :data:`LENGTH_TOL` of it, and the search's path to that target (node indices from
+        ``i``, and the length of each edge)."""
+        dist, pred, pred_w = self.dist, self.pred, self.pred_w
+        limit = d_min + LENGTH_TOL
+        offset = next(k for k, x in enumerate(targets) if dist[x] <= limit)
+        x = targets[offset]
+        chain, chain_w = [x], []
+        while x != self.i:
+            chain_w.append(pred_w[x])
+            x = pred[x]
+            chain.append(x)
+        chain.reverse()
+        chain_w.reverse()
+        return offset, chain, chain_w
+
+
+def reachable(adj: list, source: int, blocked: dict[int, set[int]]) -> bytearray:
+    """``reach[x]`` is 1 where ``x`` is reachable from ``source`` without the blocked edges
+    (``y in blocked[x]``: the edge ``(x, y)`` is removed).
+
+    >>> bytes(reachable([[(1, 1.0)], [(0, 1.0), (2, 1.0)], [(1, 1.0)]], 0, {1: {2}, 2: {1}}))
+    b'\\x01\\x01\\x00'
+    """
+    reach = bytearray(len(adj))
+    reach[source] = 1
+    stack = [source]
+    while stack:
+        x = stack.pop()
+        cut = blocked.get(x, ())
+        for y, _ in adj[x]:
+            if not reach[y] and y not in cut:
+                reach[y] = 1
+                stack.append(y)
+    return reach
