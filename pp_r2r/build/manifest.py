@@ -12,7 +12,6 @@ import os
 import sys
 from typing import TYPE_CHECKING
 
-import numpy
 import orjson
 
 from pp_r2r._version import __version__
@@ -42,9 +41,9 @@ def _created() -> str | None:
 
 def generator() -> dict[str, str]:
     """The versions of what made the bytes: pp_r2r, the Python that ran it (``math.fsum``,
-    float formatting), orjson (serialisation) and numpy (edge lengths from positions)."""
+    ``math.sqrt``, float formatting) and orjson (parsing and serialisation)."""
     return {"pp_r2r": __version__, "python": "%d.%d.%d" % sys.version_info[:3],
-            "orjson": orjson.__version__, "numpy": numpy.__version__}
+            "orjson": orjson.__version__}
 
 
 def _split(s: SplitResult, files: dict[str, tuple[int, str]], deletions: int) -> dict:

@@ -45,11 +45,14 @@ class Search:
     (0, [0, 2, 1], [1.0, 1.0])
     """
 
-    __slots__ = ("adj", "i", "j", "dist", "pred", "pred_w", "done", "heap", "counter")
+    __slots__ = ("adj", "i", "j", "rows", "dist", "pred", "pred_w", "done", "heap", "counter")
 
     def __init__(self, adj: list, i: int, j: int):
         n = len(adj)
         self.adj, self.i, self.j = adj, i, j
+        # the rows of the two ends without the cut edge, so that the loop needs no test per edge
+        self.rows = ([(y, w) for y, w in adj[i] if y != j],
+                     [(y, w) for y, w in adj[j] if y != i] if j >= 0 else None)
         self.dist = [math.inf] * n
         self.pred = [-1] * n
         self.pred_w = [0.0] * n  # length of the edge (pred[x], x)
@@ -62,30 +65,35 @@ class Search:
         """The distance of the nearest of ``targets``, with every target within
         :data:`LENGTH_TOL` of it settled; ``None`` if none is reachable."""
         done, dist, heap = self.done, self.dist, self.heap
-        best = min((dist[t] for t in targets if done[t]), default=None)
-        if best is not None and (not heap or heap[0][0] > best + LENGTH_TOL):
-            return best  # answered by what earlier queries settled
+        best = None
+        if self.counter > 1:  # resumed: what earlier queries settled may answer
+            best = min([dist[t] for t in targets if done[t]], default=None)
+            if best is not None and (not heap or heap[0][0] > best + LENGTH_TOL):
+                return best
+        limit = math.inf if best is None else best + LENGTH_TOL
         pred, pred_w, adj, i, j = self.pred, self.pred_w, self.adj, self.i, self.j
         wanted = set(targets)
-        while heap:
-            if best is not None and heap[0][0] > best + LENGTH_TOL:
-                return best
+        counter = self.counter
+        while heap and heap[0][0] <= limit:
             d, _, x = heappop(heap)
             if done[x]:
                 continue
             done[x] = 1
             if best is None and x in wanted:
                 best = d  # nodes settle in order of distance: the first target is the nearest
-            for y, w in adj[x]:
-                if done[y] or (x == i and y == j) or (x == j and y == i):
+                limit = d + LENGTH_TOL
+            row = adj[x] if x != i and x != j else self.rows[x != i]
+            for y, w in row:
+                if done[y]:
                     continue
                 nd = d + w
                 if nd < dist[y]:
                     dist[y] = nd
                     pred[y] = x
                     pred_w[y] = w
-                    heappush(heap, (nd, self.counter, y))
-                    self.counter += 1
+                    heappush(heap, (nd, counter, y))
+                    counter += 1
+        self.counter = counter
         return best
 
     def pick(self, targets: list[int], d_min: float) -> tuple[int, list[int], list[float]]:
