@@ -1,20 +1,53 @@
-"""The I/O floor of a build: read every input, write the same output bytes with orjson.
+"""The I/O floor of a build: read and parse every input, write the build's output bytes.
 
-It parses each connectivity file of the scans a build used and each annotation file, then
-serialises a finished build's split files and deletable-edge tables again with orjson and writes
-them: the work any build must do, and nothing else. The finished build's files are parsed first
-(the objects have to come from somewhere), which this floor counts too, so it is a little above
-the true floor.
+In one process, it reads and parses (orjson) each annotation file and the connectivity file of
+each scan they use, which is what the build reads; then it writes the output files of a finished
+build, read as bytes and never parsed (the cheapest code that can make them): every split file,
+deletable-edge table and the manifest. Whatever a build does beyond this is the perturbation
+itself. The interpreter's start-up counts here as in the build: run it as a fresh process.
 
     python benchmarks/floor.py --reference out/pp_r2r/1.0.0 --connectivity DIR --out DIR R2R_*.json
+
+The annotation files may be JSON arrays or JSON Lines, gzipped or not.
 """
 
 from __future__ import annotations
 
 import argparse
+import gzip
 from pathlib import Path
 
 import orjson
+
+
+def read_inputs(annotations: list[str], connectivity: str) -> int:
+    """Parse every annotation file and the connectivity file of every scan they use; the
+    number of entries."""
+    scans, entries = set(), 0
+    for a in annotations:
+        data = Path(a).read_bytes()
+        if a.endswith(".gz"):
+            data = gzip.decompress(data)
+        if a.removesuffix(".gz").endswith(".jsonl"):
+            items = [orjson.loads(line) for line in data.splitlines() if line.strip()]
+        else:
+            items = orjson.loads(data)
+        scans.update(e["scan"] for e in items)
+        entries += len(items)
+    for scan in sorted(scans):
+        orjson.loads((Path(connectivity) / f"{scan}_connectivity.json").read_bytes())
+    return entries
+
+
+def copy_outputs(reference: Path, out: Path) -> int:
+    """Write every file of the finished dataset ``reference`` under ``out``, as bytes; the
+    number of bytes."""
+    size = 0
+    for f in sorted(p for p in reference.rglob("*") if p.is_file()):
+        target = out / f.relative_to(reference)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        size += target.write_bytes(f.read_bytes())
+    return size
 
 
 def main(argv=None):
@@ -24,19 +57,8 @@ def main(argv=None):
     ap.add_argument("--reference", required=True, help="a finished dataset directory")
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
-    ref, out = Path(args.reference), Path(args.out)
-    manifest = orjson.loads((ref / "manifest.json").read_bytes())
-    outputs = []
-    for s in manifest["splits"]:
-        for rel in (s["file"], s["deletable_edges"]["file"]):
-            outputs.append((rel, orjson.loads((ref / rel).read_bytes())))
-    for f in manifest["inputs"]["connectivity"]:
-        orjson.loads((Path(args.connectivity) / f["file"]).read_bytes())
-    for a in args.annotations:
-        orjson.loads(Path(a).read_bytes())
-    (out / "deletable_edges").mkdir(parents=True, exist_ok=True)
-    for rel, obj in outputs:
-        (out / rel).write_bytes(orjson.dumps(obj) + b"\n")
+    read_inputs(args.annotations, args.connectivity)
+    copy_outputs(Path(args.reference), Path(args.out))
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
-"""The fast build and the straightforward baseline of benchmarks/ give identical entries."""
+"""The fast build and the straightforward baselines of benchmarks/ (one networkx graph per scan
+with the cut edge hidden, and a copy of the graph per cut) give identical entries."""
 
 from __future__ import annotations
 
@@ -26,25 +27,29 @@ def compare(fast_dir, slow_dir, files):
             assert fast == slow, rel
 
 
-def test_fixture(tmp_path):
+@pytest.mark.parametrize("method", ["networkx", "copy"])
+def test_fixture(tmp_path, method):
     conn = write_scan(tmp_path / "c", "house", HOUSE, HOUSE_EDGES).parent
     f = write_json(tmp_path / "R2R_train.json", [
         house_entry(1, ["a", "b", "c", "d"]), house_entry(2, ["f", "b", "c"]),
-        house_entry(3, ["e", "f", "g", "c", "b"])])
+        house_entry(3, ["e", "f", "g", "c", "b"]), house_entry(4, ["a", "b", "f", "b", "c"])])
     for radius in ("none", 1.5):
         fast = build_dataset(conn, [parse_annotation_arg(str(f))], tmp_path / "f", radius=radius,
                              force=True).directory
-        baseline_build(conn, [f], tmp_path / "s", radius=radius)
+        baseline_build(conn, [f], tmp_path / "s", radius=radius, method=method)
         compare(fast, tmp_path / "s", [f.name])
 
 
 @pytest.mark.parametrize(
-    "radius, splits",
-    [("none", ("train", "val_seen", "val_unseen", "test")), ("mean", ("val_seen", "val_unseen"))],
+    "radius, splits, method",
+    [("none", ("train", "val_seen", "val_unseen", "test"), "networkx"),
+     ("mean", ("val_seen", "val_unseen"), "networkx"),
+     ("none", ("val_unseen",), "copy")],
 )
-def test_real_splits(real_data, tmp_path, radius, splits):
+def test_real_splits(real_data, tmp_path, radius, splits, method):
     files = [real_data / "R2R" / f"R2R_{s}.json" for s in splits]
     fast = build_dataset(real_data / "connectivity", [parse_annotation_arg(str(f)) for f in files],
                          tmp_path / "fast", radius=radius).directory
-    baseline_build(real_data / "connectivity", files, tmp_path / "slow", radius=radius)
+    baseline_build(real_data / "connectivity", files, tmp_path / "slow", radius=radius,
+                   method=method)
     compare(fast, tmp_path / "slow", [f.name for f in files])
