@@ -219,6 +219,8 @@ def test_cli_builds_the_demo_with_no_inputs(tmp_path):
     [
         (["--radius", "wide"], "Invalid value for '--radius'"),
         (["--version", "1.0"], "Invalid value for '--version'"),
+        (["--workers", "0"], "Invalid value for '--workers': '0' is not auto or a whole number of "
+                             "at least 1"),
         (["R2R_x.json"], "Missing option '--connectivity'"),
     ],
 )

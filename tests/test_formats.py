@@ -17,6 +17,7 @@ from pp_r2r.cli import cli
 from pp_r2r.io.annotations import parse_annotation_arg
 from pp_r2r.io.jsonio import read_entries
 from pp_r2r.core.perturb import Perturber
+from pp_r2r.errors import AnnotationError
 
 from conftest import HOUSE, HOUSE_EDGES, write_scan
 
@@ -184,6 +185,85 @@ def test_workers_give_identical_bytes(conn, tmp_path, workers, monkeypatch):
     many = build(conn, [f], tmp_path / "many", workers=workers).directory
     for rel in ("R2R_train.jsonl.gz", "deletable_edges/R2R_train.json", "manifest.json"):
         assert (one / rel).read_bytes() == (many / rel).read_bytes()
+
+
+@pytest.fixture
+def three_scans(tmp_path):
+    """The house under three scan names, so that workers own different scans."""
+    for scan in ("house", "hut", "barn"):
+        write_scan(tmp_path / "connectivity", scan, HOUSE, HOUSE_EDGES)
+    return tmp_path / "connectivity"
+
+
+@pytest.mark.parametrize("container", ["json", "jsonl.gz"])
+def test_scans_split_between_workers_give_identical_bytes(three_scans, tmp_path, monkeypatch,
+                                                           container):
+    monkeypatch.setattr("pp_r2r.build.pool.CHUNK", 6)
+    rnd = random.Random(1)
+    entries = [dict(r2r(i, rnd.choice(PATHS + [["d", "t"], ["a"]])),
+                    scan=rnd.choice(["house", "hut", "barn"])) for i in range(1, 50)]
+    f = write(tmp_path / f"R2R_train.{container}", entries)
+    outs = [build(three_scans, [f], tmp_path / f"w{w}", workers=w).directory
+            for w in (1, 2, 3, "auto")]
+    for rel in (f.name, "deletable_edges/R2R_train.json", "manifest.json"):
+        assert len({(o / rel).read_bytes() for o in outs}) == 1
+
+
+def test_auto_workers_one_per_core_for_large_inputs(tmp_path, monkeypatch):
+    from pp_r2r.build import pool
+
+    small = write(tmp_path / "R2R_val_seen.json", [r2r(1, PATHS[0])])
+    monkeypatch.setattr(pool.os, "sched_getaffinity", lambda pid: set(range(12)),
+                        raising=False)
+    assert pool.auto_workers([small]) == 1  # too small to pay for processes
+    monkeypatch.setattr(pool, "AUTO_MIN_BYTES", small.stat().st_size)
+    assert pool.auto_workers([small]) == 8  # one per core, at most 8
+    monkeypatch.setattr(pool.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    assert pool.auto_workers([small]) == 2
+
+
+def test_router_gives_each_scan_to_one_worker_balancing_the_work():
+    from pp_r2r.build.pool import _Router
+
+    router = _Router(2)
+    # the scans of a chunk by decreasing work: a (8 viewpoints), b (4), c (3), d (1)
+    chunk = [{"scan": s, "path": ["x"] * n} for s, n in
+             [("c", 3), ("a", 4), ("b", 4), ("a", 4), ("d", 1)]]
+    assert router.route(chunk) == [1, 0, 1, 0, 1]
+    assert router.load == [8, 8]
+    assert router.route([{"scan": "e", "path": ["x"]}, {"scan": "a", "path": ["x"] * 5}]) == \
+        [0, 0]  # e to the least loaded worker (first of equals); a stays with its worker
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_first_wrong_entry_in_input_order_is_the_error(three_scans, tmp_path, monkeypatch,
+                                                       workers):
+    """Entries of different scans go to different workers, but the error is that of the
+    first wrong entry, whatever its worker: a walk that leaves the graph in one scan, before
+    another in a scan of another worker; a walk that leaves the graph before a malformed entry
+    of a later chunk (the entries of a chunk are checked for structure before any is
+    perturbed)."""
+    monkeypatch.setattr("pp_r2r.build.pool.CHUNK", 4)
+    entries = [dict(r2r(i, ["a", "b", "c"]), scan=s) for i, s in
+               enumerate(["house", "hut", "barn", "house", "hut", "barn", "house", "hut"], 1)]
+    entries[3]["path"] = ["a", "c"]  # house (the first worker's): not neighbours
+    entries[1]["path"] = ["a", "zz"]  # hut (the second worker's): no such viewpoint
+    entries[6]["scan"] = 7  # a malformed entry in the second chunk
+    f = write(tmp_path / "R2R_train.json", entries)
+    with pytest.raises(AnnotationError) as info:
+        build(three_scans, [f], tmp_path / "out", workers=workers)
+    assert str(info.value) == (f"{f}: entry 1 (path_id 2): field 'path[1]': zz is not a "
+                               "viewpoint of scan hut")
+    entries[1]["path"] = ["a", "b"]
+    write(f, entries)
+    with pytest.raises(AnnotationError) as info:
+        build(three_scans, [f], tmp_path / "out", workers=workers)
+    assert str(info.value) == (f"{f}: entry 3 (path_id 4): field 'path[1]': c is not a "
+                               "navigable neighbour of a in scan house")
+    entries[3]["path"] = ["a", "b"]
+    write(f, entries)
+    with pytest.raises(AnnotationError, match="entry 6 .path_id 7.: field 'scan'"):
+        build(three_scans, [f], tmp_path / "out", workers=workers)
 
 
 def test_workers_hand_chunks_over_files_in_the_temporary_folder(conn, tmp_path, monkeypatch):

@@ -13,9 +13,9 @@ The directory ``OUT/NAME/VERSION/`` holds, for every input annotation file:
 * ``manifest.json``, written last (see :mod:`pp_r2r.build.manifest`).
 
 The directory is assembled under a temporary name and renamed into place, so a finished dataset
-is never half-written. Entries are processed in chunks, by ``workers`` processes when asked;
-each chunk's output depends only on its entries, so the bytes are the same for every
-``workers``.
+is never half-written. Entries are processed in chunks, by ``workers`` processes when asked
+(each perturbs the entries of its own scans, see :mod:`pp_r2r.build.pool`); an entry's output
+depends only on the entry, so the bytes are the same for every ``workers``.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Callable, Iterable, Sequence, TypeVar
 
 from pp_r2r.build.manifest import build_manifest
-from pp_r2r.build.pool import chunk_results, no_gc
+from pp_r2r.build.pool import auto_workers, chunk_results, no_gc
 from pp_r2r.build.results import BuildResult, SplitResult
 from pp_r2r.build.worker import Config
 from pp_r2r.build.writer import SplitWriter
@@ -63,7 +63,7 @@ def build_dataset(
     name: str = "pp_r2r",
     version: str = "1.0.0",
     id_field: str = "path_id",
-    workers: int = 1,
+    workers: int | str = 1,
     force: bool = False,
     progress: Callable[[Iterable[T], str], Iterable[T]] = _identity,
 ) -> BuildResult:
@@ -99,8 +99,10 @@ def build_dataset(
     id_field : str
         The entry field whose value identifies an entry and is rewritten per episode (see
         :func:`new_id`); integer or string ids.
-    workers : int
-        Processes that perturb entries; the output is byte-identical for every value.
+    workers : int or "auto"
+        Processes that perturb entries, each the entries of its own scans; the output is
+        byte-identical for every value. ``"auto"``: one per core (at most 8) for annotation
+        files of 1 MiB or more, else 1 (see :func:`pp_r2r.build.pool.auto_workers`).
     force : bool
         Replace an existing ``out/name/version``.
     progress : callable
@@ -118,7 +120,7 @@ def build_dataset(
     OutputError
         The target exists (without ``force``) or cannot be written.
     """
-    radius, gt_policy = _check_options(radius, gt_policy, deletions, version, name)
+    radius, gt_policy = _check_options(radius, gt_policy, deletions, version, name, workers)
     if not annotations:
         raise InputError("no annotation files given")
     target = Path(out) / name / version
@@ -127,6 +129,8 @@ def build_dataset(
 
     ConnectivityStore(connectivity)  # fails early on a missing folder
     splits = _read_all(annotations, id_field)
+    if workers == "auto":
+        workers = auto_workers([a.path for a in annotations])
     config = Config(str(connectivity), radius, id_field, gt_policy, deletions, consecutive)
     results = [SplitResult(a.source, a.source.path.name, 0) for a in splits]
     with atomic_directory(target, force=force) as tmp:
@@ -148,9 +152,13 @@ def build_dataset(
     return BuildResult(target, manifest, results, manifest["warnings"]["asymmetric_pairs"])
 
 
-def _check_options(radius, gt_policy: str, deletions: int, version: str,
-                   name: str) -> tuple[str | float, str]:
+def _check_options(radius, gt_policy: str, deletions: int, version: str, name: str,
+                   workers: int | str) -> tuple[str | float, str]:
     """``(radius, gt_policy)`` normalised; :class:`ValueError` for a bad option."""
+    if workers != "auto" and (isinstance(workers, bool) or not isinstance(workers, int)
+                              or workers < 1):
+        raise ValueError(f"workers must be a whole number of at least 1 or 'auto', not "
+                         f"{workers!r}")
     radius = parse_radius(radius)
     gt_policy = check_policy(gt_policy)
     if isinstance(deletions, bool) or not isinstance(deletions, int) or deletions < 1:

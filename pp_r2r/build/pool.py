@@ -1,16 +1,17 @@
-"""Chunks of entries, perturbed in this process or by a pool of worker processes, handed back
-in input order.
+"""Chunks of entries, perturbed in this process or by worker processes, handed back in input
+order.
 
-Each chunk's output depends only on its entries, so the bytes are the same for every number of
-workers. A worker leaves a chunk's output bytes in a file and returns only the counts (see
-:func:`chunk_results`).
+With ``workers > 1`` every scan belongs to one worker process (:class:`_Router`), which alone
+reads its connectivity file and keeps its searches and per-path memo; each chunk is cut into one
+part per worker, and the parts' bytes are put back in input order. An entry's output depends
+only on the entry, so the bytes are the same for every number of workers. A worker leaves a
+part's bytes in a file and returns only their lengths and the counts (see :func:`chunk_results`).
 """
 
 from __future__ import annotations
 
 import contextlib
 import gc
-import multiprocessing
 import os
 import shutil
 from collections import deque
@@ -19,14 +20,36 @@ from typing import Iterator
 
 import orjson
 
-from pp_r2r.build.worker import Chunk, Config, Worker
-from pp_r2r.io.annotations import AnnotationReader
+from pp_r2r.build.worker import Chunk, Config, Worker, check_chunk, join_episodes
+from pp_r2r.errors import PPR2RError
+from pp_r2r.io.annotations import AnnotationReader, parse_lines
 from pp_r2r.io.jsonio import is_jsonl
 
-__all__ = ["CHUNK", "no_gc", "chunk_results", "unspill"]
+__all__ = ["CHUNK", "AUTO_MIN_BYTES", "auto_workers", "no_gc", "chunk_results", "unspill"]
 
 CHUNK = 4000
 """Entries per unit of work."""
+AUTO_MIN_BYTES = 1 << 20
+"""``workers="auto"`` uses several processes only for annotation files at least this large."""
+AUTO_MAX_WORKERS = 8
+"""... and at most this many: beyond it the main process, which writes and hashes every byte,
+is the bottleneck."""
+
+
+def auto_workers(paths: list[Path]) -> int:
+    """The number of worker processes for ``workers="auto"``: one per core this process may
+    run on (at most :data:`AUTO_MAX_WORKERS`) when the annotation files ``paths`` hold at least
+    :data:`AUTO_MIN_BYTES` together, else 1 (starting processes would cost more than they
+    save).
+
+    >>> auto_workers([])
+    1
+    """
+    size = sum(p.stat().st_size for p in paths if p.is_file())
+    if size < AUTO_MIN_BYTES:
+        return 1
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, min(cores or 1, AUTO_MAX_WORKERS))
 
 _WORKER: Worker | None = None
 
@@ -55,26 +78,65 @@ def no_gc() -> Iterator[None]:
             gc.enable()
 
 
-def _run_chunk(args) -> Chunk:
-    file, start, data, jsonl, lines, spill = args
-    chunk = _WORKER.run(file, start, data if lines else orjson.loads(data), jsonl)
+def _run_part(args) -> Chunk | tuple[int, PPR2RError]:
+    """A worker's part of a chunk, its bytes left in the file ``spill``; or ``(index, error)``
+    for the first entry of the part that is wrong."""
+    file, indices, data, jsonl, spill = args
+    try:
+        part = _WORKER.perturb(file, indices, orjson.loads(data), jsonl)
+    except PPR2RError as err:
+        return _WORKER.index, err
     with open(spill, "wb") as f:  # the bytes go through a file, not the result pipe
-        f.write(chunk.episodes)
-        f.write(chunk.opa)
-    chunk.spill = (spill, len(chunk.episodes))
-    chunk.episodes = chunk.opa = b""
-    return chunk
+        f.write(b"".join(part.pieces))
+        f.write(b"".join(part.records))
+    part.spill = (spill, [len(p) for p in part.pieces], [len(r) for r in part.records])
+    part.pieces, part.records = [], []
+    return part
 
 
-def unspill(chunk: Chunk) -> Chunk:
-    """The chunk with the bytes its worker left in a file (see :func:`chunk_results`), which is
-    deleted."""
-    path, split = chunk.spill
+def unspill(part: Chunk) -> Chunk:
+    """The part with the bytes its worker left in a file (see :func:`chunk_results`), which is
+    deleted: its pieces and records, as views of what was read."""
+    path, pieces, records = part.spill
     with open(path, "rb") as f:
         data = memoryview(f.read())
     os.unlink(path)
-    chunk.episodes, chunk.opa, chunk.spill = data[:split], data[split:], None
-    return chunk
+    at = 0
+    for lengths, out in ((pieces, part.pieces), (records, part.records)):
+        for n in lengths:
+            out.append(data[at:at + n])
+            at += n
+    part.spill = None
+    return part
+
+
+class _Router:
+    """Which worker perturbs the entries of each scan.
+
+    A scan is given, when first seen, to the worker with the least work so far, counted in
+    viewpoints of the entries' paths (the scans of a chunk in decreasing order of their work
+    in it, ties in order of appearance): deterministic for the input, and balanced enough
+    that both halves of the real R2R build take about the same time.
+    """
+
+    def __init__(self, workers: int):
+        self.owner: dict[str, int] = {}
+        self.load = [0] * workers
+
+    def route(self, entries: list[dict]) -> list[int]:
+        """The worker of each entry."""
+        new: dict[str, int] = {}
+        for e in entries:
+            if e["scan"] not in self.owner:
+                new[e["scan"]] = new.get(e["scan"], 0) + len(e["path"])
+        for scan in sorted(new, key=lambda s: -new[s]):
+            self.owner[scan] = w = self.load.index(min(self.load))
+            self.load[w] += new[scan]
+        owners = [self.owner[e["scan"]] for e in entries]
+        for e, w in zip(entries, owners):
+            if e["scan"] not in new:
+                self.load[w] += len(e["path"])
+        return owners
 
 
 def _chunks(splits: list[AnnotationReader]) -> Iterator[tuple[int, str, int, list, bool]]:
@@ -85,15 +147,15 @@ def _chunks(splits: list[AnnotationReader]) -> Iterator[tuple[int, str, int, lis
 
 
 def chunk_results(config: Config, splits: list[AnnotationReader], workers: int,
-            spill: Path) -> Iterator[tuple[int, Chunk]]:
+                  spill: Path) -> Iterator[tuple[int, Chunk]]:
     """``(split index, chunk)`` in input order, computed here or by ``workers`` processes.
 
-    A worker leaves a chunk's output bytes (about 15 MB of JSON for 4000 entries) in a file of
-    the folder ``spill`` (made here, inside the dataset's temporary folder, and removed at the
-    end) and returns only the counts: the bytes are copied twice, where returned through the
-    pool's result pipe they were pickled, pushed through its 64 KB buffer, read and unpickled
-    (BENCHMARKS.md: about a fifth of the CPU time of a large build). Each file is deleted as
-    soon as it is read, so the folder holds at most the chunks in flight.
+    A worker leaves a part's output bytes (about 15 MB of JSON for 4000 entries) in a file of the
+    folder ``spill`` (made here, inside the dataset's temporary folder, and removed at the end)
+    and returns only their lengths and the counts: the bytes are copied twice, where returned
+    through a pool's result pipe they were pickled, pushed through its 64 KB buffer, read and
+    unpickled (BENCHMARKS.md: about a fifth of the CPU time of a large build). Each file is
+    deleted as soon as it is read, so the folder holds at most the parts in flight.
     """
     jobs = _chunks(splits)
     if workers <= 1:
@@ -101,23 +163,74 @@ def chunk_results(config: Config, splits: list[AnnotationReader], workers: int,
         for s, file, start, entries, jsonl in jobs:
             yield s, worker.run(file, start, entries, jsonl)
         return
+    import multiprocessing  # only here: a build in one process starts without it
+
     method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
     ctx = multiprocessing.get_context(method)
     spill.mkdir()
     try:
-        with ctx.Pool(workers, initializer=_init_worker, initargs=(config,)) as pool:
-            # a bounded window of chunks in flight keeps memory flat however large the input
-            window: deque = deque()
-            for s, file, start, entries, jsonl in jobs:
-                lines = isinstance(entries, bytes)
-                data = entries if lines else orjson.dumps(entries)
-                args = (file, start, data, jsonl, lines, str(spill / f"{s}-{start}"))
-                window.append((s, pool.apply_async(_run_chunk, (args,))))
-                if len(window) >= 4 * workers:
-                    s0, pending = window.popleft()
-                    yield s0, unspill(pending.get())
-            while window:
-                s0, pending = window.popleft()
-                yield s0, unspill(pending.get())
+        with contextlib.ExitStack() as stack:
+            # one single-process pool per worker, so that a scan's entries reach its worker
+            pools = [stack.enter_context(ctx.Pool(1, _init_worker, (config,)))
+                     for _ in range(workers)]
+            yield from _dispatch(config, jobs, pools, spill)
     finally:
         shutil.rmtree(spill, ignore_errors=True)
+
+
+def _dispatch(config: Config, jobs, pools: list, spill: Path) -> Iterator[tuple[int, Chunk]]:
+    """Cut each chunk into parts by scan, hand them to their pools, a bounded window of chunks
+    in flight (memory stays flat however large the input); the chunks, put back together in
+    order. An error is that of the first wrong entry in input order."""
+    router, window = _Router(len(pools)), deque()
+    while True:
+        try:
+            job = next(jobs, None)
+            if job is None:
+                break
+            s, file, start, raw, jsonl = job
+            entries = parse_lines(file, start, raw) if isinstance(raw, bytes) else raw
+            ids = check_chunk(file, start, entries, config.id_field)
+        except PPR2RError:
+            while window:  # an earlier chunk's error comes first
+                _gather(*window.popleft())
+            raise
+        owners = router.route(entries)
+        parts = []
+        for w, pool in enumerate(pools):
+            ks = [k for k, o in enumerate(owners) if o == w]
+            if ks:
+                args = (file, [start + k for k in ks], orjson.dumps([entries[k] for k in ks]),
+                        jsonl, str(spill / f"{s}-{start}-{w}"))
+                parts.append((w, pool.apply_async(_run_part, (args,))))
+        window.append((s, start, ids, owners, parts, jsonl))
+        if len(window) >= 4 * len(pools):
+            yield _gather(*window.popleft())
+    while window:
+        yield _gather(*window.popleft())
+
+
+def _gather(s: int, start: int, ids: list, owners: list[int], parts: list,
+            jsonl: bool) -> tuple[int, Chunk]:
+    """``(s, chunk)``: the parts of a chunk, their bytes in input order."""
+    done, errors = {}, []
+    for w, pending in parts:
+        result = pending.get()
+        if isinstance(result, tuple):
+            errors.append(result)
+        else:
+            done[w] = unspill(result)
+    if errors:
+        raise min(errors, key=lambda e: e[0])[1]
+    chunk = Chunk(start=start, ids=ids)
+    for part in done.values():
+        chunk.add(part)
+    taken = dict.fromkeys(done, 0)
+    pieces, records = [], []
+    for w in owners:
+        k = taken[w]
+        pieces.append(done[w].pieces[k])
+        records.append(done[w].records[k])
+        taken[w] = k + 1
+    chunk.episodes, chunk.opa = join_episodes(pieces, jsonl), b",".join(records)
+    return s, chunk

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Iterable
 
 import orjson
 
@@ -48,11 +48,18 @@ class Config:
 
 @dataclass
 class Chunk:
-    """What one chunk of entries gives: output bytes and counts, in input order."""
+    """What a chunk of entries, or a worker's part of one, gives: bytes and counts, in input
+    order."""
 
     episodes: bytes = b""
+    """The chunk's bytes of the split file (see :func:`join_episodes`)."""
     num_episodes: int = 0
     opa: bytes = b""
+    """The chunk's bytes of the deletable-edge table: its records, joined by commas."""
+    pieces: list = field(default_factory=list)
+    """Per entry: its episodes' bytes (see :func:`join_episodes`), before they are joined."""
+    records: list = field(default_factory=list)
+    """Per entry: the bytes of its deletable-edge record, before they are joined."""
     num_perturbable_paths: int = 0
     num_instructions: int = 0
     paths_skipped: Counter = field(default_factory=Counter)
@@ -65,8 +72,32 @@ class Chunk:
     start: int = 0
     ids: list = field(default_factory=list)
     """``(id, key)`` of each entry, for :meth:`AnnotationReader.register`."""
-    spill: tuple[str, int] | None = None
-    """``(file, length of the episodes)`` while a worker's bytes wait in a file."""
+    spill: tuple | None = None
+    """``(file, piece lengths, record lengths)`` while a worker's bytes wait in a file."""
+
+    def add(self, other: Chunk) -> None:
+        """Count ``other``'s episodes, paths and rejections in (not its bytes)."""
+        self.num_episodes += other.num_episodes
+        self.num_perturbable_paths += other.num_perturbable_paths
+        self.num_instructions += other.num_instructions
+        self.paths_skipped.update(other.paths_skipped)
+        self.steps_rejected.update(other.steps_rejected)
+        self.sets_rejected.update(other.sets_rejected)
+        self.scans.update(other.scans)
+        self.string_ids.extend(other.string_ids)
+
+
+def join_episodes(pieces: list, jsonl: bool) -> bytes:
+    """A chunk's bytes of the split file from its entries' pieces: for JSON Lines each episode
+    ends with a newline, so pieces are concatenated; in a JSON array the episodes are joined by
+    commas, within a piece and between the pieces that hold any."""
+    return b"".join(pieces) if jsonl else b",".join([p for p in pieces if p])
+
+
+def check_chunk(file: str, start: int, entries: list, id_field: str) -> list[tuple]:
+    """:func:`~pp_r2r.io.annotations.check_entry` of each entry of a chunk whose first entry is
+    entry ``start`` of ``file``: their ``(id, key)``."""
+    return [check_entry(file, i, e, id_field) for i, e in enumerate(entries, start)]
 
 
 class Worker:
@@ -78,6 +109,9 @@ class Worker:
         self.perturbers: dict[str, Perturber] = {}
         self.radius: dict[str, float | None] = {}
         self.memo: dict[tuple, PathOutcome] = {}
+        self.index = -1
+        """The index of the entry :meth:`perturb` is at (the one that is wrong, after an
+        error)."""
 
     def perturber(self, scan: str) -> Perturber:
         p = self.perturbers.get(scan)
@@ -122,27 +156,43 @@ class Worker:
         return hit
 
     def run(self, file: str, start: int, chunk: bytes | list, jsonl: bool) -> Chunk:
-        """Perturb one chunk: JSON Lines bytes or a list of entries (see ``raw_chunks``)."""
-        out = Chunk(start=start)
-        id_field = self.config.id_field
+        """Perturb one chunk in this process: JSON Lines bytes or a list of entries (see
+        ``raw_chunks``)."""
         entries = parse_lines(file, start, chunk) if isinstance(chunk, bytes) else chunk
-        out.ids = [check_entry(file, i, e, id_field) for i, e in enumerate(entries, start)]
-        episodes: list[bytes] = []
-        opa: list[bytes] = []
-        for offset, entry in enumerate(entries):
-            def where(index=start + offset, entry=entry) -> str:  # only built for an error
+        ids = check_chunk(file, start, entries, self.config.id_field)
+        out = self.perturb(file, range(start, start + len(entries)), entries, jsonl)
+        out.start, out.ids = start, ids
+        out.episodes, out.opa = join_episodes(out.pieces, jsonl), b",".join(out.records)
+        out.pieces, out.records = [], []
+        return out
+
+    def perturb(self, file: str, indices: Iterable[int], entries: list, jsonl: bool) -> Chunk:
+        """The episodes and the deletable-edge record of each of ``entries`` (checked by
+        :func:`check_chunk`; ``indices`` their places in ``file``), as bytes per entry, and
+        their counts."""
+        out = Chunk()
+        id_field = self.config.id_field
+        for index, entry in zip(indices, entries):
+            self.index = index
+
+            def where(index=index, entry=entry) -> str:  # only called for an error
                 return describe_entry(file, index, entry, id_field)
 
             check_ids(entry, id_field, where)
             outcome = self.outcome(entry["scan"], entry["path"], where)
-            opa.append(self._entry(out, episodes, entry, outcome))
-        return self._finish(out, episodes, opa, jsonl)
+            out.records.append(self._entry(out, entry, outcome, jsonl))
+        out.scans = {
+            f.scan: (f, len(self.store.scan(f.scan).asymmetric_pairs), self.radius[f.scan])
+            for f in self.store.files
+        }
+        return out
 
-    def _entry(self, out: Chunk, episodes: list[bytes], entry: dict,
-               outcome: PathOutcome) -> bytes:
+    def _entry(self, out: Chunk, entry: dict, outcome: PathOutcome, jsonl: bool) -> bytes:
         """Serialise the episodes of ``entry`` (one per qualifying set of deleted steps, for
-        every ``K``) and count them; the bytes of its deletable-edge record."""
+        every ``K``) into a piece of ``out`` and count them; the bytes of its deletable-edge
+        record."""
         single, path = self.config.deletions == 1, entry["path"]
+        episodes: list[bytes] = []
         step_ids = [None] * len(outcome.steps)  # the new id of each deleted step (K = 1)
         records, made = [], 0
         for steps, reason, perturbation in outcome.sets:
@@ -177,6 +227,10 @@ class Worker:
         else:
             out.paths_skipped[SKIP_NONE_DELETABLE] += 1
         out.num_episodes += made
+        if not episodes:
+            out.pieces.append(b"")
+        else:
+            out.pieces.append(b"\n".join(episodes) + b"\n" if jsonl else b",".join(episodes))
         return orjson.dumps(record)
 
     def _emit(self, out: Chunk, episodes: list[bytes], entry: dict, t, perturbation,
@@ -193,18 +247,6 @@ class Worker:
         if isinstance(instructions, list):
             out.num_instructions += len(instructions)
         return nid
-
-    def _finish(self, out: Chunk, episodes: list[bytes], opa: list[bytes], jsonl: bool) -> Chunk:
-        if jsonl:
-            out.episodes = b"\n".join(episodes) + b"\n" if episodes else b""
-        else:
-            out.episodes = b",".join(episodes)
-        out.opa = b",".join(opa)
-        out.scans = {
-            f.scan: (f, len(self.store.scan(f.scan).asymmetric_pairs), self.radius[f.scan])
-            for f in self.store.files
-        }
-        return out
 
 
 def check_ids(entry: dict, id_field: str, where: Callable[[], str]) -> None:

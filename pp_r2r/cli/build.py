@@ -9,6 +9,18 @@ from pp_r2r.cli._common import cli, progress, _radius, _semver
 from pp_r2r.errors import PPR2RError
 
 
+def _workers(ctx, param, value):
+    if value == "auto":
+        return value
+    try:
+        n = int(value)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise click.BadParameter(f"{value!r} is not auto or a whole number of at least 1")
+    return n
+
+
 @cli.command()
 @click.argument("annotations", nargs=-1, metavar="[ANNOTATION]...")
 @click.option(
@@ -70,10 +82,12 @@ from pp_r2r.errors import PPR2RError
 )
 @click.option(
     "--workers",
-    default=1,
+    metavar="N|auto",
+    default="auto",
     show_default=True,
-    type=click.IntRange(min=1),
-    help="Processes that perturb entries; the output is the same for every value.",
+    callback=_workers,
+    help="Processes that perturb entries (each those of its own scans), or auto: one per core, "
+    "at most 8, for inputs of 1 MiB or more, else 1. The output is the same for every value.",
 )
 @click.option("--force", is_flag=True, help="Replace OUT/NAME/VERSION if it exists.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")

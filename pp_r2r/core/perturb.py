@@ -290,12 +290,15 @@ class Perturber:
 
     def nearest_alternative(self, u, v) -> float | None:
         """Euclidean distance from ``v`` to the nearest neighbour of ``u`` other than ``v``."""
-        key = i, j = self._index[u], self._index[v]
-        if key not in self._alternatives:
+        return self._alternative(self._index[u], self._index[v])
+
+    def _alternative(self, i: int, j: int) -> float | None:
+        alt = self._alternatives.get((i, j), 0.0)
+        if alt == 0.0:  # not known yet (a known 0.0 is recomputed: the same value)
             pos = self._positions
             d = [math.dist(pos[n], pos[j]) for n, _ in self._adj[i] if n != j]
-            self._alternatives[key] = min(d) if d else None
-        return self._alternatives[key]
+            alt = self._alternatives[i, j] = min(d) if d else None
+        return alt
 
     def check(self, path: Sequence[str], step: int) -> str | None:
         """``None`` if ``step`` of ``path`` is deletable, else the rejection reason."""
@@ -338,7 +341,7 @@ class Perturber:
             raise self._not_a_walk(path) from None
         last = len(path) - 1
         simple = len(set(idx)) == len(idx)
-        out, steps_seen = [], self._steps
+        out, steps_seen, rejoin = [], self._steps, self.policy == "rejoin"
         if len(steps_seen) > 400_000:  # bounded: about 150 MB
             steps_seen.clear()
         for step in range(last) if steps is None else steps:
@@ -346,7 +349,10 @@ class Perturber:
             if not simple and any({idx[k], idx[k + 1]} == {i, j} for k in range(step)):
                 out.append((EDGE_WALKED_BEFORE, None))
                 continue
-            first, targets = self._candidates(idx, step, simple)
+            if simple and rejoin:  # the common case of _candidates, inline
+                first, targets = step + 1, idx[step + 1:]
+            else:
+                first, targets = self._candidates(idx, step, simple)
             key = (i, j, *targets)
             known = steps_seen.get(key)
             if known is None:
@@ -436,7 +442,7 @@ class Perturber:
         d_min = search.nearest(targets)
         if d_min is None:
             return _REJECTED[GOAL_UNREACHABLE]
-        alt = self.nearest_alternative(u, v) if self._has_positions else None
+        alt = self._alternative(i, j) if self._has_positions else None
         if self.radius is not None and (alt is None or not alt < self.radius):
             return _REJECTED[OUTSIDE_RADIUS]
         offset, chain, chain_w = search.pick(targets, d_min)

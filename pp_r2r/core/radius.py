@@ -1,13 +1,12 @@
 """The neighbour radius ``r`` of Section C.2: a step is deletable only if ``v_t`` has another
 neighbour within ``r`` of ``v_{t+1}`` (see :mod:`pp_r2r.core.perturb`). ``--radius`` is
-``none`` (no constraint: the paper's released setting), ``mean`` or ``median`` (of the scan's
-edge lengths; ``mean`` is the default) or a number of metres.
+``none`` (no constraint), ``mean`` or ``median`` (of the scan's edge lengths; ``mean`` is the
+default) or a number of metres.
 """
 
 from __future__ import annotations
 
 import math
-from statistics import median
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -73,5 +72,7 @@ def scan_radius(
     if mode == "mean":
         return math.fsum(lengths) / len(lengths)
     if mode == "median":
+        from statistics import median  # only here: it imports decimal and fractions
+
         return float(median(lengths))
     raise ValueError(f"unknown radius mode {mode!r}: expected none, mean, median or metres")
