@@ -17,7 +17,7 @@ from pp_r2r.cli import cli
 from pp_r2r.io.annotations import parse_annotation_arg
 from pp_r2r.io.jsonio import read_entries
 from pp_r2r.core.perturb import Perturber
-from pp_r2r.errors import AnnotationError
+from pp_r2r.errors import AnnotationError, InputError
 
 from conftest import HOUSE, HOUSE_EDGES, write_scan
 
@@ -226,13 +226,20 @@ def test_router_gives_each_scan_to_one_worker_balancing_the_work():
     from pp_r2r.build.pool import _Router
 
     router = _Router(2)
-    # the scans of a chunk by decreasing work: a (8 viewpoints), b (4), c (3), d (1)
-    chunk = [{"scan": s, "path": ["x"] * n} for s, n in
-             [("c", 3), ("a", 4), ("b", 4), ("a", 4), ("d", 1)]]
-    assert router.route(chunk) == [1, 0, 1, 0, 1]
+    # (scan, work) of a chunk's entries; its scans by decreasing work: a (8), b (4), c (3), d (1)
+    assert router.route([("c", 3), ("a", 4), ("b", 4), ("a", 4), ("d", 1)]) == [1, 0, 1, 0, 1]
     assert router.load == [8, 8]
-    assert router.route([{"scan": "e", "path": ["x"]}, {"scan": "a", "path": ["x"] * 5}]) == \
-        [0, 0]  # e to the least loaded worker (first of equals); a stays with its worker
+    assert router.route([("e", 1), ("a", 5)]) == [0, 0]  # e to the least loaded worker (the
+    assert router.load == [14, 8]                          # first of equals); a stays with its
+
+
+def test_json_lines_are_routed_by_the_scan_key_unparsed():
+    from pp_r2r.build.pool import _scan_of
+
+    assert _scan_of(b'{"path_id": 1, "scan": "17DRP5sb8fy", "path": []}') == ("17DRP5sb8fy", 1)
+    assert _scan_of(b'{"scan" :  "hut"}') == ("hut", 1)
+    assert _scan_of(b'{"scan": 7}') == (None, 1)  # wrong: its worker will say so
+    assert _scan_of(b'{"path": ["scan"]}') == (None, 1)  # a value, not a key
 
 
 @pytest.mark.parametrize("workers", [1, 2])
@@ -264,6 +271,14 @@ def test_first_wrong_entry_in_input_order_is_the_error(three_scans, tmp_path, mo
     write(f, entries)
     with pytest.raises(AnnotationError, match="entry 6 .path_id 7.: field 'scan'"):
         build(three_scans, [f], tmp_path / "out", workers=workers)
+    # JSON Lines: lines that do not parse, in the parts of two workers, before a bad walk
+    lines = [orjson.dumps(e) for e in entries]
+    lines[0] = orjson.dumps(dict(entries[0], path=["a", "c"]))
+    lines[3], lines[1] = lines[3][:-2], lines[1][:-2]  # house's and hut's entries, cut short
+    g = tmp_path / "R2R_val.jsonl"
+    g.write_bytes(b"\n".join(lines) + b"\n")
+    with pytest.raises(InputError, match=r"R2R_val.jsonl: line 2: not valid JSON"):
+        build(three_scans, [g], tmp_path / "out", workers=workers)
 
 
 def test_workers_hand_chunks_over_files_in_the_temporary_folder(conn, tmp_path, monkeypatch):

@@ -20,9 +20,9 @@ from typing import Iterator
 
 import orjson
 
-from pp_r2r.build.worker import Chunk, Config, Worker, check_chunk, join_episodes
+from pp_r2r.build.worker import Chunk, Config, Worker, join_episodes
 from pp_r2r.errors import PPR2RError
-from pp_r2r.io.annotations import AnnotationReader, parse_lines
+from pp_r2r.io.annotations import AnnotationReader, check_entry, parse_lines
 from pp_r2r.io.jsonio import is_jsonl
 
 __all__ = ["CHUNK", "AUTO_MIN_BYTES", "auto_workers", "no_gc", "chunk_results", "unspill"]
@@ -78,20 +78,41 @@ def no_gc() -> Iterator[None]:
             gc.enable()
 
 
-def _run_part(args) -> Chunk | tuple[int, PPR2RError]:
-    """A worker's part of a chunk, its bytes left in the file ``spill``; or ``(index, error)``
-    for the first entry of the part that is wrong."""
-    file, indices, data, jsonl, spill = args
+def _run_part(args) -> Chunk | tuple[tuple[int, int], PPR2RError]:
+    """A worker's part of a chunk, its bytes left in the file ``spill``; or ``((stage, index),
+    error)`` for its first wrong entry: ``stage`` 0 for JSON that does not parse, 1 for an
+    entry's structure, 2 for its perturbation. Each stage covers the whole part before the next,
+    as for a chunk in one process, so the chunk's error is the parts' smallest."""
+    file, indices, data, lines, jsonl, spill = args
+    stage, ids = 0, []
     try:
-        part = _WORKER.perturb(file, indices, orjson.loads(data), jsonl)
+        entries = parse_lines(file, 0, data, indices) if lines else orjson.loads(data)
+        stage = 1
+        for i, e in zip(indices, entries):
+            ids.append(check_entry(file, i, e, _WORKER.config.id_field))
+        stage = 2
+        part = _WORKER.perturb(file, indices, entries, jsonl)
     except PPR2RError as err:
-        return _WORKER.index, err
+        if stage == 0:  # parse_lines stopped at the part's first line that does not parse
+            at = next(i for i, line in zip(indices, data.splitlines()) if not _parses(line))
+        else:
+            at = _WORKER.index if stage == 2 else indices[len(ids)]
+        return (stage, at), err
+    part.ids = ids
     with open(spill, "wb") as f:  # the bytes go through a file, not the result pipe
         f.write(b"".join(part.pieces))
         f.write(b"".join(part.records))
     part.spill = (spill, [len(p) for p in part.pieces], [len(r) for r in part.records])
     part.pieces, part.records = [], []
     return part
+
+
+def _parses(line: bytes) -> bool:
+    try:
+        orjson.loads(line)
+    except orjson.JSONDecodeError:
+        return False
+    return True
 
 
 def unspill(part: Chunk) -> Chunk:
@@ -114,28 +135,30 @@ class _Router:
     """Which worker perturbs the entries of each scan.
 
     A scan is given, when first seen, to the worker with the least work so far, counted in
-    viewpoints of the entries' paths (the scans of a chunk in decreasing order of their work
-    in it, ties in order of appearance): deterministic for the input, and balanced enough
-    that both halves of the real R2R build take about the same time.
+    viewpoints of the entries' paths for a JSON array (parsed here anyway) and in entries for
+    JSON Lines (routed unparsed); the scans of a chunk in decreasing order of their work in it,
+    ties in order of appearance. Deterministic for the input, and balanced enough that both
+    halves of the real R2R build take about the same time.
     """
 
     def __init__(self, workers: int):
         self.owner: dict[str, int] = {}
         self.load = [0] * workers
 
-    def route(self, entries: list[dict]) -> list[int]:
-        """The worker of each entry."""
-        new: dict[str, int] = {}
-        for e in entries:
-            if e["scan"] not in self.owner:
-                new[e["scan"]] = new.get(e["scan"], 0) + len(e["path"])
+    def route(self, entries: list[tuple]) -> list[int]:
+        """The worker of each entry, given as ``(scan, work)`` (any scan value: an entry
+        without a string scan is wrong, and its worker says so)."""
+        new: dict = {}
+        for scan, work in entries:
+            if scan not in self.owner:
+                new[scan] = new.get(scan, 0) + work
         for scan in sorted(new, key=lambda s: -new[s]):
             self.owner[scan] = w = self.load.index(min(self.load))
             self.load[w] += new[scan]
-        owners = [self.owner[e["scan"]] for e in entries]
-        for e, w in zip(entries, owners):
-            if e["scan"] not in new:
-                self.load[w] += len(e["path"])
+        owners = [self.owner[scan] for scan, _ in entries]
+        for (scan, work), w in zip(entries, owners):
+            if scan not in new:
+                self.load[w] += work
         return owners
 
 
@@ -173,46 +196,74 @@ def chunk_results(config: Config, splits: list[AnnotationReader], workers: int,
             # one single-process pool per worker, so that a scan's entries reach its worker
             pools = [stack.enter_context(ctx.Pool(1, _init_worker, (config,)))
                      for _ in range(workers)]
-            yield from _dispatch(config, jobs, pools, spill)
+            yield from _dispatch(jobs, pools, spill)
     finally:
         shutil.rmtree(spill, ignore_errors=True)
 
 
-def _dispatch(config: Config, jobs, pools: list, spill: Path) -> Iterator[tuple[int, Chunk]]:
+def _dispatch(jobs, pools: list, spill: Path) -> Iterator[tuple[int, Chunk]]:
     """Cut each chunk into parts by scan, hand them to their pools, a bounded window of chunks
     in flight (memory stays flat however large the input); the chunks, put back together in
-    order. An error is that of the first wrong entry in input order."""
+    order. An error is that of the first wrong entry in input order (reading a file's next
+    chunk, here, comes after the chunks before it)."""
     router, window = _Router(len(pools)), deque()
     while True:
         try:
             job = next(jobs, None)
-            if job is None:
-                break
-            s, file, start, raw, jsonl = job
-            entries = parse_lines(file, start, raw) if isinstance(raw, bytes) else raw
-            ids = check_chunk(file, start, entries, config.id_field)
         except PPR2RError:
             while window:  # an earlier chunk's error comes first
                 _gather(*window.popleft())
             raise
-        owners = router.route(entries)
+        if job is None:
+            break
+        s, file, start, raw, jsonl = job
+        lines = isinstance(raw, bytes)
+        items = raw.splitlines() if lines else raw
+        owners = router.route([_scan_of(x) for x in items] if lines else
+                              [_scan_work(e) for e in items])
         parts = []
         for w, pool in enumerate(pools):
             ks = [k for k, o in enumerate(owners) if o == w]
             if ks:
-                args = (file, [start + k for k in ks], orjson.dumps([entries[k] for k in ks]),
-                        jsonl, str(spill / f"{s}-{start}-{w}"))
+                data = b"\n".join([items[k] for k in ks]) if lines else \
+                    orjson.dumps([items[k] for k in ks])
+                args = (file, [start + k for k in ks], data, lines, jsonl,
+                        str(spill / f"{s}-{start}-{w}"))
                 parts.append((w, pool.apply_async(_run_part, (args,))))
-        window.append((s, start, ids, owners, parts, jsonl))
+        window.append((s, start, owners, parts, jsonl))
         if len(window) >= 4 * len(pools):
             yield _gather(*window.popleft())
     while window:
         yield _gather(*window.popleft())
 
 
-def _gather(s: int, start: int, ids: list, owners: list[int], parts: list,
+def _scan_work(entry) -> tuple[str | None, int]:
+    """``(scan, viewpoints)`` of a parsed entry, for routing (``None`` for a wrong one)."""
+    if not isinstance(entry, dict):
+        return None, 1
+    scan, path = entry.get("scan"), entry.get("path")
+    return (scan if isinstance(scan, str) else None), (len(path) if isinstance(path, list) else 1)
+
+
+def _scan_of(line: bytes) -> tuple[str | None, int]:
+    """``(scan, 1)`` for routing a JSON Lines entry without parsing it: the string after its
+    first ``"scan":`` key. An unescaped ``"scan":`` can only be a key, so this is the entry's
+    scan unless an object nested before it has one too; a wrong guess costs only time (the
+    entry's worker reads the scan it needs), never a byte of the output."""
+    k = line.find(b'"scan"')
+    if k >= 0:
+        rest = line[k + 6:].lstrip()
+        if rest[:1] == b":":
+            rest = rest[1:].lstrip()
+            end = rest.find(b'"', 1)
+            if rest[:1] == b'"' and end > 0 and b"\\" not in rest[:end]:
+                return rest[1:end].decode("utf-8", "replace"), 1
+    return None, 1
+
+
+def _gather(s: int, start: int, owners: list[int], parts: list,
             jsonl: bool) -> tuple[int, Chunk]:
-    """``(s, chunk)``: the parts of a chunk, their bytes in input order."""
+    """``(s, chunk)``: the parts of a chunk, their ids and bytes in input order."""
     done, errors = {}, []
     for w, pending in parts:
         result = pending.get()
@@ -222,15 +273,17 @@ def _gather(s: int, start: int, ids: list, owners: list[int], parts: list,
             done[w] = unspill(result)
     if errors:
         raise min(errors, key=lambda e: e[0])[1]
-    chunk = Chunk(start=start, ids=ids)
+    chunk = Chunk(start=start)
     for part in done.values():
         chunk.add(part)
     taken = dict.fromkeys(done, 0)
     pieces, records = [], []
     for w in owners:
         k = taken[w]
-        pieces.append(done[w].pieces[k])
-        records.append(done[w].records[k])
+        part = done[w]
+        pieces.append(part.pieces[k])
+        records.append(part.records[k])
+        chunk.ids.append(part.ids[k])
         taken[w] = k + 1
     chunk.episodes, chunk.opa = join_episodes(pieces, jsonl), b",".join(records)
     return s, chunk

@@ -32,6 +32,9 @@ SKIP_NO_SET = "no_deletion_set"
 MEMO_PATHS = 250_000
 """Distinct paths whose results a worker keeps: RxR's guides share a path between lines, and
 augmentation sets repeat paths."""
+STEPS_KEPT = 1_000_000
+"""Step outcomes a worker keeps over all its scans (about 300 MB), shared by the paths that
+cross an edge with the same rejoin candidates; all are forgotten past it."""
 
 
 @dataclass(frozen=True)
@@ -185,6 +188,9 @@ class Worker:
             f.scan: (f, len(self.store.scan(f.scan).asymmetric_pairs), self.radius[f.scan])
             for f in self.store.files
         }
+        if sum(p.cached_steps for p in self.perturbers.values()) > STEPS_KEPT:
+            for p in self.perturbers.values():
+                p.forget()
         return out
 
     def _entry(self, out: Chunk, entry: dict, outcome: PathOutcome, jsonl: bool) -> bytes:

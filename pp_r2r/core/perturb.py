@@ -271,7 +271,19 @@ class Perturber:
         # (i, j, *candidates) -> outcome of the step. The outcome depends only on the edge and
         # the candidate list (the policy only chooses that list), so the key is complete.
         self._steps: dict[tuple, _Step] = {}
+        self.max_steps = 400_000
+        """The step outcomes kept (about 300 bytes each) before they are forgotten."""
         self._sets = SetWalker(nodes, adj, self._weights)  # no reference back: no cycle
+
+    @property
+    def cached_steps(self) -> int:
+        """The step outcomes kept (see :attr:`max_steps` and :meth:`forget`)."""
+        return len(self._steps)
+
+    def forget(self) -> None:
+        """Drop the kept step outcomes (the searches stay): for a caller that bounds the memory
+        of many Perturbers together."""
+        self._steps.clear()
 
     def __contains__(self, node) -> bool:
         return node in self._index
@@ -342,7 +354,7 @@ class Perturber:
         last = len(path) - 1
         simple = len(set(idx)) == len(idx)
         out, steps_seen, rejoin = [], self._steps, self.policy == "rejoin"
-        if len(steps_seen) > 400_000:  # bounded: about 150 MB
+        if len(steps_seen) > self.max_steps:  # bounded: about 300 bytes each
             steps_seen.clear()
         for step in range(last) if steps is None else steps:
             i, j = idx[step], idx[step + 1]

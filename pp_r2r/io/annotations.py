@@ -114,10 +114,13 @@ def check_entry(file: str, index: int, entry: object, id_field: str = "path_id")
     raise AnnotationError(f"{where}: field '{id_field}' is missing or not an integer or string id")
 
 
-def parse_lines(file: str, start: int, data: bytes) -> list:
-    """Parse a chunk of JSON Lines whose first line is entry ``start`` of ``file``."""
+def parse_lines(file: str, start: int, data: bytes, indices: list[int] | None = None) -> list:
+    """Parse a chunk of JSON Lines whose first line is entry ``start`` of ``file`` (or whose
+    lines are the entries ``indices``, when given)."""
     out = []
-    for n, line in enumerate(data.splitlines(), start + 1):
+    lines = data.splitlines()
+    for n, line in zip((i + 1 for i in indices) if indices is not None
+                       else range(start + 1, start + 1 + len(lines)), lines):
         try:
             out.append(orjson.loads(line))
         except orjson.JSONDecodeError as err:
