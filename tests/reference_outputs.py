@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -131,9 +132,11 @@ EVAL = [
 
 
 def _render(name: str, ds: str, episode: str, *options: str) -> Case:
+    # the view fitted to the whole of the path's floors: the default until the path view
+    # (fitted to the paths with a margin) became the default
     out = f"figures/{name}.svg"
-    return Case(f"render-{name}", ("render", _ds(ds), "--id", episode, "-o", out, *CONN,
-                                   "--quiet", *options), (out,))
+    argv = ("render", _ds(ds), "--id", episode, "-o", out, *CONN, "--quiet", *options)
+    return Case(f"render-{name}", argv, (out,), argv_new=(*argv, "--view", "floor"))
 
 
 RENDER = [
@@ -166,9 +169,9 @@ def normalise(rel: str, data: bytes) -> bytes:
 
     * ``manifest.json``: ``generator`` (the builder's versions: a new release records a new
       version), and the fields later issues add: ``inputs.annotations[].release``.
-    * eval summaries: ``invalid_moves.policy`` (the option that chooses the rule, added with
-      the refusal of deleted-edge moves).
-    * ``stats --format json``: ``source.manifest_sha256``, the SHA-256 of a manifest whose
+    * eval: see :func:`_normalise_eval`.
+    * ``stats`` outputs: what issue 17 changed, see :func:`normalise_stats`, and in
+      ``--format json`` ``source.manifest_sha256``, the SHA-256 of a manifest whose
       ``generator`` changed (issue 15: it recorded a networkx version, though the build never
       imports networkx; it records what the build uses).
     """
@@ -178,17 +181,187 @@ def normalise(rel: str, data: bytes) -> bytes:
         for a in m.get("inputs", {}).get("annotations", []):
             a.pop("release", None)
         return json.dumps(m, sort_keys=True).encode()
-    if rel.startswith("stdout/stats-") and rel.endswith("-json"):
-        s = json.loads(data)
-        if isinstance(s.get("source"), dict):
-            s["source"].pop("manifest_sha256", None)
-        return json.dumps(s, sort_keys=True).encode()
-    if rel.startswith("stdout/eval-") and not rel.endswith("table"):
-        s = json.loads(data)
-        if isinstance(s.get("invalid_moves"), dict):
-            s["invalid_moves"].pop("policy", None)
-        return json.dumps(s, sort_keys=True).encode()
+    if rel.startswith(("stdout/eval-", "eval/")):
+        return _normalise_eval(rel, data)
+    if rel.startswith("stdout/stats-"):
+        return normalise_stats(data)
     return data
+
+
+# --- stats: the changes of issue 17, each removed on both sides ------------------------------
+# (identity on the outputs of 0959174, which have none of them)
+
+_MD_RULE = re.compile(r"-+(:?)")
+_RADIUS_NOTE = re.compile(
+    r"The published counts are those of a build with --radius none, which reproduces Tables 1 "
+    r"and 2; this dataset was built with --radius \S+, so its perturbable paths, episodes and "
+    r"Tables 2 and 3 are not the paper's \(build with --radius none to compare them\)\.")
+
+
+def _unpad(line: str) -> str:
+    """A Markdown table line as stats wrote it before its columns were padded: each cell
+    stripped, each rule cell ``---`` or ``---:``."""
+    cells = [c.strip() for c in line[2:-2].split(" | ")]
+    rules = [_MD_RULE.fullmatch(c) for c in cells]
+    if all(rules):
+        cells = ["---" + m[1] for m in rules]
+    return "| " + " | ".join(cells) + " |"
+
+
+_ADDED_TABLES = ("Table 3 beside the paper, by the partition found by search",
+                 "Agreement with the paper")
+"""Titles of the tables ``--compare paper`` added (issue 17, point 11), setting and all."""
+
+
+def _stats_json(data: bytes) -> bytes:
+    import orjson
+
+    stats = orjson.loads(data)
+    before = orjson.dumps(stats)
+    if isinstance(stats.get("source"), dict):
+        stats["source"].pop("manifest_sha256", None)
+    stats["notes"] = [n for n in stats["notes"] if not _RADIUS_NOTE.fullmatch(n["text"])]
+    stats["definitions"].pop("table3.found_partition", None)
+    for split in stats["splits"]:
+        split.get("table3", {}).pop("found_partition", None)
+    if "comparison" in stats:
+        stats["comparison"] = [c for c in stats["comparison"]
+                               if not c["metric"].startswith("found_partition.")]
+    if orjson.dumps(stats) == before:
+        return data
+    return orjson.dumps(stats, option=orjson.OPT_INDENT_2 | orjson.OPT_SORT_KEYS) + b"\n"
+
+
+def _stats_csv(data: bytes) -> bytes:
+    """Without the rows whose metric (the third column: the first two hold no comma) is
+    ``found_partition*``."""
+    lines = data.decode().split("\n")
+    return "\n".join(ln for ln in lines
+                     if not (ln.split(",") + ["", ""])[2].startswith("found_partition")).encode()
+
+
+def _stats_latex(data: bytes) -> bytes:
+    blocks = data.decode().removesuffix("\n").split("\n\n")
+    blocks = [b for b in blocks if not b.startswith(tuple(f"% {t}" for t in _ADDED_TABLES))]
+    lines = [ln for ln in "\n\n".join(blocks).split("\n")
+             if not (ln.startswith("% ") and _RADIUS_NOTE.fullmatch(ln[2:]))]
+    return ("\n".join(lines) + "\n").encode()
+
+
+def _stats_markdown(data: bytes) -> bytes:
+    out: list[str] = []
+    dropping = False
+    for line in data.decode().split("\n"):
+        if line.startswith("### "):
+            dropping = line[4:].startswith(_ADDED_TABLES)
+        if dropping:
+            continue
+        if _RADIUS_NOTE.fullmatch(line) and out and out[-1] == "":  # the note's paragraph
+            out.pop()
+        else:
+            out.append(_unpad(line) if line.startswith("| ") and line.endswith(" |") else line)
+    return "\n".join(out).encode()
+
+
+def normalise_stats(data: bytes) -> bytes:
+    """``stats`` output without what issue 17 changed on purpose:
+
+    * point 8, Markdown tables padded so that their columns line up: every table line
+      (``| ... |``) un-padded (:func:`_unpad`);
+    * point 1, the note of ``--compare paper`` on a build with another radius than ``none``
+      (:data:`_RADIUS_NOTE`): its Markdown paragraph, its LaTeX comment line, its entry of the
+      JSON ``notes``;
+    * point 11, Table 3 by the partition found by search and the count of cells that agree:
+      the two tables ``--compare paper`` adds (:data:`_ADDED_TABLES`: Markdown sections, LaTeX
+      blocks), the JSON's ``table3.found_partition``, ``definitions["table3.found_partition"]``
+      and comparison rows ``found_partition.*``, the CSV rows ``found_partition*``.
+
+    A JSON output that changed is written again as stats writes it (sorted keys, indent 2).
+    """
+    if data.startswith(b"{"):
+        return _stats_json(data)
+    if data.startswith(b"table,group,metric,"):
+        return _stats_csv(data)
+    if data.startswith(b"% pp-r2r stats"):
+        return _stats_latex(data)
+    return _stats_markdown(data)
+
+
+# --- eval -----------------------------------------------------------------------------------
+
+
+def _normalise_eval(rel: str, data: bytes) -> bytes:
+    """An eval output (JSON summary or Markdown table on stdout, ``--per-episode`` records)
+    brought back to the form of 0959174: what later issues added is removed and what they
+    reworded is put back, so that an output of 0959174 comes out byte for byte as it went in
+    (and its recorded SHA-256 stays valid) and a newer one comes out the same when only those
+    changes were made. The Markdown table is the exception (the last point).
+
+    * issue 14 item 3, the refusal of moves along a deleted edge (``--invalid-moves``): the
+      summary's ``invalid_moves.policy`` (the rule chosen) and ``invalid_moves.refused``,
+      ``deleted_edge_trajectories`` and ``groups[].refused_moves`` (counts); each record's
+      ``refused_moves``. With ``--invalid-moves count`` (the cases along the original paths)
+      or no move along a deleted edge (the baselines) nothing else changes.
+    * issue 17 point 9, the numbering of an invalid move: its record says ``trajectory_step``
+      ``k`` (the move from ``trajectory[k]`` to ``trajectory[k + 1]``, numbered as
+      ``perturbation.step`` numbers path steps) and ``path_step`` (the deleted step it walks)
+      where it said ``step`` ``k + 1`` (the trajectory index it arrived at): put back.
+    * issue 17 point 8, eval's Markdown table: transposed (one row per quantity, one column per
+      setting and group) and padded; it says ``instructions`` for ``episodes``, labels a
+      per-free split's graph ``full`` and gains ``paths`` and ``refused moves`` (and the JSON
+      summary ``groups[].num_paths``). Neither layout can be turned into the other, so both
+      are read into their numbers (:func:`_table_numbers`): this case's record is the digest
+      of 0959174's numbers.
+    """
+    if rel.endswith("table"):
+        return _table_numbers(data)
+    if rel.startswith("eval/"):  # JSON Lines, one record a line, as evaluate writes them
+        import orjson
+
+        records = [orjson.loads(line) for line in data.splitlines()]
+        for r in records:
+            r.pop("refused_moves", None)
+            r["invalid_moves"] = [_old_move(m) for m in r["invalid_moves"]]
+        return b"".join(orjson.dumps(r) + b"\n" for r in records)
+    s = json.loads(data)
+    if isinstance(s.get("invalid_moves"), dict):
+        s["invalid_moves"].pop("policy", None)
+        s["invalid_moves"].pop("refused", None)
+    s.pop("deleted_edge_trajectories", None)
+    for g in s.get("groups", []):
+        g.pop("refused_moves", None)
+        g.pop("num_paths", None)
+    return json.dumps(s, sort_keys=True).encode()
+
+
+_TABLE_NUMBERS = ("instructions", "TL", "NE", "SR", "OSR", "SPL", "SPL_gt", "nDTW", "SDTW", "CLS",
+                  "invalid moves")
+
+
+def _table_numbers(data: bytes) -> bytes:
+    """The numbers of an eval Markdown table, in either layout: for each row of 0959174's (one
+    per setting and group) or column of today's, the split, the setting and
+    :data:`_TABLE_NUMBERS`, as they are printed."""
+    cells = [[c.strip() for c in line.strip()[1:-1].split("|")]
+             for line in data.decode().splitlines() if line.startswith("|")]
+    head, body = cells[0], cells[2:]
+    if head[0] == "split":  # 0959174: | split | setting | graph | episodes | TL | ... |
+        names = ["split", "setting", "graph", *_TABLE_NUMBERS]
+        out = [{k: v for k, v in zip(names, row) if k != "graph"} for row in body]
+    else:  # | split | setting | group ... |, a row per quantity, "TL (m)" for TL
+        rows = {row[0].split(" (")[0]: row[1:] for row in body}
+        out = [{"split": head[0], "setting": head[1] if i == 0 else f"{head[1]}, {column}",
+                **{k: rows[k][i] for k in _TABLE_NUMBERS}}
+               for i, column in enumerate(head[1:])]
+    return json.dumps(out, sort_keys=True).encode()
+
+
+def _old_move(move: dict) -> dict:
+    """An invalid move's record as 0959174 wrote it (see :func:`_normalise_eval`)."""
+    if "trajectory_step" not in move:
+        return move
+    rest = {k: v for k, v in move.items() if k not in ("trajectory_step", "path_step")}
+    return {"step": move["trajectory_step"] + 1, **rest}
 
 
 def _env(code: Path | None) -> dict:
