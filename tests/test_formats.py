@@ -10,13 +10,14 @@ import orjson
 import pytest
 from click.testing import CliRunner
 
-import pp_r2r.build
+import pp_r2r.build.pool
 from pp_r2r.build import build_dataset
 from pp_r2r.core.ids import episode_id
 from pp_r2r.cli import cli
 from pp_r2r.io.annotations import parse_annotation_arg
 from pp_r2r.io.jsonio import read_entries
 from pp_r2r.core.perturb import Perturber
+from pp_r2r.errors import AnnotationError, InputError
 
 from conftest import HOUSE, HOUSE_EDGES, write_scan
 
@@ -149,9 +150,9 @@ def test_rxr_shared_paths_are_perturbed_once(conn, tmp_path, monkeypatch):
     lines = rxr_lines([r2r(i + 1, p) for i, p in enumerate(PATHS)])
     f = write(tmp_path / "rxr_val_seen_guide.jsonl.gz", lines)
     calls = []
-    evaluate_path = Perturber.evaluate_path
-    monkeypatch.setattr(Perturber, "evaluate_path",
-                        lambda self, path: calls.append(tuple(path)) or evaluate_path(self, path))
+    outcome = Perturber.outcome
+    monkeypatch.setattr(Perturber, "outcome", lambda self, path, *a: calls.append(tuple(path))
+                        or outcome(self, path, *a))
     result = build(conn, [f], tmp_path / "out", id_field="instruction_id")
     assert sorted(calls) == sorted(tuple(p) for p in PATHS)  # once per path, not per line
     got = read_entries(result.directory / f.name)
@@ -176,7 +177,7 @@ def test_ids_do_not_depend_on_entry_order(conn, tmp_path):
 
 @pytest.mark.parametrize("workers", [2, 3])
 def test_workers_give_identical_bytes(conn, tmp_path, workers, monkeypatch):
-    monkeypatch.setattr("pp_r2r.build.CHUNK", 7)  # many chunks from few entries
+    monkeypatch.setattr("pp_r2r.build.pool.CHUNK", 7)  # many chunks from few entries
     rnd = random.Random(0)
     entries = [r2r(i, rnd.choice(PATHS)) for i in range(1, 60)]
     f = write(tmp_path / "R2R_train.jsonl.gz", entries)
@@ -186,12 +187,106 @@ def test_workers_give_identical_bytes(conn, tmp_path, workers, monkeypatch):
         assert (one / rel).read_bytes() == (many / rel).read_bytes()
 
 
+@pytest.fixture
+def three_scans(tmp_path):
+    """The house under three scan names, so that workers own different scans."""
+    for scan in ("house", "hut", "barn"):
+        write_scan(tmp_path / "connectivity", scan, HOUSE, HOUSE_EDGES)
+    return tmp_path / "connectivity"
+
+
+@pytest.mark.parametrize("container", ["json", "jsonl.gz"])
+def test_scans_split_between_workers_give_identical_bytes(three_scans, tmp_path, monkeypatch,
+                                                           container):
+    monkeypatch.setattr("pp_r2r.build.pool.CHUNK", 6)
+    rnd = random.Random(1)
+    entries = [dict(r2r(i, rnd.choice(PATHS + [["d", "t"], ["a"]])),
+                    scan=rnd.choice(["house", "hut", "barn"])) for i in range(1, 50)]
+    f = write(tmp_path / f"R2R_train.{container}", entries)
+    outs = [build(three_scans, [f], tmp_path / f"w{w}", workers=w).directory
+            for w in (1, 2, 3, "auto")]
+    for rel in (f.name, "deletable_edges/R2R_train.json", "manifest.json"):
+        assert len({(o / rel).read_bytes() for o in outs}) == 1
+
+
+def test_auto_workers_one_per_core_for_large_inputs(tmp_path, monkeypatch):
+    from pp_r2r.build import pool
+
+    small = write(tmp_path / "R2R_val_seen.json", [r2r(1, PATHS[0])])
+    monkeypatch.setattr(pool.os, "sched_getaffinity", lambda pid: set(range(12)),
+                        raising=False)
+    assert pool.auto_workers([small]) == 1  # too small to pay for processes
+    monkeypatch.setattr(pool, "AUTO_MIN_BYTES", small.stat().st_size)
+    assert pool.auto_workers([small]) == 8  # one per core, at most 8
+    monkeypatch.setattr(pool.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    assert pool.auto_workers([small]) == 2
+
+
+def test_router_gives_each_scan_to_one_worker_balancing_the_work():
+    from pp_r2r.build.pool import _Router
+
+    router = _Router(2)
+    # (scan, work) of a chunk's entries; its scans by decreasing work: a (8), b (4), c (3), d (1)
+    assert router.route([("c", 3), ("a", 4), ("b", 4), ("a", 4), ("d", 1)]) == [1, 0, 1, 0, 1]
+    assert router.load == [8, 8]
+    assert router.route([("e", 1), ("a", 5)]) == [0, 0]  # e to the least loaded worker (the
+    assert router.load == [14, 8]                          # first of equals); a stays with its
+
+
+def test_json_lines_are_routed_by_the_scan_key_unparsed():
+    from pp_r2r.build.pool import _scan_of
+
+    assert _scan_of(b'{"path_id": 1, "scan": "17DRP5sb8fy", "path": []}') == ("17DRP5sb8fy", 1)
+    assert _scan_of(b'{"scan" :  "hut"}') == ("hut", 1)
+    assert _scan_of(b'{"scan": 7}') == (None, 1)  # wrong: its worker will say so
+    assert _scan_of(b'{"path": ["scan"]}') == (None, 1)  # a value, not a key
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_first_wrong_entry_in_input_order_is_the_error(three_scans, tmp_path, monkeypatch,
+                                                       workers):
+    """Entries of different scans go to different workers, but the error is that of the
+    first wrong entry, whatever its worker: a walk that leaves the graph in one scan, before
+    another in a scan of another worker; a walk that leaves the graph before a malformed entry
+    of a later chunk (the entries of a chunk are checked for structure before any is
+    perturbed)."""
+    monkeypatch.setattr("pp_r2r.build.pool.CHUNK", 4)
+    entries = [dict(r2r(i, ["a", "b", "c"]), scan=s) for i, s in
+               enumerate(["house", "hut", "barn", "house", "hut", "barn", "house", "hut"], 1)]
+    entries[3]["path"] = ["a", "c"]  # house (the first worker's): not neighbours
+    entries[1]["path"] = ["a", "zz"]  # hut (the second worker's): no such viewpoint
+    entries[6]["scan"] = 7  # a malformed entry in the second chunk
+    f = write(tmp_path / "R2R_train.json", entries)
+    with pytest.raises(AnnotationError) as info:
+        build(three_scans, [f], tmp_path / "out", workers=workers)
+    assert str(info.value) == (f"{f}: entry 1 (path_id 2): field 'path[1]': zz is not a "
+                               "viewpoint of scan hut")
+    entries[1]["path"] = ["a", "b"]
+    write(f, entries)
+    with pytest.raises(AnnotationError) as info:
+        build(three_scans, [f], tmp_path / "out", workers=workers)
+    assert str(info.value) == (f"{f}: entry 3 (path_id 4): field 'path[1]': c is not a "
+                               "navigable neighbour of a in scan house")
+    entries[3]["path"] = ["a", "b"]
+    write(f, entries)
+    with pytest.raises(AnnotationError, match="entry 6 .path_id 7.: field 'scan'"):
+        build(three_scans, [f], tmp_path / "out", workers=workers)
+    # JSON Lines: lines that do not parse, in the parts of two workers, before a bad walk
+    lines = [orjson.dumps(e) for e in entries]
+    lines[0] = orjson.dumps(dict(entries[0], path=["a", "c"]))
+    lines[3], lines[1] = lines[3][:-2], lines[1][:-2]  # house's and hut's entries, cut short
+    g = tmp_path / "R2R_val.jsonl"
+    g.write_bytes(b"\n".join(lines) + b"\n")
+    with pytest.raises(InputError, match=r"R2R_val.jsonl: line 2: not valid JSON"):
+        build(three_scans, [g], tmp_path / "out", workers=workers)
+
+
 def test_workers_hand_chunks_over_files_in_the_temporary_folder(conn, tmp_path, monkeypatch):
     """Workers leave each chunk's bytes in a file under the dataset's temporary folder, which
     the main process reads and deletes; the folder is gone from the finished dataset."""
-    monkeypatch.setattr("pp_r2r.build.CHUNK", 5)
+    monkeypatch.setattr("pp_r2r.build.pool.CHUNK", 5)
     seen = []
-    real = pp_r2r.build._unspill
+    real = pp_r2r.build.pool.unspill
 
     def watched(chunk):
         path = chunk.spill[0]
@@ -199,7 +294,7 @@ def test_workers_hand_chunks_over_files_in_the_temporary_folder(conn, tmp_path, 
         out = real(chunk)
         assert not os.path.exists(path)  # deleted once read
         return out
-    monkeypatch.setattr("pp_r2r.build._unspill", watched)
+    monkeypatch.setattr("pp_r2r.build.pool.unspill", watched)
     entries = [r2r(i, PATHS[i % len(PATHS)]) for i in range(1, 40)]
     f = write(tmp_path / "R2R_train.json", entries)
     one = build(conn, [f], tmp_path / "one", workers=1).directory
