@@ -101,9 +101,9 @@ def _unit(name: str) -> str:
 
 def layer_problems() -> list[str]:
     """Every import that runs against the layers, as ``module:line: why``."""
-    known = {m.name for m in modules()}
+    known = {m.name: m for m in modules()}
     problems = []
-    for m in modules():
+    for m in known.values():
         for line, name in imports(m):
             where = f"{m.name}:{line}"
             top = name.split(".")[0]
@@ -112,7 +112,7 @@ def layer_problems() -> list[str]:
             if not name.startswith("pp_r2r.") or name not in known:
                 continue
             unit = _unit(name)
-            target = next(x for x in modules() if x.name == name)
+            target = known[name]
             if unit == "cli" and m.layer not in ("cli", "main"):
                 problems.append(f"{where}: imports {name} (nothing imports the command line)")
             elif unit == "train" and m.unit != "train" and m.layer != "cli":
@@ -128,17 +128,15 @@ def layer_problems() -> list[str]:
     return problems
 
 
-def code_lines(source: str, first: int, last: int, skip: set[int]) -> int:
-    """Lines ``first..last`` holding code: not blank, not only a comment, not in ``skip``."""
+def code_line_numbers(source: str) -> set[int]:
+    """The numbers of the lines of ``source`` that hold code: not blank, not only a comment."""
     code: set[int] = set()
     for tok in tokenize.generate_tokens(io.StringIO(source).readline):
         if tok.type in (tokenize.COMMENT, tokenize.NL, tokenize.NEWLINE, tokenize.INDENT,
                         tokenize.DEDENT, tokenize.ENDMARKER):
             continue
-        for n in range(tok.start[0], tok.end[0] + 1):
-            if first <= n <= last and n not in skip:
-                code.add(n)
-    return len(code)
+        code.update(range(tok.start[0], tok.end[0] + 1))
+    return code
 
 
 def _docstring_lines(tree: ast.AST) -> set[int]:
@@ -167,10 +165,10 @@ def size_problems() -> list[str]:
         if total > MAX_MODULE_LINES:
             problems.append(f"{m.name}: {total} lines (at most {MAX_MODULE_LINES})")
         tree = ast.parse(source)
-        skip = _docstring_lines(tree)
+        code = code_line_numbers(source) - _docstring_lines(tree)
         for node in ast.walk(tree):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                n = code_lines(source, node.lineno, node.end_lineno, skip)
+                n = sum(1 for line in code if node.lineno <= line <= node.end_lineno)
                 if n > MAX_FUNCTION_LINES:
                     problems.append(f"{m.name}:{node.lineno}: function {node.name} has {n} lines "
                                     f"of code (at most {MAX_FUNCTION_LINES})")
