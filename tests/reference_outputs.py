@@ -170,7 +170,10 @@ def normalise(rel: str, data: bytes) -> bytes:
     * ``manifest.json``: ``generator`` (the builder's versions: a new release records a new
       version), and the fields later issues add: ``inputs.annotations[].release``.
     * eval: see :func:`_normalise_eval`.
-    * ``stats`` outputs: what issue 17 changed, see :func:`normalise_stats`.
+    * ``stats`` outputs: what issue 17 changed, see :func:`normalise_stats`, and in
+      ``--format json`` ``source.manifest_sha256``, the SHA-256 of a manifest whose
+      ``generator`` changed (issue 15: it recorded a networkx version, though the build never
+      imports networkx; it records what the build uses).
     """
     if rel.endswith("manifest.json"):
         m = json.loads(data)
@@ -215,6 +218,8 @@ def _stats_json(data: bytes) -> bytes:
 
     stats = orjson.loads(data)
     before = orjson.dumps(stats)
+    if isinstance(stats.get("source"), dict):
+        stats["source"].pop("manifest_sha256", None)
     stats["notes"] = [n for n in stats["notes"] if not _RADIUS_NOTE.fullmatch(n["text"])]
     stats["definitions"].pop("table3.found_partition", None)
     for split in stats["splits"]:

@@ -219,6 +219,8 @@ def test_cli_builds_the_demo_with_no_inputs(tmp_path):
     [
         (["--radius", "wide"], "Invalid value for '--radius'"),
         (["--version", "1.0"], "Invalid value for '--version'"),
+        (["--workers", "0"], "Invalid value for '--workers': '0' is not auto or a whole number of "
+                             "at least 1"),
         (["R2R_x.json"], "Missing option '--connectivity'"),
     ],
 )
@@ -269,7 +271,7 @@ BAD = {
     "excluded_viewpoint": "R2R_train.json: entry 1 (path_id 2): field 'path[2]': t is an excluded viewpoint of scan house",
     "missing_scan_file": "scan elsewhere: ",
     "duplicate_path_id": "R2R_train.json: entry 1 (path_id 1): field 'path_id' repeats the path_id of entry 0 with a different path",
-    "not_neighbours": "R2R_train.json: entry 1 (path_id 2): field 'path[2]': g is not a navigable neighbour of path[1] b in scan house",
+    "not_neighbours": "R2R_train.json: entry 1 (path_id 2): field 'path[2]': g is not a navigable neighbour of b in scan house",
     "mixed_id_kinds": "R2R_train.json: entry 1 (path_id 2): field 'path_id' is a str, but earlier ids are ints",
     "bool_path_id": "R2R_train.json: entry 0 (path_id True): field 'path_id' is missing or not an integer or string id",
 }

@@ -14,7 +14,14 @@ from typing import Iterator
 import orjson
 
 from pp_r2r.errors import AnnotationError, InputError
-from pp_r2r.io.jsonio import is_gzip, is_jsonl, open_regular, parse_entries, read_bytes
+from pp_r2r.io.jsonio import (
+    is_gzip,
+    is_jsonl,
+    open_regular,
+    parse_entries,
+    read_bytes,
+    sha256_bytes,
+)
 from pp_r2r.io.names import check_id, is_id_shaped, printable
 
 _CONTROL = re.compile(r"[\x00-\x1f\x7f]")
@@ -127,10 +134,13 @@ def check_entry(file: str, index: int, entry: object, id_field: str = "path_id")
     raise AnnotationError(f"{where}: field '{id_field}' is missing or not an integer or string id")
 
 
-def parse_lines(file: str, start: int, data: bytes) -> list:
-    """Parse a chunk of JSON Lines whose first line is entry ``start`` of ``file``."""
+def parse_lines(file: str, start: int, data: bytes, indices: list[int] | None = None) -> list:
+    """Parse a chunk of JSON Lines whose first line is entry ``start`` of ``file`` (or whose
+    lines are the entries ``indices``, when given)."""
     out = []
-    for n, line in enumerate(data.splitlines(), start + 1):
+    lines = data.splitlines()
+    for n, line in zip((i + 1 for i in indices) if indices is not None
+                       else range(start + 1, start + 1 + len(lines)), lines):
         try:
             out.append(orjson.loads(line))
         except orjson.JSONDecodeError as err:
@@ -186,7 +196,7 @@ class AnnotationReader:
         path = self.source.path
         if not is_jsonl(path):
             raw, data = read_bytes(path)
-            self.num_bytes, self.sha256 = len(raw), hashlib.sha256(raw).hexdigest()
+            self.num_bytes, self.sha256 = len(raw), sha256_bytes(raw)
             entries = parse_entries(data, path)
             del raw, data
             for start in range(0, len(entries), size):
