@@ -12,8 +12,12 @@ name. The places:
 * a manifest's ``inputs.connectivity[].file``, which the connectivity folder is found by;
 * an entry's ``scan``, joined into ``{scan}_connectivity.json`` (build, eval, stats, render,
   the adapters, validate: :class:`pp_r2r.io.connectivity.ConnectivityStore`);
-* a manifest's ``inputs.annotations[].file``, looked for in validate's ``--annotations``;
+* a manifest's ``inputs.annotations[].file``, looked for in validate's ``--annotations`` and
+  in train's ``--r2r``;
 * render's figure name, made from ``--id``.
+
+(A split's name in stats' ``--plot`` figure names is checked by the same
+:func:`pp_r2r.io.names.check_name`: tests/test_hostile_stats.py.)
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from pp_r2r.io.annotations import check_entry
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.io.dataset import Dataset
 from pp_r2r.render.episodes import _default_name
+from pp_r2r.train.data import resolve_sources
 from pp_r2r.validate import validate_dataset
 
 
@@ -60,15 +65,15 @@ def house() -> House:
     shutil.rmtree(_ROOT, ignore_errors=True)
 
 
-def _with_manifest(house: House, edit, run) -> None:
-    """``run()`` with the manifest edited by ``edit``, under :func:`confined`; the manifest
-    is put back afterwards."""
+def _with_manifest(house: House, edit, run, folders=()) -> None:
+    """``run()`` with the manifest edited by ``edit``, under :func:`confined` (the dataset's
+    folders, or ``folders``); the manifest is put back afterwards."""
     original = house.manifest.read_bytes()
     m = orjson.loads(original)
     edit(m)
     house.manifest.write_bytes(orjson.dumps(m))
     try:
-        with confined(house.root, house.out, *house.folders):
+        with confined(house.root, house.out, *(folders or house.folders)):
             try:
                 run()
             except PPR2RError:
@@ -165,15 +170,25 @@ def test_no_input_annotation_name_leaves_the_annotations_folder(house, name):
     def edit(m):
         m["inputs"]["annotations"][0]["file"] = name
 
-    original = house.manifest.read_bytes()
-    m = orjson.loads(original)
-    edit(m)
-    house.manifest.write_bytes(orjson.dumps(m))
-    try:
-        with confined(house.root, house.out, house.ds, annotations):
-            validate_dataset(house.ds, annotations=annotations)
-    finally:
-        house.manifest.write_bytes(original)
+    _with_manifest(house, edit, lambda: validate_dataset(house.ds, annotations=annotations),
+                   (house.ds, annotations))
+
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(name=NAMES)
+@_examples(["../bait/R2R_train.json", str(_BAIT / "R2R_train.json"), "link/R2R_train.json"])
+def test_no_r2r_file_name_leaves_the_r2r_folder(house, name):
+    """train's --r2r: the R2R files are looked for there by the names the manifest records,
+    which must be plain names (``link/...``, through a link in the folder, is refused too)."""
+    r2r = house.root / "work"
+    (r2r / "link").is_symlink() or (r2r / "link").symlink_to(house.bait)
+
+    def edit(m):
+        m["inputs"]["annotations"][0]["file"] = name
+
+    _with_manifest(house, edit, lambda: resolve_sources(house.ds, r2r, house.conn, verify=False),
+                   (house.ds, r2r))
 
 
 @settings(max_examples=300, deadline=None)
