@@ -1,9 +1,9 @@
 """``pp-r2r validate`` on the real build of all four R2R splits, against the code of a reference
 commit (0959174, before validate became a registry of rules with jsonschema-rs in front).
 
-It builds train, val_seen, val_unseen and test with ``--radius none`` and the default
-``--radius mean`` into a temporary folder (or takes ``--dataset DIR``, repeatable), checks the
-reference commit out with ``git worktree add --detach`` into another one, and runs
+It checks the reference commit out with ``git worktree add --detach`` into a temporary folder,
+builds train, val_seen, val_unseen and test with its code, ``--radius none`` and the default
+``--radius mean`` (or takes ``--dataset DIR``, repeatable), and runs
 ``python -m pp_r2r validate DIR --connectivity ... --annotations ...`` of both codes as fresh
 processes on the same datasets, alternately (which one goes first swaps every round), ``--repeat``
 times. It prints the median wall time and CPU time (user + system of the child) of each, their
@@ -44,13 +44,21 @@ def run_validate(code: Path, argv: list[str]) -> tuple[float, float, bytes]:
     return wall, cpu, done.stdout
 
 
-def build(data: Path, out: Path) -> list[Path]:
-    from pp_r2r.build import build_dataset
-    from pp_r2r.io.annotations import parse_annotation_arg
-
-    files = [parse_annotation_arg(str(data / "R2R" / f"R2R_{s}.json")) for s in SPLITS]
-    return [build_dataset(data / "connectivity", files, out / radius, radius=radius).directory
-            for radius in ("none", "mean")]
+def build(code: Path, data: Path, out: Path) -> list[Path]:
+    """The four splits built by the reference commit's code (``code``), ``--radius none`` and
+    ``mean``: a dataset both codes accept (later builds record other generator versions in the
+    manifest, which the reference's schema refuses)."""
+    files = [str((data / "R2R" / f"R2R_{s}.json").resolve()) for s in SPLITS]
+    env = {**os.environ, "PYTHONPATH": str(code)}
+    dirs = []
+    for radius in ("none", "mean"):
+        done = subprocess.run(
+            [sys.executable, "-m", "pp_r2r", "build", "--connectivity",
+             str((data / "connectivity").resolve()), *files, "--radius", radius,
+             "--out", str(out / radius), "--quiet"], env=env, cwd=code, capture_output=True,
+            check=True)
+        dirs.append(Path(done.stdout.decode().strip()))
+    return dirs
 
 
 def compare(old: Path, new: Path, dataset: Path, data: Path, repeat: int) -> dict:
@@ -82,7 +90,7 @@ def main() -> None:
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "--quiet",
                         str(old), args.commit], check=True)
         try:
-            datasets = args.dataset or build(args.data, Path(tmp) / "built")
+            datasets = args.dataset or build(old, args.data, Path(tmp) / "built")
             rows = [compare(old, ROOT, d, args.data, args.repeat) for d in datasets]
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)],

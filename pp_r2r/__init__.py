@@ -1,7 +1,6 @@
 """pp-r2r: build, check and use PP-R2R, the path-perturbed Room-to-Room benchmark."""
 
 from pp_r2r._version import __version__
-from pp_r2r.build import BuildResult, build_dataset
 from pp_r2r.core.ids import episode_id
 from pp_r2r.core.graph import parse_connectivity
 from pp_r2r.io.connectivity import ConnectivityStore, load_scan_graph
@@ -24,8 +23,10 @@ from pp_r2r.core.perturb import (
     scan_radius,
 )
 
-# The other commands' entry points, imported on first use so that `pp-r2r build` starts fast.
+# The commands' entry points, imported on first use so that each command starts fast.
 _LAZY = {
+    "BuildResult": "pp_r2r.build",
+    "build_dataset": "pp_r2r.build",
     "validate_dataset": "pp_r2r.validate",
     "evaluate": "pp_r2r.evaluate",
     "NavEnv": "pp_r2r.core.navigation",
@@ -46,7 +47,6 @@ __all__ = [
     "__version__",
     "AnnotationError",
     "AnnotationFile",
-    "BuildResult",
     "ConnectivityError",
     "ConnectivityStore",
     "Cuts",
@@ -57,7 +57,6 @@ __all__ = [
     "PPR2RError",
     "Perturbation",
     "Perturber",
-    "build_dataset",
     "cuts_of",
     "deletable_steps",
     "deletion_sets",

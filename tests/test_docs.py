@@ -13,7 +13,7 @@ from pp_r2r.cli import cli
 README = (Path(__file__).resolve().parent.parent / "README.md").read_text()
 
 
-@pytest.mark.parametrize("name", sorted(cli.commands))
+@pytest.mark.parametrize("name", cli.list_commands(None))
 def test_command_has_help_and_readme_entry(name):
     result = CliRunner().invoke(cli, [name, "--help"])
     assert result.exit_code == 0
@@ -29,3 +29,17 @@ def test_version():
 def test_readme_names_the_two_setup_commands():
     quick = README.split("## Quick start", 1)[1].split("##", 1)[0]
     assert "make data" in quick and "make test" in quick
+
+
+def test_commands_are_imported_when_used():
+    """``pp-r2r build`` does not import the evaluator's numpy and networkx, nor torch."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from pp_r2r.cli import cli; cli.get_command(None, 'build'); "
+            "print(sorted(m for m in ('numpy', 'networkx', 'torch', 'pp_r2r.cli.evaluate') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout == "[]\n"
+    assert cli.list_commands(None) == ["build", "download", "eval", "export", "render", "stats",
+                                       "train", "train-report", "validate"]

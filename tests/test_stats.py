@@ -1280,7 +1280,7 @@ def test_cli_usage_errors(house, args, message):
 def test_quiet_promises_no_bar_there_is_not():
     """Reading a dataset shows no progress bar, so -q does not say it hides one (issue 17,
     point 8); the build of R2R files shows one on a terminal, and -q hides that."""
-    quiet = next(p for p in cli.commands["stats"].params if p.name == "quiet")
+    quiet = next(p for p in cli.get_command(None, "stats").params if p.name == "quiet")
     assert quiet.help == ("Print only errors on stderr: no notes, no 'Wrote FILE', and for R2R "
                           "files no progress bar while they are built (a dataset directory is "
                           "read without one).")
@@ -1292,7 +1292,7 @@ def test_cli_help_has_an_example():
     result = invoke("stats", "--help")
     assert result.exit_code == 0
     assert "pp-r2r stats out/pp_r2r_radius-none/1.0.0 --compare paper" in result.stdout
-    compare = next(p for p in cli.commands["stats"].params if p.name == "compare")
+    compare = next(p for p in cli.get_command(None, "stats").params if p.name == "compare")
     assert compare.help.endswith("(the published counts are those of a --radius none build).")
 
 

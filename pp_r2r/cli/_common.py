@@ -40,7 +40,28 @@ def _semver(ctx, param, value):
         raise click.BadParameter(str(err)) from None
 
 
-@click.group()
+class LazyGroup(click.Group):
+    """A group whose commands are imported when first used: ``pp-r2r build`` loads the build's
+    command module only, not numpy and networkx with the evaluator's (a third of a second of
+    start-up). ``pp-r2r --help`` lists them all, and so imports them all."""
+
+    MODULES = {"build": "build", "download": "download", "eval": "evaluate", "export": "export",
+               "render": "render", "stats": "stats", "train": "train", "train-report": "train",
+               "validate": "validate"}
+    """Each command's module in :mod:`pp_r2r.cli`, which registers it with ``@cli.command``."""
+
+    def list_commands(self, ctx) -> list[str]:
+        return sorted(self.MODULES.keys() | self.commands.keys())
+
+    def get_command(self, ctx, name: str):
+        if name not in self.commands and name in self.MODULES:
+            import importlib
+
+            importlib.import_module(f"pp_r2r.cli.{self.MODULES[name]}")
+        return super().get_command(ctx, name)
+
+
+@click.group(cls=LazyGroup)
 @click.version_option(__version__, prog_name="pp-r2r")
 def cli():
     """Build, check and use PP-R2R, the path-perturbed Room-to-Room benchmark (PROPER)."""
