@@ -36,7 +36,7 @@ from pp_r2r.errors import AnnotationError, InputError, OutputError
 from pp_r2r.io.annotations import AnnotationFile, AnnotationReader
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.io.dataset import table_file
-from pp_r2r.io.jsonio import atomic_directory, dumps_meta
+from pp_r2r.io.jsonio import atomic_directory, dumps_meta, open_regular
 
 __all__ = [
     "BuildResult",
@@ -227,6 +227,8 @@ def _read_all(annotations: Sequence[AnnotationFile], id_field: str) -> list[Anno
         if a.path.name == "manifest.json":
             raise InputError(f"{a.path}: an input may not be called manifest.json")
         names[a.path.name] = splits[a.split] = opa[table_file(a.path.name)] = a
-        if not a.path.is_file():
+        if not a.path.exists():
             raise InputError(f"{a.path}: annotation file not found")
+        with open_regular(a.path):  # a folder or a named pipe is refused, without waiting
+            pass
     return [AnnotationReader(a, id_field) for a in annotations]
