@@ -33,7 +33,8 @@ from pp_r2r.build.writer import SplitWriter
 from pp_r2r.core.ids import check_version, id_scheme
 from pp_r2r.core.perturb import check_policy, parse_radius
 from pp_r2r.errors import AnnotationError, InputError, OutputError
-from pp_r2r.io.annotations import AnnotationFile, AnnotationReader
+from pp_r2r.core.ndh import DEFAULT_PATH_FIELD, ID_FIELD, PATH_FIELDS, is_ndh
+from pp_r2r.io.annotations import AnnotationFile, AnnotationReader, first_entry
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.io.dataset import table_file
 from pp_r2r.io.jsonio import atomic_directory, dumps_meta
@@ -45,6 +46,9 @@ __all__ = [
 ]
 
 T = TypeVar("T")
+
+FORMATS = ("auto", "r2r", "ndh")
+"""Input formats of ``build``: R2R-family or CVDN's NDH (``auto``: told apart by the fields)."""
 
 
 def _identity(iterable: Iterable[T], label: str) -> Iterable[T]:
@@ -62,8 +66,10 @@ def build_dataset(
     consecutive: bool = False,
     name: str = "pp_r2r",
     version: str = "1.0.0",
-    id_field: str = "path_id",
+    id_field: str | None = None,
     workers: int | str = 1,
+    format: str = "auto",
+    path_field: str | None = None,
     force: bool = False,
     progress: Callable[[Iterable[T], str], Iterable[T]] = _identity,
 ) -> BuildResult:
@@ -96,15 +102,22 @@ def build_dataset(
         With ``K >= 2``, only runs of ``K`` consecutive steps (R2R-UNO's choice).
     name, version : str
         Dataset name and semantic version ``X.Y.Z``.
-    id_field : str
+    id_field : str, optional
         The entry field whose value identifies an entry and is rewritten per episode (see
-        :func:`new_id`); integer or string ids.
+        :func:`new_id`); integer or string ids. Default ``path_id``, ``inst_idx`` for NDH.
     workers : int or "auto"
         Processes that perturb entries, each the entries of its own scans; the output is
         byte-identical for every value. ``"auto"``: one per core (at most 8) for annotation
         files of 1 MiB or more, else 1 (see :func:`pp_r2r.build.pool.auto_workers`).
     force : bool
         Replace an existing ``out/name/version``.
+    format : {"auto", "r2r", "ndh"}
+        The input's format: R2R-family entries (a ``path``) or CVDN's NDH entries (see
+        :mod:`pp_r2r.core.ndh`); ``auto`` tells them apart by the first entry's fields (no
+        ``path``, an ``inst_idx`` and NDH's paths). Every input of one build has one format.
+    path_field : {"planner_path", "player_path", "trusted_path"}, optional
+        NDH only: the path Algorithm 1 cuts (default ``planner_path``), recorded as
+        ``config.path_field`` with ``config.format`` (both only in an NDH build's manifest).
     progress : callable
         ``progress(iterable, label)`` wraps the loop over chunks of entries (the CLI passes a
         progress bar).
@@ -128,10 +141,13 @@ def build_dataset(
         raise OutputError(f"{target} already exists - pass --force to replace it")
 
     ConnectivityStore(connectivity)  # fails early on a missing folder
-    splits = _read_all(annotations, id_field)
+    fmt, path_field, id_field = _input_format(annotations, format, path_field, id_field)
+    splits = _read_all(annotations, id_field, path_field)
     if workers == "auto":
         workers = auto_workers([a.path for a in annotations])
-    config = Config(str(connectivity), radius, id_field, gt_policy, deletions, consecutive)
+    config = Config(str(connectivity), radius, id_field, gt_policy, deletions, consecutive,
+                    path_field)
+    extra = {"format": "ndh", "path_field": path_field} if fmt == "ndh" else {}
     results = [SplitResult(a.source, a.source.path.name, 0) for a in splits]
     with atomic_directory(target, force=force) as tmp:
         files, scans = _write(tmp, config, splits, results, workers, progress)
@@ -140,7 +156,7 @@ def build_dataset(
             version=version,
             config={"radius": radius, "gt_policy": gt_policy, "deletions": deletions,
                     "consecutive": bool(consecutive), "id_field": id_field,
-                    "id_scheme": id_scheme(deletions)},
+                    "id_scheme": id_scheme(deletions), **extra},
             annotations=splits,
             connectivity=[scans[s][0] for s in sorted(scans)],
             radius_per_scan={s: scans[s][2] for s in sorted(scans)} if radius != "none" else None,
@@ -204,7 +220,32 @@ def _write(tmp: Path, config: Config, splits: list[AnnotationReader],
     return files, scans
 
 
-def _read_all(annotations: Sequence[AnnotationFile], id_field: str) -> list[AnnotationReader]:
+def _input_format(annotations: Sequence[AnnotationFile], fmt: str, path_field: str | None,
+                  id_field: str | None) -> tuple[str, str, str]:
+    """``(format, path field, id field)`` of a build: ``path`` is R2R's path field."""
+    if fmt not in FORMATS:
+        raise ValueError(f"format must be one of {FORMATS}, not {fmt!r}")
+    if path_field is not None and path_field not in PATH_FIELDS:
+        raise ValueError(f"path_field must be one of {PATH_FIELDS}, not {path_field!r}")
+    if fmt == "auto":
+        found = {a.path: "ndh" if is_ndh(first_entry(a.path)) else "r2r" for a in annotations
+                 if a.path.is_file()}
+        if len(set(found.values())) > 1:
+            ndh = next(p for p, f in found.items() if f == "ndh")
+            r2r = next(p for p, f in found.items() if f == "r2r")
+            raise InputError(f"{ndh}: an NDH file, but {r2r} is R2R-family: build them "
+                             "separately")
+        fmt = next(iter(found.values()), "r2r")
+    if fmt == "r2r":
+        if path_field is not None:
+            raise InputError(f"{annotations[0].path}: --path-field {path_field} is for NDH "
+                             "input; R2R-family entries are cut on 'path'")
+        return fmt, "path", id_field or "path_id"
+    return fmt, path_field or DEFAULT_PATH_FIELD, id_field or ID_FIELD
+
+
+def _read_all(annotations: Sequence[AnnotationFile], id_field: str,
+              path_field: str = "path") -> list[AnnotationReader]:
     names: dict[str, AnnotationFile] = {}
     splits: dict[str, AnnotationFile] = {}
     opa: dict[str, AnnotationFile] = {}
@@ -229,4 +270,4 @@ def _read_all(annotations: Sequence[AnnotationFile], id_field: str) -> list[Anno
         names[a.path.name] = splits[a.split] = opa[table_file(a.path.name)] = a
         if not a.path.is_file():
             raise InputError(f"{a.path}: annotation file not found")
-    return [AnnotationReader(a, id_field) for a in annotations]
+    return [AnnotationReader(a, id_field, path_field) for a in annotations]

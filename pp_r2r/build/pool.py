@@ -89,7 +89,8 @@ def _run_part(args) -> Chunk | tuple[tuple[int, int], PPR2RError]:
         entries = parse_lines(file, 0, data, indices) if lines else orjson.loads(data)
         stage = 1
         for i, e in zip(indices, entries):
-            ids.append(check_entry(file, i, e, _WORKER.config.id_field))
+            ids.append(check_entry(file, i, e, _WORKER.config.id_field,
+                                   _WORKER.config.path_field))
         stage = 2
         part = _WORKER.perturb(file, indices, entries, jsonl)
     except PPR2RError as err:

@@ -16,6 +16,7 @@ import orjson
 
 from pp_r2r.core.entry import ADDED_FIELDS, episode_entry
 from pp_r2r.core.graph import walk_problem
+from pp_r2r.core.ndh import NDH_ADDED, path_field_of
 from pp_r2r.core.ids import ID_STRIDE, ID_STRIDE_MULTI, MAX_ORIGINAL_ID, set_rank
 from pp_r2r.core.perturb import PathOutcome, Perturber, scan_radius
 from pp_r2r.errors import AnnotationError
@@ -47,6 +48,8 @@ class Config:
     gt_policy: str = "rejoin"
     deletions: int = 1
     consecutive: bool = False
+    path_field: str = "path"
+    """The path that is cut: ``path``, or for NDH one of :data:`pp_r2r.core.ndh.PATH_FIELDS`."""
 
 
 @dataclass
@@ -97,10 +100,11 @@ def join_episodes(pieces: list, jsonl: bool) -> bytes:
     return b"".join(pieces) if jsonl else b",".join([p for p in pieces if p])
 
 
-def check_chunk(file: str, start: int, entries: list, id_field: str) -> list[tuple]:
+def check_chunk(file: str, start: int, entries: list, id_field: str,
+                path_field: str = "path") -> list[tuple]:
     """:func:`~pp_r2r.io.annotations.check_entry` of each entry of a chunk whose first entry is
     entry ``start`` of ``file``: their ``(id, key)``."""
-    return [check_entry(file, i, e, id_field) for i, e in enumerate(entries, start)]
+    return [check_entry(file, i, e, id_field, path_field) for i, e in enumerate(entries, start)]
 
 
 class Worker:
@@ -126,7 +130,8 @@ class Worker:
             )
         return p
 
-    def outcome(self, scan: str, path: list[str], where: Callable[[], str]) -> PathOutcome:
+    def outcome(self, scan: str, path: list[str], where: Callable[[], str],
+                field: str = "path") -> PathOutcome:
         """:meth:`Perturber.outcome` of ``path``, once per path (a per-worker memo).
 
         A path that is not a walk of the scan, or whose episodes the id scheme cannot number,
@@ -138,13 +143,13 @@ class Worker:
             return hit
         perturber, k = self.perturber(scan), self.config.deletions
         if k == 1 and len(path) - 1 >= ID_STRIDE:
-            raise AnnotationError(f"{where()}: field 'path' has more than {ID_STRIDE} steps")
+            raise AnnotationError(f"{where()}: field '{field}' has more than {ID_STRIDE} steps")
         try:
             hit = perturber.outcome(path, k, self.config.consecutive)
         except Exception:
             problem = walk_problem(perturber, path, scan, self.store.scan(scan).excluded)
             if problem is not None:
-                raise AnnotationError(f"{where()}: field 'path[{problem[0]}]': {problem[1]}")
+                raise AnnotationError(f"{where()}: field '{field}[{problem[0]}]': {problem[1]}")
             raise
         for steps, _, result in hit.sets if k > 1 else ():
             if result is not None and set_rank(steps) >= ID_STRIDE_MULTI:
@@ -162,7 +167,7 @@ class Worker:
         """Perturb one chunk in this process: JSON Lines bytes or a list of entries (see
         ``raw_chunks``)."""
         entries = parse_lines(file, start, chunk) if isinstance(chunk, bytes) else chunk
-        ids = check_chunk(file, start, entries, self.config.id_field)
+        ids = check_chunk(file, start, entries, self.config.id_field, self.config.path_field)
         out = self.perturb(file, range(start, start + len(entries)), entries, jsonl)
         out.start, out.ids = start, ids
         out.episodes, out.opa = join_episodes(out.pieces, jsonl), b",".join(out.records)
@@ -182,8 +187,9 @@ class Worker:
                 return describe_entry(file, index, entry, id_field)
 
             check_ids(entry, id_field, where)
-            outcome = self.outcome(entry["scan"], entry["path"], where)
-            out.records.append(self._entry(out, entry, outcome, jsonl))
+            field = path_field_of(entry, self.config.path_field)
+            outcome = self.outcome(entry["scan"], entry[field], where, field)
+            out.records.append(self._entry(out, entry, outcome, jsonl, field))
         out.scans = {
             f.scan: (f, len(self.store.scan(f.scan).asymmetric_pairs), self.radius[f.scan])
             for f in self.store.files
@@ -193,11 +199,12 @@ class Worker:
                 p.forget()
         return out
 
-    def _entry(self, out: Chunk, entry: dict, outcome: PathOutcome, jsonl: bool) -> bytes:
+    def _entry(self, out: Chunk, entry: dict, outcome: PathOutcome, jsonl: bool,
+               field: str = "path") -> bytes:
         """Serialise the episodes of ``entry`` (one per qualifying set of deleted steps, for
         every ``K``) into a piece of ``out`` and count them; the bytes of its deletable-edge
         record."""
-        single, path = self.config.deletions == 1, entry["path"]
+        single, path = self.config.deletions == 1, entry[field]
         episodes: list[bytes] = []
         step_ids = [None] * len(outcome.steps)  # the new id of each deleted step (K = 1)
         records, made = [], 0
@@ -207,7 +214,7 @@ class Worker:
                 out.sets_rejected[reason] += 1
             else:
                 t = steps[0] if single else steps
-                nid = self._emit(out, episodes, entry, t, perturbation, outcome.length)
+                nid = self._emit(out, episodes, entry, t, perturbation, outcome.length, field)
                 made += 1
                 if single:
                     step_ids[t] = nid
@@ -240,11 +247,11 @@ class Worker:
         return orjson.dumps(record)
 
     def _emit(self, out: Chunk, episodes: list[bytes], entry: dict, t, perturbation,
-              original_length: float):
+              original_length: float, field: str = "path"):
         """Serialise the episode of ``entry`` that deletes step(s) ``t``, count it; its id."""
         config = self.config
         episode = episode_entry(entry, config.id_field, t, perturbation, original_length,
-                                self.radius[entry["scan"]], config.gt_policy)
+                                self.radius[entry["scan"]], config.gt_policy, field)
         nid = episode[config.id_field]
         if isinstance(nid, str):
             out.string_ids.append(nid)
@@ -263,8 +270,10 @@ def check_ids(entry: dict, id_field: str, where: Callable[[], str]) -> None:
             raise AnnotationError(
                 f"{where()}: field '{name}' must lie in [0, {MAX_ORIGINAL_ID}) for the id scheme"
             )
-    if not entry.keys().isdisjoint(ADDED_FIELDS) or f"original_{id_field}" in entry:
-        added = ADDED_FIELDS + ((f"original_{id_field}",) if id_field != "path_id" else ())
+    ndh = NDH_ADDED if "path" not in entry else ()
+    if (not entry.keys().isdisjoint(ADDED_FIELDS) or f"original_{id_field}" in entry
+            or not entry.keys().isdisjoint(ndh)):
+        added = ADDED_FIELDS + ((f"original_{id_field}",) if id_field != "path_id" else ()) + ndh
         clash = [f for f in added if f in entry]
         raise AnnotationError(
             f"{where()}: field '{clash[0]}' is one the build adds - is this already PP-R2R?"

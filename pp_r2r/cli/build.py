@@ -76,9 +76,24 @@ def _workers(ctx, param, value):
 )
 @click.option(
     "--id-field",
-    default="path_id",
+    default=None,
+    help="Entry field that identifies an entry; rewritten per episode (integer or string ids) "
+    "[default: path_id, or inst_idx for NDH].",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(("auto", "r2r", "ndh")),
+    default="auto",
     show_default=True,
-    help="Entry field that identifies an entry; rewritten per episode (integer or string ids).",
+    help="Input format: R2R-family (a path per entry) or CVDN's NDH; auto tells them apart by "
+    "the entries' fields.",
+)
+@click.option(
+    "--path-field",
+    type=click.Choice(("planner_path", "player_path", "trusted_path")),
+    default=None,
+    help="NDH: the path to perturb, as CVDN's --path_type [default: planner_path].",
 )
 @click.option(
     "--workers",
@@ -92,7 +107,7 @@ def _workers(ctx, param, value):
 @click.option("--force", is_flag=True, help="Replace OUT/NAME/VERSION if it exists.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
 def build(annotations, connectivity, radius, gt_policy, deletions, consecutive, out, name,
-          version, id_field, workers, force, quiet):
+          version, id_field, fmt, path_field, workers, force, quiet):
     """Build a PP-R2R dataset from connectivity graphs and R2R-format splits.
 
     Each ANNOTATION is an R2R-family file (a JSON array or JSON Lines, maybe
@@ -136,6 +151,8 @@ def build(annotations, connectivity, radius, gt_policy, deletions, consecutive, 
             version=version,
             id_field=id_field,
             workers=workers,
+            format=fmt,
+            path_field=path_field,
             force=force,
             progress=lambda it, label: progress(it, label, not quiet),
         )

@@ -142,7 +142,7 @@ def splice(original: Sequence[str], detours: Sequence[Detour]) -> list[str]:
 
 def episode_entry(entry: dict, id_field: str, t: int | tuple[int, ...],
                   p: Perturbation | MultiPerturbation, original_length: float,
-                  r: float | None, policy: str = "rejoin") -> dict:
+                  r: float | None, policy: str = "rejoin", path_field: str = "path") -> dict:
     """The PP-R2R entry for deleting step ``t`` of ``entry``, as a split file holds it.
 
     ``p`` is the step's :class:`~pp_r2r.core.perturb.Perturbation` (``perturbation`` in the
@@ -151,18 +151,24 @@ def episode_entry(entry: dict, id_field: str, t: int | tuple[int, ...],
     input path's length (for ``original_distance`` when the input has no ``distance``), ``r``
     the scan's radius and ``policy`` the ground-truth policy. The training pool builds its
     entries with it too, so that a pool item is exactly the benchmark's entry.
+
+    ``path_field`` is the field that holds the path that was cut: ``path`` (R2R), or an NDH
+    entry's ``planner_path`` / ``player_path`` (see :mod:`pp_r2r.core.ndh`), which is then
+    replaced and kept as ``original_<path_field>``; an NDH entry has no ``path_id``, so it gets
+    no ``original_path_id``.
     """
     out = dict(entry)
     out[id_field] = new_id(entry[id_field], t)
     if id_field != "path_id" and isinstance(entry.get("path_id"), (int, str)):
         # the path changed, so the id of the path changes with it
         out["path_id"] = new_id(entry["path_id"], t)
-    out["path"] = list(p.path)
+    out[path_field] = list(p.path)
     out["distance"] = p.length
     if id_field != "path_id":
         out[f"original_{id_field}"] = entry[id_field]
-    out["original_path_id"] = entry.get("path_id")
-    out["original_path"] = entry["path"]
+    if path_field == "path":
+        out["original_path_id"] = entry.get("path_id")
+    out[f"original_{path_field}"] = entry[path_field]
     out["original_distance"] = entry.get("distance", original_length)
     if hasattr(p, "steps"):  # a MultiPerturbation
         out["perturbation"] = {

@@ -5,6 +5,7 @@ from __future__ import annotations
 import gzip
 import hashlib
 import io
+import json
 import os
 import re
 from dataclasses import dataclass
@@ -13,6 +14,7 @@ from typing import Iterator
 
 import orjson
 
+from pp_r2r.core.ndh import is_ndh, resolve_field
 from pp_r2r.errors import AnnotationError, InputError
 from pp_r2r.io.jsonio import is_gzip, is_jsonl, parse_entries, read_bytes, sha256_bytes
 
@@ -20,6 +22,7 @@ __all__ = [
     "AnnotationFile",
     "AnnotationReader",
     "check_entry",
+    "first_entry",
     "parse_lines",
     "Annotations",
     "split_name",
@@ -83,35 +86,73 @@ def _describe(file: str, index: int, id_field: str, pid) -> str:
     return f"{file}: {where}" + (f" ({id_field} {pid})" if pid is not None else "")
 
 
-def check_entry(file: str, index: int, entry: object, id_field: str = "path_id") -> tuple:
+def check_entry(file: str, index: int, entry: object, id_field: str = "path_id",
+                path_field: str = "path") -> tuple:
     """Check one entry's structure; ``(id, key)`` where ``key`` hashes its scan and path.
 
+    ``path_field`` names the path: ``path`` (R2R), or for NDH entries one of
+    :data:`pp_r2r.core.ndh.PATH_FIELDS` (``trusted_path`` needs both of NDH's paths).
     Raises :class:`~pp_r2r.errors.AnnotationError` naming the file, the entry and the field.
     """
+    fields = ("planner_path", "player_path") if path_field == "trusted_path" else (path_field,)
     if isinstance(entry, dict):
-        scan, path, pid = entry.get("scan"), entry.get("path"), entry.get(id_field)
+        scan, pid = entry.get("scan"), entry.get(id_field)
         if (
             isinstance(scan, str)
-            and isinstance(path, list)
-            and path
-            and all(isinstance(vp, str) for vp in path)
+            and all(_is_path(entry.get(f)) for f in fields)
             and isinstance(pid, (int, str))
             and not isinstance(pid, bool)
             and pid != ""
         ):
+            path = entry[resolve_field(entry, path_field) if len(fields) > 1 else path_field]
             return pid, hash((scan, *path))
     where = describe_entry(file, index, entry, id_field)
     if not isinstance(entry, dict):
         raise AnnotationError(f"{where}: expected an object, got {type(entry).__name__}")
     if not isinstance(entry.get("scan"), str):
         raise AnnotationError(f"{where}: field 'scan' is missing or not a string")
-    path = entry.get("path")
-    if not isinstance(path, list) or not path:
-        raise AnnotationError(f"{where}: field 'path' is missing or not a non-empty list")
-    for k, vp in enumerate(path):
-        if not isinstance(vp, str):
-            raise AnnotationError(f"{where}: field 'path[{k}]' is not a viewpoint id string")
+    for f in fields:
+        path = entry.get(f)
+        if not isinstance(path, list) or not path:
+            hint = ""
+            if f == "path" and is_ndh(entry):
+                hint = " (this is an NDH entry: build it with --format ndh)"
+            raise AnnotationError(f"{where}: field '{f}' is missing or not a non-empty list{hint}")
+        for k, vp in enumerate(path):
+            if not isinstance(vp, str):
+                raise AnnotationError(f"{where}: field '{f}[{k}]' is not a viewpoint id string")
     raise AnnotationError(f"{where}: field '{id_field}' is missing or not an integer or string id")
+
+
+def _is_path(path) -> bool:
+    return isinstance(path, list) and bool(path) and all(isinstance(vp, str) for vp in path)
+
+
+def first_entry(path: str | os.PathLike, limit: int = 1 << 20) -> object:
+    """The first entry of an annotation file, read from at most its first ``limit`` bytes (of
+    its content, after gzip), or ``None`` where it cannot be read so (an empty, unreadable or
+    malformed file, whose errors the full read reports, or a first entry larger than ``limit``).
+
+    ``build`` tells an NDH file from an R2R one by it without reading the file twice.
+    """
+    try:
+        with (gzip.open(path, "rb") if is_gzip(path) else open(path, "rb")) as f:
+            head = f.read(limit)
+    except (OSError, EOFError):
+        return None
+    if is_jsonl(path):
+        head = head.split(b"\n", 1)[0]
+        try:
+            return orjson.loads(head)
+        except orjson.JSONDecodeError:
+            return None
+    text = head.decode("utf-8", "replace").lstrip()
+    if not text.startswith("["):
+        return None
+    try:
+        return json.JSONDecoder().raw_decode(text, len(text) - len(text[1:].lstrip()))[0]
+    except ValueError:
+        return None
 
 
 def parse_lines(file: str, start: int, data: bytes, indices: list[int] | None = None) -> list:
@@ -156,9 +197,11 @@ class AnnotationReader:
     has been read. Only a hash of each entry's path is kept, for the repeated-id check.
     """
 
-    def __init__(self, source: AnnotationFile, id_field: str = "path_id"):
+    def __init__(self, source: AnnotationFile, id_field: str = "path_id",
+                 path_field: str = "path"):
         self.source = source
         self.id_field = id_field
+        self.path_field = path_field
         self.num_entries = 0
         self.num_bytes = 0
         self.sha256 = ""
@@ -221,7 +264,8 @@ class AnnotationReader:
         for start, chunk in self.raw_chunks(size):
             entries = parse_lines(file, start, chunk) if isinstance(chunk, bytes) else chunk
             self.register(
-                start, [check_entry(file, i, e, self.id_field) for i, e in enumerate(entries, start)]
+                start, [check_entry(file, i, e, self.id_field, self.path_field)
+                        for i, e in enumerate(entries, start)]
             )
             yield start, entries
 
