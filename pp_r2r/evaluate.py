@@ -17,6 +17,11 @@ Inputs
   ``[{"instr_id": "<path_id>_<k>", "trajectory": [[viewpoint, heading, elevation], ...]}]``,
   one per instruction id, each trajectory starting at the episode's start. Or a baseline:
   ``oracle`` walks the reference path, ``stop`` stays at the start.
+* **NDH** (CVDN's entries, PP-NDH or not: see :mod:`pp_r2r.core.ndh`): one instruction per
+  entry, named by its ``inst_idx``, as CVDN's predictions name it
+  (``[{"inst_idx": 1000000108001, "trajectory": [...]}]``; an ``instr_id`` of ``"<inst_idx>"``
+  is read too). The reference path is the chosen one (``path_field``); Goal Progress and the
+  success in the goal region (``end_panos``) are added, on the same scoring graph.
 """
 
 from __future__ import annotations
@@ -31,6 +36,8 @@ from pp_r2r.core.entry import Cuts, cuts_of
 from pp_r2r.core.graph import walk_problem
 from pp_r2r.core.ids import instr_ids
 from pp_r2r.core.navigation import NavEpisode, ScanTables
+from pp_r2r.core.ndh import (DEFAULT_PATH_FIELD, ID_FIELD, NDH_METRICS, PATH_FIELDS, NDHScorer,
+                             as_r2r, cut_field, is_ndh, ndh_means)
 from pp_r2r.core.scoring import (
     INVALID_MOVES,
     METRICS,
@@ -41,7 +48,7 @@ from pp_r2r.core.scoring import (
     summarize,
 )
 from pp_r2r.errors import AnnotationError, EvalError, InputError
-from pp_r2r.io.annotations import check_entry, describe_entry
+from pp_r2r.io.annotations import is_path, check_entry, describe_entry
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.io.dataset import Dataset, open_source
 from pp_r2r.io.jsonio import dumps_data, dumps_meta, read_entries, write_atomic
@@ -118,8 +125,18 @@ def _is_number(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
-def _check_entry(file: str, i: int, entry) -> str:
+def _check_entry(file: str, i: int, entry, path_field: str) -> str:
     """``where`` of a well-formed entry (see the module's Inputs), else an AnnotationError."""
+    if is_ndh(entry):  # an object with a scan, the chosen path and an inst_idx
+        check_entry(file, i, entry, ID_FIELD, cut_field(entry) or path_field)
+        where = describe_entry(file, i, entry, ID_FIELD)
+        if "perturbation" in entry and not is_valid("entry", entry):
+            p = first_problem("entry", entry)
+            raise AnnotationError(f"{where}: field '{p.path}': {_short(p.message, 200)}")
+        if not is_path(entry.get("end_panos")):
+            raise AnnotationError(f"{where}: field 'end_panos' is missing or not a non-empty "
+                                  "list (a test split cannot be scored)")
+        return where
     check_entry(file, i, entry)  # an object with a scan, a path and a path_id
     where = describe_entry(file, i, entry)
     if "perturbation" in entry and not is_valid("entry", entry):
@@ -132,20 +149,22 @@ def _check_entry(file: str, i: int, entry) -> str:
     return where
 
 
-def _episodes(split: _Split) -> list[_Episode]:
+def _episodes(split: _Split, path_field: str) -> list[_Episode]:
     file = str(split.path)
     out = []
     seen: dict = {}
     for i, entry in enumerate(split.entries):
-        where = _check_entry(file, i, entry)
-        pid = entry["path_id"]
+        where = _check_entry(file, i, entry, path_field)
+        ndh = is_ndh(entry)
+        if ndh:  # scored as an R2R entry whose path is the chosen one (CVDN's ids: inst_idx)
+            entry = as_r2r(entry, path_field)
+        pid, name = entry["path_id"], ID_FIELD if ndh else "path_id"
         if pid in seen:
-            raise AnnotationError(
-                f"{where}: field 'path_id' repeats the path_id of entry {seen[pid]}"
-            )
+            raise AnnotationError(f"{where}: field '{name}' repeats the {name} of entry {seen[pid]}")
         seen[pid] = i
         cuts = cuts_of(entry["perturbation"]) if "perturbation" in entry else None
-        out.append(_Episode(i, entry, where, instr_ids(pid, len(entry["instructions"])), cuts))
+        ids = [str(pid)] if ndh else instr_ids(pid, len(entry["instructions"]))
+        out.append(_Episode(i, entry, where, ids, cuts))
     return out
 
 
@@ -159,7 +178,7 @@ def _trajectories(
             raise EvalError(
                 f"{source}: entry {i}: expected an object with 'instr_id' and 'trajectory'"
             )
-        iid = item.get("instr_id")
+        iid = item.get("instr_id", _inst_idx(item))
         if not isinstance(iid, str):
             raise EvalError(f"{source}: entry {i}: field 'instr_id' is missing or not a string")
         where = f"{source}: entry {i} (instr_id {iid})"
@@ -193,6 +212,12 @@ def _trajectories(
             f"no prediction: {shown}"
         )
     return found
+
+
+def _inst_idx(item: dict) -> str | None:
+    """CVDN's predictions name an NDH entry by ``inst_idx`` (an integer), not ``instr_id``."""
+    v = item.get(ID_FIELD)
+    return str(v) if isinstance(v, (int, str)) and not isinstance(v, bool) else None
 
 
 def _short(text: str, limit: int = 60) -> str:
@@ -265,7 +290,10 @@ def _score(episodes, tables, found, source, baseline, graph, policy, progress) -
         _check_deleted_edges(T, e)
         nav = NavEpisode(T, e.entry, graph)
         _check_walk(nav, e, T.scan)
-        scorer = Scorer(nav, e.cuts, policy)
+        if "end_panos" in e.entry:
+            scorer = NDHScorer(nav, e.entry["end_panos"], e.cuts, policy)
+        else:
+            scorer = Scorer(nav, e.cuts, policy)
         for iid in e.instr_ids:
             if baseline == "oracle":
                 traj, where = nav.trajectory(nav.reference), f"oracle ({iid})"
@@ -303,6 +331,7 @@ def evaluate(
     per_episode: str | os.PathLike | None = None,
     invalid_moves: str = "refuse",
     progress: Callable[[Sequence, str], Iterable] | None = None,
+    path_field: str | None = None,
 ) -> EvalResult:
     """Score predictions (or a baseline) on a split.
 
@@ -331,6 +360,11 @@ def evaluate(
     progress : callable, optional
         ``progress(paths, label)`` wraps the loop over the split's entries (a progress bar);
         the identity by default.
+    path_field : {"planner_path", "player_path", "trusted_path"}, optional
+        NDH entries: the reference path of SR, OSR, NE... for entries that are not PP-NDH
+        episodes (an episode's is its cut field); default the manifest's ``config.path_field``,
+        else ``planner_path``. NDH summaries add ``ndh`` (:data:`pp_r2r.core.ndh.NDH_METRICS`:
+        Goal Progress and success in the goal region) and ``path_field``.
 
     Returns
     -------
@@ -357,8 +391,12 @@ def evaluate(
         raise ValueError(f"baseline must be one of {BASELINES}, not {baseline!r}")
     if invalid_moves not in INVALID_MOVES:
         raise ValueError(f"invalid_moves must be one of {INVALID_MOVES}, not {invalid_moves!r}")
+    if path_field is not None and path_field not in PATH_FIELDS:
+        raise ValueError(f"path_field must be one of {PATH_FIELDS}, not {path_field!r}")
     sp = _open_split(dataset, split)
-    episodes = _episodes(sp)
+    config = sp.dataset.manifest.get("config", {}) if sp.dataset is not None else {}
+    path_field = path_field or config.get("path_field", DEFAULT_PATH_FIELD)
+    episodes = _episodes(sp, path_field)
     known = {iid: ep for ep in episodes for iid in ep.instr_ids}
     if not known:
         raise EvalError(f"{sp.path}: split {sp.name} has no instructions to score")
@@ -369,6 +407,8 @@ def evaluate(
     summary = {"split": sp.name, "file": str(sp.path), "dataset": str(dataset),
                "results": source, "baseline": baseline, "graph": graph,
                **summarize(records, invalid_moves=invalid_moves, num_paths=len(episodes))}
+    if all("goal_progress" in r for r in records):
+        summary |= {"path_field": path_field, "ndh": ndh_means(records)}
     written = None if per_episode is None else _write_records(per_episode, records)
     return EvalResult(summary, records, written)
 
@@ -435,6 +475,8 @@ def render_table(summary: dict) -> str:
             ["paths", *(str(c[1]) for c in columns)],
             ["instructions", *(str(c[2]) for c in columns)],
             *([f"{m} ({UNITS[m]})", *(f"{c[3][m]:.2f}" for c in columns)] for m in METRICS),
+            *([f"{m} ({'m' if m == 'GP' else '%'})", f"{summary['ndh'][m]:.2f}",
+               *("" for _ in columns[1:])] for m in (NDH_METRICS if "ndh" in summary else ())),
             ["invalid moves", *(str(c[4]) for c in columns)],
             ["refused moves", *(str(c[5]) for c in columns)]]
     widths = [max(3, *(len(r[i]) for r in rows)) for i in range(len(rows[0]))]

@@ -120,12 +120,19 @@ def _stderr_lines(s: dict, per_episode, quiet: bool) -> list[str]:
     "(only counted, charged its detour, as evaluators that know nothing of deleted edges "
     "score a jump).",
 )
+@click.option(
+    "--path-field",
+    type=click.Choice(("planner_path", "player_path", "trusted_path")),
+    default=None,
+    help="NDH: the reference path of SR, OSR and NE for entries that are no PP-NDH episodes "
+    "[default: the dataset's, else planner_path].",
+)
 @click.option("--strict", is_flag=True, help="Exit with status 1 if there are invalid moves.")
 @click.option("-q", "--quiet", is_flag=True,
               help="No summary line and no progress bar on stderr (warnings stay).")
 def eval_command(
     dataset, split, results, oracle, stop, connectivity, graph, fmt, per_episode, invalid_moves,
-    strict, quiet
+    path_field, strict, quiet
 ):
     """Score predicted trajectories on an R2R or PP-R2R split.
 
@@ -146,6 +153,10 @@ def eval_command(
     charges its detour. A jump to a viewpoint that is no neighbour at all is
     charged its shortest path without the deleted edges. --strict fails on
     any invalid move. The manual: docs/eval.md.
+
+    CVDN's NDH splits (PP-NDH or not) add Goal Progress (GP, metres) and
+    success in the goal region; their predictions name entries by inst_idx,
+    as CVDN's code writes them (docs/ndh.md).
 
     \b
     Example:
@@ -186,6 +197,7 @@ def eval_command(
             baseline="oracle" if oracle else "stop" if stop else None,
             per_episode=per_episode,
             invalid_moves=invalid_moves,
+            path_field=path_field,
             progress=lambda items, label: progress(items, label, not quiet, unit="path"),
         )
     except PPR2RError as err:

@@ -23,6 +23,7 @@ __all__ = [
     "AnnotationReader",
     "check_entry",
     "first_entry",
+    "is_path",
     "parse_lines",
     "Annotations",
     "split_name",
@@ -99,7 +100,7 @@ def check_entry(file: str, index: int, entry: object, id_field: str = "path_id",
         scan, pid = entry.get("scan"), entry.get(id_field)
         if (
             isinstance(scan, str)
-            and all(_is_path(entry.get(f)) for f in fields)
+            and all(is_path(entry.get(f)) for f in fields)
             and isinstance(pid, (int, str))
             and not isinstance(pid, bool)
             and pid != ""
@@ -124,7 +125,7 @@ def check_entry(file: str, index: int, entry: object, id_field: str = "path_id",
     raise AnnotationError(f"{where}: field '{id_field}' is missing or not an integer or string id")
 
 
-def _is_path(path) -> bool:
+def is_path(path) -> bool:
     return isinstance(path, list) and bool(path) and all(isinstance(vp, str) for vp in path)
 
 
