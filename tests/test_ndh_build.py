@@ -156,3 +156,21 @@ def test_an_input_that_is_already_pp_ndh_is_refused(ndh_inputs, tmp_path):
     again = write_json(tmp_path / "again" / "val_seen.json", episodes)
     with pytest.raises(AnnotationError, match="field 'original_distance' is one the build adds"):
         _build(conn, [again], tmp_path / "b")
+
+
+def test_a_dead_end_cut_answers_the_same_after_another_path(ndh_inputs, tmp_path):
+    """A walk out of the dead end t and back (player walks revisit): cutting t-d leaves t
+    alone, yet t is the goal, so the step is deletable; the answer must not depend on an
+    earlier entry having cut the same edge (a resumed search once said goal_unreachable)."""
+    conn, _ = ndh_inputs
+    val = write_json(tmp_path / "val_unseen.json", [
+        ndh_entry(1, ["t", "d"], ["t", "d", "c"]),          # cuts t-d first: t cut off
+        ndh_entry(2, ["t", "d"], ["t", "d", "c", "d", "t"]),
+    ])
+    alone = write_json(tmp_path / "alone" / "val_unseen.json", [
+        ndh_entry(2, ["t", "d"], ["t", "d", "c", "d", "t"])])
+    tables = [orjson.loads((_build(conn, [f], tmp_path / n, path_field="player_path").directory
+                            / "deletable_edges" / "val_unseen.json").read_bytes())[-1]
+              for f, n in ((val, "a"), (alone, "b"))]
+    assert tables[0]["steps"] == tables[1]["steps"]
+    assert tables[0]["steps"][0]["deletable"] is True

@@ -66,7 +66,7 @@ class Search:
         :data:`LENGTH_TOL` of it settled; ``None`` if none is reachable."""
         done, dist, heap = self.done, self.dist, self.heap
         best = None
-        if self.counter > 1:  # resumed: what earlier queries settled may answer
+        if done[self.i]:  # resumed (even where the first query pushed nothing: a dead end)
             best = min([dist[t] for t in targets if done[t]], default=None)
             if best is not None and (not heap or heap[0][0] > best + LENGTH_TOL):
                 return best

@@ -8,6 +8,7 @@ names of the fields differ between the singular and the plural form (:class:`For
 
 from __future__ import annotations
 
+from pp_r2r.core.ndh import as_r2r, is_ndh
 from pp_r2r.core.entry import Cuts, cuts_of, splice
 from pp_r2r.io.schemas import is_valid
 from pp_r2r.validate.files import check_file
@@ -111,7 +112,7 @@ class EntrySubject(Subject):
 
     def prepare(self) -> None:
         """Read the (schema-valid) entry's cuts; the edges cut, in both directions."""
-        e = self.e
+        e = as_r2r(self.e) if is_ndh(self.e) else self.e  # PP-NDH: the cut field's paths
         self.path, self.orig, self.pert = e["path"], e["original_path"], e["perturbation"]
         self.cuts = cuts = cuts_of(self.pert)
         self.form = _PLURAL if "steps" in self.pert else _SINGULAR

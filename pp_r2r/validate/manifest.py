@@ -9,6 +9,7 @@ import statistics
 
 import orjson
 
+from pp_r2r.core.ndh import PATH_FIELDS
 from pp_r2r.core.ids import id_scheme
 from pp_r2r.core.perturb import POLICIES
 from pp_r2r.io.dataset import MANIFEST, table_file
@@ -93,6 +94,8 @@ def config(run: Run) -> None:
 def _read_config(run: Run, config: dict) -> None:
     if isinstance(config.get("id_field"), str) and config["id_field"]:
         run.id_field = config["id_field"]
+    if config.get("path_field") in PATH_FIELDS:
+        run.path_field = config["path_field"]
     policy = config.get("gt_policy", "rejoin")
     run.gt_policy = policy if policy in POLICIES else None
     k = config.get("deletions", 1)

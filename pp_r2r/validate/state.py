@@ -107,6 +107,9 @@ class Run(Subject):
         self.manifest: dict | None = None
         self.manifest_sha256: str | None = None
         self.id_field = "path_id"
+        self.path_field = "planner_path"
+        """NDH: the manifest's ``config.path_field`` (the path an input entry's table record
+        holds)."""
         self.radius_mode: Any = UNKNOWN
         self.gt_policy: str | None = "rejoin"
         """The manifest's ``config.gt_policy`` (``rejoin`` when absent; ``None`` when it is

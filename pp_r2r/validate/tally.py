@@ -7,6 +7,7 @@ from __future__ import annotations
 from collections import Counter
 
 from pp_r2r.core.entry import ADDED_FIELDS
+from pp_r2r.core.ndh import cut_field, is_ndh, resolve_field
 from pp_r2r.errors import InputError
 from pp_r2r.io.jsonio import file_sha256, read_entries
 from pp_r2r.validate.entries import SplitSubject
@@ -148,7 +149,8 @@ def _table_against_input(s: SplitSubject, original: list, by_id: dict, name: str
               file=sp.table_file)
     for k, r in enumerate(sp.table):
         if sp.table_valid[k] and r["path_id"] in by_id and not any(
-            (r["path"], r["scan"]) == (x.get("path"), x.get("scan")) for x in by_id[r["path_id"]]
+            (r["path"], r["scan"]) == (_input_path(x, s.run.path_field), x.get("scan"))
+            for x in by_id[r["path_id"]]
         ):
             s.add("input_mismatch", f"path or scan is not that of the input entry in {name}",
                   file=sp.table_file, index=k, id=r["path_id"], id_field="path_id")
@@ -171,14 +173,33 @@ def _entries_against_input(s: SplitSubject, by_id: dict, name: str) -> None:
                 s.add("unknown_original", f"{okey} {e[okey]!r} is not an {idf} of {name}",
                       okey, index=i, id=nid)
             continue  # else reported with the table
-        best = None
+        best, cut = None, cut_field(e) if "path" not in e else None
+        # PP-NDH: the cut field is the one replaced
+        fields = (replaced, new_fields) if cut is None else _ndh_fields(replaced, new_fields, cut)
         for x in candidates:
-            issues = _field_issues(e, x, replaced, new_fields)
+            issues = _field_issues(e, x, *fields)
             if not issues:
                 break
             best = best or issues
         else:
             s.add("input_mismatch", "; ".join(best), index=i, id=nid)
+
+
+def _input_path(x: dict, path_field: str):
+    """The path an input entry's table record holds: ``path``, or an NDH entry's chosen one."""
+    if "path" in x or not is_ndh(x):
+        return x.get("path")
+    try:
+        return x[resolve_field(x, path_field)]
+    except (KeyError, IndexError, TypeError):
+        return None
+
+
+def _ndh_fields(replaced: dict, new_fields: set, cut: str) -> tuple[dict, set]:
+    """``replaced`` and ``new_fields`` for a PP-NDH episode cut on field ``cut``."""
+    replaced = {k: v for k, v in replaced.items() if k not in ("path", "path_id")}
+    replaced[cut] = f"original_{cut}"
+    return replaced, (new_fields - {"path", "path_id"}) | {cut, f"original_{cut}"}
 
 
 def _field_issues(e: dict, x: dict, replaced: dict, new_fields: set) -> list[str]:
