@@ -17,6 +17,7 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
+from pp_r2r.core.ndh import as_r2r, is_ndh
 from pp_r2r.core.entry import Cuts, cuts_of
 from pp_r2r.core.graph import path_length, walk_problem
 from pp_r2r.errors import InputError
@@ -147,6 +148,8 @@ def _read_episodes(ds: Dataset, split: SplitFile) -> tuple[list, list[Cuts]]:
     for j, e in enumerate(episodes):
         if not is_valid("entry", e):
             raise _problem(split.path, first_problem("entry", e), e, j)
+    # PP-NDH: read in R2R's shape, the cut field's paths as path and original_path
+    episodes = [as_r2r(e) if is_ndh(e) else e for e in episodes]
     cuts = [cuts_of(e["perturbation"]) for e in episodes]
     for j, c in enumerate(cuts):
         pos = 0
