@@ -36,8 +36,8 @@ from pp_r2r.core.entry import Cuts, cuts_of
 from pp_r2r.core.graph import walk_problem
 from pp_r2r.core.ids import instr_ids
 from pp_r2r.core.navigation import NavEpisode, ScanTables
-from pp_r2r.core.ndh import (DEFAULT_PATH_FIELD, ID_FIELD, NDH_METRICS, PATH_FIELDS, NDHScorer,
-                             as_r2r, cut_field, is_ndh, ndh_means)
+from pp_r2r.core.ndh import DEFAULT_PATH_FIELD, ID_FIELD, PATH_FIELDS, as_r2r, cut_field, is_ndh
+from pp_r2r.core.ndh_scoring import NDH_METRICS, NDHScorer, ndh_means
 from pp_r2r.core.scoring import (
     INVALID_MOVES,
     METRICS,
@@ -363,7 +363,7 @@ def evaluate(
     path_field : {"planner_path", "player_path", "trusted_path"}, optional
         NDH entries: the reference path of SR, OSR, NE... for entries that are not PP-NDH
         episodes (an episode's is its cut field); default the manifest's ``config.path_field``,
-        else ``planner_path``. NDH summaries add ``ndh`` (:data:`pp_r2r.core.ndh.NDH_METRICS`:
+        else ``planner_path``. NDH summaries add ``ndh`` (:data:`pp_r2r.core.ndh_scoring.NDH_METRICS`:
         Goal Progress and success in the goal region) and ``path_field``.
 
     Returns

@@ -17,24 +17,19 @@ the R2R code paths of validate, stats, render and eval read.
 
 Goal Progress (CVDN's evaluator, ``dist_to_end_reduction``) is
 ``min_e d(start, e) - min_e d(final, e)`` over ``e`` in ``end_panos``, in metres, higher is
-better: :func:`goal_progress`. :class:`NDHScorer` adds it, and HAMT's success in the goal region,
-to the records of :class:`~pp_r2r.core.scoring.Scorer`.
+better: :func:`goal_progress`. :class:`pp_r2r.core.ndh_scoring.NDHScorer` adds it, and HAMT's success
+in the goal region, to the records of :class:`~pp_r2r.core.scoring.Scorer` (a module of its own,
+so that reading NDH entries needs neither numpy nor networkx).
 """
 
 from __future__ import annotations
 
-import math
-from typing import Mapping, Sequence
-
-import numpy as np
-
-from pp_r2r.core.scoring import Scorer, _mean
+from typing import Mapping
 
 __all__ = [
     "PATH_FIELDS",
     "DEFAULT_PATH_FIELD",
     "ID_FIELD",
-    "NDH_METRICS",
     "is_ndh",
     "trusted_field",
     "resolve_field",
@@ -43,24 +38,15 @@ __all__ = [
     "cut_field",
     "as_r2r",
     "goal_progress",
-    "NDHScorer",
-    "ndh_means",
 ]
 
 PATH_FIELDS = ("planner_path", "player_path", "trusted_path")
 """The paths ``--path-field`` may cut: CVDN's ``--path_type`` choices."""
 DEFAULT_PATH_FIELD = "planner_path"
 ID_FIELD = "inst_idx"
-NDH_METRICS = ("GP", "SR_region", "OSR_region", "SPL_region")
-"""What an NDH summary adds: Goal Progress (m, CVDN), and success in the goal region (%, HAMT's
-CVDN code: the final / any viewpoint in ``end_panos``, SPL against ``min_e d(start, e)``)."""
 NDH_ADDED = ("original_planner_path", "original_player_path")
 """Fields a PP-NDH build adds besides :data:`pp_r2r.core.entry.ADDED_FIELDS`' (an input NDH entry
 that has one is rejected)."""
-_RECORD = {"GP": "goal_progress", "SR_region": "region_success",
-           "OSR_region": "region_oracle_success", "SPL_region": "region_spl"}
-
-
 def is_ndh(entry: object) -> bool:
     """Whether ``entry`` is an NDH entry: no ``path``, an ``inst_idx`` and NDH's fields.
 
@@ -147,64 +133,3 @@ def goal_progress(to_region_from_start: float, to_region_from_final: float) -> f
     (5.5, -1.0)
     """
     return to_region_from_start - to_region_from_final
-
-
-class NDHScorer(Scorer):
-    """:class:`~pp_r2r.core.scoring.Scorer` for an NDH episode whose reference is the chosen
-    path, adding Goal Progress and HAMT's success in the goal region to every record.
-
-    Every distance is on the episode's scoring graph (the scan's without the deleted edges, or
-    the whole scan's with ``graph="full"``), as the other metrics are. A region viewpoint that
-    the graph cannot reach from a viewpoint is, as the goal is in
-    :mod:`pp_r2r.core.scoring`, that far in a straight line, so GP stays finite.
-
-    Parameters
-    ----------
-    ep, cuts, invalid_moves
-        As for :class:`~pp_r2r.core.scoring.Scorer`.
-    end_panos : sequence of str
-        The goal region (viewpoints that are not the scan's are left out).
-    """
-
-    def __init__(self, ep, end_panos: Sequence[str], cuts=None, invalid_moves: str = "refuse"):
-        super().__init__(ep, cuts, invalid_moves)
-        T = self.T
-        self.region = sorted({T.index[e] for e in end_panos if e in T.index})
-        if not self.region:
-            raise ValueError(f"no viewpoint of end_panos is one of scan {ep.scan}")
-        rows = np.stack([self.dist.row(e) for e in self.region])  # |E| x n
-        eu = np.linalg.norm(T.positions[None, :, :] - T.positions[self.region][:, None, :],
-                            axis=2)
-        self.to_region = np.where(np.isfinite(rows), rows, eu).min(axis=0)  # n
-        self.region_reachable = bool(np.isfinite(rows[:, self.start]).any())
-
-    def _path_scores(self, P: list[int]) -> dict:
-        out = super()._path_scores(P)
-        start_d = float(self.to_region[self.start])
-        region = set(self.region)
-        succeeded = P[-1] in region
-        out["goal_progress"] = goal_progress(start_d, float(self.to_region[P[-1]]))
-        out["region_distance"] = start_d
-        out["region_success"] = succeeded
-        out["region_oracle_success"] = any(i in region for i in P)
-        tl = out["trajectory_length"]
-        out["region_spl"] = float(succeeded) * start_d / max(tl, start_d, 0.01)
-        out["region_reachable"] = self.region_reachable
-        return out
-
-
-def ndh_means(records: Sequence[Mapping]) -> dict:
-    """:data:`NDH_METRICS` over NDH records: GP's mean in metres, the rates in percent.
-
-    >>> ndh_means([{"goal_progress": 4.0, "region_success": True,
-    ...             "region_oracle_success": True, "region_spl": 0.5},
-    ...            {"goal_progress": -1.0, "region_success": False,
-    ...             "region_oracle_success": True, "region_spl": 0.0}])
-    {'GP': 1.5, 'SR_region': 50.0, 'OSR_region': 100.0, 'SPL_region': 25.0}
-    """
-    out = {"GP": _mean(r["goal_progress"] for r in records)}
-    for key in NDH_METRICS[1:]:
-        out[key] = 100.0 * _mean(float(r[_RECORD[key]]) for r in records)
-    if not all(map(math.isfinite, out.values())):  # pragma: no cover - finite by construction
-        raise ValueError("an NDH mean is not finite")
-    return out
