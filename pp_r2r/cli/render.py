@@ -37,7 +37,8 @@ def _figure_file(ctx, param, value):
     "--id",
     "episode_id",
     required=True,
-    help="An episode's path_id, or an original path_id: then one panel per perturbation.",
+    help="An episode's path_id (NDH: inst_idx), or an original one: then one panel per "
+    "perturbation.",
 )
 @click.option(
     "-o",
@@ -65,17 +66,25 @@ def _figure_file(ctx, param, value):
     show_default=True,
     help="Fit each panel to the paths with a margin, or to the whole of their floors.",
 )
+@click.option(
+    "--path-field",
+    type=click.Choice(("planner_path", "player_path", "trusted_path")),
+    default=None,
+    help="NDH: the path drawn of an entry that is no PP-NDH episode "
+    "[default: the dataset's, else planner_path].",
+)
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no note on stderr.")
 @no_verify_option
-def render_command(dataset, episode_id, out, connectivity, split, size, view, quiet, no_verify):
+def render_command(dataset, episode_id, out, connectivity, split, size, view, path_field, quiet,
+                   no_verify):
     """Draw an episode from above: its graph, paths, deleted edges and detours.
 
     DATASET_DIR is a dataset directory (every split is searched) or one split
-    file, PP-R2R or plain R2R. The view is top-down (x-y, metres): the
-    navigation graph faint, other floors faded, the original path (its
-    viewpoints numbered from 0), the deleted edges, the detours, the rejoin
-    nodes, start and goal, a legend and a scale bar. Needs matplotlib:
-    pip install 'pp-r2r[viz]'.
+    file, PP-R2R or plain R2R, PP-NDH or plain NDH (its goal region marked).
+    The view is top-down (x-y, metres): the navigation graph faint, other
+    floors faded, the original path (its viewpoints numbered from 0), the
+    deleted edges, the detours, the rejoin nodes, start and goal, a legend and
+    a scale bar. Needs matplotlib: pip install 'pp-r2r[viz]'.
 
     Several panels (an original path_id) show a progress bar on a terminal.
 
@@ -100,7 +109,7 @@ def render_command(dataset, episode_id, out, connectivity, split, size, view, qu
         result = render_episodes(
             dataset, episode_id, out, connectivity=connectivity, split=split, size=size,
             view=view, progress=lambda it, label: progress(it, label, not quiet),
-            verify=not no_verify,
+            verify=not no_verify, path_field=path_field,
         )
     except PPR2RError as err:
         raise click.ClickException(str(err)) from err

@@ -4,7 +4,7 @@ Element ids
 -----------
 In an SVG the elements carry ids that a program can find: ``original-path``, ``detour``,
 ``deleted-edge``, ``deleted-edge-marker``, ``start``, ``goal``, ``rejoin-node``,
-``navigation-graph``, ``viewpoints``, ``other-floors-graph`` and ``other-floors-viewpoints``
+``goal-region`` (an NDH entry's ``end_panos``, one marker each), ``navigation-graph``, ``viewpoints``, ``other-floors-graph`` and ``other-floors-viewpoints``
 (only when other floors exist), ``scale-bar`` and ``legend``; with several panels each id gets
 the panel's number, ``deleted-edge-1``, ``deleted-edge-2``, ... For an entry with several
 deleted edges the marks of each edge and each detour are numbered from 0 in path order instead
@@ -22,6 +22,7 @@ import math
 from typing import Callable, Iterable, Sequence
 
 from pp_r2r.core.entry import Cuts
+from pp_r2r.core.ndh import DEFAULT_PATH_FIELD
 from pp_r2r.errors import InputError
 from pp_r2r.render.common import (BLUE, FADED, FORMATS, GRAPH, GREEN, ORANGE, PANEL_WIDTH,
                                   PURPLE, RC, VERMILLION, new_figure, require_matplotlib, save,
@@ -154,6 +155,13 @@ class _Panel:
         self.keep_clear([s], mark=8.0)
         self.keep_clear([g], mark=11.0)
 
+    def region(self, region: Sequence[str]) -> None:
+        """An NDH goal region: a hollow square at each of its viewpoints."""
+        pts = self.xy(region)
+        _points(self.ax, pts, f"goal-region{self.suffix}", marker="s", ms=12, mfc="none",
+                mec=PURPLE, mew=2, zorder=5.9)
+        self.keep_clear(pts, mark=9.0)
+
     def numbers(self, orig: list[str], several_floors: bool) -> None:
         """The path view's viewpoint numbers, placed when the figure is drawn: one label per
         viewpoint, listing every index the path visits it at."""
@@ -210,6 +218,9 @@ def _panel(ax, G, floor: dict, m: Marked, title: str, suffix: str, view: str,
     if m.cuts is not None:
         used["detour"] = used["deleted"] = used["rejoin"] = True
         panel.cuts(m.cuts)
+    if m.region:
+        used["region"] = True
+        panel.region(m.region)
     panel.ends(m.entry["path"])
     panel.frame(box, floors, title, exact=view == "path")
     if view == "path":
@@ -220,26 +231,34 @@ def _panel(ax, G, floor: dict, m: Marked, title: str, suffix: str, view: str,
 def _legend_handles(used: dict, labels: dict | None = None):
     from matplotlib.lines import Line2D
 
-    items = [
-        ("graph", Line2D([], [], color=GRAPH, lw=0.8, marker="o", ms=2.6), "navigation graph"),
-        ("faded", Line2D([], [], color=FADED, lw=0.5, marker="o", ms=2), "other floors"),
-        ("path", Line2D([], [], color=BLUE, lw=3.2, alpha=0.85), "original path (0 = start)"),
-        ("detour", Line2D([], [], color=ORANGE, lw=2.2), "detour"),
-        ("deleted", Line2D([], [], color=VERMILLION, lw=3, ls=(0, (2.5, 1.5)), marker="X",
-                           ms=9, mfc=VERMILLION, mec="white"), "deleted edge"),
-        ("rejoin", Line2D([], [], ls="none", marker="D", ms=10, mfc="none", mec=ORANGE,
-                          mew=2), "rejoin node"),
-        ("path", Line2D([], [], ls="none", marker="o", ms=9, mfc=GREEN, mec="black"), "start"),
-        ("path", Line2D([], [], ls="none", marker="*", ms=13, mfc=PURPLE, mec="black"), "goal"),
+    items = [  # (when shown, the key of its label in ``labels``, handle, default label)
+        ("graph", "graph", Line2D([], [], color=GRAPH, lw=0.8, marker="o", ms=2.6),
+         "navigation graph"),
+        ("faded", "faded", Line2D([], [], color=FADED, lw=0.5, marker="o", ms=2),
+         "other floors"),
+        ("path", "path", Line2D([], [], color=BLUE, lw=3.2, alpha=0.85),
+         "original path (0 = start)"),
+        ("detour", "detour", Line2D([], [], color=ORANGE, lw=2.2), "detour"),
+        ("deleted", "deleted", Line2D([], [], color=VERMILLION, lw=3, ls=(0, (2.5, 1.5)),
+                                      marker="X", ms=9, mfc=VERMILLION, mec="white"),
+         "deleted edge"),
+        ("rejoin", "rejoin", Line2D([], [], ls="none", marker="D", ms=10, mfc="none",
+                                    mec=ORANGE, mew=2), "rejoin node"),
+        ("path", "start", Line2D([], [], ls="none", marker="o", ms=9, mfc=GREEN, mec="black"),
+         "start"),
+        ("path", "goal", Line2D([], [], ls="none", marker="*", ms=13, mfc=PURPLE, mec="black"),
+         "goal"),
+        ("region", "region", Line2D([], [], ls="none", marker="s", ms=10, mfc="none",
+                                    mec=PURPLE, mew=2), "goal region (end_panos)"),
     ]
     labels = labels or {}
-    shown = [(h, labels.get(key, label)) for key, h, label in items
-             if key == "path" or used.get(key)]
+    shown = [(h, labels.get(key, label)) for when, key, h, label in items
+             if when == "path" or used.get(when)]
     return [h for h, _ in shown], [label for _, label in shown]
 
 
-def _checked(entries: Sequence[dict], graph, id_field: str) -> list[Marked]:
-    marked = [check_entry(e, f"entry {e.get(id_field, k)}", graph)
+def _checked(entries: Sequence[dict], graph, id_field: str, path_field: str) -> list[Marked]:
+    marked = [check_entry(e, f"entry {e.get(id_field, k)}", graph, path_field)
               for k, e in enumerate(entries)]
     scans = {e["scan"] for e in entries}
     if len(scans) > 1:
@@ -269,14 +288,16 @@ def draw_episodes(
     id_field: str = "path_id",
     view: str = "path",
     progress: Callable[[Iterable, str], Iterable] | None = None,
+    path_field: str = DEFAULT_PATH_FIELD,
 ) -> bytes:
     """The figure of ``entries`` (one panel each, all of one scan) as PNG, SVG or PDF bytes.
 
     Parameters
     ----------
     entries : sequence of dict
-        PP-R2R entries (with ``perturbation``) or plain R2R entries, all of the scan ``graph``
-        is of.
+        PP-R2R entries (with ``perturbation``) or plain R2R entries, or NDH entries (PP-NDH or
+        plain: the path drawn is a PP-NDH episode's cut field, ``original_<field>`` beside it,
+        and the goal region ``end_panos`` is marked), all of the scan ``graph`` is of.
     graph : networkx.Graph
         The scan's navigation graph (:meth:`pp_r2r.io.connectivity.ConnectivityStore.graph`).
     fmt : {"png", "svg", "pdf"}
@@ -297,6 +318,9 @@ def draw_episodes(
     progress : callable, optional
         ``progress(iterable, label)`` wraps the steps of a figure of several panels (one per
         panel, one for the writing), e.g. to show a bar.
+    path_field : {"planner_path", "player_path", "trusted_path"}
+        The path drawn of an NDH entry that is no PP-NDH episode
+        (:func:`pp_r2r.core.ndh.resolve_field`).
 
     Raises
     ------
@@ -312,7 +336,7 @@ def draw_episodes(
         raise ValueError(f"unknown view {view!r}: expected one of {', '.join(VIEWS)}")
     if not entries:
         raise ValueError("nothing to draw: no entries")
-    marked = _checked(entries, graph, id_field)
+    marked = _checked(entries, graph, id_field, path_field)
     matplotlib = require_matplotlib()
     nodes = list(graph)
     floor = dict(zip(nodes, floor_labels([graph.nodes[n]["position"][2] for n in nodes])))
@@ -334,8 +358,10 @@ def draw_episodes(
 
 
 def _fit(marked: Sequence[Marked]) -> list[str]:
-    """The viewpoints the path view of a figure is fitted to: every panel's paths."""
-    return list(dict.fromkeys(v for m in marked for v in (*m.entry["path"], *m.original)))
+    """The viewpoints the path view of a figure is fitted to: every panel's paths (and an NDH
+    goal region)."""
+    return list(dict.fromkeys(v for m in marked
+                              for v in (*m.entry["path"], *m.original, *m.region)))
 
 
 def _draw(fig, grid: tuple[int, int, int], graph, floor: dict, marked: list[Marked], words,

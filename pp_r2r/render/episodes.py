@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable
 
+from pp_r2r.core.ndh import DEFAULT_PATH_FIELD, PATH_FIELDS
 from pp_r2r.errors import InputError, OutputError
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.io.dataset import Split, check_connectivity
@@ -56,6 +57,7 @@ def render_episodes(
     view: str = "path",
     progress: Callable[[Iterable, str], Iterable] | None = None,
     verify: bool = True,
+    path_field: str | None = None,
 ) -> RenderResult:
     """Find ``episode_id`` (:func:`~pp_r2r.render.find_episodes`), draw it
     (:func:`~pp_r2r.render.draw_episodes`), write it.
@@ -84,6 +86,9 @@ def render_episodes(
     verify : bool
         Read a dataset's files only when they are the ones its manifest lists (see
         :func:`~pp_r2r.render.find_episodes`).
+    path_field : {"planner_path", "player_path", "trusted_path"}, optional
+        The path drawn of an NDH entry that is no PP-NDH episode (a PP-NDH episode's is its cut
+        field) [default: the manifest's ``config.path_field``, else ``planner_path``].
 
     Returns
     -------
@@ -115,9 +120,14 @@ def render_episodes(
     store = ConnectivityStore(connectivity)
     graph = store.graph(scan, where)
     check_connectivity(Split(match.split, match.file, [], match.manifest), store)
+    config = (match.manifest or {}).get("config") or {}
+    if path_field is None:  # a manifest's word only where it is one of the choices
+        recorded = config.get("path_field")
+        path_field = recorded if recorded in PATH_FIELDS else DEFAULT_PATH_FIELD
     try:
         data = draw_episodes(match.entries, graph, fmt=fmt, size=size, split=match.split,
-                             id_field=match.id_field, view=view, progress=progress)
+                             id_field=match.id_field, view=view, progress=progress,
+                             path_field=path_field)
     except InputError as err:
         raise InputError(f"{match.file}: {err}") from err
     write_atomic(out, data)

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pp_r2r.core.entry import cuts_of
+from pp_r2r.core.ndh import ID_FIELD, is_ndh
 from pp_r2r.errors import InputError
 from pp_r2r.io.dataset import Dataset, SplitFile, open_source
 from pp_r2r.io.jsonio import parse_entries, read_bytes
@@ -48,10 +49,12 @@ def find_episodes(
     ----------
     source : path
         A dataset directory (``OUT/NAME/VERSION``; every split its manifest lists is searched)
-        or one split file (PP-R2R or plain R2R; JSON array or JSON Lines, maybe gzipped).
+        or one split file (PP-R2R or plain R2R, PP-NDH or plain NDH; JSON array or JSON Lines,
+        maybe gzipped).
     episode_id : str or int
-        An entry's id (the manifest's ``config.id_field``, ``path_id`` by default), or an
-        original id (``original_path_id``): then every perturbation of that path.
+        An entry's id (the manifest's ``config.id_field``, ``path_id`` by default; an NDH
+        entry's ``inst_idx``), or an original id (``original_path_id``,
+        ``original_inst_idx``): then every perturbation of that path.
     split : str, optional
         Search only this split (its name or file name).
     verify : bool
@@ -85,8 +88,12 @@ def find_episodes(
             + ") - pass --split NAME"
         )
     if not matches:
+        if ds is None and _holds_ndh(splits):
+            id_field = ID_FIELD
         raise InputError(_not_found(source, ds, key, id_field, splits))
     s, hits = matches[0]
+    if ds is None and is_ndh(hits[0]):  # a split file of NDH entries: their ids are inst_idx
+        id_field = ID_FIELD
     if by == "original":
         hits.sort(key=_steps)
     return EpisodeMatch(s.name, s.path, tuple(hits), by, id_field,
@@ -95,9 +102,11 @@ def find_episodes(
 
 def _search(ds: Dataset | None, splits: list[SplitFile], key: str, id_field: str) -> dict:
     """``{"id": [(split, entries)], "original": [...]}``: the entries of each split whose own
-    id, or whose original id, is ``key`` (a dataset's files read through ``ds``)."""
-    own = tuple(dict.fromkeys((id_field, "path_id")))
-    orig = tuple(dict.fromkeys((f"original_{id_field}", "original_path_id")))
+    id, or whose original id, is ``key`` (a dataset's files read through ``ds``; an NDH
+    entry's id is its ``inst_idx``)."""
+    own = tuple(dict.fromkeys((id_field, "path_id", ID_FIELD)))
+    orig = tuple(dict.fromkeys((f"original_{id_field}", "original_path_id",
+                                f"original_{ID_FIELD}")))
     # A cheap test on the bytes before parsing a file (safe for ids JSON writes verbatim).
     needle = key.encode() if re.fullmatch(r"[\w.:-]+", key) else None
     found: dict[str, list[tuple[SplitFile, list[dict]]]] = {"id": [], "original": []}
@@ -111,6 +120,16 @@ def _search(ds: Dataset | None, splits: list[SplitFile], key: str, id_field: str
             if hits:
                 found[by].append((s, hits))
     return found
+
+
+def _holds_ndh(splits: list[SplitFile]) -> bool:
+    """Whether the first entry of a lone split file is an NDH entry (its ids are then
+    ``inst_idx``), for the message of an id it does not hold."""
+    try:
+        entries = parse_entries(read_bytes(splits[0].path)[1], splits[0].path)
+    except InputError:
+        return False
+    return bool(entries) and is_ndh(entries[0])
 
 
 def _steps(entry: dict) -> tuple[int, ...]:
