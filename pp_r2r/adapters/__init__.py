@@ -11,6 +11,9 @@ nor the simulator.
   (:meth:`EpisodeGraphs.teacher`: the PP-R2R path by step index, else a shortest path to the
   goal on the episode's graph), and :class:`MoveCounter`, its step index where an environment
   does not count steps;
+* NDH items (CVDN's entries, PP-NDH or plain) are read the same way, on their path
+  (:func:`item_path`: a PP-NDH episode's cut field; ``EpisodeGraphs(..., path_field=...)``
+  chooses a plain entry's);
 * :class:`PerturbedSimulator`, a MatterSim v0.2 simulator that blocks each batch slot's deleted
   edges, and :mod:`pp_r2r.adapters.mattersim_v01`, the v0.1 API on a v0.2 build.
 
@@ -22,7 +25,8 @@ nor the simulator.
 (True, [])
 """
 
-from pp_r2r.adapters.edges import candidate_viewpoint, deleted_edges, filter_candidates, is_blocked
+from pp_r2r.adapters.edges import (candidate_viewpoint, deleted_edges, filter_candidates,
+                                   is_blocked, item_path)
 from pp_r2r.adapters.graphs import Distances, EpisodeGraphs, MoveCounter, Paths
 from pp_r2r.adapters.simulator import BlockedMoveError, PerturbedSimulator, SimulatorV01
 
@@ -38,4 +42,5 @@ __all__ = [
     "deleted_edges",
     "filter_candidates",
     "is_blocked",
+    "item_path",
 ]

@@ -4,7 +4,10 @@ An *item* is an R2R-family entry as the codebases load it (a PP-R2R entry, or on
 per-instruction copies EnvDrop, HAMT and DUET make of it: every field is kept). A PP-R2R item
 has a ``perturbation`` in either form (:func:`pp_r2r.core.entry.cuts_of`: one deleted edge,
 or ``K`` of them for a build with ``--deletions K``); its deleted edges are blocked in both
-directions for the whole episode. A plain R2R item (per-free) blocks nothing.
+directions for the whole episode. A plain R2R item (per-free) blocks nothing. An NDH item
+(CVDN's entry, :mod:`pp_r2r.core.ndh`) is read the same way: a PP-NDH episode's
+``perturbation`` holds the edges deleted from its cut field's path, a plain NDH entry blocks
+nothing; :func:`item_path` is the path its teacher follows.
 
 >>> item = {"perturbation": {"steps": [0, 2], "deleted_edges": [["a", "b"], ["c", "d"]],
 ...                          "nearest_alternatives": [1.0, 1.0], "detours": [],
@@ -22,8 +25,10 @@ from __future__ import annotations
 from typing import Mapping, Sequence, TypeVar
 
 from pp_r2r.core.entry import cuts_of
+from pp_r2r.core.ndh import DEFAULT_PATH_FIELD, is_ndh, resolve_field
 
-__all__ = ["deleted_edges", "is_blocked", "filter_candidates", "candidate_viewpoint"]
+__all__ = ["deleted_edges", "is_blocked", "filter_candidates", "candidate_viewpoint",
+           "item_path"]
 
 C = TypeVar("C")
 
@@ -38,6 +43,22 @@ def deleted_edges(item: Mapping) -> tuple[tuple[str, str], ...]:
     if p is None:
         return ()
     return cuts_of(p).deleted_edges
+
+
+def item_path(item: Mapping, path_field: str = DEFAULT_PATH_FIELD) -> list[str]:
+    """The path of ``item``: its ``path``, or an NDH item's (no ``path``) cut field for a
+    PP-NDH episode, else the field ``path_field`` chooses (CVDN's ``--path_type``:
+    :func:`pp_r2r.core.ndh.resolve_field`).
+
+    >>> ndh = {"inst_idx": 1000000000007000, "planner_path": ["a", "e", "b"],
+    ...        "original_planner_path": ["a", "b"], "player_path": ["a", "b", "c"]}
+    >>> item_path(ndh, "player_path"), item_path({"inst_idx": 7, "player_path": ["a", "c"]},
+    ...                                           "player_path")
+    (['a', 'e', 'b'], ['a', 'c'])
+    """
+    if is_ndh(item):
+        return item[resolve_field(item, path_field)]
+    return item["path"]
 
 
 def is_blocked(item: Mapping, a: str, b: str) -> bool:

@@ -17,6 +17,12 @@ drop in for ``shortest_distances[scan]`` and ``shortest_paths[scan]``:
 The graphs come from the codebase's own ``load_nav_graphs`` dict (``{scan: networkx.Graph}``
 with ``position`` and ``weight``), or from a connectivity folder.
 
+An NDH item (CVDN's entry, no ``path``) is an episode of its path
+(:func:`~pp_r2r.adapters.edges.item_path`: a PP-NDH episode's cut field, else the field
+``path_field`` chooses), its graph the scan's less the episode's deleted edges (a plain NDH
+entry: the whole graph); the teacher follows that path by step index, and off it goes to the
+path's last viewpoint, as CVDN's teacher goes to the end of the chosen path.
+
 >>> import networkx as nx
 >>> G = nx.Graph()
 >>> G.add_weighted_edges_from([("a", "b", 1.0), ("b", "c", 1.0), ("a", "e", 1.0),
@@ -32,6 +38,14 @@ with ``position`` and ``weight``), or from a connectivity folder.
 2.0
 >>> graphs.teacher(item, "a", t=0), graphs.teacher(item, "b", t=3), graphs.teacher(item, "c", t=4)
 ('e', 'c', 'c')
+
+The same episode as CVDN's NDH entry cut on ``planner_path`` (PP-NDH):
+
+>>> ndh = {"scan": "house", "inst_idx": 1000000000007000, "end_panos": ["c"],
+...        "planner_path": ["a", "e", "f", "b", "c"], "original_planner_path": ["a", "b", "c"],
+...        "original_inst_idx": 7, "perturbation": item["perturbation"]}
+>>> graphs.distances(ndh)["a"]["b"], graphs.teacher(ndh, "a", t=0), graphs.teacher(ndh, "e")
+(3.0, 'e', 'f')
 """
 
 from __future__ import annotations
@@ -44,7 +58,8 @@ from typing import Iterator, Mapping
 
 import networkx as nx
 
-from pp_r2r.adapters.edges import deleted_edges
+from pp_r2r.adapters.edges import deleted_edges, item_path
+from pp_r2r.core.ndh import DEFAULT_PATH_FIELD, PATH_FIELDS
 from pp_r2r.core.navigation import NavEpisode, ScanTables
 from pp_r2r.io.connectivity import ConnectivityStore
 
@@ -127,6 +142,9 @@ class EpisodeGraphs:
     graphs : mapping of scan -> networkx.Graph, or path
         The codebase's own graphs (``load_nav_graphs(...)``: edges with ``weight``), or a
         connectivity folder (read one scan at a time, when first used).
+    path_field : {"planner_path", "player_path", "trusted_path"}
+        The path of an NDH item that is no PP-NDH episode (CVDN's ``--path_type``; a PP-NDH
+        episode's is its cut field).
 
     Notes
     -----
@@ -135,7 +153,11 @@ class EpisodeGraphs:
     :data:`VIEW_CACHE_SIZE` edge sets are kept; a view already handed out stays valid.
     """
 
-    def __init__(self, graphs: Mapping[str, nx.Graph] | str | os.PathLike):
+    def __init__(self, graphs: Mapping[str, nx.Graph] | str | os.PathLike,
+                 path_field: str = DEFAULT_PATH_FIELD):
+        if path_field not in PATH_FIELDS:
+            raise ValueError(f"path_field must be one of {PATH_FIELDS}, not {path_field!r}")
+        self.path_field = path_field
         if isinstance(graphs, (str, os.PathLike)):
             graphs = _Store(ConnectivityStore(graphs))
         self._graphs = graphs
@@ -150,8 +172,10 @@ class EpisodeGraphs:
         return t
 
     def episode(self, item: Mapping) -> NavEpisode:
-        """The item's :class:`~pp_r2r.core.navigation.NavEpisode` (both entry forms)."""
-        entry = {"scan": item["scan"], "path": item["path"], "heading": item.get("heading", 0)}
+        """The item's :class:`~pp_r2r.core.navigation.NavEpisode` (both entry forms; an NDH
+        item on its path, :func:`~pp_r2r.adapters.edges.item_path`)."""
+        entry = {"scan": item["scan"], "path": item_path(item, self.path_field),
+                 "heading": item.get("heading", 0)}
         edges = deleted_edges(item)
         if edges:
             entry["perturbation"] = {"deleted_edges": [list(e) for e in edges]}
@@ -186,9 +210,10 @@ class EpisodeGraphs:
         it round the loop again. Otherwise (off the path, or ``t`` not known) the first hop of
         a shortest path to the goal on the episode's graph: the goal's own viewpoint there,
         ``None`` where the goal cannot be reached (never, from a viewpoint the agent walked to
-        on the episode's graph).
+        on the episode's graph). An NDH item's path is
+        :func:`~pp_r2r.adapters.edges.item_path`'s.
         """
-        path = item["path"]
+        path = item_path(item, self.path_field)
         if t is not None and 0 <= t < len(path) and path[t] == viewpoint:
             return path[t + 1] if t + 1 < len(path) else viewpoint
         return self.episode(item).teacher(viewpoint)
