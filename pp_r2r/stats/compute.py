@@ -209,9 +209,12 @@ def _scans(per_split: list[tuple[str, list[InputPath]]], radius_per_scan: dict) 
 
 def _config(config: dict) -> tuple[dict, dict]:
     """The statistics' ``config`` and ``definitions``: the paper's setting says only its
-    radius; another ground truth, or ``K >= 2``, says so."""
+    radius; another ground truth, or ``K >= 2``, says so, and an NDH build its ``format`` and
+    ``path_field``."""
     deletions, consecutive, policy = deletion_setting(config)
     out: dict = {"radius": config["radius"]}
+    if config.get("format") == "ndh":
+        out.update(format="ndh", path_field=config.get("path_field"))
     definitions = {"table3": TABLE3_DEFINITION}
     if deletions > 1:
         out.update(deletions=deletions, consecutive=consecutive, gt_policy=policy)

@@ -109,6 +109,15 @@ def _setting(stats: dict) -> str:
     return f" (K = {k}{kind} deletions per episode, ground truth {policy})"
 
 
+def _names(stats: dict) -> tuple[str, str]:
+    """``(the input's name, the perturbed one's)`` in Table 1's words: NDH for an NDH build.
+
+    >>> _names({"config": {"radius": "none"}}), _names({"config": {"format": "ndh"}})
+    (('R2R', 'PP-R2R'), ('NDH', 'PP-NDH'))
+    """
+    return ("NDH", "PP-NDH") if stats["config"].get("format") == "ndh" else ("R2R", "PP-R2R")
+
+
 def _k(stats: dict) -> int:
     return deletion_setting(stats["config"])[0]
 
@@ -126,12 +135,15 @@ def _table1(stats: dict) -> list[DisplayTable]:
     else:
         paths = f"with a qualifying set of K = {k} deletable steps"
         each = f", each with its {k} deleted edges (the paper's PP-R2R deletes one)"
-    note = (f"{_SUMMARY_NOTE} Steps count viewpoints. R2R: every input path; PP-R2R paths: "
-            f"those {paths}; PP-R2R steps and distance: over every perturbed episode{each}.")
+    r2r, pp = _names(stats)
+    field = stats["config"].get("path_field")
+    what = f"every input entry's {field} (the path cut)" if r2r == "NDH" else "every input path"
+    note = (f"{_SUMMARY_NOTE} Steps count viewpoints. {r2r}: {what}; {pp} paths: "
+            f"those {paths}; {pp} steps and distance: over every perturbed episode{each}.")
     return [DisplayTable(
-        "1", "Table 1. R2R and PP-R2R: trajectories, steps and distance" + _setting(stats),
-        ("split", "R2R paths", "R2R steps", "R2R distance (m)", "PP-R2R paths",
-         "PP-R2R episodes", "PP-R2R steps", "PP-R2R distance (m)"),
+        "1", f"Table 1. {r2r} and {pp}: trajectories, steps and distance" + _setting(stats),
+        ("split", f"{r2r} paths", f"{r2r} steps", f"{r2r} distance (m)", f"{pp} paths",
+         f"{pp} episodes", f"{pp} steps", f"{pp} distance (m)"),
         "lrrrrrrr", tuple(rows), (note,),
     )]
 

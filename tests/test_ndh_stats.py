@@ -1,0 +1,53 @@
+"""``pp-r2r stats`` on a PP-NDH dataset (the house of ``conftest.py``): Table 1 says NDH and
+PP-NDH, the statistics' ``config`` says which path was cut; an R2R dataset keeps its words."""
+
+from __future__ import annotations
+
+import jsonschema
+import orjson
+import pytest
+
+from pp_r2r.io.schemas import load_schema
+from test_ndh_render import ndh  # noqa: F401 (the fixture: connectivity, NDH file, PP-NDH dataset)
+from test_render import run
+
+HEADER = ("| split    | NDH paths |       NDH steps |      NDH distance (m) | PP-NDH paths "
+          "| PP-NDH episodes |    PP-NDH steps |   PP-NDH distance (m) |")
+
+
+@pytest.mark.parametrize("source", ["dataset", "files"])
+def test_table1_says_ndh_and_pp_ndh(ndh, source):  # noqa: F811
+    conn, val, dataset = ndh
+    args = [dataset] if source == "dataset" else ["--connectivity", conn, val, "--radius", "none"]
+    r = run("stats", *args, "--table", "1")
+    assert r.exit_code == 0, r.output
+    lines = r.stdout.splitlines()
+    assert lines[0] == "### Table 1. NDH and PP-NDH: trajectories, steps and distance"
+    assert lines[2] == HEADER
+    # entry 108: planner_path a b c d (4 viewpoints, 3 m), two episodes of 6 viewpoints, 5 m
+    assert lines[4] == ("| val_seen |         1 | 4.0 (4 / 4 / 4) | 3.0 (3.0 / 3.0 / 3.0) "
+                        "|            1 |               2 | 6.0 (6 / 6 / 6) "
+                        "| 5.0 (5.0 / 5.0 / 5.0) |")
+    assert "NDH: every input entry's planner_path (the path cut); PP-NDH paths:" in lines[6]
+    assert "R2R" not in r.stdout
+
+
+def test_json_config_names_the_format_and_the_path_field(ndh):  # noqa: F811
+    conn, _, dataset = ndh
+    r = run("stats", dataset, "--format", "json")
+    assert r.exit_code == 0, r.output
+    data = orjson.loads(r.stdout)
+    assert data["config"] == {"format": "ndh", "path_field": "planner_path", "radius": "none"}
+    jsonschema.validate(data, load_schema("stats"))
+    latex = run("stats", dataset, "--table", "1", "--format", "latex").stdout
+    assert "PP-NDH episodes" in latex and "R2R" not in latex
+
+
+def test_an_r2r_dataset_keeps_r2r_words(house_inputs, tmp_path):
+    conn, files = house_inputs
+    r = run("build", "--connectivity", conn, *files, "--radius", "none", "--out", tmp_path / "o",
+            "-q")
+    out = run("stats", r.stdout.strip(), "--table", "1", "--format", "json").stdout
+    assert "format" not in orjson.loads(out)["config"]
+    text = run("stats", r.stdout.strip(), "--table", "1").stdout
+    assert text.startswith("### Table 1. R2R and PP-R2R: trajectories") and "NDH" not in text
