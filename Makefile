@@ -42,9 +42,10 @@ MATTERSIM_SRC ?= ../shared/peers/Matterport3DSimulator
 mattersim: install
 	VENV=$(VENV) tools/mattersim.sh "$(MATTERSIM_SRC)"
 
-# Speed and memory of the build against the straightforward baseline and the I/O floor, and
-# the synthetic 10k/100k/1M scale series (see benchmarks/run.py); prints a table and records it
-# in BENCHMARKS.md. Takes about 10 minutes. BENCH_ARGS="--scale 10000,100000" for a quick run.
+# Speed and memory of the build against the networkx baselines and the true floor, the
+# synthetic 10k/100k/1M series of distinct paths, and a profile (see benchmarks/run.py); prints
+# the tables and records them in BENCHMARKS.md. About 10 minutes on an idle two-core machine.
+# BENCH_ARGS="--scale 10000,100000 --rounds 3" for a quick run.
 bench: install
 	$(BIN)/python benchmarks/run.py --data "$(DATA)" --write $(BENCH_ARGS)
 

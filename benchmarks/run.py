@@ -1,18 +1,21 @@
-"""`make bench`: whole-process wall time and peak memory of builds, medians of several runs.
+"""`make bench`: the build against its yardsticks, whole processes, medians, ratios in one run.
 
-Cases (each a fresh process, run REPEAT times; wall time and the peak resident memory of the
-whole process tree, workers included, sampled every 10 ms from /proc):
+Cases (each a fresh process, so the interpreter's start-up counts in every row; wall time, the
+CPU time of the whole process tree and its peak resident memory, sampled every 10 ms):
 
-* the whole real build, four R2R splits, ``--radius none`` and the default ``mean``;
-* the same builds by ``benchmarks/baseline.py`` (networkx, copy + has_path + one Dijkstra per
-  candidate), on the same inputs;
-* the floor (``benchmarks/floor.py``): read every input, write the same output bytes;
-* a synthetic scale series of R2R-like paths (``benchmarks/synth.py``) built to JSON Lines
-  with ``--workers 2``.
+* the real build of the four R2R splits, ``--radius none`` and ``mean``, with the default
+  ``--workers auto`` and with ``--workers 1``;
+* the true floor (``floor.py``): read and parse every input, write the build's bytes;
+* the straightforward networkx baseline (``baseline.py``) and the copy-per-cut one;
+* a scale series of distinct synthetic paths (``synth.py``), 10k, 100k and 1M, built to JSON
+  Lines with ``--workers 2``;
+* where the time of the real build goes: cProfile of one in-process build, by area.
 
-The table goes to stdout and, with ``--write``, to BENCHMARKS.md.
+The real-data cases run in alternating rounds (build, floor, baseline, ...), so that a busy
+machine slows them alike; each figure is the median over the rounds. The table goes to stdout
+and, with ``--write``, between the markers of BENCHMARKS.md.
 
-    python benchmarks/run.py [--data ../shared/data] [--repeat 5] [--scale 10000,100000,1000000]
+    python benchmarks/run.py [--data ../shared/data] [--rounds 5] [--scale 10000,100000,1000000]
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import resource
 import shutil
 import statistics
 import subprocess
@@ -31,6 +35,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 SPLITS = ("train", "val_seen", "val_unseen", "test")
+PY = sys.executable
 
 
 def tree_rss(pid: int) -> int:
@@ -52,9 +57,10 @@ def tree_rss(pid: int) -> int:
     return total
 
 
-def measure(cmd: list[str]) -> tuple[float, int]:
-    """``(wall seconds, peak tree RSS bytes)`` of one run of ``cmd``."""
+def measure(cmd: list[str]) -> tuple[float, float, int]:
+    """``(wall seconds, CPU seconds of the process tree, peak tree RSS bytes)`` of one run."""
     peak = 0
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     done = threading.Event()
@@ -71,20 +77,35 @@ def measure(cmd: list[str]) -> tuple[float, int]:
     wall = time.perf_counter() - t0
     done.set()
     sampler.join()
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode:
         raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{err.decode()}")
-    return wall, peak
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, peak
 
 
-def median_of(cmd, repeat, before=None):
-    walls, peaks = [], []
-    for _ in range(repeat):
-        if before:
-            before()
-        w, p = measure(cmd)
-        walls.append(w)
-        peaks.append(p)
-    return statistics.median(walls), max(peaks)
+class Case:
+    """One command, run once per round; medians over the rounds, peak memory over all."""
+
+    def __init__(self, label: str, cmd: list[str], rounds: int):
+        self.label, self.cmd, self.rounds = label, cmd, rounds
+        self.runs: list[tuple[float, float, int]] = []
+
+    def run(self) -> None:
+        if len(self.runs) < self.rounds:
+            self.runs.append(measure(self.cmd))
+
+    @property
+    def wall(self) -> float:
+        return statistics.median(r[0] for r in self.runs)
+
+    @property
+    def cpu(self) -> float:
+        return statistics.median(r[1] for r in self.runs)
+
+    @property
+    def peak(self) -> int:
+        return max(r[2] for r in self.runs)
 
 
 def machine() -> str:
@@ -95,86 +116,162 @@ def machine() -> str:
     except (OSError, StopIteration):
         pass
     mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+    load = " ".join(f"{x:.1f}" for x in os.getloadavg())
     return (f"{cpu}, {os.cpu_count()} cores, {mem:.0f} GiB RAM, Python "
-            f"{platform.python_version()}, {platform.system()} {platform.release()}")
+            f"{platform.python_version()}, {platform.system()} {platform.release()}; load "
+            f"average at the start {load}")
+
+
+def build_cmd(conn: str, inputs: list[str], out: Path, *options: str) -> list[str]:
+    return [PY, "-m", "pp_r2r", "build", "--connectivity", conn, *inputs, "--out", str(out),
+            "--force", "-q", *options]
+
+
+def real_cases(data: Path, work: Path, args) -> dict[tuple[str, str], Case]:
+    """The real-data cases, run in alternating rounds."""
+    conn = str(data / "connectivity")
+    inputs = [str(data / "R2R" / f"R2R_{s}.json") for s in SPLITS]
+    cases: dict[tuple[str, str], Case] = {}
+    for radius in ("none", "mean"):
+        out = work / f"build-{radius}"
+        subprocess.run(build_cmd(conn, inputs, out, "--radius", radius), check=True,
+                       stdout=subprocess.DEVNULL)  # warm-up, and the floor's reference
+        cases["build", radius] = Case(f"build, 4 R2R splits, --radius {radius}",
+                                      build_cmd(conn, inputs, out, "--radius", radius),
+                                      args.rounds)
+        cases["build1", radius] = Case(f"build, --workers 1, --radius {radius}",
+                                       build_cmd(conn, inputs, work / "b1", "--radius", radius,
+                                                 "--workers", "1"), args.rounds)
+        cases["floor", radius] = Case(
+            f"true floor, --radius {radius}",
+            [PY, str(HERE / "floor.py"), "--reference", str(out / "pp_r2r" / "1.0.0"),
+             "--connectivity", conn, "--out", str(work / f"floor-{radius}"), *inputs],
+            args.rounds)
+        cases["networkx", radius] = Case(
+            f"networkx baseline, --radius {radius}",
+            [PY, str(HERE / "baseline.py"), "--connectivity", conn, "--radius", radius,
+             "--out", str(work / f"nx-{radius}"), *inputs], args.baseline_rounds)
+        cases["copy", radius] = Case(
+            f"copy-per-cut baseline, --radius {radius}",
+            [PY, str(HERE / "baseline.py"), "--method", "copy", "--connectivity", conn,
+             "--radius", radius, "--out", str(work / f"copy-{radius}"), *inputs],
+            args.copy_rounds)
+    for _ in range(args.rounds):
+        for case in cases.values():
+            case.run()
+    return cases
+
+
+def scale_cases(data: Path, work: Path, sizes: list[int], rounds: int) -> list[tuple[int, Case]]:
+    """The synthetic series: the first ``n`` entries of one set of distinct paths."""
+    if not sizes:
+        return []
+    full = work / "synth.jsonl"
+    subprocess.run([PY, str(HERE / "synth.py"), "--connectivity", str(data / "connectivity"),
+                    "--train", str(data / "R2R" / "R2R_train.json"), "-n", str(max(sizes)),
+                    "--out", str(full)], check=True)
+    out = []
+    for n in sizes:
+        part = work / f"synth_{n}.jsonl"
+        with open(full, "rb") as src, open(part, "wb") as dst:
+            for _, line in zip(range(n), src):
+                dst.write(line)
+        case = Case(f"{n:,} distinct synthetic paths to JSON Lines, --workers 2",
+                    build_cmd(str(data / "connectivity"), [str(part)], work / f"scale-{n}",
+                              "--radius", "mean", "--workers", "2"), rounds)
+        for _ in range(rounds):
+            case.run()
+        shutil.rmtree(work / f"scale-{n}", ignore_errors=True)
+        part.unlink()
+        out.append((n, case))
+    full.unlink()
+    return out
+
+
+def tables(cases, scale, args) -> str:
+    rows = ["| case | wall (s) | CPU (s) | peak memory (MiB) | ratio |",
+            "| --- | ---: | ---: | ---: | --- |"]
+
+    def row(case: Case, ratio: str = "") -> None:
+        rows.append(f"| {case.label} | {case.wall:.2f} | {case.cpu:.2f} | "
+                    f"{case.peak / 2**20:.0f} | {ratio} |")
+
+    targets = ["| target (issue 18) | measured | met |", "| --- | --- | --- |"]
+    for radius in ("none", "mean"):
+        b, f = cases["build", radius], cases["floor", radius]
+        nx, cp = cases["networkx", radius], cases["copy", radius]
+        row(b)
+        row(cases["build1", radius], f"{cases['build1', radius].wall / b.wall:.2f}x the default")
+        row(f, f"build / floor = {b.wall / f.wall:.2f}")
+        row(nx, f"networkx / build = {nx.wall / b.wall:.1f}x")
+        row(cp, f"copy / build = {cp.wall / b.wall:.1f}x")
+        targets.append(f"| `{radius}`: build >= 10x faster than the networkx baseline | "
+                       f"{nx.wall / b.wall:.1f}x | {'yes' if nx.wall / b.wall >= 10 else 'no'} |")
+        targets.append(f"| `{radius}`: build within 2x of the true floor | "
+                       f"{b.wall / f.wall:.2f}x | {'yes' if b.wall / f.wall <= 2 else 'no'} |")
+    per_path = {}
+    for n, case in scale:
+        per_path[n] = case.wall / n
+        row(case, f"{1e6 * case.wall / n:.1f} us/path")
+    if 10**6 in per_path:
+        big = dict(scale)[10**6]
+        targets.append(f"| 1M distinct paths under 60 s (`--workers 2`) | {big.wall:.1f} s | "
+                       f"{'yes' if big.wall < 60 else 'no'} |")
+        targets.append(f"| 1M: under 4 GiB for the whole process tree | "
+                       f"{big.peak / 2**30:.2f} GiB | {'yes' if big.peak < 4 * 2**30 else 'no'} |")
+    if 10**5 in per_path and 10**6 in per_path:
+        r = per_path[10**6] / per_path[10**5]
+        targets.append(f"| cost per path 100k -> 1M flat within 1.5x | {r:.2f}x | "
+                       f"{'yes' if 1 / 1.5 <= r <= 1.5 else 'no'} |")
+    head = [
+        f"Machine: {machine()}.",
+        "",
+        f"Each figure is the median over {args.rounds} alternating rounds ({args.baseline_rounds} "
+        f"for the networkx baseline, {args.copy_rounds} for the copy-per-cut one, "
+        f"{args.scale_rounds} for each synthetic size), every run a fresh process; CPU is user "
+        "plus system time of the whole process tree, peak memory its largest resident set "
+        "(workers included) over the runs.",
+        "",
+    ]
+    return "\n".join(head + rows + [""] + targets)
+
+
+def write_section(text: str, name: str, body: str) -> str:
+    start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
+    if start in text and end in text:
+        return text[: text.index(start) + len(start)] + "\n" + body + "\n" + text[text.index(end):]
+    return text + f"\n{start}\n{body}\n{end}\n"
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(HERE.parent.parent / "shared" / "data"))
-    ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--baseline-repeat", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--baseline-rounds", type=int, default=3)
+    ap.add_argument("--copy-rounds", type=int, default=1)
     ap.add_argument("--scale", default="10000,100000,1000000")
-    ap.add_argument("--scale-repeat", type=int, default=3)
+    ap.add_argument("--scale-rounds", type=int, default=3)
     ap.add_argument("--write", action="store_true", help="also write BENCHMARKS.md")
     args = ap.parse_args(argv)
     data = Path(args.data)
     if not (data / "connectivity").is_dir():
         raise SystemExit(f"no data at {data}: pass --data")
-    py = sys.executable
-    conn = str(data / "connectivity")
-    inputs = [str(data / "R2R" / f"R2R_{s}.json") for s in SPLITS]
     work = Path(tempfile.mkdtemp(prefix="pp_r2r_bench."))
-    rows = []
-    results = {}
     try:
-        for radius in ("none", "mean"):
-            out = work / f"build-{radius}"
-            build = [py, "-m", "pp_r2r", "build", "--connectivity", conn, *inputs, "--radius",
-                     radius, "--out", str(out), "--force", "-q"]
-            w, m = median_of(build, args.repeat)
-            results["build", radius] = w
-            rows.append((f"build, 4 R2R splits, --radius {radius}", w, m, ""))
-            ref = out / "pp_r2r" / "1.0.0"
-            floor = [py, str(HERE / "floor.py"), "--reference", str(ref), "--connectivity", conn,
-                     "--out", str(work / f"floor-{radius}"), *inputs]
-            fw, fm = median_of(floor, args.repeat)
-            rows.append((f"floor (read inputs, write the same bytes), --radius {radius}", fw, fm,
-                         f"build / floor = {w / fw:.2f}"))
-            slow = [py, str(HERE / "baseline.py"), "--connectivity", conn, "--radius", radius,
-                    "--out", str(work / f"baseline-{radius}"), *inputs]
-            bw, bm = median_of(slow, args.baseline_repeat)
-            rows.append((f"straightforward baseline, --radius {radius}", bw, bm,
-                         f"baseline / build = {bw / w:.1f}x"))
-        train = str(data / "R2R" / "R2R_train.json")
-        per_path = {}
-        for n in [int(x) for x in args.scale.split(",") if x]:
-            synth = work / f"synth_{n}.jsonl"
-            subprocess.run([py, str(HERE / "synth.py"), "--connectivity", conn, "--train", train,
-                            "-n", str(n), "--out", str(synth)], check=True)
-            out = work / f"scale-{n}"
-            cmd = [py, "-m", "pp_r2r", "build", "--connectivity", conn, str(synth), "--radius",
-                   "none", "--workers", "2", "--out", str(out), "--force", "-q"]
-            w, m = median_of(cmd, args.scale_repeat)
-            per_path[n] = w / n
-            first = per_path[min(per_path)]
-            rows.append((f"synthetic {n:,} paths to JSON Lines, --workers 2", w, m,
-                         f"{1e6 * w / n:.1f} us/path ({w / n / first:.2f}x of the smallest)"))
-            shutil.rmtree(out, ignore_errors=True)
-            synth.unlink()
+        cases = real_cases(data, work, args)
+        scale = scale_cases(data, work, [int(x) for x in args.scale.split(",") if x],
+                            args.scale_rounds)
+        profile = subprocess.run([PY, str(HERE / "profile_build.py"), "--data", str(data)],
+                                 check=True, capture_output=True, text=True).stdout.strip()
     finally:
         shutil.rmtree(work, ignore_errors=True)
-
-    lines = [
-        f"Machine: {machine()}.",
-        f"Wall time is the median of {args.repeat} runs ({args.baseline_repeat} for the baseline, "
-        f"{args.scale_repeat} for the synthetic series), each a fresh process; peak memory is "
-        "the largest resident set of the whole process tree (workers included) over those runs.",
-        "",
-        "| case | wall (s) | peak memory (MiB) | ratio |",
-        "| --- | ---: | ---: | --- |",
-    ]
-    lines += [f"| {c} | {w:.2f} | {m / 2**20:.0f} | {r} |" for c, w, m, r in rows]
-    table = "\n".join(lines)
-    print(table)
+    table = tables(cases, scale, args)
+    print(table + "\n\n" + profile)
     if args.write:
-        text = (HERE.parent / "BENCHMARKS.md").read_text() if (HERE.parent / "BENCHMARKS.md").exists() else ""
-        start, end = "<!-- bench:start -->", "<!-- bench:end -->"
-        if start in text and end in text:
-            text = text[: text.index(start) + len(start)] + "\n" + table + "\n" + text[text.index(end):]
-        else:
-            text = f"# Benchmarks\n\n{start}\n{table}\n{end}\n"
-        (HERE.parent / "BENCHMARKS.md").write_text(text)
+        md = HERE.parent / "BENCHMARKS.md"
+        text = md.read_text() if md.exists() else "# Benchmarks\n"
+        text = write_section(write_section(text, "bench", table), "profile", profile)
+        md.write_text(text)
 
 
 if __name__ == "__main__":

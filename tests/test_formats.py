@@ -256,21 +256,20 @@ def test_first_wrong_entry_in_input_order_is_the_error(three_scans, tmp_path, mo
     entries[3]["path"] = ["a", "c"]  # house (the first worker's): not neighbours
     entries[1]["path"] = ["a", "zz"]  # hut (the second worker's): no such viewpoint
     entries[6]["scan"] = 7  # a malformed entry in the second chunk
-    f = write(tmp_path / "R2R_train.json", entries)
-    with pytest.raises(AnnotationError) as info:
-        build(three_scans, [f], tmp_path / "out", workers=workers)
-    assert str(info.value) == (f"{f}: entry 1 (path_id 2): field 'path[1]': zz is not a "
-                               "viewpoint of scan hut")
-    entries[1]["path"] = ["a", "b"]
-    write(f, entries)
-    with pytest.raises(AnnotationError) as info:
-        build(three_scans, [f], tmp_path / "out", workers=workers)
-    assert str(info.value) == (f"{f}: entry 3 (path_id 4): field 'path[1]': c is not a "
-                               "navigable neighbour of a in scan house")
-    entries[3]["path"] = ["a", "b"]
-    write(f, entries)
-    with pytest.raises(AnnotationError, match="entry 6 .path_id 7.: field 'scan'"):
-        build(three_scans, [f], tmp_path / "out", workers=workers)
+    f = tmp_path / "R2R_train.json"
+    expected = [
+        (1, "entry 1 (path_id 2): field 'path[1]': zz is not a viewpoint of scan hut"),
+        (3, "entry 3 (path_id 4): field 'path[1]': c is not a navigable neighbour of a in "
+            "scan house"),
+        (None, "entry 6 (path_id 7): field 'scan' is missing or not a string"),
+    ]
+    for then_fix, message in expected:
+        write(f, entries)
+        with pytest.raises(AnnotationError) as info:
+            build(three_scans, [f], tmp_path / "out", workers=workers)
+        assert str(info.value) == f"{f}: {message}"
+        if then_fix is not None:
+            entries[then_fix]["path"] = ["a", "b"]
     # JSON Lines: lines that do not parse, in the parts of two workers, before a bad walk
     lines = [orjson.dumps(e) for e in entries]
     lines[0] = orjson.dumps(dict(entries[0], path=["a", "c"]))
