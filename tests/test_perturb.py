@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pp_r2r.core import search
 from pp_r2r.core.functional import deletable_steps, is_deletable, perturbations, perturbed_gt_path
 from pp_r2r.core.perturb import (
     GOAL_UNREACHABLE,
@@ -230,6 +231,21 @@ def test_properties(case):
         assert result.length == pytest.approx(path_length(G, new))
         assert new[: t + 1] == tuple(path[: t + 1])
         assert new[len(new) - (len(path) - result.rejoin_index) :] == tuple(path[result.rejoin_index :])
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(1, 12).flatmap(lambda n: st.tuples(
+    st.just(n), st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)), max_size=3 * n))))
+def test_bridges_match_networkx(case):
+    """The bridges by which a build skips the search of a rejected step: networkx's, on graphs
+    that may be disconnected, with self-loops ignored."""
+    n, pairs = case
+    G = nx.Graph()
+    G.add_nodes_from(range(n))
+    G.add_edges_from((a, b) for a, b in pairs if a != b)
+    adj = [[(m, 1.0) for m in G.adj[x]] for x in range(n)]
+    expected = {(a, b) for a, b in nx.bridges(G)}
+    assert search.bridges(adj) == expected | {(b, a) for a, b in expected}
 
 
 @settings(max_examples=100, deadline=None)

@@ -53,7 +53,7 @@ from typing import TYPE_CHECKING, NamedTuple, Sequence
 
 from pp_r2r.core import graph
 from pp_r2r.core.radius import RADIUS_MODES, parse_radius, scan_radius
-from pp_r2r.core.search import LENGTH_TOL, Search
+from pp_r2r.core.search import LENGTH_TOL, Search, bridges, reachable
 from pp_r2r.core.sets import MultiPerturbation, SetWalker, deletion_sets
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -267,6 +267,8 @@ class Perturber:
         self._adj = adj
         self._weights = {(nodes[i], nodes[j]): w for i, row in enumerate(adj) for j, w in row}
         self._searches: dict[tuple[int, int], Search] = {}
+        self._bridges: set[tuple[int, int]] | None = None  # see _reaches
+        self._sides: dict[tuple[int, int], bytearray] = {}
         self._alternatives: dict[tuple[int, int], float | None] = {}
         # (i, j, *candidates) -> outcome of the step. The outcome depends only on the edge and
         # the candidate list (the policy only chooses that list), so the key is complete.
@@ -448,19 +450,33 @@ class Perturber:
     def _step(self, i: int, j: int, targets: list[int], u, v) -> _Step:
         """Everything about a step that depends only on the edge ``(i, j) = (u, v)`` and on the
         rejoin candidates ``targets``, so paths that share both share the answer."""
-        search = self._searches.get((i, j))
-        if search is None:
-            search = self._searches[i, j] = Search(self._adj, i, j)
-        d_min = search.nearest(targets)
-        if d_min is None:
+        if not self._reaches(i, j, targets):
             return _REJECTED[GOAL_UNREACHABLE]
         alt = self._alternative(i, j) if self._has_positions else None
         if self.radius is not None and (alt is None or not alt < self.radius):
-            return _REJECTED[OUTSIDE_RADIUS]
+            return _REJECTED[OUTSIDE_RADIUS]  # known without a search
+        search = self._searches.get((i, j))
+        if search is None:
+            search = self._searches[i, j] = Search(self._adj, i, j)
+        d_min = search.nearest(targets)  # not None: a target is reachable
         offset, chain, chain_w = search.pick(targets, d_min)
         nodes = self._nodes
         return _Step(None, offset, tuple([nodes[x] for x in chain]), chain_w,
                      search.dist[chain[-1]], alt)
+
+    def _reaches(self, i: int, j: int, targets: list[int]) -> bool:
+        """Whether some node of ``targets`` (nodes of a walk through ``i``) is reachable from
+        ``i`` without the edge ``(i, j)``: always, unless the edge is a bridge; for a bridge,
+        whether one lies on ``i``'s side of it (found once per bridge). So a step that is
+        rejected needs no search."""
+        if self._bridges is None:
+            self._bridges = bridges(self._adj)
+        if (i, j) not in self._bridges:
+            return True
+        side = self._sides.get((i, j))
+        if side is None:
+            side = self._sides[i, j] = reachable(self._adj, i, {i: {j}, j: {i}})
+        return any(side[t] for t in targets)
 
     def _not_a_walk(self, path: Sequence) -> Exception:
         """The networkx error for a ``path`` that leaves the graph: an unknown node

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from heapq import heappop, heappush
 
-__all__ = ["LENGTH_TOL", "Search", "reachable"]
+__all__ = ["LENGTH_TOL", "Search", "bridges", "reachable"]
 
 LENGTH_TOL = 1e-9
 """Two path lengths (metres) closer than this are equal."""
@@ -132,3 +132,45 @@ def reachable(adj: list, source: int, blocked: dict[int, set[int]]) -> bytearray
                 reach[y] = 1
                 stack.append(y)
     return reach
+
+
+def bridges(adj: list) -> set[tuple[int, int]]:
+    """The bridges of the graph, as ``(x, y)`` and ``(y, x)``: the edges without which their two
+    ends are no longer connected (Tarjan's low-link test, one depth-first search).
+
+    A step along any other edge leaves every node of its component reachable, so the build
+    needs no search to know that the goal is still reachable.
+
+    >>> sorted(bridges([[(1, 1.0), (2, 1.0)], [(0, 1.0), (2, 1.0)], [(0, 1.0), (1, 1.0), (3, 1.0)],
+    ...                 [(2, 1.0)]]))  # a triangle with a tail
+    [(2, 3), (3, 2)]
+    """
+    n = len(adj)
+    order, low = [0] * n, [0] * n  # order 0: not visited yet
+    found: set[tuple[int, int]] = set()
+    count = 0
+    for root in range(n):
+        if order[root]:
+            continue
+        count += 1
+        order[root] = low[root] = count
+        stack = [(root, -1, iter(adj[root]))]
+        while stack:
+            x, parent, rest = stack[-1]
+            for y, _ in rest:
+                if y == parent or y == x:
+                    continue
+                if order[y]:
+                    low[x] = min(low[x], order[y])
+                else:
+                    count += 1
+                    order[y] = low[y] = count
+                    stack.append((y, x, iter(adj[y])))
+                    break
+            else:
+                stack.pop()
+                if parent >= 0:
+                    low[parent] = min(low[parent], low[x])
+                    if low[x] > order[parent]:
+                        found.update(((parent, x), (x, parent)))
+    return found
