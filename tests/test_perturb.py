@@ -237,15 +237,20 @@ def test_properties(case):
 @given(st.integers(1, 12).flatmap(lambda n: st.tuples(
     st.just(n), st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)), max_size=3 * n))))
 def test_bridges_match_networkx(case):
-    """The bridges by which a build skips the search of a rejected step: networkx's, on graphs
-    that may be disconnected, with self-loops ignored."""
+    """The bridges by which a build skips the search of a rejected step, and their sides:
+    networkx's, on graphs that may be disconnected, with self-loops ignored."""
     n, pairs = case
     G = nx.Graph()
     G.add_nodes_from(range(n))
     G.add_edges_from((a, b) for a, b in pairs if a != b)
     adj = [[(m, 1.0) for m in G.adj[x]] for x in range(n)]
+    cuts, order = search.bridges(adj)
     expected = {(a, b) for a, b in nx.bridges(G)}
-    assert search.bridges(adj) == expected | {(b, a) for a, b in expected}
+    assert set(cuts) == expected | {(b, a) for a, b in expected}
+    for (a, b), (lo, hi, inside) in cuts.items():
+        H = nx.restricted_view(G, [], [(a, b), (b, a)])
+        side = {x for x in nx.node_connected_component(G, a) if (lo <= order[x] < hi) == inside}
+        assert side == nx.node_connected_component(H, a)
 
 
 @settings(max_examples=100, deadline=None)

@@ -53,7 +53,7 @@ from typing import TYPE_CHECKING, NamedTuple, Sequence
 
 from pp_r2r.core import graph
 from pp_r2r.core.radius import RADIUS_MODES, parse_radius, scan_radius
-from pp_r2r.core.search import LENGTH_TOL, Search, bridges, reachable
+from pp_r2r.core.search import LENGTH_TOL, Search, bridges
 from pp_r2r.core.sets import MultiPerturbation, SetWalker, deletion_sets
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -267,8 +267,7 @@ class Perturber:
         self._adj = adj
         self._weights = {(nodes[i], nodes[j]): w for i, row in enumerate(adj) for j, w in row}
         self._searches: dict[tuple[int, int], Search] = {}
-        self._bridges: set[tuple[int, int]] | None = None  # see _reaches
-        self._sides: dict[tuple[int, int], bytearray] = {}
+        self._bridges: tuple[dict, list[int]] | None = None  # see _reaches
         self._alternatives: dict[tuple[int, int], float | None] = {}
         # (i, j, *candidates) -> outcome of the step. The outcome depends only on the edge and
         # the candidate list (the policy only chooses that list), so the key is complete.
@@ -465,18 +464,18 @@ class Perturber:
                      search.dist[chain[-1]], alt)
 
     def _reaches(self, i: int, j: int, targets: list[int]) -> bool:
-        """Whether some node of ``targets`` (nodes of a walk through ``i``) is reachable from
-        ``i`` without the edge ``(i, j)``: always, unless the edge is a bridge; for a bridge,
-        whether one lies on ``i``'s side of it (found once per bridge). So a step that is
-        rejected needs no search."""
+        """Whether some node of ``targets`` (nodes of a walk through ``i``, so of its component)
+        is reachable from ``i`` without the edge ``(i, j)``: always, unless the edge is a
+        bridge; for a bridge, whether one lies on ``i``'s side of it (see
+        :func:`~pp_r2r.core.search.bridges`). So a step that is rejected needs no search."""
         if self._bridges is None:
             self._bridges = bridges(self._adj)
-        if (i, j) not in self._bridges:
+        cuts, order = self._bridges
+        cut = cuts.get((i, j))
+        if cut is None:
             return True
-        side = self._sides.get((i, j))
-        if side is None:
-            side = self._sides[i, j] = reachable(self._adj, i, {i: {j}, j: {i}})
-        return any(side[t] for t in targets)
+        lo, hi, inside = cut
+        return any((lo <= order[t] < hi) == inside for t in targets)
 
     def _not_a_walk(self, path: Sequence) -> Exception:
         """The networkx error for a ``path`` that leaves the graph: an unknown node

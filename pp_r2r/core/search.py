@@ -134,20 +134,30 @@ def reachable(adj: list, source: int, blocked: dict[int, set[int]]) -> bytearray
     return reach
 
 
-def bridges(adj: list) -> set[tuple[int, int]]:
-    """The bridges of the graph, as ``(x, y)`` and ``(y, x)``: the edges without which their two
-    ends are no longer connected (Tarjan's low-link test, one depth-first search).
+def bridges(adj: list) -> tuple[dict[tuple[int, int], tuple[int, int, bool]], list[int]]:
+    """The bridges of the graph and their sides, from one depth-first search (Tarjan's low-link
+    test): the edges without which their two ends are no longer connected.
 
-    A step along any other edge leaves every node of its component reachable, so the build
-    needs no search to know that the goal is still reachable.
+    Returns ``(cuts, order)``: ``order[x]`` numbers the nodes in the search's preorder, so that
+    the subtree below a tree edge holds the numbers of an interval; ``cuts[a, b] = (lo, hi,
+    inside)`` for a bridge in either direction, where the nodes that stay connected to ``a``
+    without it are those of ``a``'s component whose number is in ``range(lo, hi)`` when
+    ``inside``, else those whose number is not.
 
-    >>> sorted(bridges([[(1, 1.0), (2, 1.0)], [(0, 1.0), (2, 1.0)], [(0, 1.0), (1, 1.0), (3, 1.0)],
-    ...                 [(2, 1.0)]]))  # a triangle with a tail
-    [(2, 3), (3, 2)]
+    A step along any other edge leaves every node of its component reachable, and a step along
+    a bridge those on its side: so the build needs no search to know whether the goal is still
+    reachable.
+
+    >>> cuts, order = bridges([[(1, 1.0), (2, 1.0)], [(0, 1.0), (2, 1.0)],
+    ...                        [(0, 1.0), (1, 1.0), (3, 1.0)], [(2, 1.0)]])  # a triangle, a tail
+    >>> sorted(cuts), order
+    ([(2, 3), (3, 2)], [1, 2, 3, 4])
+    >>> cuts[3, 2], cuts[2, 3]  # 3 alone on its side; 2 with all but 3
+    ((4, 5, True), (4, 5, False))
     """
     n = len(adj)
     order, low = [0] * n, [0] * n  # order 0: not visited yet
-    found: set[tuple[int, int]] = set()
+    cuts: dict[tuple[int, int], tuple[int, int, bool]] = {}
     count = 0
     for root in range(n):
         if order[root]:
@@ -171,6 +181,7 @@ def bridges(adj: list) -> set[tuple[int, int]]:
                 stack.pop()
                 if parent >= 0:
                     low[parent] = min(low[parent], low[x])
-                    if low[x] > order[parent]:
-                        found.update(((parent, x), (x, parent)))
-    return found
+                    if low[x] > order[parent]:  # x's subtree: the numbers order[x]..count
+                        cuts[x, parent] = (order[x], count + 1, True)
+                        cuts[parent, x] = (order[x], count + 1, False)
+    return cuts, order
