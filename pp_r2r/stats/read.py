@@ -17,6 +17,7 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
+from pp_r2r.core.ndh import as_r2r, is_ndh
 from pp_r2r.core.entry import Cuts, cuts_of
 from pp_r2r.core.graph import path_length, walk_problem
 from pp_r2r.errors import InputError
@@ -80,13 +81,15 @@ def _problem(file: Path, problem, instance, entry: int | None = None) -> InputEr
                       "validate lists every problem)")
 
 
-def open_dataset(directory: str | os.PathLike) -> Dataset:
-    """The dataset at ``directory``, its manifest checked against ``schemas/manifest``.
+def open_dataset(directory: str | os.PathLike, *, verify: bool = True) -> Dataset:
+    """The dataset at ``directory``, its manifest checked against ``schemas/manifest``; with
+    ``verify`` its files are checked against the manifest as they are read (see
+    :class:`~pp_r2r.io.dataset.Dataset`).
 
     Raises :class:`~pp_r2r.errors.InputError` for a missing or unfinished directory or a
     manifest that breaks its schema (naming the field).
     """
-    ds = Dataset.open(directory)
+    ds = Dataset.open(directory, verify=verify)
     problems = schema_problems("manifest", ds.manifest)
     if problems:
         p = problems[0]
@@ -147,6 +150,8 @@ def _read_episodes(ds: Dataset, split: SplitFile) -> tuple[list, list[Cuts]]:
     for j, e in enumerate(episodes):
         if not is_valid("entry", e):
             raise _problem(split.path, first_problem("entry", e), e, j)
+    # PP-NDH: read in R2R's shape, the cut field's paths as path and original_path
+    episodes = [as_r2r(e) if is_ndh(e) else e for e in episodes]
     cuts = [cuts_of(e["perturbation"]) for e in episodes]
     for j, c in enumerate(cuts):
         pos = 0
@@ -266,7 +271,7 @@ class GraphLengths:
         self.checked: set[str] = set()
 
     def __call__(self, scan: str, path: list, where: str) -> float:
-        G = self.store.graph(scan)
+        G = self.store.graph(scan, f"{where}: field 'scan'")
         if scan not in self.checked:
             self.ds.check_connectivity(self.store)
             self.checked.add(scan)

@@ -9,14 +9,24 @@ import statistics
 
 import orjson
 
+from pp_r2r.core.ndh import PATH_FIELDS
 from pp_r2r.core.ids import id_scheme
 from pp_r2r.core.perturb import POLICIES
 from pp_r2r.io.dataset import MANIFEST, table_file
+from pp_r2r.io.names import printable
 from pp_r2r.io.jsonio import dumps_meta, is_gzip, is_jsonl
 from pp_r2r.io.schemas import load_schema, schema_names
 from pp_r2r.validate.registry import check
 from pp_r2r.validate.schema import schema_check
-from pp_r2r.validate.state import UNKNOWN, Run, SplitState, fmt, is_number, safe_relative
+from pp_r2r.validate.state import (
+    UNKNOWN,
+    Run,
+    SplitState,
+    fmt,
+    is_number,
+    leads_out,
+    safe_relative,
+)
 
 __all__ = ["discover_splits"]
 
@@ -30,6 +40,10 @@ def manifest_file(run: Run) -> None:
     if not path.is_file():
         run.add("missing_file", "manifest.json is not there - is this a dataset directory "
                 "OUT/NAME/VERSION, and did its build finish?")
+        return
+    if leads_out(run.dir, MANIFEST):
+        run.add("unreadable", f"a symbolic link out of the dataset directory, to "
+                f"{leads_out(run.dir, MANIFEST)} - it is not read")
         return
     run.report.files_checked += 1
     raw = path.read_bytes()
@@ -93,6 +107,8 @@ def config(run: Run) -> None:
 def _read_config(run: Run, config: dict) -> None:
     if isinstance(config.get("id_field"), str) and config["id_field"]:
         run.id_field = config["id_field"]
+    if config.get("path_field") in PATH_FIELDS:
+        run.path_field = config["path_field"]
     policy = config.get("gt_policy", "rejoin")
     run.gt_policy = policy if policy in POLICIES else None
     k = config.get("deletions", 1)
@@ -161,8 +177,12 @@ def split_records(run: Run) -> None:
 def _split_record(run: Run, k: int, s: dict, seen: dict) -> SplitState | None:
     where, file = f"splits[{k}]", s.get("file")
     if not safe_relative(file) or file == MANIFEST or "/" in file:
-        run.add("manifest", f"{where}.file {file!r} is not a file name in the dataset directory",
-                f"{where}.file")
+        run.add("manifest", f"{where}.file {_shown(file)} is not a file name in the dataset "
+                "directory", f"{where}.file")
+        return None
+    if leads_out(run.dir, file):
+        run.add("manifest", f"{where}.file {file!r} is a symbolic link out of the dataset "
+                f"directory, to {leads_out(run.dir, file)} - it is not read", f"{where}.file")
         return None
     for what in ("name", "file"):
         value = s.get(what)
@@ -183,11 +203,20 @@ def _split_record(run: Run, k: int, s: dict, seen: dict) -> SplitState | None:
     table_name = table.get("file") if isinstance(table, dict) else None
     if table_name is not None and (not safe_relative(table_name)
                                    or table_name in (MANIFEST, file)):
-        run.add("manifest", f"{where}.deletable_edges.file {table_name!r} is not a file in the "
-                "dataset directory", f"{where}.deletable_edges.file")
+        run.add("manifest", f"{where}.deletable_edges.file {_shown(table_name)} is not a file in "
+                "the dataset directory", f"{where}.deletable_edges.file")
+        table_name = None
+    elif table_name is not None and leads_out(run.dir, table_name):
+        run.add("manifest", f"{where}.deletable_edges.file {table_name!r} is a symbolic link out "
+                f"of the dataset directory, to {leads_out(run.dir, table_name)} - it is not read",
+                f"{where}.deletable_edges.file")
         table_name = None
     name = s["name"] if isinstance(s.get("name"), str) else file
     return SplitState(name, file, table_name, s, k)
+
+
+def _shown(name) -> str:
+    return printable(repr(name))
 
 
 def discover_splits(run: Run) -> list[SplitState]:
@@ -195,7 +224,8 @@ def discover_splits(run: Run) -> list[SplitState]:
     return [SplitState(p.name, p.name, table_file(p.name), None, None)
             for p in sorted(run.dir.iterdir())
             if p.is_file() and p.name not in (MANIFEST, "stats.json")
-            and p.name.removesuffix(".gz").endswith((".json", ".jsonl"))]
+            and p.name.removesuffix(".gz").endswith((".json", ".jsonl"))
+            and not leads_out(run.dir, p.name)]
 
 
 # --- the dataset as a whole ------------------------------------------------------------------

@@ -7,11 +7,13 @@ from __future__ import annotations
 from collections import Counter
 
 from pp_r2r.core.entry import ADDED_FIELDS
+from pp_r2r.core.ndh import cut_field, is_ndh, resolve_field
 from pp_r2r.errors import InputError
 from pp_r2r.io.jsonio import file_sha256, read_entries
+from pp_r2r.io.names import name_problem, printable
 from pp_r2r.validate.entries import SplitSubject
 from pp_r2r.validate.registry import check
-from pp_r2r.validate.state import Run, SplitState, is_id, safe_relative
+from pp_r2r.validate.state import Run, SplitState, is_id
 from pp_r2r.validate.tables import sets_of
 
 __all__: list[str] = []
@@ -107,11 +109,17 @@ def inputs(s: SplitSubject) -> None:
         return
     given = run.manifest.get("inputs")
     listed = given.get("annotations") if isinstance(given, dict) else None
-    source = next((a for a in listed or () if isinstance(a, dict) and a.get("split") == sp.name
-                   and safe_relative(a.get("file"))), None)
+    source = next((a for a in listed or () if isinstance(a, dict) and a.get("split") == sp.name),
+                  None)
     if source is None:
         run.report.notes.append(f"split {sp.name}: the manifest names no input file, so it was "
                                 "not checked against one")
+        return
+    why = name_problem(source.get("file"))
+    if why is not None:
+        run.report.notes.append(f"split {sp.name}: the manifest's input file name "
+                                f"{printable(repr(source.get('file')))} {why}, so it was not "
+                                f"looked for in {run.annotations}")
         return
     path = run.annotations / source["file"]
     if not path.is_file():
@@ -148,7 +156,8 @@ def _table_against_input(s: SplitSubject, original: list, by_id: dict, name: str
               file=sp.table_file)
     for k, r in enumerate(sp.table):
         if sp.table_valid[k] and r["path_id"] in by_id and not any(
-            (r["path"], r["scan"]) == (x.get("path"), x.get("scan")) for x in by_id[r["path_id"]]
+            (r["path"], r["scan"]) == (_input_path(x, s.run.path_field), x.get("scan"))
+            for x in by_id[r["path_id"]]
         ):
             s.add("input_mismatch", f"path or scan is not that of the input entry in {name}",
                   file=sp.table_file, index=k, id=r["path_id"], id_field="path_id")
@@ -171,14 +180,33 @@ def _entries_against_input(s: SplitSubject, by_id: dict, name: str) -> None:
                 s.add("unknown_original", f"{okey} {e[okey]!r} is not an {idf} of {name}",
                       okey, index=i, id=nid)
             continue  # else reported with the table
-        best = None
+        best, cut = None, cut_field(e) if "path" not in e else None
+        # PP-NDH: the cut field is the one replaced
+        fields = (replaced, new_fields) if cut is None else _ndh_fields(replaced, new_fields, cut)
         for x in candidates:
-            issues = _field_issues(e, x, replaced, new_fields)
+            issues = _field_issues(e, x, *fields)
             if not issues:
                 break
             best = best or issues
         else:
             s.add("input_mismatch", "; ".join(best), index=i, id=nid)
+
+
+def _input_path(x: dict, path_field: str):
+    """The path an input entry's table record holds: ``path``, or an NDH entry's chosen one."""
+    if "path" in x or not is_ndh(x):
+        return x.get("path")
+    try:
+        return x[resolve_field(x, path_field)]
+    except (KeyError, IndexError, TypeError):
+        return None
+
+
+def _ndh_fields(replaced: dict, new_fields: set, cut: str) -> tuple[dict, set]:
+    """``replaced`` and ``new_fields`` for a PP-NDH episode cut on field ``cut``."""
+    replaced = {k: v for k, v in replaced.items() if k not in ("path", "path_id")}
+    replaced[cut] = f"original_{cut}"
+    return replaced, (new_fields - {"path", "path_id"}) | {cut, f"original_{cut}"}
 
 
 def _field_issues(e: dict, x: dict, replaced: dict, new_fields: set) -> list[str]:
