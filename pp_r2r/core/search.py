@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from heapq import heappop, heappush
 
-__all__ = ["LENGTH_TOL", "Search", "reachable"]
+__all__ = ["LENGTH_TOL", "Search", "bridges", "reachable"]
 
 LENGTH_TOL = 1e-9
 """Two path lengths (metres) closer than this are equal."""
@@ -132,3 +132,56 @@ def reachable(adj: list, source: int, blocked: dict[int, set[int]]) -> bytearray
                 reach[y] = 1
                 stack.append(y)
     return reach
+
+
+def bridges(adj: list) -> tuple[dict[tuple[int, int], tuple[int, int, bool]], list[int]]:
+    """The bridges of the graph and their sides, from one depth-first search (Tarjan's low-link
+    test): the edges without which their two ends are no longer connected.
+
+    Returns ``(cuts, order)``: ``order[x]`` numbers the nodes in the search's preorder, so that
+    the subtree below a tree edge holds the numbers of an interval; ``cuts[a, b] = (lo, hi,
+    inside)`` for a bridge in either direction, where the nodes that stay connected to ``a``
+    without it are those of ``a``'s component whose number is in ``range(lo, hi)`` when
+    ``inside``, else those whose number is not.
+
+    A step along any other edge leaves every node of its component reachable, and a step along
+    a bridge those on its side: so the build needs no search to know whether the goal is still
+    reachable.
+
+    >>> cuts, order = bridges([[(1, 1.0), (2, 1.0)], [(0, 1.0), (2, 1.0)],
+    ...                        [(0, 1.0), (1, 1.0), (3, 1.0)], [(2, 1.0)]])  # a triangle, a tail
+    >>> sorted(cuts), order
+    ([(2, 3), (3, 2)], [1, 2, 3, 4])
+    >>> cuts[3, 2], cuts[2, 3]  # 3 alone on its side; 2 with all but 3
+    ((4, 5, True), (4, 5, False))
+    """
+    n = len(adj)
+    order, low = [0] * n, [0] * n  # order 0: not visited yet
+    cuts: dict[tuple[int, int], tuple[int, int, bool]] = {}
+    count = 0
+    for root in range(n):
+        if order[root]:
+            continue
+        count += 1
+        order[root] = low[root] = count
+        stack = [(root, -1, iter(adj[root]))]
+        while stack:
+            x, parent, rest = stack[-1]
+            for y, _ in rest:
+                if y == parent or y == x:
+                    continue
+                if order[y]:
+                    low[x] = min(low[x], order[y])
+                else:
+                    count += 1
+                    order[y] = low[y] = count
+                    stack.append((y, x, iter(adj[y])))
+                    break
+            else:
+                stack.pop()
+                if parent >= 0:
+                    low[parent] = min(low[parent], low[x])
+                    if low[x] > order[parent]:  # x's subtree: the numbers order[x]..count
+                        cuts[x, parent] = (order[x], count + 1, True)
+                        cuts[parent, x] = (order[x], count + 1, False)
+    return cuts, order
