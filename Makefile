@@ -59,9 +59,9 @@ demo-data: install
 figures: install
 	$(BIN)/pp-r2r build --out "$(OUT)/figures" --radius none --force --quiet
 	$(BIN)/pp-r2r render "$(OUT)/figures/pp_r2r_demo/1.0.0" --id 1000000008000 \
-	  --size 760x600 -o docs/img/render_episode.png --quiet
+	  --size 760x600 -o docs/img/render_episode.png --quiet --force
 	$(BIN)/pp-r2r render "$(OUT)/figures/pp_r2r_demo/1.0.0" --id 3 \
-	  --size 1500x470 -o docs/img/render_path.png --quiet
+	  --size 1500x470 -o docs/img/render_path.png --quiet --force
 
 clean:
 	rm -rf $(OUT) build dist .pytest_cache .hypothesis

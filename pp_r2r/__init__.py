@@ -1,5 +1,9 @@
 """pp-r2r: build, check and use PP-R2R, the path-perturbed Room-to-Room benchmark."""
 
+from pp_r2r._interrupt import guard_import
+
+guard_import()  # the pp-r2r program only: Ctrl-C while importing is one line, exit 130
+
 from pp_r2r._version import __version__
 from pp_r2r.build import BuildResult, build_dataset
 from pp_r2r.core.ids import episode_id

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
-from pp_r2r.core.entry import Cuts, cuts_of
+from pp_r2r.core.entry import INSTRUCTION_FIELDS, Cuts, cuts_of, instruction_count
 from pp_r2r.core.graph import walk_problem
 from pp_r2r.core.ids import instr_ids
 from pp_r2r.core.navigation import NavEpisode, ScanTables
@@ -125,8 +125,11 @@ def _check_entry(file: str, i: int, entry) -> str:
     if "perturbation" in entry and not is_valid("entry", entry):
         p = first_problem("entry", entry)
         raise AnnotationError(f"{where}: field '{p.path}': {_short(p.message, 200)}")
-    if not isinstance(entry.get("instructions"), list):
+    if "instructions" in entry and not isinstance(entry["instructions"], list):
         raise AnnotationError(f"{where}: field 'instructions' is missing or not a list")
+    if not any(field in entry for field in INSTRUCTION_FIELDS):
+        raise AnnotationError(f"{where}: no instruction to score (no field 'instructions', "
+                              "'instruction' or 'dialog_history')")
     if not _is_number(entry.get("heading", 0.0)):
         raise AnnotationError(f"{where}: field 'heading' is not a finite number")
     return where
@@ -145,7 +148,7 @@ def _episodes(split: _Split) -> list[_Episode]:
             )
         seen[pid] = i
         cuts = cuts_of(entry["perturbation"]) if "perturbation" in entry else None
-        out.append(_Episode(i, entry, where, instr_ids(pid, len(entry["instructions"])), cuts))
+        out.append(_Episode(i, entry, where, instr_ids(pid, instruction_count(entry)), cuts))
     return out
 
 

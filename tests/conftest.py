@@ -121,3 +121,9 @@ def mattersim():
             pytest.fail(f"CI needs MatterSim (make mattersim): {err}")
         pytest.skip(f"MatterSim is not installed (make mattersim builds it): {err}")
     return MatterSim
+
+
+@pytest.fixture(autouse=True)
+def _no_connectivity_env(monkeypatch):
+    """No test sees a connectivity folder that the shell's $PP_R2R_CONNECTIVITY names."""
+    monkeypatch.delenv("PP_R2R_CONNECTIVITY", raising=False)

@@ -51,6 +51,10 @@ class Case:
     stdout: bool = False
     argv_new: tuple[str, ...] | None = None
     exit_code: int = 0
+    without_graphs: bool = False
+    """Run with the scratch folder's ``data`` link away, so that the connectivity folder the
+    build recorded (issue 17 point 3: ``inputs.connectivity_folder``, looked in when no
+    ``--connectivity`` is given) is not there, as in 0959174, which did not look."""
 
 
 def _build(name: str, inputs: list[str], *options: str) -> Case:
@@ -82,7 +86,7 @@ STATS = [
            stdout=True)
       for name in ("mean", "local", "k2", "k2-replan", "k3") for fmt in ("markdown", "json")),
     Case("stats-k2-compare", ("stats", _ds("k2"), "--compare", "paper", "--quiet"),
-         stdout=True),
+         stdout=True, without_graphs=True),
     Case("stats-r2r-files", ("stats", *CONN, *VAL, "--radius", "none", "--format", "json",
                              "--quiet"), stdout=True),
     Case("stats-r2r-files-k2", ("stats", *CONN, VAL[0], "--deletions", "2", "--gt-policy",
@@ -96,7 +100,8 @@ VALIDATE = [
     *(Case(f"validate-{name}", ("validate", _ds(name), *CONN, "--annotations", "data/R2R"),
            stdout=True)
       for name in ("local", "replan", "k2", "k2-replan", "k2-consecutive", "k3")),
-    Case("validate-k2-nographs", ("validate", _ds("k2"), "--format", "json"), stdout=True),
+    Case("validate-k2-nographs", ("validate", _ds("k2"), "--format", "json"), stdout=True,
+         without_graphs=True),
 ]
 
 
@@ -168,7 +173,9 @@ def normalise(rel: str, data: bytes) -> bytes:
     """``data`` without what issues changed on purpose since 0959174 (both sides alike).
 
     * ``manifest.json``: ``generator`` (the builder's versions: a new release records a new
-      version), and the fields later issues add: ``inputs.annotations[].release``.
+      version), and the fields later issues add: ``inputs.annotations[].release`` and
+      ``inputs.connectivity_folder`` (issue 17 points 6 and 3: the known release each input
+      is, the folder the graphs were read from).
     * eval: see :func:`_normalise_eval`.
     * ``stats`` outputs: what issue 17 changed, see :func:`normalise_stats`, and in
       ``--format json`` ``source.manifest_sha256``, the SHA-256 of a manifest whose
@@ -180,6 +187,7 @@ def normalise(rel: str, data: bytes) -> bytes:
         m.pop("generator", None)
         for a in m.get("inputs", {}).get("annotations", []):
             a.pop("release", None)
+        m.get("inputs", {}).pop("connectivity_folder", None)
         return json.dumps(m, sort_keys=True).encode()
     if rel.startswith(("stdout/eval-", "eval/")):
         return _normalise_eval(rel, data)
@@ -365,7 +373,8 @@ def _old_move(move: dict) -> dict:
 
 
 def _env(code: Path | None) -> dict:
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "CI")}
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PYTHONPATH", "CI", "PP_R2R_CONNECTIVITY")}
     env["SOURCE_DATE_EPOCH"] = ""
     env.pop("SOURCE_DATE_EPOCH")
     if code is not None:
@@ -389,8 +398,14 @@ def run_cases(work: Path, code: Path | None = None, cases=CASES, new: bool = Tru
         if case.name.startswith("eval-") and not (work / "preds").is_dir():
             _predictions(work)
         argv = case.argv_new if (new and case.argv_new is not None) else case.argv
-        done = subprocess.run([sys.executable, "-m", "pp_r2r", *argv], cwd=work, env=env,
-                              capture_output=True)
+        if case.without_graphs:
+            link.rename(work / "data.away")
+        try:
+            done = subprocess.run([sys.executable, "-m", "pp_r2r", *argv], cwd=work, env=env,
+                                  capture_output=True)
+        finally:
+            if case.without_graphs:
+                (work / "data.away").rename(link)
         if done.returncode != case.exit_code:
             raise RuntimeError(f"{case.name}: exit {done.returncode}\n{done.stderr.decode()}")
         if case.stdout:

@@ -262,8 +262,9 @@ def test_directory_needs_split_and_plain_file_needs_connectivity(house, tmp_path
     assert r.exit_code == 2
     assert r.stderr.endswith("Error: Missing option '--split' (needed with a dataset directory).\n")
     r = run("--dataset", split, "--oracle")
-    assert r.exit_code == 2
-    assert "Missing option '--connectivity'" in r.stderr
+    assert r.exit_code == 1
+    assert r.stderr == (f"Error: {split}: a split file without a dataset manifest beside it "
+                        "records no connectivity graphs - pass --connectivity DIR\n")
 
 
 def bad_prediction_cases():

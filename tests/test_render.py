@@ -663,10 +663,21 @@ def test_bad_options_are_usage_errors(house, args, message):
     assert message in result.stderr
 
 
-def test_connectivity_is_required_outside_the_demo(house):
-    result = run("render", house(), "--id", EPISODE)
-    assert result.exit_code == 2
-    assert "Missing option '--connectivity'" in result.stderr
+def test_connectivity_is_found_or_required(house, tmp_path):
+    """Without --connectivity the folder the build read is found by its SHA-256; moved away,
+    one error says where it was looked for and what to do."""
+    dataset = house()
+    result = run("render", dataset, "--id", EPISODE, "-o", tmp_path / "found.svg", "-q")
+    assert result.exit_code == 0, result.output
+    Path(house.conn).rename(tmp_path / "moved")
+    result = run("render", dataset, "--id", EPISODE)
+    assert result.exit_code == 1
+    assert result.stderr == (
+        f"Error: {dataset}: the connectivity graphs it was built from were not found (looked "
+        "by SHA-256 in $PP_R2R_CONNECTIVITY, not set, in the folder the build recorded in its "
+        "manifest and in the demo sample) - pass --connectivity DIR, or set "
+        "PP_R2R_CONNECTIVITY=DIR\n"
+    )
 
 
 def test_missing_matplotlib_names_the_extra(house, tmp_path, monkeypatch):
@@ -825,7 +836,10 @@ def test_stats_plot_writes_histograms_per_split(house, tmp_path, k):
         assert png_size(p.read_bytes()) == (800, 500)
         assert (matplotlib.image.imread(p)[..., :3] < 0.9).any(axis=-1).mean() > 0.005
     first = (plots / "train_extra_steps.png").read_bytes()
-    assert run("stats", dataset, "--plot", plots, "-q").exit_code == 0
+    again = run("stats", dataset, "--plot", plots, "-q")
+    assert (again.exit_code, again.stderr) == (
+        1, f"Error: {plots} already exists - pass --force to replace it\n")
+    assert run("stats", dataset, "--plot", plots, "-q", "--force").exit_code == 0
     assert (plots / "train_extra_steps.png").read_bytes() == first
 
 

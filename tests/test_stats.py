@@ -1170,8 +1170,11 @@ def test_cli_dataset(house, inputs, k, policy, options):
     assert data["config"].get("deletions", 1) == k
 
 
-def test_cli_dataset_notes(house):
-    directory = house()
+def test_cli_dataset_notes(house, tmp_path):
+    directory, pairs = house(), house("pairs", 2, "replan")
+    found = invoke("stats", directory, "--table", "1")  # the graphs the build read, found
+    assert found.exit_code == 0 and found.stderr == ""
+    house.conn.rename(tmp_path / "moved")
     quiet = invoke("stats", directory, "-q", "--table", "1")
     assert quiet.exit_code == 0 and quiet.stderr == ""
     noted = invoke("stats", directory, "--table", "1")
@@ -1179,7 +1182,7 @@ def test_cli_dataset_notes(house):
     table1 = md_tables(noted.stdout)["Table 1. R2R and PP-R2R: trajectories, steps and distance"]
     assert table1[1][:4] == ["train", "3", "3.0 (2 / 3 / 4)", "n/a"]
     assert "(K = 2 deletions per episode, ground truth replan)" in invoke(
-        "stats", house("pairs", 2, "replan")).stdout
+        "stats", pairs).stdout
 
 
 @pytest.mark.parametrize("inputs, k, policy, options", [

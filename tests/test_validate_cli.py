@@ -27,6 +27,19 @@ def invoke(*args):
     return CliRunner().invoke(cli, ["validate", *map(str, args)])
 
 
+def _hide_graphs(ds):
+    """Move the connectivity folder the build read (and recorded in the manifest) away, as a
+    user who moved it would: the graph checks are then left out without --connectivity."""
+    ds.connectivity.rename(ds.connectivity.with_name("moved"))
+
+
+def test_cli_finds_the_graphs_the_build_read(ds):
+    r = invoke(ds.dir)
+    assert r.exit_code == 0, r.output
+    assert r.stdout == (f"{ds.dir}: valid - checked 5 files, 6 episodes, 4 input paths; graph "
+                        "checks on 1 scan\n")
+
+
 def test_cli_clean(ds):
     r = invoke(ds.dir, "--connectivity", ds.connectivity, "--annotations", ds.inputs)
     assert r.exit_code == 0, r.output
@@ -36,6 +49,7 @@ def test_cli_clean(ds):
 
 
 def test_cli_text_report(ds):
+    _hide_graphs(ds)
     _wrong_distance(ds)
     _flip_heading(ds)
     r = invoke(ds.dir)
@@ -104,6 +118,7 @@ def test_cli_limit_must_be_a_count(ds):
 
 
 def test_a_valid_report_is_notes_and_one_line(ds):
+    _hide_graphs(ds)
     r = invoke(ds.dir)
     assert r.exit_code == 0
     assert r.stdout.splitlines() == [
@@ -131,15 +146,28 @@ def test_cli_json_report(ds):
     assert format_json(ds.validate(connectivity=ds.connectivity)) == r.stdout
 
 
-def test_cli_usage_errors(ds, tmp_path):
-    r = invoke(tmp_path / "nope")
-    assert r.exit_code == 2 and "does not exist" in r.stderr
+def test_cli_usage_errors(ds):
     r = invoke(ds.dir, "--format", "xml")
     assert r.exit_code == 2 and "Invalid value for '--format'" in r.stderr
-    r = invoke(ds.dir, "--connectivity", tmp_path / "nope")
-    assert r.exit_code == 2
     r = CliRunner().invoke(cli, ["validate"])
     assert r.exit_code == 2 and "Missing argument 'DATASET_DIR'" in r.stderr
+
+
+def test_cli_missing_inputs_are_exit_1(ds, tmp_path):
+    """A missing dataset, connectivity or annotation folder is the library's InputError
+    (exit 1), as in every command."""
+    r = invoke(tmp_path / "nope")
+    assert (r.exit_code, r.stderr) == (1, f"Error: {tmp_path / 'nope'}: dataset directory not "
+                                          "found - pass the OUT/NAME/VERSION folder that "
+                                          "pp-r2r build wrote\n")
+    r = invoke(ds.dir, "--connectivity", tmp_path / "nope")
+    assert (r.exit_code, r.stderr) == (1, f"Error: connectivity folder {tmp_path / 'nope'} "
+                                          "does not exist or is not a folder - pass "
+                                          "--connectivity with the Matterport3D connectivity "
+                                          "folder\n")
+    r = invoke(ds.dir, "--annotations", tmp_path / "nope")
+    assert (r.exit_code, r.stderr) == (1, f"Error: annotation folder {tmp_path / 'nope'} does "
+                                          "not exist or is not a folder\n")
 
 
 def test_cli_help():

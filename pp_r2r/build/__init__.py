@@ -21,6 +21,7 @@ depends only on the entry, so the bytes are the same for every ``workers``.
 from __future__ import annotations
 
 import contextlib
+import os
 import re
 from pathlib import Path
 from typing import Callable, Iterable, Sequence, TypeVar
@@ -147,6 +148,7 @@ def build_dataset(
             splits=results,
             files=files,
             asymmetric_pairs={s: scans[s][1] for s in sorted(scans) if scans[s][1]},
+            connectivity_folder=os.path.abspath(connectivity),
         )
         (tmp / "manifest.json").write_bytes(dumps_meta(manifest))
     return BuildResult(target, manifest, results, manifest["warnings"]["asymmetric_pairs"])
@@ -169,6 +171,30 @@ def _check_options(radius, gt_policy: str, deletions: int, version: str, name: s
     return radius, gt_policy
 
 
+class _Paths:
+    """The chunks of a build, as a progress bar counts them: ``len`` is the number of input
+    paths (counted only when asked, by a bar on a terminal: the files are read once more),
+    ``weight(item)`` the paths of one chunk; ``unit`` names them."""
+
+    unit = "path"
+
+    def __init__(self, chunks: Iterable, readers: list[AnnotationReader]):
+        self.chunks, self.readers = chunks, readers
+
+    def __iter__(self):
+        return iter(self.chunks)
+
+    def __len__(self) -> int:
+        from pp_r2r.io.jsonio import parse_entries, read_bytes
+
+        return sum(len(parse_entries(read_bytes(r.source.path)[1], r.source.path))
+                   for r in self.readers)
+
+    @staticmethod
+    def weight(item: tuple) -> int:
+        return len(item[1].ids)
+
+
 def _write(tmp: Path, config: Config, splits: list[AnnotationReader],
            results: list[SplitResult], workers: int,
            progress: Callable) -> tuple[dict[str, tuple[int, str]], dict[str, tuple]]:
@@ -183,7 +209,7 @@ def _write(tmp: Path, config: Config, splits: list[AnnotationReader],
         writers = [stack.enter_context(SplitWriter(tmp, r)) for r in results]
         chunks = stack.enter_context(contextlib.closing(
             chunk_results(config, splits, workers, tmp / ".chunks")))
-        for s, chunk in progress(chunks, "perturbing"):
+        for s, chunk in progress(_Paths(chunks, splits), "perturbing"):
             splits[s].register(chunk.start, chunk.ids)
             writers[s].add(chunk)
             made_ids[s].update(chunk.string_ids)
@@ -193,6 +219,9 @@ def _write(tmp: Path, config: Config, splits: list[AnnotationReader],
             files.update(w.finish())
     for r, reader in zip(results, splits):
         r.num_input_paths = reader.num_entries
+        if not reader.num_entries:
+            raise AnnotationError(f"{reader.source.path}: no entries (an empty array) - "
+                                  "nothing to build; pass a split's annotation file")
     # a new string id must not equal any input id (of its own file)
     for s, reader in enumerate(splits):
         clash = min((i for i in made_ids[s] if i in reader.string_ids), default=None)

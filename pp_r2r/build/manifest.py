@@ -17,6 +17,7 @@ import orjson
 from pp_r2r._version import __version__
 from pp_r2r.io.dataset import table_file
 from pp_r2r.io.jsonio import dumps_meta, sha256_bytes
+from pp_r2r.io.releases import known_release
 
 if TYPE_CHECKING:  # pragma: no cover
     from pp_r2r.build.results import SplitResult
@@ -77,8 +78,15 @@ def build_manifest(
     splits: list[SplitResult],
     files: dict[str, tuple[int, str]],
     asymmetric_pairs: dict[str, int],
+    connectivity_folder: str | None = None,
 ) -> dict:
-    """Assemble the manifest; ``files`` maps each written file to ``(num_bytes, sha256)``."""
+    """Assemble the manifest; ``files`` maps each written file to ``(num_bytes, sha256)``.
+
+    ``inputs.annotations[].release`` names the known release an input is
+    (:func:`pp_r2r.io.releases.known_release`, ``null`` for any other file);
+    ``inputs.connectivity_folder`` is the folder the graphs were read from (absolute), where
+    the commands that read the dataset look for them (:meth:`pp_r2r.io.dataset.Dataset.connectivity`).
+    """
     manifest = {
         "name": name,
         "version": version,
@@ -91,9 +99,11 @@ def build_manifest(
         "inputs": {
             "annotations": [
                 {"split": a.source.split, "file": a.source.path.name, "num_bytes": a.num_bytes,
-                 "sha256": a.sha256}
+                 "sha256": a.sha256, "release": known_release(a.sha256)}
                 for a in annotations
             ],
+            **({} if connectivity_folder is None else
+               {"connectivity_folder": connectivity_folder}),
             "connectivity": [
                 {"scan": f.scan, "file": f.file, "num_bytes": f.num_bytes, "sha256": f.sha256}
                 for f in connectivity

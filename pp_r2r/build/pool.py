@@ -14,6 +14,7 @@ import contextlib
 import gc
 import os
 import shutil
+import signal
 from collections import deque
 from pathlib import Path
 from typing import Iterator
@@ -57,6 +58,7 @@ _WORKER: Worker | None = None
 def _init_worker(config: Config) -> None:
     global _WORKER
     gc.disable()  # see no_gc: a worker process only runs chunks
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to report
     _WORKER = Worker(config)
 
 

@@ -7,7 +7,9 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from pp_r2r.core.entry import INSTRUCTION_FIELDS
 from pp_r2r.io.annotations import AnnotationFile
+from pp_r2r.io.releases import describe_input
 from pp_r2r.io.jsonio import is_gzip, is_jsonl
 
 __all__ = ["SplitResult", "BuildResult"]
@@ -54,3 +56,24 @@ class BuildResult:
     manifest: dict
     splits: list[SplitResult]
     asymmetric_pairs: dict[str, int]
+
+    def inputs(self) -> list[tuple[str, str | None]]:
+        """``(words, warning)`` for each input file, in the order of :attr:`splits`: which
+        known release it is, or that it is none (:func:`pp_r2r.io.releases.describe_input`)."""
+        records = self.manifest["inputs"]["annotations"]
+        return [describe_input(r["file"], r["sha256"]) for r in records]
+
+    def warnings(self) -> list[str]:
+        """What the user should know before using the dataset: an input of a known file's name
+        that is not that file, a split whose episodes hold no instruction."""
+        out = []
+        for s, (_, warning) in zip(self.splits, self.inputs()):
+            if warning:
+                out.append(f"{s.source.split}: {s.source.path} is {warning}")
+            if s.num_examples and not s.num_instructions:
+                fields = ", ".join(f"'{f}'" for f in INSTRUCTION_FIELDS)
+                out.append(
+                    f"{s.source.split}: no entry of {s.source.path} has an instruction field "
+                    f"({fields}): its {s.num_examples} episodes cannot be scored by pp-r2r eval "
+                    "or trained on - is it an R2R-family annotation file?")
+        return out

@@ -14,7 +14,7 @@ from typing import Callable, Iterable
 
 import orjson
 
-from pp_r2r.core.entry import ADDED_FIELDS, episode_entry
+from pp_r2r.core.entry import ADDED_FIELDS, episode_entry, instruction_count
 from pp_r2r.core.graph import walk_problem
 from pp_r2r.core.ids import ID_STRIDE, ID_STRIDE_MULTI, MAX_ORIGINAL_ID, set_rank
 from pp_r2r.core.perturb import PathOutcome, Perturber, scan_radius
@@ -249,9 +249,7 @@ class Worker:
         if isinstance(nid, str):
             out.string_ids.append(nid)
         episodes.append(orjson.dumps(episode))
-        instructions = entry.get("instructions")
-        if isinstance(instructions, list):
-            out.num_instructions += len(instructions)
+        out.num_instructions += instruction_count(entry)
         return nid
 
 

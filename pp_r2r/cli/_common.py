@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import sys
 from typing import Iterable, TypeVar
 
@@ -14,12 +16,26 @@ T = TypeVar("T")
 
 def progress(iterable: Iterable[T], label: str, enabled: bool, unit: str = "it") -> Iterable[T]:
     """A tqdm bar on stderr when ``enabled`` and stderr is a terminal, else the iterable;
-    ``unit`` names what is counted."""
+    ``unit`` names what is counted. An iterable with ``weight(item)`` (and ``len``, and maybe
+    its own ``unit``) advances the bar by each item's weight: the build counts paths, not
+    chunks."""
     if not (enabled and sys.stderr.isatty()):
         return iterable
     from tqdm import tqdm
 
-    return tqdm(iterable, desc=label, file=sys.stderr, leave=False, unit=unit)
+    weight = getattr(iterable, "weight", None)
+    unit = getattr(iterable, "unit", unit)
+    if weight is None:
+        return tqdm(iterable, desc=label, file=sys.stderr, leave=False, unit=unit)
+    return _weighted(iterable, weight, tqdm(total=len(iterable), desc=label, file=sys.stderr,
+                                            leave=False, unit=unit))
+
+
+def _weighted(iterable, weight, bar):
+    with bar:
+        for item in iterable:
+            yield item
+            bar.update(weight(item))
 
 
 def _radius(ctx, param, value):
@@ -40,7 +56,72 @@ def _semver(ctx, param, value):
         raise click.BadParameter(str(err)) from None
 
 
-@click.group()
+def force_option(what: str):
+    """The ``--force`` option of a command whose outputs are ``what``."""
+    return click.option("--force", is_flag=True, help=f"Replace {what} if it exists.")
+
+
+def refuse_existing(force: bool, *paths) -> None:
+    """The one rule for outputs: a file or folder that exists is replaced only with
+    ``--force`` (``build``, ``train``, ``export``, ``stats``, ``eval``, ``render`` alike).
+
+    Raises :class:`click.ClickException` (exit status 1) naming the first that exists.
+    """
+    if force:
+        return
+    for path in paths:
+        if path is not None and os.path.lexists(path):
+            raise click.ClickException(f"{path} already exists - pass --force to replace it")
+
+
+def use_colour(stream=None) -> bool:
+    """Whether to colour what goes to ``stream`` (stderr): only on a terminal, and never when
+    the environment sets ``NO_COLOR`` (https://no-color.org)."""
+    stream = sys.stderr if stream is None else stream
+    return not os.environ.get("NO_COLOR") and hasattr(stream, "isatty") and stream.isatty()
+
+
+def _label(word: str, colour: str) -> str:
+    return click.style(word, fg=colour, bold=True) if use_colour() else word
+
+
+def warn(message: str) -> None:
+    """``Warning: MESSAGE`` on stderr, the label in yellow on a terminal."""
+    click.echo(f"{_label('Warning:', 'yellow')} {message}", err=True, color=use_colour())
+
+
+INTERRUPTED = "Interrupted (Ctrl-C)."
+"""The one line every command prints when Ctrl-C stops it (exit status 130)."""
+
+
+class Group(click.Group):
+    """The command group, run as a program: ``Error:`` in red on a terminal, and Ctrl-C one
+    line and exit status 130 (not click's ``Aborted!`` and status 1)."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True,
+             **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode, **extra)
+        try:  # Ctrl-C while the program was imported: see pp_r2r._interrupt
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+        except ValueError:  # not the main thread
+            pass
+        try:
+            code = super().main(args, prog_name, complete_var, False, **extra)
+        except click.UsageError as err:
+            err.show()
+            sys.exit(err.exit_code)
+        except click.ClickException as err:
+            click.echo(f"{_label('Error:', 'red')} {err.format_message()}", err=True,
+                       color=use_colour())
+            sys.exit(err.exit_code)
+        except (click.Abort, KeyboardInterrupt):
+            click.echo(INTERRUPTED, err=True)
+            sys.exit(130)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+@click.group(cls=Group)
 @click.version_option(__version__, prog_name="pp-r2r")
 def cli():
     """Build, check and use PP-R2R, the path-perturbed Room-to-Room benchmark (PROPER)."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from pp_r2r.core.perturb import POLICIES
-from pp_r2r.cli._common import cli, progress, _radius, _semver
+from pp_r2r.cli._common import cli, progress, warn, _radius, _semver
 from pp_r2r.errors import PPR2RError
 
 
@@ -148,14 +148,17 @@ def build(annotations, connectivity, radius, gt_policy, deletions, consecutive, 
                 "(made symmetric, as load_nav_graphs does)",
                 err=True,
             )
-        for s in result.splits:
+        for s, (what, _) in zip(result.splits, result.inputs()):
             skipped = ", ".join(f"{k} {v}" for k, v in sorted(s.paths_skipped.items()))
             sets = ", ".join(f"{k} {v}" for k, v in sorted(s.sets_rejected.items()))
             click.echo(
                 f"{s.source.split}: {s.num_perturbable_paths} of {s.num_input_paths} paths "
                 f"perturbable, {s.num_examples} episodes"
                 + (f" (skipped: {skipped})" if skipped else "")
-                + (f" (candidate sets rejected: {sets})" if sets else ""),
+                + (f" (candidate sets rejected: {sets})" if sets else "")
+                + f"; {s.source.path.name}: {what}",
                 err=True,
             )
+    for line in result.warnings():
+        warn(line)
     click.echo(str(result.directory))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from pp_r2r.cli._common import cli, progress
+from pp_r2r.cli._common import cli, force_option, progress, refuse_existing
 from pp_r2r.core.scoring import INVALID_MOVES
 from pp_r2r.errors import PPR2RError
 
@@ -121,11 +121,12 @@ def _stderr_lines(s: dict, per_episode, quiet: bool) -> list[str]:
     "score a jump).",
 )
 @click.option("--strict", is_flag=True, help="Exit with status 1 if there are invalid moves.")
+@force_option("the --per-episode file")
 @click.option("-q", "--quiet", is_flag=True,
               help="No summary line and no progress bar on stderr (warnings stay).")
 def eval_command(
     dataset, split, results, oracle, stop, connectivity, graph, fmt, per_episode, invalid_moves,
-    strict, quiet
+    strict, force, quiet
 ):
     """Score predicted trajectories on an R2R or PP-R2R split.
 
@@ -157,7 +158,7 @@ def eval_command(
     from pathlib import Path
 
     from pp_r2r.evaluate import evaluate, render_table
-    from pp_r2r.io.dataset import default_connectivity
+    from pp_r2r.io.dataset import find_connectivity
     from pp_r2r.io.jsonio import dumps_meta
 
     chosen = [name for name, on in (("--results", results is not None), ("--oracle", oracle),
@@ -167,16 +168,11 @@ def eval_command(
             "Give exactly one of --results, --oracle and --stop"
             + (f" (got {', '.join(chosen)})." if chosen else ".")
         )
+    refuse_existing(force, per_episode)
     if Path(dataset).is_dir() and split is None:
         raise click.UsageError("Missing option '--split' (needed with a dataset directory).")
-    if connectivity is None:
-        connectivity = default_connectivity(dataset)
-        if connectivity is None:
-            raise click.UsageError(
-                "Missing option '--connectivity' (the dataset's manifest does not locate its "
-                "connectivity graphs)."
-            )
     try:
+        connectivity = find_connectivity(dataset, connectivity)
         result = evaluate(
             dataset,
             split,

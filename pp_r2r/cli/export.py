@@ -16,7 +16,7 @@ from pp_r2r.errors import PPR2RError
 @click.option("--out", required=True, type=click.Path(), help="Folder to write the files to.")
 @click.option("--split", "splits", multiple=True,
               help="Only this split (repeatable) [default: every split of the dataset].")
-@click.option("--enc", multiple=True, type=click.Path(dir_okay=False, exists=True),
+@click.option("--enc", multiple=True, type=click.Path(dir_okay=False),
               help="The codebase's R2R_{split}_enc.json (repeatable, one per split): the "
                    "instr_encodings of each entry's original (r2r-enc).")
 @click.option("--force", is_flag=True, help="Replace files that exist.")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from pp_r2r.cli._common import cli, progress
+from pp_r2r.cli._common import cli, force_option, progress, refuse_existing
 from pp_r2r.errors import PPR2RError
 from pp_r2r.render.view import VIEWS
 
@@ -32,7 +32,7 @@ def _figure_file(ctx, param, value):
 
 
 @cli.command("render")
-@click.argument("dataset", type=click.Path(exists=True), metavar="DATASET_DIR | SPLIT_FILE")
+@click.argument("dataset", type=click.Path(), metavar="DATASET_DIR | SPLIT_FILE")
 @click.option(
     "--id",
     "episode_id",
@@ -49,7 +49,8 @@ def _figure_file(ctx, param, value):
 @click.option(
     "--connectivity",
     type=click.Path(file_okay=False),
-    help="Folder of {scan}_connectivity.json [default: located by the manifest (demo only)].",
+    help="Folder of {scan}_connectivity.json [default: the one the dataset was built from, "
+    "found by its SHA-256 in $PP_R2R_CONNECTIVITY, where the build read it, or the demo's].",
 )
 @click.option("--split", default=None, help="Search only this split (name or file name).")
 @click.option(
@@ -65,8 +66,9 @@ def _figure_file(ctx, param, value):
     show_default=True,
     help="Fit each panel to the paths with a margin, or to the whole of their floors.",
 )
+@force_option("the figure file")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no note on stderr.")
-def render_command(dataset, episode_id, out, connectivity, split, size, view, quiet):
+def render_command(dataset, episode_id, out, connectivity, split, size, view, force, quiet):
     """Draw an episode from above: its graph, paths, deleted edges and detours.
 
     DATASET_DIR is a dataset directory (every split is searched) or one split
@@ -85,17 +87,13 @@ def render_command(dataset, episode_id, out, connectivity, split, size, view, qu
         pp-r2r render out/pp_r2r_radius-none/1.0.0 --id 5593 --view floor \\
             --size 1800x760 --connectivity data/connectivity
     """
-    from pp_r2r.io.dataset import default_connectivity
+    from pp_r2r.io.dataset import find_connectivity
     from pp_r2r.render import render_episodes
+    from pp_r2r.render.episodes import default_name
 
-    if connectivity is None:
-        connectivity = default_connectivity(dataset)
-        if connectivity is None:
-            raise click.UsageError(
-                "Missing option '--connectivity' (the dataset's manifest does not locate its "
-                "connectivity graphs)."
-            )
+    refuse_existing(force, out if out is not None else default_name(episode_id))
     try:
+        connectivity = find_connectivity(dataset, connectivity)
         result = render_episodes(
             dataset, episode_id, out, connectivity=connectivity, split=split, size=size,
             view=view, progress=lambda it, label: progress(it, label, not quiet),

@@ -9,7 +9,7 @@ from typing import Callable, Iterable, Sequence
 import click
 
 from pp_r2r.core.perturb import POLICIES
-from pp_r2r.cli._common import cli, progress, _radius
+from pp_r2r.cli._common import cli, force_option, progress, refuse_existing, _radius
 from pp_r2r.errors import PPR2RError
 
 
@@ -51,7 +51,8 @@ def _stats_radius(ctx, param, value):
     "--connectivity",
     type=click.Path(file_okay=False),
     help="Connectivity folder: needed for R2R files; with a DATASET_DIR it gives the R2R "
-    "distance of paths that were not perturbed.",
+    "distance of paths that were not perturbed [default: the folder the dataset was built "
+    "from, found by its SHA-256].",
 )
 @click.option(
     "--radius",
@@ -101,11 +102,12 @@ def _stats_radius(ctx, param, value):
     help="Also write PNG histograms per split into DIR (dataset directory only; needs "
     "pp-r2r[viz]).",
 )
+@force_option("the --out file and the --plot folder")
 @click.option("-q", "--quiet", is_flag=True,
               help="Print only errors on stderr: no notes, no 'Wrote FILE', and for R2R files "
               "no progress bar while they are built (a dataset directory is read without one).")
 def stats_command(inputs, connectivity, radius, deletions, consecutive, gt_policy, fmt, table,
-                  compare, out, plot, quiet):
+                  compare, out, plot, force, quiet):
     """Tables 1-3 of the paper, and more, for a dataset or for R2R files.
 
     Give a dataset directory (OUT/NAME/VERSION, as build writes it), or
@@ -121,6 +123,7 @@ def stats_command(inputs, connectivity, radius, deletions, consecutive, gt_polic
             --radius none --format json
     """
     from pp_r2r.io.annotations import parse_annotation_arg
+    from pp_r2r.io.dataset import default_connectivity
     from pp_r2r.render import plot_stats, require_matplotlib
     from pp_r2r.stats import dataset_stats, input_kind, stats_report
 
@@ -131,11 +134,13 @@ def stats_command(inputs, connectivity, radius, deletions, consecutive, gt_polic
             raise ValueError("--plot needs a dataset directory (build the R2R files first)")
     except ValueError as err:
         raise click.UsageError(str(err)) from None
+    refuse_existing(force, out, plot)
     try:
         if plot is not None:
             require_matplotlib()
         if kind == "dataset":
-            data = dataset_stats(inputs[0], connectivity=connectivity)
+            data = dataset_stats(inputs[0], connectivity=connectivity
+                                 or default_connectivity(inputs[0]))
         else:
             data = r2r_stats(connectivity, [parse_annotation_arg(a) for a in inputs],
                              radius=radius or "mean", deletions=deletions or 1,

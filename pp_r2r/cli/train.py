@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from pp_r2r.cli._common import cli, progress
+from pp_r2r.cli._common import cli, force_option, progress, refuse_existing
 from pp_r2r.core.perturb import POLICIES
 from pp_r2r.errors import PPR2RError
 from pp_r2r.train.config import TrainConfig
@@ -127,7 +127,7 @@ def summary_text(results: dict) -> str:
               help="Seed of every random choice of the run  [default: 0].")
 @click.option("--seeds", default=None, callback=_seeds, metavar="LIST",
               help="Several seeds, one run each, in turn (e.g. 0,1,2; --out needs {seed}).")
-@click.option("--init", type=click.Path(exists=True),
+@click.option("--init", type=click.Path(),
               help="Start from this checkpoint's weights (a .pt file, or a run directory: its "
               "checkpoints/last.pt); its vocabulary must be the run's.")
 @click.option("--init-optimizer", is_flag=True,
@@ -137,14 +137,15 @@ def summary_text(results: dict) -> str:
               "started with); a finished run is left as it is, a missing one is started.")
 @click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True,
               help="Where torch runs the agent.")
-@click.option("--features", type=click.Path(exists=True, dir_okay=False),
+@click.option("--features", type=click.Path(dir_okay=False),
               help="Image features in EnvDrop's TSV format [default: geometric features only].")
 @click.option("--data", type=click.Path(file_okay=False),
               help="PP-R2R dataset directory (OUT/NAME/VERSION) [default: the demo sample].")
 @click.option("--r2r", type=click.Path(file_okay=False),
               help="Folder of the R2R files the dataset was built from (with --data).")
 @click.option("--connectivity", type=click.Path(file_okay=False),
-              help="Folder of {scan}_connectivity.json (with --data).")
+              help="Folder of {scan}_connectivity.json (with --data) [default: the one the "
+              "dataset was built from, found by its SHA-256].")
 @click.option("--threads", default=_DEFAULT.threads, show_default=True, type=click.IntRange(min=1),
               help="CPU threads for torch.")
 @click.option("--batch-size", default=_DEFAULT.batch_size,
@@ -285,7 +286,8 @@ def _report_run(result, quiet: bool) -> None:
               show_default=True, help="Markdown tables, or their numbers as JSON.")
 @click.option("--plot", type=click.Path(dir_okay=False),
               help="Also draw SPL against the share of perturbed data to this .png or .svg.")
-def train_report(run_dirs, table, fmt, plot):
+@force_option("the --plot file")
+def train_report(run_dirs, table, fmt, plot, force):
     """Tables from finished runs: per run, and over the seeds of each variant.
 
     Each RUN_DIR is the --out of a finished pp-r2r train (it has results.json).
@@ -304,6 +306,7 @@ def train_report(run_dirs, table, fmt, plot):
     """
     from pp_r2r.train.report import render_report
 
+    refuse_existing(force, plot)
     try:
         text = render_report(run_dirs, table=table, fmt=fmt)
         if plot is not None:

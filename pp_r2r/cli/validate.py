@@ -9,16 +9,16 @@ from pp_r2r.errors import PPR2RError
 
 
 @cli.command()
-@click.argument("dataset_dir", type=click.Path(exists=True, file_okay=False))
+@click.argument("dataset_dir", type=click.Path(file_okay=False))
 @click.option(
     "--connectivity",
-    type=click.Path(exists=True, file_okay=False),
+    type=click.Path(file_okay=False),
     help="Folder of {scan}_connectivity.json: also check paths, detours and distances on the "
     "navigation graphs.",
 )
 @click.option(
     "--annotations",
-    type=click.Path(exists=True, file_okay=False),
+    type=click.Path(file_okay=False),
     help="Folder holding the input annotation files the manifest names: also check the "
     "dataset against them.",
 )
@@ -47,7 +47,9 @@ def validate(dataset_dir, connectivity, annotations, fmt, limit):
     rule means), one line each (file, entry, path_id, detail); the exit status
     is 0 when there is none, 1 otherwise. The graph checks (walks, distances,
     shortest detours, nearest rejoin nodes, Algorithm 1's verdicts) need
-    --connectivity (found by checksum for the bundled demo sample).
+    the connectivity graphs: --connectivity, or [default] the folder the build
+    read, $PP_R2R_CONNECTIVITY or the demo's, found by SHA-256 (without them
+    the graph checks are left out).
 
     \b
     Example:

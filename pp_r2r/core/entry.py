@@ -39,10 +39,32 @@ from pp_r2r.core.ids import new_id
 if TYPE_CHECKING:  # pragma: no cover
     from pp_r2r.core.perturb import MultiPerturbation, Perturbation
 
-__all__ = ["ADDED_FIELDS", "Detour", "Cuts", "cuts_of", "splice", "episode_entry"]
+__all__ = ["ADDED_FIELDS", "INSTRUCTION_FIELDS", "Detour", "Cuts", "cuts_of", "splice",
+           "episode_entry", "instruction_count"]
 
 ADDED_FIELDS = ("original_path_id", "original_path", "original_distance", "perturbation")
 """Fields a build adds to each entry (an input entry that already has one is rejected)."""
+INSTRUCTION_FIELDS = ("instructions", "instruction", "dialog_history")
+"""Where an entry holds what an agent is told: R2R's list ``instructions`` (REVERIE's too),
+RxR's single ``instruction``, NDH's ``dialog_history`` (one instruction: the dialogue)."""
+
+
+def instruction_count(entry: Mapping) -> int:
+    """How many instructions ``entry`` holds (:data:`INSTRUCTION_FIELDS`): the length of a
+    list ``instructions``, else 1 for a string ``instruction`` or a list ``dialog_history``,
+    else 0. Evaluation scores one prediction per instruction, ``{path_id}_{k}``.
+
+    >>> instruction_count({"instructions": ["a", "b", "c"]}), instruction_count({"instruction": "a"})
+    (3, 1)
+    >>> instruction_count({"dialog_history": [{"message": "where?"}]}), instruction_count({})
+    (1, 0)
+    """
+    instructions = entry.get("instructions")
+    if isinstance(instructions, list):
+        return len(instructions)
+    if isinstance(entry.get("instruction"), str) or isinstance(entry.get("dialog_history"), list):
+        return 1
+    return 0
 
 
 class Detour(NamedTuple):

@@ -45,6 +45,7 @@ __all__ = [
     "split_files",
     "load_split",
     "default_connectivity",
+    "find_connectivity",
     "check_connectivity",
 ]
 
@@ -362,6 +363,39 @@ def default_connectivity(dataset: str | os.PathLike) -> Path | None:
         return Dataset(directory, read_manifest(directory / MANIFEST)).connectivity()
     except (InputError, AttributeError, TypeError):
         return None
+
+
+def find_connectivity(dataset: str | os.PathLike,
+                      given: str | os.PathLike | None = None) -> Path:
+    """The connectivity folder to read the dataset at (or around) ``dataset`` with: ``given``
+    when there is one, else the folder :meth:`Dataset.connectivity` finds by checksum.
+
+    Raises
+    ------
+    InputError
+        ``dataset`` does not exist (whether or not ``given`` is).
+    ConnectivityError
+        Nothing is given and no folder holds the connectivity files the manifest records.
+    """
+    path = Path(dataset)
+    if not path.exists():
+        raise InputError(f"{path}: no such dataset directory or split file - pass the "
+                         "OUT/NAME/VERSION folder that pp-r2r build wrote, or a split file")
+    if given is not None:
+        return Path(given)
+    found = default_connectivity(path)
+    if found is not None:
+        return found
+    if not ((path if path.is_dir() else path.parent) / MANIFEST).is_file():
+        raise ConnectivityError(f"{path}: a split file without a dataset manifest beside it "
+                                "records no connectivity graphs - pass --connectivity DIR")
+    env = os.environ.get(CONNECTIVITY_ENV)
+    raise ConnectivityError(
+        f"{path}: the connectivity graphs it was built from were not found (looked by SHA-256 "
+        f"in ${CONNECTIVITY_ENV}{f' ({env})' if env else ', not set'}, in the folder the "
+        "build recorded in its manifest and in the demo sample) - pass --connectivity DIR, or "
+        f"set {CONNECTIVITY_ENV}=DIR"
+    )
 
 
 def check_connectivity(split: Split, store: ConnectivityStore) -> None:

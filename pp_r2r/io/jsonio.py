@@ -165,10 +165,25 @@ def parse_entries(data: bytes, path: str | os.PathLike) -> list:
     except orjson.JSONDecodeError as err:
         raise InputError(f"{path}: not valid JSON ({err})") from err
     if not isinstance(entries, list):
-        raise InputError(
-            f"{path}: top level is a {type(entries).__name__}, expected an array of entries"
-        )
+        raise InputError(f"{path}: top level is a {type(entries).__name__}, expected an array "
+                         f"of entries{_what_it_is(entries)}")
     return entries
+
+
+def _what_it_is(top) -> str:
+    """What a top-level object that is no array of entries looks like it is, and what to do.
+
+    >>> _what_it_is({"episodes": [{"episode_id": 1, "reference_path": []}]})[:48]
+    ' - it looks like a VLN-CE file ({"episodes": ...'
+    >>> _what_it_is(7)
+    ''
+    """
+    if isinstance(top, dict) and isinstance(top.get("episodes"), list):
+        return (' - it looks like a VLN-CE file ({"episodes": [...]}, continuous environments, '
+                "positions in metres): pp-r2r reads the discrete R2R-family files, an array of "
+                "entries with scan, path (viewpoint ids) and path_id, such as R2R_val_seen.json "
+                "of the R2R release (pp-r2r download)")
+    return ""
 
 
 def read_entries(path: str | os.PathLike) -> list:

@@ -33,7 +33,9 @@ class RenderResult:
     scan: str
 
 
-def _default_name(episode_id: str) -> str:
+def default_name(episode_id: str) -> str:
+    """The figure file of ``episode_id`` when no ``out`` is given: ``ID.png``, the id's
+    characters other than letters, digits, ``.``, ``-`` and ``_`` made ``_``."""
     return re.sub(r"[^\w.-]", "_", str(episode_id)) + ".png"
 
 
@@ -89,7 +91,7 @@ def render_episodes(
     MissingDependency
         matplotlib is not installed.
     """
-    out = Path(out) if out is not None else Path(_default_name(episode_id))
+    out = Path(out) if out is not None else Path(default_name(episode_id))
     try:
         fmt = figure_format(out)
     except ValueError as err:

@@ -140,6 +140,10 @@ def resolve_sources(
         A missing dataset, R2R file or train split, or an R2R file that is not the one the
         manifest records.
     """
+    if data is not None:  # the connectivity the dataset was built from, found by checksum
+        from pp_r2r.io.dataset import find_connectivity
+
+        connectivity = find_connectivity(data, connectivity)
     given = [n for n, v in (("--data", data), ("--r2r", r2r), ("--connectivity", connectivity))
              if v is not None]
     if not given:

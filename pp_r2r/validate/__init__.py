@@ -158,6 +158,9 @@ def validate_dataset(
     length of the detour (the nodes nearer than that are all Eq. 3 needs).
     """
     directory = Path(directory)
+    if not directory.exists():
+        raise InputError(f"{directory}: dataset directory not found - pass the "
+                         "OUT/NAME/VERSION folder that pp-r2r build wrote")
     if not directory.is_dir():
         raise InputError(f"{directory}: not a folder - pass a dataset directory OUT/NAME/VERSION")
     store = ConnectivityStore(connectivity) if connectivity is not None else None

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from collections import Counter
 
-from pp_r2r.core.entry import ADDED_FIELDS
+from pp_r2r.core.entry import ADDED_FIELDS, instruction_count
 from pp_r2r.errors import InputError
 from pp_r2r.io.jsonio import file_sha256, read_entries
 from pp_r2r.validate.entries import SplitSubject
@@ -60,8 +60,8 @@ def counts(s: SplitSubject) -> None:
                   file="manifest.json")
 
     compare("num_examples", len(entries), f"{sp.file} has")
-    compare("num_instructions", sum(len(e["instructions"]) for e in entries if isinstance(
-        e, dict) and isinstance(e.get("instructions"), list)), f"{sp.file} holds")
+    compare("num_instructions", sum(instruction_count(e) for e in entries
+                                    if isinstance(e, dict)), f"{sp.file} holds")
     if sp.table is None:
         return
     compare("num_input_paths", len(sp.table), f"{sp.table_file} lists")
