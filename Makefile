@@ -22,8 +22,8 @@ data: install
 	  $(BIN)/pp-r2r build --out "$(OUT)" --force; \
 	fi
 
-# torch==2.13.0 first: that exact pin takes the CPU wheel on this machine's disk; any other
-# spelling would download a multi-GB CUDA build.
+# torch==2.13.0 first: that exact pin takes a CPU wheel from a local wheel cache where there
+# is one; another spelling may download a multi-GB CUDA build.
 install: $(VENV)/.installed
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)

@@ -62,7 +62,8 @@ class ValidationError(PPR2RError):
 
 
 class MissingDependency(PPR2RError):
-    """An optional dependency is not installed (figures need ``pip install 'pp-r2r[viz]'``)."""
+    """An optional dependency is not installed (figures need matplotlib: ``pip install -e
+    '.[viz]'`` in the repository folder)."""
 
 
 class TrainError(PPR2RError):

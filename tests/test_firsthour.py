@@ -311,3 +311,33 @@ def test_outputs_that_exist_are_replaced_only_with_force(built, tmp_path):
         assert Path(path).read_text() == "mine"
         assert run(*args, "--force").exit_code == 0
         assert Path(path).read_text() != "mine"
+
+
+# --- points 1, 5 and 9: the words of --help and of the hints --------------------------------
+
+COMMANDS = ["build", "download", "eval", "export", "render", "stats", "train", "train-report",
+            "validate"]
+
+
+def test_top_level_help_gives_each_first_sentence_whole():
+    text = " ".join(run("--help").stdout.split())
+    for name in COMMANDS:
+        first = cli.commands[name].help.split("\n\n")[0]
+        sentence = " ".join(first.split()).split(". ")[0].rstrip(".") + "."
+        assert f"{name} {sentence}" in text
+    assert "..." not in text.split("Commands:")[1]
+
+
+@pytest.mark.parametrize("name", COMMANDS)
+def test_help_examples_name_what_make_data_writes(name):
+    text = run(name, "--help").stdout
+    assert "out/pp_r2r/1.0.0" not in text
+    if name != "download":  # its example fetches into data/ and builds from there
+        assert " data/connectivity" not in text
+    assert "pp-r2r[" not in text and "machines" not in text
+
+
+def test_build_radius_help_says_which_value_is_the_paper():
+    text = " ".join(run("build", "--help").stdout.split())
+    assert ("none reproduces the paper's Tables 1-2; mean, the default, is the paper's stated "
+            "definition (Section C.2).") in text

@@ -687,10 +687,11 @@ def test_missing_matplotlib_names_the_extra(house, tmp_path, monkeypatch):
                  "--connectivity", house.conn)
     assert result.exit_code == 1
     assert result.stderr == (
-        "Error: figures need matplotlib, which is not installed - pip install 'pp-r2r[viz]'\n"
+        "Error: figures need matplotlib, which is not installed - pip install -e '.[viz]' in "
+        "the pp-r2r repository folder\n"
     )
     result = run("stats", dataset, "--plot", tmp_path / "plots")
-    assert result.exit_code == 1 and "pip install 'pp-r2r[viz]'" in result.stderr
+    assert result.exit_code == 1 and "pip install -e '.[viz]'" in result.stderr
     assert result.stdout == "" and not (tmp_path / "plots").exists()
 
 

@@ -120,6 +120,16 @@ class Group(click.Group):
             sys.exit(130)
         sys.exit(code if isinstance(code, int) else 0)
 
+    def format_commands(self, ctx, formatter) -> None:
+        """The commands with the first sentence of each description whole (click cuts it
+        at the terminal's width, mid-sentence)."""
+        rows = [(name, cmd.get_short_help_str(limit=300)) for name, cmd in
+                ((n, self.get_command(ctx, n)) for n in self.list_commands(ctx))
+                if cmd is not None and not cmd.hidden]
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
+
 
 @click.group(cls=Group)
 @click.version_option(__version__, prog_name="pp-r2r")

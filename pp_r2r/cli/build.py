@@ -34,7 +34,9 @@ def _workers(ctx, param, value):
     default="mean",
     show_default=True,
     callback=_radius,
-    help="Neighbour-distance rule: none, mean, median (of the scan's edge lengths) or metres.",
+    help="Neighbour-distance rule: none, mean, median (of the scan's edge lengths) or metres. "
+    "none reproduces the paper's Tables 1-2; mean, the default, is the paper's stated "
+    "definition (Section C.2).",
 )
 @click.option(
     "--gt-policy",
@@ -102,11 +104,15 @@ def build(annotations, connectivity, radius, gt_policy, deletions, consecutive, 
 
     \b
     Example:
-        pp-r2r build --connectivity data/connectivity \\
-            data/R2R/R2R_train.json data/R2R/R2R_val_seen.json \\
-            data/R2R/R2R_val_unseen.json --radius none --out out
-        pp-r2r build --connectivity data/connectivity data/R2R/R2R_val_seen.json \\
+        pp-r2r build --connectivity ../shared/data/connectivity \\
+            ../shared/data/R2R/R2R_*.json --radius none \\
+            --name pp_r2r_radius-none --out out
+        pp-r2r build --connectivity ../shared/data/connectivity \\
+            ../shared/data/R2R/R2R_val_seen.json \\
             --deletions 2 --gt-policy replan --name pp_r2r_k2 --out out
+
+    (make data runs the first with --radius none and with mean; use data/
+    for ../shared/data where pp-r2r download --to data fetched it.)
     """
     from pp_r2r.build import build_dataset
     from pp_r2r.io.demo import demo_inputs

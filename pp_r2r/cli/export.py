@@ -33,8 +33,8 @@ def export_command(dataset, to, out, splits, enc, force, quiet):
 
     \b
     Example:
-        pp-r2r export out/pp_r2r/1.0.0 --to r2r-uno --out uno/
-        pp-r2r export out/pp_r2r/1.0.0 --to r2r-enc --out hamt/ \\
+        pp-r2r export out/pp_r2r_radius-none/1.0.0 --to r2r-uno --out uno/
+        pp-r2r export out/pp_r2r_radius-none/1.0.0 --to r2r-enc --out hamt/ \\
             --enc datasets/R2R/annotations/R2R_val_unseen_enc.json
     """
     from pp_r2r.export import export

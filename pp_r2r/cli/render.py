@@ -76,16 +76,16 @@ def render_command(dataset, episode_id, out, connectivity, split, size, view, fo
     navigation graph faint, other floors faded, the original path (its
     viewpoints numbered from 0), the deleted edges, the detours, the rejoin
     nodes, start and goal, a legend and a scale bar. Needs matplotlib:
-    pip install 'pp-r2r[viz]'.
+    pip install -e '.[viz]' in the repository folder.
 
     Several panels (an original path_id) show a progress bar on a terminal.
 
     \b
     Example:
         pp-r2r render out/pp_r2r_radius-none/1.0.0 --id 1000005593002 \\
-            -o episode.pdf --connectivity data/connectivity
+            -o episode.pdf
         pp-r2r render out/pp_r2r_radius-none/1.0.0 --id 5593 --view floor \\
-            --size 1800x760 --connectivity data/connectivity
+            --size 1800x760 --connectivity ../shared/data/connectivity
     """
     from pp_r2r.io.dataset import find_connectivity
     from pp_r2r.render import render_episodes

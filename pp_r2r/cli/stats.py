@@ -100,7 +100,7 @@ def _stats_radius(ctx, param, value):
     type=click.Path(file_okay=False),
     default=None,
     help="Also write PNG histograms per split into DIR (dataset directory only; needs "
-    "pp-r2r[viz]).",
+    "matplotlib: pip install -e '.[viz]').",
 )
 @force_option("the --out file and the --plot folder")
 @click.option("-q", "--quiet", is_flag=True,
@@ -119,7 +119,8 @@ def stats_command(inputs, connectivity, radius, deletions, consecutive, gt_polic
     Example:
         pp-r2r stats out/pp_r2r_radius-none/1.0.0 --compare paper
         pp-r2r stats out/pp_r2r_radius-none/1.0.0 --table 2 --format latex --out table2.tex
-        pp-r2r stats --connectivity data/connectivity data/R2R/R2R_val_seen.json \\
+        pp-r2r stats --connectivity ../shared/data/connectivity \\
+            ../shared/data/R2R/R2R_val_seen.json \\
             --radius none --format json
     """
     from pp_r2r.io.annotations import parse_annotation_arg

@@ -53,9 +53,10 @@ def validate(dataset_dir, connectivity, annotations, fmt, limit):
 
     \b
     Example:
-        pp-r2r validate out/pp_r2r/1.0.0 --connectivity data/connectivity
-        pp-r2r validate out/pp_r2r/1.0.0 --limit 5
-        pp-r2r validate out/pp_r2r/1.0.0 --format json > report.json
+        pp-r2r validate out/pp_r2r_radius-none/1.0.0 \\
+            --annotations ../shared/data/R2R
+        pp-r2r validate out/pp_r2r_radius-none/1.0.0 --limit 5
+        pp-r2r validate out/pp_r2r_radius-mean/1.0.0 --format json > report.json
     """
     from pp_r2r.io.dataset import default_connectivity
     from pp_r2r.validate import format_json, format_text, validate_dataset

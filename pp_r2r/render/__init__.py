@@ -1,8 +1,8 @@
 """Pictures of PP-R2R: a top-down view of an episode (``pp-r2r render``), histograms of a dataset
 (``pp-r2r stats --plot``).
 
-matplotlib is an optional dependency (``pip install 'pp-r2r[viz]'``): it is imported only when a
-figure is drawn, always through the Agg canvas (no pyplot, no GUI, no global backend change),
+matplotlib is an optional dependency (``pip install -e '.[viz]'`` in the repository folder): it
+is imported only when a figure is drawn, always through the Agg canvas (no pyplot, no GUI, no global backend change),
 and its absence is a :class:`~pp_r2r.errors.MissingDependency` that says what to install.
 
 :func:`render_episodes` finds an entry by id in a dataset directory (every split the manifest

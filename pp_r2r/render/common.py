@@ -66,7 +66,8 @@ def require_matplotlib():
         import matplotlib.figure  # noqa: F401
     except ImportError as err:
         raise MissingDependency(
-            "figures need matplotlib, which is not installed - pip install 'pp-r2r[viz]'"
+            "figures need matplotlib, which is not installed - pip install -e '.[viz]' in the "
+            "pp-r2r repository folder"
         ) from err
     return matplotlib
 

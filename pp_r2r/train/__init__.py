@@ -1,7 +1,7 @@
 """PROPER training on PP-R2R: perturbed rollouts, Algorithm 2, contrastive losses, a small agent.
 
-The optional extra ``pp-r2r[train]`` (PyTorch >= 2.2). Nothing outside this subpackage imports
-torch, and the ``train`` / ``train-report`` commands import it only when they run.
+The optional extra ``train`` (PyTorch >= 2.2: ``pip install -e '.[train]'`` in the repository
+folder). Nothing outside this subpackage imports torch, and the ``train`` / ``train-report`` commands import it only when they run.
 
 Modules
 -------
