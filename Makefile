@@ -6,7 +6,7 @@ DATA   ?= ../shared/data
 OUT    ?= out
 SPLITS := train val_seen val_unseen test
 
-.PHONY: data install test bench demo-data clean mattersim
+.PHONY: data install test test-fast bench demo-data clean mattersim
 
 # The main job: the paper's setting (--radius none) and the default (--radius mean) from
 # $(DATA) when it holds the connectivity graphs and R2R splits, else the bundled demo sample.
@@ -34,6 +34,11 @@ $(VENV)/.installed: pyproject.toml
 
 test: install
 	$(BIN)/python -m pytest
+
+# The quick subset: no test that reads ../shared/data, none marked slow (docs/quickstart.md
+# says how long each takes).
+test-fast: install
+	$(BIN)/python -m pytest -q -m "not realdata and not slow"
 
 # The Matterport3D simulator's Python module (import MatterSim), built with rendering off from
 # its source into $(VENV), for the tests that run the agent codebases (tests/test_agents.py).

@@ -127,3 +127,11 @@ def mattersim():
 def _no_connectivity_env(monkeypatch):
     """No test sees a connectivity folder that the shell's $PP_R2R_CONNECTIVITY names."""
     monkeypatch.delenv("PP_R2R_CONNECTIVITY", raising=False)
+
+
+def pytest_collection_modifyitems(config, items):
+    """A test that asks for :func:`real_data` is a ``realdata`` test (``make test-fast`` leaves
+    them out), marked or not."""
+    for item in items:
+        if "real_data" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.realdata)

@@ -279,6 +279,7 @@ def _interrupt(args, after: float, cwd) -> subprocess.CompletedProcess:
     return subprocess.CompletedProcess(p.args, p.returncode, out, err)
 
 
+@pytest.mark.slow  # make test-fast leaves it out (a process started and interrupted)
 def test_ctrl_c_while_starting_is_one_line_and_130(tmp_path):
     r = _interrupt(["build", "--out", tmp_path / "out"], 0.05, tmp_path)
     assert r.returncode == 130 and r.stderr.decode() == "\nInterrupted (Ctrl-C).\n"

@@ -316,6 +316,7 @@ def test_two_renders_are_byte_identical_and_carry_no_version_or_date(house, tmp_
     assert not list(tmp_path.glob(".*incomplete"))
 
 
+@pytest.mark.slow  # make test-fast leaves it out
 def test_renders_in_separate_processes_are_byte_identical(house, tmp_path):
     """No output depends on the process: set order (hash seeds), fonts or time."""
     dataset = house()

@@ -98,6 +98,7 @@ def compared(name: str, doc) -> list:
     return variants[::3] if name == "stats" else variants
 
 
+@pytest.mark.slow  # make test-fast leaves it out
 @pytest.mark.parametrize("kind", KINDS)
 def test_mutated_documents_agree_with_plain_jsonschema(documents, kind):
     name, doc = documents[kind]

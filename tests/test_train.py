@@ -378,6 +378,7 @@ def test_pool_grows_only_from_gt_matched_trajectories(house):
         PerturbedPool([free])
 
 
+@pytest.mark.slow  # make test-fast leaves it out
 def test_perturbed_entries_are_the_built_benchmark(tmp_path):
     result = train(TrainConfig(variant="progressive", iters=12, perturb_prob=1.0, min_count=1,
                                batch_size=8), tmp_path / "run", build=build_dataset)

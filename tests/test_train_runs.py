@@ -224,6 +224,7 @@ def test_resume_may_change_the_number_of_iterations(tmp_path, demo):
     assert orjson.loads((tmp_path / "run/config.json").read_bytes())["config"]["iters"] == 5
 
 
+@pytest.mark.slow  # make test-fast leaves it out
 def test_ctrl_c_keeps_a_checkpoint_and_resume_continues(tmp_path, demo):
     run, whole = tmp_path / "run", tmp_path / "whole"
     args = ["train", "--variant", "proper", "--iters", "100", "--save-every", "1000",
@@ -348,8 +349,8 @@ def test_train_and_report_commands(tmp_path, demo):
 def test_train_command_errors(tmp_path):
     r = invoke("train", "--out", tmp_path / "x", "--data", tmp_path)
     assert r.exit_code == 1
-    assert r.stderr == ("Error: --data given without --r2r, --connectivity - name all three, "
-                        "or none for the bundled demo sample\n")
+    assert r.stderr == (f"Error: {tmp_path}: not a dataset directory (no manifest.json) - pass "
+                        "the OUT/NAME/VERSION folder that pp-r2r build wrote, or a split file\n")
     assert not (tmp_path / "x").exists()
     r = invoke("train", "--out", tmp_path / "x", "--hidden", 5)
     assert r.exit_code == 2 and "hidden must be even" in r.stderr
@@ -409,6 +410,7 @@ def test_the_summary_shows_each_averaged_term(tmp_path, demo):
     assert res["first"]["il"] == pytest.approx(sum(x["il"] for x in log[:2]) / 2)
 
 
+@pytest.mark.slow  # make test-fast leaves it out
 def test_the_docs_demo_lowers_the_imitation_loss_it_prints(tmp_path, monkeypatch):
     """docs/training.md says the 50-iteration demo lowers L_IL: true of what it prints."""
     doc = (ROOT / "docs" / "training.md").read_text()

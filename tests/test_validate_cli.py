@@ -172,7 +172,7 @@ def test_cli_missing_inputs_are_exit_1(ds, tmp_path):
 
 def test_cli_help():
     r = CliRunner().invoke(cli, ["validate", "--help"])
-    assert r.exit_code == 0 and "pp-r2r validate out/pp_r2r/1.0.0 --connectivity" in r.stdout
+    assert r.exit_code == 0 and "pp-r2r validate out/pp_r2r_radius-none/1.0.0 \\\n" in r.stdout
 
 
 def test_every_rule_is_documented():
@@ -187,6 +187,7 @@ def test_every_rule_is_documented():
 # --- the installed wheel -------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # make test-fast leaves it out
 def test_installed_wheel_validates_with_its_own_schemas(ds, tmp_path):
     """Build the wheel, install it in a fresh virtual environment, validate from outside the
     checkout: the schemas must come from the installed package."""

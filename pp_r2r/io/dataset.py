@@ -383,6 +383,8 @@ def find_connectivity(dataset: str | os.PathLike,
                          "OUT/NAME/VERSION folder that pp-r2r build wrote, or a split file")
     if given is not None:
         return Path(given)
+    if path.is_dir():
+        Dataset.open(path)  # the error of a folder that is not a dataset
     found = default_connectivity(path)
     if found is not None:
         return found
