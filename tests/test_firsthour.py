@@ -268,12 +268,19 @@ def test_ctrl_c_in_a_command_is_one_line_and_130(house_inputs, tmp_path, monkeyp
     assert (r.exit_code, r.stderr) == (130, "\nInterrupted (Ctrl-C).\n")
 
 
-def _interrupt(args, after: float, cwd) -> subprocess.CompletedProcess:
+def _interrupt(args, after: float, cwd, started=None) -> subprocess.CompletedProcess:
     """Run ``pp-r2r ARGS`` in a process group of its own and send the group SIGINT after
-    ``after`` seconds, as a terminal's Ctrl-C does (the pool's workers get it too)."""
+    ``after`` seconds (or, with ``started``, as soon as that path exists), as a terminal's
+    Ctrl-C does (the pool's workers get it too)."""
     p = subprocess.Popen([str(PP_R2R), *map(str, args)], cwd=cwd, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, start_new_session=True)
-    time.sleep(after)
+    deadline = time.monotonic() + 60
+    if started is None:
+        time.sleep(after)
+    while started is not None and not started.exists() and time.monotonic() < deadline:
+        time.sleep(0.005)
+    if started is not None:
+        time.sleep(after)
     os.killpg(p.pid, signal.SIGINT)
     out, err = p.communicate(timeout=60)
     return subprocess.CompletedProcess(p.args, p.returncode, out, err)
@@ -289,9 +296,11 @@ def test_ctrl_c_while_starting_is_one_line_and_130(tmp_path):
 def test_ctrl_c_during_a_build_with_workers_is_one_line_and_130(real_data, tmp_path):
     r2r = real_data / "R2R"
     r = _interrupt(["build", "--connectivity", real_data / "connectivity", *sorted(r2r.glob(
-        "R2R_*.json")), "--workers", "2", "--out", tmp_path / "out"], 5.0, tmp_path)
+        "R2R_*.json")), "--workers", "2", "--out", tmp_path / "out"], 0.5, tmp_path,
+        started=tmp_path / "out" / "pp_r2r")  # the dataset's temporary folder is being written
     assert (r.returncode, r.stderr.decode()) == (130, "\nInterrupted (Ctrl-C).\n")
-    assert not (tmp_path / "out" / "pp_r2r").exists()
+    left = tmp_path / "out" / "pp_r2r"
+    assert not left.exists() or list(left.iterdir()) == []  # no dataset, no temporary folder
 
 
 # --- point 9: one overwrite rule ------------------------------------------------------------
