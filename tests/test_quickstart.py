@@ -7,7 +7,7 @@ section's text until it is moved into the README). They run in one ``bash -e`` s
 that ``source .venv/bin/activate`` holds for the lines after it, in a ``git clone`` of this
 repository whose ``../shared`` links to the real one.
 
-One stand-in: ``make data`` would create a virtual environment and install into it (about a
+``make test`` is left out (it runs this suite). One stand-in: ``make data`` would create a virtual environment and install into it (about a
 minute, and a fresh download of every dependency where there is no wheel cache). The clone's
 ``.venv`` is the virtual environment running this test instead, and ``make`` is run with
 ``-o .venv/.installed`` (that file not remade): the rest of the target, both builds from
@@ -52,6 +52,16 @@ def _commands() -> tuple[list[str], str]:
     pytest.fail("neither README.md nor docs/quickstart.md has a Quick start with a sh block")
 
 
+def _stand_in(command: str) -> str:
+    """The line as it runs here: ``make`` without remaking ``.venv`` (see the module), and
+    ``make test`` left out: it runs this suite, the one running this test (minutes)."""
+    if re.match(r"make\s+test\b", command):
+        return f"true  # left out: {command}"
+    if re.match(r"make\b", command):
+        return "make -o .venv/.installed" + command[len("make"):]
+    return command
+
+
 def test_the_quick_start_runs_in_a_fresh_clone(real_data, tmp_path):
     commands, doc = _commands()
     assert any(c.startswith("make data") for c in commands), doc
@@ -61,8 +71,7 @@ def test_the_quick_start_runs_in_a_fresh_clone(real_data, tmp_path):
     clone = top / "pp-r2r"
     subprocess.run(["git", "clone", "--quiet", str(ROOT), str(clone)], check=True)
     (clone / ".venv").symlink_to(Path(sys.prefix))
-    script = "\n".join(
-        f"{c} -o .venv/.installed" if re.fullmatch(r"make( \S+)*", c) else c for c in commands)
+    script = "\n".join(_stand_in(c) for c in commands)
     env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PP_R2R_CONNECTIVITY")}
     env["PATH"] = "/usr/bin:/bin"  # nothing of this session's: the activation must do it
     done = subprocess.run(["bash", "-e", "-c", script], cwd=clone, env=env,

@@ -1065,7 +1065,7 @@ def test_bad_entry_names_file_entry_and_field(house, inputs, k, change, message)
     split = directory / "R2R_train.json"
     rewrite(split, change)
     with pytest.raises(InputError) as err:
-        dataset_stats(directory)
+        dataset_stats(directory, verify=False)  # changed on purpose, after the build
     assert str(err.value) == f"{split}: {message}"
 
 
@@ -1091,7 +1091,7 @@ def test_bad_table_record_names_file_entry_and_field(house, k, change, message):
     table = directory / "deletable_edges" / "R2R_train.json"
     rewrite(table, change)
     with pytest.raises(InputError) as err:
-        dataset_stats(directory)
+        dataset_stats(directory, verify=False)  # changed on purpose, after the build
     assert str(err.value) == f"{table}: {message}"
 
 
@@ -1118,7 +1118,7 @@ def test_split_disagreeing_with_its_table(house, inputs, k, file, change, messag
     directory = house(inputs, k)
     rewrite(directory / file, change)
     with pytest.raises(InputError) as err:
-        dataset_stats(directory)
+        dataset_stats(directory, verify=False)  # changed on purpose, after the build
     assert str(err.value).startswith(f"{directory / 'R2R_train.json'}: entry")
     assert message in str(err.value)
     assert str(err.value).endswith("the split file and its deletable-edge table disagree "
@@ -1283,7 +1283,7 @@ def test_cli_usage_errors(house, args, message):
 def test_quiet_promises_no_bar_there_is_not():
     """Reading a dataset shows no progress bar, so -q does not say it hides one (issue 17,
     point 8); the build of R2R files shows one on a terminal, and -q hides that."""
-    quiet = next(p for p in cli.commands["stats"].params if p.name == "quiet")
+    quiet = next(p for p in cli.get_command(None, "stats").params if p.name == "quiet")
     assert quiet.help == ("Print only errors on stderr: no notes, no 'Wrote FILE', and for R2R "
                           "files no progress bar while they are built (a dataset directory is "
                           "read without one).")
@@ -1295,7 +1295,7 @@ def test_cli_help_has_an_example():
     result = invoke("stats", "--help")
     assert result.exit_code == 0
     assert "pp-r2r stats out/pp_r2r_radius-none/1.0.0 --compare paper" in result.stdout
-    compare = next(p for p in cli.commands["stats"].params if p.name == "compare")
+    compare = next(p for p in cli.get_command(None, "stats").params if p.name == "compare")
     assert compare.help.endswith("(the published counts are those of a --radius none build).")
 
 

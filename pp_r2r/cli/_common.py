@@ -38,6 +38,14 @@ def _weighted(iterable, weight, bar):
             bar.update(weight(item))
 
 
+no_verify_option = click.option(
+    "--no-verify", "no_verify", is_flag=True,
+    help="Read the dataset's files even where they are not the ones its manifest lists (by "
+    "default each is checked, size and SHA-256, and refused otherwise; docs/security.md).",
+)
+"""``--no-verify``, on every command that reads a dataset directory."""
+
+
 def _radius(ctx, param, value):
     from pp_r2r.core.perturb import parse_radius
 
@@ -54,6 +62,29 @@ def _semver(ctx, param, value):
         return check_version(value)
     except ValueError as err:
         raise click.BadParameter(str(err)) from None
+
+
+class LazyGroup(click.Group):
+    """A group whose commands are imported when first used: ``pp-r2r build`` loads the build's
+    command module only, not numpy and networkx with the evaluator's (a third of a second of
+    start-up). ``pp-r2r --help`` lists them all, and so imports them all."""
+
+    MODULES = {"build": "build", "download": "download", "eval": "evaluate", "export": "export",
+               "render": "render", "stats": "stats", "train": "train", "train-report": "train",
+               "validate": "validate"}
+    """Each command's module in :mod:`pp_r2r.cli`, which registers it with ``@cli.command``."""
+
+    def list_commands(self, ctx) -> list[str]:
+        return sorted(self.MODULES.keys() | self.commands.keys())
+
+    def get_command(self, ctx, name: str):
+        if name not in self.commands and name in self.MODULES:
+            import importlib
+
+            importlib.import_module(f"pp_r2r.cli.{self.MODULES[name]}")
+        return super().get_command(ctx, name)
+
+
 
 
 def force_option(what: str):
@@ -94,7 +125,7 @@ INTERRUPTED = "Interrupted (Ctrl-C)."
 """The one line every command prints when Ctrl-C stops it (exit status 130)."""
 
 
-class Group(click.Group):
+class Group(LazyGroup):
     """The command group, run as a program: ``Error:`` in red on a terminal, and Ctrl-C one
     line and exit status 130 (not click's ``Aborted!`` and status 1)."""
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from pp_r2r.cli._common import cli, force_option, progress, refuse_existing
+from pp_r2r.cli._common import cli, force_option, no_verify_option, progress, refuse_existing
 from pp_r2r.errors import PPR2RError
 from pp_r2r.render.view import VIEWS
 
@@ -68,7 +68,9 @@ def _figure_file(ctx, param, value):
 )
 @force_option("the figure file")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no note on stderr.")
-def render_command(dataset, episode_id, out, connectivity, split, size, view, force, quiet):
+@no_verify_option
+def render_command(dataset, episode_id, out, connectivity, split, size, view, force, quiet,
+                   no_verify):
     """Draw an episode from above: its graph, paths, deleted edges and detours.
 
     DATASET_DIR is a dataset directory (every split is searched) or one split
@@ -91,12 +93,13 @@ def render_command(dataset, episode_id, out, connectivity, split, size, view, fo
     from pp_r2r.render import render_episodes
     from pp_r2r.render.episodes import default_name
 
-    refuse_existing(force, out if out is not None else default_name(episode_id))
     try:
+        refuse_existing(force, out if out is not None else default_name(episode_id))
         connectivity = find_connectivity(dataset, connectivity)
         result = render_episodes(
             dataset, episode_id, out, connectivity=connectivity, split=split, size=size,
             view=view, progress=lambda it, label: progress(it, label, not quiet),
+            verify=not no_verify,
         )
     except PPR2RError as err:
         raise click.ClickException(str(err)) from err
