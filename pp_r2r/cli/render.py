@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from pp_r2r.cli._common import cli, no_verify_option, progress
+from pp_r2r.cli._common import cli, force_option, no_verify_option, progress, refuse_existing
 from pp_r2r.errors import PPR2RError
 from pp_r2r.render.view import VIEWS
 
@@ -32,7 +32,7 @@ def _figure_file(ctx, param, value):
 
 
 @cli.command("render")
-@click.argument("dataset", type=click.Path(exists=True), metavar="DATASET_DIR | SPLIT_FILE")
+@click.argument("dataset", type=click.Path(), metavar="DATASET_DIR | SPLIT_FILE")
 @click.option(
     "--id",
     "episode_id",
@@ -49,7 +49,8 @@ def _figure_file(ctx, param, value):
 @click.option(
     "--connectivity",
     type=click.Path(file_okay=False),
-    help="Folder of {scan}_connectivity.json [default: located by the manifest (demo only)].",
+    help="Folder of {scan}_connectivity.json [default: the one the dataset was built from, "
+    "found by its SHA-256 in $PP_R2R_CONNECTIVITY, where the build read it, or the demo's].",
 )
 @click.option("--split", default=None, help="Search only this split (name or file name).")
 @click.option(
@@ -65,9 +66,11 @@ def _figure_file(ctx, param, value):
     show_default=True,
     help="Fit each panel to the paths with a margin, or to the whole of their floors.",
 )
+@force_option("the figure file")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no note on stderr.")
 @no_verify_option
-def render_command(dataset, episode_id, out, connectivity, split, size, view, quiet, no_verify):
+def render_command(dataset, episode_id, out, connectivity, split, size, view, force, quiet,
+                   no_verify):
     """Draw an episode from above: its graph, paths, deleted edges and detours.
 
     DATASET_DIR is a dataset directory (every split is searched) or one split
@@ -75,28 +78,24 @@ def render_command(dataset, episode_id, out, connectivity, split, size, view, qu
     navigation graph faint, other floors faded, the original path (its
     viewpoints numbered from 0), the deleted edges, the detours, the rejoin
     nodes, start and goal, a legend and a scale bar. Needs matplotlib:
-    pip install 'pp-r2r[viz]'.
+    pip install -e '.[viz]' in the repository folder.
 
     Several panels (an original path_id) show a progress bar on a terminal.
 
     \b
     Example:
         pp-r2r render out/pp_r2r_radius-none/1.0.0 --id 1000005593002 \\
-            -o episode.pdf --connectivity data/connectivity
+            -o episode.pdf
         pp-r2r render out/pp_r2r_radius-none/1.0.0 --id 5593 --view floor \\
-            --size 1800x760 --connectivity data/connectivity
+            --size 1800x760 --connectivity ../shared/data/connectivity
     """
-    from pp_r2r.io.dataset import default_connectivity
+    from pp_r2r.io.dataset import find_connectivity
     from pp_r2r.render import render_episodes
+    from pp_r2r.render.episodes import default_name
 
-    if connectivity is None:
-        connectivity = default_connectivity(dataset)
-        if connectivity is None:
-            raise click.UsageError(
-                "Missing option '--connectivity' (the dataset's manifest does not locate its "
-                "connectivity graphs)."
-            )
     try:
+        refuse_existing(force, out if out is not None else default_name(episode_id))
+        connectivity = find_connectivity(dataset, connectivity)
         result = render_episodes(
             dataset, episode_id, out, connectivity=connectivity, split=split, size=size,
             view=view, progress=lambda it, label: progress(it, label, not quiet),

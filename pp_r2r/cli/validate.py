@@ -9,16 +9,16 @@ from pp_r2r.errors import PPR2RError
 
 
 @cli.command()
-@click.argument("dataset_dir", type=click.Path(exists=True, file_okay=False))
+@click.argument("dataset_dir", type=click.Path(file_okay=False))
 @click.option(
     "--connectivity",
-    type=click.Path(exists=True, file_okay=False),
+    type=click.Path(file_okay=False),
     help="Folder of {scan}_connectivity.json: also check paths, detours and distances on the "
     "navigation graphs.",
 )
 @click.option(
     "--annotations",
-    type=click.Path(exists=True, file_okay=False),
+    type=click.Path(file_okay=False),
     help="Folder holding the input annotation files the manifest names: also check the "
     "dataset against them.",
 )
@@ -47,13 +47,16 @@ def validate(dataset_dir, connectivity, annotations, fmt, limit):
     rule means), one line each (file, entry, path_id, detail); the exit status
     is 0 when there is none, 1 otherwise. The graph checks (walks, distances,
     shortest detours, nearest rejoin nodes, Algorithm 1's verdicts) need
-    --connectivity (found by checksum for the bundled demo sample).
+    the connectivity graphs: --connectivity, or [default] the folder the build
+    read, $PP_R2R_CONNECTIVITY or the demo's, found by SHA-256 (without them
+    the graph checks are left out).
 
     \b
     Example:
-        pp-r2r validate out/pp_r2r/1.0.0 --connectivity data/connectivity
-        pp-r2r validate out/pp_r2r/1.0.0 --limit 5
-        pp-r2r validate out/pp_r2r/1.0.0 --format json > report.json
+        pp-r2r validate out/pp_r2r_radius-none/1.0.0 \\
+            --annotations ../shared/data/R2R
+        pp-r2r validate out/pp_r2r_radius-none/1.0.0 --limit 5
+        pp-r2r validate out/pp_r2r_radius-mean/1.0.0 --format json > report.json
     """
     from pp_r2r.io.dataset import default_connectivity
     from pp_r2r.validate import format_json, format_text, validate_dataset

@@ -34,11 +34,11 @@ class RenderResult:
     scan: str
 
 
-def _default_name(episode_id: str) -> str:
+def default_name(episode_id: str) -> str:
     """``ID.png``, every character of the id but ASCII letters, digits, ``.``, ``_`` and ``-``
     replaced by ``_``: a plain file name in the working folder, whatever the id holds.
 
-    >>> _default_name("1000005593002"), _default_name("../../etc/x"), _default_name("a" + chr(0))
+    >>> default_name("1000005593002"), default_name("../../etc/x"), default_name("a" + chr(0))
     ('1000005593002.png', '.._.._etc_x.png', 'a_.png')
     """
     name = re.sub(r"[^A-Za-z0-9_.-]", "_", str(episode_id))[:200] + ".png"
@@ -101,7 +101,7 @@ def render_episodes(
     MissingDependency
         matplotlib is not installed.
     """
-    out = Path(out) if out is not None else Path(_default_name(episode_id))
+    out = Path(out) if out is not None else Path(default_name(episode_id))
     try:
         fmt = figure_format(out)
     except ValueError as err:
