@@ -128,21 +128,18 @@ def _is_number(x) -> bool:
 
 def _check_entry(file: str, i: int, entry, path_field: str) -> str:
     """``where`` of a well-formed entry (see the module's Inputs), else an AnnotationError."""
-    if is_ndh(entry):  # an object with a scan, the chosen path and an inst_idx
-        check_entry(file, i, entry, ID_FIELD, cut_field(entry) or path_field)
-        where = describe_entry(file, i, entry, ID_FIELD)
-        if "perturbation" in entry and not is_valid("entry", entry):
-            p = first_problem("entry", entry)
-            raise AnnotationError(f"{where}: field '{p.path}': {_short(p.message, 200)}")
+    ndh = is_ndh(entry)  # NDH: an object with a scan, the chosen path and an inst_idx
+    id_field = ID_FIELD if ndh else "path_id"  # R2R: a scan, a path and a path_id
+    check_entry(file, i, entry, id_field, (cut_field(entry) or path_field) if ndh else "path")
+    where = describe_entry(file, i, entry, id_field)
+    if "perturbation" in entry and not is_valid("entry", entry):
+        p = first_problem("entry", entry)
+        raise AnnotationError(f"{where}: field '{p.path}': {_short(p.message, 200)}")
+    if ndh:
         if not is_path(entry.get("end_panos")):
             raise AnnotationError(f"{where}: field 'end_panos' is missing or not a non-empty "
                                   "list (a test split cannot be scored)")
         return where
-    check_entry(file, i, entry)  # an object with a scan, a path and a path_id
-    where = describe_entry(file, i, entry)
-    if "perturbation" in entry and not is_valid("entry", entry):
-        p = first_problem("entry", entry)
-        raise AnnotationError(f"{where}: field '{p.path}': {_short(p.message, 200)}")
     if "instructions" in entry and not isinstance(entry["instructions"], list):
         raise AnnotationError(f"{where}: field 'instructions' is missing or not a list")
     if not any(field in entry for field in INSTRUCTION_FIELDS):
