@@ -35,7 +35,7 @@ $(VENV)/.installed: pyproject.toml
 test: install
 	$(BIN)/python -m pytest
 
-# The quick subset: no test that reads ../shared/data, none marked slow (docs/quickstart.md
+# The quick subset: no test that reads ../shared/data, none marked slow (the README
 # says how long each takes).
 test-fast: install
 	$(BIN)/python -m pytest -q -m "not realdata and not slow"

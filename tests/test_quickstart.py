@@ -2,8 +2,7 @@
 it, runs without an error (issue 17).
 
 The commands are read at run time from the ``sh`` blocks of README.md's ``## Quick start``
-section (docs/quickstart.md's, where the README has no ``sh`` block there yet: it holds the
-section's text until it is moved into the README). They run in one ``bash -e`` session, so
+section. They run in one ``bash -e`` session, so
 that ``source .venv/bin/activate`` holds for the lines after it, in a ``git clone`` of this
 repository whose ``../shared`` links to the real one.
 
@@ -45,11 +44,10 @@ def quickstart_commands(text: str) -> list[str]:
 
 
 def _commands() -> tuple[list[str], str]:
-    for doc in ("README.md", "docs/quickstart.md"):
-        commands = quickstart_commands((ROOT / doc).read_text())
-        if commands:
-            return commands, doc
-    pytest.fail("neither README.md nor docs/quickstart.md has a Quick start with a sh block")
+    commands = quickstart_commands((ROOT / "README.md").read_text())
+    if not commands:
+        pytest.fail("README.md has no Quick start with a sh block")
+    return commands, "README.md"
 
 
 def _stand_in(command: str) -> str:
