@@ -6,7 +6,7 @@ DATA   ?= ../shared/data
 OUT    ?= out
 SPLITS := train val_seen val_unseen test
 
-.PHONY: data install test bench demo-data clean mattersim
+.PHONY: data install test test-fast bench demo-data clean mattersim
 
 # The main job: the paper's setting (--radius none) and the default (--radius mean) from
 # $(DATA) when it holds the connectivity graphs and R2R splits, else the bundled demo sample.
@@ -22,8 +22,8 @@ data: install
 	  $(BIN)/pp-r2r build --out "$(OUT)" --force; \
 	fi
 
-# torch==2.13.0 first: that exact pin takes the CPU wheel on this machine's disk; any other
-# spelling would download a multi-GB CUDA build.
+# torch==2.13.0 first: that exact pin takes a CPU wheel from a local wheel cache where there
+# is one; another spelling may download a multi-GB CUDA build.
 install: $(VENV)/.installed
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -34,6 +34,11 @@ $(VENV)/.installed: pyproject.toml
 
 test: install
 	$(BIN)/python -m pytest
+
+# The quick subset: no test that reads ../shared/data, none marked slow (the README
+# says how long each takes).
+test-fast: install
+	$(BIN)/python -m pytest -q -m "not realdata and not slow"
 
 # The Matterport3D simulator's Python module (import MatterSim), built with rendering off from
 # its source into $(VENV), for the tests that run the agent codebases (tests/test_agents.py).
@@ -60,9 +65,9 @@ demo-data: install
 figures: install
 	$(BIN)/pp-r2r build --out "$(OUT)/figures" --radius none --force --quiet
 	$(BIN)/pp-r2r render "$(OUT)/figures/pp_r2r_demo/1.0.0" --id 1000000008000 \
-	  --size 760x600 -o docs/img/render_episode.png --quiet
+	  --size 760x600 -o docs/img/render_episode.png --quiet --force
 	$(BIN)/pp-r2r render "$(OUT)/figures/pp_r2r_demo/1.0.0" --id 3 \
-	  --size 1500x470 -o docs/img/render_path.png --quiet
+	  --size 1500x470 -o docs/img/render_path.png --quiet --force
 
 clean:
 	rm -rf $(OUT) build dist .pytest_cache .hypothesis

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
-from pp_r2r.core.entry import Cuts, cuts_of
+from pp_r2r.core.entry import INSTRUCTION_FIELDS, Cuts, cuts_of, instruction_count
 from pp_r2r.core.graph import walk_problem
 from pp_r2r.core.ids import instr_ids
 from pp_r2r.core.navigation import NavEpisode, ScanTables
@@ -128,23 +128,23 @@ def _is_number(x) -> bool:
 
 def _check_entry(file: str, i: int, entry, path_field: str) -> str:
     """``where`` of a well-formed entry (see the module's Inputs), else an AnnotationError."""
-    if is_ndh(entry):  # an object with a scan, the chosen path and an inst_idx
-        check_entry(file, i, entry, ID_FIELD, cut_field(entry) or path_field)
-        where = describe_entry(file, i, entry, ID_FIELD)
-        if "perturbation" in entry and not is_valid("entry", entry):
-            p = first_problem("entry", entry)
-            raise AnnotationError(f"{where}: field '{p.path}': {_short(p.message, 200)}")
+    ndh = is_ndh(entry)  # NDH: an object with a scan, the chosen path and an inst_idx
+    id_field = ID_FIELD if ndh else "path_id"  # R2R: a scan, a path and a path_id
+    check_entry(file, i, entry, id_field, (cut_field(entry) or path_field) if ndh else "path")
+    where = describe_entry(file, i, entry, id_field)
+    if "perturbation" in entry and not is_valid("entry", entry):
+        p = first_problem("entry", entry)
+        raise AnnotationError(f"{where}: field '{p.path}': {_short(p.message, 200)}")
+    if ndh:
         if not is_path(entry.get("end_panos")):
             raise AnnotationError(f"{where}: field 'end_panos' is missing or not a non-empty "
                                   "list (a test split cannot be scored)")
         return where
-    check_entry(file, i, entry)  # an object with a scan, a path and a path_id
-    where = describe_entry(file, i, entry)
-    if "perturbation" in entry and not is_valid("entry", entry):
-        p = first_problem("entry", entry)
-        raise AnnotationError(f"{where}: field '{p.path}': {_short(p.message, 200)}")
-    if not isinstance(entry.get("instructions"), list):
+    if "instructions" in entry and not isinstance(entry["instructions"], list):
         raise AnnotationError(f"{where}: field 'instructions' is missing or not a list")
+    if not any(field in entry for field in INSTRUCTION_FIELDS):
+        raise AnnotationError(f"{where}: no instruction to score (no field 'instructions', "
+                              "'instruction' or 'dialog_history')")
     if not _is_number(entry.get("heading", 0.0)):
         raise AnnotationError(f"{where}: field 'heading' is not a finite number")
     return where
@@ -164,7 +164,7 @@ def _episodes(split: _Split, path_field: str) -> list[_Episode]:
             raise AnnotationError(f"{where}: field '{name}' repeats the {name} of entry {seen[pid]}")
         seen[pid] = i
         cuts = cuts_of(entry["perturbation"]) if "perturbation" in entry else None
-        ids = [str(pid)] if ndh else instr_ids(pid, len(entry["instructions"]))
+        ids = [str(pid)] if ndh else instr_ids(pid, instruction_count(entry))
         out.append(_Episode(i, entry, where, ids, cuts))
     return out
 

@@ -36,7 +36,7 @@ from pp_r2r.errors import PPR2RError
 from pp_r2r.io.annotations import check_entry
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.io.dataset import Dataset
-from pp_r2r.render.episodes import _default_name
+from pp_r2r.render.episodes import default_name
 from pp_r2r.train.data import resolve_sources
 from pp_r2r.validate import validate_dataset
 
@@ -194,6 +194,6 @@ def test_no_r2r_file_name_leaves_the_r2r_folder(house, name):
 @settings(max_examples=300, deadline=None)
 @given(episode_id=st.text(min_size=1, max_size=300))
 def test_a_figure_named_by_an_id_is_a_plain_name_in_the_working_folder(episode_id):
-    name = _default_name(episode_id)
+    name = default_name(episode_id)
     assert "/" not in name and "\x00" not in name and name not in (".", "..")
     assert Path(name).parent == Path(".") and name.endswith(".png")

@@ -5,7 +5,7 @@ hand-drawn house of ``conftest.py`` (unit grid, metres)::
     |     |     |
     e --- f --- g
 
-Entry 108: planner_path a b c d, player_path a e f b c d c, goal region {d, t}. Built on
+Entry 108 (of test_ndh_build's file): planner_path a b c d, player_path a e f b c d c, goal region {d, t}. Built on
 ``planner_path`` with ``--radius none``, episode 1000000108000 deletes step 0 (a, b): the
 planner_path becomes a e f b c d (detour a e f b, rejoining at b); episode 1000000108001
 deletes step 1 (b, c): detour b f g c; (c, d) is a bridge.
@@ -17,20 +17,17 @@ import orjson
 import pytest
 
 from conftest import HOUSE, HOUSE_EDGES, write_json, write_scan
-from test_ndh_build import ndh_entry
+from test_ndh_build import ndh_entry, ndh_inputs  # noqa: F401 (a fixture)
 from test_render import Map, marker_positions, polyline, run, svg_elements
 
 EPISODE = 1000000108000
 
 
 @pytest.fixture
-def ndh(tmp_path):
-    """``(connectivity folder, NDH split file, PP-NDH dataset directory on planner_path)``."""
-    conn = tmp_path / "connectivity"
-    write_scan(conn, "house", HOUSE, HOUSE_EDGES)
-    val = write_json(tmp_path / "val_seen.json", [
-        ndh_entry(108, ["a", "b", "c", "d"], ["a", "e", "f", "b", "c", "d", "c"]),
-    ])
+def ndh(ndh_inputs, tmp_path):
+    """``(connectivity folder, NDH split file, PP-NDH dataset directory on planner_path)``:
+    test_ndh_build's entries 108 (above) and 7 (planner_path e f g c)."""
+    conn, val = ndh_inputs
     r = run("build", "--connectivity", conn, val, "--radius", "none", "--out",
             tmp_path / "out", "-q")
     assert r.exit_code == 0, r.output

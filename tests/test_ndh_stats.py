@@ -8,7 +8,8 @@ import orjson
 import pytest
 
 from pp_r2r.io.schemas import load_schema
-from test_ndh_render import ndh  # noqa: F401 (the fixture: connectivity, NDH file, PP-NDH dataset)
+from test_ndh_build import ndh_inputs  # noqa: F401 (fixtures: the NDH file; below, built)
+from test_ndh_render import ndh  # noqa: F401
 from test_render import run
 
 HEADER = ("| split    | NDH paths |       NDH steps |      NDH distance (m) | PP-NDH paths "
@@ -24,10 +25,12 @@ def test_table1_says_ndh_and_pp_ndh(ndh, source):  # noqa: F811
     lines = r.stdout.splitlines()
     assert lines[0] == "### Table 1. NDH and PP-NDH: trajectories, steps and distance"
     assert lines[2] == HEADER
-    # entry 108: planner_path a b c d (4 viewpoints, 3 m), two episodes of 6 viewpoints, 5 m
-    assert lines[4] == ("| val_seen |         1 | 4.0 (4 / 4 / 4) | 3.0 (3.0 / 3.0 / 3.0) "
-                        "|            1 |               2 | 6.0 (6 / 6 / 6) "
-                        "| 5.0 (5.0 / 5.0 / 5.0) |")
+    # entries 108 (a b c d) and 7 (e f g c): 4 viewpoints, 3 m each. Episodes: 108 cut at
+    # (a, b) and (b, c), 7 at (e, f) and (g, c), each round a 3 m detour for a 1 m edge (6
+    # viewpoints, 5 m); 7 cut at (f, g) rejoins at c by f-b-c (e f b c: 4 viewpoints, 3 m)
+    assert lines[4] == ("| val_seen |         2 | 4.0 (4 / 4 / 4) | 3.0 (3.0 / 3.0 / 3.0) "
+                        "|            2 |               5 | 5.6 (4 / 6 / 6) "
+                        "| 4.6 (3.0 / 5.0 / 5.0) |")
     assert "NDH: every input entry's planner_path (the path cut); PP-NDH paths:" in lines[6]
     assert "R2R" not in r.stdout
 

@@ -16,7 +16,7 @@ from pp_r2r.errors import PPR2RError
 @click.option("--out", required=True, type=click.Path(), help="Folder to write the files to.")
 @click.option("--split", "splits", multiple=True,
               help="Only this split (repeatable) [default: every split of the dataset].")
-@click.option("--enc", multiple=True, type=click.Path(dir_okay=False, exists=True),
+@click.option("--enc", multiple=True, type=click.Path(dir_okay=False),
               help="The codebase's R2R_{split}_enc.json (repeatable, one per split): the "
                    "instr_encodings of each entry's original (r2r-enc).")
 @click.option("--force", is_flag=True, help="Replace files that exist.")
@@ -34,8 +34,8 @@ def export_command(dataset, to, out, splits, enc, force, quiet, no_verify):
 
     \b
     Example:
-        pp-r2r export out/pp_r2r/1.0.0 --to r2r-uno --out uno/
-        pp-r2r export out/pp_r2r/1.0.0 --to r2r-enc --out hamt/ \\
+        pp-r2r export out/pp_r2r_radius-none/1.0.0 --to r2r-uno --out uno/
+        pp-r2r export out/pp_r2r_radius-none/1.0.0 --to r2r-enc --out hamt/ \\
             --enc datasets/R2R/annotations/R2R_val_unseen_enc.json
     """
     from pp_r2r.export import export

@@ -9,7 +9,8 @@ from typing import Callable, Iterable, Sequence
 import click
 
 from pp_r2r.core.perturb import POLICIES
-from pp_r2r.cli._common import cli, no_verify_option, progress, _radius
+from pp_r2r.cli._common import (cli, force_option, no_verify_option, progress,
+                               refuse_existing, _radius)
 from pp_r2r.errors import PPR2RError
 
 
@@ -51,7 +52,8 @@ def _stats_radius(ctx, param, value):
     "--connectivity",
     type=click.Path(file_okay=False),
     help="Connectivity folder: needed for R2R files; with a DATASET_DIR it gives the R2R "
-    "distance of paths that were not perturbed.",
+    "distance of paths that were not perturbed [default: the folder the dataset was built "
+    "from, found by its SHA-256].",
 )
 @click.option(
     "--radius",
@@ -99,14 +101,15 @@ def _stats_radius(ctx, param, value):
     type=click.Path(file_okay=False),
     default=None,
     help="Also write PNG histograms per split into DIR (dataset directory only; needs "
-    "pp-r2r[viz]).",
+    "matplotlib: pip install -e '.[viz]').",
 )
+@force_option("the --out file and the --plot folder")
 @click.option("-q", "--quiet", is_flag=True,
               help="Print only errors on stderr: no notes, no 'Wrote FILE', and for R2R files "
               "no progress bar while they are built (a dataset directory is read without one).")
 @no_verify_option
 def stats_command(inputs, connectivity, radius, deletions, consecutive, gt_policy, fmt, table,
-                  compare, out, plot, quiet, no_verify):
+                  compare, out, plot, force, quiet, no_verify):
     """Tables 1-3 of the paper, and more, for a dataset or for R2R files.
 
     Give a dataset directory (OUT/NAME/VERSION, as build writes it), or
@@ -118,10 +121,12 @@ def stats_command(inputs, connectivity, radius, deletions, consecutive, gt_polic
     Example:
         pp-r2r stats out/pp_r2r_radius-none/1.0.0 --compare paper
         pp-r2r stats out/pp_r2r_radius-none/1.0.0 --table 2 --format latex --out table2.tex
-        pp-r2r stats --connectivity data/connectivity data/R2R/R2R_val_seen.json \\
+        pp-r2r stats --connectivity ../shared/data/connectivity \\
+            ../shared/data/R2R/R2R_val_seen.json \\
             --radius none --format json
     """
     from pp_r2r.io.annotations import parse_annotation_arg
+    from pp_r2r.io.dataset import default_connectivity
     from pp_r2r.render import plot_stats, require_matplotlib
     from pp_r2r.stats import dataset_stats, input_kind, stats_report
 
@@ -132,11 +137,14 @@ def stats_command(inputs, connectivity, radius, deletions, consecutive, gt_polic
             raise ValueError("--plot needs a dataset directory (build the R2R files first)")
     except ValueError as err:
         raise click.UsageError(str(err)) from None
+    refuse_existing(force, out, plot)
     try:
         if plot is not None:
             require_matplotlib()
         if kind == "dataset":
-            data = dataset_stats(inputs[0], connectivity=connectivity, verify=not no_verify)
+            data = dataset_stats(inputs[0], connectivity=connectivity
+                                 or default_connectivity(inputs[0]),
+                                 verify=not no_verify)
         else:
             data = r2r_stats(connectivity, [parse_annotation_arg(a) for a in inputs],
                              radius=radius or "mean", deletions=deletions or 1,

@@ -162,6 +162,10 @@ def resolve_sources(
         manifest records; a file name in the manifest that would lead out of its folder
         (:class:`~pp_r2r.io.names.UnsafeName`).
     """
+    if data is not None:  # the connectivity the dataset was built from, found by checksum
+        from pp_r2r.io.dataset import find_connectivity
+
+        connectivity = find_connectivity(data, connectivity)
     given = [n for n, v in (("--data", data), ("--r2r", r2r), ("--connectivity", connectivity))
              if v is not None]
     if not given:
