@@ -54,3 +54,12 @@ def test_an_r2r_dataset_keeps_r2r_words(house_inputs, tmp_path):
     assert "format" not in orjson.loads(out)["config"]
     text = run("stats", r.stdout.strip(), "--table", "1").stdout
     assert text.startswith("### Table 1. R2R and PP-R2R: trajectories") and "NDH" not in text
+
+
+def test_compare_paper_is_refused_for_an_ndh_build(ndh):  # noqa: F811
+    _, _, dataset = ndh
+    r = run("stats", dataset, "--compare", "paper")
+    assert (r.exit_code, r.stderr) == (
+        1, "Error: --compare paper: the paper's Tables 1-3 are R2R's, and this is an NDH build "
+        "(docs/ndh.md gives PP-NDH's own counts) - leave --compare out\n")
+    assert r.stdout == ""

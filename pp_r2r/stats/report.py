@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
+from pp_r2r.errors import InputError
 from pp_r2r.io.jsonio import write_atomic
 from pp_r2r.stats.formats import render, with_comparison
 
@@ -104,6 +105,9 @@ def stats_report(
     ``stats`` is what :func:`pp_r2r.stats.dataset_stats` returns. Nothing is written unless
     the rendering succeeded.
     """
+    if compare == "paper" and stats.get("config", {}).get("format") == "ndh":
+        raise InputError("--compare paper: the paper's Tables 1-3 are R2R's, and this is an NDH "
+                         "build (docs/ndh.md gives PP-NDH's own counts) - leave --compare out")
     text = render(stats, fmt, table, compare)
     if out is not None:
         write_atomic(out, text.encode())
