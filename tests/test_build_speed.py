@@ -6,9 +6,6 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from pp_r2r.cli.evaluate import INVALID_MOVES
-from pp_r2r.core.scoring import INVALID_MOVES as SCORING_INVALID_MOVES
-
 HEAVY = ("numpy", "networkx", "jsonschema", "jsonschema_rs", "tqdm", "scipy", "torch",
          "matplotlib")
 
@@ -24,7 +21,3 @@ def test_a_build_imports_no_heavy_library(tmp_path):
                          check=True).stdout
     assert out.splitlines()[-1] == "[]"
     assert (tmp_path / "pp_r2r_demo" / "1.0.0" / "manifest.json").is_file()
-
-
-def test_eval_choices_are_the_scorers():
-    assert INVALID_MOVES == SCORING_INVALID_MOVES

@@ -32,14 +32,14 @@ def test_readme_names_the_two_setup_commands():
 
 
 def test_commands_are_imported_when_used():
-    """``pp-r2r build`` does not import the evaluator's numpy and networkx, nor torch."""
+    """``pp-r2r build`` loads no other command's module (``tests/test_build_speed.py``: nor
+    the heavy libraries they use); the group lists every command all the same."""
     import subprocess
     import sys
 
     code = ("import sys; from pp_r2r.cli import cli; cli.get_command(None, 'build'); "
-            "print(sorted(m for m in ('numpy', 'networkx', 'torch', 'pp_r2r.cli.evaluate') "
-            "if m in sys.modules))")
+            "print(sorted(m for m in sys.modules if m.startswith('pp_r2r.cli.')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout == "[]\n"
+    assert out.stdout == "['pp_r2r.cli._common', 'pp_r2r.cli.build']\n"
     assert cli.list_commands(None) == ["build", "download", "eval", "export", "render", "stats",
                                        "train", "train-report", "validate"]

@@ -5,11 +5,8 @@ from __future__ import annotations
 import click
 
 from pp_r2r.cli._common import cli, force_option, no_verify_option, progress, refuse_existing
+from pp_r2r.core.scoring import INVALID_MOVES
 from pp_r2r.errors import PPR2RError
-
-INVALID_MOVES = ("refuse", "fail", "count")
-""":data:`pp_r2r.core.scoring.INVALID_MOVES`, written out so that every command starts without
-importing scoring's numpy and networkx (tests/test_build_speed.py checks that they agree)."""
 
 _AFTER_A_DELETED_EDGE = {
     "refuse": "The environment refused each such move: the trajectory is scored as if the "
