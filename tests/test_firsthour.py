@@ -295,9 +295,12 @@ def test_ctrl_c_while_starting_is_one_line_and_130(tmp_path):
 @pytest.mark.realdata
 def test_ctrl_c_during_a_build_with_workers_is_one_line_and_130(real_data, tmp_path):
     r2r = real_data / "R2R"
+    # --deletions 2: a build of some 2 s, so that the Ctrl-C half a second after the dataset's
+    # temporary folder appears lands while the workers run (the one-deletion build of the four
+    # splits can finish in that half second, and then exits before the signal)
     r = _interrupt(["build", "--connectivity", real_data / "connectivity", *sorted(r2r.glob(
-        "R2R_*.json")), "--workers", "2", "--out", tmp_path / "out"], 0.5, tmp_path,
-        started=tmp_path / "out" / "pp_r2r")  # the dataset's temporary folder is being written
+        "R2R_*.json")), "--workers", "2", "--deletions", "2", "--out", tmp_path / "out"], 0.5,
+        tmp_path, started=tmp_path / "out" / "pp_r2r")
     assert (r.returncode, r.stderr.decode()) == (130, "\nInterrupted (Ctrl-C).\n")
     left = tmp_path / "out" / "pp_r2r"
     assert not left.exists() or list(left.iterdir()) == []  # no dataset, no temporary folder
