@@ -19,7 +19,8 @@ from pp_r2r.stats import dataset_stats
 from conftest import sources
 
 ROOT = Path(__file__).resolve().parent.parent
-WRONG = (None, "", -1, 2.5, True, [], {"x": 1}, ["x", 3], 1.0, "x" * 3, 10**20)
+WRONG = (None, "", -1, 2.5, True, [], {"x": 1}, ["x", 3], 1.0, "x" * 3, 10**20, "a\nb",
+         "x" * 65)
 
 
 def load(path: Path):
@@ -38,6 +39,8 @@ def mutations(instance, depth: int = 0):
         for k, value in enumerate(instance[:3]):
             for variant in mutations(value, depth + 1):
                 yield instance[:k] + [variant] + instance[k + 1:]
+    if isinstance(instance, str):
+        yield instance + "\n"  # Python's re lets a pattern's $ match before a final newline
     for w in WRONG:
         if w != instance or type(w) is not type(instance):
             yield w

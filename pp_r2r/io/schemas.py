@@ -73,10 +73,37 @@ def field_path(parts) -> str:
 
 @cache
 def _fast(name: str):
-    """The jsonschema-rs validator of ``name``: verdicts only."""
+    """The jsonschema-rs validator of ``name``: verdicts only (of :func:`without_lookahead`'s
+    schema)."""
     import jsonschema_rs
 
-    return jsonschema_rs.Draft202012Validator(load_schema(name), validate_formats=False)
+    return jsonschema_rs.Draft202012Validator(without_lookahead(load_schema(name)),
+                                              validate_formats=False)
+
+
+_GUARD = "(?!\\n)$"
+
+
+def without_lookahead(schema):
+    r"""``schema`` with each pattern's ``(?!\n)`` before its final ``$`` dropped, for
+    jsonschema-rs.
+
+    The guard keeps engines whose ``$`` also matches before a final newline (Python's ``re``,
+    which plain jsonschema uses) from accepting ``"17DRP5sb8fy\n"`` as an id. In jsonschema-rs's
+    engine ``$`` matches only at the very end already, and the look-ahead would make it take
+    its backtracking path: an entry of the real build is checked in about 9 us with the guard
+    and 1.9 us without (the entry schema's two id patterns meet some 25 ids an entry). The
+    verdicts stay the same, which ``tests/test_schemas.py`` checks on ids with newlines.
+
+    >>> without_lookahead({"items": {"pattern": "^[a-z]{1,4}(?!\\n)$"}})
+    {'items': {'pattern': '^[a-z]{1,4}$'}}
+    """
+    if isinstance(schema, dict):
+        return {k: (v[:-len(_GUARD)] + "$" if k == "pattern" and isinstance(v, str)
+                    and v.endswith(_GUARD) else without_lookahead(v)) for k, v in schema.items()}
+    if isinstance(schema, list):
+        return [without_lookahead(v) for v in schema]
+    return schema
 
 
 @cache
