@@ -613,8 +613,10 @@ def test_corruption_is_named(ds, name):
     corrupt, expected = (GENERIC.get(name) if name in GENERIC else (ONE if ds.k == 1
                                                                     else MULTI)[name])
     corrupt(ds)
-    report = ds.validate()
+    report = ds.validate(workers=1)
     assert rules(report) == expected, format_text(report)
+    # shared out by scan over three processes, the same problems in the same order
+    assert ds.validate(workers=3).problems == report.problems
     assert all(p.rule in RULES for p in report.problems)
     r = CliRunner().invoke(cli, ["validate", str(ds.dir), "--connectivity", str(ds.connectivity)])
     assert r.exit_code == 1

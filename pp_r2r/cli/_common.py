@@ -55,6 +55,19 @@ def _radius(ctx, param, value):
         raise click.BadParameter(str(err)) from None
 
 
+def _workers(ctx, param, value):
+    """``--workers N|auto``: ``auto`` or a whole number of at least 1."""
+    if value == "auto":
+        return value
+    try:
+        n = int(value)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise click.BadParameter(f"{value!r} is not auto or a whole number of at least 1")
+    return n
+
+
 def _semver(ctx, param, value):
     from pp_r2r.core.ids import check_version
 

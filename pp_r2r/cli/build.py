@@ -5,20 +5,8 @@ from __future__ import annotations
 import click
 
 from pp_r2r.core.perturb import POLICIES
-from pp_r2r.cli._common import cli, progress, warn, _radius, _semver
+from pp_r2r.cli._common import cli, progress, warn, _radius, _semver, _workers
 from pp_r2r.errors import PPR2RError
-
-
-def _workers(ctx, param, value):
-    if value == "auto":
-        return value
-    try:
-        n = int(value)
-    except ValueError:
-        n = 0
-    if n < 1:
-        raise click.BadParameter(f"{value!r} is not auto or a whole number of at least 1")
-    return n
 
 
 @cli.command()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from pp_r2r.cli._common import cli
+from pp_r2r.cli._common import _workers, cli
 from pp_r2r.errors import PPR2RError
 
 
@@ -39,7 +39,17 @@ from pp_r2r.errors import PPR2RError
     help="Show at most N problems of each rule in the text report (the counts stay complete; "
     "--format json lists every problem).",
 )
-def validate(dataset_dir, connectivity, annotations, fmt, limit):
+@click.option(
+    "--workers",
+    metavar="N|auto",
+    default="auto",
+    show_default=True,
+    callback=_workers,
+    help="Processes that check a split's entries (each those of its own scans), or auto: one "
+    "per core, at most 8, for splits of 4,000 entries or more, else 1. The report is the same "
+    "for every value.",
+)
+def validate(dataset_dir, connectivity, annotations, fmt, limit, workers):
     """Check a built dataset: schemas, checksums, counts and every path invariant.
 
     DATASET_DIR is OUT/NAME/VERSION, the folder with manifest.json. Every
@@ -64,7 +74,8 @@ def validate(dataset_dir, connectivity, annotations, fmt, limit):
     if connectivity is None:
         connectivity = default_connectivity(dataset_dir)
     try:
-        report = validate_dataset(dataset_dir, connectivity=connectivity, annotations=annotations)
+        report = validate_dataset(dataset_dir, connectivity=connectivity, annotations=annotations,
+                                  workers=workers)
     except PPR2RError as err:
         raise click.ClickException(str(err)) from err
     click.echo(format_json(report) if fmt == "json" else format_text(report, limit), nl=False)

@@ -101,7 +101,7 @@ from pathlib import Path
 
 from pp_r2r.errors import InputError
 from pp_r2r.io.connectivity import ConnectivityStore
-from pp_r2r.validate import graph_checks, manifest, tally  # noqa: F401 (they register checks)
+from pp_r2r.validate import graph_checks, manifest, parallel, tally  # noqa: F401 (checks)
 from pp_r2r.validate.entries import EntrySubject, SplitSubject
 from pp_r2r.validate.registry import CHECKS, SCOPES, run_checks
 from pp_r2r.validate.report import (GRAPH_RULES, LENGTH_TOLERANCE, RULES, Problem,
@@ -127,6 +127,7 @@ def validate_dataset(
     *,
     connectivity: str | Path | None = None,
     annotations: str | Path | None = None,
+    workers: int | str = "auto",
 ) -> ValidationReport:
     """Check a dataset directory written by :func:`pp_r2r.build.build_dataset`.
 
@@ -139,6 +140,10 @@ def validate_dataset(
     annotations : path, optional
         Folder holding the input annotation files the manifest names: checks the dataset
         against them (files not there are skipped, with a note).
+    workers : int or "auto"
+        Processes that check a split's entries (each those of its own scans); ``"auto"``: one
+        per core, at most 8, for splits of 4,000 entries or more, else 1. The report is the
+        same for every value (:mod:`pp_r2r.validate.parallel`).
 
     Returns
     -------
@@ -167,6 +172,7 @@ def validate_dataset(
     if annotations is not None and not Path(annotations).is_dir():
         raise InputError(f"annotation folder {annotations} does not exist or is not a folder")
     run = Run(directory, store, Path(annotations) if annotations is not None else None)
+    run.workers = workers
     # The cyclic garbage collector would walk the millions of objects of the parsed files
     # again and again (13% of the time on the real build); validate makes next to no cycles.
     collecting = gc.isenabled()
@@ -193,8 +199,13 @@ def _drive(run: Run) -> None:
                 run_checks("record", RecordSubject(run, sp, k, rec))
     for sp in run.splits:
         split = run_checks("split", SplitSubject(run, sp))
-        for i, e in enumerate(split.entries or ()):
-            run_checks("entry", EntrySubject(split, i, e))
+        entries = split.entries or []
+        n = parallel.worker_count(run.workers, len(entries))
+        if n > 1 and len(entries) > 1 and parallel.usable():
+            parallel.check_entries(split, n)
+        else:
+            for i, e in enumerate(entries):
+                run_checks("entry", EntrySubject(split, i, e))
         run_checks("tally", split)
     run_checks("dataset", run)
     _final_notes(run)
@@ -224,7 +235,7 @@ def rules_table() -> str:
             "| --- | --- | --- | --- | --- |"]
     for scope in SCOPES:
         for c in CHECKS[scope]:
-            graph = " (with the graphs)" if c.graph else ""
+            graph = " (with the graphs)" if c.graph else " (in order)" if c.in_order else ""
             needs = ", ".join(f"`{r}`" for r in c.requires)
             rows.append(f"| {c.name} | {', '.join(f'`{r}`' for r in c.rules)} | {scope}{graph} | "
                         f"{c.doc} | "

@@ -140,9 +140,13 @@ def entry_schema(s: EntrySubject) -> None:
     """The entry satisfies schemas/entry.schema.json."""
     if is_valid("entry", s.e):
         s.prepare()
-        return
-    schema_check(s, "entry", s.e)
-    # count its episode, so that its step is not also reported missing from the split
+    else:
+        schema_check(s, "entry", s.e)
+
+
+def _count_invalid(s: EntrySubject) -> None:
+    """Count the episode of an entry the schema refuses, where its original id and steps can be
+    read, so that its step is not also reported missing from the split."""
     e = s.e
     pert = e.get("perturbation") if isinstance(e, dict) else None
     key = pert.get("step") if isinstance(pert, dict) else None
@@ -180,10 +184,13 @@ def deletions(s: EntrySubject) -> None:
         s.add("deletions", "; ".join(form), s.field(s.form.steps))
 
 
-@check("entry", ("id_scheme", "duplicate_id", "id_clash"), requires=_S)
+@check("entry", ("id_scheme", "duplicate_id", "id_clash"), in_order=True)
 def entry_ids(s: EntrySubject) -> None:
     """The ids: present, unique in the split, no input id, the id scheme's for the original
-    id and the deleted steps."""
+    id and the deleted steps (of an entry the schema refuses, its episode is only counted)."""
+    if "schema" in s.failed:
+        _count_invalid(s)
+        return
     run, e = s.run, s.e
     idf, okey = run.id_field, run.original_key
     nid, oid = e.get(idf), e.get(okey)

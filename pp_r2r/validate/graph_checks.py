@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 
-from pp_r2r.core.graph import walk_problem
 from pp_r2r.core.perturb import LENGTH_TOL
 from pp_r2r.validate.entries import EntrySubject
 from pp_r2r.validate.registry import check
@@ -27,15 +26,15 @@ _S = ("schema",)
 def walk(s: EntrySubject) -> None:
     """The path, each detour and the original path are walks on the scan's graph."""
     g = s.graph
-    bad = walk_problem(g.G, s.path, g.scan, g.excluded)
+    bad = g.walk_problem(s.path)
     walks = {"path": bad}
     if bad is not None or "composition" in s.failed:
         # else each detour is a stretch of the path (composition), so a walk with it
         walks.update((f"perturbation.{s.form.detour_path(j)}",
-                      walk_problem(g.G, d.path, g.scan, g.excluded))
+                      g.walk_problem(d.path))
                      for j, d in enumerate(s.cuts.detours))
     if not is_checked_with_table(s, s.e.get(s.run.original_key)):
-        walks["original_path"] = walk_problem(g.G, s.orig, g.scan, g.excluded)
+        walks["original_path"] = g.walk_problem(s.orig)
     for name, bad in walks.items():
         if bad is not None:
             s.add("walk", f"{name}[{bad[0]}]: {bad[1]}", f"{name}[{bad[0]}]")

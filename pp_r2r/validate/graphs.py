@@ -23,12 +23,13 @@ True
 from __future__ import annotations
 
 import math
+from itertools import pairwise
 from contextlib import contextmanager
 from typing import Iterable, Iterator
 
 import networkx as nx
 
-from pp_r2r.core.graph import path_length
+from pp_r2r.core.graph import walk_problem
 
 __all__ = ["ScanTools", "undirected"]
 
@@ -63,9 +64,19 @@ class ScanTools:
         self._memo: dict = {}
 
     def length(self, path) -> float:
-        """The length of ``path`` (a walk on the graph)."""
-        weights = self.weights
-        return path_length(lambda a, b: weights[a, b], path)
+        """The length of ``path`` (a walk on the graph): :func:`pp_r2r.core.graph.path_length`,
+        the edges' weights summed by ``math.fsum`` (exact, so the same float in any order),
+        read here from the weights by pairs without a call per step."""
+        return math.fsum(map(self.weights.__getitem__, pairwise(path)))
+
+    def walk_problem(self, path) -> tuple[int, str] | None:
+        """:func:`pp_r2r.core.graph.walk_problem` of ``path`` on the graph; a walk (every step
+        an edge, so every viewpoint a node) is told at once from the weights by pairs."""
+        if (len(path) > 1 or path[0] in self.G) and all(
+            map(self.weights.__contains__, pairwise(path))
+        ):
+            return None
+        return walk_problem(self.G, path, self.scan, self.excluded)
 
     def alternative(self, u, v) -> float | None:
         """Distance from ``v`` to the nearest neighbour of ``u`` other than ``v`` (positions)."""

@@ -47,6 +47,11 @@ class Check:
     """Rules that must not have failed on the same subject for it to run."""
     graph: bool
     """Whether it needs the scan's graph (``--connectivity``)."""
+    in_order: bool = False
+    """Whether it reads or changes what the split's earlier entries left (the ids seen, the
+    episodes counted). With several processes (:mod:`pp_r2r.validate.parallel`) such a check
+    runs in the main process, over the entries in order, and no other check may require its
+    rules; every other check of an entry runs in a worker process."""
 
     @property
     def doc(self) -> str:
@@ -58,7 +63,7 @@ CHECKS: dict[str, list[Check]] = {scope: [] for scope in SCOPES}
 
 
 def check(scope: str, rules: tuple[str, ...] | str, requires: tuple[str, ...] = (),
-          graph: bool = False):
+          graph: bool = False, in_order: bool = False):
     """Register the decorated function as a check of ``scope`` that may report ``rules``."""
     rules = (rules,) if isinstance(rules, str) else tuple(rules)
     unknown = [r for r in (*rules, *requires) if r not in RULES]
@@ -66,7 +71,8 @@ def check(scope: str, rules: tuple[str, ...] | str, requires: tuple[str, ...] = 
         raise ValueError(f"check of scope {scope!r} names unknown rules {unknown}")
 
     def register(fn):
-        CHECKS[scope].append(Check(fn.__name__, scope, fn, rules, tuple(requires), graph))
+        CHECKS[scope].append(Check(fn.__name__, scope, fn, rules, tuple(requires), graph,
+                                   in_order))
         return fn
 
     return register

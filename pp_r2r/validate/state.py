@@ -133,6 +133,12 @@ class Run(Subject):
         self.input_ids: set = set()
         self.listed: set[str] = {"manifest.json", "stats.json"}
         self._graphs: dict[str, ScanTools | None] = {}
+        self.workers: int | str = 1
+        """Processes for a split's entries (:func:`pp_r2r.validate.parallel.worker_count`)."""
+        self.replaying = False
+        """While the main process merges the problems of worker processes
+        (:mod:`pp_r2r.validate.parallel`): a graph not loaded here was loaded, and reported, by a
+        worker, so :meth:`graph` gives ``None`` for it."""
 
     @property
     def original_key(self) -> str:
@@ -185,8 +191,18 @@ class Run(Subject):
         if self.store is None or not is_id_shaped(scan):
             return None  # a scan id of another shape is the schema's to report
         if scan not in self._graphs:
+            if self.replaying:
+                return None
             self._graphs[scan] = self._load_graph(scan)
         return self._graphs[scan]
+
+    def load_quietly(self, scan: str) -> None:
+        """Load the graph of ``scan``, which a worker process loaded and reported, for what comes
+        after (its problems and its count are the worker's)."""
+        problems, count = len(self.report.problems), self.report.scans_checked
+        self._graphs[scan] = self._load_graph(scan)
+        del self.report.problems[problems:]
+        self.report.scans_checked = count
 
     def _load_graph(self, scan: str) -> ScanTools | None:
         path = connectivity_path(self.store.directory, scan)

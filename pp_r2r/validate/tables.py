@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from pp_r2r.core.graph import walk_problem
 from pp_r2r.core.perturb import deletion_sets
 from pp_r2r.io.schemas import is_valid, schema_problems
 from pp_r2r.validate.registry import Subject, check
@@ -240,7 +239,7 @@ def _candidate_issues(run: Run, rec: dict, got: list[tuple]) -> list[str]:
 def record_walk(r: RecordSubject) -> None:
     """The input path is a walk on the scan's graph."""
     g = r.graph
-    bad = walk_problem(g.G, r.path, g.scan, g.excluded)
+    bad = g.walk_problem(r.path)
     if bad is not None:
         r.add("walk", f"path[{bad[0]}]: {bad[1]}", f"path[{bad[0]}]")
 
