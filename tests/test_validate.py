@@ -973,6 +973,10 @@ def test_real_builds_validate_clean(real_data, tmp_path, deletions, policy, cons
     if (deletions, policy) == (2, "replan"):
         # the checks engage on real data: these episodes are not the rejoin policy's
         reseal_config(Dataset(result.directory, None, None), gt_policy="rejoin")
-        report = validate_dataset(result.directory, connectivity=real_data / "connectivity")
+        report = validate_dataset(result.directory, connectivity=real_data / "connectivity",
+                                  workers=1)
         assert rules(report) == {"policy", "rejoin_not_nearest"}
+        # two processes: the same problems, in the same order
+        assert validate_dataset(result.directory, connectivity=real_data / "connectivity",
+                                workers=2).problems == report.problems
         assert sum(p.rule == "policy" for p in report.problems) == episodes

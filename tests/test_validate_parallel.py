@@ -27,13 +27,13 @@ def reports(ds: Dataset) -> tuple[str, str]:
     return tuple(format_json(ds.validate(annotations=None, workers=w)) for w in (1, 2))
 
 
-def test_shares_keep_each_scan_whole_and_balance_the_entries():
-    entries = [{"scan": s} for s in "aabacccd"] + [{"scan": 3}, "no entry"]
-    parts = parallel.shares(entries, 2)
-    assert sorted(i for p in parts for i in p) == list(range(10))
-    # by size: a (3) to the first, c (3) to the second, the two without a scan id (2) to the
+def test_shares_keep_each_scan_whole_and_balance_the_work():
+    items = [(scan, k) for k, scan in enumerate("aabacccd")] + [(None, 8), (None, 9)]
+    parts = parallel.shares(items, 2)
+    assert sorted(k for p in parts for k in p) == list(range(10))
+    # by size: a (3) to the first, c (3) to the second, the two without a scan (2) to the
     # first (a tie), b and d (1 each) to the second
-    assert parts == [[0, 1, 3, 8, 9], [2, 4, 5, 6, 7]]
+    assert parts == [[0, 1, 3, 8, 9], [4, 5, 6, 2, 7]]
 
 
 def test_a_clean_build_is_valid_with_workers(two_scans):
@@ -71,15 +71,15 @@ def test_entries_whose_schema_fails_count_the_same(two_scans):
 
 def test_no_check_may_require_an_in_order_rule(monkeypatch):
     parallel._check_registry()  # the registry as it is keeps the rule
-    planted = Check("planted", "entry", lambda s: None, ("walk",), ("duplicate_id",), True)
+    planted = Check("planted", "entry", lambda s: None, ("walk",), ("duplicate_id",), False)
     monkeypatch.setitem(CHECKS, "entry", [*CHECKS["entry"], planted])
     with pytest.raises(AssertionError, match="planted"):
         parallel._check_registry()
 
 
-def test_auto_shares_out_only_large_splits():
-    assert parallel.worker_count("auto", parallel.MIN_ENTRIES - 1) == 1
-    assert parallel.worker_count("auto", parallel.MIN_ENTRIES) >= 1
+def test_auto_shares_out_only_large_datasets():
+    assert parallel.worker_count("auto", parallel.AUTO_MIN_BYTES - 1) == 1
+    assert parallel.worker_count("auto", parallel.AUTO_MIN_BYTES) >= 1
     assert parallel.worker_count(3, 1) == 3
 
 

@@ -141,9 +141,10 @@ def validate_dataset(
         Folder holding the input annotation files the manifest names: checks the dataset
         against them (files not there are skipped, with a note).
     workers : int or "auto"
-        Processes that check a split's entries (each those of its own scans); ``"auto"``: one
-        per core, at most 8, for splits of 4,000 entries or more, else 1. The report is the
-        same for every value (:mod:`pp_r2r.validate.parallel`).
+        Processes that check the tables' records and the entries (each process those of its
+        own scans); ``"auto"``: one per core, at most 8, for split files of 4 MiB or more
+        together, else 1. The report is the same for every value
+        (:mod:`pp_r2r.validate.parallel`).
 
     Returns
     -------
@@ -187,10 +188,23 @@ def validate_dataset(
 
 def _drive(run: Run) -> None:
     """Every scope in its order: the manifest; each split's table and its records; each split
-    file, its entries and its tallies; the dataset as a whole."""
+    file, its entries and its tallies; the dataset as a whole. With several processes
+    (:func:`pp_r2r.validate.parallel.drive`), the same report."""
     run_checks("manifest", run)
     if run.manifest is None:
         run.splits = manifest.discover_splits(run)
+    claimed = sum(sp.record["num_bytes"] for sp in run.splits
+                  if isinstance(sp.record, dict) and type(sp.record.get("num_bytes")) is int)
+    workers = parallel.worker_count(run.workers, claimed)
+    if workers > 1:
+        parallel.drive(run, workers)
+    else:
+        _one_process(run)
+    run_checks("dataset", run)
+    _final_notes(run)
+
+
+def _one_process(run: Run) -> None:
     for sp in run.splits:
         if sp.table_file is not None:
             run_checks("table", TableSubject(run, sp))
@@ -199,16 +213,9 @@ def _drive(run: Run) -> None:
                 run_checks("record", RecordSubject(run, sp, k, rec))
     for sp in run.splits:
         split = run_checks("split", SplitSubject(run, sp))
-        entries = split.entries or []
-        n = parallel.worker_count(run.workers, len(entries))
-        if n > 1 and len(entries) > 1 and parallel.usable():
-            parallel.check_entries(split, n)
-        else:
-            for i, e in enumerate(entries):
-                run_checks("entry", EntrySubject(split, i, e))
+        for i, e in enumerate(split.entries or ()):
+            run_checks("entry", EntrySubject(split, i, e))
         run_checks("tally", split)
-    run_checks("dataset", run)
-    _final_notes(run)
 
 
 def _final_notes(run: Run) -> None:

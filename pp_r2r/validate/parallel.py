@@ -1,41 +1,46 @@
-"""A split's entries checked by several processes, with the report of one.
+"""``validate`` with several processes, and the report of one.
 
-The checks of an entry look at that entry, its table record and its scan's graph; only those
-registered ``in_order`` (the ids seen so far, the episodes counted) read or change what the
-split's earlier entries left. So the entries are dealt out by scan (each scan's entries, and its
-searches, to one worker process, the largest scans first to the least loaded), each worker runs
-every check of each of its entries as :func:`~pp_r2r.validate.registry.run_checks` would and
-sends back the problems each check reported, and the main process then goes over the entries
-in order: it takes each check's problems from the worker, in the order of the registry, and
-runs the ``in_order`` checks itself. Since no check requires the rules of an ``in_order`` one,
-a worker decides which checks run exactly as one process would, and the report is the same
-bytes for every number of processes (``tests/test_validate_parallel.py``).
+A check of a table record or of an entry looks at that record or entry, the split's table and
+the scan's graph; only those registered ``in_order`` (the ids seen so far, the episodes
+counted) read or change what the split's earlier entries left. So :func:`drive` reads the
+manifest, the tables and the split files as one process does, loads the graphs they name, and
+deals the records and entries out by scan (each scan's, and its searches, to one process, the
+largest scans first to the least loaded share). Each process, this one and the forked workers,
+runs every check but the ``in_order`` ones on its share and keeps the problems each check
+reported. This process then goes over the records and the entries in the order one process
+would, takes each check's problems from the share that ran it, in the order of the registry,
+runs the ``in_order`` checks, and reports what loading a graph found at the scan's first use.
+Since no check may require the rules of an ``in_order`` one, a share decides which checks run
+exactly as one process would, and the report is the same bytes for every number of processes
+(``tests/test_validate_parallel.py``, and every corruption of ``tests/test_validate.py``).
 
-The workers are forked when the split has been read, so they start with everything the run
-knows (the manifest, the tables, the graphs already loaded) and return only problems: on a
-valid dataset, next to nothing. A graph first loaded by a worker is reported by it (within its
-entry's schema check, as in one process); the main process then loads it again, quietly, for
-what comes after.
+The workers are forked when everything has been read and the graphs loaded, so they start with
+all of it and send back only problems: on a valid dataset, next to nothing.
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import signal
+from typing import Iterator
 
 from pp_r2r.validate.entries import EntrySubject, SplitSubject, entry_schema
-from pp_r2r.validate.registry import CHECKS
+from pp_r2r.validate.registry import CHECKS, Subject, run_checks
+from pp_r2r.validate.report import ValidationReport
+from pp_r2r.validate.state import Run
+from pp_r2r.validate.tables import RecordSubject, TableSubject
 
-__all__ = ["MIN_ENTRIES", "MAX_WORKERS", "usable", "worker_count", "check_entries"]
+__all__ = ["AUTO_MIN_BYTES", "MAX_WORKERS", "drive", "shares", "usable", "worker_count"]
 
-MIN_ENTRIES = 4000
-"""``workers="auto"`` shares out only splits of at least this many entries: forking and
-merging cost more than they save below it."""
+AUTO_MIN_BYTES = 4 << 20
+"""``workers="auto"`` uses several processes only for split files of at least this many bytes
+together (some 3,000 R2R episodes): below it, forking costs more than it saves."""
 MAX_WORKERS = 8
 
-_SPLIT: SplitSubject | None = None
-"""The split being checked, for the forked workers."""
+_RUN: tuple | None = None
+"""What the forked workers check: the run, its split subjects."""
 
 
 def usable() -> bool:
@@ -43,62 +48,137 @@ def usable() -> bool:
     return "fork" in multiprocessing.get_all_start_methods()
 
 
-def worker_count(workers: int | str, n_entries: int) -> int:
-    """The processes for a split of ``n_entries``: ``workers``, or for ``"auto"`` one per core
-    (at most :data:`MAX_WORKERS`) from :data:`MIN_ENTRIES` entries on, else 1.
+def worker_count(workers: int | str, split_bytes: int) -> int:
+    """The processes for split files of ``split_bytes`` together: ``workers``, or for
+    ``"auto"`` one per core (at most :data:`MAX_WORKERS`) from :data:`AUTO_MIN_BYTES` on, else 1.
 
     >>> worker_count(3, 10), worker_count("auto", 10)
     (3, 1)
     """
     if workers != "auto":
         return workers
-    if n_entries < MIN_ENTRIES:
+    if split_bytes < AUTO_MIN_BYTES or not usable():
         return 1
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return max(1, min(cores or 1, MAX_WORKERS))
 
 
 def _check_registry() -> None:
-    """No check may require the rules of an ``in_order`` check, which the workers cannot
-    decide; an ``in_order`` check needs no graph (the main process loads none)."""
-    entry = CHECKS["entry"]
-    ordered = {r for c in entry if c.in_order for r in c.rules}
-    bad = [c.name for c in entry if ordered.intersection(c.requires) or (c.in_order and c.graph)]
-    if bad:
-        raise AssertionError(f"entry checks {bad} break the rule of pp_r2r.validate.parallel")
+    """No check may require the rules of an ``in_order`` check, which the shares cannot decide;
+    an ``in_order`` check needs no graph."""
+    for scope in ("record", "entry"):
+        ordered = {r for c in CHECKS[scope] if c.in_order for r in c.rules}
+        bad = [c.name for c in CHECKS[scope]
+               if ordered.intersection(c.requires) or (c.in_order and c.graph)]
+        if bad:
+            raise AssertionError(f"{scope} checks {bad} break the rule of "
+                                 "pp_r2r.validate.parallel")
 
 
-def shares(entries: list, n: int) -> list[list[int]]:
-    """The entry indices of each of ``n`` workers: whole scans, the largest first, each to the
-    worker with the fewest entries so far (entries without a scan id go with the scan ``None``).
+def shares(items: list[tuple], n: int) -> list[list[tuple]]:
+    """``(scan, key)`` items dealt out to ``n`` shares: whole scans, the largest first, each to
+    the share with the fewest items so far; the keys of each share.
 
-    >>> shares([{"scan": "a"}, {"scan": "b"}, {"scan": "a"}, 5], 2)
+    >>> shares([("a", 0), ("b", 1), ("a", 2), (None, 3)], 2)
     [[0, 2], [1, 3]]
     """
     by_scan: dict = {}
-    for i, e in enumerate(entries):
-        scan = e.get("scan") if isinstance(e, dict) else None
-        by_scan.setdefault(scan if isinstance(scan, str) else None, []).append(i)
-    parts: list[list[int]] = [[] for _ in range(n)]
-    for indices in sorted(by_scan.values(), key=len, reverse=True):
-        min(parts, key=len).extend(indices)
-    return [sorted(p) for p in parts]
+    for scan, key in items:
+        by_scan.setdefault(scan, []).append(key)
+    parts: list[list] = [[] for _ in range(n)]
+    for keys in sorted(by_scan.values(), key=len, reverse=True):
+        min(parts, key=len).extend(keys)
+    return parts
 
 
-def _outcomes(indices: list[int]) -> tuple[dict, list[str], int]:
-    """Every check but the ``in_order`` ones of the entries ``indices``, the report left as it
-    was. Returns, by entry, the problems of each check that reported some (``(position in the
-    registry, problems)``); and the scans whose graphs were loaded, with their count."""
-    split = _SPLIT
-    run, entries, checks = split.run, split.entries, CHECKS["entry"]
+@contextlib.contextmanager
+def _captured(report: ValidationReport) -> Iterator[list]:
+    """The problems reported inside the block, kept apart (to be put in their place later)."""
+    problems, report.problems = report.problems, []
+    try:
+        yield report.problems
+    finally:
+        report.problems = problems
+
+
+def drive(run: Run, workers: int) -> None:
+    """What :func:`pp_r2r.validate._drive` does after the manifest, with ``workers``
+    processes."""
+    _check_registry()
     report = run.report
-    problems, start, loaded, counted = report.problems, len(report.problems), set(run._graphs), \
-        report.scans_checked
-    out: dict[int, list] = {}
-    for i in indices:
-        s = EntrySubject(split, i, entries[i])
+    tables, splits = [], []
+    for sp in run.splits:
+        with _captured(report) as problems:
+            if sp.table_file is not None:
+                run_checks("table", TableSubject(run, sp))
+        tables.append(problems)
+    for sp in run.splits:
+        with _captured(report) as problems:
+            splits.append((run_checks("split", SplitSubject(run, sp)), problems))
+    items = _work(run, [split for split, _ in splits])
+    run.load_ahead(dict.fromkeys(scan for scan, _ in items))
+    outcomes = _share_out(run, [split for split, _ in splits], items, workers)
+    for q, (sp, problems) in enumerate(zip(run.splits, tables)):
+        report.problems += problems
+        for k, rec in enumerate(sp.table or ()):
+            if sp.table_valid[k]:
+                _replay("record", RecordSubject(run, sp, k, rec), outcomes.get(("r", q, k)))
+    for q, (split, problems) in enumerate(splits):
+        report.problems += problems
+        for i, e in enumerate(split.entries or ()):
+            _replay("entry", EntrySubject(split, i, e), outcomes.get(("e", q, i)))
+        run_checks("tally", split)
+
+
+def _work(run: Run, splits: list[SplitSubject]) -> list[tuple]:
+    """``(scan, key)`` of every record and entry to check: ``("r", split, index)`` for a
+    (schema-valid) table record, ``("e", split, index)`` for an entry."""
+    items = []
+    for q, sp in enumerate(run.splits):
+        items += [(rec["scan"], ("r", q, k)) for k, rec in enumerate(sp.table or ())
+                  if sp.table_valid[k]]
+    for q, split in enumerate(splits):
+        items += [(e.get("scan") if isinstance(e, dict) and isinstance(e.get("scan"), str)
+                   else None, ("e", q, i)) for i, e in enumerate(split.entries or ())]
+    return items
+
+
+def _share_out(run: Run, splits: list[SplitSubject], items: list[tuple], workers: int) -> dict:
+    """The problems of every check that found some, by record or entry: ``key -> [(position
+    in the registry, problems)]``; this process checks a share, ``workers - 1`` forked ones
+    the others."""
+    global _RUN
+    mine, *theirs = shares(items, workers)
+    _RUN = run, splits
+    run.reporting = False
+    try:
+        with multiprocessing.get_context("fork").Pool(workers - 1, initializer=_start) as pool:
+            pending = pool.map_async(_outcomes, theirs, chunksize=1)
+            outcomes = _outcomes(mine)
+            for found in pending.get():
+                outcomes.update(found)
+    finally:
+        _RUN, run.reporting = None, True
+    return outcomes
+
+
+def _start() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to report
+
+
+def _outcomes(keys: list[tuple]) -> dict:
+    """Every check but the ``in_order`` ones of the records and entries ``keys``, the report
+    left as it was: ``key -> [(position in the registry, problems)]`` of those with problems."""
+    run, splits = _RUN
+    problems, start, out = run.report.problems, len(run.report.problems), {}
+    for key in keys:
+        kind, q, i = key
+        if kind == "r":
+            scope, s = "record", RecordSubject(run, run.splits[q], i, run.splits[q].table[i])
+        else:
+            scope, s = "entry", EntrySubject(splits[q], i, splits[q].entries[i])
         failed = s.failed
-        for pos, c in enumerate(checks):
+        for pos, c in enumerate(CHECKS[scope]):
             if not c.in_order and (not c.graph or s.graph is not None) and (
                 not c.requires or failed.isdisjoint(c.requires)
             ):
@@ -106,67 +186,24 @@ def _outcomes(indices: list[int]) -> tuple[dict, list[str], int]:
                 s.current = c
                 c.fn(s)
                 if len(problems) > n:
-                    out.setdefault(i, []).append((pos, problems[n:]))
+                    out.setdefault(key, []).append((pos, problems[n:]))
     del problems[start:]
-    new, report.scans_checked = report.scans_checked - counted, counted
-    return out, sorted(set(run._graphs) - loaded), new
+    return out
 
 
-def _start() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to report
-
-
-def check_entries(split: SplitSubject, workers: int) -> None:
-    """Check every entry of ``split`` with ``workers`` processes (this one and ``workers - 1``
-    forked ones), the report as one process makes it (the problems appended to the run's
-    report in the same order)."""
-    global _SPLIT
-    _check_registry()
-    run = split.run
-    mine, *theirs = shares(split.entries, workers)
-    _SPLIT = split
-    try:
-        with multiprocessing.get_context("fork").Pool(workers - 1, initializer=_start) as pool:
-            pending = pool.map_async(_outcomes, theirs, chunksize=1)
-            results = [_outcomes(mine), *pending.get()]
-    finally:
-        _SPLIT = None
-    outcomes: dict[int, list] = {}
-    for found, scans, counted in results:
-        outcomes.update(found)
-        run.report.scans_checked += counted
-        for scan in scans:
-            if scan not in run._graphs:
-                run.load_quietly(scan)
-    _merge(split, outcomes)
-
-
-def _merge(split: SplitSubject, outcomes: dict[int, list]) -> None:
-    """The problems found, entry by entry in the registry's order, with the ``in_order`` checks
-    run here between them."""
-    run, checks = split.run, CHECKS["entry"]
-    ordered = [c for c in checks if c.in_order]
-    problems = run.report.problems
-    run.replaying = True  # prepare() finds the graphs loaded or reported already
-    try:
-        for i, e in enumerate(split.entries):
-            s = EntrySubject(split, i, e)
-            if i not in outcomes:  # every check passed: the schema's prepared the entry
-                s.prepare()
-                for c in ordered:
-                    s.current = c
-                    c.fn(s)
-                continue
-            found, failed = dict(outcomes[i]), s.failed
-            for pos, c in enumerate(checks):
-                if c.in_order:
-                    if not c.requires or failed.isdisjoint(c.requires):
-                        s.current = c
-                        c.fn(s)
-                elif pos in found:
-                    problems.extend(found[pos])
-                    failed.update(p.rule for p in found[pos])
-                if c.fn is entry_schema and "schema" not in failed:
-                    s.prepare()  # what the check does for a valid entry
-    finally:
-        run.replaying = False
+def _replay(scope: str, s: Subject, found: list | None) -> None:
+    """The checks of ``scope`` on ``s`` in the registry's order: the problems a share found,
+    and the ``in_order`` checks run here."""
+    found = dict(found or ())
+    failed, problems = s.failed, s.run.report.problems
+    for pos, c in enumerate(CHECKS[scope]):
+        if c.in_order:
+            if not c.requires or failed.isdisjoint(c.requires):
+                s.current = c
+                c.fn(s)
+        elif pos in found:
+            problems += found[pos]
+            failed.update(p.rule for p in found[pos])
+        if c.fn is entry_schema and "schema" not in failed:
+            s.prepare()  # what the check does for a valid entry (its graph reported here)
+    s.current = None

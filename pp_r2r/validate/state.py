@@ -134,11 +134,11 @@ class Run(Subject):
         self.listed: set[str] = {"manifest.json", "stats.json"}
         self._graphs: dict[str, ScanTools | None] = {}
         self.workers: int | str = 1
-        """Processes for a split's entries (:func:`pp_r2r.validate.parallel.worker_count`)."""
-        self.replaying = False
-        """While the main process merges the problems of worker processes
-        (:mod:`pp_r2r.validate.parallel`): a graph not loaded here was loaded, and reported, by a
-        worker, so :meth:`graph` gives ``None`` for it."""
+        """Processes (:mod:`pp_r2r.validate.parallel`)."""
+        self.reporting = True
+        """Whether :meth:`graph` reports what loading a scan's graph found (a worker process
+        reports nothing: the main process does, at the scan's first use in the run's order)."""
+        self._unreported: dict[str, tuple[list[Problem], bool]] = {}
 
     @property
     def original_key(self) -> str:
@@ -191,18 +191,24 @@ class Run(Subject):
         if self.store is None or not is_id_shaped(scan):
             return None  # a scan id of another shape is the schema's to report
         if scan not in self._graphs:
-            if self.replaying:
-                return None
-            self._graphs[scan] = self._load_graph(scan)
+            self.load_ahead((scan,))
+        if self.reporting and scan in self._unreported:
+            problems, loaded = self._unreported.pop(scan)
+            self.report.problems += problems
+            self.report.scans_checked += loaded
         return self._graphs[scan]
 
-    def load_quietly(self, scan: str) -> None:
-        """Load the graph of ``scan``, which a worker process loaded and reported, for what comes
-        after (its problems and its count are the worker's)."""
-        problems, count = len(self.report.problems), self.report.scans_checked
-        self._graphs[scan] = self._load_graph(scan)
-        del self.report.problems[problems:]
-        self.report.scans_checked = count
+    def load_ahead(self, scans) -> None:
+        """Load the graphs of ``scans`` (those not loaded yet); what loading one finds is
+        reported at its first use (:meth:`graph`)."""
+        problems = self.report.problems
+        for scan in scans:
+            if scan in self._graphs or self.store is None or not is_id_shaped(scan):
+                continue
+            start = len(problems)
+            self._graphs[scan] = self._load_graph(scan)
+            self._unreported[scan] = problems[start:], self._graphs[scan] is not None
+            del problems[start:]
 
     def _load_graph(self, scan: str) -> ScanTools | None:
         path = connectivity_path(self.store.directory, scan)
@@ -215,7 +221,6 @@ class Run(Subject):
         except ConnectivityError as err:
             self.problem(str(path), "unreadable", str(err))
             return None
-        self.report.scans_checked += 1
         f = next(f for f in self.store.files if f.scan == scan)
         rec = (self.manifest_scans or {}).get(scan)
         if isinstance(rec, dict) and (rec.get("sha256"), rec.get("num_bytes")) != (
