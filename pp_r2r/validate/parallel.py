@@ -3,19 +3,21 @@
 A check of a table record or of an entry looks at that record or entry, the split's table and
 the scan's graph; only those registered ``in_order`` (the ids seen so far, the episodes
 counted) read or change what the split's earlier entries left. So :func:`drive` reads the
-manifest, the tables and the split files as one process does, loads the graphs they name, and
-deals the records and entries out by scan (each scan's, and its searches, to one process, the
-largest scans first to the least loaded share). Each process, this one and the forked workers,
-runs every check but the ``in_order`` ones on its share and keeps the problems each check
-reported. This process then goes over the records and the entries in the order one process
-would, takes each check's problems from the share that ran it, in the order of the registry,
-runs the ``in_order`` checks, and reports what loading a graph found at the scan's first use.
-Since no check may require the rules of an ``in_order`` one, a share decides which checks run
-exactly as one process would, and the report is the same bytes for every number of processes
-(``tests/test_validate_parallel.py``, and every corruption of ``tests/test_validate.py``).
+manifest, the tables and the split files as one process does, then deals the records and the
+entries out by scan (each scan's, with its graph and its searches, to one process; the largest
+scans first, to the least loaded share). Each process, this one and the forked workers, loads
+the graphs of its scans and runs every check but the ``in_order`` ones on its share, keeping
+the problems each check reported. This process then goes over the records and the entries in
+the order one process would, takes each check's problems from the share that ran it, in the
+order of the registry, runs the ``in_order`` checks, and reports what loading a graph found at
+the scan's first use. Since no check may require the rules of an ``in_order`` one, a share
+decides which checks run exactly as one process would, and the report is the same bytes for
+every number of processes (``tests/test_validate_parallel.py``, and every corruption of
+``tests/test_validate.py``).
 
-The workers are forked when everything has been read and the graphs loaded, so they start with
-all of it and send back only problems: on a valid dataset, next to nothing.
+The workers are forked when everything has been read, so they start with all of it, and send
+back only problems (on a valid dataset, next to nothing) and the graphs they loaded, which the
+dataset's own checks need (the radius per scan).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import signal
 from typing import Iterator
 
 from pp_r2r.validate.entries import EntrySubject, SplitSubject, entry_schema
+from pp_r2r.validate.graphs import ScanTools
 from pp_r2r.validate.registry import CHECKS, Subject, run_checks
 from pp_r2r.validate.report import ValidationReport
 from pp_r2r.validate.state import Run
@@ -116,17 +119,19 @@ def drive(run: Run, workers: int) -> None:
         with _captured(report) as problems:
             splits.append((run_checks("split", SplitSubject(run, sp)), problems))
     items = _work(run, [split for split, _ in splits])
-    run.load_ahead(dict.fromkeys(scan for scan, _ in items))
     outcomes = _share_out(run, [split for split, _ in splits], items, workers)
+    ordered = {scope: [c for c in CHECKS[scope] if c.in_order] for scope in ("record", "entry")}
     for q, (sp, problems) in enumerate(zip(run.splits, tables)):
         report.problems += problems
         for k, rec in enumerate(sp.table or ()):
             if sp.table_valid[k]:
-                _replay("record", RecordSubject(run, sp, k, rec), outcomes.get(("r", q, k)))
+                _replay("record", RecordSubject(run, sp, k, rec), outcomes.get(("r", q, k)),
+                        ordered["record"])
     for q, (split, problems) in enumerate(splits):
         report.problems += problems
         for i, e in enumerate(split.entries or ()):
-            _replay("entry", EntrySubject(split, i, e), outcomes.get(("e", q, i)))
+            _replay("entry", EntrySubject(split, i, e), outcomes.get(("e", q, i)),
+                    ordered["entry"])
         run_checks("tally", split)
 
 
@@ -154,9 +159,11 @@ def _share_out(run: Run, splits: list[SplitSubject], items: list[tuple], workers
     try:
         with multiprocessing.get_context("fork").Pool(workers - 1, initializer=_start) as pool:
             pending = pool.map_async(_outcomes, theirs, chunksize=1)
-            outcomes = _outcomes(mine)
-            for found in pending.get():
+            outcomes, _ = _outcomes(mine)
+            for found, graphs in pending.get():
                 outcomes.update(found)
+                for scan, (G, problems) in graphs.items():
+                    run.adopt(scan, None if G is None else ScanTools(G), problems)
     finally:
         _RUN, run.reporting = None, True
     return outcomes
@@ -166,11 +173,15 @@ def _start() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to report
 
 
-def _outcomes(keys: list[tuple]) -> dict:
+def _outcomes(keys: list[tuple]) -> tuple[dict, dict]:
     """Every check but the ``in_order`` ones of the records and entries ``keys``, the report
-    left as it was: ``key -> [(position in the registry, problems)]`` of those with problems."""
+    left as it was: ``key -> [(position in the registry, problems)]`` of those with problems;
+    and the graphs loaded on the way, ``scan -> (networkx graph or None, what loading it
+    found)`` (sent back whole: unpickling the 90 scans' graphs takes some 0.03 s, parsing
+    their files 0.2 s)."""
     run, splits = _RUN
     problems, start, out = run.report.problems, len(run.report.problems), {}
+    before = set(run._graphs)
     for key in keys:
         kind, q, i = key
         if kind == "r":
@@ -188,13 +199,23 @@ def _outcomes(keys: list[tuple]) -> dict:
                 if len(problems) > n:
                     out.setdefault(key, []).append((pos, problems[n:]))
     del problems[start:]
-    return out
+    graphs = {scan: (None if g is None else g.G, run._found.get(scan, ((), False))[0])
+              for scan, g in run._graphs.items() if scan not in before}
+    return out, graphs
 
 
-def _replay(scope: str, s: Subject, found: list | None) -> None:
+def _replay(scope: str, s: Subject, found: list | None, ordered: list) -> None:
     """The checks of ``scope`` on ``s`` in the registry's order: the problems a share found,
-    and the ``in_order`` checks run here."""
-    found = dict(found or ())
+    and the ``in_order`` checks (``ordered``) run here."""
+    if not found:  # every check passed: the schema's prepared the entry, nothing failed
+        if scope == "entry":
+            s.prepare()
+        for c in ordered:
+            s.current = c
+            c.fn(s)
+        s.current = None
+        return
+    found = dict(found)
     failed, problems = s.failed, s.run.report.problems
     for pos, c in enumerate(CHECKS[scope]):
         if c.in_order:

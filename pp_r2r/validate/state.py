@@ -136,9 +136,11 @@ class Run(Subject):
         self.workers: int | str = 1
         """Processes (:mod:`pp_r2r.validate.parallel`)."""
         self.reporting = True
-        """Whether :meth:`graph` reports what loading a scan's graph found (a worker process
-        reports nothing: the main process does, at the scan's first use in the run's order)."""
-        self._unreported: dict[str, tuple[list[Problem], bool]] = {}
+        """Whether :meth:`graph` reports what loading a scan's graph found: a worker process
+        reports nothing; the main process does, at the scan's first use in the run's order."""
+        self._found: dict[str, tuple[list[Problem], bool]] = {}
+        """Scan -> what loading its graph found, and whether it loaded, until it is reported."""
+        self._reported: set[str] = set()
 
     @property
     def original_key(self) -> str:
@@ -191,24 +193,23 @@ class Run(Subject):
         if self.store is None or not is_id_shaped(scan):
             return None  # a scan id of another shape is the schema's to report
         if scan not in self._graphs:
-            self.load_ahead((scan,))
-        if self.reporting and scan in self._unreported:
-            problems, loaded = self._unreported.pop(scan)
+            start = len(self.report.problems)
+            self.adopt(scan, self._load_graph(scan), self.report.problems[start:])
+            del self.report.problems[start:]
+        if self.reporting and scan in self._found:
+            problems, loaded = self._found.pop(scan)
             self.report.problems += problems
             self.report.scans_checked += loaded
-        return self._graphs[scan]
+            self._reported.add(scan)
+        return self._graphs.get(scan)
 
-    def load_ahead(self, scans) -> None:
-        """Load the graphs of ``scans`` (those not loaded yet); what loading one finds is
-        reported at its first use (:meth:`graph`)."""
-        problems = self.report.problems
-        for scan in scans:
-            if scan in self._graphs or self.store is None or not is_id_shaped(scan):
-                continue
-            start = len(problems)
-            self._graphs[scan] = self._load_graph(scan)
-            self._unreported[scan] = problems[start:], self._graphs[scan] is not None
-            del problems[start:]
+    def adopt(self, scan: str, graph: ScanTools | None, problems: list[Problem]) -> None:
+        """Take the graph of ``scan`` (``None``: none to check against) and what loading it
+        found (reported at the scan's first use, unless it was already), loaded here or by a
+        worker process."""
+        self._graphs[scan] = graph
+        if scan not in self._reported:
+            self._found.setdefault(scan, (problems, graph is not None))
 
     def _load_graph(self, scan: str) -> ScanTools | None:
         path = connectivity_path(self.store.directory, scan)
