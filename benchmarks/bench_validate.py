@@ -4,10 +4,11 @@ commit (0959174, before validate became a registry of rules with jsonschema-rs i
 It checks the reference commit out with ``git worktree add --detach`` into a temporary folder,
 builds train, val_seen, val_unseen and test with its code, ``--radius none`` and the default
 ``--radius mean`` (or takes ``--dataset DIR``, repeatable), and runs
-``python -m pp_r2r validate DIR --connectivity ... --annotations ...`` of both codes as fresh
-processes on the same datasets, alternately (which one goes first swaps every round), ``--repeat``
-times. It prints the median wall time and CPU time (user + system of the child) of each, their
-ratio, and whether the two reports are the same bytes.
+``python -m pp_r2r validate DIR --connectivity ... --annotations ...`` of both codes (this one
+with the default ``--workers auto`` and with ``--workers 1``) as fresh processes on the same
+datasets, in rotating order (which one goes first changes every round), ``--repeat`` times. It
+prints the median wall time and CPU time (user + system of the process tree) of each, their
+ratios, and whether the reports are the same bytes.
 
     python benchmarks/bench_validate.py [--data ../shared/data] [--dataset DIR] [--repeat 5]
 """
@@ -62,19 +63,25 @@ def build(code: Path, data: Path, out: Path) -> list[Path]:
 
 
 def compare(old: Path, new: Path, dataset: Path, data: Path, repeat: int) -> dict:
+    """The reference code, this code (``--workers auto``, the default) and this code with
+    ``--workers 1``, each ``repeat`` times, in rotating order: median (wall, CPU) of each."""
     argv = [str(dataset.resolve()), "--connectivity", str((data / "connectivity").resolve()),
             "--annotations", str((data / "R2R").resolve())]
-    times: dict[str, list] = {"old": [], "new": []}
+    variants = {"old": (old, argv), "new": (new, argv), "one": (new, [*argv, "--workers", "1"])}
+    times: dict[str, list] = {name: [] for name in variants}
     outputs = {}
+    names = list(variants)
     for k in range(repeat):
-        for name in (("old", "new") if k % 2 == 0 else ("new", "old")):
-            wall, cpu, stdout = run_validate(old if name == "old" else new, argv)
+        for name in names[k % 3:] + names[:k % 3]:
+            code, args = variants[name]
+            wall, cpu, stdout = run_validate(code, args)
             times[name].append((wall, cpu))
             outputs[name] = stdout
     med = {name: (statistics.median(w for w, _ in t), statistics.median(c for _, c in t))
            for name, t in times.items()}
-    return {"dataset": dataset, "old": med["old"], "new": med["new"],
-            "same": outputs["old"] == outputs["new"], "report": outputs["new"].decode()}
+    return {"dataset": dataset, **med,
+            "same": outputs["old"] == outputs["new"] == outputs["one"],
+            "report": outputs["new"].decode()}
 
 
 def main() -> None:
@@ -96,15 +103,17 @@ def main() -> None:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)],
                            check=True)
     print(f"pp-r2r validate --connectivity --annotations, median of {args.repeat} fresh "
-          f"processes each, alternately; {args.commit} against the working tree")
-    print(f"| dataset | {args.commit} wall s | now wall s | wall ratio | {args.commit} CPU s | "
-          "now CPU s | CPU ratio | same report |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+          f"processes each, in rotating order; {args.commit} against the working tree with "
+          "--workers auto (the default) and --workers 1; CPU: user + system of the process "
+          "tree")
+    print(f"| dataset | {args.commit} wall s | now wall s | ratio | --workers 1 wall s | ratio | "
+          f"{args.commit} CPU s | now CPU s | ratio | --workers 1 CPU s | ratio | same report |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |")
     for r in rows:
-        (ow, oc), (nw, nc) = r["old"], r["new"]
+        (ow, oc), (nw, nc), (w1, c1) = r["old"], r["new"], r["one"]
         print(f"| {r['dataset'].parent.parent.name}/{r['dataset'].parent.name} | {ow:.2f} | "
-              f"{nw:.2f} | {ow / nw:.1f}x | {oc:.2f} | {nc:.2f} | {oc / nc:.1f}x | "
-              f"{'yes' if r['same'] else 'NO'} |")
+              f"{nw:.2f} | {ow / nw:.2f}x | {w1:.2f} | {ow / w1:.2f}x | {oc:.2f} | {nc:.2f} | "
+              f"{oc / nc:.2f}x | {c1:.2f} | {oc / c1:.2f}x | {'yes' if r['same'] else 'NO'} |")
     for r in rows:
         print(r["report"], end="")
 

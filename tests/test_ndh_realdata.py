@@ -76,9 +76,10 @@ def test_counts_per_path_field_and_radius_validate_clean(builds, real_data):
         result = builds[key]
         got = {s.source.split: (s.num_perturbable_paths, s.num_examples) for s in result.splits}
         assert got == want, key
-        report = validate_dataset(result.directory, connectivity=real_data / "connectivity",
-                                  annotations=real_data / "NDH")
-        assert report.valid, (key, report.problems[:3])
+        for workers in (1, 2):
+            report = validate_dataset(result.directory, connectivity=real_data / "connectivity",
+                                      annotations=real_data / "NDH", workers=workers)
+            assert report.valid, (key, workers, report.problems[:3])
 
 
 @pytest.mark.parametrize("split", SPLITS)

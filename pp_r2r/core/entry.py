@@ -39,7 +39,8 @@ from pp_r2r.core.ids import new_id
 if TYPE_CHECKING:  # pragma: no cover
     from pp_r2r.core.perturb import MultiPerturbation, Perturbation
 
-__all__ = ["ADDED_FIELDS", "INSTRUCTION_FIELDS", "Detour", "Cuts", "cuts_of", "splice",
+__all__ = ["ADDED_FIELDS", "INSTRUCTION_FIELDS", "Detour", "Cuts", "cuts_of", "deleted_steps",
+           "splice",
            "episode_entry", "instruction_count"]
 
 ADDED_FIELDS = ("original_path_id", "original_path", "original_distance", "perturbation")
@@ -120,7 +121,7 @@ def cuts_of(perturbation: Mapping) -> Cuts:
     policy = perturbation.get("policy", "rejoin")
     if "steps" in perturbation:
         return Cuts(
-            tuple(perturbation["steps"]),
+            deleted_steps(perturbation),
             tuple((u, v) for u, v in perturbation["deleted_edges"]),
             tuple(perturbation["nearest_alternatives"]),
             tuple(Detour(d["step"], d["rejoin_index"], d["rejoin_node"], tuple(d["path"]),
@@ -138,6 +139,16 @@ def cuts_of(perturbation: Mapping) -> Cuts:
         perturbation.get("radius"),
         policy,
     )
+
+
+def deleted_steps(perturbation: Mapping) -> tuple[int, ...]:
+    """The deleted steps of an entry's ``perturbation`` (singular or plural form): the
+    ``steps`` of :func:`cuts_of`, read alone.
+
+    >>> deleted_steps({"step": 3, "deleted_edge": ["a", "b"]}), deleted_steps({"steps": [0, 2]})
+    ((3,), (0, 2))
+    """
+    return tuple(perturbation["steps"]) if "steps" in perturbation else (perturbation["step"],)
 
 
 def splice(original: Sequence[str], detours: Sequence[Detour]) -> list[str]:

@@ -9,7 +9,7 @@ names of the fields differ between the singular and the plural form (:class:`For
 from __future__ import annotations
 
 from pp_r2r.core.ndh import as_r2r, is_ndh
-from pp_r2r.core.entry import Cuts, cuts_of, splice
+from pp_r2r.core.entry import Cuts, cuts_of, deleted_steps, splice
 from pp_r2r.io.schemas import is_valid
 from pp_r2r.validate.files import check_file
 from pp_r2r.validate.registry import Subject, check
@@ -126,10 +126,17 @@ class EntrySubject(Subject):
         """The same edges as sorted pairs (one each)."""
         self.graph = self.run.graph(e["scan"])
 
+    def prepare_key(self) -> None:
+        """What the ``in_order`` checks read of a (schema-valid) entry, its deleted steps, and its
+        graph's first use: :meth:`prepare` for the main process of several
+        (:mod:`pp_r2r.validate.parallel`), which runs no other check."""
+        self.key = deleted_steps(self.e["perturbation"])
+        self.graph = self.run.graph(self.e["scan"])
+
     @property
     def named(self) -> str:
         """``step 3`` or ``steps [0, 2]``, for a person."""
-        return f"step {self.steps[0]}" if self.cuts.k == 1 else f"steps {list(self.steps)}"
+        return f"step {self.key[0]}" if len(self.key) == 1 else f"steps {list(self.key)}"
 
     def field(self, name: str) -> str:
         return f"perturbation.{name}"

@@ -209,7 +209,7 @@ def _replay(scope: str, s: Subject, found: list | None, ordered: list) -> None:
     and the ``in_order`` checks (``ordered``) run here."""
     if not found:  # every check passed: the schema's prepared the entry, nothing failed
         if scope == "entry":
-            s.prepare()
+            s.prepare_key()
         for c in ordered:
             s.current = c
             c.fn(s)
@@ -226,5 +226,5 @@ def _replay(scope: str, s: Subject, found: list | None, ordered: list) -> None:
             problems += found[pos]
             failed.update(p.rule for p in found[pos])
         if c.fn is entry_schema and "schema" not in failed:
-            s.prepare()  # what the check does for a valid entry (its graph reported here)
+            s.prepare_key()  # what the check does for a valid entry (its graph reported here)
     s.current = None
