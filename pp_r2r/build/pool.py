@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import mmap
 import os
 import shutil
 import signal
@@ -21,7 +22,7 @@ from typing import Iterator
 
 import orjson
 
-from pp_r2r.build.worker import Chunk, Config, Worker, join_episodes
+from pp_r2r.build.worker import Chunk, Config, Worker, join_episodes, separated
 from pp_r2r.errors import PPR2RError
 from pp_r2r.io.annotations import AnnotationReader, check_entry, parse_lines
 from pp_r2r.io.jsonio import is_jsonl
@@ -51,6 +52,11 @@ def auto_workers(paths: list[Path]) -> int:
         return 1
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return max(1, min(cores or 1, AUTO_MAX_WORKERS))
+
+SPILL_BUFFER = 1 << 20
+"""The buffer through which a worker writes a part's bytes to its file."""
+_POPULATE = getattr(mmap, "MAP_POPULATE", 0)
+"""Map a part's file with its pages at once (Linux), not one page fault at a time."""
 
 _WORKER: Worker | None = None
 
@@ -102,9 +108,9 @@ def _run_part(args) -> Chunk | tuple[tuple[int, int], PPR2RError]:
             at = _WORKER.index if stage == 2 else indices[len(ids)]
         return (stage, at), err
     part.ids = ids
-    with open(spill, "wb") as f:  # the bytes go through a file, not the result pipe
-        f.write(b"".join(part.pieces))
-        f.write(b"".join(part.records))
+    with open(spill, "wb", buffering=SPILL_BUFFER) as f:  # a file, not the result pipe
+        f.writelines(part.pieces)
+        f.writelines(part.records)
     part.spill = (spill, [len(p) for p in part.pieces], [len(r) for r in part.records])
     part.pieces, part.records = [], []
     return part
@@ -120,10 +126,16 @@ def _parses(line: bytes) -> bool:
 
 def unspill(part: Chunk) -> Chunk:
     """The part with the bytes its worker left in a file (see :func:`chunk_results`), which is
-    deleted: its pieces and records, as views of what was read."""
+    deleted: its pieces and records, as views of the file, mapped into memory where the system
+    can delete a mapped file (read, elsewhere)."""
     path, pieces, records = part.spill
     with open(path, "rb") as f:
-        data = memoryview(f.read())
+        if os.name == "posix" and os.fstat(f.fileno()).st_size:
+            # the file's pages as they are, not copied into a new buffer (a part's are ~8 MB)
+            data = memoryview(mmap.mmap(f.fileno(), 0, mmap.MAP_SHARED | _POPULATE,
+                                        mmap.PROT_READ))
+        else:
+            data = memoryview(f.read())
     os.unlink(path)
     at = 0
     for lengths, out in ((pieces, part.pieces), (records, part.records)):
@@ -288,5 +300,5 @@ def _gather(s: int, start: int, owners: list[int], parts: list,
         records.append(part.records[k])
         chunk.ids.append(part.ids[k])
         taken[w] = k + 1
-    chunk.episodes, chunk.opa = join_episodes(pieces, jsonl), b",".join(records)
+    chunk.episodes, chunk.opa = join_episodes(pieces, jsonl), separated(records, b",")
     return s, chunk

@@ -57,11 +57,13 @@ class Chunk:
     """What a chunk of entries, or a worker's part of one, gives: bytes and counts, in input
     order."""
 
-    episodes: bytes = b""
-    """The chunk's bytes of the split file (see :func:`join_episodes`)."""
+    episodes: list = field(default_factory=list)
+    """The chunk's bytes of the split file, as buffers to write in order (see
+    :func:`join_episodes`)."""
     num_episodes: int = 0
-    opa: bytes = b""
-    """The chunk's bytes of the deletable-edge table: its records, joined by commas."""
+    opa: list = field(default_factory=list)
+    """The chunk's bytes of the deletable-edge table, as buffers to write in order: its records,
+    with commas between them."""
     pieces: list = field(default_factory=list)
     """Per entry: its episodes' bytes (see :func:`join_episodes`), before they are joined."""
     records: list = field(default_factory=list)
@@ -93,11 +95,36 @@ class Chunk:
         self.string_ids.extend(other.string_ids)
 
 
-def join_episodes(pieces: list, jsonl: bool) -> bytes:
-    """A chunk's bytes of the split file from its entries' pieces: for JSON Lines each episode
-    ends with a newline, so pieces are concatenated; in a JSON array the episodes are joined by
-    commas, within a piece and between the pieces that hold any."""
-    return b"".join(pieces) if jsonl else b",".join([p for p in pieces if p])
+def join_episodes(pieces: list, jsonl: bool) -> list:
+    """A chunk's bytes of the split file from its entries' pieces, as buffers to write in
+    order: for JSON Lines each episode ends with a newline, so the pieces follow each other; in
+    a JSON array the episodes are joined by commas, within a piece and between the pieces that
+    hold any.
+
+    The pieces are not copied into one ``bytes`` (a chunk's are about 15 MB): the writer's
+    buffer takes them as they are.
+
+    >>> join_episodes([b'{"a":1}', b"", b'{"b":2},{"c":3}'], jsonl=False)
+    [b'{"a":1}', b',', b'{"b":2},{"c":3}']
+    >>> join_episodes([b"1 ", b"", b"2 3 "], jsonl=True)
+    [b'1 ', b'2 3 ']
+    """
+    return separated(pieces, b"" if jsonl else b",")
+
+
+def separated(buffers: list, sep: bytes) -> list:
+    """The non-empty ``buffers`` with ``sep`` between each two of them.
+
+    >>> separated([b"a", b"", b"b", b"c"], b",")
+    [b'a', b',', b'b', b',', b'c']
+    """
+    out = []
+    for b in buffers:
+        if b:
+            if out and sep:
+                out.append(sep)
+            out.append(b)
+    return out
 
 
 def check_chunk(file: str, start: int, entries: list, id_field: str,
@@ -170,7 +197,7 @@ class Worker:
         ids = check_chunk(file, start, entries, self.config.id_field, self.config.path_field)
         out = self.perturb(file, range(start, start + len(entries)), entries, jsonl)
         out.start, out.ids = start, ids
-        out.episodes, out.opa = join_episodes(out.pieces, jsonl), b",".join(out.records)
+        out.episodes, out.opa = join_episodes(out.pieces, jsonl), separated(out.records, b",")
         out.pieces, out.records = [], []
         return out
 
@@ -204,17 +231,23 @@ class Worker:
         """Serialise the episodes of ``entry`` (one per qualifying set of deleted steps, for
         every ``K``) into a piece of ``out`` and count them; the bytes of its deletable-edge
         record."""
-        single, path = self.config.deletions == 1, entry[field]
+        config = self.config
+        single, path, id_field = config.deletions == 1, entry[field], config.id_field
         episodes: list[bytes] = []
         step_ids = [None] * len(outcome.steps)  # the new id of each deleted step (K = 1)
-        records, made = [], 0
+        records, made, r = [], 0, self.radius[entry["scan"]]
         for steps, reason, perturbation in outcome.sets:
             nid = None
             if perturbation is None:
                 out.sets_rejected[reason] += 1
             else:
                 t = steps[0] if single else steps
-                nid = self._emit(out, episodes, entry, t, perturbation, outcome.length, field)
+                episode = episode_entry(entry, id_field, t, perturbation, outcome.length, r,
+                                        config.gt_policy, field)
+                episodes.append(orjson.dumps(episode))
+                nid = episode[id_field]
+                if isinstance(nid, str):
+                    out.string_ids.append(nid)
                 made += 1
                 if single:
                     step_ids[t] = nid
@@ -227,7 +260,7 @@ class Worker:
             table.append({"step": t, "edge": [path[t], path[t + 1]],
                           "deletable": perturbation is not None, "reason": reason,
                           "new_path_id": step_ids[t]})
-        record = {"path_id": entry[self.config.id_field], "scan": entry["scan"], "path": path,
+        record = {"path_id": entry[id_field], "scan": entry["scan"], "path": path,
                   "steps": table}
         if not single:
             record["sets"] = records
@@ -240,24 +273,13 @@ class Worker:
         else:
             out.paths_skipped[SKIP_NONE_DELETABLE] += 1
         out.num_episodes += made
+        if made:
+            out.num_instructions += made * instruction_count(entry)
         if not episodes:
             out.pieces.append(b"")
         else:
             out.pieces.append(b"\n".join(episodes) + b"\n" if jsonl else b",".join(episodes))
         return orjson.dumps(record)
-
-    def _emit(self, out: Chunk, episodes: list[bytes], entry: dict, t, perturbation,
-              original_length: float, field: str = "path"):
-        """Serialise the episode of ``entry`` that deletes step(s) ``t``, count it; its id."""
-        config = self.config
-        episode = episode_entry(entry, config.id_field, t, perturbation, original_length,
-                                self.radius[entry["scan"]], config.gt_policy, field)
-        nid = episode[config.id_field]
-        if isinstance(nid, str):
-            out.string_ids.append(nid)
-        episodes.append(orjson.dumps(episode))
-        out.num_instructions += instruction_count(entry)
-        return nid
 
 
 def check_ids(entry: dict, id_field: str, where: Callable[[], str]) -> None:

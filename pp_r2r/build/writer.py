@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import gzip
 import hashlib
+import io
 from pathlib import Path
 from typing import BinaryIO
 
@@ -15,23 +16,35 @@ from pp_r2r.io.jsonio import is_gzip, is_jsonl
 
 __all__ = ["SplitWriter"]
 
+WRITE_BUFFER = 1 << 20
 
-class _HashingWriter:
-    """A binary file wrapper that counts and hashes what goes through it."""
 
-    def __init__(self, f: BinaryIO):
-        self.f = f
+class _HashingFile(io.RawIOBase):
+    """A file opened for writing, unbuffered, that counts and hashes what is written to it."""
+
+    def __init__(self, path: Path):
+        self._f = open(path, "wb", buffering=0)
         self.sha = hashlib.sha256()
         self.size = 0
 
-    def write(self, data: bytes) -> int:
-        self.f.write(data)
-        self.sha.update(data)
-        self.size += len(data)
-        return len(data)
+    def writable(self) -> bool:
+        return True
 
-    def flush(self) -> None:
-        self.f.flush()
+    def write(self, data) -> int:
+        n = self._f.write(data)
+        self.sha.update(data if n == len(data) else memoryview(data)[:n])
+        self.size += n
+        return n
+
+    def close(self) -> None:
+        self._f.close()
+        super().close()
+
+
+def _hashing_writer(path: Path) -> io.BufferedWriter:
+    """A buffered file whose ``raw`` is a :class:`_HashingFile`: a chunk's many small buffers
+    (one or two per entry) are gathered into large writes, each hashed once."""
+    return io.BufferedWriter(_HashingFile(path), buffer_size=WRITE_BUFFER)
 
 
 class SplitWriter:
@@ -40,48 +53,48 @@ class SplitWriter:
     def __init__(self, directory: Path, result: SplitResult):
         self.result = result
         self.jsonl = is_jsonl(result.file)
-        self._raw = open(directory / result.file, "wb")
-        self._hash = _HashingWriter(self._raw)
+        self._file = _hashing_writer(directory / result.file)
         self._out = (
-            gzip.GzipFile(filename="", mode="wb", fileobj=self._hash, mtime=0)
-            if is_gzip(result.file) else self._hash
+            gzip.GzipFile(filename="", mode="wb", fileobj=self._file, mtime=0)
+            if is_gzip(result.file) else self._file
         )
-        self._opa_raw = open(directory / table_file(result.file), "wb")
-        self._opa = _HashingWriter(self._opa_raw)
+        self._opa = _hashing_writer(directory / table_file(result.file))
         if not self.jsonl:
             self._out.write(b"[")
         self._opa.write(b"[")
         self._any_episode = self._any_path = False
 
     def add(self, chunk: Chunk) -> None:
+        """Write a chunk's episodes and deletable-edge records (lists of buffers)."""
         if chunk.num_episodes:
             if not self.jsonl and self._any_episode:
                 self._out.write(b",")
-            self._out.write(chunk.episodes)
+            self._out.writelines(chunk.episodes)
             self._any_episode = True
         if chunk.opa:
             if self._any_path:
                 self._opa.write(b",")
-            self._opa.write(chunk.opa)
+            self._opa.writelines(chunk.opa)
             self._any_path = True
 
     def __enter__(self) -> SplitWriter:
         return self
 
     def __exit__(self, *exc) -> None:
-        self._raw.close()
-        self._opa_raw.close()
+        self._file.raw.close()  # not flushed: after an error the files are thrown away
+        self._opa.raw.close()
 
     def finish(self) -> dict[str, tuple[int, str]]:
         """Close both files; ``{file: (num_bytes, sha256)}``."""
         if not self.jsonl:
             self._out.write(b"]\n")
-        if self._out is not self._hash:
+        if self._out is not self._file:
             self._out.close()
-        self._raw.close()
+        self._file.close()
         self._opa.write(b"]\n")
-        self._opa_raw.close()
+        self._opa.close()
+        out, opa = self._file.raw, self._opa.raw
         return {
-            self.result.file: (self._hash.size, self._hash.sha.hexdigest()),
-            table_file(self.result.file): (self._opa.size, self._opa.sha.hexdigest()),
+            self.result.file: (out.size, out.sha.hexdigest()),
+            table_file(self.result.file): (opa.size, opa.sha.hexdigest()),
         }
