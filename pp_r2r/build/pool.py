@@ -14,6 +14,7 @@ import contextlib
 import gc
 import mmap
 import os
+import re
 import shutil
 import signal
 from collections import deque
@@ -260,19 +261,27 @@ def _scan_work(entry) -> tuple[str | None, int]:
     return (scan if isinstance(scan, str) else None), (len(path) if isinstance(path, list) else 1)
 
 
+_SCAN_VALUE = re.compile(rb'\s*:\s*"([^"\\]*)"')
+"""What follows a ``"scan"`` key: the colon and a string without escapes (its group 1)."""
+
+
 def _scan_of(line: bytes) -> tuple[str | None, int]:
     """``(scan, 1)`` for routing a JSON Lines entry without parsing it: the string after its
     first ``"scan":`` key. An unescaped ``"scan":`` can only be a key, so this is the entry's
     scan unless an object nested before it has one too; a wrong guess costs only time (the
-    entry's worker reads the scan it needs), never a byte of the output."""
+    entry's worker reads the scan it needs), never a byte of the output. Matched in place, not
+    on copies of the rest of the line.
+
+    >>> _scan_of(b'{"distance": 1.5, "scan" : "17DRP5sb8fy", "path": []}')
+    ('17DRP5sb8fy', 1)
+    >>> _scan_of(rb'{"scan": "a\\"b"}'), _scan_of(b'{"scan": 3}'), _scan_of(b'{"path": []}')
+    ((None, 1), (None, 1), (None, 1))
+    """
     k = line.find(b'"scan"')
     if k >= 0:
-        rest = line[k + 6:].lstrip()
-        if rest[:1] == b":":
-            rest = rest[1:].lstrip()
-            end = rest.find(b'"', 1)
-            if rest[:1] == b'"' and end > 0 and b"\\" not in rest[:end]:
-                return rest[1:end].decode("utf-8", "replace"), 1
+        m = _SCAN_VALUE.match(line, k + 6)
+        if m is not None:
+            return m.group(1).decode("utf-8", "replace"), 1
     return None, 1
 
 
