@@ -257,7 +257,7 @@ class Worker:
         for t, (reason, perturbation) in enumerate(outcome.steps):
             if perturbation is None:
                 out.steps_rejected[reason] += 1
-            table.append({"step": t, "edge": [path[t], path[t + 1]],
+            table.append({"step": t, "edge": (path[t], path[t + 1]),  # an array, as a list
                           "deletable": perturbation is not None, "reason": reason,
                           "new_path_id": step_ids[t]})
         record = {"path_id": entry[id_field], "scan": entry["scan"], "path": path,
@@ -278,7 +278,9 @@ class Worker:
         if not episodes:
             out.pieces.append(b"")
         else:
-            out.pieces.append(b"\n".join(episodes) + b"\n" if jsonl else b",".join(episodes))
+            if jsonl:
+                episodes.append(b"")  # each line ends with a newline
+            out.pieces.append(b"\n".join(episodes) if jsonl else b",".join(episodes))
         return orjson.dumps(record)
 
 
