@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import mmap
 import os
+import re
 import shutil
 import signal
 from collections import deque
@@ -21,7 +23,7 @@ from typing import Iterator
 
 import orjson
 
-from pp_r2r.build.worker import Chunk, Config, Worker, join_episodes
+from pp_r2r.build.worker import Chunk, Config, Worker, join_episodes, separated
 from pp_r2r.errors import PPR2RError
 from pp_r2r.io.annotations import AnnotationReader, check_entry, parse_lines
 from pp_r2r.io.jsonio import is_jsonl
@@ -51,6 +53,11 @@ def auto_workers(paths: list[Path]) -> int:
         return 1
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return max(1, min(cores or 1, AUTO_MAX_WORKERS))
+
+SPILL_BUFFER = 1 << 20
+"""The buffer through which a worker writes a part's bytes to its file."""
+_POPULATE = getattr(mmap, "MAP_POPULATE", 0)
+"""Map a part's file with its pages at once (Linux), not one page fault at a time."""
 
 _WORKER: Worker | None = None
 
@@ -102,9 +109,9 @@ def _run_part(args) -> Chunk | tuple[tuple[int, int], PPR2RError]:
             at = _WORKER.index if stage == 2 else indices[len(ids)]
         return (stage, at), err
     part.ids = ids
-    with open(spill, "wb") as f:  # the bytes go through a file, not the result pipe
-        f.write(b"".join(part.pieces))
-        f.write(b"".join(part.records))
+    with open(spill, "wb", buffering=SPILL_BUFFER) as f:  # a file, not the result pipe
+        f.writelines(part.pieces)
+        f.writelines(part.records)
     part.spill = (spill, [len(p) for p in part.pieces], [len(r) for r in part.records])
     part.pieces, part.records = [], []
     return part
@@ -120,10 +127,16 @@ def _parses(line: bytes) -> bool:
 
 def unspill(part: Chunk) -> Chunk:
     """The part with the bytes its worker left in a file (see :func:`chunk_results`), which is
-    deleted: its pieces and records, as views of what was read."""
+    deleted: its pieces and records, as views of the file, mapped into memory where the system
+    can delete a mapped file (read, elsewhere)."""
     path, pieces, records = part.spill
     with open(path, "rb") as f:
-        data = memoryview(f.read())
+        if os.name == "posix" and os.fstat(f.fileno()).st_size:
+            # the file's pages as they are, not copied into a new buffer (a part's are ~8 MB)
+            data = memoryview(mmap.mmap(f.fileno(), 0, mmap.MAP_SHARED | _POPULATE,
+                                        mmap.PROT_READ))
+        else:
+            data = memoryview(f.read())
     os.unlink(path)
     at = 0
     for lengths, out in ((pieces, part.pieces), (records, part.records)):
@@ -248,19 +261,27 @@ def _scan_work(entry) -> tuple[str | None, int]:
     return (scan if isinstance(scan, str) else None), (len(path) if isinstance(path, list) else 1)
 
 
+_SCAN_VALUE = re.compile(rb'\s*:\s*"([^"\\]*)"')
+"""What follows a ``"scan"`` key: the colon and a string without escapes (its group 1)."""
+
+
 def _scan_of(line: bytes) -> tuple[str | None, int]:
     """``(scan, 1)`` for routing a JSON Lines entry without parsing it: the string after its
     first ``"scan":`` key. An unescaped ``"scan":`` can only be a key, so this is the entry's
     scan unless an object nested before it has one too; a wrong guess costs only time (the
-    entry's worker reads the scan it needs), never a byte of the output."""
+    entry's worker reads the scan it needs), never a byte of the output. Matched in place, not
+    on copies of the rest of the line.
+
+    >>> _scan_of(b'{"distance": 1.5, "scan" : "17DRP5sb8fy", "path": []}')
+    ('17DRP5sb8fy', 1)
+    >>> _scan_of(rb'{"scan": "a\\"b"}'), _scan_of(b'{"scan": 3}'), _scan_of(b'{"path": []}')
+    ((None, 1), (None, 1), (None, 1))
+    """
     k = line.find(b'"scan"')
     if k >= 0:
-        rest = line[k + 6:].lstrip()
-        if rest[:1] == b":":
-            rest = rest[1:].lstrip()
-            end = rest.find(b'"', 1)
-            if rest[:1] == b'"' and end > 0 and b"\\" not in rest[:end]:
-                return rest[1:end].decode("utf-8", "replace"), 1
+        m = _SCAN_VALUE.match(line, k + 6)
+        if m is not None:
+            return m.group(1).decode("utf-8", "replace"), 1
     return None, 1
 
 
@@ -288,5 +309,5 @@ def _gather(s: int, start: int, owners: list[int], parts: list,
         records.append(part.records[k])
         chunk.ids.append(part.ids[k])
         taken[w] = k + 1
-    chunk.episodes, chunk.opa = join_episodes(pieces, jsonl), b",".join(records)
+    chunk.episodes, chunk.opa = join_episodes(pieces, jsonl), separated(records, b",")
     return s, chunk
