@@ -127,7 +127,7 @@ def validate_dataset(
     *,
     connectivity: str | Path | None = None,
     annotations: str | Path | None = None,
-    workers: int | str = "auto",
+    workers: int | str = 1,
 ) -> ValidationReport:
     """Check a dataset directory written by :func:`pp_r2r.build.build_dataset`.
 
@@ -142,9 +142,9 @@ def validate_dataset(
         against them (files not there are skipped, with a note).
     workers : int or "auto"
         Processes that check the tables' records and the entries (each process those of its
-        own scans); ``"auto"``: one per core, at most 8, for split files of 4 MiB or more
-        together, else 1. The report is the same for every value
-        (:mod:`pp_r2r.validate.parallel`).
+        own scans, forked from this one); ``"auto"`` (the command line's default): one per
+        core, at most 8, for split files of 4 MiB or more together, else 1. The report is the
+        same for every value (:mod:`pp_r2r.validate.parallel`).
 
     Returns
     -------
