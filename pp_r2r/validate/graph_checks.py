@@ -27,6 +27,10 @@ def walk(s: EntrySubject) -> None:
     """The path, each detour and the original path are walks on the scan's graph."""
     g = s.graph
     bad = g.walk_problem(s.path)
+    if bad is None and "composition" not in s.failed and is_checked_with_table(
+        s, s.e.get(s.run.original_key)
+    ):
+        return  # the common case: each detour a stretch of the path, the original the table's
     walks = {"path": bad}
     if bad is not None or "composition" in s.failed:
         # else each detour is a stretch of the path (composition), so a walk with it

@@ -18,6 +18,7 @@ from pp_r2r.validate.registry import Subject, check
 from pp_r2r.validate.schema import describe
 from pp_r2r.validate.state import UNKNOWN, Run, SplitState, fmt, is_id
 from pp_r2r.validate.files import check_file
+from pp_r2r.validate.graphs import undirected
 
 __all__ = ["SetView", "sets_of", "set_lookup", "TableSubject", "RecordSubject"]
 
@@ -250,16 +251,16 @@ def step_verdicts(r: RecordSubject) -> None:
     before; else goal_unreachable exactly when the edge cuts the goal off (networkx); else
     outside_radius only with a radius rule that no other neighbour meets."""
     path, goal = r.path, r.path[-1]
-    first: dict = {}  # each edge of the walk -> the first step along it
+    first: dict = {}  # each edge of the walk (a sorted pair) -> the first step along it
     for k in range(len(path) - 2, -1, -1):
-        first[frozenset(path[k:k + 2])] = k
+        first[undirected(path[k], path[k + 1])] = k
     for j, s in enumerate(r.steps):
         t = s["step"]
         if t >= len(path) - 1:
             continue
         u, v = path[t], path[t + 1]
         reason, fld = s["reason"], f"steps[{j}]"
-        walked = first[frozenset((u, v))] < t
+        walked = first[undirected(u, v)] < t
         if walked != (reason == "edge_walked_before"):
             r.add("table", f"step {t} ({u}, {v}) is marked {reason or 'deletable'}, but the walk "
                   f"goes along that edge {'before' if walked else 'first at'} step {t} (a later "
