@@ -21,3 +21,24 @@ def test_a_build_imports_no_heavy_library(tmp_path):
                          check=True).stdout
     assert out.splitlines()[-1] == "[]"
     assert (tmp_path / "pp_r2r_demo" / "1.0.0" / "manifest.json").is_file()
+
+
+
+def test_validate_without_graphs_imports_no_networkx(house_inputs, tmp_path):
+    """networkx (some 0.15 s of start-up) is imported when a graph is first searched: a
+    validate without graphs never loads it."""
+    conn, files = house_inputs
+    code = (
+        "import shutil, sys\n"
+        "from pp_r2r.cli import cli\n"
+        f"cli(['build', '--connectivity', {str(conn)!r}, *{[str(f) for f in files]!r}, "
+        f"'--out', {str(tmp_path / 'out')!r}, '-q'], standalone_mode=False)\n"
+        f"shutil.rmtree({str(conn)!r})  # the graphs gone: validate cannot find them\n"
+        f"cli(['validate', {str(tmp_path / 'out' / 'pp_r2r' / '1.0.0')!r}], "
+        "standalone_mode=False)\n"
+        f"print(sorted(m for m in {HEAVY!r} if m in sys.modules))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    assert "graph checks skipped" in done.stdout + done.stderr
+    assert done.stdout.splitlines()[-1] == "['jsonschema_rs']"

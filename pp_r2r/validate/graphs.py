@@ -25,11 +25,12 @@ from __future__ import annotations
 import math
 from itertools import pairwise
 from contextlib import contextmanager
-from typing import Iterable, Iterator
-
-import networkx as nx
+from typing import TYPE_CHECKING, Iterable, Iterator
 
 from pp_r2r.core.graph import walk_problem
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 __all__ = ["ScanTools", "undirected"]
 
@@ -128,6 +129,8 @@ class ScanTools:
         key = ("dist", u, edges)
         done = self._memo.get(key)
         if done is None or (done[0] is not None and (cutoff is None or cutoff > done[0])):
+            import networkx as nx  # imported when a graph is first searched
+
             done = cutoff, nx.single_source_dijkstra_path_length(
                 self.G, u, cutoff=cutoff, weight=_hiding(edges))
             self._memo[key] = done
@@ -135,11 +138,15 @@ class ScanTools:
 
     def shortest_path(self, u, target, edges: frozenset) -> list:
         """A shortest path from ``u`` to ``target`` without ``edges`` (sorted pairs)."""
+        import networkx as nx
+
         return nx.dijkstra_path(self.G, u, target, weight=_hiding(edges))
 
     def bridges(self) -> set:
         """The bridges of the graph (``nx.bridges``), as sorted pairs."""
         if self._bridges is None:
+            import networkx as nx
+
             self._bridges = {undirected(a, b) for a, b in nx.bridges(self.G)}
         return self._bridges
 
@@ -147,6 +154,8 @@ class ScanTools:
         """The nodes ``node`` reaches without ``edges`` (``nx.node_connected_component``)."""
         key = ("reach", node, edges)
         if key not in self._memo:
+            import networkx as nx
+
             with self.without(edges) as H:
                 self._memo[key] = nx.node_connected_component(H, node)
         return self._memo[key]
