@@ -62,11 +62,15 @@ def build(code: Path, data: Path, out: Path) -> list[Path]:
     return dirs
 
 
-def compare(old: Path, new: Path, dataset: Path, data: Path, repeat: int) -> dict:
+def compare(old: Path, new: Path, dataset: Path, data: Path, repeat: int,
+            graphs: bool = True) -> dict:
     """The reference code, this code (``--workers auto``, the default) and this code with
-    ``--workers 1``, each ``repeat`` times, in rotating order: median (wall, CPU) of each."""
-    argv = [str(dataset.resolve()), "--connectivity", str((data / "connectivity").resolve()),
-            "--annotations", str((data / "R2R").resolve())]
+    ``--workers 1``, each ``repeat`` times, in rotating order: median (wall, CPU) of each;
+    with ``--connectivity`` and ``--annotations``, or (``graphs=False``) with neither."""
+    argv = [str(dataset.resolve())]
+    if graphs:
+        argv += ["--connectivity", str((data / "connectivity").resolve()),
+                 "--annotations", str((data / "R2R").resolve())]
     variants = {"old": (old, argv), "new": (new, argv), "one": (new, [*argv, "--workers", "1"])}
     times: dict[str, list] = {name: [] for name in variants}
     outputs = {}
@@ -79,7 +83,7 @@ def compare(old: Path, new: Path, dataset: Path, data: Path, repeat: int) -> dic
             outputs[name] = stdout
     med = {name: (statistics.median(w for w, _ in t), statistics.median(c for _, c in t))
            for name, t in times.items()}
-    return {"dataset": dataset, **med,
+    return {"dataset": dataset, "graphs": graphs, **med,
             "same": outputs["old"] == outputs["new"] == outputs["one"],
             "report": outputs["new"].decode()}
 
@@ -98,24 +102,29 @@ def main() -> None:
                         str(old), args.commit], check=True)
         try:
             datasets = args.dataset or build(old, args.data, Path(tmp) / "built")
-            rows = [compare(old, ROOT, d, args.data, args.repeat) for d in datasets]
+            rows = [compare(old, ROOT, d, args.data, args.repeat, graphs)
+                    for graphs in (True, False) for d in datasets]
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)],
                            check=True)
-    print(f"pp-r2r validate --connectivity --annotations, median of {args.repeat} fresh "
+    print(f"pp-r2r validate, with --connectivity --annotations and with neither (no graph "
+          f"checks), median of {args.repeat} fresh "
           f"processes each, in rotating order; {args.commit} against the working tree with "
           "--workers auto (the default) and --workers 1; CPU: user + system of the process "
           "tree")
-    print(f"| dataset | {args.commit} wall s | now wall s | ratio | --workers 1 wall s | ratio | "
-          f"{args.commit} CPU s | now CPU s | ratio | --workers 1 CPU s | ratio | same report |")
-    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |")
+    print(f"| dataset | checks | {args.commit} wall s | now wall s | ratio | --workers 1 wall s "
+          f"| ratio | {args.commit} CPU s | now CPU s | ratio | --workers 1 CPU s | ratio "
+          "| same report |")
+    print("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |")
     for r in rows:
         (ow, oc), (nw, nc), (w1, c1) = r["old"], r["new"], r["one"]
-        print(f"| {r['dataset'].parent.parent.name}/{r['dataset'].parent.name} | {ow:.2f} | "
-              f"{nw:.2f} | {ow / nw:.2f}x | {w1:.2f} | {ow / w1:.2f}x | {oc:.2f} | {nc:.2f} | "
+        checks = "graphs, inputs" if r["graphs"] else "files only"
+        print(f"| {r['dataset'].parent.parent.name}/{r['dataset'].parent.name} | {checks} | "
+              f"{ow:.2f} | {nw:.2f} | {ow / nw:.2f}x | {w1:.2f} | {ow / w1:.2f}x | {oc:.2f} | {nc:.2f} | "
               f"{oc / nc:.2f}x | {c1:.2f} | {oc / c1:.2f}x | {'yes' if r['same'] else 'NO'} |")
     for r in rows:
-        print(r["report"], end="")
+        if r["graphs"]:
+            print(r["report"], end="")
 
 
 if __name__ == "__main__":

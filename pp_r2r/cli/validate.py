@@ -46,8 +46,8 @@ from pp_r2r.errors import PPR2RError
     show_default=True,
     callback=_workers,
     help="Processes that check the records and the episodes (each process those of its own "
-    "scans), or auto: one per core, at most 8, for split files of 4 MiB or more together, "
-    "else 1. The report is the same for every value.",
+    "scans), or auto: one per core, at most 8, with the graph checks and split files of 4 MiB "
+    "or more together, else 1. The report is the same for every value.",
 )
 def validate(dataset_dir, connectivity, annotations, fmt, limit, workers):
     """Check a built dataset: schemas, checksums, counts and every path invariant.

@@ -143,8 +143,8 @@ def validate_dataset(
     workers : int or "auto"
         Processes that check the tables' records and the entries (each process those of its
         own scans, forked from this one); ``"auto"`` (the command line's default): one per
-        core, at most 8, for split files of 4 MiB or more together, else 1. The report is the
-        same for every value (:mod:`pp_r2r.validate.parallel`).
+        core, at most 8, with the graph checks and split files of 4 MiB or more together, else
+        1. The report is the same for every value (:mod:`pp_r2r.validate.parallel`).
 
     Returns
     -------
@@ -195,7 +195,7 @@ def _drive(run: Run) -> None:
         run.splits = manifest.discover_splits(run)
     claimed = sum(sp.record["num_bytes"] for sp in run.splits
                   if isinstance(sp.record, dict) and type(sp.record.get("num_bytes")) is int)
-    workers = parallel.worker_count(run.workers, claimed)
+    workers = parallel.worker_count(run.workers, claimed, graphs=run.store is not None)
     if workers > 1:
         parallel.drive(run, workers)
     else:

@@ -51,16 +51,19 @@ def usable() -> bool:
     return "fork" in multiprocessing.get_all_start_methods()
 
 
-def worker_count(workers: int | str, split_bytes: int) -> int:
+def worker_count(workers: int | str, split_bytes: int, graphs: bool = True) -> int:
     """The processes for split files of ``split_bytes`` together: ``workers``, or for
-    ``"auto"`` one per core (at most :data:`MAX_WORKERS`) from :data:`AUTO_MIN_BYTES` on, else 1.
+    ``"auto"`` one per core (at most :data:`MAX_WORKERS`) from :data:`AUTO_MIN_BYTES` on with
+    the graph checks (``graphs``), else 1: without them an entry's checks are too light to pay
+    for the processes (the real ``none`` build: the same 1.3 s of wall time with two, 1.7 s of
+    CPU against 1.3 s).
 
-    >>> worker_count(3, 10), worker_count("auto", 10)
-    (3, 1)
+    >>> worker_count(3, 10), worker_count("auto", 10), worker_count("auto", 1 << 30, False)
+    (3, 1, 1)
     """
     if workers != "auto":
         return workers
-    if split_bytes < AUTO_MIN_BYTES or not usable():
+    if split_bytes < AUTO_MIN_BYTES or not graphs or not usable():
         return 1
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return max(1, min(cores or 1, MAX_WORKERS))
