@@ -55,6 +55,12 @@ def _radius(ctx, param, value):
         raise click.BadParameter(str(err)) from None
 
 
+def workers_option(help: str):
+    """``--workers N|auto`` (default ``auto``) with the command's ``help``."""
+    return click.option("--workers", metavar="N|auto", default="auto", show_default=True,
+                        callback=_workers, help=help)
+
+
 def _workers(ctx, param, value):
     """``--workers N|auto``: ``auto`` or a whole number of at least 1."""
     if value == "auto":

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from pp_r2r.core.perturb import POLICIES
-from pp_r2r.cli._common import cli, progress, warn, _radius, _semver, _workers
+from pp_r2r.cli._common import cli, progress, warn, workers_option, _radius, _semver
 from pp_r2r.errors import PPR2RError
 
 
@@ -85,15 +85,9 @@ from pp_r2r.errors import PPR2RError
     default=None,
     help="NDH: the path to perturb, as CVDN's --path_type [default: planner_path].",
 )
-@click.option(
-    "--workers",
-    metavar="N|auto",
-    default="auto",
-    show_default=True,
-    callback=_workers,
-    help="Processes that perturb entries (each those of its own scans), or auto: one per core, "
-    "at most 8, for inputs of 1 MiB or more, else 1. The output is the same for every value.",
-)
+@workers_option(
+    "Processes that perturb entries (each those of its own scans), or auto: one per core, at "
+    "most 8, for inputs of 1 MiB or more, else 1. The output is the same for every value.")
 @click.option("--force", is_flag=True, help="Replace OUT/NAME/VERSION if it exists.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
 def build(annotations, connectivity, radius, gt_policy, deletions, consecutive, out, name,

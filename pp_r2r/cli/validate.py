@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from pp_r2r.cli._common import _workers, cli
+from pp_r2r.cli._common import cli, workers_option
 from pp_r2r.errors import PPR2RError
 
 
@@ -39,16 +39,10 @@ from pp_r2r.errors import PPR2RError
     help="Show at most N problems of each rule in the text report (the counts stay complete; "
     "--format json lists every problem).",
 )
-@click.option(
-    "--workers",
-    metavar="N|auto",
-    default="auto",
-    show_default=True,
-    callback=_workers,
-    help="Processes that check the records and the episodes (each process those of its own "
-    "scans), or auto: one per core, at most 8, with the graph checks and split files of 4 MiB "
-    "or more together, else 1. The report is the same for every value.",
-)
+@workers_option(
+    "Processes that check the records and the episodes (each process those of its own scans), "
+    "or auto: one per core, at most 8, with the graph checks and split files of 4 MiB or more "
+    "together, else 1. The report is the same for every value.")
 def validate(dataset_dir, connectivity, annotations, fmt, limit, workers):
     """Check a built dataset: schemas, checksums, counts and every path invariant.
 
