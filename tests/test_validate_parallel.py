@@ -1,6 +1,6 @@
 """``validate`` with several processes (:mod:`pp_r2r.validate.parallel`): the entries of a split
 shared out by scan, the report the same as one process's, problem for problem and in order,
-also where a problem can only be seen across the shares (an id of another scan's entry) or is
+also where a problem can only be seen across the processes (an id of another scan's entry) or is
 reported once for the whole run (a scan without a graph). tests/test_validate.py compares the
 two on every corruption it makes, and tests/reference_outputs.py the real builds' reports."""
 
@@ -27,13 +27,23 @@ def reports(ds: Dataset) -> tuple[str, str]:
     return tuple(format_json(ds.validate(annotations=None, workers=w)) for w in (1, 2))
 
 
-def test_shares_keep_each_scan_whole_and_balance_the_work():
+def test_scans_are_taken_whole_and_largest_first():
     items = [(scan, k) for k, scan in enumerate("aabacccd")] + [(None, 8), (None, 9)]
-    parts = parallel.shares(items, 2)
-    assert sorted(k for p in parts for k in p) == list(range(10))
-    # by size: a (3) to the first, c (3) to the second, the two without a scan (2) to the
-    # first (a tie), b and d (1 each) to the second
-    assert parts == [[0, 1, 3, 8, 9], [4, 5, 6, 2, 7]]
+    groups = parallel.scan_groups(items)
+    assert sorted(k for g in groups for k in g) == list(range(10))
+    # by size: a (3), c (3), the two without a scan (2), then b and d (1 each), ties in order
+    assert groups == [[0, 1, 3], [4, 5, 6], [8, 9], [2], [7]]
+
+
+def test_each_group_is_taken_once():
+    import multiprocessing
+
+    counter = multiprocessing.get_context("fork").Value("i", 0)
+    groups = [[0], [1], [2]]
+    first = parallel._taken(counter, groups)
+    assert next(first) == [0]
+    assert list(parallel._taken(counter, groups)) == [[1], [2]]  # another process, the rest
+    assert list(first) == []
 
 
 def test_a_clean_build_is_valid_with_workers(two_scans):
@@ -41,8 +51,8 @@ def test_a_clean_build_is_valid_with_workers(two_scans):
     assert one == two and validate_dataset(two_scans.dir, workers=2).valid
 
 
-def test_a_duplicate_id_across_the_shares_is_found(two_scans):
-    # the kite's episode given the id of the house's (each in another worker's share)
+def test_a_duplicate_id_across_the_processes_is_found(two_scans):
+    # the kite's episode given the id of the house's (each scan may go to another process)
     entries = []
     two_scans.edit(VAL, lambda es: (entries.extend(es), es[1].update(path_id=es[0]["path_id"])))
     assert {e["scan"] for e in entries} == {"house", "kite"}

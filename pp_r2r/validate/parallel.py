@@ -2,22 +2,21 @@
 
 A check of a table record or of an entry looks at that record or entry, the split's table and
 the scan's graph; only those registered ``in_order`` (the ids seen so far, the episodes
-counted) read or change what the split's earlier entries left. So :func:`drive` reads the
-manifest, the tables and the split files as one process does, then deals the records and the
-entries out by scan (each scan's, with its graph and its searches, to one process; the largest
-scans first, to the least loaded share). Each process, this one and the forked workers, loads
-the graphs of its scans and runs every check but the ``in_order`` ones on its share, keeping
+counted) read or change what the split's earlier entries left. So :func:`drive` forks the
+worker processes, and each process, this one and the workers, reads the tables and the split
+files as one process does, then takes the records and entries of one scan after another (the
+largest scans first, each scan to the first process free, so that each scan's graph is loaded
+and searched by one process) and runs every check but the ``in_order`` ones on them, keeping
 the problems each check reported. This process then goes over the records and the entries in
-the order one process would, takes each check's problems from the share that ran it, in the
+the order one process would, takes each check's problems from the process that ran it, in the
 order of the registry, runs the ``in_order`` checks, and reports what loading a graph found at
-the scan's first use. Since no check may require the rules of an ``in_order`` one, a share
+the scan's first use. Since no check may require the rules of an ``in_order`` one, a process
 decides which checks run exactly as one process would, and the report is the same bytes for
 every number of processes (``tests/test_validate_parallel.py``, and every corruption of
 ``tests/test_validate.py``).
 
-The workers are forked when everything has been read, so they start with all of it, and send
-back only problems (on a valid dataset, next to nothing) and the graphs they loaded, which the
-dataset's own checks need (the radius per scan).
+The workers send back only problems (on a valid dataset, next to nothing) and the graphs they
+loaded, which the dataset's own checks need (the radius per scan).
 """
 
 from __future__ import annotations
@@ -28,6 +27,7 @@ import os
 import signal
 from typing import Iterator
 
+from pp_r2r.errors import InputError
 from pp_r2r.validate.entries import EntrySubject, SplitSubject, entry_schema
 from pp_r2r.validate.graphs import ScanTools
 from pp_r2r.validate.registry import CHECKS, Subject, run_checks
@@ -35,7 +35,7 @@ from pp_r2r.validate.report import ValidationReport
 from pp_r2r.validate.state import Run
 from pp_r2r.validate.tables import RecordSubject, TableSubject
 
-__all__ = ["AUTO_MIN_BYTES", "MAX_WORKERS", "drive", "shares", "usable", "worker_count"]
+__all__ = ["AUTO_MIN_BYTES", "MAX_WORKERS", "drive", "scan_groups", "usable", "worker_count"]
 
 AUTO_MIN_BYTES = 4 << 20
 """``workers="auto"`` uses several processes only for split files of at least this many bytes
@@ -43,7 +43,8 @@ together (some 3,000 R2R episodes): below it, forking costs more than it saves."
 MAX_WORKERS = 8
 
 _RUN: tuple | None = None
-"""What the forked workers check: the run, its split subjects."""
+"""What the forked workers check: the run (forked before the files are read) and the counter of
+the scans taken."""
 
 
 def usable() -> bool:
@@ -81,20 +82,29 @@ def _check_registry() -> None:
                                  "pp_r2r.validate.parallel")
 
 
-def shares(items: list[tuple], n: int) -> list[list[tuple]]:
-    """``(scan, key)`` items dealt out to ``n`` shares: whole scans, the largest first, each to
-    the share with the fewest items so far; the keys of each share.
+def scan_groups(items: list[tuple]) -> list[list]:
+    """The keys of ``(scan, key)`` items by scan, the largest scan first (ties in the order
+    they come): the units the processes take, one at a time, until none is left.
 
-    >>> shares([("a", 0), ("b", 1), ("a", 2), (None, 3)], 2)
-    [[0, 2], [1, 3]]
+    >>> scan_groups([("a", 0), ("b", 1), ("a", 2), (None, 3), ("b", 4), ("c", 5)])
+    [[0, 2], [1, 4], [3], [5]]
     """
     by_scan: dict = {}
     for scan, key in items:
         by_scan.setdefault(scan, []).append(key)
-    parts: list[list] = [[] for _ in range(n)]
-    for keys in sorted(by_scan.values(), key=len, reverse=True):
-        min(parts, key=len).extend(keys)
-    return parts
+    return sorted(by_scan.values(), key=len, reverse=True)
+
+
+def _taken(counter, groups: list[list]) -> Iterator[list]:
+    """The groups this process takes: the next one not yet taken by any process (``counter``,
+    shared by all of them), until none is left; a slower process takes fewer."""
+    while True:
+        with counter.get_lock():
+            g = counter.value
+            counter.value += 1
+        if g >= len(groups):
+            return
+        yield groups[g]
 
 
 @contextlib.contextmanager
@@ -112,17 +122,7 @@ def drive(run: Run, workers: int) -> None:
     processes."""
     _check_registry()
     report = run.report
-    tables, splits = [], []
-    for sp in run.splits:
-        with _captured(report) as problems:
-            if sp.table_file is not None:
-                run_checks("table", TableSubject(run, sp))
-        tables.append(problems)
-    for sp in run.splits:
-        with _captured(report) as problems:
-            splits.append((run_checks("split", SplitSubject(run, sp)), problems))
-    items = _work(run, [split for split, _ in splits])
-    outcomes = _share_out(run, [split for split, _ in splits], items, workers)
+    tables, splits, outcomes = _share_out(run, workers)
     ordered = {scope: [c for c in CHECKS[scope] if c.in_order] for scope in ("record", "entry")}
     for q, (sp, problems) in enumerate(zip(run.splits, tables)):
         report.problems += problems
@@ -138,6 +138,20 @@ def drive(run: Run, workers: int) -> None:
         run_checks("tally", split)
 
 
+def _read(run: Run) -> tuple[list[list], list[tuple[SplitSubject, list]]]:
+    """The tables and split files read (their checks run), the problems of each kept apart."""
+    tables, splits = [], []
+    for sp in run.splits:
+        with _captured(run.report) as problems:
+            if sp.table_file is not None:
+                run_checks("table", TableSubject(run, sp))
+        tables.append(problems)
+    for sp in run.splits:
+        with _captured(run.report) as problems:
+            splits.append((run_checks("split", SplitSubject(run, sp)), problems))
+    return tables, splits
+
+
 def _work(run: Run, splits: list[SplitSubject]) -> list[tuple]:
     """``(scan, key)`` of every record and entry to check: ``("r", split, index)`` for a
     (schema-valid) table record, ``("e", split, index)`` for an entry."""
@@ -151,38 +165,63 @@ def _work(run: Run, splits: list[SplitSubject]) -> list[tuple]:
     return items
 
 
-def _share_out(run: Run, splits: list[SplitSubject], items: list[tuple], workers: int) -> dict:
-    """The problems of every check that found some, by record or entry: ``key -> [(position
-    in the registry, problems)]``; this process checks a share, ``workers - 1`` forked ones
-    the others."""
+def _share_out(run: Run, workers: int) -> tuple[list, list, dict]:
+    """:func:`_read`'s tables and splits, and the problems of every check that found some, by
+    record or entry: ``key -> [(position in the registry, problems)]``.
+
+    The ``workers - 1`` worker processes are forked first, and each reads the files again
+    itself, as this process does (in the same time, on another core), rather than share this
+    process's memory and copy every page it touches. Then every process takes scan after scan
+    (:func:`scan_groups`, :func:`_taken`) until none is left, so that one on a slower or busier
+    core takes fewer."""
     global _RUN
-    mine, *theirs = shares(items, workers)
-    _RUN = run, splits
+    ctx = multiprocessing.get_context("fork")
+    counter = ctx.Value("i", 0)
+    _RUN = run, counter
     run.reporting = False
     try:
-        with multiprocessing.get_context("fork").Pool(workers - 1, initializer=_start) as pool:
-            pending = pool.map_async(_outcomes, theirs, chunksize=1)
-            outcomes, _ = _outcomes(mine)
-            for found, graphs in pending.get():
+        with ctx.Pool(workers - 1, initializer=_start) as pool:
+            pending = pool.map_async(_share, range(1, workers), chunksize=1)
+            tables, splits = _read(run)
+            outcomes, _, n = _outcomes_taken(run, [split for split, _ in splits], counter)
+            for m, found, graphs in pending.get():
+                if m != n:
+                    raise InputError(f"{run.dir}: the dataset changed while it was validated "
+                                     f"({n} records and entries read, then {m})")
                 outcomes.update(found)
                 for scan, (G, problems) in graphs.items():
                     run.adopt(scan, None if G is None else ScanTools(G), problems)
     finally:
         _RUN, run.reporting = None, True
-    return outcomes
+    return tables, splits, outcomes
+
+
+def _share(k: int) -> tuple[int, dict, dict]:
+    """In worker ``k``: the files read, then :func:`_outcomes_taken`; with the number of
+    records and entries read (the main process compares it with its own)."""
+    run, counter = _RUN
+    _, splits = _read(run)
+    found, graphs, n = _outcomes_taken(run, [split for split, _ in splits], counter)
+    return n, found, graphs
+
+
+def _outcomes_taken(run: Run, splits: list[SplitSubject], counter) -> tuple[dict, dict, int]:
+    """:func:`_outcomes` of the scans this process takes; and the number of items read."""
+    items = _work(run, splits)
+    keys = [key for group in _taken(counter, scan_groups(items)) for key in group]
+    return (*_outcomes(run, splits, keys), len(items))
 
 
 def _start() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to report
 
 
-def _outcomes(keys: list[tuple]) -> tuple[dict, dict]:
+def _outcomes(run: Run, splits: list[SplitSubject], keys: list[tuple]) -> tuple[dict, dict]:
     """Every check but the ``in_order`` ones of the records and entries ``keys``, the report
     left as it was: ``key -> [(position in the registry, problems)]`` of those with problems;
     and the graphs loaded on the way, ``scan -> (networkx graph or None, what loading it
     found)`` (sent back whole: unpickling the 90 scans' graphs takes some 0.03 s, parsing
     their files 0.2 s)."""
-    run, splits = _RUN
     problems, start, out = run.report.problems, len(run.report.problems), {}
     before = set(run._graphs)
     for key in keys:
