@@ -87,10 +87,13 @@ def test_no_check_may_require_an_in_order_rule(monkeypatch):
         parallel._check_registry()
 
 
-def test_auto_shares_out_only_large_datasets():
+def test_auto_shares_out_only_large_datasets_with_graphs(monkeypatch):
     assert parallel.worker_count("auto", parallel.AUTO_MIN_BYTES - 1) == 1
     assert parallel.worker_count("auto", parallel.AUTO_MIN_BYTES) >= 1
+    assert parallel.worker_count("auto", parallel.AUTO_MIN_BYTES, graphs=False) == 1
     assert parallel.worker_count(3, 1) == 3
+    monkeypatch.setattr(parallel, "usable", lambda: False)  # no fork, as on Windows
+    assert parallel.worker_count(3, 1) == 1
 
 
 @pytest.mark.parametrize("value", ["0", "two", "-1"])

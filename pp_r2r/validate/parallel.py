@@ -25,7 +25,7 @@ import contextlib
 import multiprocessing
 import os
 import signal
-from typing import Iterator
+from typing import Iterable, Iterator
 
 from pp_r2r.errors import InputError
 from pp_r2r.validate.entries import EntrySubject, SplitSubject, entry_schema
@@ -62,9 +62,11 @@ def worker_count(workers: int | str, split_bytes: int, graphs: bool = True) -> i
     >>> worker_count(3, 10), worker_count("auto", 10), worker_count("auto", 1 << 30, False)
     (3, 1, 1)
     """
+    if not usable():
+        return 1  # no fork (Windows): one process, whatever was asked
     if workers != "auto":
         return workers
-    if split_bytes < AUTO_MIN_BYTES or not graphs or not usable():
+    if split_bytes < AUTO_MIN_BYTES or not graphs:
         return 1
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return max(1, min(cores or 1, MAX_WORKERS))
@@ -208,15 +210,15 @@ def _share(k: int) -> tuple[int, dict, dict]:
 def _outcomes_taken(run: Run, splits: list[SplitSubject], counter) -> tuple[dict, dict, int]:
     """:func:`_outcomes` of the scans this process takes; and the number of items read."""
     items = _work(run, splits)
-    keys = [key for group in _taken(counter, scan_groups(items)) for key in group]
-    return (*_outcomes(run, splits, keys), len(items))
+    keys = (key for group in _taken(counter, scan_groups(items)) for key in group)  # lazily:
+    return (*_outcomes(run, splits, keys), len(items))  # the next scan when one is done
 
 
 def _start() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to report
 
 
-def _outcomes(run: Run, splits: list[SplitSubject], keys: list[tuple]) -> tuple[dict, dict]:
+def _outcomes(run: Run, splits: list[SplitSubject], keys: Iterable[tuple]) -> tuple[dict, dict]:
     """Every check but the ``in_order`` ones of the records and entries ``keys``, the report
     left as it was: ``key -> [(position in the registry, problems)]`` of those with problems;
     and the graphs loaded on the way, ``scan -> (networkx graph or None, what loading it
