@@ -177,6 +177,8 @@ def _share_out(run: Run, workers: int) -> tuple[list, list, dict]:
     (:func:`scan_groups`, :func:`_taken`) until none is left, so that one on a slower or busier
     core takes fewer."""
     global _RUN
+    if run.store is not None:
+        import networkx  # noqa: F401 (imported once, before the fork, not in every process)
     ctx = multiprocessing.get_context("fork")
     counter = ctx.Value("i", 0)
     _RUN = run, counter
