@@ -47,13 +47,6 @@ def _hiding(edges: frozenset):
     >>> w("b", "a", {"weight": 2.0}), w("b", "c", {"weight": 2.0})
     (None, 2.0)
     """
-    if len(edges) == 1:  # one deleted edge: two comparisons, no pair made per relaxation
-        ((x, y),) = edges
-
-        def weight(a, b, data):
-            return None if (a == x and b == y) or (a == y and b == x) else data.get("weight", 1)
-
-        return weight
     cut = set(edges) | {(b, a) for a, b in edges}
 
     def weight(a, b, data):

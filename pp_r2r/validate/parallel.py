@@ -200,9 +200,9 @@ def _share_out(run: Run, workers: int) -> tuple[list, list, dict]:
     return tables, splits, outcomes
 
 
-def _share(k: int) -> tuple[int, dict, dict]:
-    """In worker ``k``: the files read, then :func:`_outcomes_taken`; with the number of
-    records and entries read (the main process compares it with its own)."""
+def _share(_: int) -> tuple[int, dict, dict]:
+    """In a worker (one task each): the files read, then :func:`_outcomes_taken`; with the
+    number of records and entries read (the main process compares it with its own)."""
     run, counter = _RUN
     _, splits = _read(run)
     found, graphs, n = _outcomes_taken(run, [split for split, _ in splits], counter)
@@ -265,7 +265,7 @@ def _replay(scope: str, s: Subject, found: list | None, ordered: list) -> None:
     failed, problems = s.failed, s.run.report.problems
     for pos, c in enumerate(CHECKS[scope]):
         if c.in_order:
-            if not c.requires or failed.isdisjoint(c.requires):
+            if s.runs(c):
                 s.current = c
                 c.fn(s)
         elif pos in found:

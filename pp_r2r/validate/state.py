@@ -140,7 +140,6 @@ class Run(Subject):
         reports nothing; the main process does, at the scan's first use in the run's order."""
         self._found: dict[str, tuple[list[Problem], bool]] = {}
         """Scan -> what loading its graph found, and whether it loaded, until it is reported."""
-        self._reported: set[str] = set()
 
     @property
     def original_key(self) -> str:
@@ -200,16 +199,13 @@ class Run(Subject):
             problems, loaded = self._found.pop(scan)
             self.report.problems += problems
             self.report.scans_checked += loaded
-            self._reported.add(scan)
         return self._graphs.get(scan)
 
     def adopt(self, scan: str, graph: ScanTools | None, problems: list[Problem]) -> None:
-        """Take the graph of ``scan`` (``None``: none to check against) and what loading it
-        found (reported at the scan's first use, unless it was already), loaded here or by a
-        worker process."""
+        """Take the graph of ``scan`` (``None``: none to check against), loaded here or by a
+        worker process, and what loading it found, reported at the scan's first use."""
         self._graphs[scan] = graph
-        if scan not in self._reported:
-            self._found.setdefault(scan, (problems, graph is not None))
+        self._found[scan] = problems, graph is not None
 
     def _load_graph(self, scan: str) -> ScanTools | None:
         path = connectivity_path(self.store.directory, scan)
