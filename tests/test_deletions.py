@@ -39,6 +39,8 @@ from pp_r2r.core.entry import cuts_of, splice
 from pp_r2r.core.perturb import GOAL_UNREACHABLE, POLICIES, Perturber, deletion_sets, path_length
 
 from conftest import sources, write_json, write_scan
+
+pytestmark = pytest.mark.usefixtures("engine")  # compiled and pure Python alike
 from test_perturb import graph_and_path
 from test_policies import LOOP, LOOP_EDGES, graph, load
 

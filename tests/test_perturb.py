@@ -22,6 +22,8 @@ from pp_r2r.core.perturb import (
 
 from conftest import HOUSE, HOUSE_EDGES
 
+pytestmark = pytest.mark.usefixtures("engine")  # compiled and pure Python alike
+
 
 def weighted(edges, default=1.0):
     G = nx.Graph()

@@ -1,0 +1,728 @@
+/* pp_r2r.core._steps: Algorithm 1 and Eq. 2-3 for one deleted step, compiled.
+ *
+ * The same answers, float for float, as the pure-Python code it stands in for
+ * (Perturber._evaluate and _step in perturb.py, Search and bridges in search.py), which stays
+ * the reference: tests/test_steps_compiled.py runs both on every path of the R2R splits and on
+ * random graphs, and the build's byte-identity checks (tests/reference_outputs.py) hold with or
+ * without it. What makes the answers identical:
+ *
+ * - Dijkstra settles nodes in the order of heapq on (distance, push counter, node): the counter
+ *   makes every key distinct, so any binary heap pops them in the same order; neighbours are
+ *   relaxed in adjacency-list order, the graph's insertion order.
+ * - Distances are sums of the same doubles in the same order; the new path's length is
+ *   math.fsum of the same list; the nearest alternative neighbour is math.dist's value.
+ * - A step's answer depends only on its edge and its rejoin candidates, and a resumed search
+ *   never changes what an earlier query settled, so the answer is the same whenever it is asked:
+ *   no per-step memo is needed here (the Python code keeps one to save its own time).
+ *
+ * A Core holds one scan: adjacency in compressed rows, its bridges (one depth-first search),
+ * and per directed edge that some path cut, its resumable search and nearest alternative.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct {
+    double d;
+    long long c;
+    int x;
+} Item;
+
+typedef struct {
+    int i, j;
+    double *dist, *pred_w;
+    int *pred;
+    char *done;
+    Item *heap;
+    Py_ssize_t len, cap;
+    long long counter;
+} Search;
+
+enum { REJOIN = 0, LOCAL_DETOUR = 1, REPLAN = 2 };
+
+typedef struct {
+    PyObject_HEAD
+    int n;
+    int *start, *nbr; /* node x's row: nbr[start[x] .. start[x + 1]) */
+    double *w;
+    PyObject *nodes, *index, *positions; /* a list, a dict name -> index, a list */
+    int has_positions, has_radius, policy;
+    double radius;
+    int *cut_lo, *cut_hi, *order; /* per directed edge: its bridge's side, lo -1 if none */
+    char *cut_inside;
+    char *alt_known; /* per directed edge: 0 unknown, 1 no other neighbour, 2 alt[k] */
+    double *alt;
+    Search **searches; /* per directed edge */
+    int *mark, stamp;
+    /* what perturb.py hands over (pp_r2r.core.compiled.core): the rejection reasons, the
+     * Perturbation type, math.fsum, math.dist and LENGTH_TOL, each defined once, in Python */
+    PyObject *unreachable, *outside, *walked, *fsum, *dist;
+    PyTypeObject *perturbation;
+    double tol;
+} Core;
+
+/* ---- the heap: heapq's order on (d, c) ---------------------------------------------------- */
+
+static inline int before(const Item *a, const Item *b) {
+    return a->d < b->d || (a->d == b->d && a->c < b->c);
+}
+
+static int push(Search *s, double d, int x) {
+    if (s->len == s->cap) {
+        Py_ssize_t cap = s->cap ? 2 * s->cap : 16;
+        Item *h = PyMem_Realloc(s->heap, cap * sizeof(Item));
+        if (h == NULL) {
+            PyErr_NoMemory();
+            return -1;
+        }
+        s->heap = h;
+        s->cap = cap;
+    }
+    Item it = {d, s->counter++, x};
+    Py_ssize_t k = s->len++;
+    while (k > 0) {
+        Py_ssize_t up = (k - 1) / 2;
+        if (!before(&it, &s->heap[up]))
+            break;
+        s->heap[k] = s->heap[up];
+        k = up;
+    }
+    s->heap[k] = it;
+    return 0;
+}
+
+static Item pop(Search *s) {
+    Item top = s->heap[0], last = s->heap[--s->len];
+    Py_ssize_t k = 0, n = s->len;
+    for (;;) {
+        Py_ssize_t c = 2 * k + 1;
+        if (c >= n)
+            break;
+        if (c + 1 < n && before(&s->heap[c + 1], &s->heap[c]))
+            c++;
+        if (!before(&s->heap[c], &last))
+            break;
+        s->heap[k] = s->heap[c];
+        k = c;
+    }
+    if (n)
+        s->heap[k] = last;
+    return top;
+}
+
+/* ---- the searches ------------------------------------------------------------------------ */
+
+static void search_free(Search *s) {
+    if (s == NULL)
+        return;
+    PyMem_Free(s->dist);
+    PyMem_Free(s->pred_w);
+    PyMem_Free(s->pred);
+    PyMem_Free(s->done);
+    PyMem_Free(s->heap);
+    PyMem_Free(s);
+}
+
+static Search *search_new(int n, int i, int j) {
+    Search *s = PyMem_Calloc(1, sizeof(Search));
+    if (s == NULL)
+        return (Search *)PyErr_NoMemory();
+    s->i = i;
+    s->j = j;
+    s->dist = PyMem_Malloc(n * sizeof(double));
+    s->pred_w = PyMem_Calloc(n, sizeof(double));
+    s->pred = PyMem_Malloc(n * sizeof(int));
+    s->done = PyMem_Calloc(n, 1);
+    if (!s->dist || !s->pred_w || !s->pred || !s->done) {
+        search_free(s);
+        return (Search *)PyErr_NoMemory();
+    }
+    for (int x = 0; x < n; x++) {
+        s->dist[x] = INFINITY;
+        s->pred[x] = -1;
+    }
+    s->dist[i] = 0.0;
+    if (push(s, 0.0, i) < 0) {
+        search_free(s);
+        return NULL;
+    }
+    return s;
+}
+
+/* Search.nearest: the distance of the nearest target, with every target within TOL of it
+ * settled. Returns 1 (and *best) or 0 when none is reachable, -1 on error. */
+static int nearest(Core *c, Search *s, const int *targets, int nt, double *best) {
+    int found = 0;
+    if (s->done[s->i]) {
+        for (int k = 0; k < nt; k++) {
+            int t = targets[k];
+            if (s->done[t] && (!found || s->dist[t] < *best)) {
+                *best = s->dist[t];
+                found = 1;
+            }
+        }
+        if (found && (s->len == 0 || s->heap[0].d > *best + c->tol))
+            return 1;
+    }
+    double limit = found ? *best + c->tol : INFINITY;
+    if (c->stamp == INT_MAX) { /* a mark per query: start again before it wraps */
+        memset(c->mark, 0, c->n * sizeof(int));
+        c->stamp = 0;
+    }
+    int stamp = ++c->stamp;
+    for (int k = 0; k < nt; k++)
+        c->mark[targets[k]] = stamp;
+    int i = s->i, j = s->j;
+    while (s->len && s->heap[0].d <= limit) {
+        Item it = pop(s);
+        int x = it.x;
+        if (s->done[x])
+            continue;
+        s->done[x] = 1;
+        if (!found && c->mark[x] == stamp) {
+            *best = it.d;
+            found = 1;
+            limit = it.d + c->tol;
+        }
+        for (int k = c->start[x]; k < c->start[x + 1]; k++) {
+            int y = c->nbr[k];
+            if ((x == i && y == j) || (x == j && y == i) || s->done[y])
+                continue;
+            double nd = it.d + c->w[k];
+            if (nd < s->dist[y]) {
+                s->dist[y] = nd;
+                s->pred[y] = x;
+                s->pred_w[y] = c->w[k];
+                if (push(s, nd, y) < 0)
+                    return -1;
+            }
+        }
+    }
+    return found;
+}
+
+/* ---- the graph --------------------------------------------------------------------------- */
+
+static int edge_at(Core *c, int i, int j) {
+    for (int k = c->start[i]; k < c->start[i + 1]; k++)
+        if (c->nbr[k] == j)
+            return k;
+    return -1;
+}
+
+/* search.bridges: Tarjan's low-link test in the same depth-first order; per directed edge the
+ * interval of preorder numbers of one side (see the Python docstring). */
+static int find_bridges(Core *c) {
+    int n = c->n, count = 0;
+    int *low = PyMem_Calloc(n, sizeof(int)), *node = PyMem_Malloc(n * sizeof(int));
+    int *parent = PyMem_Malloc(n * sizeof(int)), *next = PyMem_Malloc(n * sizeof(int));
+    if (!low || !node || !parent || !next) {
+        PyMem_Free(low), PyMem_Free(node), PyMem_Free(parent), PyMem_Free(next);
+        PyErr_NoMemory();
+        return -1;
+    }
+    int *order = c->order;
+    for (int root = 0; root < n; root++) {
+        if (order[root])
+            continue;
+        order[root] = low[root] = ++count;
+        int top = 0;
+        node[0] = root, parent[0] = -1, next[0] = c->start[root];
+        while (top >= 0) {
+            int x = node[top], p = parent[top], descended = 0;
+            while (next[top] < c->start[x + 1]) {
+                int y = c->nbr[next[top]++];
+                if (y == p || y == x)
+                    continue;
+                if (order[y]) {
+                    if (order[y] < low[x])
+                        low[x] = order[y];
+                } else {
+                    order[y] = low[y] = ++count;
+                    top++;
+                    node[top] = y, parent[top] = x, next[top] = c->start[y];
+                    descended = 1;
+                    break;
+                }
+            }
+            if (descended)
+                continue;
+            top--;
+            if (p >= 0) {
+                if (low[x] < low[p])
+                    low[p] = low[x];
+                if (low[x] > order[p]) {
+                    int a = edge_at(c, x, p), b = edge_at(c, p, x);
+                    c->cut_lo[a] = c->cut_lo[b] = order[x];
+                    c->cut_hi[a] = c->cut_hi[b] = count + 1;
+                    c->cut_inside[a] = 1;
+                    c->cut_inside[b] = 0;
+                }
+            }
+        }
+    }
+    PyMem_Free(low), PyMem_Free(node), PyMem_Free(parent), PyMem_Free(next);
+    return 0;
+}
+
+/* Perturber._reaches: some target lies on v_t's side of the edge (always, unless a bridge). */
+static int reaches(Core *c, int k, const int *targets, int nt) {
+    if (c->cut_lo[k] < 0)
+        return 1;
+    int lo = c->cut_lo[k], hi = c->cut_hi[k], inside = c->cut_inside[k];
+    for (int q = 0; q < nt; q++) {
+        int o = c->order[targets[q]];
+        if ((lo <= o && o < hi) == inside)
+            return 1;
+    }
+    return 0;
+}
+
+/* Perturber._alternative: math.dist from v_{t+1} to the nearest other neighbour of v_t.
+ * Returns 1 (and *alt), 0 for none, -1 on error. */
+static int alternative(Core *c, int k, int i, int j, double *alt) {
+    if (!c->alt_known[k]) {
+        int found = 0;
+        double best = 0.0;
+        PyObject *q = PyList_GET_ITEM(c->positions, j);
+        for (int e = c->start[i]; e < c->start[i + 1]; e++) {
+            if (c->nbr[e] == j)
+                continue;
+            PyObject *p = PyList_GET_ITEM(c->positions, c->nbr[e]);
+            PyObject *d = PyObject_CallFunctionObjArgs(c->dist, p, q, NULL);
+            if (d == NULL)
+                return -1;
+            double v = PyFloat_AsDouble(d);
+            Py_DECREF(d);
+            if (v == -1.0 && PyErr_Occurred())
+                return -1;
+            if (!found || v < best)
+                best = v;
+            found = 1;
+        }
+        c->alt[k] = best;
+        c->alt_known[k] = found ? 2 : 1;
+    }
+    *alt = c->alt[k];
+    return c->alt_known[k] == 2;
+}
+
+/* ---- Core -------------------------------------------------------------------------------- */
+
+static void Core_dealloc(Core *c) {
+    if (c->searches) {
+        for (int k = 0; k < c->start[c->n]; k++)
+            search_free(c->searches[k]);
+    }
+    PyMem_Free(c->searches);
+    PyMem_Free(c->start), PyMem_Free(c->nbr), PyMem_Free(c->w);
+    PyMem_Free(c->cut_lo), PyMem_Free(c->cut_hi), PyMem_Free(c->cut_inside);
+    PyMem_Free(c->order), PyMem_Free(c->alt_known), PyMem_Free(c->alt), PyMem_Free(c->mark);
+    Py_XDECREF(c->nodes), Py_XDECREF(c->index), Py_XDECREF(c->positions);
+    Py_XDECREF(c->unreachable), Py_XDECREF(c->outside), Py_XDECREF(c->walked);
+    Py_XDECREF(c->fsum), Py_XDECREF(c->dist), Py_XDECREF(c->perturbation);
+    Py_TYPE(c)->tp_free((PyObject *)c);
+}
+
+static int as_index(PyObject *o, int n, int *out) {
+    long v = PyLong_AsLong(o);
+    if (v == -1 && PyErr_Occurred())
+        return -1;
+    if (v < 0 || v >= n) {
+        PyErr_Format(PyExc_ValueError, "node index %ld out of range", v);
+        return -1;
+    }
+    *out = (int)v;
+    return 0;
+}
+
+/* Core(context, nodes, index, adj, positions, has_positions, radius, policy): context is
+ * (unreachable, outside, walked, Perturbation, fsum, dist, tol); adj[x] the list of (y, length)
+ * of node x, as Perturber keeps it; radius None or a float; policy 0, 1 or 2 (POLICIES). */
+static PyObject *Core_new(PyTypeObject *type, PyObject *args, PyObject *kw) {
+    PyObject *nodes, *index, *adj, *positions, *radius, *u, *o, *w, *t, *f, *d;
+    int has_positions, policy;
+    double tol;
+    if (!PyArg_ParseTuple(args, "(OOOO!OOd)O!O!O!O!pOi", &u, &o, &w, &PyType_Type, &t, &f, &d,
+                          &tol, &PyList_Type, &nodes, &PyDict_Type, &index, &PyList_Type, &adj,
+                          &PyList_Type, &positions, &has_positions, &radius, &policy))
+        return NULL;
+    if (!PyType_IsSubtype((PyTypeObject *)t, &PyTuple_Type)) {
+        PyErr_SetString(PyExc_TypeError, "Perturbation must be a tuple type");
+        return NULL;
+    }
+    Py_ssize_t n = PyList_GET_SIZE(adj);
+    if (PyList_GET_SIZE(nodes) != n || PyList_GET_SIZE(positions) != n || n >= INT_MAX / 2) {
+        PyErr_SetString(PyExc_ValueError, "nodes, adj and positions differ in length");
+        return NULL;
+    }
+    Core *c = (Core *)type->tp_alloc(type, 0);
+    if (c == NULL)
+        return NULL;
+    c->n = (int)n;
+    c->unreachable = Py_NewRef(u), c->outside = Py_NewRef(o), c->walked = Py_NewRef(w);
+    c->perturbation = (PyTypeObject *)Py_NewRef(t);
+    c->fsum = Py_NewRef(f), c->dist = Py_NewRef(d), c->tol = tol;
+    Py_INCREF(nodes), Py_INCREF(index), Py_INCREF(positions);
+    c->nodes = nodes, c->index = index, c->positions = positions;
+    c->has_positions = has_positions;
+    c->policy = policy;
+    if (radius != Py_None) {
+        c->has_radius = 1;
+        c->radius = PyFloat_AsDouble(radius);
+        if (c->radius == -1.0 && PyErr_Occurred())
+            goto fail;
+    }
+    c->start = PyMem_Calloc(n + 1, sizeof(int));
+    if (c->start == NULL)
+        goto nomem;
+    for (Py_ssize_t x = 0; x < n; x++) {
+        PyObject *row = PyList_GET_ITEM(adj, x);
+        if (!PyList_Check(row)) {
+            PyErr_SetString(PyExc_TypeError, "adj rows must be lists");
+            goto fail;
+        }
+        c->start[x + 1] = c->start[x] + (int)PyList_GET_SIZE(row);
+    }
+    int m = c->start[n];
+    c->nbr = PyMem_Malloc((m + 1) * sizeof(int));
+    c->w = PyMem_Malloc((m + 1) * sizeof(double));
+    c->cut_lo = PyMem_Malloc((m + 1) * sizeof(int));
+    c->cut_hi = PyMem_Malloc((m + 1) * sizeof(int));
+    c->cut_inside = PyMem_Calloc(m + 1, 1);
+    c->alt_known = PyMem_Calloc(m + 1, 1);
+    c->alt = PyMem_Calloc(m + 1, sizeof(double));
+    c->searches = PyMem_Calloc(m + 1, sizeof(Search *));
+    c->order = PyMem_Calloc(n + 1, sizeof(int));
+    c->mark = PyMem_Calloc(n + 1, sizeof(int));
+    if (!c->nbr || !c->w || !c->cut_lo || !c->cut_hi || !c->cut_inside || !c->alt_known ||
+        !c->alt || !c->searches || !c->order || !c->mark)
+        goto nomem;
+    for (Py_ssize_t x = 0; x < n; x++) {
+        PyObject *row = PyList_GET_ITEM(adj, x);
+        for (Py_ssize_t q = 0; q < PyList_GET_SIZE(row); q++) {
+            PyObject *pair = PyList_GET_ITEM(row, q);
+            int k = c->start[x] + (int)q;
+            if (!PyTuple_Check(pair) || PyTuple_GET_SIZE(pair) != 2) {
+                PyErr_SetString(PyExc_TypeError, "adj entries must be (node, length) pairs");
+                goto fail;
+            }
+            if (as_index(PyTuple_GET_ITEM(pair, 0), c->n, &c->nbr[k]) < 0)
+                goto fail;
+            c->w[k] = PyFloat_AsDouble(PyTuple_GET_ITEM(pair, 1));
+            if (c->w[k] == -1.0 && PyErr_Occurred())
+                goto fail;
+            c->cut_lo[k] = -1;
+        }
+    }
+    if (find_bridges(c) < 0)
+        goto fail;
+    return (PyObject *)c;
+nomem:
+    PyErr_NoMemory();
+fail:
+    Py_DECREF(c);
+    return NULL;
+}
+
+/* One step's answer (Perturber._step): 0 deletable (the search, the target's offset, the
+ * alternative), 1 goal unreachable, 2 outside the radius, -1 on error. */
+static int answer(Core *c, int i, int j, const int *targets, int nt, Search **out, int *offset,
+                  int *has_alt, double *alt) {
+    int k = edge_at(c, i, j);
+    if (!reaches(c, k, targets, nt))
+        return 1;
+    *has_alt = 0;
+    if (c->has_positions && (*has_alt = alternative(c, k, i, j, alt)) < 0)
+        return -1;
+    if (c->has_radius && (!*has_alt || !(*alt < c->radius)))
+        return 2;
+    Search *s = c->searches[k];
+    if (s == NULL && (s = c->searches[k] = search_new(c->n, i, j)) == NULL)
+        return -1;
+    double best = 0.0;
+    int found = nearest(c, s, targets, nt, &best);
+    if (found < 0)
+        return -1;
+    if (!found) { /* cannot happen: a reachable target was found above */
+        PyErr_SetString(PyExc_RuntimeError, "no rejoin candidate reached");
+        return -1;
+    }
+    double limit = best + c->tol;
+    for (*offset = 0; *offset < nt && !(s->dist[targets[*offset]] <= limit); ++*offset)
+        ;
+    *out = s;
+    return 0;
+}
+
+static inline int same_edge(int a, int b, int i, int j) {
+    return (a == i && b == j) || (a == j && b == i);
+}
+
+/* The Perturbation of a deletable step whose search s reaches targets[offset] = path[best]. */
+static PyObject *perturbation(Core *c, PyObject **path, Py_ssize_t L, PyObject *ws, int step,
+                              int best, Search *s, int target, int has_alt, double alt) {
+    PyObject *result = NULL, *detour = NULL, *newpath = NULL, *lengths = NULL, *total = NULL;
+    PyObject *fields = NULL, *edge = NULL, *d = NULL, *a = NULL, *st = NULL, *bi = NULL;
+    Py_ssize_t hops = 0;
+    for (int x = target; x != s->i; x = s->pred[x])
+        hops++;
+    detour = PyTuple_New(hops + 1);
+    newpath = PyTuple_New(step + hops + 1 + (L - best - 1));
+    lengths = PyList_New(step + hops + (L - 1 - best));
+    if (!detour || !newpath || !lengths)
+        goto done;
+    Py_ssize_t q = hops;
+    for (int x = target;; x = s->pred[x], q--) {
+        PyObject *name = PyList_GET_ITEM(c->nodes, x);
+        Py_INCREF(name);
+        PyTuple_SET_ITEM(detour, q, name);
+        if (q > 0) {
+            PyObject *w = PyFloat_FromDouble(s->pred_w[x]);
+            if (w == NULL)
+                goto done;
+            PyList_SET_ITEM(lengths, step + q - 1, w);
+        }
+        if (x == s->i)
+            break;
+    }
+    for (Py_ssize_t k = 0; k < step; k++) {
+        Py_INCREF(path[k]);
+        PyTuple_SET_ITEM(newpath, k, path[k]);
+        PyObject *w = PyList_GET_ITEM(ws, k);
+        Py_INCREF(w);
+        PyList_SET_ITEM(lengths, k, w);
+    }
+    for (Py_ssize_t k = 0; k <= hops; k++) {
+        PyObject *name = PyTuple_GET_ITEM(detour, k);
+        Py_INCREF(name);
+        PyTuple_SET_ITEM(newpath, step + k, name);
+    }
+    for (Py_ssize_t k = best + 1; k < L; k++) {
+        Py_INCREF(path[k]);
+        PyTuple_SET_ITEM(newpath, step + hops + (k - best), path[k]);
+    }
+    for (Py_ssize_t k = best; k < L - 1; k++) {
+        PyObject *w = PyList_GET_ITEM(ws, k);
+        Py_INCREF(w);
+        PyList_SET_ITEM(lengths, step + hops + (k - best), w);
+    }
+    total = PyObject_CallOneArg(c->fsum, lengths);
+    edge = PyTuple_Pack(2, path[step], path[step + 1]);
+    d = PyFloat_FromDouble(s->dist[target]);
+    a = has_alt ? PyFloat_FromDouble(alt) : Py_NewRef(Py_None);
+    st = PyLong_FromLong(step);
+    bi = PyLong_FromLong(best);
+    if (!total || !edge || !d || !a || !st || !bi)
+        goto done;
+    fields = PyTuple_Pack(9, st, edge, bi, path[best], detour, d, newpath, total, a);
+    if (fields == NULL)
+        goto done;
+    /* tuple.__new__(Perturbation, fields), as the NamedTuple's own __new__ does */
+    PyObject *wrapped = PyTuple_Pack(1, fields);
+    if (wrapped != NULL) {
+        result = PyTuple_Type.tp_new(c->perturbation, wrapped, NULL);
+        Py_DECREF(wrapped);
+    }
+done:
+    Py_XDECREF(detour), Py_XDECREF(newpath), Py_XDECREF(lengths), Py_XDECREF(total);
+    Py_XDECREF(fields), Py_XDECREF(edge), Py_XDECREF(d), Py_XDECREF(a), Py_XDECREF(st);
+    Py_XDECREF(bi);
+    return result;
+}
+
+/* Core.evaluate(path, steps): Perturber._evaluate, ([(reason, Perturbation or None)], ws).
+ * KeyError when the path leaves the graph (the caller says where). */
+static PyObject *Core_evaluate(Core *c, PyObject *args) {
+    PyObject *path_obj, *steps_obj = Py_None;
+    if (!PyArg_ParseTuple(args, "O|O", &path_obj, &steps_obj))
+        return NULL;
+    PyObject *seq = PySequence_Fast(path_obj, "path must be a sequence");
+    if (seq == NULL)
+        return NULL;
+    PyObject *steps = NULL, *ws = NULL, *out = NULL, *result = NULL;
+    Py_ssize_t L = PySequence_Fast_GET_SIZE(seq);
+    PyObject **path = PySequence_Fast_ITEMS(seq);
+    int *idx = PyMem_Malloc((L + 1) * sizeof(int));
+    if (idx == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (Py_ssize_t k = 0; k < L; k++) {
+        PyObject *v = PyDict_GetItemWithError(c->index, path[k]);
+        if (v == NULL) {
+            if (!PyErr_Occurred())
+                PyErr_SetObject(PyExc_KeyError, path[k]);
+            goto done;
+        }
+        if (as_index(v, c->n, &idx[k]) < 0)
+            goto done;
+    }
+    ws = PyList_New(L > 0 ? L - 1 : 0);
+    if (ws == NULL)
+        goto done;
+    for (Py_ssize_t k = 0; k + 1 < L; k++) {
+        int e = edge_at(c, idx[k], idx[k + 1]);
+        if (e < 0) {
+            PyErr_SetString(PyExc_KeyError, "not an edge");
+            goto done;
+        }
+        PyObject *w = PyFloat_FromDouble(c->w[e]);
+        if (w == NULL)
+            goto done;
+        PyList_SET_ITEM(ws, k, w);
+    }
+    int last = (int)L - 1, simple = 1;
+    for (int a = 0; a < L && simple; a++)
+        for (int b = a + 1; b < L; b++)
+            if (idx[a] == idx[b]) {
+                simple = 0;
+                break;
+            }
+    if (steps_obj == Py_None) {
+        steps = PyList_New(0);
+        for (int t = 0; steps && t < last; t++) {
+            PyObject *v = PyLong_FromLong(t);
+            if (v == NULL || PyList_Append(steps, v) < 0) {
+                Py_XDECREF(v);
+                goto done;
+            }
+            Py_DECREF(v);
+        }
+    } else {
+        steps = PySequence_Fast(steps_obj, "steps must be a sequence");
+    }
+    if (steps == NULL)
+        goto done;
+    Py_ssize_t ns = PySequence_Fast_GET_SIZE(steps);
+    out = PyList_New(ns);
+    if (out == NULL)
+        goto done;
+    for (Py_ssize_t q = 0; q < ns; q++) {
+        long t = PyLong_AsLong(PySequence_Fast_GET_ITEM(steps, q));
+        if (t == -1 && PyErr_Occurred())
+            goto done;
+        if (t < 0 || t >= last) {
+            PyErr_Format(PyExc_IndexError, "step %ld out of range for a path of %zd nodes", t,
+                         L);
+            goto done;
+        }
+        int step = (int)t, i = idx[step], j = idx[step + 1];
+        PyObject *reason = NULL, *p = NULL;
+        int walked = 0;
+        for (int k = 0; !simple && k < step && !walked; k++)
+            walked = same_edge(idx[k], idx[k + 1], i, j);
+        if (walked) {
+            reason = c->walked;
+        } else {
+            int first = step + 1; /* Perturber._candidates */
+            if (!simple) {
+                for (int k = last - 1; k > step; k--)
+                    if (same_edge(idx[k], idx[k + 1], i, j)) {
+                        first = k + 1;
+                        break;
+                    }
+            }
+            const int *targets = idx + first;
+            int nt = (int)L - first;
+            if (c->policy == LOCAL_DETOUR) {
+                nt = 1;
+            } else if (c->policy == REPLAN) {
+                first = last, targets = idx + last, nt = 1;
+            }
+            Search *s = NULL;
+            int offset = 0, has_alt = 0;
+            double alt = 0.0;
+            int r = answer(c, i, j, targets, nt, &s, &offset, &has_alt, &alt);
+            if (r < 0)
+                goto done;
+            if (r == 1) {
+                reason = c->unreachable;
+            } else if (r == 2) {
+                reason = c->outside;
+            } else {
+                p = perturbation(c, path, L, ws, step, first + offset, s, targets[offset],
+                                 has_alt, alt);
+                if (p == NULL)
+                    goto done;
+            }
+        }
+        PyObject *pair = reason ? PyTuple_Pack(2, reason, Py_None) : PyTuple_Pack(2, Py_None, p);
+        Py_XDECREF(p);
+        if (pair == NULL)
+            goto done;
+        PyList_SET_ITEM(out, q, pair);
+    }
+    result = PyTuple_Pack(2, out, ws);
+done:
+    PyMem_Free(idx);
+    Py_XDECREF(steps), Py_XDECREF(ws), Py_XDECREF(out);
+    Py_DECREF(seq);
+    return result;
+}
+
+/* Core.bridges(): (cuts, order) as search.bridges gives them, for the tests. */
+static PyObject *Core_bridges(Core *c, PyObject *Py_UNUSED(ignored)) {
+    PyObject *cuts = PyDict_New(), *order = PyList_New(c->n);
+    if (!cuts || !order)
+        goto fail;
+    for (int x = 0; x < c->n; x++) {
+        PyList_SET_ITEM(order, x, PyLong_FromLong(c->order[x]));
+        for (int k = c->start[x]; k < c->start[x + 1]; k++) {
+            if (c->cut_lo[k] < 0)
+                continue;
+            PyObject *key = Py_BuildValue("(ii)", x, c->nbr[k]);
+            PyObject *val = Py_BuildValue("(iiO)", c->cut_lo[k], c->cut_hi[k],
+                                          c->cut_inside[k] ? Py_True : Py_False);
+            int bad = !key || !val || PyDict_SetItem(cuts, key, val) < 0;
+            Py_XDECREF(key), Py_XDECREF(val);
+            if (bad)
+                goto fail;
+        }
+    }
+    return Py_BuildValue("(NN)", cuts, order);
+fail:
+    Py_XDECREF(cuts), Py_XDECREF(order);
+    return NULL;
+}
+
+static PyMethodDef Core_methods[] = {
+    {"evaluate", (PyCFunction)Core_evaluate, METH_VARARGS,
+     "evaluate(path, steps=None) -> ([(reason, Perturbation | None)], edge lengths)"},
+    {"bridges", (PyCFunction)Core_bridges, METH_NOARGS,
+     "bridges() -> (cuts, order), as pp_r2r.core.search.bridges"},
+    {NULL},
+};
+
+static PyTypeObject CoreType = {
+    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "pp_r2r.core._steps.Core",
+    .tp_basicsize = sizeof(Core),
+    .tp_dealloc = (destructor)Core_dealloc,
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "Core(context, nodes, index, adj, positions, has_positions, radius, policy): one scan's "
+              "Algorithm 1 and Eq. 2-3 (see pp_r2r.core.perturb.Perturber)",
+    .tp_methods = Core_methods,
+    .tp_new = Core_new,
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "pp_r2r.core._steps",
+    "Algorithm 1 and Eq. 2-3 per step, compiled (see pp_r2r.core.perturb)", -1, NULL,
+};
+
+PyMODINIT_FUNC PyInit__steps(void) {
+    if (PyType_Ready(&CoreType) < 0)
+        return NULL;
+    PyObject *m = PyModule_Create(&module);
+    if (m == NULL)
+        return NULL;
+    Py_INCREF(&CoreType);
+    if (PyModule_AddObject(m, "Core", (PyObject *)&CoreType) < 0) {
+        Py_DECREF(&CoreType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}
