@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pp_r2r.core import perturb, search
+from pp_r2r.core import graph, perturb, search
 from pp_r2r.core.perturb import POLICIES, Perturber
 from pp_r2r.core.radius import scan_radius
 from pp_r2r.io.connectivity import ConnectivityStore
@@ -159,3 +159,88 @@ def test_every_r2r_path(real_data):
                     same(a, b, p + p[-2::-1])
                     checked += 2
     assert checked == 6 * 2 * (4675 + 340 + 783)
+
+
+# --- connectivity files ---------------------------------------------------------------------
+
+def python_scan(items):
+    """graph.parse_scan without the compiled parse: its ScanGraph, or the error it raises."""
+    saved, graph._scan_items = graph._scan_items, None
+    try:
+        return graph.parse_scan(orjson.dumps(items), "s")
+    except Exception as err:  # noqa: BLE001 - compared by type
+        return type(err)
+    finally:
+        graph._scan_items = saved
+
+
+def compiled_scan(items):
+    """The compiled parse's ScanGraph, ``None`` where it hands the file to the Python code."""
+    fast = graph._scan_items(orjson.loads(orjson.dumps(items)))
+    return None if fast is None else graph.ScanGraph("s", *fast[:3], fast[3], ())
+
+
+BAD_VALUES = [None, True, 1, 1.5, "x", [], {}, 2**64 - 1]
+
+
+@st.composite
+def connectivity_items(draw):
+    """2-6 viewpoints, mostly well formed, some with one field wrong, some pairs unobstructed
+    one way only, some excluded."""
+    n = draw(st.integers(1, 6))
+    unob = [[False] * n for _ in range(n)]
+    for i in range(n):
+        for j in range(i + 1, n):
+            unob[i][j] = unob[j][i] = draw(st.booleans())
+    items = [{"image_id": f"v{i}", "included": draw(st.booleans()) or i == 0,
+              "pose": [float(draw(st.integers(-3, 3))) if k in (3, 7, 11) else 0.0
+                       for k in range(16)],
+              "unobstructed": unob[i], "height": 1.5} for i in range(n)]
+    for _ in range(draw(st.integers(0, 2))):
+        item = items[draw(st.integers(0, n - 1))]
+        kind = draw(st.sampled_from(["field", "pose", "unob", "one-way", "duplicate", "drop"]))
+        if kind == "field":
+            item[draw(st.sampled_from(["image_id", "included"]))] = draw(st.sampled_from(BAD_VALUES))
+        elif kind == "pose":
+            item["pose"] = list(item["pose"])
+            item["pose"][draw(st.integers(0, 15))] = draw(st.sampled_from(BAD_VALUES))
+        elif kind == "unob":
+            item["unobstructed"] = list(item["unobstructed"])
+            item["unobstructed"][draw(st.integers(0, n - 1))] = draw(st.sampled_from(BAD_VALUES))
+        elif kind == "one-way" and n > 1:
+            i, j = draw(st.sampled_from([(i, j) for i in range(n) for j in range(n) if i != j]))
+            item = items[i]
+            item["unobstructed"] = list(item["unobstructed"])
+            item["unobstructed"][j] = not item["unobstructed"][j]
+        elif kind == "duplicate" and n > 1:
+            item["image_id"] = items[0]["image_id"] if item is not items[0] else items[1]["image_id"]
+        elif kind == "drop":
+            item.pop(draw(st.sampled_from(["image_id", "included", "pose", "unobstructed"])))
+    return items
+
+
+@settings(max_examples=400, deadline=None)
+@given(connectivity_items())
+def test_connectivity_items(items):
+    fast, slow = compiled_scan(items), python_scan(items)
+    if fast is not None:
+        assert fast == slow
+    elif isinstance(slow, graph.ScanGraph):  # handed over only for a one-way pair
+        assert slow.asymmetric_pairs
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), 10**400, True])
+def test_poses_without_json_form_are_handed_over(bad):
+    """Values that orjson never makes (it writes NaN as null) but a caller could pass."""
+    item = {"image_id": "a", "included": True, "pose": [0.0] * 16, "unobstructed": [False]}
+    assert graph._scan_items([item]) is not None
+    item["pose"][3] = bad
+    assert graph._scan_items([item]) is None
+
+
+def test_every_connectivity_file(real_data):
+    files = sorted((real_data / "connectivity").glob("*_connectivity.json"))
+    for f in files:
+        items = orjson.loads(f.read_bytes())
+        assert compiled_scan(items) == python_scan(items)
+    assert len(files) == 90

@@ -233,6 +233,19 @@ def test_router_gives_each_scan_to_one_worker_balancing_the_work():
     assert router.load == [14, 8]                          # first of equals); a stays with its
 
 
+def test_router_counts_the_reading_of_a_scans_file_once():
+    from pp_r2r.build.pool import _Router
+
+    sizes = {"big": 7000, "small": 700}
+    router = _Router(2, lambda scan: sizes.get(scan, 0))
+    # in units of 700 bytes: big 10 + 1 entry, small 1 + 2 entries; big first, to worker 0
+    assert router.route([("small", 1), ("big", 1), ("small", 1)], unit=700) == [1, 0, 1]
+    assert router.load == [11, 3]
+    # a scan seen before costs only its entries; one without a file, its entries
+    assert router.route([("big", 1), ("new", 1)], unit=700) == [0, 1]
+    assert router.load == [12, 4]
+
+
 def test_json_lines_are_routed_by_the_scan_key_unparsed():
     from pp_r2r.build.pool import _scan_of
 

@@ -19,13 +19,14 @@ import shutil
 import signal
 from collections import deque
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 import orjson
 
 from pp_r2r.build.worker import Chunk, Config, Worker, join_episodes, separated
 from pp_r2r.errors import PPR2RError
 from pp_r2r.io.annotations import AnnotationReader, check_entry, parse_lines
+from pp_r2r.io.connectivity import connectivity_path
 from pp_r2r.io.jsonio import is_jsonl
 
 __all__ = ["CHUNK", "AUTO_MIN_BYTES", "auto_workers", "no_gc", "chunk_results", "unspill"]
@@ -150,24 +151,30 @@ def unspill(part: Chunk) -> Chunk:
 class _Router:
     """Which worker perturbs the entries of each scan.
 
-    A scan is given, when first seen, to the worker with the least work so far, counted in
-    viewpoints of the entries' paths for a JSON array (parsed here anyway) and in entries for
-    JSON Lines (routed unparsed); the scans of a chunk in decreasing order of their work in it,
-    ties in order of appearance. Deterministic for the input, and balanced enough that both
-    halves of the real R2R build take about the same time.
+    A scan is given, when first seen, to the worker with the least work so far. Its work is
+    counted in viewpoints of the entries' paths for a JSON array (parsed here anyway) and in
+    entries for JSON Lines (routed unparsed), plus, once, the reading of its connectivity file:
+    ``scan_bytes(scan) // unit``, where ``unit`` is the bytes of connectivity file that take as
+    long to parse as one unit of work (with the searches compiled, the parse of the larger
+    scans is most of a worker's time on the real R2R splits); the scans of a chunk in
+    decreasing order of their work in it, ties in order of appearance. Deterministic for the
+    input and the connectivity files.
     """
 
-    def __init__(self, workers: int):
+    def __init__(self, workers: int, scan_bytes: Callable[[str], int] = lambda scan: 0):
         self.owner: dict[str, int] = {}
         self.load = [0] * workers
+        self.scan_bytes = scan_bytes
 
-    def route(self, entries: list[tuple]) -> list[int]:
+    def route(self, entries: list[tuple], unit: int = 0) -> list[int]:
         """The worker of each entry, given as ``(scan, work)`` (any scan value: an entry
         without a string scan is wrong, and its worker says so)."""
         new: dict = {}
         for scan, work in entries:
             if scan not in self.owner:
-                new[scan] = new.get(scan, 0) + work
+                if scan not in new:
+                    new[scan] = self.scan_bytes(scan) // unit if unit and scan else 0
+                new[scan] += work
         for scan in sorted(new, key=lambda s: -new[s]):
             self.owner[scan] = w = self.load.index(min(self.load))
             self.load[w] += new[scan]
@@ -212,17 +219,18 @@ def chunk_results(config: Config, splits: list[AnnotationReader], workers: int,
             # one single-process pool per worker, so that a scan's entries reach its worker
             pools = [stack.enter_context(ctx.Pool(1, _init_worker, (config,)))
                      for _ in range(workers)]
-            yield from _dispatch(jobs, pools, spill)
+            yield from _dispatch(jobs, pools, spill, _scan_bytes(config.connectivity))
     finally:
         shutil.rmtree(spill, ignore_errors=True)
 
 
-def _dispatch(jobs, pools: list, spill: Path) -> Iterator[tuple[int, Chunk]]:
+def _dispatch(jobs, pools: list, spill: Path,
+              scan_bytes: Callable[[str], int]) -> Iterator[tuple[int, Chunk]]:
     """Cut each chunk into parts by scan, hand them to their pools, a bounded window of chunks
     in flight (memory stays flat however large the input); the chunks, put back together in
     order. An error is that of the first wrong entry in input order (reading a file's next
     chunk, here, comes after the chunks before it)."""
-    router, window = _Router(len(pools)), deque()
+    router, window = _Router(len(pools), scan_bytes), deque()
     while True:
         try:
             job = next(jobs, None)
@@ -236,7 +244,8 @@ def _dispatch(jobs, pools: list, spill: Path) -> Iterator[tuple[int, Chunk]]:
         lines = isinstance(raw, bytes)
         items = raw.splitlines() if lines else raw
         owners = router.route([_scan_of(x) for x in items] if lines else
-                              [_scan_work(e) for e in items])
+                              [_scan_work(e) for e in items],
+                              ENTRY_BYTES if lines else VIEWPOINT_BYTES)
         parts = []
         for w, pool in enumerate(pools):
             ks = [k for k, o in enumerate(owners) if o == w]
@@ -251,6 +260,25 @@ def _dispatch(jobs, pools: list, spill: Path) -> Iterator[tuple[int, Chunk]]:
             yield _gather(*window.popleft())
     while window:
         yield _gather(*window.popleft())
+
+
+VIEWPOINT_BYTES = 700
+"""The bytes of a connectivity file whose reading takes about as long as one viewpoint of a
+path takes a worker (its step answers, episodes and record): measured on the R2R splits, about
+0.2 s for the 23.9 MB of the 90 files and 0.25 s for the 43,000 viewpoints of the paths."""
+ENTRY_BYTES = 4000
+"""The same for an entry of JSON Lines (R2R's paths have about 6 viewpoints)."""
+
+
+def _scan_bytes(connectivity: str) -> Callable[[str], int]:
+    """The size of a scan's connectivity file, for :class:`_Router` (0 where there is none: its
+    worker says what is wrong)."""
+    def size(scan: str) -> int:
+        try:
+            return connectivity_path(connectivity, scan).stat().st_size
+        except (OSError, PPR2RError):
+            return 0
+    return size
 
 
 def _scan_work(entry) -> tuple[str | None, int]:

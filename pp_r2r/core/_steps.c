@@ -707,9 +707,138 @@ static PyTypeObject CoreType = {
     .tp_new = Core_new,
 };
 
+/* ---- connectivity files ------------------------------------------------------------------ */
+
+static double exact_double(PyObject *o, int *ok) {
+    if (PyFloat_CheckExact(o))
+        return PyFloat_AS_DOUBLE(o);
+    if (PyLong_CheckExact(o)) {
+        double v = PyLong_AsDouble(o);
+        if (v == -1.0 && PyErr_Occurred()) {
+            PyErr_Clear(); /* too large for a float: the Python code says what is wrong */
+            *ok = 0;
+        }
+        return v;
+    }
+    *ok = 0;
+    return 0.0;
+}
+
+/* scan_items(items): what graph.parse_scan makes of a connectivity file's parsed items,
+ * (nodes, positions, edges, excluded), when every item passes its checks and no pair of
+ * viewpoints is unobstructed one way only; else None, and the Python code, which reports each
+ * problem and the one-way pairs, does it all again. */
+static PyObject *scan_items(PyObject *self, PyObject *items) {
+    if (!PyList_CheckExact(items))
+        Py_RETURN_NONE;
+    Py_ssize_t n = PyList_GET_SIZE(items);
+    PyObject **rows = PyMem_Malloc((n + 1) * sizeof(PyObject *));
+    Py_ssize_t *at = PyMem_Malloc((n + 1) * sizeof(Py_ssize_t)); /* index among the included */
+    double *pos = PyMem_Malloc((3 * n + 1) * sizeof(double));
+    PyObject *seen = PySet_New(NULL), *result = NULL;
+    PyObject *nodes = PyList_New(0), *excluded = PyList_New(0), *positions = PyList_New(0);
+    PyObject *edges = PyList_New(0);
+    if (!rows || !at || !pos) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    if (!seen || !nodes || !excluded || !positions || !edges)
+        goto done;
+    Py_ssize_t kept = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        PyObject *item = PyList_GET_ITEM(items, i), *vid, *inc, *pose, *unob;
+        if (!PyDict_CheckExact(item))
+            goto fallback;
+        vid = PyDict_GetItemString(item, "image_id");
+        inc = PyDict_GetItemString(item, "included");
+        pose = PyDict_GetItemString(item, "pose");
+        unob = PyDict_GetItemString(item, "unobstructed");
+        if (!vid || !PyUnicode_CheckExact(vid) || !inc || !PyBool_Check(inc) || !pose ||
+            !PyList_CheckExact(pose) || PyList_GET_SIZE(pose) != 16 || !unob ||
+            !PyList_CheckExact(unob) || PyList_GET_SIZE(unob) != n)
+            goto fallback;
+        int dup = PySet_Contains(seen, vid);
+        if (dup != 0 || PySet_Add(seen, vid) < 0)
+            goto fallback_or_error;
+        int ok = 1;
+        double p[16];
+        for (int q = 0; q < 16; q++) {
+            p[q] = exact_double(PyList_GET_ITEM(pose, q), &ok);
+            if (!ok || !isfinite(p[q]))
+                goto fallback;
+        }
+        for (Py_ssize_t j = 0; j < n; j++) {
+            PyObject *b = PyList_GET_ITEM(unob, j);
+            if (b != Py_True && b != Py_False)
+                goto fallback;
+        }
+        rows[i] = unob;
+        if (inc == Py_True) {
+            at[i] = kept++;
+            pos[3 * i] = p[3], pos[3 * i + 1] = p[7], pos[3 * i + 2] = p[11];
+            PyObject *xyz = Py_BuildValue("(ddd)", p[3], p[7], p[11]);
+            if (!xyz || PyList_Append(nodes, vid) < 0 || PyList_Append(positions, xyz) < 0) {
+                Py_XDECREF(xyz);
+                goto done;
+            }
+            Py_DECREF(xyz);
+        } else {
+            at[i] = -1;
+            if (PyList_Append(excluded, vid) < 0)
+                goto done;
+        }
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        if (at[i] < 0)
+            continue;
+        for (Py_ssize_t j = i + 1; j < n; j++) {
+            if (at[j] < 0)
+                continue;
+            int there = PyList_GET_ITEM(rows[i], j) == Py_True;
+            int back = PyList_GET_ITEM(rows[j], i) == Py_True;
+            if (there != back)
+                goto fallback; /* one way only: the Python code records the pair */
+            if (!there)
+                continue;
+            /* graph._distance: ((dx^2 + dy^2) + dz^2), each product rounded (volatile: never
+             * fused into a multiply-add), then the square root */
+            volatile double dx = pos[3 * i] - pos[3 * j], dy = pos[3 * i + 1] - pos[3 * j + 1];
+            volatile double dz = pos[3 * i + 2] - pos[3 * j + 2];
+            volatile double xx = dx * dx, yy = dy * dy, zz = dz * dz;
+            volatile double sum = xx + yy;
+            sum = sum + zz;
+            PyObject *e = Py_BuildValue("(nnd)", at[i], at[j], sqrt(sum));
+            if (e == NULL || PyList_Append(edges, e) < 0) {
+                Py_XDECREF(e);
+                goto done;
+            }
+            Py_DECREF(e);
+        }
+    }
+    result = Py_BuildValue("(NNNN)", PyList_AsTuple(nodes), PyList_AsTuple(positions),
+                           PyList_AsTuple(edges), PyFrozenSet_New(excluded));
+    goto done;
+fallback_or_error:
+    if (PyErr_Occurred())
+        goto done;
+fallback:
+    result = Py_NewRef(Py_None);
+done:
+    PyMem_Free(rows), PyMem_Free(at), PyMem_Free(pos);
+    Py_XDECREF(seen), Py_XDECREF(nodes), Py_XDECREF(excluded), Py_XDECREF(positions);
+    Py_XDECREF(edges);
+    return result;
+}
+
+static PyMethodDef module_methods[] = {
+    {"scan_items", scan_items, METH_O,
+     "scan_items(items) -> (nodes, positions, edges, excluded) or None (see graph.parse_scan)"},
+    {NULL},
+};
+
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "pp_r2r.core._steps",
-    "Algorithm 1 and Eq. 2-3 per step, compiled (see pp_r2r.core.perturb)", -1, NULL,
+    "Algorithm 1 and Eq. 2-3 per step, compiled (see pp_r2r.core.perturb)", -1, module_methods,
 };
 
 PyMODINIT_FUNC PyInit__steps(void) {

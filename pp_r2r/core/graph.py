@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Callable, Collection, Protocol, Sequence
 
 import orjson
 
+from pp_r2r.core import compiled
 from pp_r2r.errors import ConnectivityError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -126,6 +127,10 @@ def parse_scan(data: bytes, scan: str, file: str = "<bytes>") -> ScanGraph:
         raise ConnectivityError(
             f"{file}: top level is a {type(items).__name__}, expected an array of viewpoints"
         )
+    fast = _scan_items(items) if _scan_items is not None else None
+    if fast is not None:
+        nodes, positions, edges, excluded = fast
+        return ScanGraph(scan, nodes, positions, edges, excluded, ())
     ids = _check_items(items, file)
     n = len(items)
     included = [item["included"] for item in items]
@@ -156,6 +161,9 @@ def parse_scan(data: bytes, scan: str, file: str = "<bytes>") -> ScanGraph:
         asymmetric_pairs=tuple(sorted(asymmetric)),
     )
 
+
+_scan_items = compiled.scan_items()
+"""The compiled parse, where built (:func:`pp_r2r.core.compiled.scan_items`)."""
 
 _NUMBER = {int, float}
 _BOOL = {bool}
