@@ -28,10 +28,10 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 AREAS = [  # (area, path fragments of the code it holds), first match wins
-    ("shortest-path searches (core/search.py)", ("core/search.py",)),
-    ("Algorithm 1 and Eq. 2-3 per step and path (core/perturb.py)",
+    ("shortest-path searches in Python (core/search.py)", ("core/search.py",)),
+    ("Algorithm 1 and Eq. 2-3 per step and path (core/perturb.py and the compiled core)",
      ("core/perturb.py", "core/sets.py", "core/radius.py")),
-    ("connectivity graphs: parse and check (core/graph.py, io/connectivity.py)",
+    ("connectivity graphs: parse (orjson), check, hash (core/graph.py, io/connectivity.py)",
      ("core/graph.py", "io/connectivity.py")),
     ("annotations: parse and check (io/annotations.py, io/jsonio.py)",
      ("io/annotations.py", "io/jsonio.py")),

@@ -57,12 +57,20 @@ def tree_rss(pid: int) -> int:
     return total
 
 
-def measure(cmd: list[str]) -> tuple[float, float, int]:
+ENV = {k: v for k, v in os.environ.items()
+       if k not in ("PYTHONDONTWRITEBYTECODE", "PP_R2R_PURE_PYTHON")}
+"""Every case's environment: the bytecode cache on, as an installed package has it (pip compiles
+it at install), and the compiled core unless a case turns it off."""
+PURE = dict(ENV, PP_R2R_PURE_PYTHON="1")
+
+
+def measure(cmd: list[str], env: dict | None = None) -> tuple[float, float, int]:
     """``(wall seconds, CPU seconds of the process tree, peak tree RSS bytes)`` of one run."""
     peak = 0
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            env=ENV if env is None else env)
     done = threading.Event()
 
     def sample():
@@ -87,13 +95,13 @@ def measure(cmd: list[str]) -> tuple[float, float, int]:
 class Case:
     """One command, run once per round; medians over the rounds, peak memory over all."""
 
-    def __init__(self, label: str, cmd: list[str], rounds: int):
-        self.label, self.cmd, self.rounds = label, cmd, rounds
+    def __init__(self, label: str, cmd: list[str], rounds: int, env: dict | None = None):
+        self.label, self.cmd, self.rounds, self.env = label, cmd, rounds, env
         self.runs: list[tuple[float, float, int]] = []
 
     def run(self) -> None:
         if len(self.runs) < self.rounds:
-            self.runs.append(measure(self.cmd))
+            self.runs.append(measure(self.cmd, self.env))
 
     @property
     def wall(self) -> float:
@@ -134,7 +142,7 @@ def real_cases(data: Path, work: Path, args) -> dict[tuple[str, str], Case]:
     cases: dict[tuple[str, str], Case] = {}
     for radius in ("none", "mean"):
         out = work / f"build-{radius}"
-        subprocess.run(build_cmd(conn, inputs, out, "--radius", radius), check=True,
+        subprocess.run(build_cmd(conn, inputs, out, "--radius", radius), check=True, env=ENV,
                        stdout=subprocess.DEVNULL)  # warm-up, and the floor's reference
         cases["build", radius] = Case(f"build, 4 R2R splits, --radius {radius}",
                                       build_cmd(conn, inputs, out, "--radius", radius),
@@ -142,6 +150,9 @@ def real_cases(data: Path, work: Path, args) -> dict[tuple[str, str], Case]:
         cases["build1", radius] = Case(f"build, --workers 1, --radius {radius}",
                                        build_cmd(conn, inputs, work / "b1", "--radius", radius,
                                                  "--workers", "1"), args.rounds)
+        cases["pure", radius] = Case(f"build, pure Python, --radius {radius}",
+                                     build_cmd(conn, inputs, work / "bp", "--radius", radius),
+                                     args.rounds, PURE)
         cases["floor", radius] = Case(
             f"true floor, --radius {radius}",
             [PY, str(HERE / "floor.py"), "--reference", str(out / "pp_r2r" / "1.0.0"),
@@ -202,6 +213,7 @@ def tables(cases, scale, args) -> str:
         nx, cp = cases["networkx", radius], cases["copy", radius]
         row(b)
         row(cases["build1", radius], f"{cases['build1', radius].wall / b.wall:.2f}x the default")
+        row(cases["pure", radius], f"{cases['pure', radius].wall / b.wall:.2f}x the default")
         row(f, f"build / floor = {b.wall / f.wall:.2f}")
         row(nx, f"networkx / build = {nx.wall / b.wall:.1f}x")
         row(cp, f"copy / build = {cp.wall / b.wall:.1f}x")

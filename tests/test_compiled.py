@@ -5,6 +5,7 @@ path of the R2R splits, for each ground-truth policy, with and without a radius.
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 
@@ -163,84 +164,109 @@ def test_every_r2r_path(real_data):
 
 # --- connectivity files ---------------------------------------------------------------------
 
-def python_scan(items):
-    """graph.parse_scan without the compiled parse: its ScanGraph, or the error it raises."""
-    saved, graph._scan_items = graph._scan_items, None
+def python_scan(data: bytes):
+    """graph.parse_scan without the compiled reader: its ScanGraph, or the error it raises."""
+    saved, graph._scan_bytes = graph._scan_bytes, None
     try:
-        return graph.parse_scan(orjson.dumps(items), "s")
+        return graph.parse_scan(data, "s")
     except Exception as err:  # noqa: BLE001 - compared by type
         return type(err)
     finally:
-        graph._scan_items = saved
+        graph._scan_bytes = saved
 
 
-def compiled_scan(items):
-    """The compiled parse's ScanGraph, ``None`` where it hands the file to the Python code."""
-    fast = graph._scan_items(orjson.loads(orjson.dumps(items)))
-    return None if fast is None else graph.ScanGraph("s", *fast[:3], fast[3], ())
+def compiled_scan(data: bytes):
+    """The compiled reader's ScanGraph, ``None`` where it hands the file to the Python code."""
+    fast = graph._scan_bytes(data)
+    return None if fast is None else graph.ScanGraph("s", *fast, ())
 
 
-BAD_VALUES = [None, True, 1, 1.5, "x", [], {}, 2**64 - 1]
+def agree(data: bytes) -> bool:
+    """The compiled reader gives the Python code's graph, or hands the file over; it hands over
+    a file the Python code takes only for a one-way pair, an escape or a byte beyond ASCII, or
+    a long integer (the rest of what it leaves is refused by both). Whether it answered."""
+    fast, slow = compiled_scan(data), python_scan(data)
+    if fast is not None:
+        assert fast == slow
+        assert [tuple(map(float.hex, p)) for p in fast.positions] == \
+            [tuple(map(float.hex, p)) for p in slow.positions]
+    elif isinstance(slow, graph.ScanGraph):
+        assert slow.asymmetric_pairs or re.search(rb'[\\\x7f-\xff]|\d{19}', data), data
+    return fast is not None
+
+
+BAD_VALUES = [None, True, 1, 1.5, "x", [], {}, 2**64 - 1, "\u00e9", "a\\b"]
+FORMATS = [0, orjson.OPT_INDENT_2]
 
 
 @st.composite
 def connectivity_items(draw):
-    """2-6 viewpoints, mostly well formed, some with one field wrong, some pairs unobstructed
-    one way only, some excluded."""
+    """1-6 viewpoints, mostly well formed, some with one field wrong, some pairs unobstructed
+    one way only, some excluded, poses of any finite floats."""
     n = draw(st.integers(1, 6))
     unob = [[False] * n for _ in range(n)]
     for i in range(n):
         for j in range(i + 1, n):
             unob[i][j] = unob[j][i] = draw(st.booleans())
+    coordinate = st.one_of(st.integers(-3, 3), st.floats(-1e6, 1e6, allow_nan=False),
+                           st.floats(allow_nan=False, allow_infinity=False))
     items = [{"image_id": f"v{i}", "included": draw(st.booleans()) or i == 0,
-              "pose": [float(draw(st.integers(-3, 3))) if k in (3, 7, 11) else 0.0
-                       for k in range(16)],
-              "unobstructed": unob[i], "height": 1.5} for i in range(n)]
+              "pose": [draw(coordinate) if k in (3, 7, 11) else 0.0 for k in range(16)],
+              "unobstructed": unob[i], "visible": unob[i], "height": draw(coordinate)}
+             for i in range(n)]
     for _ in range(draw(st.integers(0, 2))):
         item = items[draw(st.integers(0, n - 1))]
-        kind = draw(st.sampled_from(["field", "pose", "unob", "one-way", "duplicate", "drop"]))
+        kind = draw(st.sampled_from(["field", "pose", "unob", "one-way", "duplicate", "drop",
+                                     "extra"]))
         if kind == "field":
             item[draw(st.sampled_from(["image_id", "included"]))] = draw(st.sampled_from(BAD_VALUES))
-        elif kind == "pose":
+        elif kind == "pose" and "pose" in item:
             item["pose"] = list(item["pose"])
             item["pose"][draw(st.integers(0, 15))] = draw(st.sampled_from(BAD_VALUES))
-        elif kind == "unob":
+        elif kind == "unob" and "unobstructed" in item:
             item["unobstructed"] = list(item["unobstructed"])
             item["unobstructed"][draw(st.integers(0, n - 1))] = draw(st.sampled_from(BAD_VALUES))
         elif kind == "one-way" and n > 1:
             i, j = draw(st.sampled_from([(i, j) for i in range(n) for j in range(n) if i != j]))
             item = items[i]
-            item["unobstructed"] = list(item["unobstructed"])
-            item["unobstructed"][j] = not item["unobstructed"][j]
+            if "unobstructed" in item:
+                item["unobstructed"] = list(item["unobstructed"])
+                item["unobstructed"][j] = not item["unobstructed"][j]
         elif kind == "duplicate" and n > 1:
             item["image_id"] = items[0]["image_id"] if item is not items[0] else items[1]["image_id"]
         elif kind == "drop":
             item.pop(draw(st.sampled_from(["image_id", "included", "pose", "unobstructed"])))
-    return items
+        elif kind == "extra":
+            item["extra"] = draw(st.sampled_from(BAD_VALUES + [[[1, {"a": [None]}]]]))
+    return orjson.dumps(items, option=draw(st.sampled_from(FORMATS)))
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=500, deadline=None)
 @given(connectivity_items())
-def test_connectivity_items(items):
-    fast, slow = compiled_scan(items), python_scan(items)
-    if fast is not None:
-        assert fast == slow
-    elif isinstance(slow, graph.ScanGraph):  # handed over only for a one-way pair
-        assert slow.asymmetric_pairs
+def test_connectivity_files(data):
+    agree(data)
 
 
-@pytest.mark.parametrize("bad", [float("nan"), float("inf"), 10**400, True])
-def test_poses_without_json_form_are_handed_over(bad):
-    """Values that orjson never makes (it writes NaN as null) but a caller could pass."""
-    item = {"image_id": "a", "included": True, "pose": [0.0] * 16, "unobstructed": [False]}
-    assert graph._scan_items([item]) is not None
-    item["pose"][3] = bad
-    assert graph._scan_items([item]) is None
+@settings(max_examples=500, deadline=None)
+@given(connectivity_items(), st.data())
+def test_connectivity_files_edited(data, draw):
+    """A byte of the text changed, deleted or inserted: the reader never takes a file that
+    orjson refuses, nor reads it otherwise."""
+    k = draw.draw(st.integers(0, len(data) - 1))
+    byte = bytes([draw.draw(st.sampled_from(b' ,:[]{}"-+.0123456789eEtrufalsn\\\n\x01\xff'))])
+    edit = draw.draw(st.sampled_from(["replace", "delete", "insert"]))
+    data = data[:k] + (b"" if edit == "delete" else byte) + data[k + (edit != "insert"):]
+    agree(data)
+
+
+@pytest.mark.parametrize("text", [b"1e400", b"-1e400", b"123456789012345678901", b"-0",
+                                  b"1E+2", b"0.1e-400", b"01", b"1.", b"-", b".5"])
+def test_numbers_as_orjson_reads_them(text):
+    item = b'{"image_id":"a","included":true,"unobstructed":[false],"pose":[0,0,0,%s' % text
+    agree(item.join([b"[", b",0,0,0,0,0,0,0,0,0,0,0,0]}]"]))
 
 
 def test_every_connectivity_file(real_data):
     files = sorted((real_data / "connectivity").glob("*_connectivity.json"))
-    for f in files:
-        items = orjson.loads(f.read_bytes())
-        assert compiled_scan(items) == python_scan(items)
     assert len(files) == 90
+    assert all(agree(f.read_bytes()) for f in files)  # and every one is read here

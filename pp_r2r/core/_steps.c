@@ -709,108 +709,358 @@ static PyTypeObject CoreType = {
 
 /* ---- connectivity files ------------------------------------------------------------------ */
 
-static double exact_double(PyObject *o, int *ok) {
-    if (PyFloat_CheckExact(o))
-        return PyFloat_AS_DOUBLE(o);
-    if (PyLong_CheckExact(o)) {
-        double v = PyLong_AsDouble(o);
-        if (v == -1.0 && PyErr_Occurred()) {
-            PyErr_Clear(); /* too large for a float: the Python code says what is wrong */
-            *ok = 0;
-        }
-        return v;
-    }
-    *ok = 0;
-    return 0.0;
+/* scan_bytes(data): what graph.parse_scan makes of a connectivity file, (nodes, positions,
+ * edges, excluded), read straight from its bytes: the fields the graph needs are taken, the
+ * others (visible, height, ...) only checked to be JSON. It answers None, and the Python code
+ * (orjson, then the checks that name what is wrong) does it all again, for anything it does not
+ * take on: a file that is not JSON, an item that fails a check, a string with an escape or a
+ * byte beyond ASCII, a number too long or not finite, nesting deeper than 32, a pair of
+ * viewpoints unobstructed one way only (the Python code records those). So where it answers,
+ * orjson and the checks would have given the same graph. */
+
+typedef struct {
+    const char *p, *end;
+} Cursor;
+
+static inline void blank(Cursor *c) {
+    while (c->p < c->end && (*c->p == ' ' || *c->p == '\n' || *c->p == '\r' || *c->p == '\t'))
+        c->p++;
 }
 
-/* scan_items(items): what graph.parse_scan makes of a connectivity file's parsed items,
- * (nodes, positions, edges, excluded), when every item passes its checks and no pair of
- * viewpoints is unobstructed one way only; else None, and the Python code, which reports each
- * problem and the one-way pairs, does it all again. */
-static PyObject *scan_items(PyObject *self, PyObject *items) {
-    if (!PyList_CheckExact(items))
-        Py_RETURN_NONE;
-    Py_ssize_t n = PyList_GET_SIZE(items);
-    PyObject **rows = PyMem_Malloc((n + 1) * sizeof(PyObject *));
-    Py_ssize_t *at = PyMem_Malloc((n + 1) * sizeof(Py_ssize_t)); /* index among the included */
-    double *pos = PyMem_Malloc((3 * n + 1) * sizeof(double));
-    PyObject *seen = PySet_New(NULL), *result = NULL;
-    PyObject *nodes = PyList_New(0), *excluded = PyList_New(0), *positions = PyList_New(0);
-    PyObject *edges = PyList_New(0);
-    if (!rows || !at || !pos) {
-        PyErr_NoMemory();
-        goto done;
+static inline int take(Cursor *c, char ch) {
+    blank(c);
+    if (c->p < c->end && *c->p == ch) {
+        c->p++;
+        return 1;
     }
-    if (!seen || !nodes || !excluded || !positions || !edges)
-        goto done;
+    return 0;
+}
+
+static int word(Cursor *c, const char *w) {
+    size_t n = strlen(w);
+    if ((size_t)(c->end - c->p) < n || memcmp(c->p, w, n) != 0)
+        return 0;
+    c->p += n;
+    return 1;
+}
+
+/* A string of printable ASCII without escapes: its bytes [*s, *s + *n). */
+static int plain_string(Cursor *c, const char **s, Py_ssize_t *n) {
+    if (!take(c, '"'))
+        return 0;
+    const char *start = c->p;
+    while (c->p < c->end && *c->p != '"') {
+        unsigned char ch = (unsigned char)*c->p;
+        if (ch < 0x20 || ch >= 0x7f || ch == '\\')
+            return 0;
+        c->p++;
+    }
+    if (c->p >= c->end)
+        return 0;
+    *s = start;
+    *n = c->p - start;
+    c->p++;
+    return 1;
+}
+
+static inline int digits(Cursor *c) {
+    const char *start = c->p;
+    while (c->p < c->end && *c->p >= '0' && *c->p <= '9')
+        c->p++;
+    return c->p > start;
+}
+
+/* A JSON number (RFC 8259's grammar), as orjson reads it: an integer exactly (then as a float,
+ * as float(int) rounds it; -0 is 0), other numbers correctly rounded. */
+static int number(Cursor *c, double *out) {
+    blank(c);
+    const char *start = c->p;
+    int integer = 1;
+    if (c->p < c->end && *c->p == '-')
+        c->p++;
+    if (c->p < c->end && *c->p == '0')
+        c->p++;
+    else if (!digits(c))
+        return 0;
+    if (c->p < c->end && *c->p == '.') {
+        c->p++;
+        integer = 0;
+        if (!digits(c))
+            return 0;
+    }
+    if (c->p < c->end && (*c->p == 'e' || *c->p == 'E')) {
+        c->p++;
+        integer = 0;
+        if (c->p < c->end && (*c->p == '+' || *c->p == '-'))
+            c->p++;
+        if (!digits(c))
+            return 0;
+    }
+    char buf[40];
+    Py_ssize_t n = c->p - start;
+    if (n >= (Py_ssize_t)sizeof(buf) || (integer && n > 18))
+        return 0; /* long integers are floats to orjson but ints to Python: leave them */
+    memcpy(buf, start, n);
+    buf[n] = '\0';
+    char *stop;
+    double v = PyOS_string_to_double(buf, &stop, NULL);
+    if (v == -1.0 && PyErr_Occurred()) {
+        PyErr_Clear();
+        return 0;
+    }
+    if (stop != buf + n || !isfinite(v))
+        return 0;
+    *out = integer && v == 0.0 ? 0.0 : v;
+    return 1;
+}
+
+static int skip_value(Cursor *c, int depth) {
+    blank(c);
+    if (c->p >= c->end || depth > 32)
+        return 0;
+    const char *s;
+    Py_ssize_t n;
+    double v;
+    switch (*c->p) {
+    case '"':
+        return plain_string(c, &s, &n);
+    case 't':
+        return word(c, "true");
+    case 'f':
+        return word(c, "false");
+    case 'n':
+        return word(c, "null");
+    case '[':
+        c->p++;
+        if (take(c, ']'))
+            return 1;
+        do {
+            if (!skip_value(c, depth + 1))
+                return 0;
+        } while (take(c, ','));
+        return take(c, ']');
+    case '{':
+        c->p++;
+        if (take(c, '}'))
+            return 1;
+        do {
+            if (!plain_string(c, &s, &n) || !take(c, ':') || !skip_value(c, depth + 1))
+                return 0;
+        } while (take(c, ','));
+        return take(c, '}');
+    default:
+        return number(c, &v);
+    }
+}
+
+typedef struct {
+    Py_ssize_t n, cap;
+    PyObject **ids;     /* new references */
+    char *included;
+    double *xyz;        /* pose[3], pose[7], pose[11] of each item */
+    Py_ssize_t *row;    /* where the item's unobstructed list starts in rows */
+    Py_ssize_t *len;    /* and how long it is */
+    char *rows;
+    Py_ssize_t rows_len, rows_cap;
+} Items;
+
+static void items_free(Items *it) {
+    for (Py_ssize_t i = 0; i < it->n; i++)
+        Py_XDECREF(it->ids[i]);
+    PyMem_Free(it->ids), PyMem_Free(it->included), PyMem_Free(it->xyz);
+    PyMem_Free(it->row), PyMem_Free(it->len), PyMem_Free(it->rows);
+}
+
+static int items_grow(Items *it) {
+    if (it->n < it->cap)
+        return 1;
+    Py_ssize_t cap = it->cap ? 2 * it->cap : 64;
+    PyObject **ids = PyMem_Realloc(it->ids, cap * sizeof(PyObject *));
+    if (ids) it->ids = ids;
+    char *inc = PyMem_Realloc(it->included, cap);
+    if (inc) it->included = inc;
+    double *xyz = PyMem_Realloc(it->xyz, 3 * cap * sizeof(double));
+    if (xyz) it->xyz = xyz;
+    Py_ssize_t *row = PyMem_Realloc(it->row, cap * sizeof(Py_ssize_t));
+    if (row) it->row = row;
+    Py_ssize_t *len = PyMem_Realloc(it->len, cap * sizeof(Py_ssize_t));
+    if (len) it->len = len;
+    if (!ids || !inc || !xyz || !row || !len) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    it->cap = cap;
+    return 1;
+}
+
+static int push_flag(Items *it, char flag) {
+    if (it->rows_len == it->rows_cap) {
+        Py_ssize_t cap = it->rows_cap ? 2 * it->rows_cap : 4096;
+        char *rows = PyMem_Realloc(it->rows, cap);
+        if (rows == NULL) {
+            PyErr_NoMemory();
+            return -1;
+        }
+        it->rows = rows;
+        it->rows_cap = cap;
+    }
+    it->rows[it->rows_len++] = flag;
+    return 1;
+}
+
+enum { IMAGE_ID = 1, INCLUDED = 2, POSE = 4, UNOBSTRUCTED = 8 };
+
+/* One viewpoint object into it: 1 taken, 0 not taken on, -1 error. */
+static int read_item(Cursor *c, Items *it) {
+    if (!take(c, '{') || items_grow(it) < 0)
+        return PyErr_Occurred() ? -1 : 0;
+    Py_ssize_t i = it->n;
+    int seen = 0;
+    it->ids[i] = NULL;
+    it->row[i] = it->rows_len;
+    it->len[i] = 0;
+    if (take(c, '}'))
+        return 0;
+    do {
+        const char *key;
+        Py_ssize_t n;
+        if (!plain_string(c, &key, &n) || !take(c, ':'))
+            return 0;
+        int field = n == 8 && !memcmp(key, "image_id", 8)       ? IMAGE_ID
+                    : n == 8 && !memcmp(key, "included", 8)     ? INCLUDED
+                    : n == 4 && !memcmp(key, "pose", 4)         ? POSE
+                    : n == 12 && !memcmp(key, "unobstructed", 12) ? UNOBSTRUCTED
+                                                                 : 0;
+        if (field & seen)
+            return 0; /* a repeated key: orjson keeps the last, leave it to the Python code */
+        seen |= field;
+        blank(c);
+        if (field == IMAGE_ID) {
+            const char *s;
+            if (!plain_string(c, &s, &n))
+                return 0;
+            if ((it->ids[i] = PyUnicode_DecodeASCII(s, n, NULL)) == NULL)
+                return -1;
+            it->n = i + 1; /* from here its id is freed with the rest */
+        } else if (field == INCLUDED) {
+            if (word(c, "true"))
+                it->included[i] = 1;
+            else if (word(c, "false"))
+                it->included[i] = 0;
+            else
+                return 0;
+        } else if (field == POSE) {
+            double pose[16];
+            if (!take(c, '['))
+                return 0;
+            for (int q = 0; q < 16; q++)
+                if ((q && !take(c, ',')) || !number(c, &pose[q]))
+                    return 0;
+            if (!take(c, ']'))
+                return 0;
+            it->xyz[3 * i] = pose[3], it->xyz[3 * i + 1] = pose[7], it->xyz[3 * i + 2] = pose[11];
+        } else if (field == UNOBSTRUCTED) {
+            if (!take(c, '['))
+                return 0;
+            if (!take(c, ']')) {
+                do {
+                    blank(c);
+                    int flag = word(c, "true") ? 1 : word(c, "false") ? 0 : -1;
+                    if (flag < 0)
+                        return 0;
+                    if (push_flag(it, (char)flag) < 0)
+                        return -1;
+                } while (take(c, ','));
+                if (!take(c, ']'))
+                    return 0;
+            }
+            it->len[i] = it->rows_len - it->row[i];
+        } else if (!skip_value(c, 1)) {
+            return 0;
+        }
+    } while (take(c, ','));
+    if (!take(c, '}') || seen != (IMAGE_ID | INCLUDED | POSE | UNOBSTRUCTED))
+        return 0;
+    return 1;
+}
+
+static PyObject *scan_bytes(PyObject *self, PyObject *arg) {
+    Py_buffer view;
+    if (PyObject_GetBuffer(arg, &view, PyBUF_SIMPLE) < 0)
+        return NULL;
+    Cursor c = {view.buf, (const char *)view.buf + view.len};
+    Items it = {0};
+    PyObject *seen = NULL, *result = NULL, *nodes = NULL, *excluded = NULL;
+    PyObject *positions = NULL, *edges = NULL;
+    Py_ssize_t *at = NULL;
+    int r = 1;
+    if (!take(&c, '['))
+        goto fallback;
+    if (!take(&c, ']')) {
+        do {
+            if ((r = read_item(&c, &it)) <= 0)
+                goto fallback_or_error;
+        } while (take(&c, ','));
+        if (!take(&c, ']'))
+            goto fallback;
+    }
+    blank(&c);
+    if (c.p != c.end)
+        goto fallback;
+    Py_ssize_t n = it.n;
+    seen = PySet_New(NULL);
+    nodes = PyList_New(0), excluded = PyList_New(0), positions = PyList_New(0);
+    edges = PyList_New(0);
+    at = PyMem_Malloc((n + 1) * sizeof(Py_ssize_t)); /* index among the included */
+    if (!seen || !nodes || !excluded || !positions || !edges || !at)
+        goto error;
     Py_ssize_t kept = 0;
     for (Py_ssize_t i = 0; i < n; i++) {
-        PyObject *item = PyList_GET_ITEM(items, i), *vid, *inc, *pose, *unob;
-        if (!PyDict_CheckExact(item))
+        if (it.len[i] != n)
             goto fallback;
-        vid = PyDict_GetItemString(item, "image_id");
-        inc = PyDict_GetItemString(item, "included");
-        pose = PyDict_GetItemString(item, "pose");
-        unob = PyDict_GetItemString(item, "unobstructed");
-        if (!vid || !PyUnicode_CheckExact(vid) || !inc || !PyBool_Check(inc) || !pose ||
-            !PyList_CheckExact(pose) || PyList_GET_SIZE(pose) != 16 || !unob ||
-            !PyList_CheckExact(unob) || PyList_GET_SIZE(unob) != n)
+        int dup = PySet_Contains(seen, it.ids[i]);
+        if (dup < 0 || (dup == 0 && PySet_Add(seen, it.ids[i]) < 0))
+            goto error;
+        if (dup)
             goto fallback;
-        int dup = PySet_Contains(seen, vid);
-        if (dup != 0 || PySet_Add(seen, vid) < 0)
-            goto fallback_or_error;
-        int ok = 1;
-        double p[16];
-        for (int q = 0; q < 16; q++) {
-            p[q] = exact_double(PyList_GET_ITEM(pose, q), &ok);
-            if (!ok || !isfinite(p[q]))
-                goto fallback;
-        }
-        for (Py_ssize_t j = 0; j < n; j++) {
-            PyObject *b = PyList_GET_ITEM(unob, j);
-            if (b != Py_True && b != Py_False)
-                goto fallback;
-        }
-        rows[i] = unob;
-        if (inc == Py_True) {
+        if (it.included[i]) {
             at[i] = kept++;
-            pos[3 * i] = p[3], pos[3 * i + 1] = p[7], pos[3 * i + 2] = p[11];
-            PyObject *xyz = Py_BuildValue("(ddd)", p[3], p[7], p[11]);
-            if (!xyz || PyList_Append(nodes, vid) < 0 || PyList_Append(positions, xyz) < 0) {
-                Py_XDECREF(xyz);
-                goto done;
-            }
-            Py_DECREF(xyz);
+            PyObject *xyz = Py_BuildValue("(ddd)", it.xyz[3 * i], it.xyz[3 * i + 1],
+                                          it.xyz[3 * i + 2]);
+            int bad = !xyz || PyList_Append(nodes, it.ids[i]) < 0 ||
+                      PyList_Append(positions, xyz) < 0;
+            Py_XDECREF(xyz);
+            if (bad)
+                goto error;
         } else {
             at[i] = -1;
-            if (PyList_Append(excluded, vid) < 0)
-                goto done;
+            if (PyList_Append(excluded, it.ids[i]) < 0)
+                goto error;
         }
     }
     for (Py_ssize_t i = 0; i < n; i++) {
         if (at[i] < 0)
             continue;
+        const char *from = it.rows + it.row[i];
         for (Py_ssize_t j = i + 1; j < n; j++) {
             if (at[j] < 0)
                 continue;
-            int there = PyList_GET_ITEM(rows[i], j) == Py_True;
-            int back = PyList_GET_ITEM(rows[j], i) == Py_True;
+            int there = from[j], back = it.rows[it.row[j] + i];
             if (there != back)
                 goto fallback; /* one way only: the Python code records the pair */
             if (!there)
                 continue;
             /* graph._distance: ((dx^2 + dy^2) + dz^2), each product rounded (volatile: never
              * fused into a multiply-add), then the square root */
-            volatile double dx = pos[3 * i] - pos[3 * j], dy = pos[3 * i + 1] - pos[3 * j + 1];
-            volatile double dz = pos[3 * i + 2] - pos[3 * j + 2];
+            const double *p = it.xyz + 3 * i, *q = it.xyz + 3 * j;
+            volatile double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
             volatile double xx = dx * dx, yy = dy * dy, zz = dz * dz;
             volatile double sum = xx + yy;
             sum = sum + zz;
             PyObject *e = Py_BuildValue("(nnd)", at[i], at[j], sqrt(sum));
             if (e == NULL || PyList_Append(edges, e) < 0) {
                 Py_XDECREF(e);
-                goto done;
+                goto error;
             }
             Py_DECREF(e);
         }
@@ -819,20 +1069,25 @@ static PyObject *scan_items(PyObject *self, PyObject *items) {
                            PyList_AsTuple(edges), PyFrozenSet_New(excluded));
     goto done;
 fallback_or_error:
-    if (PyErr_Occurred())
-        goto done;
+    if (r < 0)
+        goto error;
 fallback:
     result = Py_NewRef(Py_None);
+    goto done;
+error:
+    result = NULL;
 done:
-    PyMem_Free(rows), PyMem_Free(at), PyMem_Free(pos);
+    items_free(&it);
+    PyMem_Free(at);
     Py_XDECREF(seen), Py_XDECREF(nodes), Py_XDECREF(excluded), Py_XDECREF(positions);
     Py_XDECREF(edges);
+    PyBuffer_Release(&view);
     return result;
 }
 
 static PyMethodDef module_methods[] = {
-    {"scan_items", scan_items, METH_O,
-     "scan_items(items) -> (nodes, positions, edges, excluded) or None (see graph.parse_scan)"},
+    {"scan_bytes", scan_bytes, METH_O,
+     "scan_bytes(data) -> (nodes, positions, edges, excluded) or None (see graph.parse_scan)"},
     {NULL},
 };
 

@@ -17,7 +17,7 @@ from typing import Callable
 
 from pp_r2r.core.search import LENGTH_TOL
 
-__all__ = ["core", "scan_items"]
+__all__ = ["core", "scan_bytes"]
 
 
 def _module() -> ModuleType | None:
@@ -42,10 +42,11 @@ def core(unreachable: str, outside: str, walked: str,
     return functools.partial(_steps.Core, context)
 
 
-def scan_items() -> Callable[[list], tuple | None] | None:
-    """``scan_items(items)``: what :func:`~pp_r2r.core.graph.parse_scan` makes of a
-    connectivity file's items, ``(nodes, positions, edges, excluded)``, where every item passes
-    its checks and no pair is unobstructed one way only, else ``None`` (the Python code then
-    does it all, and says what is wrong); ``None`` itself where the core is not built."""
+def scan_bytes() -> Callable[[bytes], tuple | None] | None:
+    """``scan_bytes(data)``: what :func:`~pp_r2r.core.graph.parse_scan` makes of a
+    connectivity file's bytes, ``(nodes, positions, edges, excluded)``, read without building
+    the whole document; ``None`` for anything it does not take on (a file that is not JSON or
+    fails a check, escapes in strings, a pair unobstructed one way only: the Python code then
+    does it all, and says what is wrong). ``None`` itself where the core is not built."""
     _steps = _module()
-    return None if _steps is None else _steps.scan_items
+    return None if _steps is None else _steps.scan_bytes

@@ -119,6 +119,10 @@ def parse_connectivity(data: bytes, scan: str, file: str = "<bytes>") -> nx.Grap
 
 def parse_scan(data: bytes, scan: str, file: str = "<bytes>") -> ScanGraph:
     """Like :func:`parse_connectivity`, as a :class:`ScanGraph` (no networkx needed)."""
+    fast = _scan_bytes(data) if _scan_bytes is not None else None
+    if fast is not None:
+        nodes, positions, edges, excluded = fast
+        return ScanGraph(scan, nodes, positions, edges, excluded, ())
     try:
         items = orjson.loads(data)
     except orjson.JSONDecodeError as err:
@@ -127,10 +131,6 @@ def parse_scan(data: bytes, scan: str, file: str = "<bytes>") -> ScanGraph:
         raise ConnectivityError(
             f"{file}: top level is a {type(items).__name__}, expected an array of viewpoints"
         )
-    fast = _scan_items(items) if _scan_items is not None else None
-    if fast is not None:
-        nodes, positions, edges, excluded = fast
-        return ScanGraph(scan, nodes, positions, edges, excluded, ())
     ids = _check_items(items, file)
     n = len(items)
     included = [item["included"] for item in items]
@@ -162,8 +162,8 @@ def parse_scan(data: bytes, scan: str, file: str = "<bytes>") -> ScanGraph:
     )
 
 
-_scan_items = compiled.scan_items()
-"""The compiled parse, where built (:func:`pp_r2r.core.compiled.scan_items`)."""
+_scan_bytes = compiled.scan_bytes()
+"""The compiled parse, where built (:func:`pp_r2r.core.compiled.scan_bytes`)."""
 
 _NUMBER = {int, float}
 _BOOL = {bool}
