@@ -21,6 +21,8 @@ from pp_r2r.io.connectivity import ConnectivityStore
 
 pytestmark = pytest.mark.skipif(perturb._compiled is None and not os.environ.get("CI"),
                                 reason="the compiled core is not built")
+_steps = pytest.importorskip("pp_r2r.core._steps") if not os.environ.get("CI") else \
+    __import__("pp_r2r.core._steps", fromlist=["fsum"])
 
 
 def both(make):
@@ -162,6 +164,23 @@ def test_every_r2r_path(real_data):
     assert checked == 6 * 2 * (4675 + 340 + 783)
 
 
+@settings(max_examples=1000, deadline=None)
+@given(st.lists(st.one_of(st.floats(0, 50), st.floats(allow_nan=False),
+                          st.sampled_from([0.1, 0.2, 0.3, 1e16, -1e16, 1.0, 5e-324, -0.0,
+                                           1.7e308])),
+                max_size=80))
+def test_lengths_summed_as_math_fsum(lengths):
+    """The new path's length: the exactly rounded sum, as math.fsum, to the last bit (None
+    where the compiled sum leaves it to math.fsum)."""
+    import math
+
+    total = _steps.fsum(lengths)
+    if total is not None:
+        assert total.hex() == math.fsum(lengths).hex()
+    else:  # left to math.fsum: an infinite input, or partials beyond the floats' range
+        assert not all(map(math.isfinite, lengths)) or max(map(abs, lengths)) > 1e307
+
+
 # --- connectivity files ---------------------------------------------------------------------
 
 def python_scan(data: bytes):
@@ -259,11 +278,18 @@ def test_connectivity_files_edited(data, draw):
     agree(data)
 
 
-@pytest.mark.parametrize("text", [b"1e400", b"-1e400", b"123456789012345678901", b"-0",
-                                  b"1E+2", b"0.1e-400", b"01", b"1.", b"-", b".5"])
-def test_numbers_as_orjson_reads_them(text):
-    item = b'{"image_id":"a","included":true,"unobstructed":[false],"pose":[0,0,0,%s' % text
-    agree(item.join([b"[", b",0,0,0,0,0,0,0,0,0,0,0,0]}]"]))
+@pytest.mark.parametrize("text", [b"1e400", b"-1e400", b"1e+300", b"123456789012345678901",
+                                  b"-0", b"1E+2", b"0.1e-400", b"01", b"1.", b"-", b".5"])
+@pytest.mark.parametrize("where", [0, 3, "height"])
+def test_numbers_as_orjson_reads_them(text, where):
+    """In a coordinate of the position (pose[3]), in one that is not read (pose[0]), in a field
+    that is only checked (height)."""
+    pose = [b"0"] * 16
+    if where != "height":
+        pose[where] = text
+    item = (b'{"image_id":"a","included":true,"unobstructed":[false],"pose":[%s],"height":%s}'
+            % (b",".join(pose), text if where == "height" else b"1.5"))
+    agree(b"[" + item + b"]")
 
 
 def test_every_connectivity_file(real_data):

@@ -356,3 +356,17 @@ def test_other_id_fields_validate_clean(layout, id_field, conn, tmp_path):
     result = build(conn, [f], tmp_path / "out", id_field=id_field, radius=1.5)
     report = validate_dataset(result.directory, connectivity=conn)
     assert report.valid, report.problems
+
+
+@pytest.mark.parametrize("suffix", [".json", ".jsonl"])
+def test_first_entry_beyond_the_first_read(tmp_path, suffix):
+    """The format is told by the first entry, read from the file's head a little at a time:
+    an entry larger than the first read is still found, and one beyond the limit is not."""
+    from pp_r2r.io.annotations import first_entry
+
+    big = {"scan": "s", "path": ["a"], "instructions": ["x" * 200_000]}
+    path = tmp_path / f"big{suffix}"
+    body = orjson.dumps(big) + b"\n" + orjson.dumps({"scan": "t"}) + b"\n"
+    path.write_bytes(body if suffix == ".jsonl" else b"[" + body.replace(b"\n", b",", 1)[:-1] + b"]")
+    assert first_entry(path) == big
+    assert first_entry(path, limit=100_000) is None

@@ -291,7 +291,8 @@ static int alternative(Core *c, int k, int i, int j, double *alt) {
             if (c->nbr[e] == j)
                 continue;
             PyObject *p = PyList_GET_ITEM(c->positions, c->nbr[e]);
-            PyObject *d = PyObject_CallFunctionObjArgs(c->dist, p, q, NULL);
+            PyObject *pq[2] = {p, q};
+            PyObject *d = PyObject_Vectorcall(c->dist, pq, 2, NULL);
             if (d == NULL)
                 return -1;
             double v = PyFloat_AsDouble(d);
@@ -307,6 +308,93 @@ static int alternative(Core *c, int k, int i, int j, double *alt) {
     }
     *alt = c->alt[k];
     return c->alt_known[k] == 2;
+}
+
+/* ---- lengths ----------------------------------------------------------------------------- */
+
+/* math.fsum of n finite doubles, the exactly rounded sum: Shewchuk's partials, added up from
+ * the largest and rounded half-even across them, as CPython's math.fsum does. 0 where an input
+ * is not finite or a partial overflows (the caller then calls math.fsum), else 1. */
+static int exact_sum(const double *v, Py_ssize_t n, double *out) {
+    double small[64], *p = n < 64 ? small : PyMem_Malloc((n + 1) * sizeof(double));
+    if (p == NULL) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    Py_ssize_t m = 0;
+    int ok = 1;
+    for (Py_ssize_t k = 0; k < n && ok; k++) {
+        double x = v[k];
+        if (!isfinite(x)) {
+            ok = 0;
+            break;
+        }
+        Py_ssize_t i = 0;
+        for (Py_ssize_t j = 0; j < m; j++) {
+            double y = p[j];
+            if (fabs(x) < fabs(y)) {
+                double t = x;
+                x = y;
+                y = t;
+            }
+            double hi = x + y, lo = y - (hi - x);
+            if (lo != 0.0)
+                p[i++] = lo;
+            x = hi;
+        }
+        m = i;
+        if (x != 0.0) {
+            if (!isfinite(x))
+                ok = 0;
+            else
+                p[m++] = x;
+        }
+    }
+    double hi = 0.0, lo = 0.0;
+    if (ok && m > 0) {
+        hi = p[--m];
+        while (m > 0) { /* add from the top while the sum is exact */
+            double x = hi, y = p[--m];
+            hi = x + y;
+            lo = y - (hi - x);
+            if (lo != 0.0)
+                break;
+        }
+        /* half-even rounding across partials: the rest has lo's sign, so hi is too small */
+        if (m > 0 && ((lo < 0.0 && p[m - 1] < 0.0) || (lo > 0.0 && p[m - 1] > 0.0))) {
+            double y = lo * 2.0, x = hi + y;
+            if (y == x - hi)
+                hi = x;
+        }
+    }
+    if (p != small)
+        PyMem_Free(p);
+    *out = hi;
+    return ok;
+}
+
+/* fsum(lengths): exact_sum, for the tests (math.fsum where exact_sum leaves it). */
+static PyObject *fsum(PyObject *self, PyObject *seq) {
+    PyObject *fast = PySequence_Fast(seq, "fsum() needs a sequence");
+    if (fast == NULL)
+        return NULL;
+    Py_ssize_t n = PySequence_Fast_GET_SIZE(fast);
+    double *v = PyMem_Malloc((n + 1) * sizeof(double)), total = 0.0;
+    int ok = v == NULL ? (PyErr_NoMemory(), -1) : 1;
+    for (Py_ssize_t k = 0; ok > 0 && k < n; k++) {
+        v[k] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(fast, k));
+        if (v[k] == -1.0 && PyErr_Occurred())
+            ok = -1;
+    }
+    if (ok > 0)
+        ok = exact_sum(v, n, &total);
+    PyMem_Free(v);
+    Py_DECREF(fast);
+    if (ok < 0)
+        return NULL;
+    if (ok == 0)
+        Py_RETURN_NONE;
+    return PyFloat_FromDouble(total);
 }
 
 /* ---- Core -------------------------------------------------------------------------------- */
@@ -461,39 +549,39 @@ static inline int same_edge(int a, int b, int i, int j) {
     return (a == i && b == j) || (a == j && b == i);
 }
 
-/* The Perturbation of a deletable step whose search s reaches targets[offset] = path[best]. */
-static PyObject *perturbation(Core *c, PyObject **path, Py_ssize_t L, PyObject *ws, int step,
-                              int best, Search *s, int target, int has_alt, double alt) {
-    PyObject *result = NULL, *detour = NULL, *newpath = NULL, *lengths = NULL, *total = NULL;
+/* The Perturbation of a deletable step whose search s reaches targets[offset] = path[best];
+ * w[k] is the length of the path's step k. */
+static PyObject *perturbation(Core *c, PyObject **path, Py_ssize_t L, const double *w,
+                              int step, int best, Search *s, int target, int has_alt,
+                              double alt) {
+    PyObject *result = NULL, *detour = NULL, *newpath = NULL, *total = NULL;
     PyObject *fields = NULL, *edge = NULL, *d = NULL, *a = NULL, *st = NULL, *bi = NULL;
     Py_ssize_t hops = 0;
     for (int x = target; x != s->i; x = s->pred[x])
         hops++;
+    Py_ssize_t nlen = step + hops + (L - 1 - best);
+    double small[64], *lengths = nlen < 64 ? small : PyMem_Malloc(nlen * sizeof(double));
     detour = PyTuple_New(hops + 1);
     newpath = PyTuple_New(step + hops + 1 + (L - best - 1));
-    lengths = PyList_New(step + hops + (L - 1 - best));
-    if (!detour || !newpath || !lengths)
+    if (!detour || !newpath || !lengths) {
+        if (!lengths)
+            PyErr_NoMemory();
         goto done;
+    }
     Py_ssize_t q = hops;
     for (int x = target;; x = s->pred[x], q--) {
         PyObject *name = PyList_GET_ITEM(c->nodes, x);
         Py_INCREF(name);
         PyTuple_SET_ITEM(detour, q, name);
-        if (q > 0) {
-            PyObject *w = PyFloat_FromDouble(s->pred_w[x]);
-            if (w == NULL)
-                goto done;
-            PyList_SET_ITEM(lengths, step + q - 1, w);
-        }
+        if (q > 0)
+            lengths[step + q - 1] = s->pred_w[x];
         if (x == s->i)
             break;
     }
     for (Py_ssize_t k = 0; k < step; k++) {
         Py_INCREF(path[k]);
         PyTuple_SET_ITEM(newpath, k, path[k]);
-        PyObject *w = PyList_GET_ITEM(ws, k);
-        Py_INCREF(w);
-        PyList_SET_ITEM(lengths, k, w);
+        lengths[k] = w[k];
     }
     for (Py_ssize_t k = 0; k <= hops; k++) {
         PyObject *name = PyTuple_GET_ITEM(detour, k);
@@ -504,12 +592,21 @@ static PyObject *perturbation(Core *c, PyObject **path, Py_ssize_t L, PyObject *
         Py_INCREF(path[k]);
         PyTuple_SET_ITEM(newpath, step + hops + (k - best), path[k]);
     }
-    for (Py_ssize_t k = best; k < L - 1; k++) {
-        PyObject *w = PyList_GET_ITEM(ws, k);
-        Py_INCREF(w);
-        PyList_SET_ITEM(lengths, step + hops + (k - best), w);
+    for (Py_ssize_t k = best; k < L - 1; k++)
+        lengths[step + hops + (k - best)] = w[k];
+    double sum;
+    int ok = exact_sum(lengths, nlen, &sum);
+    if (ok < 0)
+        goto done;
+    if (ok) {
+        total = PyFloat_FromDouble(sum);
+    } else { /* a length that is not finite: math.fsum says what it makes of it */
+        PyObject *list = PyList_New(nlen);
+        for (Py_ssize_t k = 0; list && k < nlen; k++)
+            PyList_SET_ITEM(list, k, PyFloat_FromDouble(lengths[k]));
+        total = list ? PyObject_CallOneArg(c->fsum, list) : NULL;
+        Py_XDECREF(list);
     }
-    total = PyObject_CallOneArg(c->fsum, lengths);
     edge = PyTuple_Pack(2, path[step], path[step + 1]);
     d = PyFloat_FromDouble(s->dist[target]);
     a = has_alt ? PyFloat_FromDouble(alt) : Py_NewRef(Py_None);
@@ -527,7 +624,9 @@ static PyObject *perturbation(Core *c, PyObject **path, Py_ssize_t L, PyObject *
         Py_DECREF(wrapped);
     }
 done:
-    Py_XDECREF(detour), Py_XDECREF(newpath), Py_XDECREF(lengths), Py_XDECREF(total);
+    if (lengths != small)
+        PyMem_Free(lengths);
+    Py_XDECREF(detour), Py_XDECREF(newpath), Py_XDECREF(total);
     Py_XDECREF(fields), Py_XDECREF(edge), Py_XDECREF(d), Py_XDECREF(a), Py_XDECREF(st);
     Py_XDECREF(bi);
     return result;
@@ -546,7 +645,8 @@ static PyObject *Core_evaluate(Core *c, PyObject *args) {
     Py_ssize_t L = PySequence_Fast_GET_SIZE(seq);
     PyObject **path = PySequence_Fast_ITEMS(seq);
     int *idx = PyMem_Malloc((L + 1) * sizeof(int));
-    if (idx == NULL) {
+    double *w = PyMem_Malloc((L + 1) * sizeof(double));
+    if (idx == NULL || w == NULL) {
         PyErr_NoMemory();
         goto done;
     }
@@ -569,10 +669,11 @@ static PyObject *Core_evaluate(Core *c, PyObject *args) {
             PyErr_SetString(PyExc_KeyError, "not an edge");
             goto done;
         }
-        PyObject *w = PyFloat_FromDouble(c->w[e]);
-        if (w == NULL)
+        w[k] = c->w[e];
+        PyObject *length = PyFloat_FromDouble(w[k]);
+        if (length == NULL)
             goto done;
-        PyList_SET_ITEM(ws, k, w);
+        PyList_SET_ITEM(ws, k, length);
     }
     int last = (int)L - 1, simple = 1;
     for (int a = 0; a < L && simple; a++)
@@ -643,7 +744,7 @@ static PyObject *Core_evaluate(Core *c, PyObject *args) {
             } else if (r == 2) {
                 reason = c->outside;
             } else {
-                p = perturbation(c, path, L, ws, step, first + offset, s, targets[offset],
+                p = perturbation(c, path, L, w, step, first + offset, s, targets[offset],
                                  has_alt, alt);
                 if (p == NULL)
                     goto done;
@@ -658,6 +759,7 @@ static PyObject *Core_evaluate(Core *c, PyObject *args) {
     result = PyTuple_Pack(2, out, ws);
 done:
     PyMem_Free(idx);
+    PyMem_Free(w);
     Py_XDECREF(steps), Py_XDECREF(ws), Py_XDECREF(out);
     Py_DECREF(seq);
     return result;
@@ -736,12 +838,19 @@ static inline int take(Cursor *c, char ch) {
     return 0;
 }
 
-static int word(Cursor *c, const char *w) {
-    size_t n = strlen(w);
+#define WORD(c, w) word(c, w, sizeof(w) - 1)
+
+static inline int word(Cursor *c, const char *w, size_t n) {
     if ((size_t)(c->end - c->p) < n || memcmp(c->p, w, n) != 0)
         return 0;
     c->p += n;
     return 1;
+}
+
+/* true or false: 1 or 0, -1 for anything else */
+static inline int flag(Cursor *c) {
+    blank(c);
+    return WORD(c, "true") ? 1 : WORD(c, "false") ? 0 : -1;
 }
 
 /* A string of printable ASCII without escapes: its bytes [*s, *s + *n). */
@@ -771,10 +880,11 @@ static inline int digits(Cursor *c) {
 }
 
 /* A JSON number (RFC 8259's grammar), as orjson reads it: an integer exactly (then as a float,
- * as float(int) rounds it; -0 is 0), other numbers correctly rounded. */
+ * as float(int) rounds it; -0 is 0), other numbers correctly rounded. With out NULL only
+ * checked to be one orjson reads (finite), without converting it where that is plain. */
 static int number(Cursor *c, double *out) {
     blank(c);
-    const char *start = c->p;
+    const char *start = c->p, *exponent = NULL;
     int integer = 1;
     if (c->p < c->end && *c->p == '-')
         c->p++;
@@ -782,6 +892,7 @@ static int number(Cursor *c, double *out) {
         c->p++;
     else if (!digits(c))
         return 0;
+    Py_ssize_t whole = c->p - start; /* at least the digits before the point */
     if (c->p < c->end && *c->p == '.') {
         c->p++;
         integer = 0;
@@ -793,6 +904,7 @@ static int number(Cursor *c, double *out) {
         integer = 0;
         if (c->p < c->end && (*c->p == '+' || *c->p == '-'))
             c->p++;
+        exponent = c->p;
         if (!digits(c))
             return 0;
     }
@@ -800,6 +912,8 @@ static int number(Cursor *c, double *out) {
     Py_ssize_t n = c->p - start;
     if (n >= (Py_ssize_t)sizeof(buf) || (integer && n > 18))
         return 0; /* long integers are floats to orjson but ints to Python: leave them */
+    if (out == NULL && (exponent == NULL || (c->p - exponent <= 2 && whole <= 40)))
+        return 1; /* below 1e40 * 1e99: finite, and its value is not needed */
     memcpy(buf, start, n);
     buf[n] = '\0';
     char *stop;
@@ -810,7 +924,8 @@ static int number(Cursor *c, double *out) {
     }
     if (stop != buf + n || !isfinite(v))
         return 0;
-    *out = integer && v == 0.0 ? 0.0 : v;
+    if (out != NULL)
+        *out = integer && v == 0.0 ? 0.0 : v;
     return 1;
 }
 
@@ -820,22 +935,22 @@ static int skip_value(Cursor *c, int depth) {
         return 0;
     const char *s;
     Py_ssize_t n;
-    double v;
     switch (*c->p) {
     case '"':
         return plain_string(c, &s, &n);
     case 't':
-        return word(c, "true");
+        return WORD(c, "true");
     case 'f':
-        return word(c, "false");
+        return WORD(c, "false");
     case 'n':
-        return word(c, "null");
+        return WORD(c, "null");
     case '[':
         c->p++;
         if (take(c, ']'))
             return 1;
         do {
-            if (!skip_value(c, depth + 1))
+            blank(c); /* true and false at once: an array of them is most of a file */
+            if (!WORD(c, "true") && !WORD(c, "false") && !skip_value(c, depth + 1))
                 return 0;
         } while (take(c, ','));
         return take(c, ']');
@@ -849,7 +964,7 @@ static int skip_value(Cursor *c, int depth) {
         } while (take(c, ','));
         return take(c, '}');
     default:
-        return number(c, &v);
+        return number(c, NULL);
     }
 }
 
@@ -943,18 +1058,16 @@ static int read_item(Cursor *c, Items *it) {
                 return -1;
             it->n = i + 1; /* from here its id is freed with the rest */
         } else if (field == INCLUDED) {
-            if (word(c, "true"))
-                it->included[i] = 1;
-            else if (word(c, "false"))
-                it->included[i] = 0;
-            else
+            int f = flag(c);
+            if (f < 0)
                 return 0;
+            it->included[i] = (char)f;
         } else if (field == POSE) {
             double pose[16];
             if (!take(c, '['))
                 return 0;
-            for (int q = 0; q < 16; q++)
-                if ((q && !take(c, ',')) || !number(c, &pose[q]))
+            for (int q = 0; q < 16; q++) /* the position is pose[3], pose[7], pose[11] */
+                if ((q && !take(c, ',')) || !number(c, q % 4 == 3 && q < 12 ? &pose[q] : NULL))
                     return 0;
             if (!take(c, ']'))
                 return 0;
@@ -964,11 +1077,10 @@ static int read_item(Cursor *c, Items *it) {
                 return 0;
             if (!take(c, ']')) {
                 do {
-                    blank(c);
-                    int flag = word(c, "true") ? 1 : word(c, "false") ? 0 : -1;
-                    if (flag < 0)
+                    int f = flag(c);
+                    if (f < 0)
                         return 0;
-                    if (push_flag(it, (char)flag) < 0)
+                    if (push_flag(it, (char)f) < 0)
                         return -1;
                 } while (take(c, ','));
                 if (!take(c, ']'))
@@ -1086,6 +1198,7 @@ done:
 }
 
 static PyMethodDef module_methods[] = {
+    {"fsum", fsum, METH_O, "fsum(lengths) -> math.fsum(lengths), or None where it leaves it"},
     {"scan_bytes", scan_bytes, METH_O,
      "scan_bytes(data) -> (nodes, positions, edges, excluded) or None (see graph.parse_scan)"},
     {NULL},

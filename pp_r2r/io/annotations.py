@@ -156,12 +156,24 @@ def first_entry(path: str | os.PathLike, limit: int = 1 << 20) -> object:
 
     ``build`` tells an NDH file from an R2R one by it without reading the file twice.
     """
+    size = min(1 << 16, limit)  # an R2R entry is about 1 kB: read more only where needed
     try:
         with (gzip.open(path, "rb") if is_gzip(path) else open(path, "rb")) as f:
-            head = f.read(limit)
+            head = f.read(size)
+            while True:
+                found = _first(head, is_jsonl(path))
+                if found is not None or len(head) < size or size >= limit:
+                    return found
+                size = min(4 * size, limit)
+                head += f.read(size - len(head))
     except (OSError, EOFError):
         return None
-    if is_jsonl(path):
+
+
+def _first(head: bytes, jsonl: bool) -> object:
+    """The first entry of a file that begins with ``head``, or ``None`` where ``head`` holds no
+    complete one."""
+    if jsonl:
         head = head.split(b"\n", 1)[0]
         try:
             return orjson.loads(head)
