@@ -130,9 +130,15 @@ def machine() -> str:
             f"average at the start {load}")
 
 
+PROGRAM = Path(PY).parent / "pp-r2r"
+"""The ``pp-r2r`` program as installed beside this interpreter (``python -m pp_r2r`` where it is
+not): what a researcher runs."""
+
+
 def build_cmd(conn: str, inputs: list[str], out: Path, *options: str) -> list[str]:
-    return [PY, "-m", "pp_r2r", "build", "--connectivity", conn, *inputs, "--out", str(out),
-            "--force", "-q", *options]
+    program = [str(PROGRAM)] if PROGRAM.is_file() else [PY, "-m", "pp_r2r"]
+    return [*program, "build", "--connectivity", conn, *inputs, "--out", str(out), "--force",
+            "-q", *options]
 
 
 def real_cases(data: Path, work: Path, args) -> dict[tuple[str, str], Case]:

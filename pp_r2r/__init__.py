@@ -1,8 +1,8 @@
 """pp-r2r: build, check and use PP-R2R, the path-perturbed Room-to-Room benchmark."""
 
-from pp_r2r._interrupt import guard_import
+from pp_r2r._program import program_start
 
-guard_import()  # the pp-r2r program only: Ctrl-C while importing is one line, exit 130
+program_start()  # the pp-r2r program only: Ctrl-C while importing, garbage collection
 
 from pp_r2r._version import __version__
 from pp_r2r.core.ids import episode_id

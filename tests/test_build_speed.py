@@ -42,3 +42,20 @@ def test_validate_without_graphs_imports_no_networkx(house_inputs, tmp_path):
                           check=True)
     assert "graph checks skipped" in done.stdout + done.stderr
     assert done.stdout.splitlines()[-1] == "['jsonschema_rs']"
+
+
+def test_the_program_collects_garbage_less_often_a_library_as_usual():
+    code = ("import gc, sys\n"
+            "sys.argv[0] = sys.argv[1]\n"
+            "import pp_r2r\n"
+            "print(gc.get_threshold()[0])\n")
+    from pp_r2r._program import GC_THRESHOLD
+
+    def threshold(argv0: str) -> int:
+        return int(subprocess.run([sys.executable, "-c", code, argv0], capture_output=True,
+                                  text=True, check=True).stdout)
+
+    default = int(subprocess.run([sys.executable, "-c", "import gc; print(gc.get_threshold()[0])"],
+                                 capture_output=True, text=True, check=True).stdout)
+    assert threshold("/usr/local/bin/pp-r2r") == GC_THRESHOLD != default
+    assert threshold("train.py") == default
