@@ -12,7 +12,9 @@ with other candidates. :class:`Search` does exactly that much work. On the build
 measured 1.5-2.5x faster than scipy (``scipy.sparse.csgraph.dijkstra``), igraph, rustworkx and
 networkx, each running a full single-source search per cut; and of those only it and networkx
 keep the pinned tie-break between equal-length paths (Dijkstra's push order, which follows the
-graph's insertion order). So it is kept.
+graph's insertion order). So it is kept, and the compiled core (``pp_r2r/core/_steps.c``, see
+:mod:`pp_r2r.core.compiled`) runs the same search in C for one deletion, with the same heap
+order: this code is its reference, its fallback, and the search of ``--deletions K``.
 """
 
 from __future__ import annotations
