@@ -12,10 +12,11 @@ CPU time of the whole process tree and its peak resident memory, sampled every 1
 * where the time of the real build goes: cProfile of one in-process build, by area.
 
 The real-data cases run in alternating rounds (build, floor, baseline, ...), so that a busy
-machine slows them alike; each figure is the median over the rounds. The table goes to stdout
+machine slows them alike; each figure is the median over the rounds, and build / floor the
+median of the rounds' ratios (the two run one after the other). The table goes to stdout
 and, with ``--write``, between the markers of BENCHMARKS.md.
 
-    python benchmarks/run.py [--data ../shared/data] [--rounds 5] [--scale 10000,100000,1000000]
+    python benchmarks/run.py [--data ../shared/data] [--rounds 11] [--scale 10000,100000,1000000]
 """
 
 from __future__ import annotations
@@ -115,6 +116,12 @@ class Case:
     def peak(self) -> int:
         return max(r[2] for r in self.runs)
 
+    def ratio(self, other: Case) -> float:
+        """The median over the rounds of this case's wall time over ``other``'s in the same
+        round: the two run one after the other, so that a machine that is busier in one round
+        than in the next (a shared host drifts by a third over minutes) slows both alike."""
+        return statistics.median(a[0] / b[0] for a, b in zip(self.runs, other.runs))
+
 
 def machine() -> str:
     cpu = platform.processor() or platform.machine()
@@ -153,17 +160,17 @@ def real_cases(data: Path, work: Path, args) -> dict[tuple[str, str], Case]:
         cases["build", radius] = Case(f"build, 4 R2R splits, --radius {radius}",
                                       build_cmd(conn, inputs, out, "--radius", radius),
                                       args.rounds)
+        cases["floor", radius] = Case(
+            f"true floor, --radius {radius}",
+            [PY, str(HERE / "floor.py"), "--reference", str(out / "pp_r2r" / "1.0.0"),
+             "--connectivity", conn, "--out", str(work / f"floor-{radius}"), *inputs],
+            args.rounds)
         cases["build1", radius] = Case(f"build, --workers 1, --radius {radius}",
                                        build_cmd(conn, inputs, work / "b1", "--radius", radius,
                                                  "--workers", "1"), args.rounds)
         cases["pure", radius] = Case(f"build, pure Python, --radius {radius}",
                                      build_cmd(conn, inputs, work / "bp", "--radius", radius),
                                      args.rounds, PURE)
-        cases["floor", radius] = Case(
-            f"true floor, --radius {radius}",
-            [PY, str(HERE / "floor.py"), "--reference", str(out / "pp_r2r" / "1.0.0"),
-             "--connectivity", conn, "--out", str(work / f"floor-{radius}"), *inputs],
-            args.rounds)
         cases["networkx", radius] = Case(
             f"networkx baseline, --radius {radius}",
             [PY, str(HERE / "baseline.py"), "--connectivity", conn, "--radius", radius,
@@ -220,13 +227,13 @@ def tables(cases, scale, args) -> str:
         row(b)
         row(cases["build1", radius], f"{cases['build1', radius].wall / b.wall:.2f}x the default")
         row(cases["pure", radius], f"{cases['pure', radius].wall / b.wall:.2f}x the default")
-        row(f, f"build / floor = {b.wall / f.wall:.2f}")
+        row(f, f"build / floor = {b.ratio(f):.2f}")
         row(nx, f"networkx / build = {nx.wall / b.wall:.1f}x")
         row(cp, f"copy / build = {cp.wall / b.wall:.1f}x")
         targets.append(f"| `{radius}`: build >= 10x faster than the networkx baseline | "
                        f"{nx.wall / b.wall:.1f}x | {'yes' if nx.wall / b.wall >= 10 else 'no'} |")
         targets.append(f"| `{radius}`: build within 2x of the true floor | "
-                       f"{b.wall / f.wall:.2f}x | {'yes' if b.wall / f.wall <= 2 else 'no'} |")
+                       f"{b.ratio(f):.2f}x | {'yes' if b.ratio(f) <= 2 else 'no'} |")
     per_path = {}
     for n, case in scale:
         per_path[n] = case.wall / n
@@ -246,8 +253,9 @@ def tables(cases, scale, args) -> str:
         "",
         f"Each figure is the median over {args.rounds} alternating rounds ({args.baseline_rounds} "
         f"for the networkx baseline, {args.copy_rounds} for the copy-per-cut one, "
-        f"{args.scale_rounds} for each synthetic size), every run a fresh process; CPU is user "
-        "plus system time of the whole process tree, peak memory its largest resident set "
+        f"{args.scale_rounds} for each synthetic size), every run a fresh process; build / "
+        "floor is the median of the rounds' ratios (the two run one after the other); CPU is "
+        "user plus system time of the whole process tree, peak memory its largest resident set "
         "(workers included) over the runs.",
         "",
     ]
@@ -264,7 +272,7 @@ def write_section(text: str, name: str, body: str) -> str:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(HERE.parent.parent / "shared" / "data"))
-    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--rounds", type=int, default=11)
     ap.add_argument("--baseline-rounds", type=int, default=3)
     ap.add_argument("--copy-rounds", type=int, default=1)
     ap.add_argument("--scale", default="10000,100000,1000000")

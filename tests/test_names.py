@@ -99,3 +99,14 @@ def test_no_accepted_name_leaves_its_folder(name, subfolders):
     real = os.path.realpath(path)
     assert real.startswith(os.path.realpath(folder) + os.sep)
     assert "\x00" not in name and not os.path.isabs(name)
+
+
+@settings(max_examples=500, deadline=None)
+@given(st.lists(st.one_of(st.text(alphabet="ab_- \n\x00é", max_size=5),
+                          st.sampled_from(["a" * 64, "a" * 65, "17DRP5sb8fy", 3, None])),
+                max_size=5))
+def test_a_path_of_ids_as_each_id_alone(values):
+    """are_ids_shaped (one match over the joined path) answers as is_id_shaped per viewpoint."""
+    from pp_r2r.io.names import are_ids_shaped, is_id_shaped
+
+    assert are_ids_shaped(values) == (bool(values) and all(map(is_id_shaped, values)))

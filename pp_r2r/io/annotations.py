@@ -24,7 +24,7 @@ from pp_r2r.io.jsonio import (
     read_bytes,
     sha256_bytes,
 )
-from pp_r2r.io.names import check_id, is_id_shaped, printable
+from pp_r2r.io.names import are_ids_shaped, check_id, is_id_shaped, printable
 
 _CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 
@@ -115,7 +115,7 @@ def check_entry(file: str, index: int, entry: object, id_field: str = "path_id",
         scan, pid = entry.get("scan"), entry.get(id_field)
         if (
             is_id_shaped(scan)
-            and all(is_path(entry.get(f)) and all(map(is_id_shaped, entry[f])) for f in fields)
+            and all(are_ids_shaped(entry.get(f)) for f in fields)
             and (isinstance(pid, int) or isinstance(pid, str) and pid and not _CONTROL.search(pid))
             and not isinstance(pid, bool)
         ):

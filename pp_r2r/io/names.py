@@ -26,7 +26,7 @@ from pathlib import Path, PurePosixPath
 from pp_r2r.errors import InputError
 
 __all__ = ["ID_PATTERN", "ID_SHAPE", "UnsafeName", "name_problem", "check_name", "inside",
-           "check_id", "is_id_shaped", "printable"]
+           "check_id", "is_id_shaped", "are_ids_shaped", "printable"]
 
 ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}(?!\n)$"
 """The shape of a scan or viewpoint id, as ``schemas/entry.schema.json`` gives it (the
@@ -34,6 +34,7 @@ ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}(?!\n)$"
 newline, as Python's, from accepting one; :func:`is_id_shaped` matches the whole text)."""
 ID_SHAPE = "letters, digits, '_' and '-' (1 to 64), as Matterport3D's 17DRP5sb8fy"
 _ID = re.compile(r"[A-Za-z0-9_-]{1,64}")
+_IDS = re.compile(r"[A-Za-z0-9_-]{1,64}(?: [A-Za-z0-9_-]{1,64})*")
 _CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 
 
@@ -76,6 +77,20 @@ def is_id_shaped(value: object) -> bool:
     (True, False, False)
     """
     return isinstance(value, str) and _ID.fullmatch(value) is not None
+
+
+def are_ids_shaped(values: list) -> bool:
+    """Whether ``values`` is a non-empty list of strings each of which :func:`is_id_shaped`
+    (a path's viewpoints): one match over the strings joined by spaces, where the spaces are
+    only the joins (so that ``"b 2"`` is not read as two ids).
+
+    >>> are_ids_shaped(["a1", "b_2"]), are_ids_shaped(["a1", "b 2"]), are_ids_shaped(["a", 3])
+    (True, False, False)
+    """
+    if not (isinstance(values, list) and values and all(isinstance(v, str) for v in values)):
+        return False
+    joined = " ".join(values)
+    return joined.count(" ") == len(values) - 1 and _IDS.fullmatch(joined) is not None
 
 
 def name_problem(name: object, *, subfolders: bool = False) -> str | None:
