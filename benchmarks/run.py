@@ -9,7 +9,8 @@ CPU time of the whole process tree and its peak resident memory, sampled every 1
 * the straightforward networkx baseline (``baseline.py``) and the copy-per-cut one;
 * a scale series of distinct synthetic paths (``synth.py``), 10k, 100k and 1M, built to JSON
   Lines with ``--workers 2``;
-* where the time of the real build goes: cProfile of one in-process build, by area.
+* where the time of the real build goes: cProfile of one in-process build, by area;
+* the compiled core against the Python code it stands in for (``bench_core.py``).
 
 The real-data cases run in alternating rounds (build, floor, baseline, ...), so that a busy
 machine slows them alike; each figure is the median over the rounds, and build / floor the
@@ -289,14 +290,17 @@ def main(argv=None):
                             args.scale_rounds)
         profile = subprocess.run([PY, str(HERE / "profile_build.py"), "--data", str(data)],
                                  check=True, capture_output=True, text=True).stdout.strip()
+        core = subprocess.run([PY, str(HERE / "bench_core.py"), "--data", str(data)],
+                              check=True, capture_output=True, text=True).stdout.strip()
     finally:
         shutil.rmtree(work, ignore_errors=True)
     table = tables(cases, scale, args)
-    print(table + "\n\n" + profile)
+    print(table + "\n\n" + profile + "\n\n" + core)
     if args.write:
         md = HERE.parent / "BENCHMARKS.md"
         text = md.read_text() if md.exists() else "# Benchmarks\n"
-        text = write_section(write_section(text, "bench", table), "profile", profile)
+        for name, body in (("bench", table), ("profile", profile), ("core", core)):
+            text = write_section(text, name, body)
         md.write_text(text)
 
 

@@ -1,6 +1,9 @@
 """The compiled core (``pp_r2r/core/_steps.c``) gives the pure-Python code's answers, float for
-float: on random graphs whose equal lengths make ties, on walks that repeat edges, and on every
-path of the R2R splits, for each ground-truth policy, with and without a radius."""
+float: the steps on random graphs whose equal lengths make ties, on walks that repeat edges and
+on every path of the R2R splits, for each ground-truth policy, with and without a radius; the
+new paths' lengths as math.fsum sums them; and the graphs of connectivity files, the 90 real
+ones and random ones, whole or damaged (where it does not take a file on, the Python code reads
+it and says what is wrong)."""
 
 from __future__ import annotations
 
@@ -21,8 +24,10 @@ from pp_r2r.io.connectivity import ConnectivityStore
 
 pytestmark = pytest.mark.skipif(perturb._compiled is None and not os.environ.get("CI"),
                                 reason="the compiled core is not built")
-_steps = pytest.importorskip("pp_r2r.core._steps") if not os.environ.get("CI") else \
-    __import__("pp_r2r.core._steps", fromlist=["fsum"])
+try:
+    from pp_r2r.core import _steps
+except ImportError:  # not built: skipped above, except in CI (test_built_in_ci says why)
+    _steps = None
 
 
 def both(make):
