@@ -257,9 +257,10 @@ def connectivity_items(draw):
                 item["unobstructed"] = list(item["unobstructed"])
                 item["unobstructed"][j] = not item["unobstructed"][j]
         elif kind == "duplicate" and n > 1:
-            item["image_id"] = items[0]["image_id"] if item is not items[0] else items[1]["image_id"]
+            item["image_id"] = "v0" if item is not items[0] else "v1"  # another's id
         elif kind == "drop":
-            item.pop(draw(st.sampled_from(["image_id", "included", "pose", "unobstructed"])))
+            item.pop(draw(st.sampled_from(["image_id", "included", "pose", "unobstructed"])),
+                     None)
         elif kind == "extra":
             item["extra"] = draw(st.sampled_from(BAD_VALUES + [[[1, {"a": [None]}]]]))
     return orjson.dumps(items, option=draw(st.sampled_from(FORMATS)))
