@@ -263,9 +263,12 @@ def _dispatch(jobs, pools: list, spill: Path,
 
 
 VIEWPOINT_BYTES = 700
-"""The bytes of a connectivity file whose reading takes about as long as one viewpoint of a
-path takes a worker (its step answers, episodes and record): measured on the R2R splits, about
-0.2 s for the 23.9 MB of the 90 files and 0.25 s for the 43,000 viewpoints of the paths."""
+"""The bytes of a connectivity file whose reading counts as one viewpoint of a path (its step
+answers, episodes and record). Set from the Python reader (about 0.2 s for the 23.9 MB of the
+90 files, 0.25 s for the 43,000 viewpoints of the R2R paths); with the compiled reader the
+files cost about a third of that, but the R2R build's two workers still end within 0.02 s of
+each other, and 2000 measured no better (the workers' CPU, 6 alternating builds per radius:
+differences within the machine's noise)."""
 ENTRY_BYTES = 4000
 """The same for an entry of JSON Lines (R2R's paths have about 6 viewpoints)."""
 
