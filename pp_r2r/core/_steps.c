@@ -1,16 +1,19 @@
-/* pp_r2r.core._steps: Algorithm 1 and Eq. 2-3 for one deleted step, compiled.
+/* pp_r2r.core._steps, the compiled core: Algorithm 1 and Eq. 2-3 for one deleted step, and the
+ * graph of a connectivity file read from its bytes (see pp_r2r/core/compiled.py).
  *
  * The same answers, float for float, as the pure-Python code it stands in for
- * (Perturber._evaluate and _step in perturb.py, Search and bridges in search.py), which stays
- * the reference: tests/test_steps_compiled.py runs both on every path of the R2R splits and on
- * random graphs, and the build's byte-identity checks (tests/reference_outputs.py) hold with or
- * without it. What makes the answers identical:
+ * (Perturber._evaluate and _step in perturb.py, Search and bridges in search.py, parse_scan in
+ * graph.py), which stays the reference: tests/test_compiled.py runs both on every path of the
+ * R2R splits, on the 90 connectivity files and on random graphs and files, and the build's
+ * byte-identity checks (tests/reference_outputs.py) hold with or without it. What makes the
+ * answers identical:
  *
  * - Dijkstra settles nodes in the order of heapq on (distance, push counter, node): the counter
  *   makes every key distinct, so any binary heap pops them in the same order; neighbours are
  *   relaxed in adjacency-list order, the graph's insertion order.
- * - Distances are sums of the same doubles in the same order; the new path's length is
- *   math.fsum of the same list; the nearest alternative neighbour is math.dist's value.
+ * - Distances are sums of the same doubles in the same order; the new path's length is the
+ *   exactly rounded sum of the same lengths (as math.fsum, which is called where an input is
+ *   not finite); the nearest alternative neighbour is math.dist's value (it is called).
  * - A step's answer depends only on its edge and its rejoin candidates, and a resumed search
  *   never changes what an earlier query settled, so the answer is the same whenever it is asked:
  *   no per-step memo is needed here (the Python code keeps one to save its own time).
@@ -803,8 +806,8 @@ static PyTypeObject CoreType = {
     .tp_basicsize = sizeof(Core),
     .tp_dealloc = (destructor)Core_dealloc,
     .tp_flags = Py_TPFLAGS_DEFAULT,
-    .tp_doc = "Core(context, nodes, index, adj, positions, has_positions, radius, policy): one scan's "
-              "Algorithm 1 and Eq. 2-3 (see pp_r2r.core.perturb.Perturber)",
+    .tp_doc = "Core(context, nodes, index, adj, positions, has_positions, radius, policy): "
+              "one scan's Algorithm 1 and Eq. 2-3 (see pp_r2r.core.perturb.Perturber)",
     .tp_methods = Core_methods,
     .tp_new = Core_new,
 };
@@ -1206,7 +1209,9 @@ static PyMethodDef module_methods[] = {
 
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "pp_r2r.core._steps",
-    "Algorithm 1 and Eq. 2-3 per step, compiled (see pp_r2r.core.perturb)", -1, module_methods,
+    "The compiled core: Algorithm 1 and Eq. 2-3 per step, connectivity files "
+    "(see pp_r2r.core.compiled)",
+    -1, module_methods,
 };
 
 PyMODINIT_FUNC PyInit__steps(void) {
