@@ -154,17 +154,17 @@ class _Router:
     A scan is given, when first seen, to the worker with the least work so far. Its work is
     counted in viewpoints of the entries' paths for a JSON array (parsed here anyway) and in
     entries for JSON Lines (routed unparsed), plus, once, the reading of its connectivity file:
-    ``scan_bytes(scan) // unit``, where ``unit`` is the bytes of connectivity file that take as
+    ``file_size(scan) // unit``, where ``unit`` is the bytes of connectivity file that take as
     long to parse as one unit of work (with the searches compiled, the parse of the larger
     scans is most of a worker's time on the real R2R splits); the scans of a chunk in
     decreasing order of their work in it, ties in order of appearance. Deterministic for the
     input and the connectivity files.
     """
 
-    def __init__(self, workers: int, scan_bytes: Callable[[str], int] = lambda scan: 0):
+    def __init__(self, workers: int, file_size: Callable[[str], int] = lambda scan: 0):
         self.owner: dict[str, int] = {}
         self.load = [0] * workers
-        self.scan_bytes = scan_bytes
+        self.file_size = file_size
 
     def route(self, entries: list[tuple], unit: int = 0) -> list[int]:
         """The worker of each entry, given as ``(scan, work)`` (any scan value: an entry
@@ -173,7 +173,7 @@ class _Router:
         for scan, work in entries:
             if scan not in self.owner:
                 if scan not in new:
-                    new[scan] = self.scan_bytes(scan) // unit if unit and scan else 0
+                    new[scan] = self.file_size(scan) // unit if unit and scan else 0
                 new[scan] += work
         for scan in sorted(new, key=lambda s: -new[s]):
             self.owner[scan] = w = self.load.index(min(self.load))
@@ -219,18 +219,18 @@ def chunk_results(config: Config, splits: list[AnnotationReader], workers: int,
             # one single-process pool per worker, so that a scan's entries reach its worker
             pools = [stack.enter_context(ctx.Pool(1, _init_worker, (config,)))
                      for _ in range(workers)]
-            yield from _dispatch(jobs, pools, spill, _scan_bytes(config.connectivity))
+            yield from _dispatch(jobs, pools, spill, _file_size(config.connectivity))
     finally:
         shutil.rmtree(spill, ignore_errors=True)
 
 
 def _dispatch(jobs, pools: list, spill: Path,
-              scan_bytes: Callable[[str], int]) -> Iterator[tuple[int, Chunk]]:
+              file_size: Callable[[str], int]) -> Iterator[tuple[int, Chunk]]:
     """Cut each chunk into parts by scan, hand them to their pools, a bounded window of chunks
     in flight (memory stays flat however large the input); the chunks, put back together in
     order. An error is that of the first wrong entry in input order (reading a file's next
     chunk, here, comes after the chunks before it)."""
-    router, window = _Router(len(pools), scan_bytes), deque()
+    router, window = _Router(len(pools), file_size), deque()
     while True:
         try:
             job = next(jobs, None)
@@ -273,7 +273,7 @@ ENTRY_BYTES = 4000
 """The same for an entry of JSON Lines (R2R's paths have about 6 viewpoints)."""
 
 
-def _scan_bytes(connectivity: str) -> Callable[[str], int]:
+def _file_size(connectivity: str) -> Callable[[str], int]:
     """The size of a scan's connectivity file, for :class:`_Router` (0 where there is none: its
     worker says what is wrong)."""
     def size(scan: str) -> int:

@@ -154,6 +154,11 @@ static Search *search_new(int n, int i, int j) {
     return s;
 }
 
+/* Whether (a, b) is the edge (i, j), in either direction. */
+static inline int same_edge(int a, int b, int i, int j) {
+    return (a == i && b == j) || (a == j && b == i);
+}
+
 /* Search.nearest: the distance of the nearest target, with every target within TOL of it
  * settled. Returns 1 (and *best) or 0 when none is reachable, -1 on error. */
 static int nearest(Core *c, Search *s, const int *targets, int nt, double *best) {
@@ -191,7 +196,7 @@ static int nearest(Core *c, Search *s, const int *targets, int nt, double *best)
         }
         for (int k = c->start[x]; k < c->start[x + 1]; k++) {
             int y = c->nbr[k];
-            if ((x == i && y == j) || (x == j && y == i) || s->done[y])
+            if (same_edge(x, y, i, j) || s->done[y])
                 continue;
             double nd = it.d + c->w[k];
             if (nd < s->dist[y]) {
@@ -548,10 +553,6 @@ static int answer(Core *c, int i, int j, const int *targets, int nt, Search **ou
     return 0;
 }
 
-static inline int same_edge(int a, int b, int i, int j) {
-    return (a == i && b == j) || (a == j && b == i);
-}
-
 /* The Perturbation of a deletable step whose search s reaches targets[offset] = path[best];
  * w[k] is the length of the path's step k. */
 static PyObject *perturbation(Core *c, PyObject **path, Py_ssize_t L, const double *w,
@@ -685,27 +686,14 @@ static PyObject *Core_evaluate(Core *c, PyObject *args) {
                 simple = 0;
                 break;
             }
-    if (steps_obj == Py_None) {
-        steps = PyList_New(0);
-        for (int t = 0; steps && t < last; t++) {
-            PyObject *v = PyLong_FromLong(t);
-            if (v == NULL || PyList_Append(steps, v) < 0) {
-                Py_XDECREF(v);
-                goto done;
-            }
-            Py_DECREF(v);
-        }
-    } else {
-        steps = PySequence_Fast(steps_obj, "steps must be a sequence");
-    }
-    if (steps == NULL)
+    if (steps_obj != Py_None && !(steps = PySequence_Fast(steps_obj, "steps must be a sequence")))
         goto done;
-    Py_ssize_t ns = PySequence_Fast_GET_SIZE(steps);
+    Py_ssize_t ns = steps ? PySequence_Fast_GET_SIZE(steps) : (last > 0 ? last : 0);
     out = PyList_New(ns);
     if (out == NULL)
         goto done;
-    for (Py_ssize_t q = 0; q < ns; q++) {
-        long t = PyLong_AsLong(PySequence_Fast_GET_ITEM(steps, q));
+    for (Py_ssize_t q = 0; q < ns; q++) { /* every step when steps is None */
+        long t = steps ? PyLong_AsLong(PySequence_Fast_GET_ITEM(steps, q)) : (long)q;
         if (t == -1 && PyErr_Occurred())
             goto done;
         if (t < 0 || t >= last) {
@@ -895,7 +883,6 @@ static int number(Cursor *c, double *out) {
         c->p++;
     else if (!digits(c))
         return 0;
-    Py_ssize_t whole = c->p - start; /* at least the digits before the point */
     if (c->p < c->end && *c->p == '.') {
         c->p++;
         integer = 0;
@@ -915,8 +902,8 @@ static int number(Cursor *c, double *out) {
     Py_ssize_t n = c->p - start;
     if (n >= (Py_ssize_t)sizeof(buf) || (integer && n > 18))
         return 0; /* long integers are floats to orjson but ints to Python: leave them */
-    if (out == NULL && (exponent == NULL || (c->p - exponent <= 2 && whole <= 40)))
-        return 1; /* below 1e40 * 1e99: finite, and its value is not needed */
+    if (out == NULL && (exponent == NULL || c->p - exponent <= 2))
+        return 1; /* under 40 characters, an exponent of at most 99: finite, value not needed */
     memcpy(buf, start, n);
     buf[n] = '\0';
     char *stop;
