@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pp_r2r.build import build_dataset
+from pp_r2r.builder import build_dataset
 from pp_r2r.io.annotations import parse_annotation_arg
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"

@@ -17,7 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from pp_r2r.build import build_dataset
+from pp_r2r.builder import build_dataset
 from pp_r2r.core.entry import cuts_of
 from pp_r2r.io.annotations import parse_annotation_arg
 from pp_r2r.io.jsonio import read_entries

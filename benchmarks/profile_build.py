@@ -58,11 +58,11 @@ def import_times(repeat: int = 5) -> tuple[float, float, float]:
             runs.append(time.perf_counter() - t)
         return statistics.median(runs)
     return (wall("pass"), wall("import orjson"),
-            wall("import pp_r2r.cli.build, pp_r2r.build"))
+            wall("import pp_r2r.cli.build, pp_r2r.builder"))
 
 
 def profile(data: Path) -> pstats.Stats:
-    from pp_r2r.build import build_dataset
+    from pp_r2r.builder import build_dataset
     from pp_r2r.io.annotations import parse_annotation_arg
 
     sources = [parse_annotation_arg(str(data / "R2R" / f"R2R_{s}.json"))

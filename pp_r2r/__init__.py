@@ -1,6 +1,6 @@
 """pp-r2r: build, check and use PP-R2R, the path-perturbed Room-to-Room benchmark."""
 
-from pp_r2r._program import program_start
+from pp_r2r._startup import program_start
 
 program_start()  # the pp-r2r program only: Ctrl-C while importing, garbage collection
 
@@ -17,7 +17,7 @@ from pp_r2r.errors import (
     OutputError,
     PPR2RError,
 )
-from pp_r2r.core.functional import deletable_steps, is_deletable, perturbations, perturbed_gt_path
+from pp_r2r.core.nx_functions import deletable_steps, is_deletable, perturbations, perturbed_gt_path
 from pp_r2r.core.perturb import (
     POLICIES,
     MultiPerturbation,
@@ -29,8 +29,8 @@ from pp_r2r.core.perturb import (
 
 # The commands' entry points, imported on first use so that each command starts fast.
 _LAZY = {
-    "BuildResult": "pp_r2r.build",
-    "build_dataset": "pp_r2r.build",
+    "BuildResult": "pp_r2r.builder",
+    "build_dataset": "pp_r2r.builder",
     "validate_dataset": "pp_r2r.validate",
     "evaluate": "pp_r2r.evaluate",
     "NavEnv": "pp_r2r.core.navigation",

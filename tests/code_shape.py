@@ -26,7 +26,7 @@ PACKAGE = ROOT / "pp_r2r"
 MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 60
 BASE = ("errors", "_version")
-COMMANDS = ("build", "validate", "stats", "evaluate", "render", "download", "export",
+COMMANDS = ("builder", "validate", "stats", "evaluate", "render", "download", "export",
             "adapters", "train")
 CORE_FORBIDDEN = ("click", "pathlib", "tempfile", "shutil", "gzip", "httpx", "tqdm",
                   "multiprocessing", "subprocess")

@@ -142,7 +142,7 @@ class House:
 def house_dataset(root: Path, **build) -> House:
     """Build a small dataset of the ``house`` scan under ``root/work`` (paths 1 and 2 of train
     are perturbable; val_seen has one path), and the bait folder ``root/bait``."""
-    from pp_r2r.build import build_dataset
+    from pp_r2r.builder import build_dataset
 
     work = root / "work"
     conn = work / "connectivity"

@@ -281,7 +281,7 @@ pytestmark = pytest.mark.realdata
 def agent_data(real_data, mattersim, tmp_path_factory):
     """The real PP-R2R val_unseen (--radius none) of :data:`SCANS` and the R2R episodes of the
     same paths in one split file, its ``_enc`` twin for HAMT, and the run's ``data.json``."""
-    from pp_r2r.build import build_dataset
+    from pp_r2r.builder import build_dataset
     from pp_r2r.io.annotations import parse_annotation_arg
 
     tmp = tmp_path_factory.mktemp("agents")

@@ -9,7 +9,7 @@ from pathlib import Path
 import orjson
 import pytest
 
-from pp_r2r.build import build_dataset
+from pp_r2r.builder import build_dataset
 from pp_r2r.io.annotations import parse_annotation_arg
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))

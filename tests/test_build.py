@@ -14,7 +14,7 @@ import orjson
 import pytest
 from click.testing import CliRunner
 
-from pp_r2r.build import build_dataset
+from pp_r2r.builder import build_dataset
 from pp_r2r.core.ids import ID_OFFSET, episode_id
 from pp_r2r.core.perturb import parse_radius
 from pp_r2r.cli import cli

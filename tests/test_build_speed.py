@@ -49,7 +49,7 @@ def test_the_program_collects_garbage_less_often_a_library_as_usual():
             "sys.argv[0] = sys.argv[1]\n"
             "import pp_r2r\n"
             "print(gc.get_threshold()[0])\n")
-    from pp_r2r._program import GC_THRESHOLD
+    from pp_r2r._startup import GC_THRESHOLD
 
     def threshold(argv0: str) -> int:
         return int(subprocess.run([sys.executable, "-c", code, argv0], capture_output=True,

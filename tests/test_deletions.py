@@ -32,7 +32,7 @@ from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pp_r2r.build import build_dataset
+from pp_r2r.builder import build_dataset
 from pp_r2r.core.ids import new_id, set_rank
 from pp_r2r.cli import cli
 from pp_r2r.core.entry import cuts_of, splice

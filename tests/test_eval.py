@@ -37,7 +37,7 @@ import orjson
 import pytest
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, write_json, write_scan
-from pp_r2r.build import build_dataset
+from pp_r2r.builder import build_dataset
 from pp_r2r.core.entry import cuts_of
 from pp_r2r.core.scoring import METRICS, Scorer, summarize
 from pp_r2r.evaluate import evaluate, render_table

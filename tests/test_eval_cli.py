@@ -8,7 +8,7 @@ import pytest
 from click.testing import CliRunner
 
 from conftest import HOUSE, HOUSE_EDGES, write_json, write_scan
-from pp_r2r.build import build_dataset
+from pp_r2r.builder import build_dataset
 from pp_r2r.cli import cli
 from pp_r2r.core.scoring import METRICS
 from pp_r2r.io.annotations import parse_annotation_arg

@@ -12,7 +12,7 @@ import orjson
 import pytest
 
 from conftest import write_json
-from pp_r2r.build import build_dataset
+from pp_r2r.builder import build_dataset
 from pp_r2r.evaluate import evaluate
 from pp_r2r.io.annotations import parse_annotation_arg
 from pp_r2r.io.connectivity import ConnectivityStore

@@ -10,7 +10,7 @@ import pytest
 from click.testing import CliRunner
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, sources, write_json, write_scan
-from pp_r2r.build import build_dataset
+from pp_r2r.builder import build_dataset
 from pp_r2r.cli import cli
 from pp_r2r.export import export, r2r_uno_blocks
 from pp_r2r.io.connectivity import ConnectivityStore

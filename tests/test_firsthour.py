@@ -233,7 +233,7 @@ class _Terminal(io.StringIO):
 
 def test_the_build_bar_counts_paths_with_a_total(house_inputs, tmp_path, monkeypatch):
     from conftest import sources
-    from pp_r2r.build import build_dataset
+    from pp_r2r.builder import build_dataset
 
     conn, files = house_inputs
     terminal = _Terminal()
@@ -257,12 +257,12 @@ def test_colour_only_on_a_terminal_and_never_with_no_color(monkeypatch):
 
 
 def test_ctrl_c_in_a_command_is_one_line_and_130(house_inputs, tmp_path, monkeypatch):
-    import pp_r2r.build
+    import pp_r2r.builder
 
     def interrupted(*args, **kw):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(pp_r2r.build, "build_dataset", interrupted)
+    monkeypatch.setattr(pp_r2r.builder, "build_dataset", interrupted)
     conn, files = house_inputs
     r = run("build", "--connectivity", conn, *files, "--out", tmp_path / "out")
     assert (r.exit_code, r.stderr) == (130, "\nInterrupted (Ctrl-C).\n")

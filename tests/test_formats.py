@@ -10,8 +10,8 @@ import orjson
 import pytest
 from click.testing import CliRunner
 
-import pp_r2r.build.pool
-from pp_r2r.build import build_dataset
+import pp_r2r.builder.pool
+from pp_r2r.builder import build_dataset
 from pp_r2r.core.ids import episode_id
 from pp_r2r.cli import cli
 from pp_r2r.io.annotations import parse_annotation_arg
@@ -177,7 +177,7 @@ def test_ids_do_not_depend_on_entry_order(conn, tmp_path):
 
 @pytest.mark.parametrize("workers", [2, 3])
 def test_workers_give_identical_bytes(conn, tmp_path, workers, monkeypatch):
-    monkeypatch.setattr("pp_r2r.build.pool.CHUNK", 7)  # many chunks from few entries
+    monkeypatch.setattr("pp_r2r.builder.pool.CHUNK", 7)  # many chunks from few entries
     rnd = random.Random(0)
     entries = [r2r(i, rnd.choice(PATHS)) for i in range(1, 60)]
     f = write(tmp_path / "R2R_train.jsonl.gz", entries)
@@ -198,7 +198,7 @@ def three_scans(tmp_path):
 @pytest.mark.parametrize("container", ["json", "jsonl.gz"])
 def test_scans_split_between_workers_give_identical_bytes(three_scans, tmp_path, monkeypatch,
                                                            container):
-    monkeypatch.setattr("pp_r2r.build.pool.CHUNK", 6)
+    monkeypatch.setattr("pp_r2r.builder.pool.CHUNK", 6)
     rnd = random.Random(1)
     entries = [dict(r2r(i, rnd.choice(PATHS + [["d", "t"], ["a"]])),
                     scan=rnd.choice(["house", "hut", "barn"])) for i in range(1, 50)]
@@ -210,7 +210,7 @@ def test_scans_split_between_workers_give_identical_bytes(three_scans, tmp_path,
 
 
 def test_auto_workers_one_per_core_for_large_inputs(tmp_path, monkeypatch):
-    from pp_r2r.build import pool
+    from pp_r2r.builder import pool
 
     small = write(tmp_path / "R2R_val_seen.json", [r2r(1, PATHS[0])])
     monkeypatch.setattr(pool.os, "sched_getaffinity", lambda pid: set(range(12)),
@@ -223,7 +223,7 @@ def test_auto_workers_one_per_core_for_large_inputs(tmp_path, monkeypatch):
 
 
 def test_router_gives_each_scan_to_one_worker_balancing_the_work():
-    from pp_r2r.build.pool import _Router
+    from pp_r2r.builder.pool import _Router
 
     router = _Router(2)
     # (scan, work) of a chunk's entries; its scans by decreasing work: a (8), b (4), c (3), d (1)
@@ -234,7 +234,7 @@ def test_router_gives_each_scan_to_one_worker_balancing_the_work():
 
 
 def test_router_counts_the_reading_of_a_scans_file_once():
-    from pp_r2r.build.pool import _Router
+    from pp_r2r.builder.pool import _Router
 
     sizes = {"big": 7000, "small": 700}
     router = _Router(2, lambda scan: sizes.get(scan, 0))
@@ -247,7 +247,7 @@ def test_router_counts_the_reading_of_a_scans_file_once():
 
 
 def test_json_lines_are_routed_by_the_scan_key_unparsed():
-    from pp_r2r.build.pool import _scan_of
+    from pp_r2r.builder.pool import _scan_of
 
     assert _scan_of(b'{"path_id": 1, "scan": "17DRP5sb8fy", "path": []}') == ("17DRP5sb8fy", 1)
     assert _scan_of(b'{"scan" :  "hut"}') == ("hut", 1)
@@ -263,7 +263,7 @@ def test_first_wrong_entry_in_input_order_is_the_error(three_scans, tmp_path, mo
     another in a scan of another worker; a walk that leaves the graph before a malformed entry
     of a later chunk (the entries of a chunk are checked for structure before any is
     perturbed)."""
-    monkeypatch.setattr("pp_r2r.build.pool.CHUNK", 4)
+    monkeypatch.setattr("pp_r2r.builder.pool.CHUNK", 4)
     entries = [dict(r2r(i, ["a", "b", "c"]), scan=s) for i, s in
                enumerate(["house", "hut", "barn", "house", "hut", "barn", "house", "hut"], 1)]
     entries[3]["path"] = ["a", "c"]  # house (the first worker's): not neighbours
@@ -296,9 +296,9 @@ def test_first_wrong_entry_in_input_order_is_the_error(three_scans, tmp_path, mo
 def test_workers_hand_chunks_over_files_in_the_temporary_folder(conn, tmp_path, monkeypatch):
     """Workers leave each chunk's bytes in a file under the dataset's temporary folder, which
     the main process reads and deletes; the folder is gone from the finished dataset."""
-    monkeypatch.setattr("pp_r2r.build.pool.CHUNK", 5)
+    monkeypatch.setattr("pp_r2r.builder.pool.CHUNK", 5)
     seen = []
-    real = pp_r2r.build.pool.unspill
+    real = pp_r2r.builder.pool.unspill
 
     def watched(chunk):
         path = chunk.spill[0]
@@ -306,7 +306,7 @@ def test_workers_hand_chunks_over_files_in_the_temporary_folder(conn, tmp_path, 
         out = real(chunk)
         assert not os.path.exists(path)  # deleted once read
         return out
-    monkeypatch.setattr("pp_r2r.build.pool.unspill", watched)
+    monkeypatch.setattr("pp_r2r.builder.pool.unspill", watched)
     entries = [r2r(i, PATHS[i % len(PATHS)]) for i in range(1, 40)]
     f = write(tmp_path / "R2R_train.json", entries)
     one = build(conn, [f], tmp_path / "one", workers=1).directory

@@ -7,7 +7,7 @@ import pytest
 from click.testing import CliRunner
 
 from conftest import HOUSE, HOUSE_EDGES, sources, write_json, write_scan
-from pp_r2r.build import build_dataset
+from pp_r2r.builder import build_dataset
 from pp_r2r.cli import cli
 from pp_r2r.core.ndh import as_r2r, cut_field, is_ndh, trusted_field
 from pp_r2r.errors import AnnotationError, InputError

@@ -17,7 +17,7 @@ import pytest
 from click.testing import CliRunner
 
 from conftest import sources
-from pp_r2r.build import build_dataset
+from pp_r2r.builder import build_dataset
 from pp_r2r.cli import cli
 from pp_r2r.evaluate import evaluate
 from pp_r2r.errors import AnnotationError

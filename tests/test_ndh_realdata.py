@@ -10,7 +10,7 @@ import orjson
 import pytest
 
 from conftest import sources
-from pp_r2r.build import build_dataset
+from pp_r2r.builder import build_dataset
 from pp_r2r.evaluate import evaluate
 from pp_r2r.validate import validate_dataset
 

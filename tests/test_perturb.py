@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pp_r2r.core import search
-from pp_r2r.core.functional import deletable_steps, is_deletable, perturbations, perturbed_gt_path
+from pp_r2r.core.nx_functions import deletable_steps, is_deletable, perturbations, perturbed_gt_path
 from pp_r2r.core.perturb import (
     GOAL_UNREACHABLE,
     OUTSIDE_RADIUS,

@@ -24,10 +24,10 @@ from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pp_r2r.build import build_dataset
+from pp_r2r.builder import build_dataset
 from pp_r2r.core.ids import episode_id
 from pp_r2r.cli import cli
-from pp_r2r.core.functional import perturbations, perturbed_gt_path
+from pp_r2r.core.nx_functions import perturbations, perturbed_gt_path
 from pp_r2r.core.perturb import LENGTH_TOL, POLICIES, Perturber, path_length
 from pp_r2r.stats import dataset_stats
 from pp_r2r.validate import validate_dataset

@@ -13,7 +13,7 @@ import numpy as np
 import orjson
 import pytest
 
-from pp_r2r.build import build_dataset
+from pp_r2r.builder import build_dataset
 from pp_r2r.io.annotations import parse_annotation_arg
 from pp_r2r.io.schemas import load_schema
 

@@ -699,7 +699,7 @@ def test_missing_matplotlib_names_the_extra(house, tmp_path, monkeypatch):
 def test_the_package_imports_without_matplotlib():
     code = (
         "import sys; sys.modules['matplotlib'] = None\n"
-        "import pp_r2r, pp_r2r.cli, pp_r2r.render, pp_r2r.stats, pp_r2r.build\n"
+        "import pp_r2r, pp_r2r.cli, pp_r2r.render, pp_r2r.stats, pp_r2r.builder\n"
         "print('ok')"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -857,7 +857,7 @@ def test_stats_plot_needs_a_dataset_directory(house, tmp_path):
 @pytest.fixture(scope="module")
 def real_builds(real_data, tmp_path_factory):
     """``build(split, K) -> dataset directory`` of one real split, ``--radius none``."""
-    from pp_r2r.build import build_dataset
+    from pp_r2r.builder import build_dataset
     from pp_r2r.io.annotations import parse_annotation_arg
 
     built: dict = {}

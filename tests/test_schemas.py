@@ -11,7 +11,7 @@ import jsonschema
 import orjson
 import pytest
 
-from pp_r2r.build import build_dataset
+from pp_r2r.builder import build_dataset
 from pp_r2r.io import schemas
 from pp_r2r.io.schemas import SchemaProblem, first_problem, is_valid, schema_problems
 from pp_r2r.stats import dataset_stats

@@ -77,7 +77,7 @@ import orjson
 import pytest
 from click.testing import CliRunner
 
-from pp_r2r.build import build_dataset
+from pp_r2r.builder import build_dataset
 from pp_r2r.cli import cli
 from pp_r2r.cli.stats import r2r_stats
 from pp_r2r.core.entry import cuts_of

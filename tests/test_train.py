@@ -14,7 +14,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from pp_r2r.build import build_dataset  # noqa: E402
+from pp_r2r.builder import build_dataset  # noqa: E402
 from pp_r2r.core.perturb import POLICIES  # noqa: E402
 from pp_r2r.io.annotations import parse_annotation_arg  # noqa: E402
 from pp_r2r.io.connectivity import ConnectivityStore  # noqa: E402

@@ -19,7 +19,7 @@ torch = pytest.importorskip("torch")
 
 from click.testing import CliRunner  # noqa: E402
 
-from pp_r2r.build import build_dataset  # noqa: E402
+from pp_r2r.builder import build_dataset  # noqa: E402
 from pp_r2r.cli import cli  # noqa: E402
 from pp_r2r.errors import TrainError  # noqa: E402
 from pp_r2r.io.annotations import parse_annotation_arg  # noqa: E402

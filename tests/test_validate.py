@@ -16,7 +16,7 @@ import orjson
 import pytest
 from click.testing import CliRunner
 
-from pp_r2r.build import build_dataset
+from pp_r2r.builder import build_dataset
 from pp_r2r.cli import cli
 from pp_r2r.core.ids import episode_id, new_id
 from pp_r2r.errors import ValidationError

@@ -152,7 +152,7 @@ class Group(LazyGroup):
              **extra):
         if not standalone_mode:
             return super().main(args, prog_name, complete_var, standalone_mode, **extra)
-        try:  # Ctrl-C while the program was imported: see pp_r2r._program
+        try:  # Ctrl-C while the program was imported: see pp_r2r._startup
             signal.signal(signal.SIGINT, signal.default_int_handler)
         except ValueError:  # not the main thread
             pass

@@ -111,7 +111,7 @@ def build(annotations, connectivity, radius, gt_policy, deletions, consecutive, 
     (make data runs the first with --radius none and with mean; use data/
     for ../shared/data where pp-r2r download --to data fetched it.)
     """
-    from pp_r2r.build import build_dataset
+    from pp_r2r.builder import build_dataset
     from pp_r2r.io.demo import demo_inputs
     from pp_r2r.io.annotations import parse_annotation_arg
 

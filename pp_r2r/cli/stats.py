@@ -26,13 +26,13 @@ def r2r_stats(
 ) -> dict:
     """The statistics of the PP-R2R that R2R-format ``annotations`` give.
 
-    Builds the dataset with :func:`pp_r2r.build.build_dataset` into a temporary folder
+    Builds the dataset with :func:`pp_r2r.builder.build_dataset` into a temporary folder
     (removed afterwards) and returns :func:`pp_r2r.stats.dataset_stats` of it, measured with
     ``connectivity``; ``source.kind`` is then ``"r2r"``. ``radius``, ``deletions``,
     ``consecutive`` and ``gt_policy`` are the build's (default ``mean``, the paper's one
     deletion, ``rejoin``).
     """
-    from pp_r2r.build import build_dataset
+    from pp_r2r.builder import build_dataset
     from pp_r2r.stats import dataset_stats
 
     with tempfile.TemporaryDirectory(prefix="pp-r2r-stats-") as tmp:

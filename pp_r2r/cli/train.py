@@ -233,7 +233,7 @@ def train_command(ctx, out, seed, seeds, resume, force, quiet, no_verify, **opti
             --connectivity ../shared/data/connectivity
         pp-r2r train-report runs/ft/*
     """
-    from pp_r2r.build import build_dataset
+    from pp_r2r.builder import build_dataset
     from pp_r2r.train.loop import Interrupted, train
 
     if seed is not None and seeds is not None:

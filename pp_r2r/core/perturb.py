@@ -65,7 +65,7 @@ if TYPE_CHECKING:  # pragma: no cover
 # The searches live in pp_r2r.core.search, the radius in pp_r2r.core.radius and the sets of
 # several deleted edges in pp_r2r.core.sets (their names are re-exported here); the one-call
 # functions on a networkx graph (is_deletable, deletable_steps, perturbed_gt_path, perturbations)
-# in pp_r2r.core.functional.
+# in pp_r2r.core.nx_functions.
 
 __all__ = [
     "LENGTH_TOL",

@@ -4,7 +4,7 @@
 plain, JSON-ready data (schema ``schemas/stats.schema.json``), which :func:`render` turns into
 Markdown, CSV, LaTeX (booktabs) or JSON; :func:`compare_with_paper` sets each published value
 of Tables 1-3 beside the computed one. (``pp-r2r stats`` given R2R-format files builds them
-into a temporary folder with :func:`pp_r2r.build.build_dataset` first, and measures that.)
+into a temporary folder with :func:`pp_r2r.builder.build_dataset` first, and measures that.)
 
 The modules: :mod:`~pp_r2r.stats.definitions` (what is counted: thirds, classes, summaries),
 :mod:`~pp_r2r.stats.read` (the dataset read and checked), :mod:`~pp_r2r.stats.compute` (the

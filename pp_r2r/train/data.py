@@ -3,7 +3,7 @@
 A run needs three things: the connectivity graphs, the R2R splits (per-free episodes) and the
 PP-R2R dataset built from those same splits (per-based episodes). With none of them given it
 uses the bundled demo sample, whose PP-R2R the caller's ``build`` function
-(:func:`pp_r2r.build.build_dataset`, passed in by the command line: no command imports another)
+(:func:`pp_r2r.builder.build_dataset`, passed in by the command line: no command imports another)
 builds into the run directory; otherwise all three are named (``--connectivity``, ``--r2r``,
 ``--data``), and each R2R file must be the one the dataset's manifest records (same SHA-256),
 so that the per-free and per-based numbers are about the same episodes.
@@ -144,7 +144,7 @@ def resolve_sources(
         The ground-truth policy the demo's PP-R2R is built with (``rejoin`` if not given);
         unused with a named dataset, which has its own (:attr:`Sources.gt_policy`).
     build : callable, optional
-        :func:`pp_r2r.build.build_dataset` (or a function of its signature), which builds the
+        :func:`pp_r2r.builder.build_dataset` (or a function of its signature), which builds the
         demo's PP-R2R; needed for the demo only.
     verify : bool
         Read the dataset's split files only when they are the ones its manifest lists (size

@@ -254,7 +254,7 @@ def train(config: TrainConfig, out: str | Path, *, force: bool = False, resume: 
         run with the same ``iters`` is returned as it is, a missing one (or one without a
         checkpoint yet) is started.
     build : callable, optional
-        :func:`pp_r2r.build.build_dataset`, to build the bundled demo sample's PP-R2R into
+        :func:`pp_r2r.builder.build_dataset`, to build the bundled demo sample's PP-R2R into
         ``out/data`` when ``config`` names no dataset (the command line passes it).
     progress : callable
         ``progress(iterable, label)`` wraps the iterations and the evaluation jobs.

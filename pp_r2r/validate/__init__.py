@@ -70,7 +70,7 @@ one loop. The modules: :mod:`~pp_r2r.validate.report` (rules, problems, the repo
 :mod:`~pp_r2r.validate.registry`, :mod:`~pp_r2r.validate.state` (what a run knows, the graphs),
 :mod:`~pp_r2r.validate.manifest`, :mod:`~pp_r2r.validate.tables`,
 :mod:`~pp_r2r.validate.entries`, :mod:`~pp_r2r.validate.graph_checks` and
-:mod:`~pp_r2r.validate.tally`. Entries are read through :func:`pp_r2r.core.entry.cuts_of`, so
+:mod:`~pp_r2r.validate.counts`. Entries are read through :func:`pp_r2r.core.entry.cuts_of`, so
 that one deletion per episode is the case ``K = 1`` of the same checks. Schemas are checked by
 jsonschema-rs and worded by jsonschema (:mod:`pp_r2r.io.schemas`); the graph computations are
 networkx's, not the builder's.
@@ -101,7 +101,7 @@ from pathlib import Path
 
 from pp_r2r.errors import InputError
 from pp_r2r.io.connectivity import ConnectivityStore
-from pp_r2r.validate import graph_checks, manifest, parallel, tally  # noqa: F401 (checks)
+from pp_r2r.validate import counts, graph_checks, manifest, parallel  # noqa: F401 (checks)
 from pp_r2r.validate.entries import EntrySubject, SplitSubject
 from pp_r2r.validate.registry import CHECKS, SCOPES, run_checks
 from pp_r2r.validate.report import (GRAPH_RULES, LENGTH_TOLERANCE, RULES, Problem,
@@ -129,7 +129,7 @@ def validate_dataset(
     annotations: str | Path | None = None,
     workers: int | str = 1,
 ) -> ValidationReport:
-    """Check a dataset directory written by :func:`pp_r2r.build.build_dataset`.
+    """Check a dataset directory written by :func:`pp_r2r.builder.build_dataset`.
 
     Parameters
     ----------

@@ -2,7 +2,7 @@
 and deletable-edge records, count what was made and skipped.
 
 A :class:`Worker` runs in the building process or in each worker process of the pool
-(:mod:`pp_r2r.build.pool`); it keeps one :class:`~pp_r2r.core.perturb.Perturber` per scan and a
+(:mod:`pp_r2r.builder.pool`); it keeps one :class:`~pp_r2r.core.perturb.Perturber` per scan and a
 memo of what each distinct path gave, so a chunk's output depends only on its entries.
 """
 

@@ -10,11 +10,11 @@ The directory ``OUT/NAME/VERSION/`` holds, for every input annotation file:
 * ``deletable_edges/<name>.json``: Algorithm 1's ``OPA`` for that split, one record per input
   path with every step, whether it is deletable and, if not, why (and with ``deletions >= 2``
   every candidate set of deletable steps, its verdict and its episode's id);
-* ``manifest.json``, written last (see :mod:`pp_r2r.build.manifest`).
+* ``manifest.json``, written last (see :mod:`pp_r2r.builder.manifest`).
 
 The directory is assembled under a temporary name and renamed into place, so a finished dataset
 is never half-written. Entries are processed in chunks, by ``workers`` processes when asked
-(each perturbs the entries of its own scans, see :mod:`pp_r2r.build.pool`); an entry's output
+(each perturbs the entries of its own scans, see :mod:`pp_r2r.builder.pool`); an entry's output
 depends only on the entry, so the bytes are the same for every ``workers``.
 """
 
@@ -26,11 +26,11 @@ import re
 from pathlib import Path
 from typing import Callable, Iterable, Sequence, TypeVar
 
-from pp_r2r.build.manifest import build_manifest
-from pp_r2r.build.pool import auto_workers, chunk_results, no_gc
-from pp_r2r.build.results import BuildResult, SplitResult
-from pp_r2r.build.worker import Config
-from pp_r2r.build.writer import SplitWriter
+from pp_r2r.builder.manifest import build_manifest
+from pp_r2r.builder.pool import auto_workers, chunk_results, no_gc
+from pp_r2r.builder.results import BuildResult, SplitResult
+from pp_r2r.builder.worker import Config
+from pp_r2r.builder.writer import SplitWriter
 from pp_r2r.core.ids import check_version, id_scheme
 from pp_r2r.core.perturb import check_policy, parse_radius
 from pp_r2r.errors import AnnotationError, InputError, OutputError
@@ -109,7 +109,7 @@ def build_dataset(
     workers : int or "auto"
         Processes that perturb entries, each the entries of its own scans; the output is
         byte-identical for every value. ``"auto"``: one per core (at most 8) for annotation
-        files of 1 MiB or more, else 1 (see :func:`pp_r2r.build.pool.auto_workers`).
+        files of 1 MiB or more, else 1 (see :func:`pp_r2r.builder.pool.auto_workers`).
     force : bool
         Replace an existing ``out/name/version``.
     format : {"auto", "r2r", "ndh"}
@@ -216,7 +216,7 @@ def _write(tmp: Path, config: Config, splits: list[AnnotationReader],
            progress: Callable) -> tuple[dict[str, tuple[int, str]], dict[str, tuple]]:
     """Perturb every chunk and write the split files and tables into ``tmp``, counting into
     ``results``; ``(files, scans)``: ``{file: (num_bytes, sha256)}`` and what each scan read
-    gave (:attr:`~pp_r2r.build.worker.Chunk.scans`)."""
+    gave (:attr:`~pp_r2r.builder.worker.Chunk.scans`)."""
     scans: dict[str, tuple] = {}
     files: dict[str, tuple[int, str]] = {}
     made_ids: list[set[str]] = [set() for _ in splits]

@@ -23,7 +23,7 @@ from typing import Callable, Iterator
 
 import orjson
 
-from pp_r2r.build.worker import Chunk, Config, Worker, join_episodes, separated
+from pp_r2r.builder.worker import Chunk, Config, Worker, join_episodes, separated
 from pp_r2r.errors import PPR2RError
 from pp_r2r.io.annotations import AnnotationReader, check_entry, parse_lines
 from pp_r2r.io.connectivity import connectivity_path

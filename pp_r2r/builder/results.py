@@ -39,7 +39,7 @@ class SplitResult:
         return "gzip" if is_gzip(self.file) else None
 
     def add(self, chunk) -> None:
-        """Count a :class:`~pp_r2r.build.worker.Chunk` of this file's entries in."""
+        """Count a :class:`~pp_r2r.builder.worker.Chunk` of this file's entries in."""
         self.num_examples += chunk.num_episodes
         self.num_perturbable_paths += chunk.num_perturbable_paths
         self.num_instructions += chunk.num_instructions

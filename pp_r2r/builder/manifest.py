@@ -20,7 +20,7 @@ from pp_r2r.io.jsonio import dumps_meta, sha256_bytes
 from pp_r2r.io.releases import known_release
 
 if TYPE_CHECKING:  # pragma: no cover
-    from pp_r2r.build.results import SplitResult
+    from pp_r2r.builder.results import SplitResult
     from pp_r2r.io.annotations import AnnotationReader
     from pp_r2r.io.connectivity import ScanFile
 

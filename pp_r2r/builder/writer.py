@@ -9,8 +9,8 @@ import io
 from pathlib import Path
 from typing import BinaryIO
 
-from pp_r2r.build.results import SplitResult
-from pp_r2r.build.worker import Chunk
+from pp_r2r.builder.results import SplitResult
+from pp_r2r.builder.worker import Chunk
 from pp_r2r.io.dataset import table_file
 from pp_r2r.io.jsonio import is_gzip, is_jsonl
 
