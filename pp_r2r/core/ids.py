@@ -24,6 +24,7 @@ __all__ = [
     "new_id",
     "instr_id",
     "instr_ids",
+    "parse_instr_id",
     "check_version",
 ]
 
@@ -136,6 +137,24 @@ def instr_ids(path_id: int | str, num_instructions: int) -> list[str]:
     ['7_0', '7_1', '7_2']
     """
     return [instr_id(path_id, k) for k in range(num_instructions)]
+
+
+def parse_instr_id(value: str) -> tuple[str, int]:
+    """The entry id and instruction index of an instruction id: :func:`instr_id` read back.
+
+    The id is split at its last underscore, so a string entry id may hold underscores of its
+    own (``"4774_17-p3_1"``); the entry id comes back as text, as it stands in the instruction id.
+
+    >>> parse_instr_id("5593_2"), parse_instr_id("4774_17-p3_1")
+    (('5593', 2), ('4774_17-p3', 1))
+    >>> parse_instr_id("5593")
+    Traceback (most recent call last):
+    ValueError: '5593' is not an instruction id PATHID_K
+    """
+    head, sep, k = value.rpartition("_") if isinstance(value, str) else ("", "", "")
+    if not (sep and head and k.isdigit() and k.isascii()):
+        raise ValueError(f"{value!r} is not an instruction id PATHID_K")
+    return head, int(k)
 
 
 _SEMVER = re.compile(r"\d+\.\d+\.\d+")
