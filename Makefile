@@ -24,9 +24,8 @@ data: install
 
 # torch==2.13.0 first: that exact pin takes a CPU wheel from a local wheel cache where there
 # is one; another spelling may download a multi-GB CUDA build.
-# The compiled core (pp_r2r/core/_steps.c) is built by the install: a change to it installs again.
 install: $(VENV)/.installed
-$(VENV)/.installed: pyproject.toml hatch_build.py pp_r2r/core/_steps.c
+$(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet torch==2.13.0

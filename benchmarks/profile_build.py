@@ -29,7 +29,7 @@ HERE = Path(__file__).resolve().parent
 
 AREAS = [  # (area, path fragments of the code it holds), first match wins
     ("shortest-path searches in Python (core/search.py)", ("core/search.py",)),
-    ("Algorithm 1 and Eq. 2-3 per step and path (core/perturb.py and the compiled core)",
+    ("Algorithm 1 and Eq. 2-3 per step and path (core/perturb.py, core/search.py)",
      ("core/perturb.py", "core/sets.py", "core/radius.py")),
     ("connectivity graphs: parse (orjson), check, hash (core/graph.py, io/connectivity.py)",
      ("core/graph.py", "io/connectivity.py")),

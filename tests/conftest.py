@@ -123,24 +123,6 @@ def mattersim():
     return MatterSim
 
 
-@pytest.fixture(params=["compiled", "python"], scope="module")
-def engine(request):
-    """Each test of a module that uses it runs twice: with the compiled core
-    (``pp_r2r/core/_steps.c``) and with the pure-Python code it stands in for; the compiled run
-    is skipped where it is not built, except in CI, where it must be."""
-    from pp_r2r.core import perturb
-
-    saved = perturb._compiled
-    if request.param == "compiled" and saved is None:
-        if os.environ.get("CI"):
-            pytest.fail("CI needs the compiled core (pip install -e . builds it)")
-        pytest.skip("the compiled core is not built")
-    if request.param == "python":
-        perturb._compiled = None
-    yield request.param
-    perturb._compiled = saved
-
-
 @pytest.fixture(autouse=True)
 def _no_connectivity_env(monkeypatch):
     """No test sees a connectivity folder that the shell's $PP_R2R_CONNECTIVITY names."""

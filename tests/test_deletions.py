@@ -40,7 +40,6 @@ from pp_r2r.core.perturb import GOAL_UNREACHABLE, POLICIES, Perturber, deletion_
 
 from conftest import sources, write_json, write_scan
 
-pytestmark = pytest.mark.usefixtures("engine")  # compiled and pure Python alike
 from test_perturb import graph_and_path
 from test_policies import LOOP, LOOP_EDGES, graph, load
 

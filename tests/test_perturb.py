@@ -22,7 +22,6 @@ from pp_r2r.core.perturb import (
 
 from conftest import HOUSE, HOUSE_EDGES
 
-pytestmark = pytest.mark.usefixtures("engine")  # compiled and pure Python alike
 
 
 def weighted(edges, default=1.0):

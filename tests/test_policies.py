@@ -34,7 +34,6 @@ from pp_r2r.validate import validate_dataset
 
 from conftest import HOUSE, HOUSE_EDGES, house_entry, sources, write_json, write_scan
 
-pytestmark = pytest.mark.usefixtures("engine")  # compiled and pure Python alike
 from test_perturb import graph_and_path
 from test_validate import Dataset
 

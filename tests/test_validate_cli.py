@@ -15,7 +15,6 @@ from click.testing import CliRunner
 
 import pp_r2r.validate as validate_module
 from pp_r2r.cli import cli
-from pp_r2r.core import perturb
 from pp_r2r.core.ids import episode_id
 from pp_r2r.validate import RULES, format_json, rules_table
 
@@ -224,11 +223,10 @@ def test_installed_wheel_validates_with_its_own_schemas(ds, tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
     where = subprocess.run(
         [str(python), "-c", "import pp_r2r, pp_r2r.io.schemas as s, pp_r2r.core.perturb as p; "
-         "print(pp_r2r.__file__); print(s.schema_dir()); print(p.COMPILED)"], cwd=outside,
+         "print(pp_r2r.__file__); print(s.schema_dir())"], cwd=outside,
         env=env, capture_output=True, text=True, check=True).stdout.split()
     assert all(Path(p).is_relative_to(env_dir) for p in where[:2]), where
     assert (Path(where[1]) / "entry.schema.json").is_file()
-    assert where[2] == str(perturb.COMPILED)  # the wheel holds the compiled core where built
 
     run = subprocess.run(
         [str(python), "-m", "pp_r2r", "validate", str(ds.dir), "--connectivity",

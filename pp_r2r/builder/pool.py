@@ -155,8 +155,8 @@ class _Router:
     counted in viewpoints of the entries' paths for a JSON array (parsed here anyway) and in
     entries for JSON Lines (routed unparsed), plus, once, the reading of its connectivity file:
     ``file_size(scan) // unit``, where ``unit`` is the bytes of connectivity file that take as
-    long to parse as one unit of work (with the searches compiled, the parse of the larger
-    scans is most of a worker's time on the real R2R splits); the scans of a chunk in
+    long to parse as one unit of work (the parse of the larger scans is a large share of a
+    worker's time on the real R2R splits); the scans of a chunk in
     decreasing order of their work in it, ties in order of appearance. Deterministic for the
     input and the connectivity files.
     """
@@ -264,11 +264,9 @@ def _dispatch(jobs, pools: list, spill: Path,
 
 VIEWPOINT_BYTES = 700
 """The bytes of a connectivity file whose reading counts as one viewpoint of a path (its step
-answers, episodes and record). Set from the Python reader (about 0.2 s for the 23.9 MB of the
-90 files, 0.25 s for the 43,000 viewpoints of the R2R paths); with the compiled reader the
-files cost about a third of that, but the R2R build's two workers still end within 0.02 s of
-each other, and 2000 measured no better (the workers' CPU, 6 alternating builds per radius:
-differences within the machine's noise)."""
+answers, episodes and record): the reader takes about 0.2 s for the 23.9 MB of the 90 files,
+the steps about 0.25 s for the 43,000 viewpoints of the R2R paths, so 700 bytes weigh about
+as much as one viewpoint and the workers of the R2R build end together."""
 ENTRY_BYTES = 4000
 """The same for an entry of JSON Lines (R2R's paths have about 6 viewpoints)."""
 

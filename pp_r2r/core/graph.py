@@ -32,7 +32,6 @@ from typing import TYPE_CHECKING, Callable, Collection, Protocol, Sequence
 
 import orjson
 
-from pp_r2r.core import compiled
 from pp_r2r.errors import ConnectivityError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -119,10 +118,6 @@ def parse_connectivity(data: bytes, scan: str, file: str = "<bytes>") -> nx.Grap
 
 def parse_scan(data: bytes, scan: str, file: str = "<bytes>") -> ScanGraph:
     """Like :func:`parse_connectivity`, as a :class:`ScanGraph` (no networkx needed)."""
-    fast = _scan_bytes(data) if _scan_bytes is not None else None
-    if fast is not None:
-        nodes, positions, edges, excluded = fast
-        return ScanGraph(scan, nodes, positions, edges, excluded, ())
     try:
         items = orjson.loads(data)
     except orjson.JSONDecodeError as err:
@@ -161,9 +156,6 @@ def parse_scan(data: bytes, scan: str, file: str = "<bytes>") -> ScanGraph:
         asymmetric_pairs=tuple(sorted(asymmetric)),
     )
 
-
-_scan_bytes = compiled.scan_bytes()
-"""The compiled parse, where built (:func:`pp_r2r.core.compiled.scan_bytes`)."""
 
 _NUMBER = {int, float}
 _BOOL = {bool}

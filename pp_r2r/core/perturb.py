@@ -51,7 +51,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, NamedTuple, Sequence
 
-from pp_r2r.core import compiled, graph
+from pp_r2r.core import graph
 from pp_r2r.core.radius import RADIUS_MODES, parse_radius, scan_radius
 from pp_r2r.core.search import LENGTH_TOL, Search, bridges
 from pp_r2r.core.sets import MultiPerturbation, SetWalker, deletion_sets
@@ -177,10 +177,6 @@ class _Step(NamedTuple):
 
 _REJECTED = {reason: _Step(reason) for reason in (GOAL_UNREACHABLE, OUTSIDE_RADIUS)}
 
-_compiled = compiled.core(GOAL_UNREACHABLE, OUTSIDE_RADIUS, EDGE_WALKED_BEFORE, Perturbation)
-COMPILED = _compiled is not None
-"""Whether the steps of one deletion are answered by :mod:`pp_r2r.core.compiled`."""
-
 
 class Perturber:
     """Algorithm 1 and Eq. 2-3 on one scan graph, sharing work between paths.
@@ -278,9 +274,6 @@ class Perturber:
         self.max_steps = 400_000
         """The step outcomes kept (about 300 bytes each) before they are forgotten."""
         self._sets = SetWalker(nodes, adj, self._weights)  # no reference back: no cycle
-        self._core = None if _compiled is None else _compiled(
-            nodes, self._index, adj, positions, self._has_positions, radius,
-            POLICIES.index(policy))
 
     @property
     def cached_steps(self) -> int:
@@ -352,11 +345,6 @@ class Perturber:
     def _evaluate(self, path: Sequence[str], steps: Sequence[int] | None = None
                   ) -> tuple[list[tuple[str | None, Perturbation | None]], list[float]]:
         """:meth:`evaluate_path`, and the length of each edge of ``path``."""
-        if self._core is not None:
-            try:
-                return self._core.evaluate(path, steps)
-            except KeyError:
-                raise self._not_a_walk(path) from None
         index, weights = self._index, self._weights
         try:
             idx = [index[n] for n in path]

@@ -8,13 +8,10 @@ Why hand-written
 ----------------
 Per deleted edge ``(v_t, v_{t+1})`` the build needs the distances from ``v_t`` only as far as
 the nearest rejoin candidate (a few edges), and later paths across the same edge ask again
-with other candidates. :class:`Search` does exactly that much work. On the build's workload it
-measured 1.5-2.5x faster than scipy (``scipy.sparse.csgraph.dijkstra``), igraph, rustworkx and
-networkx, each running a full single-source search per cut; and of those only it and networkx
-keep the pinned tie-break between equal-length paths (Dijkstra's push order, which follows the
-graph's insertion order). So it is kept, and the compiled core (``pp_r2r/core/_steps.c``, see
-:mod:`pp_r2r.core.compiled`) runs the same search in C for one deletion, with the same heap
-order: this code is its reference, its fallback, and the search of ``--deletions K``.
+with other candidates. :class:`Search` does exactly that much work, where a library search
+(``scipy.sparse.csgraph.dijkstra``, igraph, rustworkx, networkx) runs a full single-source
+search per cut; and it keeps the pinned tie-break between equal-length paths (Dijkstra's push
+order, which follows the graph's insertion order), which of those only networkx keeps.
 """
 
 from __future__ import annotations
