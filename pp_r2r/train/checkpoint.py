@@ -21,14 +21,18 @@ previous checkpoint.
 from __future__ import annotations
 
 import os
+import pickle
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
-from pp_r2r.errors import TrainError
+from pp_r2r.errors import InputError, TrainError
+from pp_r2r.io.files import LIMITS, open_user_file, show_path
 from pp_r2r.io.jsonio import file_sha256
 
 __all__ = ["FORMAT", "Init", "checkpoint_path", "save_checkpoint", "load_checkpoint",
-           "read_init", "vocab_problem"]
+           "read_init", "vocab_problem", "check_archive"]
 
 FORMAT = "pp-r2r-train-checkpoint/2"
 
@@ -48,25 +52,70 @@ def save_checkpoint(torch, path: Path, payload: dict) -> Path:
     return path
 
 
+INFLATE_RATIO = 4
+"""A checkpoint's zip members may declare at most this many times the file's size in all
+(``torch.save`` stores them uncompressed: a ratio of 1), and never more than the size bound:
+an archive that would inflate to gigabytes is refused from its directory, before torch reads
+it."""
+
+_NOT_OURS = "pass a .pt file or the directory of a run that has checkpoints/last.pt"
+
+
+def check_archive(f: BinaryIO, path: Path, size: int, limit: int = LIMITS["checkpoint"]) -> None:
+    """Refuse, with one line naming ``path``, a file (``f``, open) that is not the zip archive
+    ``torch.save`` writes, or one whose members declare more than ``INFLATE_RATIO`` times
+    ``size`` (or ``limit``) bytes in all. Only the zip's directory is read."""
+    try:
+        with zipfile.ZipFile(f) as z:
+            declared = sum(i.file_size for i in z.infolist())
+            count = len(z.infolist())
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, ValueError, EOFError):
+        raise TrainError(f"{show_path(path)}: not a checkpoint of pp-r2r train (not the zip "
+                         f"archive torch.save writes) - {_NOT_OURS}") from None
+    bound = min(limit, max(INFLATE_RATIO * size, 1 << 20))
+    if declared > bound:
+        raise TrainError(f"{show_path(path)}: not a checkpoint of pp-r2r train: its {count} "
+                         f"members would inflate to {declared} bytes, more than the {bound} "
+                         f"bytes allowed for a {size}-byte file - it is not read")
+
+
 def load_checkpoint(torch, path: str | os.PathLike, device="cpu") -> dict:
     """The dict of a checkpoint written by :func:`save_checkpoint`.
+
+    The file must be a regular file of at most ``LIMITS["checkpoint"]`` bytes (a named pipe or a
+    device is refused unread), a zip archive that does not inflate past its bound
+    (:func:`check_archive`), and is then read with ``torch.load(weights_only=True)``: tensors
+    and plain data only, never code.
 
     Raises
     ------
     TrainError
-        No such file, or not a pp-r2r checkpoint.
+        One line of our own naming the file: no such file, not a regular file, too large, not
+        a pp-r2r checkpoint (torch's own message is not shown).
     """
     p = checkpoint_path(path)
-    if not p.is_file():
-        raise TrainError(f"{p}: no such checkpoint - pass a .pt file or the directory of a run "
-                         "that has checkpoints/last.pt")
     try:
-        state = torch.load(p, map_location=device, weights_only=True)
-    except Exception as err:  # torch raises many kinds for a bad file
-        raise TrainError(f"{p}: not a checkpoint of pp-r2r train: {err}") from err
+        with open_user_file(p, "checkpoint", LIMITS["checkpoint"], f" - {_NOT_OURS}") as (f, size):
+            check_archive(f, p, size)
+            f.seek(0)
+            state = _torch_load(torch, f, p, device)
+    except InputError as err:
+        raise TrainError(str(err)) from None
     if not isinstance(state, dict) or "model" not in state or "agent" not in state:
-        raise TrainError(f"{p}: not a checkpoint of pp-r2r train (no model or agent)")
+        raise TrainError(f"{show_path(p)}: not a checkpoint of pp-r2r train (no model or agent)")
     return state
+
+
+def _torch_load(torch, f: BinaryIO, p: Path, device) -> object:
+    """``torch.load(f, weights_only=True)``, its failures one line of our own naming ``p``."""
+    try:
+        return torch.load(f, map_location=device, weights_only=True)
+    except pickle.UnpicklingError:
+        raise TrainError(f"{show_path(p)}: not a checkpoint of pp-r2r train: it holds objects "
+                         "other than tensors and plain data, which are never loaded") from None
+    except Exception:  # torch raises many kinds for a bad file; its text is not ours to show
+        raise TrainError(f"{show_path(p)}: not a checkpoint of pp-r2r train (torch cannot read "
+                         f"it: a damaged or foreign file) - {_NOT_OURS}") from None
 
 
 @dataclass(frozen=True)

@@ -17,13 +17,13 @@ import base64
 import csv
 import math
 import os
-import sys
 from pathlib import Path
 from typing import Iterable
 
 import numpy as np
 
 from pp_r2r.errors import InputError
+from pp_r2r.io.files import LIMITS, open_user_file, show_path, text_lines
 
 __all__ = ["FIELDS", "VIEWS", "view_index", "FeatureStore", "read_features", "write_features"]
 
@@ -82,45 +82,54 @@ class FeatureStore:
         return self.panorama(scan, viewpoint)[view_index(heading, elevation)]
 
 
+FEATURES_LINE_LIMIT = 8 << 20
+"""The longest row of a feature file, in bytes: a ResNet-152 row (36 x 2048 float32 in base64)
+is 393,236 bytes, so this leaves room for features 20 times as wide."""
+
+
 def read_features(path: str | os.PathLike, scans: Iterable[str] | None = None) -> FeatureStore:
     """Read an EnvDrop feature TSV, keeping only the rows of ``scans`` (all if ``None``).
+
+    The file is opened through :func:`pp_r2r.io.files.open_user_file` (a regular file of at most
+    ``LIMITS["features"]`` bytes: a named pipe or ``/dev/zero`` is refused, never read) and read
+    a row at a time, each at most :data:`FEATURES_LINE_LIMIT` bytes.
 
     Raises
     ------
     InputError
-        A missing file, a row without six fields, bad base64, or a feature size that is not a
-        multiple of 36 float32.
+        A missing file or one that is not a regular file, a row too long or not UTF-8 (a binary
+        file), a row without six fields, bad base64, or a feature size that is not a multiple
+        of 36 float32; one line naming the file and the line.
     """
     path = Path(path)
     keep = None if scans is None else set(scans)
     out: dict = {}
-    csv.field_size_limit(sys.maxsize)
-    try:
-        with open(path, newline="") as f:
-            for n, row in enumerate(csv.reader(f, delimiter="\t"), 1):
-                if len(row) != len(FIELDS):
-                    raise InputError(
-                        f"{path}: line {n}: {len(row)} fields, expected {len(FIELDS)} "
-                        f"({', '.join(FIELDS)})"
-                    )
-                scan, vp = row[0], row[1]
-                if keep is not None and scan not in keep:
-                    continue
-                try:
-                    raw = base64.b64decode(row[5], validate=True)
-                except ValueError as err:
-                    raise InputError(f"{path}: line {n}: field 'features' is not base64") from err
-                if len(raw) % (4 * VIEWS):
-                    raise InputError(
-                        f"{path}: line {n}: field 'features' holds {len(raw)} bytes, not 36 "
-                        "float32 views"
-                    )
-                out[scan, vp] = np.frombuffer(raw, dtype="<f4").reshape(VIEWS, -1)
-    except FileNotFoundError as err:
-        raise InputError(f"{path}: feature file not found") from err
-    except OSError as err:
-        raise InputError(f"{path}: cannot read: {err}") from err
+    with open_user_file(path, "feature file", LIMITS["features"]) as (f, _):
+        try:
+            for n, line in text_lines(f, path, FEATURES_LINE_LIMIT):
+                if line:
+                    _read_row(path, n, line.split("\t"), keep, out)
+        except OSError as err:
+            raise InputError(f"{show_path(path)}: cannot read: {err.strerror or err}") from err
     return FeatureStore(out, str(path))
+
+
+def _read_row(path: Path, n: int, row: list[str], keep: set | None, out: dict) -> None:
+    """Check one row of a feature file and add its panorama to ``out`` (when its scan is kept)."""
+    if len(row) != len(FIELDS):
+        raise InputError(f"{show_path(path)}: line {n}: {len(row)} fields, expected "
+                         f"{len(FIELDS)} ({', '.join(FIELDS)})")
+    scan, vp = row[0], row[1]
+    if keep is not None and scan not in keep:
+        return
+    try:
+        raw = base64.b64decode(row[5], validate=True)
+    except ValueError as err:
+        raise InputError(f"{show_path(path)}: line {n}: field 'features' is not base64") from err
+    if not raw or len(raw) % (4 * VIEWS):
+        raise InputError(f"{show_path(path)}: line {n}: field 'features' holds {len(raw)} "
+                         "bytes, not 36 float32 views")
+    out[scan, vp] = np.frombuffer(raw, dtype="<f4").reshape(VIEWS, -1)
 
 
 def write_features(path: str | os.PathLike, features: dict, image_w: int = 640,

@@ -41,6 +41,7 @@ uninterrupted one.
 from __future__ import annotations
 
 import math
+import os
 import shutil
 import time
 from dataclasses import dataclass, field, replace
@@ -50,6 +51,7 @@ from typing import Callable, Iterable, TypeVar
 import orjson
 
 from pp_r2r.errors import TrainError
+from pp_r2r.io.files import LIMITS, check_regular
 from pp_r2r.io.jsonio import dumps_data, dumps_meta
 from pp_r2r.train import require_torch
 from pp_r2r.train.augment import PerturbedPool
@@ -186,6 +188,33 @@ def _start(config: TrainConfig, run_dir: Path, force: bool, resume: bool, build,
     return replace(config, gt_policy=config.gt_policy or sources.gt_policy), sources, state, None
 
 
+def _open_run(torch, Trainer, config: TrainConfig, run_dir: Path, how: tuple):
+    """``(config, sources, state, finished, init, trainer)`` of :func:`train` (``how`` is its
+    ``force, resume, build, verify``).
+
+    The inputs are checked before the run directory is made: the feature file is a regular file
+    within its bound, the ``--init`` checkpoint is read whole. The trainer, which reads the
+    features, is made inside the directory; when anything fails, the directory is removed if
+    this call made it (nothing of a failed start is left behind).
+    """
+    if config.features is not None:
+        check_regular(config.features, "feature file", LIMITS["features"])
+    init = None if config.init is None else read_init(torch, config.init, config.device)
+    created = not os.path.lexists(run_dir)
+    try:
+        config, sources, state, finished = _start(config, run_dir, *how)
+        if finished is not None:
+            return config, sources, state, finished, init, None
+        (run_dir / "config.json").write_bytes(dumps_meta(
+            {"config": config.to_json(), "sources": sources.to_json(),
+             "init": None if init is None else init.to_json()}))
+        return config, sources, state, None, init, Trainer(config, sources, run_dir, init)
+    except BaseException:
+        if created:
+            shutil.rmtree(run_dir, ignore_errors=True)
+        raise
+
+
 def _summary(config, sources, init, trainer, log, results, seconds) -> dict:
     k = window(len(log))
     return {
@@ -286,15 +315,11 @@ def train(config: TrainConfig, out: str | Path, *, force: bool = False, resume: 
     from pp_r2r.train.trainer import Trainer
 
     run_dir = Path(out)
-    config, sources, state, finished = _start(config, run_dir, force, resume, build, verify)
+    config, sources, state, finished, init, trainer = _open_run(
+        torch, Trainer, config, run_dir, (force, resume, build, verify))
+    start = time.perf_counter()
     if finished is not None:
         return TrainResult(run_dir, finished, [], None, finished["iters"])
-    start = time.perf_counter()
-    init = None if config.init is None else read_init(torch, config.init, config.device)
-    (run_dir / "config.json").write_bytes(dumps_meta(
-        {"config": config.to_json(), "sources": sources.to_json(),
-         "init": None if init is None else init.to_json()}))
-    trainer = Trainer(config, sources, run_dir, init)
     log = []
     if state is not None:
         trainer.restore(state)
