@@ -54,6 +54,13 @@ mattersim: install
 bench: install
 	$(BIN)/python benchmarks/run.py --data "$(DATA)" --write $(BENCH_ARGS)
 
+# Record again the golden outputs (tests/data/golden.json: the SHA-256 of the split files and
+# deletable-edge tables of tests/golden.py's builds of $(DATA)) after a change that alters them
+# on purpose; tests/test_golden.py compares them.
+.PHONY: golden
+golden: install
+	$(BIN)/python tests/golden.py --record --data "$(DATA)"
+
 # Rewrite pp_r2r/demo_data from its generator (a test checks it is up to date).
 demo-data: install
 	$(BIN)/python -m pp_r2r.io.demo

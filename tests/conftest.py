@@ -111,6 +111,24 @@ def real_data() -> Path:
 
 
 @pytest.fixture(scope="session")
+def golden_build(real_data, tmp_path_factory):
+    """``golden_build(NAME)``: the dataset directory of case NAME of ``tests/golden.py``, built
+    from the real data once per session and shared by every test that reads it (none may
+    change it)."""
+    from golden import build
+
+    out = tmp_path_factory.mktemp("golden")
+    built: dict[str, Path] = {}
+
+    def get(name: str) -> Path:
+        if name not in built:
+            built[name] = build(name, real_data, out)
+        return built[name]
+
+    return get
+
+
+@pytest.fixture(scope="session")
 def mattersim():
     """The Matterport3D simulator's Python module (``make mattersim``): skipped when it is not
     installed, except in CI, where it must be."""
