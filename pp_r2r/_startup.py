@@ -12,8 +12,6 @@
 :func:`program_start` is called first thing in ``pp_r2r/__init__.py``.
 """
 
-from __future__ import annotations
-
 import gc
 import os
 import signal

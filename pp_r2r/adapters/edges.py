@@ -20,9 +20,7 @@ nothing; :func:`item_path` is the path its teacher follows.
 [{'viewpointId': 'x', 'idx': 2, 'pointId': 20}]
 """
 
-from __future__ import annotations
-
-from typing import Mapping, Sequence, TypeVar
+from typing import List, Mapping, Sequence, Tuple, TypeVar
 
 from pp_r2r.core.entry import cuts_of
 from pp_r2r.core.ndh import DEFAULT_PATH_FIELD, is_ndh, resolve_field
@@ -33,7 +31,7 @@ __all__ = ["deleted_edges", "is_blocked", "filter_candidates", "candidate_viewpo
 C = TypeVar("C")
 
 
-def deleted_edges(item: Mapping) -> tuple[tuple[str, str], ...]:
+def deleted_edges(item: Mapping) -> Tuple[Tuple[str, str], ...]:
     """The deleted edges of ``item``, as the entry lists them; ``()`` for a per-free item.
 
     Raises ``KeyError`` / ``TypeError`` / ``ValueError`` for a malformed ``perturbation``
@@ -45,7 +43,7 @@ def deleted_edges(item: Mapping) -> tuple[tuple[str, str], ...]:
     return cuts_of(p).deleted_edges
 
 
-def item_path(item: Mapping, path_field: str = DEFAULT_PATH_FIELD) -> list[str]:
+def item_path(item: Mapping, path_field: str = DEFAULT_PATH_FIELD) -> List[str]:
     """The path of ``item``: its ``path``, or an NDH item's (no ``path``) cut field for a
     PP-NDH episode, else the field ``path_field`` chooses (CVDN's ``--path_type``:
     :func:`pp_r2r.core.ndh.resolve_field`).
@@ -75,7 +73,7 @@ def candidate_viewpoint(candidate) -> str:
     return candidate.viewpointId
 
 
-def filter_candidates(item: Mapping, viewpoint: str, candidates: Sequence[C]) -> list[C]:
+def filter_candidates(item: Mapping, viewpoint: str, candidates: Sequence[C]) -> List[C]:
     """``candidates`` at ``viewpoint`` less those along a deleted edge of ``item``.
 
     Each kept candidate is the same object, with all its fields: a candidate dict's ``idx``

@@ -48,13 +48,11 @@ The same episode as CVDN's NDH entry cut on ``planner_path`` (PP-NDH):
 (3.0, 'e', 'f')
 """
 
-from __future__ import annotations
-
 import math
 import os
 from collections import OrderedDict
 from collections.abc import Mapping as MappingABC
-from typing import Iterator, Mapping
+from typing import Dict, Iterator, List, Mapping, Optional, Tuple, Union
 
 import networkx as nx
 
@@ -72,7 +70,7 @@ VIEW_CACHE_SIZE = 512
 class _Row(MappingABC):
     """``view[a]``: a mapping ``b ->`` value, over the viewpoints reachable from ``a``."""
 
-    def __init__(self, view: _View, source: int):
+    def __init__(self, view: "_View", source: int):
         self._view, self._source = view, source
 
     def __getitem__(self, target: str):
@@ -129,7 +127,7 @@ class Distances(_View):
 class Paths(_View):
     """``view[a][b]``: a shortest path from ``a`` to ``b`` in one episode, both ends included."""
 
-    def _value(self, source: int, target: str) -> list[str]:
+    def _value(self, source: int, target: str) -> List[str]:
         self._target(source, target)
         return self.episode.shortest_path(self._nodes[source], target)
 
@@ -153,7 +151,7 @@ class EpisodeGraphs:
     :data:`VIEW_CACHE_SIZE` edge sets are kept; a view already handed out stays valid.
     """
 
-    def __init__(self, graphs: Mapping[str, nx.Graph] | str | os.PathLike,
+    def __init__(self, graphs: Union[Mapping[str, nx.Graph], str, "os.PathLike"],
                  path_field: str = DEFAULT_PATH_FIELD):
         if path_field not in PATH_FIELDS:
             raise ValueError(f"path_field must be one of {PATH_FIELDS}, not {path_field!r}")
@@ -161,8 +159,8 @@ class EpisodeGraphs:
         if isinstance(graphs, (str, os.PathLike)):
             graphs = _Store(ConnectivityStore(graphs))
         self._graphs = graphs
-        self._tables: dict[str, ScanTables] = {}
-        self._views: OrderedDict[tuple, tuple[Distances, Paths]] = OrderedDict()
+        self._tables: Dict[str, ScanTables] = {}
+        self._views: "OrderedDict[tuple, Tuple[Distances, Paths]]" = OrderedDict()
 
     def tables(self, scan: str) -> ScanTables:
         """The tables of ``scan``'s whole graph (built on first use)."""
@@ -181,7 +179,7 @@ class EpisodeGraphs:
             entry["perturbation"] = {"deleted_edges": [list(e) for e in edges]}
         return NavEpisode(self.tables(item["scan"]), entry)
 
-    def _pair(self, item: Mapping) -> tuple[Distances, Paths]:
+    def _pair(self, item: Mapping) -> Tuple[Distances, Paths]:
         key = (item["scan"], frozenset(frozenset(e) for e in deleted_edges(item)))
         pair = self._views.get(key)
         if pair is None:
@@ -201,7 +199,7 @@ class EpisodeGraphs:
         """Drops in for ``shortest_paths[item["scan"]]``: ``[a][b]`` a list of viewpoints."""
         return self._pair(item)[1]
 
-    def teacher(self, item: Mapping, viewpoint: str, t: int | None = None) -> str | None:
+    def teacher(self, item: Mapping, viewpoint: str, t: Optional[int] = None) -> Optional[str]:
         """The teacher's next viewpoint (``viewpoint`` itself means stop).
 
         While the agent is on the item's ``path`` *by step index* (``path[t] == viewpoint``

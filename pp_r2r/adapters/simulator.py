@@ -24,9 +24,7 @@ build: ``from pp_r2r.adapters import mattersim_v01 as MatterSim`` where they
 ``import MatterSim``.
 """
 
-from __future__ import annotations
-
-from typing import Mapping, Sequence
+from typing import List, Mapping, Optional, Sequence, Set
 
 from pp_r2r.adapters.edges import deleted_edges
 
@@ -40,7 +38,7 @@ class BlockedMoveError(ValueError):
 class _State:
     """A simulator state whose ``navigableLocations`` leaves out the blocked viewpoints."""
 
-    def __init__(self, state, locations: list):
+    def __init__(self, state, locations: List):
         self._state = state
         self.navigableLocations = locations
 
@@ -48,7 +46,7 @@ class _State:
         return getattr(self._state, name)
 
 
-def _blocked_from(item: Mapping | None, viewpoint: str) -> set[str]:
+def _blocked_from(item: Optional[Mapping], viewpoint: str) -> Set[str]:
     if item is None:
         return set()
     out = set()
@@ -75,12 +73,12 @@ class PerturbedSimulator:
     def __init__(self, sim, hide: bool = True):
         self.sim = sim
         self.hide = hide
-        self.items: list[Mapping | None] = []
+        self.items: List[Optional[Mapping]] = []
 
     def __getattr__(self, name: str):
         return getattr(self.sim, name)
 
-    def setItems(self, items: Sequence[Mapping | None]) -> None:
+    def setItems(self, items: Sequence[Optional[Mapping]]) -> None:
         """The item (R2R or PP-R2R entry; ``None``: nothing blocked) of each batch slot."""
         self.items = list(items)
 
@@ -98,7 +96,7 @@ class PerturbedSimulator:
                                  f"of scan {item['scan']} - pass items= for the new episodes")
         self.sim.newEpisode(scanId, viewpointId, heading, elevation)
 
-    def _item(self, i: int) -> Mapping | None:
+    def _item(self, i: int) -> Optional[Mapping]:
         return self.items[i] if i < len(self.items) else None
 
     def getState(self) -> list:
@@ -162,7 +160,7 @@ class SimulatorV01:
     def init(self) -> None:
         self.sim.initialize()
 
-    def setItem(self, item: Mapping | None) -> None:
+    def setItem(self, item: Optional[Mapping]) -> None:
         self.sim.setItems([item])
 
     def newEpisode(self, scanId: str, viewpointId: str, heading: float, elevation: float):

@@ -1,26 +1,31 @@
 """Read the connectivity files of a folder: one navigation graph per scan, read once, with
 its provenance (file name, size, SHA-256). The format and the graph are defined in
-:mod:`pp_r2r.core.graph`."""
+:mod:`pp_r2r.core.graph`.
 
-from __future__ import annotations
+:mod:`pp_r2r.adapters` reads graphs through this module inside the agent codebases, so it runs
+on Python 3.6 and needs nothing beyond the standard library and networkx (the file is read
+here with ``os``, not through the command line's JSON helpers).
+"""
 
+import hashlib
 import os
-from dataclasses import dataclass
+import stat
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Dict, List, NamedTuple, Union
 
 from pp_r2r.core.graph import ScanGraph, parse_scan
-from pp_r2r.errors import ConnectivityError, InputError
-from pp_r2r.io.jsonio import open_regular, read_stored, sha256_bytes
+from pp_r2r.errors import ConnectivityError
 from pp_r2r.io.names import check_id
 
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
 
+PathLike = Union[str, "os.PathLike"]
+
 __all__ = ["ConnectivityStore", "ScanFile", "connectivity_path", "load_scan_graph"]
 
 
-def connectivity_path(directory: str | os.PathLike, scan: str, where: str = "scan") -> Path:
+def connectivity_path(directory: PathLike, scan: str, where: str = "scan") -> Path:
     """Path of the connectivity file of ``scan`` inside ``directory``.
 
     ``scan`` is checked first to have the shape of a Matterport3D scan id
@@ -33,13 +38,12 @@ def connectivity_path(directory: str | os.PathLike, scan: str, where: str = "sca
     return Path(directory) / f"{check_id(scan, where)}_connectivity.json"
 
 
-def load_scan_graph(directory: str | os.PathLike, scan: str) -> nx.Graph:
+def load_scan_graph(directory: PathLike, scan: str) -> "nx.Graph":
     """Read ``{scan}_connectivity.json`` from ``directory`` and build its navigation graph."""
     return ConnectivityStore(directory).graph(scan)
 
 
-@dataclass(frozen=True)
-class ScanFile:
+class ScanFile(NamedTuple):
     """A connectivity file the build read: recorded in the manifest as provenance."""
 
     scan: str
@@ -54,18 +58,18 @@ class ConnectivityStore:
     Only the scans that are asked for are read, each once; :attr:`files` lists what was read.
     """
 
-    def __init__(self, directory: str | os.PathLike):
+    def __init__(self, directory: PathLike):
         self.directory = Path(directory)
         if not self.directory.is_dir():
             raise ConnectivityError(
                 f"connectivity folder {self.directory} does not exist or is not a folder - "
                 "pass --connectivity with the Matterport3D connectivity folder"
             )
-        self._scans: dict[str, ScanGraph] = {}
-        self._graphs: dict[str, nx.Graph] = {}
-        self._files: dict[str, ScanFile] = {}
+        self._scans: Dict[str, ScanGraph] = {}
+        self._graphs: "Dict[str, nx.Graph]" = {}
+        self._files: Dict[str, ScanFile] = {}
 
-    def graph(self, scan: str, where: str = "scan") -> nx.Graph:
+    def graph(self, scan: str, where: str = "scan") -> "nx.Graph":
         """The navigation graph of ``scan`` as a :class:`networkx.Graph` (read on first use;
         ``where`` as :meth:`scan`'s)."""
         if scan not in self._graphs:
@@ -87,16 +91,42 @@ class ConnectivityStore:
                     f"scan {scan}: {path} not found - pass --connectivity with the folder that "
                     f"holds {path.name}"
                 )
-            try:
-                with open_regular(path) as (f, _):
-                    data = read_stored(f, path)
-            except InputError as err:
-                raise ConnectivityError(f"scan {scan}: {err}") from err
+            data = _read_regular(path, scan)
             self._scans[scan] = parse_scan(data, scan, str(path))
-            self._files[scan] = ScanFile(scan, path.name, len(data), sha256_bytes(data))
+            self._files[scan] = ScanFile(scan, path.name, len(data),
+                                         hashlib.sha256(data).hexdigest())
         return self._scans[scan]
 
     @property
-    def files(self) -> list[ScanFile]:
+    def files(self) -> List[ScanFile]:
         """The connectivity files read so far, sorted by scan."""
         return [self._files[s] for s in sorted(self._files)]
+
+
+_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a named pipe"),
+          (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a device"), (stat.S_ISBLK, "a device"))
+
+
+def _read_regular(path: Path, scan: str) -> bytes:
+    """The bytes of ``path``, once the opened file is known to be a regular file.
+
+    It is opened without blocking and looked at with ``fstat`` (nothing can be swapped in
+    between): a named pipe with no writer does not hang the reader, and a folder, a pipe or a
+    device is refused by name, as is a file that cannot be read.
+    """
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0)
+    try:
+        fd = os.open(str(path), flags)
+    except OSError as err:
+        raise ConnectivityError(f"scan {scan}: {path}: cannot read: {err.strerror or err}") \
+            from err
+    with os.fdopen(fd, "rb") as f:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            kind = next((k for test, k in _KINDS if test(mode)), "not a file")
+            raise ConnectivityError(f"scan {scan}: {path}: not a regular file ({kind})")
+        try:
+            return f.read()
+        except OSError as err:
+            raise ConnectivityError(f"scan {scan}: {path}: cannot read: {err.strerror or err}") \
+                from err
