@@ -78,3 +78,34 @@ def test_the_default_figure_name_stays_in_the_working_folder(house, monkeypatch)
     assert result.exit_code == 0, result.stderr
     assert result.stdout == ".._.._.._bait_x-p0.png\n"
     assert [p.name for p in house.out.iterdir()] == [".._.._.._bait_x-p0.png"]
+
+
+@pytest.mark.parametrize("path_id", ["$\\frac{$-p0", "$x^$-p0", "a$b$c-p0"])
+def test_a_dollar_in_an_id_is_drawn_as_plain_text(house, path_id):
+    """``$...$`` in an id from the data is drawn as it is, not read as mathtext (a broken
+    expression such as ``$\\frac{$`` would otherwise stop the figure with a parse error)."""
+    change_entry(house, lambda e: e.update(path_id=path_id))
+    figure = house.out / "figure.svg"
+    result = _render(house, "-o", str(figure), episode_id=path_id)
+    assert result.exit_code == 0, result.stderr
+    svg = figure.read_text()
+    shown = path_id.replace("&", "&amp;").replace("<", "&lt;")
+    assert shown in svg  # the characters themselves, as text (svg.fonttype none)
+
+
+def test_every_text_of_the_figure_style_is_plain(tmp_path):
+    """The style every figure is drawn in (render, stats --plot) reads no text as mathtext or
+    TeX: a title, a label or an annotation holding a split name or a scan as the data give it."""
+    import matplotlib
+
+    from pp_r2r.render.common import RC, new_figure
+
+    with matplotlib.rc_context(RC):
+        fig = new_figure(300, 200)
+        ax = fig.add_subplot()
+        ax.set_title("split tr$\\frac{$ain")
+        ax.annotate("$x^$", (0, 0))
+        fig.suptitle("scan $\\sqrt{$")
+        fig.savefig(tmp_path / "f.svg")
+    svg = (tmp_path / "f.svg").read_text()
+    assert all(t in svg for t in ("split tr$\\frac{$ain", "$x^$", "scan $\\sqrt{$"))

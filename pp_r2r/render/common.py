@@ -45,8 +45,12 @@ RC = {
     "legend.fontsize": 8,
     "figure.titlesize": 10,
     "pdf.fonttype": 42,
+    "text.parse_math": False,
+    "text.usetex": False,
 }
-"""The style of every figure (``matplotlib.rc_context``)."""
+"""The style of every figure (``matplotlib.rc_context``). Every text is drawn as plain text
+(``text.parse_math`` off, no TeX): the ids, split names and scans a figure shows come from the
+data, and a ``$...$`` in them is drawn as it is, never read as mathtext."""
 METADATA = {
     "png": {"Software": None},
     "svg": {"Date": None, "Creator": None},
