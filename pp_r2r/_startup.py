@@ -9,7 +9,10 @@
   few reference cycles, so it collects once per :data:`GC_THRESHOLD` allocations (the
   interpreter's default is 700).
 
-:func:`program_start` is called first thing in ``pp_r2r/__init__.py``.
+:func:`program_start` is called first thing in ``pp_r2r/__init__.py``, so that the handler is
+in place before any other module of the package is imported. From then on, a Ctrl-C at any point
+of start-up gives the one line and 130: :func:`_stop` until the command line replaces it, the
+command line's own handling after (it restores the default handler inside its ``try``).
 """
 
 import gc
@@ -17,7 +20,13 @@ import os
 import signal
 import sys
 
-__all__ = ["GC_THRESHOLD", "program_start"]
+__all__ = ["GC_THRESHOLD", "STARTUP_FD", "program_start"]
+
+STARTUP_FD = "PP_R2R_STARTUP_FD"
+"""Environment variable for the test of a Ctrl-C at start-up: a file descriptor (one end of a
+socket pair) on which the program, once its handler is in place, writes one byte and then waits
+for one byte (or the other end's close) before it goes on importing. The test's SIGINT then
+lands at a known point of start-up, however busy the machine is."""
 
 GC_THRESHOLD = 50_000
 """Allocations between two collections of the youngest generation, in the program."""
@@ -37,4 +46,15 @@ def program_start() -> None:
     try:
         signal.signal(signal.SIGINT, _stop)
     except ValueError:  # pragma: no cover - not the main thread
-        pass
+        return
+    _handshake(os.environ.pop(STARTUP_FD, ""))
+
+
+def _handshake(fd: str) -> None:  # pragma: no cover - exercised in a subprocess
+    """Say on file descriptor ``fd`` (:data:`STARTUP_FD`; nothing when empty) that the handler
+    is in place, and wait for the answer."""
+    if not fd.isdigit():
+        return
+    os.write(int(fd), b"r")
+    os.read(int(fd), 1)
+    os.close(int(fd))

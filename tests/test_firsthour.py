@@ -288,18 +288,36 @@ def _interrupt(args, after: float, cwd, started=None) -> subprocess.CompletedPro
 
 @pytest.mark.slow  # make test-fast leaves it out (a process started and interrupted)
 def test_ctrl_c_while_starting_is_one_line_and_130(tmp_path):
-    r = _interrupt(["build", "--out", tmp_path / "out"], 0.05, tmp_path)
-    assert r.returncode == 130 and r.stderr.decode() == "\nInterrupted (Ctrl-C).\n"
+    """The SIGINT lands while the program is still importing: the program says on a socket
+    (pp_r2r._startup.STARTUP_FD) when its handler is in place and waits; the signal is sent
+    then, whatever the machine's load."""
+    import socket
+
+    from pp_r2r._startup import STARTUP_FD
+
+    ours, theirs = socket.socketpair()
+    env = {**os.environ, STARTUP_FD: str(theirs.fileno())}
+    p = subprocess.Popen([str(PP_R2R), "build", "--out", str(tmp_path / "out")], cwd=tmp_path,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
+                         pass_fds=[theirs.fileno()], start_new_session=True)
+    theirs.close()
+    ours.settimeout(60)
+    assert ours.recv(1) == b"r"
+    os.killpg(p.pid, signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    ours.close()
+    assert (p.returncode, err.decode(), out) == (130, "\nInterrupted (Ctrl-C).\n", b"")
+    assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.realdata
 def test_ctrl_c_during_a_build_with_workers_is_one_line_and_130(real_data, tmp_path):
     r2r = real_data / "R2R"
-    # --deletions 2: a build of some 2 s, so that the Ctrl-C half a second after the dataset's
-    # temporary folder appears lands while the workers run (the one-deletion build of the four
-    # splits can finish in that half second, and then exits before the signal)
+    # --deletions 3: a build of many seconds even on an idle machine, so that the Ctrl-C half a
+    # second after the dataset's temporary folder appears lands while the workers run, however
+    # slow the machine (the build stops there: the rest of it costs nothing)
     r = _interrupt(["build", "--connectivity", real_data / "connectivity", *sorted(r2r.glob(
-        "R2R_*.json")), "--workers", "2", "--deletions", "2", "--out", tmp_path / "out"], 0.5,
+        "R2R_*.json")), "--workers", "2", "--deletions", "3", "--out", tmp_path / "out"], 0.5,
         tmp_path, started=tmp_path / "out" / "pp_r2r")
     assert (r.returncode, r.stderr.decode()) == (130, "\nInterrupted (Ctrl-C).\n")
     left = tmp_path / "out" / "pp_r2r"

@@ -47,7 +47,7 @@ no_verify_option = click.option(
 
 
 def _radius(ctx, param, value):
-    from pp_r2r.core.perturb import parse_radius
+    from pp_r2r.core.radius import parse_radius
 
     try:
         return parse_radius(value)
@@ -152,11 +152,11 @@ class Group(LazyGroup):
              **extra):
         if not standalone_mode:
             return super().main(args, prog_name, complete_var, standalone_mode, **extra)
-        try:  # Ctrl-C while the program was imported: see pp_r2r._startup
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-        except ValueError:  # not the main thread
-            pass
         try:
+            try:  # Ctrl-C while the program was imported: see pp_r2r._startup
+                signal.signal(signal.SIGINT, signal.default_int_handler)
+            except ValueError:  # not the main thread
+                pass
             code = super().main(args, prog_name, complete_var, False, **extra)
         except click.UsageError as err:
             err.show()
