@@ -192,3 +192,46 @@ def test_importing_adapters_needs_neither_torch_nor_mattersim():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout == "[]\n"
+
+
+def test_refused_walk_stops_where_the_first_deleted_edge_move_begins():
+    from pp_r2r.adapters import refused_walk
+
+    walk = [["a", 0.0, 0.0], ["a", 1.0, 0.0], ["b", 1.0, 0.0], ["c", 1.0, 0.0]]
+    assert refused_walk(ONE, walk) == walk[:2]  # a -> b is ONE's deleted edge
+    assert refused_walk(TWO, ["a", "e", "f", "b", "c"]) == ["a", "e", "f", "b"]  # b -> c
+    assert refused_walk(ONE, ONE["path"]) == ONE["path"]
+    assert refused_walk(FREE, ["a", "b", "c"]) == ["a", "b", "c"]
+
+
+def test_episode_length_fits_the_longest_path_and_its_stop():
+    from pp_r2r.adapters import episode_length
+
+    assert episode_length([ONE, FREE, LOOP]) == 7  # LOOP: 6 moves, then stop
+    assert episode_length([ONE, FREE], stop=2) == 7  # ONE: 5 moves
+
+
+def test_ndtw_is_taken_on_the_episode_graph(graphs):
+    import math
+
+    # ONE deletes (a, b): from a, b is 3 m away (a-e-f-b), not 1 m
+    walk = ["a", "b"]
+    costs = [[0, 1, 2, 3, 4, 5], [3, 2, 1, 0, 1, 2]]  # a, b against a e f b c d, by hand
+    assert graphs.ndtw(ONE, walk) == pytest.approx(
+        math.exp(-min_dtw(costs) / (3.0 * 6)))
+    assert graphs.ndtw(FREE, ["a", "a", "b"], ["a", "b"]) == 1.0
+
+
+def min_dtw(costs):
+    """DTW by the textbook recursion (the reference for the test above)."""
+    import functools
+
+    @functools.lru_cache(None)
+    def cell(i, j):
+        if i == 0 and j == 0:
+            return costs[0][0]
+        best = min([cell(a, b) for a, b in ((i - 1, j), (i, j - 1), (i - 1, j - 1))
+                    if a >= 0 and b >= 0])
+        return costs[i][j] + best
+
+    return cell(len(costs) - 1, len(costs[0]) - 1)

@@ -11,6 +11,9 @@ nor the simulator.
   (:meth:`EpisodeGraphs.teacher`: the PP-R2R path by step index, else a shortest path to the
   goal on the episode's graph), and :class:`MoveCounter`, its step index where an environment
   does not count steps;
+* :func:`refused_walk`: a trajectory as the environment leaves it, its first move along a
+  deleted edge refused (what the patched evaluators score, as ``pp-r2r eval`` does), and
+  :func:`episode_length`: the steps the longest path of a split needs (the patches' horizon);
 * NDH items (CVDN's entries, PP-NDH or plain) are read the same way, on their path
   (:func:`item_path`: a PP-NDH episode's cut field; ``EpisodeGraphs(..., path_field=...)``
   chooses a plain entry's);
@@ -25,8 +28,8 @@ nor the simulator.
 (True, [])
 """
 
-from pp_r2r.adapters.edges import (candidate_viewpoint, deleted_edges, filter_candidates,
-                                   is_blocked, item_path)
+from pp_r2r.adapters.edges import (candidate_viewpoint, deleted_edges, episode_length,
+                                   filter_candidates, is_blocked, item_path, refused_walk)
 from pp_r2r.adapters.graphs import Distances, EpisodeGraphs, MoveCounter, Paths
 from pp_r2r.adapters.simulator import BlockedMoveError, PerturbedSimulator, SimulatorV01
 
@@ -40,7 +43,9 @@ __all__ = [
     "SimulatorV01",
     "candidate_viewpoint",
     "deleted_edges",
+    "episode_length",
     "filter_candidates",
     "is_blocked",
     "item_path",
+    "refused_walk",
 ]

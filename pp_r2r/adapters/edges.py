@@ -26,7 +26,7 @@ from pp_r2r.core.entry import cuts_of
 from pp_r2r.core.ndh import DEFAULT_PATH_FIELD, is_ndh, resolve_field
 
 __all__ = ["deleted_edges", "is_blocked", "filter_candidates", "candidate_viewpoint",
-           "item_path"]
+           "item_path", "refused_walk", "episode_length"]
 
 C = TypeVar("C")
 
@@ -91,3 +91,44 @@ def filter_candidates(item: Mapping, viewpoint: str, candidates: Sequence[C]) ->
     blocked = {b for a, b in edges if a == viewpoint} | {a for a, b in edges if b == viewpoint}
     blocked.discard(viewpoint)
     return [c for c in candidates if candidate_viewpoint(c) not in blocked]
+
+
+def _viewpoint(step) -> str:
+    """A trajectory step's viewpoint: the step itself, or its first field (``[viewpoint,
+    heading, elevation]``, as the codebases write a trajectory)."""
+    return step if isinstance(step, str) else step[0]
+
+
+def refused_walk(item: Mapping, trajectory: Sequence[C]) -> List[C]:
+    """``trajectory`` up to its first move along a deleted edge of ``item``, that move
+    refused: the walk as an environment that blocks the edge leaves it, stopped where the move
+    began. ``pp-r2r eval`` scores a trajectory so by default (``--invalid-moves refuse``), and
+    the patched evaluators score this walk. Steps are viewpoints or ``[viewpoint, ...]``.
+
+    >>> item = {"path": ["a", "e", "b"], "perturbation": {"deleted_edge": ["a", "b"],
+    ...         "step": 0, "rejoin_index": 1, "rejoin_node": "b", "detour": ["a", "e", "b"],
+    ...         "detour_length": 2}}
+    >>> refused_walk(item, [["a", 0.0, 0.0], ["a", 0.5, 0.0], ["b", 0.5, 0.0], ["c", 0, 0]])
+    [['a', 0.0, 0.0], ['a', 0.5, 0.0]]
+    >>> refused_walk(item, ["a", "e", "b"]), refused_walk({"path": ["a", "b"]}, ["a", "b"])
+    (['a', 'e', 'b'], ['a', 'b'])
+    """
+    edges = {frozenset(e) for e in deleted_edges(item)}
+    for k in range(1, len(trajectory) if edges else 0):
+        a, b = _viewpoint(trajectory[k - 1]), _viewpoint(trajectory[k])
+        if a != b and frozenset((a, b)) in edges:
+            return list(trajectory[:k])
+    return list(trajectory)
+
+
+def episode_length(items, stop: int = 1, path_field: str = DEFAULT_PATH_FIELD) -> int:
+    """The steps an agent needs to walk the longest path of ``items`` and stop: its number of
+    moves plus ``stop`` (the steps after the last move: 1 where stopping is one action, 2 for
+    DUET, whose last step only stops). A codebase's own episode length (EnvDrop's
+    ``--maxAction`` 20, 15 in the others) is shorter than some PP-R2R paths; the patches run
+    the longer of the two.
+
+    >>> episode_length([{"path": ["a", "b", "c"]}, {"path": ["a", "e", "f", "b"]}])
+    4
+    """
+    return max((len(item_path(item, path_field)) - 1 for item in items), default=0) + stop

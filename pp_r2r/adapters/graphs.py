@@ -57,6 +57,7 @@ from typing import Dict, Iterator, List, Mapping, Optional, Tuple, Union
 import networkx as nx
 
 from pp_r2r.adapters.edges import deleted_edges, item_path
+from pp_r2r.core import metrics
 from pp_r2r.core.ndh import DEFAULT_PATH_FIELD, PATH_FIELDS
 from pp_r2r.core.navigation import NavEpisode, ScanTables
 from pp_r2r.io.connectivity import ConnectivityStore
@@ -198,6 +199,25 @@ class EpisodeGraphs:
     def paths(self, item: Mapping) -> Paths:
         """Drops in for ``shortest_paths[item["scan"]]``: ``[a][b]`` a list of viewpoints."""
         return self._pair(item)[1]
+
+    def ndtw(self, item: Mapping, prediction: List[str],
+             reference: Optional[List[str]] = None) -> float:
+        """nDTW of ``prediction`` (viewpoints) against ``reference`` (default: the item's
+        path) on the episode's graph, in metres, consecutive repeats merged: the nDTW of
+        ``pp-r2r eval`` (:mod:`pp_r2r.core.metrics`), for the codebases' nDTW rewards.
+
+        >>> import networkx as nx
+        >>> G = nx.Graph()
+        >>> G.add_weighted_edges_from([("a", "b", 1.0), ("b", "c", 1.0), ("a", "c", 5.0)])
+        >>> item = {"scan": "s", "path": ["a", "b", "c"]}
+        >>> EpisodeGraphs({"s": G}).ndtw(item, ["a", "a", "c"]) == math.exp(-1.0 / 9)
+        True
+        """
+        d = self.distances(item)
+        ref = item_path(item, self.path_field) if reference is None else reference
+        costs = metrics.cost_matrix(metrics.collapse_stays(prediction), ref,
+                                    lambda a, b: d[a][b])
+        return metrics.ndtw(costs)
 
     def teacher(self, item: Mapping, viewpoint: str, t: Optional[int] = None) -> Optional[str]:
         """The teacher's next viewpoint (``viewpoint`` itself means stop).
