@@ -20,15 +20,14 @@ from pp_r2r.io.annotations import parse_annotation_arg  # noqa: E402
 from pp_r2r.io.connectivity import ConnectivityStore  # noqa: E402
 from pp_r2r.io.demo import demo_inputs  # noqa: E402
 from pp_r2r.io.jsonio import read_entries  # noqa: E402
-from pp_r2r.train.augment import (  # noqa: E402
-    PerturbationTable, PerturbedPool, PoolRecord, gt_matched, perturbed_item,
+from pp_r2r.proper.items import make_items  # noqa: E402
+from pp_r2r.proper.pool import (  # noqa: E402
+    PerturbationTable, PoolRecord, ProgressivePool, gt_matched, perturbed_item,
     plan_perturbations)
-from pp_r2r.train.data import make_items  # noqa: E402
 from pp_r2r.train.env import STOP, TrainEnv  # noqa: E402
 from pp_r2r.train.features import read_features, view_index, write_features  # noqa: E402
 from pp_r2r.train.loop import TrainConfig, train  # noqa: E402
-from pp_r2r.train.losses import (  # noqa: E402
-    a2c_loss, contrastive_free, contrastive_perturbed, il_loss, info_nce, total_loss)
+from pp_r2r.train.losses import a2c_loss, il_loss  # noqa: E402
 from pp_r2r.train.model import Instructions  # noqa: E402
 from pp_r2r.train.rollout import greedy_rollout, sample_rollout  # noqa: E402
 from pp_r2r.train.vocab import Vocab, tokenize  # noqa: E402
@@ -107,69 +106,7 @@ def house(tmp_path):
     return TrainEnv(store), PerturbationTable(store, radius=None)
 
 
-def cos(a, b):
-    return sum(x * y for x, y in zip(a, b)) / math.hypot(*a) / math.hypot(*b)
-
-
-def nce(pos, negs):
-    """-log(e^pos / (e^pos + sum e^neg)), by hand."""
-    return -math.log(math.exp(pos) / (math.exp(pos) + sum(math.exp(n) for n in negs)))
-
-
-# --------------------------------------------------------------------------------- losses
-
-
-class TestContrastiveLosses:
-    # Two anchors of different trajectories (groups 10 and 11), tau = 0.5.
-    f = [(1.0, 0.0), (0.0, 2.0)]
-    g = [(1.0, 1.0), (0.0, 1.0)]
-    og = [[(1.0, -1.0), (0.0, 1.0)], [(1.0, 0.0), (9.0, 9.0)]]  # anchor 1's second is padding
-    og_mask = [[True, True], [True, False]]
-    tau = 0.5
-
-    def expected(self, groups_differ=True):
-        total = 0.0
-        for i in range(2):
-            s_pos = cos(self.f[i], self.g[i]) / self.tau
-            intra = [cos(self.f[i], x) / self.tau
-                     for x, m in zip(self.og[i], self.og_mask[i]) if m]
-            inter = [cos(self.f[i], self.g[1 - i]) / self.tau] if groups_differ else []
-            total += nce(s_pos, intra) + nce(s_pos, inter)
-        return total / 2
-
-    def test_l_f_equals_eq4_by_hand(self):
-        t = torch.tensor
-        got = contrastive_free(t(self.f), t(self.g), t(self.og), t(self.og_mask),
-                               t([10, 11]), self.tau)
-        assert got.item() == pytest.approx(self.expected(), rel=1e-6)
-        # the numbers themselves: anchor 0 has cos sqrt(1/2) with its positive and one og
-        a = math.sqrt(2)
-        by_hand = (nce(a, [a, 0.0]) + nce(a, [0.0]) + nce(2.0, [0.0]) + nce(2.0, [a])) / 2
-        assert got.item() == pytest.approx(by_hand, rel=1e-6)
-
-    def test_l_p_equals_eq5_by_hand(self):
-        # Eq. 5 has the form of Eq. 4 with (e_p, e_og, e_og') for (e_f, e_g, e_og).
-        t = torch.tensor
-        got = contrastive_perturbed(t(self.f), t(self.g), t(self.og), t(self.og_mask),
-                                    t([10, 11]), self.tau)
-        assert got.item() == pytest.approx(self.expected(), rel=1e-6)
-
-    def test_same_trajectory_is_no_inter_negative(self):
-        t = torch.tensor
-        got = contrastive_free(t(self.f), t(self.g), t(self.og), t(self.og_mask),
-                               t([10, 10]), self.tau)
-        assert got.item() == pytest.approx(self.expected(groups_differ=False), rel=1e-6)
-
-    def test_no_negatives_gives_zero(self):
-        a = torch.tensor([[1.0, 2.0]])
-        assert info_nce(a, a, torch.zeros((1, 0, 2))).item() == 0.0
-
-    def test_gradient_flows_to_both_sides(self):
-        f = torch.tensor(self.f, requires_grad=True)
-        g = torch.tensor(self.g, requires_grad=True)
-        contrastive_free(f, g, torch.tensor(self.og), torch.tensor(self.og_mask),
-                         torch.tensor([10, 11]), self.tau).backward()
-        assert f.grad.abs().sum() > 0 and g.grad.abs().sum() > 0
+# --------------------------------------------------------------- the agent's own losses
 
 
 def test_il_loss_by_hand():
@@ -194,12 +131,6 @@ def test_a2c_loss_by_hand():
     boot = a2c_loss(t([[-1.0]]), t([[0.0]]), t([[0.0]]), t([[1.0]]), t([[True]]),
                     last_value=t([4.0]), unfinished=t([True]))
     assert boot["policy"].item() == pytest.approx(1.0 * (1 + 0.9 * 4))  # bootstrapped
-
-
-def test_total_loss_is_eq8():
-    got = total_loss(torch.tensor(1.0), torch.tensor(10.0), torch.tensor(100.0),
-                     torch.tensor(1000.0))
-    assert got.item() == pytest.approx(1 + 0.2 * 10 + 100 + 1000)
 
 
 # -------------------------------------------------------------------------- rollouts
@@ -365,7 +296,7 @@ def test_pool_item_of_an_entry_without_distance_measures_the_original(house):
 
 def test_pool_grows_only_from_gt_matched_trajectories(house):
     env, table = house
-    pool = PerturbedPool()
+    pool = ProgressivePool()
     free = item(PER_FREE)
     new = perturbed_item(free, table.step(PER_FREE, 1), None)
     with pytest.raises(ValueError, match="does not match"):
@@ -375,7 +306,7 @@ def test_pool_grows_only_from_gt_matched_trajectories(house):
     assert len(pool) == 0  # not before the iteration ends (Algorithm 2, line 8)
     assert pool.commit() == 1 and len(pool) == 1 and new in pool
     with pytest.raises(ValueError, match="only perturbed"):
-        PerturbedPool([free])
+        ProgressivePool([free])
 
 
 @pytest.mark.slow  # make test-fast leaves it out
@@ -445,7 +376,7 @@ def test_both_deleted_edges_are_blocked(house):
 
 
 def test_online_cuts_stay_single_edge(house):
-    pool = PerturbedPool()
+    pool = ProgressivePool()
     k2 = item(k2_entry(REJOIN_PATH))
     with pytest.raises(ValueError, match="deletes one step"):
         pool.offer(k2, PoolRecord(1, "1_0", ("a",), "b"))

@@ -19,10 +19,11 @@ Modules
     A sequence-to-sequence agent whose last decoder hidden state is the trajectory encoding.
 :mod:`~pp_r2r.train.rollout`
     Teacher-forced, sampled and greedy rollouts, with the perturbation of Section C.2.
-:mod:`~pp_r2r.train.augment`
-    Progressive perturbed-trajectory augmentation (Algorithm 2).
+:mod:`pp_r2r.proper`
+    PROPER itself, model-agnostic: the items, Algorithm 2's pool, the sample selection,
+    ``L_f`` and ``L_p`` (Eq. 4-5) and Eq. 8; this subpackage trains its agent with it.
 :mod:`~pp_r2r.train.losses`
-    ``L_f`` and ``L_p`` (Eq. 4-5), ``L_IL`` (Eq. 6), A2C ``L_RL`` (Eq. 7) and Eq. 8.
+    The agent's ``L_IL`` (Eq. 6) and A2C ``L_RL`` (Eq. 7).
 :mod:`~pp_r2r.train.config`
     :class:`~pp_r2r.train.config.TrainConfig`, every knob of a run (``config.json``).
 :mod:`~pp_r2r.train.trainer`
@@ -50,16 +51,17 @@ References
 
 from __future__ import annotations
 
+from pp_r2r.proper.weights import TAU, ProperWeights
+
 __all__ = ["VARIANTS", "LAMBDA_IL", "LAMBDA_F", "LAMBDA_P", "TAU", "require_torch"]
 
 VARIANTS = ("baseline", "non-progressive", "progressive", "proper")
 """The training variants: IL+RL on R2R; plus every PP-R2R episode from the start; plus the
 pool of Algorithm 2 instead; plus ``L_f`` and ``L_p``."""
 
-LAMBDA_IL, LAMBDA_F, LAMBDA_P = 0.2, 1.0, 1.0
-"""``lambda_1``, ``lambda_2``, ``lambda_3`` of Eq. 8 (Section D.1)."""
-TAU = 0.1
-"""Temperature of Eq. 4-5 (the paper does not give its value)."""
+LAMBDA_IL, LAMBDA_F, LAMBDA_P = ProperWeights()
+"""``lambda_1``, ``lambda_2``, ``lambda_3`` of Eq. 8 (Section D.1), the defaults of
+:class:`pp_r2r.proper.weights.ProperWeights`; ``TAU`` the temperature of Eq. 4-5."""
 
 
 def require_torch():

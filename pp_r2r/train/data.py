@@ -8,10 +8,8 @@ builds into the run directory; otherwise all three are named (``--connectivity``
 ``--data``), and each R2R file must be the one the dataset's manifest records (same SHA-256),
 so that the per-free and per-based numbers are about the same episodes.
 
-An **item** is one instruction of one episode: ``instr_id`` ``f"{path_id}_{k}"``, as the
-evaluator and the R2R loaders number them. Its ``group`` is the *original* R2R path id (the
-path id itself for an R2R entry): items of one group are perturbations of one trajectory, which
-the contrastive losses treat as intra-, never inter-negatives.
+An **item** is one instruction of one episode (:class:`pp_r2r.proper.items.Item`); a split
+file's items are :func:`read_items`.
 """
 
 from __future__ import annotations
@@ -26,13 +24,12 @@ from pp_r2r.io.dataset import Dataset, SplitFile
 from pp_r2r.io.demo import demo_inputs
 from pp_r2r.io.jsonio import file_sha256, read_entries
 from pp_r2r.io.names import check_name
+from pp_r2r.proper.items import Item, make_items
 
 __all__ = [
     "EVAL_SPLITS",
     "Sources",
-    "Item",
     "resolve_sources",
-    "make_items",
     "read_items",
 ]
 
@@ -213,64 +210,6 @@ def resolve_sources(
     if "train" not in files:
         raise InputError(f"{dataset}: the dataset has no train split to train on")
     return Sources(Path(connectivity), dataset, files, reader)
-
-
-@dataclass(frozen=True)
-class Item:
-    """One instruction of an R2R (per-free) or PP-R2R (per-based) entry."""
-
-    instr_id: str
-    entry: Mapping
-    instruction: str
-    group: int
-    """The original R2R path id."""
-    step: int | tuple[int, ...] | None = None
-    """The deleted step of a per-based item (for an entry with several deleted edges, from a
-    ``pp-r2r build --deletions K`` with ``K >= 2``, the tuple of its deleted steps), ``None``
-    for a per-free one."""
-
-    @property
-    def perturbed(self) -> bool:
-        return self.step is not None
-
-    @property
-    def steps(self) -> tuple[int, ...]:
-        """Every deleted step, in path order (``()`` for a per-free item).
-
-        >>> Item("1_0", {}, "go", 1).steps, Item("5_0", {}, "go", 1, 2).steps
-        ((), (2,))
-        >>> Item("7_0", {}, "go", 1, (0, 2)).steps
-        (0, 2)
-        """
-        if self.step is None:
-            return ()
-        return self.step if isinstance(self.step, tuple) else (self.step,)
-
-    @property
-    def key(self) -> tuple[int, int, int | tuple[int, ...] | None]:
-        """``(original path id, instruction index, step)``: what identifies an item."""
-        return self.group, int(self.instr_id.rsplit("_", 1)[1]), self.step
-
-
-def make_items(entries: Sequence[Mapping], where: str = "<entries>") -> list[Item]:
-    """One :class:`Item` per instruction of each entry, in entry order.
-
-    A PP-R2R entry's ``perturbation`` may have either form of :mod:`pp_r2r.core.entry`: the
-    singular one (``step``) gives the item that step, the plural one (``steps``, several
-    deleted edges) the tuple of its steps.
-    """
-    out = []
-    for i, e in enumerate(entries):
-        try:
-            pid = e["path_id"]
-            p = e.get("perturbation")
-            group = e["original_path_id"] if p is not None else pid
-            step = None if p is None else p["step"] if "step" in p else tuple(p["steps"])
-            for k, text in enumerate(e["instructions"]):
-                out.append(Item(f"{pid}_{k}", e, text, int(group), step))
-        except (KeyError, TypeError) as err:
-            raise InputError(f"{where}: entry {i}: missing or malformed field {err}") from err
-    return out
 
 
 def read_items(path: str | os.PathLike) -> list[Item]:

@@ -46,9 +46,9 @@ import numpy as np
 from pp_r2r.core.navigation import NavEnv, NavEpisode, ScanTables, heading_elevation
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.core.metrics import SUCCESS_DISTANCE
-from pp_r2r.core.perturb import Perturbation
-from pp_r2r.train.augment import cut_entry
-from pp_r2r.train.data import Item
+from pp_r2r.core.records import Perturbation
+from pp_r2r.proper.items import Item
+from pp_r2r.proper.pool import cut_entry
 from pp_r2r.train.features import FeatureStore, view_index
 
 __all__ = [

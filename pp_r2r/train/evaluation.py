@@ -18,7 +18,8 @@ from pathlib import Path
 from typing import Callable, Iterable, TypeVar
 
 from pp_r2r.io.jsonio import dumps_data, dumps_meta
-from pp_r2r.train.data import EVAL_SPLITS, Item, Sources, make_items
+from pp_r2r.proper.items import Item, make_items
+from pp_r2r.train.data import EVAL_SPLITS, Sources
 
 __all__ = ["SETTINGS", "evaluate_agent", "Validation"]
 

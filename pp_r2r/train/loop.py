@@ -54,7 +54,7 @@ from pp_r2r.errors import TrainError
 from pp_r2r.io.files import LIMITS, check_regular
 from pp_r2r.io.jsonio import dumps_data, dumps_meta
 from pp_r2r.train import require_torch
-from pp_r2r.train.augment import PerturbedPool
+from pp_r2r.proper.pool import ProgressivePool
 from pp_r2r.train.checkpoint import checkpoint_path, load_checkpoint, read_init
 from pp_r2r.train.config import TrainConfig
 from pp_r2r.train.data import resolve_sources
@@ -74,7 +74,7 @@ class TrainResult:
     run_dir: Path
     results: dict
     log: list = field(default_factory=list)
-    pool: PerturbedPool | None = None
+    pool: ProgressivePool | None = None
     """The final pool (its items and how each came in); ``None`` for a run found finished."""
     resumed_from: int | None = None
     """The iteration the run was resumed from; ``None`` if it started afresh."""

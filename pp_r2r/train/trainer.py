@@ -16,15 +16,18 @@ from typing import Sequence
 
 import numpy as np
 
+from pp_r2r.core.metrics import SUCCESS_DISTANCE
 from pp_r2r.errors import TrainError
 from pp_r2r.io.connectivity import ConnectivityStore
+from pp_r2r.proper.items import Item, make_items, r2r_item
+from pp_r2r.proper.pool import PerturbationTable, PoolRecord, ProgressivePool, plan_perturbations
+from pp_r2r.proper.weights import ProperWeights
 from pp_r2r.train import require_torch
-from pp_r2r.train.augment import PerturbationTable, PerturbedPool, PoolRecord, plan_perturbations
 from pp_r2r.train.checkpoint import Init, save_checkpoint, vocab_problem
 from pp_r2r.train.config import TrainConfig
-from pp_r2r.train.data import EVAL_SPLITS, Item, Sources, make_items, read_items
+from pp_r2r.train.data import EVAL_SPLITS, Sources, read_items
 
-__all__ = ["Epochs", "Trainer", "r2r_item"]
+__all__ = ["Epochs", "Trainer"]
 
 
 class Epochs:
@@ -54,17 +57,6 @@ class Epochs:
     def take(self, start: int, count: int) -> list[int]:
         """Items ``start .. start + count - 1`` of the stream."""
         return [self._perm(k // self.n)[k % self.n] for k in range(start, start + count)]
-
-
-def r2r_item(item: Item) -> Item:
-    """The R2R item a perturbed item was made from (the item itself if per-free)."""
-    if not item.perturbed:
-        return item
-    e = {k: v for k, v in item.entry.items()
-         if k not in ("perturbation", "original_path", "original_path_id", "original_distance")}
-    e.update(path=item.entry["original_path"], path_id=item.entry["original_path_id"],
-             distance=item.entry.get("original_distance"))
-    return Item(f"{e['path_id']}_{item.key[1]}", e, item.instruction, item.group)
 
 
 @dataclass
@@ -118,7 +110,7 @@ class Trainer:
         self.env = TrainEnv(store, self._features())
         self.table = PerturbationTable(store, sources.radius_per_scan,
                                        config.gt_policy or sources.gt_policy)
-        self.pool = PerturbedPool(make_items(sources.entries("train"),
+        self.pool = ProgressivePool(make_items(sources.entries("train"),
                                              str(sources.pp_r2r_file("train")))
                                   if config.variant == "non-progressive" else ())
         self.order = Epochs(len(self.train_items), config.seed)
@@ -216,7 +208,7 @@ class Trainer:
         sample = sample_rollout(self.model, sbatch,
                                 self.encoder.take(encoded, texts[: len(d.main)]),
                                 self.generator, self.config.max_steps)
-        success = [sbatch.goal_distance(b) < 3.0 for b in range(len(d.r2r))]
+        success = [sbatch.goal_distance(b) < SUCCESS_DISTANCE for b in range(len(d.r2r))]
         return teach, sample, success
 
     def _offer_cuts(self, d: _Draw, sample, n: int) -> tuple[set[int], int, int]:
@@ -234,45 +226,29 @@ class Trainer:
                 blocked += 1
         return cut_rows, planned, blocked
 
-    def _negatives(self, encodings, offsets: list[list[int]], rows: list[int]):
-        torch = self.torch
-        K = max((len(offsets[r]) for r in rows), default=0)
-        neg = torch.zeros((len(rows), K, self.config.hidden), device=self.device)
-        mask = torch.zeros((len(rows), K), dtype=torch.bool, device=self.device)
-        for i, r in enumerate(rows):
-            idx = offsets[r]
-            if idx:
-                neg[i, : len(idx)] = encodings[idx]
-                mask[i, : len(idx)] = True
-        return neg, mask
-
     def _contrast(self, d: _Draw, teach, sample, cut_rows: set[int]):
-        """``L_f`` over the uncut R2R rollouts, ``L_p`` over the pool's (Eq. 4-5)."""
-        from pp_r2r.train.losses import contrastive_free, contrastive_perturbed
+        """``L_f`` over the uncut R2R rollouts, ``L_p`` over the pool's (Eq. 4-5); the rows of
+        each part are :func:`~pp_r2r.proper.selection.select_samples`'s."""
+        from pp_r2r.proper.losses import contrastive_free, contrastive_perturbed, gather_negatives
+        from pp_r2r.proper.selection import select_samples
 
-        torch, cfg = self.torch, self.config
-        l_f = l_p = torch.zeros((), device=self.device)
-        offsets, pos = [], len(d.main)
-        for group in d.intra_f + d.intra_p:
-            offsets.append(list(range(pos, pos + len(group))))
-            pos += len(group)
-        free = [b for b in range(len(d.r2r)) if b not in cut_rows]
-        if free:
-            neg, mask = self._negatives(teach.encodings, offsets, free)
-            groups = torch.tensor([d.r2r[b].group for b in free], device=self.device)
-            l_f = contrastive_free(sample.encodings[free], teach.encodings[free], neg, mask,
-                                   groups, cfg.tau)
-        based = list(range(len(d.r2r), len(d.main)))
-        if based:
-            neg, mask = self._negatives(teach.encodings, offsets, based)
-            groups = torch.tensor([d.main[b].group for b in based], device=self.device)
-            l_p = contrastive_perturbed(sample.encodings[based], teach.encodings[based],
-                                        neg, mask, groups, cfg.tau)
-        return l_f, l_p
+        torch, tau = self.torch, self.config.tau
+        s = select_samples(d.main + d.extra, len(d.main), cut_rows)
+        losses = []
+        for part, loss in ((s.free, contrastive_free), (s.perturbed, contrastive_perturbed)):
+            if not part.anchors:
+                losses.append(torch.zeros((), device=self.device))
+                continue
+            neg, mask = gather_negatives(teach.encodings, part.intra)
+            groups = torch.tensor(part.groups, device=self.device)
+            losses.append(loss(sample.encodings[part.anchors],
+                               teach.encodings[part.positives], neg, mask, groups, tau))
+        return losses[0], losses[1]
 
     def iteration(self, n: int) -> dict:
         """Train iteration ``n`` (from 1); the log record."""
-        from pp_r2r.train.losses import a2c_loss, il_loss, total_loss
+        from pp_r2r.proper.losses import proper_objective
+        from pp_r2r.train.losses import a2c_loss, il_loss
 
         torch, cfg = self.torch, self.config
         self.model.train()
@@ -287,7 +263,8 @@ class Trainer:
         zero = torch.zeros((), device=self.device)
         l_f, l_p = (self._contrast(d, teach, sample, cut_rows) if cfg.contrastive_at(n)
                     else (zero, zero))
-        loss = total_loss(rl["loss"], l_il, l_f, l_p, cfg.lambda_il, cfg.lambda_f, cfg.lambda_p)
+        loss = proper_objective(rl["loss"], l_il, l_f, l_p,
+                                ProperWeights(cfg.lambda_il, cfg.lambda_f, cfg.lambda_p))
         self.optimizer.zero_grad()
         loss.backward()
         grad = torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
@@ -347,7 +324,7 @@ class Trainer:
         if s.get("cuda") is not None and self.device.type == "cuda":
             self.torch.cuda.set_rng_state(s["cuda"].cpu(), self.device)
         if s["pool"] is not None:
-            self.pool = PerturbedPool()
+            self.pool = ProgressivePool()
             for instr_id, step, rec in s["pool"]:
                 base = self.by_instr[instr_id]
                 self.pool.offer(self.table.item(base, self.table.step(base.entry, step)),
