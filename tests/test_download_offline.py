@@ -1,17 +1,14 @@
 """pp-r2r download without a network: fail fast, one summary, nothing left; a mirror on disk.
 
 The unreachable hosts are a name that cannot resolve (``.invalid``, RFC 2606) and a port on
-127.0.0.1 that refuses connections (a socket bound there without listening). Each run is
-timed against a bound that cannot flake: it used to take minutes (four tries with 1+2+4 s of
-backoff per file, 95 files: 11 minutes), it must now take seconds; the structural fact behind
-it, that each host is asked once and then no more, is asserted by counting name look-ups and
-connection attempts.
+127.0.0.1 that refuses connections (a socket bound there without listening). What makes such a
+run end in seconds, that each host is asked once and then no more (no try per file, no
+retries), is asserted by counting name look-ups and connection attempts, not by timing the run.
 """
 
 from __future__ import annotations
 
 import socket
-import time
 
 import pytest
 
@@ -45,9 +42,7 @@ def refusing_port():
 
 def test_a_name_that_does_not_resolve_fails_fast_with_one_line(tmp_path, lookups):
     to = tmp_path / "data"
-    start = time.monotonic()
     result = run("r2r", "--to", to, "--mirror", "http://pp-r2r-mirror.invalid/vln")
-    elapsed = time.monotonic() - start
     assert result.exit_code == 1
     assert result.stderr == (
         f"{to}: 0 fetched, 0 skipped (already verified), 4 failed\n"
@@ -56,7 +51,6 @@ def test_a_name_that_does_not_resolve_fails_fast_with_one_line(tmp_path, lookups
         + remedy(to, NO_NETWORK) + "\n"
     )
     assert lookups.count("pp-r2r-mirror.invalid") == 1  # not per file, and not retried
-    assert elapsed < 30  # with the default --retries 3 this took 4 x 7 s before
     assert list(tmp_path.iterdir()) == []  # not even the target folder
 
 
@@ -67,9 +61,7 @@ def test_a_refused_connection_fails_fast(tmp_path, refusing_port, monkeypatch):
                         lambda *a, **k: attempts.append(a[0]) or real(*a, **k))
     to = tmp_path / "data"
     to.mkdir()
-    start = time.monotonic()
     result = run("--to", to, "--mirror", f"http://127.0.0.1:{refusing_port}/x", "-q")
-    elapsed = time.monotonic() - start
     assert result.exit_code == 1
     assert result.stderr == (
         f"Error: 95 of 95 files not downloaded into {to}:\n"
@@ -77,7 +69,6 @@ def test_a_refused_connection_fails_fast(tmp_path, refusing_port, monkeypatch):
         "R2R/, connectivity/\n" + remedy(to, NO_NETWORK) + "\n"
     )
     assert attempts == [("127.0.0.1", refusing_port)]
-    assert elapsed < 30
     assert list(to.iterdir()) == []  # the folder that was there stays, and stays empty
 
 
@@ -88,9 +79,7 @@ def test_default_addresses_offline_one_line_per_host(tmp_path, lookups, monkeypa
     for name in sources.R2R_URLS:
         monkeypatch.setitem(sources.R2R_URLS, name, f"https://splits.pp-r2r.invalid/{name}?dl=1")
     to = tmp_path / "data"
-    start = time.monotonic()
     result = run("--to", to, "--timeout", "60", "--retries", "5")
-    elapsed = time.monotonic() - start
     assert result.exit_code == 1
     assert result.stderr == (
         f"{to}: 0 fetched, 0 skipped (already verified), 95 failed\n"
@@ -101,7 +90,6 @@ def test_default_addresses_offline_one_line_per_host(tmp_path, lookups, monkeypa
     )
     assert "--timeout" not in result.stderr  # a larger timeout does not fix a DNS failure
     assert sorted(lookups) == ["graphs.pp-r2r.invalid", "splits.pp-r2r.invalid"]
-    assert elapsed < 30
     assert list(tmp_path.iterdir()) == []
 
 
