@@ -32,7 +32,7 @@ def test_readme_names_the_two_setup_commands():
 
 
 def test_commands_are_imported_when_used():
-    """``pp-r2r build`` loads no other command's module (``tests/test_build_speed.py``: nor
+    """``pp-r2r build`` loads no other command's module (``tests/test_startup.py``: nor
     the heavy libraries they use); the group lists every command all the same."""
     import subprocess
     import sys

@@ -1,5 +1,6 @@
-"""What keeps a build's start-up short (benchmarks/ measures it): the command line and a
-build import none of the heavy libraries that other commands use."""
+"""What the program loads and sets up at start-up: the command line and a build import none of
+the heavy libraries that other commands use, and only the program collects garbage less often.
+These are facts about imports and settings, not timings (benchmarks/ measures the start-up)."""
 
 from __future__ import annotations
 
@@ -21,7 +22,6 @@ def test_a_build_imports_no_heavy_library(tmp_path):
                          check=True).stdout
     assert out.splitlines()[-1] == "[]"
     assert (tmp_path / "pp_r2r_demo" / "1.0.0" / "manifest.json").is_file()
-
 
 
 def test_validate_without_graphs_imports_no_networkx(house_inputs, tmp_path):
