@@ -27,7 +27,9 @@ import orjson
 
 from pp_r2r.core.entry import episode_entry
 from pp_r2r.core.ids import new_id
-from pp_r2r.core.perturb import LENGTH_TOL, Perturbation, parse_radius, scan_radius
+from pp_r2r.core.radius import parse_radius, scan_radius
+from pp_r2r.core.records import Perturbation
+from pp_r2r.core.search import LENGTH_TOL
 from pp_r2r.io.annotations import parse_annotation_arg, read_annotations
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.io.dataset import table_file

@@ -35,11 +35,11 @@ AREAS = [  # (area, path fragments of the code it holds), first match wins
      ("core/graph.py", "io/connectivity.py")),
     ("annotations: parse and check (io/annotations.py, io/jsonio.py)",
      ("io/annotations.py", "io/jsonio.py")),
-    ("episodes and table records: dicts and orjson (build/worker.py, core/entry.py, core/ids.py)",
-     ("build/worker.py", "core/entry.py", "core/ids.py")),
-    ("writing and hashing the files (build/writer.py)", ("build/writer.py",)),
-    ("the build's own loop, manifest (build/__init__.py, pool.py, manifest.py, results.py)",
-     ("build/",)),
+    ("episodes and table records: dicts and orjson (builder/worker.py, core/entry.py, core/ids.py)",
+     ("builder/worker.py", "core/entry.py", "core/ids.py")),
+    ("writing and hashing the files (builder/writer.py)", ("builder/writer.py",)),
+    ("the build's own loop, manifest (builder/__init__.py, pool.py, manifest.py, results.py)",
+     ("builder/",)),
 ]
 
 

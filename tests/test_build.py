@@ -16,7 +16,7 @@ from click.testing import CliRunner
 
 from pp_r2r.builder import build_dataset
 from pp_r2r.core.ids import ID_OFFSET, episode_id
-from pp_r2r.core.perturb import parse_radius
+from pp_r2r.core.radius import parse_radius
 from pp_r2r.cli import cli
 from pp_r2r.io.demo import DEMO_DIR, generate_demo
 from pp_r2r.io.annotations import AnnotationFile, parse_annotation_arg, split_name

@@ -36,7 +36,8 @@ from pp_r2r.builder import build_dataset
 from pp_r2r.core.ids import new_id, set_rank
 from pp_r2r.cli import cli
 from pp_r2r.core.entry import cuts_of, splice
-from pp_r2r.core.perturb import GOAL_UNREACHABLE, POLICIES, Perturber, deletion_sets, path_length
+from pp_r2r.core.perturb import GOAL_UNREACHABLE, POLICIES, Perturber, path_length
+from pp_r2r.core.sets import deletion_sets
 
 from conftest import sources, write_json, write_scan
 

@@ -11,14 +11,9 @@ from hypothesis import strategies as st
 
 from pp_r2r.core import search
 from pp_r2r.core.nx_functions import deletable_steps, is_deletable, perturbations, perturbed_gt_path
-from pp_r2r.core.perturb import (
-    GOAL_UNREACHABLE,
-    OUTSIDE_RADIUS,
-    LENGTH_TOL,
-    Perturber,
-    path_length,
-    scan_radius,
-)
+from pp_r2r.core.perturb import GOAL_UNREACHABLE, OUTSIDE_RADIUS, Perturber, path_length
+from pp_r2r.core.radius import scan_radius
+from pp_r2r.core.search import LENGTH_TOL
 
 from conftest import HOUSE, HOUSE_EDGES
 

@@ -28,7 +28,8 @@ from pp_r2r.builder import build_dataset
 from pp_r2r.core.ids import episode_id
 from pp_r2r.cli import cli
 from pp_r2r.core.nx_functions import perturbations, perturbed_gt_path
-from pp_r2r.core.perturb import LENGTH_TOL, POLICIES, Perturber, path_length
+from pp_r2r.core.perturb import POLICIES, Perturber, path_length
+from pp_r2r.core.search import LENGTH_TOL
 from pp_r2r.stats import dataset_stats
 from pp_r2r.validate import validate_dataset
 

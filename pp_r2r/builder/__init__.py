@@ -30,15 +30,16 @@ from pp_r2r.builder.manifest import build_manifest
 from pp_r2r.builder.pool import auto_workers, chunk_results, no_gc
 from pp_r2r.builder.results import BuildResult, SplitResult
 from pp_r2r.builder.worker import Config
-from pp_r2r.builder.writer import SplitWriter
+from pp_r2r.builder.writer import SplitWriter, output_directory
 from pp_r2r.core.ids import check_version, id_scheme
-from pp_r2r.core.perturb import check_policy, parse_radius
+from pp_r2r.core.perturb import check_policy
+from pp_r2r.core.radius import parse_radius
 from pp_r2r.errors import AnnotationError, InputError, OutputError
 from pp_r2r.core.ndh import DEFAULT_PATH_FIELD, ID_FIELD, PATH_FIELDS, is_ndh
 from pp_r2r.io.annotations import AnnotationFile, AnnotationReader, first_entry
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.io.dataset import table_file
-from pp_r2r.io.jsonio import atomic_directory, dumps_meta, open_regular
+from pp_r2r.io.jsonio import dumps_meta, open_regular
 
 __all__ = [
     "BuildResult",
@@ -86,7 +87,7 @@ def build_dataset(
     out : path
         Parent folder; the dataset is written to ``out/name/version``.
     radius : {"none", "mean", "median"} or float
-        The neighbour-distance rule of Section C.2 (see :func:`pp_r2r.core.perturb.scan_radius`).
+        The neighbour-distance rule of Section C.2 (see :func:`pp_r2r.core.radius.scan_radius`).
     gt_policy : {"rejoin", "local-detour", "replan"}
         The ground-truth policy (see :data:`pp_r2r.core.perturb.POLICIES`): ``rejoin`` (Eq. 2-3, the
         default) rejoins the original path at its node nearest to ``v_t``, ``local-detour`` at
@@ -150,7 +151,7 @@ def build_dataset(
                     path_field)
     extra = {"format": "ndh", "path_field": path_field} if fmt == "ndh" else {}
     results = [SplitResult(a.source, a.source.path.name, 0) for a in splits]
-    with atomic_directory(target, force=force) as tmp:
+    with output_directory(target, force=force) as tmp:
         files, scans = _write(tmp, config, splits, results, workers, progress)
         manifest = build_manifest(
             name=name,

@@ -18,7 +18,9 @@ from pp_r2r.core.entry import ADDED_FIELDS, episode_entry, instruction_count
 from pp_r2r.core.graph import walk_problem
 from pp_r2r.core.ndh import NDH_ADDED, path_field_of
 from pp_r2r.core.ids import ID_STRIDE, ID_STRIDE_MULTI, MAX_ORIGINAL_ID, set_rank
-from pp_r2r.core.perturb import PathOutcome, Perturber, scan_radius
+from pp_r2r.core.perturb import Perturber
+from pp_r2r.core.radius import scan_radius
+from pp_r2r.core.records import PathOutcome
 from pp_r2r.errors import AnnotationError
 from pp_r2r.io.annotations import check_entry, describe_entry, parse_lines
 from pp_r2r.io.connectivity import ConnectivityStore

@@ -26,21 +26,19 @@ at the previous one's rejoin node, ``s_2 = m_1``)::
 which for one deletion is Eq. 2-3's ``p[:t] + detour + p[m + 1 :]``.
 
 A ``rejoin`` detour may pass beyond a later deleted step, so there may be fewer detours than
-deleted steps. :func:`cuts_of` reads either form into one :class:`Cuts`, so that consumers
+deleted steps. :func:`cuts_of` reads either form into one
+:class:`~pp_r2r.core.records.EntryPerturbation`, so that consumers
 (validate, stats, eval, render, training) handle every ``K`` with one code path.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Mapping, NamedTuple, Sequence
+from typing import Mapping, Sequence
 
 from pp_r2r.core.ids import new_id
+from pp_r2r.core.records import Detour, EntryPerturbation, MultiPerturbation, Perturbation
 
-if TYPE_CHECKING:  # pragma: no cover
-    from pp_r2r.core.perturb import MultiPerturbation, Perturbation
-
-__all__ = ["ADDED_FIELDS", "INSTRUCTION_FIELDS", "Detour", "Cuts", "cuts_of", "deleted_steps",
-           "splice",
+__all__ = ["ADDED_FIELDS", "INSTRUCTION_FIELDS", "cuts_of", "deleted_steps", "splice",
            "episode_entry", "instruction_count"]
 
 ADDED_FIELDS = ("original_path_id", "original_path", "original_distance", "perturbation")
@@ -68,40 +66,9 @@ def instruction_count(entry: Mapping) -> int:
     return 0
 
 
-class Detour(NamedTuple):
-    """One detour of the ground truth: from ``original[step]`` to ``original[rejoin_index]``."""
-
-    step: int
-    rejoin_index: int
-    rejoin_node: str
-    path: tuple[str, ...]
-    length: float
-
-
-class Cuts(NamedTuple):
-    """An entry's perturbation in one shape for every ``K``."""
-
-    steps: tuple[int, ...]
-    """The deleted steps ``t_1 < ... < t_K``: step ``t`` is the edge ``(p[t], p[t + 1])``."""
-    deleted_edges: tuple[tuple[str, str], ...]
-    nearest_alternatives: tuple[float | None, ...]
-    detours: tuple[Detour, ...]
-    radius: float | None
-    policy: str
-    """``rejoin`` when the entry does not say (datasets built before policies existed)."""
-
-    @property
-    def k(self) -> int:
-        """The number of deleted edges."""
-        return len(self.steps)
-
-    def is_deleted(self, a: str, b: str) -> bool:
-        """Whether ``(a, b)`` is one of the deleted edges, in either direction."""
-        return any((a, b) == e or (b, a) == e for e in self.deleted_edges)
-
-
-def cuts_of(perturbation: Mapping) -> Cuts:
-    """The :class:`Cuts` of an entry's ``perturbation`` field (singular or plural form).
+def cuts_of(perturbation: Mapping) -> EntryPerturbation:
+    """The :class:`~pp_r2r.core.records.EntryPerturbation` of an entry's ``perturbation``
+    field (singular or plural form).
 
     Only reads: a malformed field raises ``KeyError`` / ``TypeError`` / ``ValueError`` (the
     schema check of ``pp-r2r validate`` says which part is wrong).
@@ -120,7 +87,7 @@ def cuts_of(perturbation: Mapping) -> Cuts:
     """
     policy = perturbation.get("policy", "rejoin")
     if "steps" in perturbation:
-        return Cuts(
+        return EntryPerturbation(
             deleted_steps(perturbation),
             tuple((u, v) for u, v in perturbation["deleted_edges"]),
             tuple(perturbation["nearest_alternatives"]),
@@ -130,7 +97,7 @@ def cuts_of(perturbation: Mapping) -> Cuts:
             policy,
         )
     u, v = perturbation["deleted_edge"]
-    return Cuts(
+    return EntryPerturbation(
         (perturbation["step"],),
         ((u, v),),
         (perturbation.get("nearest_alternative"),),
@@ -178,9 +145,9 @@ def episode_entry(entry: dict, id_field: str, t: int | tuple[int, ...],
                   r: float | None, policy: str = "rejoin", path_field: str = "path") -> dict:
     """The PP-R2R entry for deleting step ``t`` of ``entry``, as a split file holds it.
 
-    ``p`` is the step's :class:`~pp_r2r.core.perturb.Perturbation` (``perturbation`` in the
+    ``p`` is the step's :class:`~pp_r2r.core.records.Perturbation` (``perturbation`` in the
     singular form of :mod:`pp_r2r.core.entry`), or for several deleted steps ``t`` (a tuple) their
-    :class:`~pp_r2r.core.perturb.MultiPerturbation` (the plural form). ``original_length`` is the
+    :class:`~pp_r2r.core.records.MultiPerturbation` (the plural form). ``original_length`` is the
     input path's length (for ``original_distance`` when the input has no ``distance``), ``r``
     the scan's radius and ``policy`` the ground-truth policy. The training pool builds its
     entries with it too, so that a pool item is exactly the benchmark's entry.
@@ -203,7 +170,7 @@ def episode_entry(entry: dict, id_field: str, t: int | tuple[int, ...],
         out["original_path_id"] = entry.get("path_id")
     out[f"original_{path_field}"] = entry[path_field]
     out["original_distance"] = entry.get("distance", original_length)
-    if hasattr(p, "steps"):  # a MultiPerturbation
+    if isinstance(p, MultiPerturbation):
         out["perturbation"] = {
             "steps": list(p.steps),
             "deleted_edges": [list(e) for e in p.deleted_edges],

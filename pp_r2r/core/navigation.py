@@ -19,7 +19,7 @@ Conventions
   a deleted edge only the rows that are asked for and that the edge can change are recomputed
   (see :class:`EdgeDeletedTables`; several edges are removed one after the other), and kept in
   a small per-scan cache.
-* **Ties** between equally short routes (within :data:`pp_r2r.core.perturb.LENGTH_TOL`) go to the
+* **Ties** between equally short routes (within :data:`pp_r2r.core.search.LENGTH_TOL`) go to the
   first neighbour in the graph's adjacency order (the connectivity file's order), so
   :meth:`NavEpisode.shortest_path` and :meth:`NavEpisode.teacher` are deterministic.
 
@@ -59,7 +59,7 @@ from typing import Mapping, Sequence
 import networkx as nx
 import numpy as np
 
-from pp_r2r.core.perturb import LENGTH_TOL
+from pp_r2r.core.search import LENGTH_TOL
 
 __all__ = [
     "Candidate",

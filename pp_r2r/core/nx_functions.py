@@ -8,7 +8,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Sequence
 
-from pp_r2r.core.perturb import Perturbation, Perturber
+from pp_r2r.core.perturb import Perturber
+from pp_r2r.core.records import Perturbation
 
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx

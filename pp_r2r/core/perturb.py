@@ -25,7 +25,7 @@ Deletability does not depend on the policy.
 
 Pinned choices
 --------------
-* Path lengths are compared with an absolute tolerance of :data:`LENGTH_TOL` metres: ``m`` is
+* Path lengths are compared with an absolute tolerance of :data:`~pp_r2r.core.search.LENGTH_TOL` metres: ``m`` is
   the earliest node on ``p`` whose distance is within the tolerance of the nearest candidate's
   (the paper's "as soon as possible"). Equal-length detours to the same node are broken by
   Dijkstra's order, which follows the graph's insertion order (file order for real scans).
@@ -52,9 +52,13 @@ import math
 from typing import TYPE_CHECKING, NamedTuple, Sequence
 
 from pp_r2r.core import graph
-from pp_r2r.core.radius import RADIUS_MODES, parse_radius, scan_radius
-from pp_r2r.core.search import LENGTH_TOL, Search, bridges
-from pp_r2r.core.sets import MultiPerturbation, SetWalker, deletion_sets
+from pp_r2r.core.records import MultiPerturbation, PathOutcome, Perturbation
+from pp_r2r.core.search import Search, bridges
+from pp_r2r.core.sets import EdgeSetSearches, deletion_sets
+
+# Until every importer imports them from their own modules (TEMPORARY: removed in this series).
+from pp_r2r.core.radius import parse_radius, scan_radius  # noqa: E402,F401
+from pp_r2r.core.search import LENGTH_TOL  # noqa: E402,F401
 
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
@@ -62,25 +66,17 @@ if TYPE_CHECKING:  # pragma: no cover
     from pp_r2r.core.graph import ScanGraph
 
 # networkx is imported where it is used, so that a build (which runs on ScanGraph) starts fast.
-# The searches live in pp_r2r.core.search, the radius in pp_r2r.core.radius and the sets of
-# several deleted edges in pp_r2r.core.sets (their names are re-exported here); the one-call
+# The records live in pp_r2r.core.records, the searches in pp_r2r.core.search, the radius in
+# pp_r2r.core.radius, the sets of several deleted edges in pp_r2r.core.sets, and the one-call
 # functions on a networkx graph (is_deletable, deletable_steps, perturbed_gt_path, perturbations)
 # in pp_r2r.core.nx_functions.
 
 __all__ = [
-    "LENGTH_TOL",
-    "RADIUS_MODES",
-    "parse_radius",
     "POLICIES",
     "GOAL_UNREACHABLE",
     "OUTSIDE_RADIUS",
     "EDGE_WALKED_BEFORE",
-    "Perturbation",
-    "MultiPerturbation",
-    "PathOutcome",
     "Perturber",
-    "deletion_sets",
-    "scan_radius",
     "path_length",
     "check_policy",
 ]
@@ -113,27 +109,6 @@ EDGE_WALKED_BEFORE = "edge_walked_before"
 repeat an edge)."""
 
 
-class Perturbation(NamedTuple):
-    """One perturbed episode: step ``t`` of ``original`` deleted, and the new ground truth."""
-
-    step: int
-    """``t``: the deleted edge is ``(original[t], original[t + 1])``."""
-    deleted_edge: tuple[str, str]
-    rejoin_index: int
-    """Index of the rejoin node ``m`` on the original path (``> step``; ``step + 1`` for
-    ``local-detour``, the goal's index for ``replan``)."""
-    rejoin_node: str
-    detour: tuple[str, ...]
-    """Shortest path from ``original[t]`` to ``m`` without the edge, both ends included."""
-    detour_length: float
-    path: tuple[str, ...]
-    """The perturbation-aware path."""
-    length: float
-    """Length of :attr:`path` in metres."""
-    nearest_alternative: float | None
-    """Distance from ``original[t + 1]`` to the nearest other neighbour of ``original[t]``."""
-
-
 def path_length(G: nx.Graph, path: Sequence[str], weight: str = "weight") -> float:
     """Sum of the edge weights along ``path`` (0 for a single node; a missing weight counts 1).
 
@@ -144,20 +119,6 @@ def path_length(G: nx.Graph, path: Sequence[str], weight: str = "weight") -> flo
     4.5
     """
     return graph.path_length(lambda a, b: G[a][b].get(weight, 1), path)
-
-
-class PathOutcome(NamedTuple):
-    """Everything about one path that a build writes, in one shape for every ``K``
-    (:meth:`Perturber.outcome`)."""
-
-    steps: list[tuple[str | None, Perturbation | None]]
-    """``(reason, perturbation)`` per step, as :meth:`Perturber.evaluate_path` gives them."""
-    sets: list[tuple[tuple[int, ...], str | None, Perturbation | MultiPerturbation | None]]
-    """``(steps, reason, perturbation)`` per candidate set of deleted steps: with one deletion
-    the deletable steps, each with its :class:`Perturbation`; with ``K >= 2`` every candidate
-    set of :meth:`Perturber.evaluate_sets`."""
-    length: float
-    """The length of the path."""
 
 
 class _Step(NamedTuple):
@@ -273,7 +234,7 @@ class Perturber:
         self._steps: dict[tuple, _Step] = {}
         self.max_steps = 400_000
         """The step outcomes kept (about 300 bytes each) before they are forgotten."""
-        self._sets = SetWalker(nodes, adj, self._weights)  # no reference back: no cycle
+        self._sets = EdgeSetSearches(nodes, adj, self._weights)  # no reference back: no cycle
 
     @property
     def cached_steps(self) -> int:
@@ -292,8 +253,6 @@ class Perturber:
         """Whether ``(a, b)`` is an edge of the graph (so that a Perturber is a
         :class:`~pp_r2r.core.graph.Walkable`)."""
         return (a, b) in self._weights
-
-    is_edge = has_edge
 
     def length(self, path: Sequence) -> float:
         """:func:`path_length` of ``path``, from this graph's weights."""
@@ -409,7 +368,7 @@ class Perturber:
         idx = [self._index[n] for n in path]
         for steps in deletion_sets(deletable, k, consecutive):
             alternatives = tuple(singles[t][1].nearest_alternative for t in steps)
-            walked = self._sets.walk(path, idx, steps, alternatives, self._candidates)
+            walked = self._sets.ground_truth(path, idx, steps, alternatives, self._candidates)
             sets.append((steps, GOAL_UNREACHABLE if walked is None else None, walked))
         return singles, sets
 

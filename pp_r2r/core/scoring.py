@@ -101,7 +101,7 @@ from typing import Sequence
 import numpy as np
 
 from pp_r2r.core import metrics
-from pp_r2r.core.entry import Cuts
+from pp_r2r.core.records import EntryPerturbation
 from pp_r2r.core.navigation import NavEpisode
 from pp_r2r.errors import EvalError
 
@@ -136,7 +136,7 @@ class Scorer:
     ----------
     ep : NavEpisode
         The episode (its graph is the scoring graph: see the module's Scoring).
-    cuts : Cuts, optional
+    cuts : EntryPerturbation, optional
         The entry's perturbation (:func:`pp_r2r.core.entry.cuts_of`): the records of its moves
         along a deleted edge name the deleted step (``path_step``), and those of an entry
         with several deleted edges its number of detours. Without it (an entry that names
@@ -145,7 +145,7 @@ class Scorer:
         What a move along a deleted edge does (see the module's Pinned choices).
     """
 
-    def __init__(self, ep: NavEpisode, cuts: Cuts | None = None,
+    def __init__(self, ep: NavEpisode, cuts: EntryPerturbation | None = None,
                  invalid_moves: str = "refuse"):
         if invalid_moves not in INVALID_MOVES:
             raise ValueError(f"invalid_moves must be one of {INVALID_MOVES}, not "

@@ -2,7 +2,7 @@
 deletable steps and their ground truth, walked in the graph without all the set's edges.
 
 :class:`~pp_r2r.core.perturb.Perturber` decides which single steps are deletable and hands the
-sets to :class:`SetWalker` (see :meth:`~pp_r2r.core.perturb.Perturber.evaluate_sets` for the
+sets to :class:`EdgeSetSearches` (see :meth:`~pp_r2r.core.perturb.Perturber.evaluate_sets` for the
 rule). With one deletion the set's ground truth is the step's own (a property test checks it),
 so a build with ``K = 1`` never walks sets.
 """
@@ -10,32 +10,13 @@ so a build with ``K = 1`` never walks sets.
 from __future__ import annotations
 
 from itertools import combinations
-from typing import Callable, NamedTuple, Sequence
+from typing import Callable, Sequence
 
-from pp_r2r.core.entry import Detour
 from pp_r2r.core.graph import path_length
+from pp_r2r.core.records import Detour, MultiPerturbation
 from pp_r2r.core.search import Search, reachable
 
-__all__ = ["MultiPerturbation", "deletion_sets", "SetWalker"]
-
-
-class MultiPerturbation(NamedTuple):
-    """One perturbed episode with several deleted steps (``--deletions K``, ``K >= 2``).
-
-    The ground truth follows the original path and, at each deleted step it meets, takes the
-    policy's detour in the graph without *all* the deleted edges (see
-    :meth:`pp_r2r.core.perturb.Perturber.evaluate_sets`).
-    """
-
-    steps: tuple[int, ...]
-    """``t_1 < ... < t_K``."""
-    deleted_edges: tuple[tuple[str, str], ...]
-    detours: tuple[Detour, ...]
-    """The detours taken, in path order: one per deleted step the walk meets, so fewer than
-    ``K`` when a ``rejoin`` or ``replan`` detour passes a later deleted step."""
-    path: tuple[str, ...]
-    length: float
-    nearest_alternatives: tuple[float | None, ...]
+__all__ = ["deletion_sets", "EdgeSetSearches"]
 
 
 def deletion_sets(deletable: Sequence[int], k: int,
@@ -60,8 +41,9 @@ def deletion_sets(deletable: Sequence[int], k: int,
     return [tuple(range(t, t + k)) for t in deletable if all(t + d in have for d in range(k))]
 
 
-class SetWalker:
-    """The ground truth of sets of deleted edges on one graph.
+class EdgeSetSearches:
+    """The searches on one graph without a set of deleted edges, and the ground truth they give
+    a path that deletes the set (:meth:`ground_truth`).
 
     One :class:`~pp_r2r.core.search.Search` per cut point and set of edges, on adjacency lists
     without those edges, shared by every path that deletes the same set (bounded: the cache is
@@ -79,7 +61,7 @@ class SetWalker:
         self._nodes, self._adj, self._weights = nodes, adj, weights
         self._searches: dict[tuple, Search] = {}  # (source, frozenset of cut edges) -> search
 
-    def walk(self, path: Sequence, idx: list[int], steps: tuple[int, ...],
+    def ground_truth(self, path: Sequence, idx: list[int], steps: tuple[int, ...],
              alternatives: tuple[float | None, ...],
              candidates: Callable[[list[int], int], tuple[int, list[int]]],
              ) -> MultiPerturbation | None:

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from typing import Callable, Iterable, Sequence
 
-from pp_r2r.core.entry import Cuts
+from pp_r2r.core.records import EntryPerturbation
 from pp_r2r.core.ndh import DEFAULT_PATH_FIELD
 from pp_r2r.errors import InputError
 from pp_r2r.render.common import (BLUE, FADED, FORMATS, GRAPH, GREEN, ORANGE, PANEL_WIDTH,
@@ -121,7 +121,7 @@ class _Panel:
             self.ax.annotate(text, (x, y), xytext=(5, 5), textcoords="offset points",
                              fontsize=7, color="#1b3a57", zorder=7)
 
-    def cuts(self, cuts: Cuts) -> None:
+    def cuts(self, cuts: EntryPerturbation) -> None:
         """Every detour, deleted edge (dashed, crossed) and rejoin node (hollow diamond)."""
         ax = self.ax
 

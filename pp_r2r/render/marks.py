@@ -16,7 +16,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Sequence
 
-from pp_r2r.core.entry import Cuts, cuts_of
+from pp_r2r.core.entry import cuts_of
+from pp_r2r.core.records import EntryPerturbation
 from pp_r2r.core.graph import path_length, walk_problem
 from pp_r2r.core.ndh import (DEFAULT_PATH_FIELD, PATH_FIELDS, as_r2r, cut_field, is_ndh,
                              trusted_field)
@@ -35,7 +36,7 @@ class Marked(NamedTuple):
     """
 
     entry: dict
-    cuts: Cuts | None
+    cuts: EntryPerturbation | None
     field: str = "path"
     region: tuple[str, ...] = ()
 
@@ -49,13 +50,13 @@ class Marked(NamedTuple):
         return self.entry["path"] if self.cuts is None else self.entry["original_path"]
 
 
-def _field(cuts: Cuts, one: str, several: str, i: int) -> str:
+def _field(cuts: EntryPerturbation, one: str, several: str, i: int) -> str:
     """The name of a perturbation field: ``one`` for ``K = 1``, else ``several`` of index
     ``i``."""
     return f"perturbation.{one}" if cuts.k == 1 else f"perturbation.{several}".format(i)
 
 
-def _walks(entry: dict, cuts: Cuts | None, field: str = "path",
+def _walks(entry: dict, cuts: EntryPerturbation | None, field: str = "path",
            region: Sequence[str] = ()) -> list[tuple[str, list, bool]]:
     """``(field, viewpoints, whether a list)`` of every viewpoint the panel draws: each list a
     walk of the graph, each single field (a rejoin node, a viewpoint of the goal region) one of

@@ -3,8 +3,8 @@ dataset directory as one JSON-ready dict (:func:`dataset_stats`).
 
 One code path for every ``K``: a path's episodes are its qualifying deletion sets, one per
 deletable step when ``K = 1`` (:class:`~pp_r2r.stats.read.InputPath`), and every episode's
-perturbation is read as :class:`~pp_r2r.core.entry.Cuts`. A ``K = 1`` dataset's output leaves
-out the fields that only ``K >= 2`` shows (:data:`MULTI_ONLY`).
+perturbation is read as :class:`~pp_r2r.core.records.EntryPerturbation`. A ``K = 1``
+dataset's output leaves out the fields that only ``K >= 2`` shows (:data:`MULTI_ONLY`).
 """
 
 from __future__ import annotations

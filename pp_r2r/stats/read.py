@@ -18,7 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pp_r2r.core.ndh import as_r2r, is_ndh
-from pp_r2r.core.entry import Cuts, cuts_of
+from pp_r2r.core.entry import cuts_of
+from pp_r2r.core.records import EntryPerturbation
 from pp_r2r.core.graph import path_length, walk_problem
 from pp_r2r.errors import InputError
 from pp_r2r.io.dataset import Dataset, SplitFile
@@ -45,7 +46,7 @@ class InputPath:
     the record's ``sets``."""
     episodes: tuple[dict, ...]
     """One per qualifying set, in the table's order."""
-    cuts: tuple[Cuts, ...]
+    cuts: tuple[EntryPerturbation, ...]
     """The episodes' perturbations (:func:`pp_r2r.core.entry.cuts_of`)."""
     where: str
     """``FILE: entry N`` of the record, for messages."""
@@ -145,7 +146,7 @@ def _read_table(ds: Dataset, split: SplitFile) -> list:
     return records
 
 
-def _read_episodes(ds: Dataset, split: SplitFile) -> tuple[list, list[Cuts]]:
+def _read_episodes(ds: Dataset, split: SplitFile) -> tuple[list, list[EntryPerturbation]]:
     episodes = ds.read_entries(split)
     for j, e in enumerate(episodes):
         if not is_valid("entry", e):

@@ -34,7 +34,7 @@ What is checked
   each next one at the first deleted edge the original path meets from the last rejoin index
   on; ids number the set of steps (colexicographic rank); the radius rule holds for every
   deleted step. Each record of the table lists, in ``sets``,
-  exactly :func:`pp_r2r.core.perturb.deletion_sets` of its deletable steps, each with its verdict
+  exactly :func:`pp_r2r.core.sets.deletion_sets` of its deletable steps, each with its verdict
   and id (every per-step ``new_path_id`` null); each qualifying set has its episode and each
   episode its set; ``sets_rejected`` and ``paths_skipped`` (``no_deletion_set``) are
   recounted. With the graphs, the detours are shortest, and the rejoin nodes the policy's, in
@@ -50,7 +50,7 @@ What is checked
   edge (a networkx Dijkstra, recomputed here, not the builder's search); ``m`` is the rejoin
   index of the manifest's ground-truth policy (``config.gt_policy``, ``rejoin`` when absent):
   for ``rejoin`` the nearest admissible node of ``original[t+1..N]`` (Eq. 3; ties within
-  :data:`pp_r2r.core.perturb.LENGTH_TOL` go to the earliest), for ``local-detour`` the first
+  :data:`pp_r2r.core.search.LENGTH_TOL` go to the earliest), for ``local-detour`` the first
   admissible index (``t + 1`` on a simple path), for ``replan`` the goal ``N``; each entry's
   ``perturbation.policy``, where present, is the manifest's; ``nearest_alternative`` is recomputed
   from the positions; ``r`` per scan is the mean or median edge length the manifest claims;

@@ -9,7 +9,8 @@ names of the fields differ between the singular and the plural form (:class:`For
 from __future__ import annotations
 
 from pp_r2r.core.ndh import as_r2r, is_ndh
-from pp_r2r.core.entry import Cuts, cuts_of, deleted_steps, splice
+from pp_r2r.core.entry import cuts_of, deleted_steps, splice
+from pp_r2r.core.records import EntryPerturbation
 from pp_r2r.io.schemas import is_valid
 from pp_r2r.validate.files import check_file
 from pp_r2r.validate.registry import Subject, check
@@ -99,7 +100,7 @@ def split_read(s: SplitSubject) -> None:
 class EntrySubject(Subject):
     """One entry of a split file; after its schema check, its cuts and the names of its form."""
 
-    cuts: Cuts
+    cuts: EntryPerturbation
     form: Form
 
     def __init__(self, split: SplitSubject, index: int, e):

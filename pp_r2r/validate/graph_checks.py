@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from pp_r2r.core.perturb import LENGTH_TOL
+from pp_r2r.core.search import LENGTH_TOL
 from pp_r2r.validate.entries import EntrySubject
 from pp_r2r.validate.registry import check
 from pp_r2r.validate.report import LENGTH_TOLERANCE

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from pp_r2r.core.perturb import deletion_sets
+from pp_r2r.core.sets import deletion_sets
 from pp_r2r.io.schemas import is_valid, schema_problems
 from pp_r2r.validate.registry import Subject, check
 from pp_r2r.validate.schema import describe
