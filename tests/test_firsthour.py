@@ -1,6 +1,6 @@
 """Issue 17, a new user's first hour: what each command says when the user's inputs are not
 what they think, where the connectivity graphs are found, Ctrl-C, colour, the build's bar and
-the one overwrite rule (the Quick start itself: tests/test_quickstart.py)."""
+the one overwrite rule (the Quick start itself: tests/test_doc_examples.py)."""
 
 from __future__ import annotations
 
