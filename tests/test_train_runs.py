@@ -21,6 +21,7 @@ from click.testing import CliRunner  # noqa: E402
 
 from pp_r2r.builder import build_dataset  # noqa: E402
 from pp_r2r.cli import cli  # noqa: E402
+from pp_r2r.core.ids import parse_instr_id  # noqa: E402
 from pp_r2r.errors import TrainError  # noqa: E402
 from pp_r2r.io.annotations import parse_annotation_arg  # noqa: E402
 from pp_r2r.io.demo import demo_inputs  # noqa: E402
@@ -323,7 +324,7 @@ def test_datasets_of_k_deletions_train_and_evaluate(house_inputs, tmp_path, vari
     for p in preds:
         path = [v for v, _, _ in p["trajectory"]]
         steps = [{u, v} for u, v in zip(path, path[1:])]
-        assert not any(e in steps for e in deleted[int(p["instr_id"].rsplit("_", 1)[0])])
+        assert not any(e in steps for e in deleted[int(parse_instr_id(p["instr_id"])[0])])
 
 
 # ------------------------------------------------------------------------------ CLI

@@ -17,7 +17,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Mapping
 
 from pp_r2r.errors import InputError, TrainError
 from pp_r2r.io.dataset import Dataset, SplitFile

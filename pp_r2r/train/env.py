@@ -1,7 +1,7 @@
 """A batched training environment on :mod:`pp_r2r.core.navigation`, with perturbations that
 block (no torch).
 
-Each episode of a :class:`NavBatch` is an :class:`~pp_r2r.train.data.Item` on the library's
+Each episode of a :class:`NavBatch` is an :class:`~pp_r2r.proper.items.Item` on the library's
 :class:`~pp_r2r.core.navigation.NavEpisode`: its graph is the scan's less the deleted edges of a
 per-based entry (one for the paper's PP-R2R, ``K`` for a ``pp-r2r build --deletions K``
 dataset), and its distances (rewards, success) are shortest paths in that graph.
@@ -212,7 +212,6 @@ class NavBatch:
         self.items = list(items)
         self.episodes = [_Episode(env, it, p) for it, p in zip(items, plans)]
         self._cands: list[np.ndarray] = []
-        self.decisions = 0
 
     def __len__(self) -> int:
         return len(self.episodes)
@@ -339,7 +338,6 @@ class NavBatch:
                 e.on_ref = k < len(e.ref) and e.ref[k] == node
             after = e.goal_row[node]
             rewards[b] = 1.0 if after < before else -1.0 if after > before else 0.0
-        self.decisions += 1
         return rewards
 
     def end(self) -> None:

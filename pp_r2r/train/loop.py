@@ -15,7 +15,7 @@ minibatch:
    ``e_og'`` of a perturbed one, at most ``max_intra`` each);
 3. a sampled rollout of the same items: ``L_RL`` (A2C, Eq. 7), and the encodings ``e_f`` / ``e_p``.
    In ``progressive`` and ``proper`` each R2R item may carry a planned perturbation
-   (:func:`~pp_r2r.train.augment.plan_perturbations`); a GT-matched rollout is cut there and the
+   (:func:`~pp_r2r.proper.pool.plan_perturbations`); a GT-matched rollout is cut there and the
    perturbed trajectory is offered to the pool;
 4. ``L = L_RL + lambda_il L_IL (+ lambda_f L_f + lambda_p L_p for proper, after
    contrastive_warmup iterations)`` (Eq. 8), one Adam step, and the pool takes the iteration's

@@ -2,7 +2,7 @@
 
 **Perturbation during a rollout.** When the agent at ``c_t`` picks the move to ``c_{t+1}`` along
 the deleted edge of a per-based episode, or along a planned cut of Algorithm 2
-(:mod:`pp_r2r.train.augment`), the edge is cut (:meth:`~pp_r2r.train.env.NavBatch.cut`), the
+(:mod:`pp_r2r.proper.pool`), the edge is cut (:meth:`~pp_r2r.train.env.NavBatch.cut`), the
 original action is masked and the alternative ``a'_t`` is
 
 * sampled from the agent's action distribution renormalised without it, in a sampled rollout
