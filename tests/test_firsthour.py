@@ -147,6 +147,30 @@ def test_another_file_is_said_to_be_no_known_release(house_inputs, tmp_path):
                                           "mine_val_seen.json: not a known R2R or NDH release\n")
 
 
+@pytest.mark.parametrize("extra", [(), ("--path-field", "planner_path")])
+def test_a_missing_input_is_named_whatever_the_options(house_inputs, tmp_path, extra):
+    """Not "--path-field is for NDH input": the format is guessed from the files that are
+    there, so the one that is not is named first."""
+    conn, files = house_inputs
+    gone = tmp_path / "NDH" / "val_unseen.json"
+    r = build_cli(conn, tmp_path, files[1], gone, *extra)
+    assert (r.exit_code, r.stderr) == (1, f"Error: {gone}: annotation file not found\n")
+    assert not (tmp_path / "out" / "pp_r2r").exists()
+
+
+@pytest.mark.parametrize("extra", [(), ("--radius", "none")])
+def test_stats_of_an_annotation_file_asks_for_the_connectivity(house_inputs, extra):
+    """Not "not a dataset directory", nor, with a build option, "a dataset directory keeps
+    the radius": the file is said to be an annotation file, and what it needs."""
+    _, files = house_inputs
+    r = run("stats", files[1], *extra)
+    assert r.exit_code == 2
+    assert r.stderr.splitlines()[-1] == (
+        f"Error: {files[1]}: an annotation file, not a dataset directory - annotation files "
+        "are built first and need --connectivity DIR (the folder of {scan}_connectivity.json):"
+        f" pp-r2r stats --connectivity DIR {files[1]}")
+
+
 def test_an_empty_array_is_an_error(house_inputs, tmp_path):
     conn, _ = house_inputs
     empty = write_json(tmp_path / "R2R_val_seen.json", [])

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import os
+import re
 import tempfile
+from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
 import click
@@ -40,6 +42,19 @@ def r2r_stats(
                                deletions=deletions, consecutive=consecutive,
                                gt_policy=gt_policy, progress=progress)
         return dataset_stats(result.directory, connectivity=connectivity, source="r2r")
+
+
+def _is_annotation_file(arg: str) -> bool:
+    """Whether ``arg`` is a file named as annotation files are (``.json``, ``.jsonl``, maybe
+    ``.gz``; not a dataset's ``manifest.json``), so that giving one without --connectivity is
+    said to be that, whatever build option comes with it.
+
+    >>> _is_annotation_file(__file__), _is_annotation_file("/nonexistent/R2R_val_seen.json")
+    (False, False)
+    """
+    path = Path(arg)
+    return (path.is_file() and path.name != "manifest.json"
+            and re.search(r"\.jsonl?(\.gz)?$", path.name) is not None)
 
 
 def _stats_radius(ctx, param, value):
@@ -130,6 +145,11 @@ def stats_command(inputs, connectivity, radius, deletions, consecutive, gt_polic
     from pp_r2r.render import plot_stats, require_matplotlib
     from pp_r2r.stats import dataset_stats, input_kind, stats_report
 
+    if connectivity is None and len(inputs) == 1 and _is_annotation_file(inputs[0]):
+        raise click.UsageError(
+            f"{inputs[0]}: an annotation file, not a dataset directory - annotation files are "
+            "built first and need --connectivity DIR (the folder of {scan}_connectivity.json): "
+            f"pp-r2r stats --connectivity DIR {inputs[0]}")
     try:
         kind = input_kind(inputs, connectivity, radius, deletions=deletions,
                           consecutive=consecutive or None, gt_policy=gt_policy)
