@@ -31,9 +31,7 @@ deleted steps. :func:`cuts_of` reads either form into one
 (validate, stats, eval, render, training) handle every ``K`` with one code path.
 """
 
-from __future__ import annotations
-
-from typing import Mapping, Sequence
+from typing import List, Mapping, Optional, Sequence, Tuple, Union
 
 from pp_r2r.core.ids import new_id
 from pp_r2r.core.records import Detour, EntryPerturbation, MultiPerturbation, Perturbation
@@ -108,7 +106,7 @@ def cuts_of(perturbation: Mapping) -> EntryPerturbation:
     )
 
 
-def deleted_steps(perturbation: Mapping) -> tuple[int, ...]:
+def deleted_steps(perturbation: Mapping) -> Tuple[int, ...]:
     """The deleted steps of an entry's ``perturbation`` (singular or plural form): the
     ``steps`` of :func:`cuts_of`, read alone.
 
@@ -118,7 +116,7 @@ def deleted_steps(perturbation: Mapping) -> tuple[int, ...]:
     return tuple(perturbation["steps"]) if "steps" in perturbation else (perturbation["step"],)
 
 
-def splice(original: Sequence[str], detours: Sequence[Detour]) -> list[str]:
+def splice(original: Sequence[str], detours: Sequence[Detour]) -> List[str]:
     """The original path with each detour spliced in (see the module's docstring).
 
     ``detours`` are in path order and do not overlap: each starts at or after the previous
@@ -128,7 +126,7 @@ def splice(original: Sequence[str], detours: Sequence[Detour]) -> list[str]:
     ...                  Detour(2, 4, "e", ("c", "y", "e"), 2.0)])
     ['a', 'x', 'b', 'c', 'y', 'e']
     """
-    out: list[str] = []
+    out: List[str] = []
     pos = 0
     for d in detours:
         if d.step < pos:
@@ -140,9 +138,9 @@ def splice(original: Sequence[str], detours: Sequence[Detour]) -> list[str]:
     return out
 
 
-def episode_entry(entry: dict, id_field: str, t: int | tuple[int, ...],
-                  p: Perturbation | MultiPerturbation, original_length: float,
-                  r: float | None, policy: str = "rejoin", path_field: str = "path") -> dict:
+def episode_entry(entry: dict, id_field: str, t: Union[int, Tuple[int, ...]],
+                  p: Union[Perturbation, MultiPerturbation], original_length: float,
+                  r: Optional[float], policy: str = "rejoin", path_field: str = "path") -> dict:
     """The PP-R2R entry for deleting step ``t`` of ``entry``, as a split file holds it.
 
     ``p`` is the step's :class:`~pp_r2r.core.records.Perturbation` (``perturbation`` in the

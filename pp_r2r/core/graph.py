@@ -23,14 +23,12 @@ Pinned choices
 * **Self-loops.** ``unobstructed[i]`` of viewpoint ``i`` itself is ignored.
 """
 
-from __future__ import annotations
-
+import json
 import math
-from dataclasses import dataclass
+import sys
 from itertools import compress
-from typing import TYPE_CHECKING, Callable, Collection, Protocol, Sequence
-
-import orjson
+from typing import (TYPE_CHECKING, Callable, Collection, Dict, FrozenSet, List, NamedTuple,
+                    Optional, Sequence, Set, Tuple)
 
 from pp_r2r.errors import ConnectivityError
 
@@ -47,8 +45,7 @@ def _bad(file: str, index: int, item: object, field: str, how: str) -> Connectiv
     return ConnectivityError(f"{file}: {where}: field '{field}' {how}")
 
 
-@dataclass(frozen=True)
-class ScanGraph:
+class ScanGraph(NamedTuple):
     """The navigation graph of one scan as plain tuples: what the builder runs on.
 
     ``nodes`` are the included viewpoints in file order, ``positions`` their (x, y, z) in metres,
@@ -57,13 +54,13 @@ class ScanGraph:
     """
 
     scan: str
-    nodes: tuple[str, ...]
-    positions: tuple[tuple[float, float, float], ...]
-    edges: tuple[tuple[int, int, float], ...]
-    excluded: frozenset[str]
-    asymmetric_pairs: tuple[tuple[str, str], ...]
+    nodes: Tuple[str, ...]
+    positions: Tuple[Tuple[float, float, float], ...]
+    edges: Tuple[Tuple[int, int, float], ...]
+    excluded: FrozenSet[str]
+    asymmetric_pairs: Tuple[Tuple[str, str], ...]
 
-    def to_networkx(self) -> nx.Graph:
+    def to_networkx(self) -> "nx.Graph":
         """The graph with ``position`` on nodes, ``weight`` on edges, and ``G.graph`` holding
         ``scan``, ``excluded`` and ``asymmetric_pairs``."""
         import networkx as nx
@@ -76,7 +73,7 @@ class ScanGraph:
         return G
 
 
-def parse_connectivity(data: bytes, scan: str, file: str = "<bytes>") -> nx.Graph:
+def parse_connectivity(data: bytes, scan: str, file: str = "<bytes>") -> "nx.Graph":
     """Build the navigation graph of one scan from the bytes of its connectivity file.
 
     Parameters
@@ -104,11 +101,11 @@ def parse_connectivity(data: bytes, scan: str, file: str = "<bytes>") -> nx.Grap
 
     Examples
     --------
-    >>> import orjson
+    >>> import json
     >>> def vp(name, x, unob):
     ...     pose = [1, 0, 0, x, 0, 1, 0, 0, 0, 0, 1, 1.5, 0, 0, 0, 1]
     ...     return {"image_id": name, "pose": pose, "included": True, "unobstructed": unob}
-    >>> raw = orjson.dumps([vp("a", 0.0, [False, True]), vp("b", 2.0, [True, False])])
+    >>> raw = json.dumps([vp("a", 0.0, [False, True]), vp("b", 2.0, [True, False])]).encode()
     >>> G = parse_connectivity(raw, "toy")
     >>> sorted(G.edges(data="weight"))
     [('a', 'b', 2.0)]
@@ -119,8 +116,8 @@ def parse_connectivity(data: bytes, scan: str, file: str = "<bytes>") -> nx.Grap
 def parse_scan(data: bytes, scan: str, file: str = "<bytes>") -> ScanGraph:
     """Like :func:`parse_connectivity`, as a :class:`ScanGraph` (no networkx needed)."""
     try:
-        items = orjson.loads(data)
-    except orjson.JSONDecodeError as err:
+        items = _loads()(data)
+    except ValueError as err:  # orjson's and json's decode errors are ValueErrors
         raise ConnectivityError(f"{file}: not valid JSON ({err})") from err
     if not isinstance(items, list):
         raise ConnectivityError(
@@ -157,16 +154,25 @@ def parse_scan(data: bytes, scan: str, file: str = "<bytes>") -> ScanGraph:
     )
 
 
+def _loads() -> Callable[[bytes], object]:
+    """The JSON reader: orjson's where the program has imported it (the command line does), else
+    the standard library's, which reads the same values (both round every number correctly),
+    about 2.5x slower. Core imports no JSON package of its own, so that it runs where only the
+    standard library is installed (inside an agent codebase, on Python 3.6)."""
+    orjson = sys.modules.get("orjson")
+    return json.loads if orjson is None else orjson.loads
+
+
 _NUMBER = {int, float}
 _BOOL = {bool}
 
 
-def _check_items(items: list, file: str) -> list[str]:
+def _check_items(items: list, file: str) -> List[str]:
     """The viewpoint ids of a connectivity file's items, each checked for its fields (but the
     values of ``unobstructed``, checked in bulk); :class:`ConnectivityError` if one is wrong."""
     n = len(items)
-    ids: list[str] = []
-    seen: dict[str, int] = {}
+    ids: List[str] = []
+    seen: Dict[str, int] = {}
     for i, item in enumerate(items):
         if not isinstance(item, dict):
             raise ConnectivityError(f"{file}: viewpoint {i}: expected an object")
@@ -192,7 +198,7 @@ def _check_items(items: list, file: str) -> list[str]:
     return ids
 
 
-def _unobstructed(file: str, i: int, item: dict) -> set[int]:
+def _unobstructed(file: str, i: int, item: dict) -> Set[int]:
     """The viewpoints that viewpoint ``i`` lists as unobstructed, itself left out.
 
     The values are checked to be booleans in bulk (``map(type, ...)``) and the ``True`` ones
@@ -208,23 +214,26 @@ def _unobstructed(file: str, i: int, item: dict) -> set[int]:
     return found
 
 
-def _distance(p: tuple[float, float, float], q: tuple[float, float, float]) -> float:
+def _distance(p: Tuple[float, float, float], q: Tuple[float, float, float]) -> float:
     """Euclidean distance, summed as ``((dx^2 + dy^2) + dz^2)`` and rooted: the same float as
     numpy's row sums gave (``math.dist`` scales, and may differ in the last bit)."""
     dx, dy, dz = p[0] - q[0], p[1] - q[1], p[2] - q[2]
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-class Walkable(Protocol):
-    """What :func:`walk_problem` needs of a graph (a :class:`networkx.Graph` has both)."""
+class Walkable:
+    """What :func:`walk_problem` needs of a graph (a :class:`networkx.Graph` has both): an
+    interface, named in annotations only."""
 
-    def __contains__(self, node) -> bool: ...
+    def __contains__(self, node) -> bool:
+        raise NotImplementedError
 
-    def has_edge(self, a, b) -> bool: ...
+    def has_edge(self, a, b) -> bool:
+        raise NotImplementedError
 
 
-def walk_problem(G: Walkable, path: Sequence[str], scan: str | None = None,
-                 excluded: Collection[str] = ()) -> tuple[int, str] | None:
+def walk_problem(G: Walkable, path: Sequence[str], scan: Optional[str] = None,
+                 excluded: Collection[str] = ()) -> Optional[Tuple[int, str]]:
     """``(index, why)`` of the first place ``path`` leaves the graph ``G``, or ``None`` when it
     is a walk of ``G`` (every viewpoint a node, every step an edge).
 

@@ -5,11 +5,9 @@ step(s): injective, stable, disjoint from every input id (the manifest records t
 ``config.id_scheme``); R2R loaders name each instruction ``f"{path_id}_{k}"``.
 """
 
-from __future__ import annotations
-
 import math
 import re
-from typing import Sequence
+from typing import List, Sequence, Tuple, Union
 
 __all__ = [
     "ID_OFFSET",
@@ -92,10 +90,24 @@ def set_rank(steps: Sequence[int]) -> int:
     >>> set_rank([4]), set_rank([0, 1]), set_rank([0, 2]), set_rank([1, 2]), set_rank([0, 1, 2])
     (4, 0, 1, 2, 0)
     """
-    return sum(math.comb(t, i) for i, t in enumerate(sorted(steps), 1))
+    return sum(_binomial(t, i) for i, t in enumerate(sorted(steps), 1))
 
 
-def new_id(original: int | str, step: int | Sequence[int]) -> int | str:
+def _binomial(n: int, k: int) -> int:
+    """``C(n, k)``, 0 for ``k > n`` (as ``math.comb``, which Python 3.6 lacks).
+
+    >>> [_binomial(5, k) for k in range(7)]
+    [1, 5, 10, 10, 5, 1, 0]
+    """
+    if k > n:
+        return 0
+    out = 1
+    for i in range(min(k, n - k)):
+        out = out * (n - i) // (i + 1)
+    return out
+
+
+def new_id(original: Union[int, str], step: Union[int, Sequence[int]]) -> Union[int, str]:
     """The new id for an integer id (:func:`episode_id`) or a string id (``"{id}-p{step}"``).
 
     ``step`` is the deleted step, or the sorted deleted steps of a ``--deletions K`` episode:
@@ -121,7 +133,7 @@ def new_id(original: int | str, step: int | Sequence[int]) -> int | str:
     return ID_OFFSET + original * ID_STRIDE_MULTI + rank
 
 
-def instr_id(path_id: int | str, k: int) -> str:
+def instr_id(path_id: Union[int, str], k: int) -> str:
     """The id of instruction ``k`` of the entry ``path_id``, as R2R loaders build it.
 
     >>> instr_id(5593, 2), instr_id(1000005593002, 0)
@@ -130,7 +142,7 @@ def instr_id(path_id: int | str, k: int) -> str:
     return f"{path_id}_{k}"
 
 
-def instr_ids(path_id: int | str, num_instructions: int) -> list[str]:
+def instr_ids(path_id: Union[int, str], num_instructions: int) -> List[str]:
     """The ids of every instruction of an entry (see :func:`instr_id`).
 
     >>> instr_ids(7, 3)
@@ -139,7 +151,7 @@ def instr_ids(path_id: int | str, num_instructions: int) -> list[str]:
     return [instr_id(path_id, k) for k in range(num_instructions)]
 
 
-def parse_instr_id(value: str) -> tuple[str, int]:
+def parse_instr_id(value: str) -> Tuple[str, int]:
     """The entry id and instruction index of an instruction id: :func:`instr_id` read back.
 
     The id is split at its last underscore, so a string entry id may hold underscores of its

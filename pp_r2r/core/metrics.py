@@ -62,10 +62,8 @@ On a path graph 0-1-2-3-4 with 1 m edges, an agent that stops one node short of 
 0.782876
 """
 
-from __future__ import annotations
-
 import math
-from typing import Callable, Hashable, Sequence
+from typing import Callable, Hashable, List, Sequence
 
 __all__ = [
     "SUCCESS_DISTANCE",
@@ -158,7 +156,7 @@ def spl(succeeded: bool, reference_length: float, length: float) -> float:
     return 1.0 if denominator == 0 else reference_length / denominator
 
 
-def cost_matrix(prediction: Sequence, reference: Sequence, distance: Distance) -> list[list[float]]:
+def cost_matrix(prediction: Sequence, reference: Sequence, distance: Distance) -> List[List[float]]:
     """``costs[i][j] = distance(prediction[i], reference[j])``.
 
     >>> cost_matrix([0, 2], [0, 1, 2], lambda a, b: float(abs(a - b)))

@@ -48,13 +48,10 @@ The house of the tests, with the first step of ``a-b-c`` deleted::
 [('c', 1.5708, 1.0), ('f', -3.1416, 1.0)]
 """
 
-from __future__ import annotations
-
 import math
 from collections import OrderedDict
-from dataclasses import dataclass
 from heapq import heappop, heappush
-from typing import Mapping, Sequence
+from typing import Dict, List, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
 
 import networkx as nx
 import numpy as np
@@ -76,7 +73,7 @@ EDGE_CACHE_SIZE = 64
 """Deleted edges whose distance rows a :class:`ScanTables` keeps (least recently used go)."""
 
 
-def heading_elevation(origin: Sequence[float], target: Sequence[float]) -> tuple[float, float]:
+def heading_elevation(origin: Sequence[float], target: Sequence[float]) -> Tuple[float, float]:
     """Absolute heading and elevation (radians) of the direction from ``origin`` to ``target``.
 
     Heading is ``atan2(dx, dy)`` in ``[0, 2 pi)`` (clockwise from +y, the Matterport3D
@@ -97,7 +94,7 @@ def _wrap(angle: float) -> float:
     return (angle + math.pi) % TWO_PI - math.pi
 
 
-def deleted_edges_of(entry: Mapping) -> tuple[tuple[str, str], ...]:
+def deleted_edges_of(entry: Mapping) -> Tuple[Tuple[str, str], ...]:
     """The deleted edges of a PP-R2R entry (``perturbation.deleted_edge``, or
     ``perturbation.deleted_edges`` with several), ``()`` for a plain R2R entry (per-free).
 
@@ -115,8 +112,7 @@ def deleted_edges_of(entry: Mapping) -> tuple[tuple[str, str], ...]:
     return ((u, v),)
 
 
-@dataclass(frozen=True)
-class Candidate:
+class Candidate(NamedTuple):
     """A navigable neighbour of the agent's viewpoint, seen from the agent's orientation."""
 
     viewpoint: str
@@ -147,20 +143,20 @@ class ScanTables:
     def __init__(self, G: nx.Graph, weight: str = "weight"):
         self.G = G
         self.scan = G.graph.get("scan")
-        self.nodes: list[str] = list(G)
-        self.index: dict[str, int] = {v: i for i, v in enumerate(self.nodes)}
+        self.nodes: List[str] = list(G)
+        self.index: Dict[str, int] = {v: i for i, v in enumerate(self.nodes)}
         n = len(self.nodes)
         self.positions = np.array(
             [G.nodes[v].get("position", (0.0, 0.0, 0.0)) for v in self.nodes], dtype=float
         ).reshape(n, 3)
-        self.neighbours: list[tuple[int, ...]] = []
-        self.weights: list[dict[int, float]] = []
+        self.neighbours: List[Tuple[int, ...]] = []
+        self.weights: List[Dict[int, float]] = []
         for v in self.nodes:
             nbrs = {self.index[u]: float(d.get(weight, 1.0)) for u, d in G.adj[v].items() if u != v}
             self.neighbours.append(tuple(nbrs))
             self.weights.append(nbrs)
-        self._dist: np.ndarray | None = None
-        self._edges: OrderedDict[tuple[int, int], EdgeDeletedTables] = OrderedDict()
+        self._dist: Optional[np.ndarray] = None
+        self._edges: OrderedDict[Tuple[int, int], EdgeDeletedTables] = OrderedDict()
 
     @property
     def dist(self) -> np.ndarray:
@@ -185,11 +181,11 @@ class ScanTables:
     def has_edge(self, a: int, b: int) -> bool:
         return b in self.weights[a]
 
-    def without(self, a: int, b: int) -> EdgeDeletedTables:
+    def without(self, a: int, b: int) -> "EdgeDeletedTables":
         """Distance rows of the graph without edge ``(a, b)`` (cached per edge)."""
         return self.without_edges([(a, b)])
 
-    def without_edges(self, edges: Sequence[tuple[int, int]]) -> EdgeDeletedTables:
+    def without_edges(self, edges: Sequence[Tuple[int, int]]) -> "EdgeDeletedTables":
         """Distance rows of the graph without all of ``edges`` (cached per set of edges; they
         are removed one after the other, each on the rows of the graph without the others)."""
         key = tuple(sorted({(a, b) if a < b else (b, a) for a, b in edges}))
@@ -218,7 +214,7 @@ class EdgeDeletedTables:
     the row is exact already.
     """
 
-    def __init__(self, base: ScanTables | EdgeDeletedTables, u: int, v: int):
+    def __init__(self, base: "Union[ScanTables, EdgeDeletedTables]", u: int, v: int):
         tables = base if isinstance(base, ScanTables) else base.tables
         if not base.has_edge(u, v):
             raise ValueError(f"({tables.nodes[u]}, {tables.nodes[v]}) is not an edge")
@@ -226,7 +222,7 @@ class EdgeDeletedTables:
         self.base = base
         self.u, self.v = u, v
         self.w = tables.weights[u][v]
-        self._rows: dict[int, np.ndarray] = {}
+        self._rows: Dict[int, np.ndarray] = {}
 
     def has_edge(self, a: int, b: int) -> bool:
         if (a == self.u and b == self.v) or (a == self.v and b == self.u):
@@ -319,7 +315,7 @@ class NavEpisode:
         self.perturbed = bool(edges)
         self.original_deleted_edges = edges
         self.deleted_edges = edges if graph == "episode" else ()
-        self.distances: ScanTables | EdgeDeletedTables = tables
+        self.distances: Union[ScanTables, EdgeDeletedTables] = tables
         if self.deleted_edges:
             pairs = []
             for edge in self.deleted_edges:
@@ -338,7 +334,7 @@ class NavEpisode:
         except KeyError:
             raise nx.NodeNotFound(f"{viewpoint} is not a viewpoint of scan {self.scan}") from None
 
-    def neighbours(self, viewpoint: str) -> list[str]:
+    def neighbours(self, viewpoint: str) -> List[str]:
         """The navigable neighbours of ``viewpoint``, in adjacency order."""
         i = self._idx(viewpoint)
         has = self.distances.has_edge
@@ -361,7 +357,7 @@ class NavEpisode:
 
     def candidates(
         self, viewpoint: str, heading: float = 0.0, elevation: float = 0.0
-    ) -> list[Candidate]:
+    ) -> List[Candidate]:
         """The navigable neighbours with their heading/elevation relative to the agent's."""
         i = self._idx(viewpoint)
         T = self.tables
@@ -384,7 +380,7 @@ class NavEpisode:
         """Shortest-path length from ``viewpoint`` to the goal (``inf`` if none)."""
         return float(self.distances.row(self._goal)[self._idx(viewpoint)])
 
-    def _next(self, i: int, target: int) -> int | None:
+    def _next(self, i: int, target: int) -> Optional[int]:
         if i == target:
             return i
         to_target = self.distances.row(target)
@@ -401,7 +397,7 @@ class NavEpisode:
                 best, best_d = j, d
         return best
 
-    def shortest_path(self, a: str, b: str) -> list[str]:
+    def shortest_path(self, a: str, b: str) -> List[str]:
         """A shortest path from ``a`` to ``b`` in this episode, both ends included.
 
         Raises
@@ -418,7 +414,7 @@ class NavEpisode:
             path.append(i)
         return [self.tables.nodes[k] for k in path]
 
-    def teacher(self, viewpoint: str) -> str | None:
+    def teacher(self, viewpoint: str) -> Optional[str]:
         """The teacher's next viewpoint: the first step of a shortest path to the goal.
 
         The viewpoint itself at the goal (stop); ``None`` if the goal cannot be reached.
@@ -426,7 +422,7 @@ class NavEpisode:
         j = self._next(self._idx(viewpoint), self._goal)
         return None if j is None else self.tables.nodes[j]
 
-    def trajectory(self, path: Sequence[str]) -> list[list]:
+    def trajectory(self, path: Sequence[str]) -> List[list]:
         """``path`` in the R2R submission format ``[[viewpoint, heading, elevation], ...]``.
 
         The first step keeps the episode's heading; each later one faces the direction the agent
@@ -457,7 +453,7 @@ class NavEnv:
 
     def __init__(self, graphs):
         self._source = graphs
-        self._tables: dict[str, ScanTables] = {}
+        self._tables: Dict[str, ScanTables] = {}
 
     def graph(self, scan: str) -> nx.Graph:
         """The full navigation graph of ``scan``."""

@@ -22,9 +22,7 @@ in the goal region, to the records of :class:`~pp_r2r.core.scoring.Scorer` (a mo
 so that reading NDH entries needs neither numpy nor networkx).
 """
 
-from __future__ import annotations
-
-from typing import Mapping
+from typing import Mapping, Optional
 
 __all__ = [
     "PATH_FIELDS",
@@ -70,7 +68,7 @@ def trusted_field(entry: Mapping) -> str:
     return "player_path" if goal in entry["player_path"][1:] else "planner_path"
 
 
-def cut_field(entry: Mapping) -> str | None:
+def cut_field(entry: Mapping) -> Optional[str]:
     """The field that holds a PP-NDH episode's perturbation-aware path (the one kept beside it
     as ``original_<field>``), ``None`` for an entry that is no PP-NDH episode.
 

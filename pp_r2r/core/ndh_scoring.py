@@ -1,10 +1,8 @@
 """Scoring NDH episodes: Goal Progress and HAMT's success in the goal region on top of
 :class:`~pp_r2r.core.scoring.Scorer` (the fields of an NDH entry: :mod:`pp_r2r.core.ndh`)."""
 
-from __future__ import annotations
-
 import math
-from typing import Mapping, Sequence
+from typing import List, Mapping, Sequence
 
 import numpy as np
 
@@ -49,7 +47,7 @@ class NDHScorer(Scorer):
         self.to_region = np.where(np.isfinite(rows), rows, eu).min(axis=0)  # n
         self.region_reachable = bool(np.isfinite(rows[:, self.start]).any())
 
-    def _path_scores(self, P: list[int]) -> dict:
+    def _path_scores(self, P: List[int]) -> dict:
         out = super()._path_scores(P)
         start_d = float(self.to_region[self.start])
         region = set(self.region)

@@ -4,9 +4,7 @@ choices). To perturb many paths of one graph, make one Perturber and reuse it: i
 searches between paths.
 """
 
-from __future__ import annotations
-
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING, List, Optional, Sequence
 
 from pp_r2r.core.perturb import Perturber
 from pp_r2r.core.records import Perturbation
@@ -17,7 +15,8 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["is_deletable", "deletable_steps", "perturbed_gt_path", "perturbations"]
 
 
-def is_deletable(G: nx.Graph, path: Sequence[str], step: int, radius: float | None = None) -> bool:
+def is_deletable(G: "nx.Graph", path: Sequence[str], step: int,
+                 radius: Optional[float] = None) -> bool:
     """Whether step ``step`` of ``path`` is deletable (Algorithm 1, radius rule of Section C.2).
 
     >>> import networkx as nx
@@ -31,7 +30,8 @@ def is_deletable(G: nx.Graph, path: Sequence[str], step: int, radius: float | No
     return Perturber(G, radius).check(path, step) is None
 
 
-def deletable_steps(G: nx.Graph, path: Sequence[str], radius: float | None = None) -> list[int]:
+def deletable_steps(G: "nx.Graph", path: Sequence[str],
+                    radius: Optional[float] = None) -> List[int]:
     """The deletable steps ``t`` of ``path`` (Algorithm 1's ``OPA_n``), in path order.
 
     Parameters
@@ -41,7 +41,8 @@ def deletable_steps(G: nx.Graph, path: Sequence[str], radius: float | None = Non
     path : sequence of nodes
         A walk on ``G``; a single-node path has no steps.
     radius : float or None
-        Neighbour radius ``r`` (see :func:`~pp_r2r.core.radius.scan_radius`); ``None`` for no constraint.
+        Neighbour radius ``r`` (see :func:`~pp_r2r.core.radius.scan_radius`); ``None`` for no
+        constraint.
 
     Returns
     -------
@@ -66,7 +67,7 @@ def deletable_steps(G: nx.Graph, path: Sequence[str], radius: float | None = Non
 
 
 def perturbed_gt_path(
-    G: nx.Graph, path: Sequence[str], step: int, policy: str = "rejoin"
+    G: "nx.Graph", path: Sequence[str], step: int, policy: str = "rejoin"
 ) -> Perturbation:
     """The perturbation-aware ground truth for deleting step ``step`` of ``path`` (Eq. 2-3 for
     the default ``policy``, ``rejoin``; see :data:`~pp_r2r.core.perturb.POLICIES`).
@@ -105,9 +106,10 @@ def perturbed_gt_path(
 
 
 def perturbations(
-    G: nx.Graph, path: Sequence[str], radius: float | None = None, policy: str = "rejoin"
-) -> list[Perturbation]:
+    G: "nx.Graph", path: Sequence[str], radius: Optional[float] = None, policy: str = "rejoin"
+) -> List[Perturbation]:
     """Every perturbed episode of ``path``: one :class:`Perturbation` per deletable step, its
     ground truth chosen by ``policy`` (see :data:`~pp_r2r.core.perturb.POLICIES`)."""
     p = Perturber(G, radius, policy=policy)
-    return [r for t in range(len(path) - 1) if (r := p.perturb(path, t)) is not None]
+    found = (p.perturb(path, t) for t in range(len(path) - 1))
+    return [r for r in found if r is not None]

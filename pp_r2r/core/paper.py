@@ -21,15 +21,12 @@ References
    (PROPER), Section D.1, Tables 1-3.
 """
 
-from __future__ import annotations
-
-from dataclasses import dataclass
+from typing import NamedTuple, Tuple, Union
 
 __all__ = ["Published", "PUBLISHED", "PAPER_SPLITS", "TABLE3_DENOMINATORS"]
 
 
-@dataclass(frozen=True)
-class Published:
+class Published(NamedTuple):
     """One published cell."""
 
     table: str
@@ -50,7 +47,7 @@ class Published:
         return len(self.text.partition(".")[2])
 
     @property
-    def value(self) -> int | float:
+    def value(self) -> Union[int, float]:
         """The printed value as a number (an ``int`` when printed without decimals).
 
         >>> Published("2", "train", "bins.1-2.pct", "12.72").value
@@ -83,7 +80,7 @@ _TABLE3 = {  # % of perturbable paths with a deletable step in the beginning / m
 }
 
 
-def _published() -> tuple[Published, ...]:
+def _published() -> Tuple[Published, ...]:
     cells = []
     for split in PAPER_SPLITS:
         cells += [Published("1", split, m, v) for m, v in zip(_TABLE1_METRICS, _TABLE1[split])]
@@ -104,7 +101,7 @@ def _published() -> tuple[Published, ...]:
     return tuple(cells)
 
 
-PUBLISHED: tuple[Published, ...] = _published()
+PUBLISHED: Tuple[Published, ...] = _published()
 """Every published cell of Tables 1-3, table by table, split by split."""
 
 TABLE3_DENOMINATORS = {"train": 4623, "val_seen": 334, "val_unseen": 768}

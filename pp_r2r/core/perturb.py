@@ -25,8 +25,9 @@ Deletability does not depend on the policy.
 
 Pinned choices
 --------------
-* Path lengths are compared with an absolute tolerance of :data:`~pp_r2r.core.search.LENGTH_TOL` metres: ``m`` is
-  the earliest node on ``p`` whose distance is within the tolerance of the nearest candidate's
+* Path lengths are compared with an absolute tolerance of
+  :data:`~pp_r2r.core.search.LENGTH_TOL` metres: ``m`` is the earliest node on ``p`` whose
+  distance is within the tolerance of the nearest candidate's
   (the paper's "as soon as possible"). Equal-length detours to the same node are broken by
   Dijkstra's order, which follows the graph's insertion order (file order for real scans).
 * If ``p`` visits a node twice, the rejoin index is the earliest index ``> t`` of that node, and
@@ -46,10 +47,8 @@ References
    Contrastive Learning" (PROPER), Section C.2, Algorithm 1, Eq. 2-3.
 """
 
-from __future__ import annotations
-
 import math
-from typing import TYPE_CHECKING, NamedTuple, Sequence
+from typing import TYPE_CHECKING, Dict, List, NamedTuple, Optional, Sequence, Tuple, Union
 
 from pp_r2r.core import graph
 from pp_r2r.core.records import MultiPerturbation, PathOutcome, Perturbation
@@ -109,7 +108,7 @@ EDGE_WALKED_BEFORE = "edge_walked_before"
 repeat an edge)."""
 
 
-def path_length(G: nx.Graph, path: Sequence[str], weight: str = "weight") -> float:
+def path_length(G: "nx.Graph", path: Sequence[str], weight: str = "weight") -> float:
     """Sum of the edge weights along ``path`` (0 for a single node; a missing weight counts 1).
 
     >>> import networkx as nx
@@ -125,18 +124,27 @@ class _Step(NamedTuple):
     """What a step gives that depends only on its edge and its rejoin candidates, so that
     paths which share both share it (:meth:`Perturber._step`)."""
 
-    reason: str | None
+    reason: Optional[str]
     """The rejection reason; ``None`` for a deletable step, which has the fields below."""
     offset: int = 0
     """Index in the candidates of the rejoin node."""
-    detour: tuple[str, ...] = ()
-    detour_w: list[float] | tuple = ()
+    detour: Tuple[str, ...] = ()
+    detour_w: Union[List[float], tuple] = ()
     """The length of each edge of :attr:`detour`."""
     detour_length: float = 0.0
-    alternative: float | None = None
+    alternative: Optional[float] = None
 
 
 _REJECTED = {reason: _Step(reason) for reason in (GOAL_UNREACHABLE, OUTSIDE_RADIUS)}
+
+
+def _euclid(p: Sequence[float], q: Sequence[float]) -> float:
+    return math.sqrt(sum((a - b) * (a - b) for a, b in zip(p, q)))
+
+
+_dist = getattr(math, "dist", _euclid)
+"""Euclidean distance of two positions: ``math.dist`` (Python 3.8+), whose value the split files
+hold; the plain root of the summed squares before (equal but, rarely, for the last bit)."""
 
 
 class Perturber:
@@ -191,7 +199,7 @@ class Perturber:
     ``replan`` takes the shortest way to the goal.
     """
 
-    def __init__(self, G: nx.Graph, radius: float | None = None, weight: str = "weight",
+    def __init__(self, G: "nx.Graph", radius: Optional[float] = None, weight: str = "weight",
                  policy: str = "rejoin"):
         nodes = list(G)
         index = {n: i for i, n in enumerate(nodes)}
@@ -200,11 +208,11 @@ class Perturber:
         self._setup(nodes, positions, adj, radius, policy)
 
     @classmethod
-    def from_scan(cls, scan: ScanGraph, radius: float | None = None,
-                  policy: str = "rejoin") -> Perturber:
+    def from_scan(cls, scan: "ScanGraph", radius: Optional[float] = None,
+                  policy: str = "rejoin") -> "Perturber":
         """A Perturber on a :class:`~pp_r2r.core.graph.ScanGraph`: the same answers as on
         ``scan.to_networkx()``, without building the networkx graph."""
-        adj: list[list[tuple[int, float]]] = [[] for _ in scan.nodes]
+        adj: List[List[Tuple[int, float]]] = [[] for _ in scan.nodes]
         # Row-major edges (i < j) reach each node's list in increasing neighbour order, which
         # is networkx's insertion order for the same edges: the same searches, the same ties.
         for i, j, w in scan.edges:
@@ -214,7 +222,7 @@ class Perturber:
         self._setup(list(scan.nodes), list(scan.positions), adj, radius, policy)
         return self
 
-    def _setup(self, nodes: list, positions: list, adj: list, radius: float | None,
+    def _setup(self, nodes: list, positions: list, adj: list, radius: Optional[float],
                policy: str = "rejoin") -> None:
         self.policy = check_policy(policy)
         self.radius = radius
@@ -226,12 +234,12 @@ class Perturber:
         self._positions = positions
         self._adj = adj
         self._weights = {(nodes[i], nodes[j]): w for i, row in enumerate(adj) for j, w in row}
-        self._searches: dict[tuple[int, int], Search] = {}
-        self._bridges: tuple[dict, list[int]] | None = None  # see _reaches
-        self._alternatives: dict[tuple[int, int], float | None] = {}
+        self._searches: Dict[Tuple[int, int], Search] = {}
+        self._bridges: Optional[Tuple[dict, List[int]]] = None  # see _reaches
+        self._alternatives: Dict[Tuple[int, int], Optional[float]] = {}
         # (i, j, *candidates) -> outcome of the step. The outcome depends only on the edge and
         # the candidate list (the policy only chooses that list), so the key is complete.
-        self._steps: dict[tuple, _Step] = {}
+        self._steps: Dict[tuple, _Step] = {}
         self.max_steps = 400_000
         """The step outcomes kept (about 300 bytes each) before they are forgotten."""
         self._sets = EdgeSetSearches(nodes, adj, self._weights)  # no reference back: no cycle
@@ -259,29 +267,29 @@ class Perturber:
         w = self._weights
         return graph.path_length(lambda a, b: w[a, b], path)
 
-    def nearest_alternative(self, u, v) -> float | None:
+    def nearest_alternative(self, u, v) -> Optional[float]:
         """Euclidean distance from ``v`` to the nearest neighbour of ``u`` other than ``v``."""
         return self._alternative(self._index[u], self._index[v])
 
-    def _alternative(self, i: int, j: int) -> float | None:
+    def _alternative(self, i: int, j: int) -> Optional[float]:
         alt = self._alternatives.get((i, j), 0.0)
         if alt == 0.0:  # not known yet (a known 0.0 is recomputed: the same value)
             pos = self._positions
-            d = [math.dist(pos[n], pos[j]) for n, _ in self._adj[i] if n != j]
+            d = [_dist(pos[n], pos[j]) for n, _ in self._adj[i] if n != j]
             alt = self._alternatives[i, j] = min(d) if d else None
         return alt
 
-    def check(self, path: Sequence[str], step: int) -> str | None:
+    def check(self, path: Sequence[str], step: int) -> Optional[str]:
         """``None`` if ``step`` of ``path`` is deletable, else the rejection reason."""
         return self.evaluate(path, step)[0]
 
-    def perturb(self, path: Sequence[str], step: int) -> Perturbation | None:
+    def perturb(self, path: Sequence[str], step: int) -> Optional[Perturbation]:
         """The perturbation of ``step``, or ``None`` if the step is not deletable."""
         return self.evaluate(path, step)[1]
 
     def evaluate(
         self, path: Sequence[str], step: int
-    ) -> tuple[str | None, Perturbation | None]:
+    ) -> Tuple[Optional[str], Optional[Perturbation]]:
         """``(None, perturbation)`` for a deletable step, else ``(reason, None)``.
 
         Reachability is tested before the radius rule: a step failing both is
@@ -292,8 +300,8 @@ class Perturber:
         return self.evaluate_path(path, [step])[0]
 
     def evaluate_path(
-        self, path: Sequence[str], steps: Sequence[int] | None = None
-    ) -> list[tuple[str | None, Perturbation | None]]:
+        self, path: Sequence[str], steps: Optional[Sequence[int]] = None
+    ) -> List[Tuple[Optional[str], Optional[Perturbation]]]:
         """:meth:`evaluate` for each of ``steps`` (default: every step) of ``path``.
 
         The work that depends only on the path (node indices, edge lengths, whether the path is
@@ -301,8 +309,8 @@ class Perturber:
         """
         return self._evaluate(path, steps)[0]
 
-    def _evaluate(self, path: Sequence[str], steps: Sequence[int] | None = None
-                  ) -> tuple[list[tuple[str | None, Perturbation | None]], list[float]]:
+    def _evaluate(self, path: Sequence[str], steps: Optional[Sequence[int]] = None
+                  ) -> Tuple[List[Tuple[Optional[str], Optional[Perturbation]]], List[float]]:
         """:meth:`evaluate_path`, and the length of each edge of ``path``."""
         index, weights = self._index, self._weights
         try:
@@ -342,8 +350,8 @@ class Perturber:
 
     def evaluate_sets(
         self, path: Sequence[str], k: int, consecutive: bool = False
-    ) -> tuple[list[tuple[str | None, Perturbation | None]],
-               list[tuple[tuple[int, ...], str | None, MultiPerturbation | None]]]:
+    ) -> Tuple[List[Tuple[Optional[str], Optional[Perturbation]]],
+               List[Tuple[Tuple[int, ...], Optional[str], Optional[MultiPerturbation]]]]:
         """Every episode of ``path`` with ``k`` deleted steps (``--deletions K``).
 
         Returns ``(singles, sets)``: ``singles`` is :meth:`evaluate_path` of every step (which
@@ -386,7 +394,7 @@ class Perturber:
         steps, sets = self.evaluate_sets(path, k, consecutive)
         return PathOutcome(steps, sets, self.length(path))
 
-    def _candidates(self, idx: list[int], s: int, simple: bool = False) -> tuple[int, list[int]]:
+    def _candidates(self, idx: List[int], s: int, simple: bool = False) -> Tuple[int, List[int]]:
         """``(first, targets)`` for a cut at step ``s`` of the path of node indices ``idx``: the
         policy's rejoin candidates, ``targets == idx[first:]`` for ``rejoin``. Candidates start
         after the cut edge's last use (on a ``simple`` path, at ``s + 1``)."""
@@ -404,7 +412,7 @@ class Perturber:
             return first, [idx[first]]
         return last, [idx[last]]  # replan: the goal, always a candidate
 
-    def _step(self, i: int, j: int, targets: list[int], u, v) -> _Step:
+    def _step(self, i: int, j: int, targets: List[int], u, v) -> _Step:
         """Everything about a step that depends only on the edge ``(i, j) = (u, v)`` and on the
         rejoin candidates ``targets``, so paths that share both share the answer."""
         if not self._reaches(i, j, targets):
@@ -421,7 +429,7 @@ class Perturber:
         return _Step(None, offset, tuple([nodes[x] for x in chain]), chain_w,
                      search.dist[chain[-1]], alt)
 
-    def _reaches(self, i: int, j: int, targets: list[int]) -> bool:
+    def _reaches(self, i: int, j: int, targets: List[int]) -> bool:
         """Whether some node of ``targets`` (nodes of a walk through ``i``, so of its component)
         is reachable from ``i`` without the edge ``(i, j)``: always, unless the edge is a
         bridge; for a bridge, whether one lies on ``i``'s side of it (see

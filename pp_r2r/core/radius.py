@@ -4,10 +4,8 @@ neighbour within ``r`` of ``v_{t+1}`` (see :mod:`pp_r2r.core.perturb`). ``--radi
 default) or a number of metres.
 """
 
-from __future__ import annotations
-
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Optional, Union
 
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
@@ -20,7 +18,7 @@ RADIUS_MODES = ("none", "mean", "median")
 """The radius settings that are not a number of metres."""
 
 
-def parse_radius(value: str | float | None) -> str | float:
+def parse_radius(value: Union[str, float, None]) -> Union[str, float]:
     """Normalise a ``--radius`` value: ``none``, ``mean``, ``median`` or positive metres.
 
     >>> parse_radius("Mean"), parse_radius("1.5"), parse_radius(None)
@@ -45,8 +43,8 @@ def parse_radius(value: str | float | None) -> str | float:
 
 
 def scan_radius(
-    G: nx.Graph | ScanGraph, mode: str | float | None, weight: str = "weight"
-) -> float | None:
+    G: "Union[nx.Graph, ScanGraph]", mode: Union[str, float, None], weight: str = "weight"
+) -> Optional[float]:
     """The neighbour radius ``r`` of a scan for a ``radius`` setting.
 
     ``None`` or ``"none"`` gives ``None`` (no constraint); ``"mean"`` the mean edge length of

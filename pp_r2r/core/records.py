@@ -69,8 +69,7 @@ class PathOutcome(NamedTuple):
     steps: List[Tuple[Optional[str], Optional[Perturbation]]]
     """``(reason, perturbation)`` per step, as
     :meth:`~pp_r2r.core.perturb.Perturber.evaluate_path` gives them."""
-    sets: List[Tuple[Tuple[int, ...], Optional[str],
-                     Union[Perturbation, MultiPerturbation, None]]]
+    sets: List[Tuple[Tuple[int, ...], Optional[str], Union[Perturbation, MultiPerturbation, None]]]
     """``(steps, reason, perturbation)`` per candidate set of deleted steps: with one deletion
     the deletable steps, each with its :class:`Perturbation`; with ``K >= 2`` every candidate
     set of :meth:`~pp_r2r.core.perturb.Perturber.evaluate_sets`."""

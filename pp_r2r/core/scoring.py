@@ -93,10 +93,8 @@ The house of the tests without its edge ``a-b``; the reference is ``a-e-f-b``::
 (50.0, 1, 1)
 """
 
-from __future__ import annotations
-
 import math
-from typing import Sequence
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -145,7 +143,7 @@ class Scorer:
         What a move along a deleted edge does (see the module's Pinned choices).
     """
 
-    def __init__(self, ep: NavEpisode, cuts: EntryPerturbation | None = None,
+    def __init__(self, ep: NavEpisode, cuts: Optional[EntryPerturbation] = None,
                  invalid_moves: str = "refuse"):
         if invalid_moves not in INVALID_MOVES:
             raise ValueError(f"invalid_moves must be one of {INVALID_MOVES}, not "
@@ -199,12 +197,12 @@ class Scorer:
         })
         return out
 
-    def _path(self, trajectory: Sequence, where: str) -> tuple[list[int], list[int]]:
+    def _path(self, trajectory: Sequence, where: str) -> Tuple[List[int], List[int]]:
         """``(P, arrive)``: the viewpoint indices with stays merged, and at which trajectory
         step each of them is reached."""
         T, ep = self.T, self.ep
-        P: list[int] = []
-        arrive: list[int] = []
+        P: List[int] = []
+        arrive: List[int] = []
         for k, step in enumerate(trajectory):
             i = T.index.get(step[0])
             if i is None:
@@ -223,7 +221,7 @@ class Scorer:
             )
         return P, arrive
 
-    def _moves(self, P: list[int], arrive: list[int]) -> tuple[list[dict], int, int]:
+    def _moves(self, P: List[int], arrive: List[int]) -> Tuple[List[dict], int, int]:
         """``(invalid moves, moves along deleted edges, stop)`` of the walk ``P``: the records
         of its invalid moves, and the length of the part of ``P`` that is scored (all of it,
         unless the policy refuses a move: then up to the viewpoint the move left)."""
@@ -252,7 +250,7 @@ class Scorer:
         d = float(self.dist.row(a)[b])  # a jump: charged its shortest-path distance
         return d if math.isfinite(d) else self._euclid(a, b)
 
-    def _path_scores(self, P: list[int]) -> dict:
+    def _path_scores(self, P: List[int]) -> dict:
         """TL, NE, the oracle error, SR, OSR, SPL, SPL_gt, nDTW, SDTW and CLS of the walk ``P``."""
         T = self.T
         tl = metrics.trajectory_length(P, self._move_length)
@@ -309,9 +307,9 @@ def metric_means(records: Sequence[dict]) -> dict:
     return {k: m[k] for k in METRICS}
 
 
-def _groups(records: Sequence[dict]) -> list[dict]:
+def _groups(records: Sequence[dict]) -> List[dict]:
     """The per-based records split by ``(K, detours)``: one summary per group, in order."""
-    by: dict[tuple[int, int], list[dict]] = {}
+    by: Dict[Tuple[int, int], List[dict]] = {}
     for r in records:
         if r["setting"] == PER_BASED:
             by.setdefault((r.get("deletions", 1), r.get("detours", 1)), []).append(r)
@@ -331,7 +329,7 @@ def _groups(records: Sequence[dict]) -> list[dict]:
 
 
 def summarize(records: Sequence[dict], *, invalid_moves: str = "refuse",
-              num_paths: int | None = None) -> dict:
+              num_paths: Optional[int] = None) -> dict:
     """The summary of scored records (:meth:`Scorer.record`), at least one.
 
     Parameters

@@ -14,8 +14,7 @@ search per cut; and it keeps the pinned tie-break between equal-length paths (Di
 order, which follows the graph's insertion order), which of those only networkx keeps.
 """
 
-from __future__ import annotations
-
+from typing import Dict, List, Optional, Set, Tuple
 import math
 from heapq import heappop, heappush
 
@@ -60,7 +59,7 @@ class Search:
         self.heap = [(0.0, 0, i)]
         self.counter = 1
 
-    def nearest(self, targets: list[int]) -> float | None:
+    def nearest(self, targets: List[int]) -> Optional[float]:
         """The distance of the nearest of ``targets``, with every target within
         :data:`LENGTH_TOL` of it settled; ``None`` if none is reachable."""
         done, dist, heap = self.done, self.dist, self.heap
@@ -95,7 +94,7 @@ class Search:
         self.counter = counter
         return best
 
-    def pick(self, targets: list[int], d_min: float) -> tuple[int, list[int], list[float]]:
+    def pick(self, targets: List[int], d_min: float) -> Tuple[int, List[int], List[float]]:
         """After :meth:`nearest` gave ``d_min``: the offset in ``targets`` of the earliest target
         within :data:`LENGTH_TOL` of it, and the search's path to that target (node indices from
         ``i``, and the length of each edge)."""
@@ -113,7 +112,7 @@ class Search:
         return offset, chain, chain_w
 
 
-def reachable(adj: list, source: int, blocked: dict[int, set[int]]) -> bytearray:
+def reachable(adj: list, source: int, blocked: Dict[int, Set[int]]) -> bytearray:
     """``reach[x]`` is 1 where ``x`` is reachable from ``source`` without the blocked edges
     (``y in blocked[x]``: the edge ``(x, y)`` is removed).
 
@@ -133,7 +132,7 @@ def reachable(adj: list, source: int, blocked: dict[int, set[int]]) -> bytearray
     return reach
 
 
-def bridges(adj: list) -> tuple[dict[tuple[int, int], tuple[int, int, bool]], list[int]]:
+def bridges(adj: list) -> Tuple[Dict[Tuple[int, int], Tuple[int, int, bool]], List[int]]:
     """The bridges of the graph and their sides, from one depth-first search (Tarjan's low-link
     test): the edges without which their two ends are no longer connected.
 
@@ -156,7 +155,7 @@ def bridges(adj: list) -> tuple[dict[tuple[int, int], tuple[int, int, bool]], li
     """
     n = len(adj)
     order, low = [0] * n, [0] * n  # order 0: not visited yet
-    cuts: dict[tuple[int, int], tuple[int, int, bool]] = {}
+    cuts: Dict[Tuple[int, int], Tuple[int, int, bool]] = {}
     count = 0
     for root in range(n):
         if order[root]:

@@ -7,10 +7,8 @@ rule). With one deletion the set's ground truth is the step's own (a property te
 so a build with ``K = 1`` never walks sets.
 """
 
-from __future__ import annotations
-
 from itertools import combinations
-from typing import Callable, Sequence
+from typing import Callable, Dict, List, Optional, Sequence, Set, Tuple
 
 from pp_r2r.core.graph import path_length
 from pp_r2r.core.records import Detour, MultiPerturbation
@@ -20,7 +18,7 @@ __all__ = ["deletion_sets", "EdgeSetSearches"]
 
 
 def deletion_sets(deletable: Sequence[int], k: int,
-                  consecutive: bool = False) -> list[tuple[int, ...]]:
+                  consecutive: bool = False) -> List[Tuple[int, ...]]:
     """The candidate sets of ``k`` steps among the ``deletable`` ones, in lexicographic order.
 
     Every ``k``-subset, or with ``consecutive`` only the runs ``t, t+1, ..., t+k-1`` of
@@ -59,12 +57,12 @@ class EdgeSetSearches:
 
     def __init__(self, nodes: list, adj: list, weights: dict):
         self._nodes, self._adj, self._weights = nodes, adj, weights
-        self._searches: dict[tuple, Search] = {}  # (source, frozenset of cut edges) -> search
+        self._searches: Dict[tuple, Search] = {}  # (source, frozenset of cut edges) -> search
 
-    def ground_truth(self, path: Sequence, idx: list[int], steps: tuple[int, ...],
-             alternatives: tuple[float | None, ...],
-             candidates: Callable[[list[int], int], tuple[int, list[int]]],
-             ) -> MultiPerturbation | None:
+    def ground_truth(self, path: Sequence, idx: List[int], steps: Tuple[int, ...],
+             alternatives: Tuple[Optional[float], ...],
+             candidates: Callable[[List[int], int], Tuple[int, List[int]]],
+             ) -> Optional[MultiPerturbation]:
         """The ground truth of deleting ``steps`` of ``path`` (node indices ``idx``), or
         ``None`` when the goal is unreachable from some cut point without all the edges.
 
@@ -72,7 +70,7 @@ class EdgeSetSearches:
         ``candidates(idx, s) -> (first, targets)`` gives the policy's rejoin candidates for a
         cut at step ``s`` (``targets`` the indices of ``idx[first:]`` it may rejoin at).
         """
-        blocked: dict[int, set[int]] = {}
+        blocked: Dict[int, Set[int]] = {}
         for t in steps:
             i, j = idx[t], idx[t + 1]
             blocked.setdefault(i, set()).add(j)
