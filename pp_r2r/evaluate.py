@@ -28,23 +28,21 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
-from pp_r2r.core.entry import INSTRUCTION_FIELDS, Cuts, cuts_of, instruction_count
-from pp_r2r.core.graph import walk_problem
+from pp_r2r.core.entry import INSTRUCTION_FIELDS, cuts_of, instruction_count
 from pp_r2r.core.ids import instr_ids
-from pp_r2r.core.navigation import NavEpisode, ScanTables
+from pp_r2r.core.navigation import ScanTables
 from pp_r2r.core.ndh import DEFAULT_PATH_FIELD, ID_FIELD, PATH_FIELDS, as_r2r, cut_field, is_ndh
-from pp_r2r.core.ndh_scoring import NDH_METRICS, NDHScorer, ndh_means
+from pp_r2r.core.ndh_scoring import ndh_means
 from pp_r2r.core.scoring import (
     INVALID_MOVES,
     METRICS,
     PER_BASED,
     PER_FREE,
     UNITS,
-    Scorer,
     summarize,
 )
 from pp_r2r.errors import AnnotationError, EvalError, InputError
@@ -54,6 +52,11 @@ from pp_r2r.io.dataset import Dataset, open_source
 from pp_r2r.io.jsonio import dumps_data, dumps_meta, read_entries, write_atomic
 from pp_r2r.io.names import check_id, printable
 from pp_r2r.io.schemas import first_problem, is_valid
+from pp_r2r.results.episodes import Episode as _Episode
+from pp_r2r.results.episodes import per_free, score_episodes
+from pp_r2r.results.groups import BY, group_key, group_records
+from pp_r2r.results.subsets import Subset, match_ids, read_ids
+from pp_r2r.results.tables import graph_label, render_table
 
 __all__ = [
     "METRICS",
@@ -64,6 +67,10 @@ __all__ = [
     "PER_FREE",
     "PER_BASED",
     "EvalResult",
+    "Run",
+    "open_run",
+    "score_run",
+    "check_options",
     "evaluate",
     "graph_label",
     "render_table",
@@ -84,25 +91,6 @@ class EvalResult:
     @property
     def num_invalid_moves(self) -> int:
         return self.summary["invalid_moves"]["total"]
-
-
-@dataclass
-class _Episode:
-    index: int
-    entry: dict
-    where: str
-    instr_ids: list[str]
-    cuts: Cuts | None
-    """The entry's perturbation read by :func:`~pp_r2r.core.entry.cuts_of`; ``None`` per-free."""
-
-    def deleted(self) -> list[tuple[tuple[str, str], str]]:
-        """``[(edge, field name), ...]``: the deleted edges and the fields that hold them."""
-        if self.cuts is None:
-            return []
-        if "deleted_edge" in self.entry["perturbation"]:
-            return [(self.cuts.deleted_edges[0], "perturbation.deleted_edge")]
-        return [(e, f"perturbation.deleted_edges[{k}]")
-                for k, e in enumerate(self.cuts.deleted_edges)]
 
 
 @dataclass(frozen=True)
@@ -170,9 +158,11 @@ def _episodes(split: _Split, path_field: str) -> list[_Episode]:
 
 
 def _trajectories(
-    predictions: list, source: str, known: dict[str, _Episode], split: _Split
+    predictions: list, source: str, known: dict[str, _Episode], split: _Split,
+    outside: frozenset = frozenset(),
 ) -> dict[str, tuple[int, list]]:
-    """``instr_id -> (entry index in the predictions, trajectory)``, checked for structure."""
+    """``instr_id -> (entry index in the predictions, trajectory)``, checked for structure;
+    the predictions of instructions ``outside`` the ``--ids`` subset are left out."""
     found: dict[str, tuple[int, list]] = {}
     for i, item in enumerate(predictions):
         if not isinstance(item, dict):
@@ -182,6 +172,8 @@ def _trajectories(
         iid = item.get("instr_id", _inst_idx(item))
         if not isinstance(iid, str):
             raise EvalError(f"{source}: entry {i}: field 'instr_id' is missing or not a string")
+        if iid in outside:
+            continue
         where = f"{source}: entry {i} (instr_id {printable(iid)})"
         if iid not in known:
             raise EvalError(
@@ -226,48 +218,105 @@ def _short(text: str, limit: int = 60) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def _check_deleted_edges(T: ScanTables, e: _Episode) -> None:
-    seen: dict[frozenset, str] = {}
-    for edge, name in e.deleted():
-        for k, v in enumerate(edge):
-            if v not in T.index:
-                raise AnnotationError(
-                    f"{e.where}: field '{name}[{k}]': {v} is not a viewpoint of scan {T.scan}"
-                )
-        if not T.has_edge(T.index[edge[0]], T.index[edge[1]]):
-            raise AnnotationError(
-                f"{e.where}: field '{name}': ({edge[0]}, {edge[1]}) is not an edge of scan "
-                f"{T.scan}"
-            )
-        if frozenset(edge) in seen:
-            raise AnnotationError(
-                f"{e.where}: field '{name}': ({edge[0]}, {edge[1]}) repeats "
-                f"{seen[frozenset(edge)]}"
-            )
-        seen[frozenset(edge)] = name
+def _prediction_id(item) -> str | None:
+    if not isinstance(item, dict):
+        return None
+    iid = item.get("instr_id", _inst_idx(item))
+    return iid if isinstance(iid, str) else None
 
 
-def _check_walk(G, e: _Episode, scan: str, excluded=()) -> None:
-    """The reference path must be a walk of ``G``: the scan's graph (a networkx graph), then
-    the episode's (a :class:`NavEpisode`, without the deleted edges)."""
-    path = e.entry["path"]
-    problem = walk_problem(G, path, scan, excluded)
-    if problem is None:
-        return
-    k, why = problem
-    for edge, name in e.deleted():
-        if k and {path[k - 1], path[k]} == set(edge):
-            why = (f"{path[k]} is not a navigable neighbour of {path[k - 1]} in the episode's "
-                   f"graph of scan {scan}: it is the deleted edge {name}")
-    raise AnnotationError(f"{e.where}: field 'path[{k}]': {why}")
-
-
-def _read_predictions(results, known: dict, sp: _Split) -> tuple[str, dict]:
+def _read_predictions(results, run: Run) -> tuple[str, dict, int]:
+    """``(source, trajectories, predictions outside the --ids subset)``."""
     if isinstance(results, (str, os.PathLike)):
         source, predictions = str(results), read_entries(results)
     else:
         source, predictions = "<predictions>", list(results)
-    return source, _trajectories(predictions, source, known, sp)
+    skipped = sum(_prediction_id(p) in run.outside for p in predictions) if run.outside else 0
+    return source, _trajectories(predictions, source, run.known, run.split, run.outside), skipped
+
+
+@dataclass
+class Run:
+    """A split opened for scoring (:func:`open_run`): its episodes, only those of the ``--ids``
+    subset where there is one, and the instruction ids left ``outside`` it."""
+
+    dataset: str
+    split: _Split
+    episodes: list[_Episode]
+    path_field: str
+    connectivity: str | os.PathLike | None = None
+    subset: Subset | None = None
+    outside: frozenset = frozenset()
+    _tables: dict | None = None
+
+    @property
+    def known(self) -> dict[str, _Episode]:
+        return {iid: ep for ep in self.episodes for iid in ep.instr_ids}
+
+    def tables(self) -> dict[str, ScanTables]:
+        """The scans' tables, read once (the connectivity checked against the manifest)."""
+        if self._tables is None:
+            self._tables = _tables(self.split, self.episodes, self.connectivity)
+        return self._tables
+
+    def group_keys(self, by: str) -> dict:
+        """``path_id -> (order, label)`` of each episode's ``--by`` group."""
+        tables = self.tables() if by == "detour" else {}
+
+        def length(scan):
+            T = tables[scan]
+            return lambda a, b: T.weights[T.index[a]][T.index[b]]
+
+        return {e.entry["path_id"]: group_key(by, e.entry, e.where,
+                                              length(e.entry["scan"]) if tables else None)
+                for e in self.episodes}
+
+
+def open_run(dataset, split: str | None = None, *, connectivity=None, verify: bool = True,
+             path_field: str | None = None, ids=None) -> Run:
+    """The split to score (see :func:`evaluate` for the parameters), restricted to ``ids``
+    (an ``--ids`` file or a list of ids, :mod:`pp_r2r.results.subsets`) where given."""
+    sp = _open_split(dataset, split, verify)
+    config = sp.dataset.manifest.get("config", {}) if sp.dataset is not None else {}
+    path_field = path_field or config.get("path_field", DEFAULT_PATH_FIELD)
+    episodes = _episodes(sp, path_field)
+    if not any(ep.instr_ids for ep in episodes):
+        raise EvalError(f"{sp.path}: split {sp.name} has no instructions to score")
+    run = Run(str(dataset), sp, episodes, path_field, connectivity)
+    if ids is None:
+        return run
+    subset = match_ids(read_ids(ids), [(str(e.entry["path_id"]), e.instr_ids)
+                                       for e in episodes], sp.name)
+    kept = [replace(e, instr_ids=[i for i in e.instr_ids if i in subset.chosen])
+            for e in episodes]
+    run.episodes = [e for e in kept if e.instr_ids]
+    run.subset = subset
+    run.outside = frozenset(i for e in episodes for i in e.instr_ids) - subset.chosen
+    return run
+
+
+def score_run(run: Run, results=None, baseline: str | None = None, *, graph: str = "episode",
+              invalid_moves: str = "refuse", progress=None, free: bool = False
+              ) -> tuple[str | None, list[dict], int]:
+    """``(source, records, predictions outside the subset)`` of ``results`` (or ``baseline``)
+    on ``run``; with ``free``, on each entry's per-free episode
+    (:func:`pp_r2r.results.episodes.per_free`)."""
+    episodes = [per_free(e) for e in run.episodes] if free else run.episodes
+    source, found, skipped = (None, {}, 0) if results is None else _read_predictions(results, run)
+    records = score_episodes(episodes, run.tables(), found, source, baseline, graph, invalid_moves,
+                     progress or _no_progress)
+    return source, records, skipped
+
+
+def check_options(graph: str = "episode", invalid_moves: str = "refuse",
+                  path_field: str | None = None) -> None:
+    """``ValueError`` for an option outside its choices."""
+    if graph not in GRAPHS:
+        raise ValueError(f"graph must be one of {GRAPHS}, not {graph!r}")
+    if invalid_moves not in INVALID_MOVES:
+        raise ValueError(f"invalid_moves must be one of {INVALID_MOVES}, not {invalid_moves!r}")
+    if path_field is not None and path_field not in PATH_FIELDS:
+        raise ValueError(f"path_field must be one of {PATH_FIELDS}, not {path_field!r}")
 
 
 def _tables(sp: _Split, episodes: list[_Episode], connectivity) -> dict[str, ScanTables]:
@@ -282,30 +331,6 @@ def _tables(sp: _Split, episodes: list[_Episode], connectivity) -> dict[str, Sca
     if sp.dataset is not None:
         sp.dataset.check_connectivity(store)
     return tables
-
-
-def _score(episodes, tables, found, source, baseline, graph, policy, progress) -> list[dict]:
-    records: list[dict] = []
-    for e in progress(episodes, "scoring"):
-        T = tables[e.entry["scan"]]
-        _check_walk(T.G, e, T.scan, T.G.graph.get("excluded", ()))
-        _check_deleted_edges(T, e)
-        nav = NavEpisode(T, e.entry, graph)
-        _check_walk(nav, e, T.scan)
-        if "end_panos" in e.entry:
-            scorer = NDHScorer(nav, e.entry["end_panos"], e.cuts, policy)
-        else:
-            scorer = Scorer(nav, e.cuts, policy)
-        for iid in e.instr_ids:
-            if baseline == "oracle":
-                traj, where = nav.trajectory(nav.reference), f"oracle ({iid})"
-            elif baseline == "stop":
-                traj, where = [[nav.start, nav.heading, 0.0]], f"stop ({iid})"
-            else:
-                i, traj = found[iid]
-                where = f"{source}: entry {i} (instr_id {iid})"
-            records.append(scorer.record(iid, traj, where))
-    return records
 
 
 def _no_progress(items, label):
@@ -335,6 +360,8 @@ def evaluate(
     progress: Callable[[Sequence, str], Iterable] | None = None,
     verify: bool = True,
     path_field: str | None = None,
+    ids: str | os.PathLike | Sequence[str] | None = None,
+    by: str | None = None,
 ) -> EvalResult:
     """Score predictions (or a baseline) on a split.
 
@@ -372,6 +399,12 @@ def evaluate(
         episodes (an episode's is its cut field); default the manifest's ``config.path_field``,
         else ``planner_path``. NDH summaries add ``ndh`` (:data:`pp_r2r.core.ndh_scoring.NDH_METRICS`:
         Goal Progress and success in the goal region) and ``path_field``.
+    ids : path or list of str, optional
+        Score only these instructions (:mod:`pp_r2r.results.subsets`: instr_ids or path_ids);
+        predictions of the split's other instructions are not scored, and counted. The
+        summary gains ``subset``: how many ids matched, which did not.
+    by : {"cut", "step", "detour", "deletions", "scan"}, optional
+        Also score by group (:mod:`pp_r2r.results.groups`): the summary gains ``by``.
 
     Returns
     -------
@@ -392,107 +425,25 @@ def evaluate(
 
     Nothing is written unless everything could be scored.
     """
-    if graph not in GRAPHS:
-        raise ValueError(f"graph must be one of {GRAPHS}, not {graph!r}")
+    check_options(graph, invalid_moves, path_field)
     if (results is None) == (baseline is None):
         raise ValueError("give either results or a baseline")
     if baseline is not None and baseline not in BASELINES:
         raise ValueError(f"baseline must be one of {BASELINES}, not {baseline!r}")
-    if invalid_moves not in INVALID_MOVES:
-        raise ValueError(f"invalid_moves must be one of {INVALID_MOVES}, not {invalid_moves!r}")
-    if path_field is not None and path_field not in PATH_FIELDS:
-        raise ValueError(f"path_field must be one of {PATH_FIELDS}, not {path_field!r}")
-    sp = _open_split(dataset, split, verify)
-    config = sp.dataset.manifest.get("config", {}) if sp.dataset is not None else {}
-    path_field = path_field or config.get("path_field", DEFAULT_PATH_FIELD)
-    episodes = _episodes(sp, path_field)
-    known = {iid: ep for ep in episodes for iid in ep.instr_ids}
-    if not known:
-        raise EvalError(f"{sp.path}: split {sp.name} has no instructions to score")
-    source, found = (None, {}) if results is None else _read_predictions(results, known, sp)
-    tables = _tables(sp, episodes, connectivity)
-    records = _score(episodes, tables, found, source, baseline, graph, invalid_moves,
-                     progress or _no_progress)
-    summary = {"split": sp.name, "file": str(sp.path), "dataset": str(dataset),
+    if by is not None and by not in BY:
+        raise ValueError(f"by must be one of {BY}, not {by!r}")
+    run = open_run(dataset, split, connectivity=connectivity, verify=verify,
+                   path_field=path_field, ids=ids)
+    source, records, skipped = score_run(run, results, baseline, graph=graph,
+                                         invalid_moves=invalid_moves, progress=progress)
+    summary = {"split": run.split.name, "file": str(run.split.path), "dataset": str(dataset),
                "results": source, "baseline": baseline, "graph": graph,
-               **summarize(records, invalid_moves=invalid_moves, num_paths=len(episodes))}
+               **summarize(records, invalid_moves=invalid_moves, num_paths=len(run.episodes))}
     if all("goal_progress" in r for r in records):
-        summary |= {"path_field": path_field, "ndh": ndh_means(records)}
+        summary |= {"path_field": run.path_field, "ndh": ndh_means(records)}
+    if run.subset is not None:
+        summary["subset"] = run.subset.as_dict(skipped)
+    if by is not None:
+        summary["by"] = group_records(by, records, run.group_keys(by))
     written = None if per_episode is None else _write_records(per_episode, records)
     return EvalResult(summary, records, written)
-
-
-def graph_label(summary: dict) -> str:
-    """The graph a summary's instructions were scored on, in words for people: ``episode``
-    (per-based, without the deleted edges) or ``full`` (``--graph full``, or a per-free split,
-    whose episodes delete nothing), whatever the option was.
-
-    >>> graph_label({"graph": "episode", "setting": "per-free"})
-    'full'
-    """
-    if summary["graph"] == "full" or summary["setting"] == PER_FREE:
-        return "full"
-    return "episode"
-
-
-def render_table(summary: dict) -> str:
-    """The summary as a Markdown table, transposed and padded: one row per quantity (TL, NE in
-    metres, rates in percent), one column for the split and one per group of
-    ``summary["groups"]`` where there are several deletions (``K >= 2``).
-
-    A row per split would grow with every metric and every group (it wrapped at about 150
-    characters); this layout stays narrow and shows every metric.
-
-    >>> s = {"split": "val_seen", "setting": "per-based", "graph": "episode", "num_paths": 1,
-    ...      "num_episodes": 3, "metrics": dict.fromkeys(METRICS, 100.0) | {"TL": 9.5, "NE": 0.0},
-    ...      "invalid_moves": {"total": 0, "refused": 0}}
-    >>> print(render_table(s))
-    | val_seen      | per-based |
-    | :------------ | --------: |
-    | graph         |   episode |
-    | paths         |         1 |
-    | instructions  |         3 |
-    | TL (m)        |      9.50 |
-    | NE (m)        |      0.00 |
-    | SR (%)        |    100.00 |
-    | OSR (%)       |    100.00 |
-    | SPL (%)       |    100.00 |
-    | SPL_gt (%)    |    100.00 |
-    | nDTW (%)      |    100.00 |
-    | SDTW (%)      |    100.00 |
-    | CLS (%)       |    100.00 |
-    | invalid moves |         0 |
-    | refused moves |         0 |
-    >>> s["groups"] = [{"deletions": 2, "detours": 1, "num_paths": 1, "num_episodes": 3,
-    ...                 "invalid_moves": 0, "refused_moves": 0, "metrics": s["metrics"]}]
-    >>> for row in render_table(s).splitlines()[:3]:
-    ...     print(row)
-    | val_seen      | per-based | K 2, 1 detour |
-    | :------------ | --------: | ------------: |
-    | graph         |   episode |       episode |
-    """
-    columns = [(summary["setting"], summary["num_paths"], summary["num_episodes"],
-                summary["metrics"], summary["invalid_moves"]["total"],
-                summary["invalid_moves"]["refused"])]
-    for g in summary.get("groups", ()):
-        plural = "" if g["detours"] == 1 else "s"
-        columns.append((f"K {g['deletions']}, {g['detours']} detour{plural}", g["num_paths"],
-                        g["num_episodes"], g["metrics"], g["invalid_moves"], g["refused_moves"]))
-    label = graph_label(summary)
-    rows = [[summary["split"], *(c[0] for c in columns)],
-            ["graph", *(label for _ in columns)],
-            ["paths", *(str(c[1]) for c in columns)],
-            ["instructions", *(str(c[2]) for c in columns)],
-            *([f"{m} ({UNITS[m]})", *(f"{c[3][m]:.2f}" for c in columns)] for m in METRICS),
-            *([f"{m} ({'m' if m == 'GP' else '%'})", f"{summary['ndh'][m]:.2f}",
-               *("" for _ in columns[1:])] for m in (NDH_METRICS if "ndh" in summary else ())),
-            ["invalid moves", *(str(c[4]) for c in columns)],
-            ["refused moves", *(str(c[5]) for c in columns)]]
-    widths = [max(3, *(len(r[i]) for r in rows)) for i in range(len(rows[0]))]
-
-    def line(cells) -> str:
-        return "| " + " | ".join(c.ljust(w) if i == 0 else c.rjust(w)
-                                 for i, (c, w) in enumerate(zip(cells, widths))) + " |"
-
-    align = [":" + "-" * (widths[0] - 1), *("-" * (w - 1) + ":" for w in widths[1:])]
-    return "\n".join([line(rows[0]), "| " + " | ".join(align) + " |", *map(line, rows[1:])])

@@ -1,0 +1,106 @@
+"""Scoring that reads two predictions files on one split: both settings side by side
+(:func:`evaluate_settings`, ``pp-r2r eval --results-free``) and two agents compared
+(:func:`compare_results`, ``pp-r2r eval --against``).
+
+Both open the split once (:func:`pp_r2r.evaluate.open_run`, with the same ``--ids`` subset)
+and score both files on the same instructions, so that every difference is paired.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Sequence
+
+from pp_r2r.core.scoring import summarize
+from pp_r2r.errors import InputError
+from pp_r2r.evaluate import EvalResult, Run, check_options, open_run, score_run
+from pp_r2r.results.compare import RESAMPLES, SEED, paired_comparison
+
+__all__ = ["evaluate_settings", "compare_results", "drop"]
+
+Predictions = str | os.PathLike | Sequence
+
+
+def drop(free: dict, based: dict) -> dict:
+    """Every metric's drop from per-free to per-based: ``free[m] - based[m]`` (for TL and NE a
+    negative drop is an increase).
+
+    >>> drop({"SR": 60.0, "NE": 4.0}, {"SR": 45.5, "NE": 6.5})
+    {'SR': 14.5, 'NE': -2.5}
+    """
+    return {m: free[m] - based[m] for m in free}
+
+
+def _head(run: Run, graph: str) -> dict:
+    return {"split": run.split.name, "file": str(run.split.path), "dataset": run.dataset,
+            "graph": graph, "num_paths": len(run.episodes),
+            "num_episodes": sum(len(e.instr_ids) for e in run.episodes)}
+
+
+def _subset(summary: dict, run: Run, *skipped: int) -> dict:
+    if run.subset is not None:
+        summary["subset"] = run.subset.as_dict(sum(skipped))
+    return summary
+
+
+def evaluate_settings(dataset, split: str | None, results: Predictions,
+                      results_free: Predictions, *, connectivity=None, graph: str = "episode",
+                      invalid_moves: str = "refuse", progress=None, verify: bool = True,
+                      path_field: str | None = None, ids=None) -> EvalResult:
+    """Score the per-based predictions ``results`` on a PP-R2R split's episodes and the
+    per-free ``results_free`` on each entry's original path (the same instructions, the
+    unperturbed episode: :func:`pp_r2r.results.episodes.per_free`); both name instructions
+    by the split's ``instr_id``. The parameters are :func:`pp_r2r.evaluate.evaluate`'s.
+
+    The summary holds ``per-free`` and ``per-based`` (each a
+    :func:`pp_r2r.core.scoring.summarize`), and ``drop`` (:func:`drop` of their metrics);
+    ``episodes`` are the per-based records then the per-free ones.
+
+    Raises :class:`~pp_r2r.errors.InputError` for a split with an entry that is not a
+    per-based episode, and what :func:`pp_r2r.evaluate.evaluate` raises.
+    """
+    check_options(graph, invalid_moves, path_field)
+    run = open_run(dataset, split, connectivity=connectivity, verify=verify,
+                   path_field=path_field, ids=ids)
+    for e in run.episodes:
+        if e.cuts is None:
+            raise InputError(f"{e.where}: no perturbation - --results-free scores the per-free "
+                             "episodes of a PP-R2R split beside its per-based ones")
+    options = dict(graph=graph, invalid_moves=invalid_moves, progress=progress)
+    source, based, skipped = score_run(run, results, **options)
+    source_free, free, skipped_free = score_run(run, results_free, free=True, **options)
+    sb = summarize(based, invalid_moves=invalid_moves, num_paths=len(run.episodes))
+    sf = summarize(free, invalid_moves=invalid_moves, num_paths=len(run.episodes))
+    summary = {**_head(run, graph), "results": source, "results_free": source_free,
+               "per-free": sf, "per-based": sb, "drop": drop(sf["metrics"], sb["metrics"])}
+    return EvalResult(_subset(summary, run, skipped, skipped_free), based + free)
+
+
+def compare_results(dataset, split: str | None, results: Predictions, against: Predictions, *,
+                    seed: int = SEED, resamples: int = RESAMPLES, connectivity=None,
+                    graph: str = "episode", invalid_moves: str = "refuse", progress=None,
+                    verify: bool = True, path_field: str | None = None, ids=None
+                    ) -> EvalResult:
+    """Score predictions A (``results``) and B (``against``) on the same instructions and
+    compare them (:func:`pp_r2r.results.compare.paired_comparison`: A - B, a paired bootstrap
+    interval drawn with ``seed`` and ``resamples``, the share of instructions that differ).
+
+    The summary holds ``A`` and ``B`` (each a :func:`pp_r2r.core.scoring.summarize`) and
+    ``comparison``; ``episodes`` are A's records then B's. Raises what
+    :func:`pp_r2r.evaluate.evaluate` raises, and ``ValueError`` for ``resamples < 1``.
+    """
+    check_options(graph, invalid_moves, path_field)
+    if resamples < 1:
+        raise ValueError("resamples must be at least 1")
+    run = open_run(dataset, split, connectivity=connectivity, verify=verify,
+                   path_field=path_field, ids=ids)
+    options = dict(graph=graph, invalid_moves=invalid_moves, progress=progress)
+    source_a, a, skipped_a = score_run(run, results, **options)
+    source_b, b, skipped_b = score_run(run, against, **options)
+    sa = summarize(a, invalid_moves=invalid_moves, num_paths=len(run.episodes))
+    sb = summarize(b, invalid_moves=invalid_moves, num_paths=len(run.episodes))
+    summary = {**_head(run, graph), "setting": sa["setting"], "results": source_a,
+               "against": source_b, "A": sa, "B": sb,
+               "comparison": paired_comparison(a, b, resamples=resamples, seed=seed)}
+    return EvalResult(_subset(summary, run, skipped_a, skipped_b), a + b)
+
