@@ -51,18 +51,13 @@ class Selection(NamedTuple):
     perturbed: Contrast
 
 
-def _trajectory(item: Item) -> tuple:
-    return item.group, item.index
-
-
-def _contrast(items: Sequence[Item], anchors: List[int],
+def _contrast(keys: Sequence[tuple], anchors: List[int],
               by_trajectory: Dict[tuple, List[int]]) -> Contrast:
     intra = []
     for a in anchors:
-        own = items[a]
-        intra.append([r for r in by_trajectory.get(_trajectory(own), ())
-                      if r != a and items[r].key != own.key])
-    groups = [items[a].group for a in anchors]
+        own = keys[a]
+        intra.append([r for r in by_trajectory.get(own[:2], ()) if r != a and keys[r] != own])
+    groups = [keys[a][0] for a in anchors]
     inter = [[b for b, gb in zip(anchors, groups) if gb != ga] for ga in groups]
     return Contrast(list(anchors), list(anchors), intra, inter, groups)
 
@@ -98,14 +93,14 @@ def select_samples(items: Sequence[Item], n_sampled: int, cut: Iterable[int] = (
     """
     if not 0 <= n_sampled <= len(items):
         raise ValueError("n_sampled {} is outside [0, {}]".format(n_sampled, len(items)))
-    first: Dict[tuple, int] = {}
+    keys = [it.key for it in items]  # (group, instruction index, step)
+    seen = set()
     by_trajectory: Dict[tuple, List[int]] = {}
-    for r, it in enumerate(items):
-        if it.perturbed and it.key not in first:
-            first[it.key] = r
-            by_trajectory.setdefault(_trajectory(it), []).append(r)
+    for r, key in enumerate(keys):
+        if key[2] is not None and key not in seen:
+            seen.add(key)
+            by_trajectory.setdefault(key[:2], []).append(r)
     skip = set(cut)
-    free = [r for r in range(n_sampled) if not items[r].perturbed and r not in skip]
-    based = [r for r in range(n_sampled) if items[r].perturbed]
-    return Selection(_contrast(items, free, by_trajectory),
-                     _contrast(items, based, by_trajectory))
+    free = [r for r in range(n_sampled) if keys[r][2] is None and r not in skip]
+    based = [r for r in range(n_sampled) if keys[r][2] is not None]
+    return Selection(_contrast(keys, free, by_trajectory), _contrast(keys, based, by_trajectory))
