@@ -2,14 +2,22 @@
 
 ``python tests/code_shape.py`` prints every module over :data:`MAX_MODULE_LINES` lines and every
 function over :data:`MAX_FUNCTION_LINES` lines of code (docstrings, comments and blank lines
-aside), and every import that runs against the layers; ``tests/test_code_shape.py`` asserts
-there is none.
+aside), every import that runs against the layers, and every circle of imports;
+``tests/test_code_shape.py`` asserts there is none.
 
 The layers, from the bottom: ``core`` (pure: records, ids, graphs, algorithms, metrics; no file
 I/O, no click), ``io`` (files: JSON, connectivity, annotations, schemas, the dataset directory),
-the commands (:data:`COMMANDS`, each a module or package that may use ``core`` and ``io`` but no
-other command), and ``cli`` on top. ``errors`` and ``_version`` are below everything. Nothing
-imports ``cli``, and only ``cli`` imports ``train``.
+the libraries for other codebases (:data:`LIBRARIES`: what an agent codebase imports; they may
+use ``core``, ``io`` and each other, and no command), the commands (:data:`COMMANDS`, each a
+module or package that may use ``core``, ``io`` and the libraries but no other command), and
+``cli`` on top. ``errors`` and ``_version`` are below everything. Nothing imports ``cli``, and
+only ``cli`` imports ``train``.
+
+No module imports another in a circle (:func:`cycle_problems`), counting every import that
+names a module of the package: at module level, inside a function, and under
+``TYPE_CHECKING`` alike, so that the layering within a layer is a real order too. Importing a
+submodule runs its package's ``__init__`` first; that implied import is not counted (a package
+that imports its own submodules would otherwise always be a circle).
 """
 
 from __future__ import annotations
@@ -26,8 +34,10 @@ PACKAGE = ROOT / "pp_r2r"
 MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 60
 BASE = ("errors", "_version")
-COMMANDS = ("builder", "validate", "stats", "evaluate", "render", "download", "export",
-            "adapters", "train")
+LIBRARIES = ("adapters", "proper")
+"""What other codebases import (the agent codebases' patches): a layer of its own, below the
+commands."""
+COMMANDS = ("builder", "validate", "stats", "evaluate", "render", "download", "export", "train")
 CORE_FORBIDDEN = ("click", "pathlib", "tempfile", "shutil", "gzip", "httpx", "tqdm",
                   "multiprocessing", "subprocess")
 """What ``core`` may not import: it reads and writes no files and knows no command line."""
@@ -49,6 +59,8 @@ class Module:
             return "base"
         if top in ("core", "io", "cli"):
             return top
+        if top in LIBRARIES:
+            return "library"
         if top in COMMANDS:
             return "command"
         if top == "__main__":
@@ -123,9 +135,77 @@ def layer_problems() -> list[str]:
                 problems.append(f"{where}: core imports {name}")
             elif m.layer == "io" and target.layer not in ("base", "core", "io"):
                 problems.append(f"{where}: io imports {name}")
+            elif m.layer == "library" and target.layer not in ("base", "core", "io", "library",
+                                                               "package"):
+                problems.append(f"{where}: library {m.unit} imports {name}")
             elif m.layer == "command" and target.layer == "command" and target.unit != m.unit:
                 problems.append(f"{where}: command {m.unit} imports command {target.unit}")
     return problems
+
+
+def import_graph() -> dict[str, set[str]]:
+    """``{module: the package's modules it imports}``, every import of :func:`imports` (module
+    level, in functions, under ``TYPE_CHECKING``), a module's own name left out."""
+    known = {m.name for m in modules()}
+    return {m.name: {name for _, name in imports(m) if name in known and name != m.name}
+            for m in modules()}
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of ``graph`` with more than one module, each sorted,
+    in sorted order (Tarjan's algorithm, iterative): every set of modules that import each
+    other in a circle.
+
+    >>> import_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}})
+    [['a', 'b', 'c']]
+    >>> import_cycles({"a": {"b"}, "b": set()})
+    []
+    """
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    on_stack: set[str] = set()
+    stack: list[str] = []
+    out = []
+    for root in sorted(graph):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph[root])))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            v, rest = work[-1]
+            for w in rest:
+                if w not in index:
+                    index[w] = low[w] = len(index)
+                    stack.append(w)
+                    on_stack.add(w)
+                    work.append((w, iter(sorted(graph.get(w, ())))))
+                    break
+                if w in on_stack:
+                    low[v] = min(low[v], index[w])
+            else:
+                work.pop()
+                if work:
+                    low[work[-1][0]] = min(low[work[-1][0]], low[v])
+                if low[v] == index[v]:
+                    component = []
+                    while True:
+                        w = stack.pop()
+                        on_stack.discard(w)
+                        component.append(w)
+                        if w == v:
+                            break
+                    if len(component) > 1:
+                        out.append(sorted(component))
+    return sorted(out)
+
+
+def cycle_problems() -> list[str]:
+    """Every circle of imports in the package, one line naming its modules."""
+    graph = import_graph()
+    return [f"modules that import each other in a circle: {', '.join(c)}"
+            for c in import_cycles(graph)]
 
 
 def code_line_numbers(source: str) -> set[int]:
@@ -176,12 +256,12 @@ def size_problems() -> list[str]:
 
 
 def main() -> int:
-    layers, sizes = layer_problems(), size_problems()
-    for p in layers + sizes:
+    layers, sizes, cycles = layer_problems(), size_problems(), cycle_problems()
+    for p in layers + sizes + cycles:
         print(p)
     print(f"{len(modules())} modules: {len(layers)} imports against the layers, "
-          f"{len(sizes)} modules or functions over size")
-    return 1 if layers or sizes else 0
+          f"{len(sizes)} modules or functions over size, {len(cycles)} circles of imports")
+    return 1 if layers or sizes or cycles else 0
 
 
 if __name__ == "__main__":

@@ -3,11 +3,9 @@ module over 500 lines and no function over 60 lines of code (see ``tests/code_sh
 
 from __future__ import annotations
 
-import ast
 import sys
 from pathlib import Path
 
-import networkx as nx
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -22,41 +20,8 @@ def test_no_module_or_function_over_size():
     assert code_shape.size_problems() == []
 
 
-def _module_level_imports(module: code_shape.Module, known: set[str]) -> set[str]:
-    """The package's modules that ``module`` imports when it is imported: module-level imports
-    (inside ``if``/``try`` too), not those of functions, nor those under ``TYPE_CHECKING``."""
-    tree = ast.parse(module.path.read_text())
-    package = module.name if module.path.name == "__init__.py" else module.name.rpartition(".")[0]
-    out: set[str] = set()
-    for node in tree.body:
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-            continue
-        for sub in ast.walk(node) if isinstance(node, (ast.If, ast.Try)) else [node]:
-            if isinstance(sub, ast.Import):
-                names = [a.name for a in sub.names]
-            elif isinstance(sub, ast.ImportFrom):
-                parts = package.split(".")
-                base = parts[: len(parts) - sub.level + 1] if sub.level else []
-                name = ".".join(base + ([sub.module] if sub.module else []))
-                names = [name, *(f"{name}.{a.name}" for a in sub.names)]
-            else:
-                continue
-            out.update(n for n in names if n in known and n != module.name)
-    return out
-
-
-def import_cycles() -> list[list[str]]:
-    mods = code_shape.modules()
-    known = {m.name for m in mods}
-    graph = nx.DiGraph()
-    graph.add_nodes_from(known)
-    for m in mods:
-        graph.add_edges_from((m.name, n) for n in _module_level_imports(m, known))
-    return sorted(sorted(c) for c in nx.simple_cycles(graph))
-
-
 def test_no_import_cycle():
-    assert import_cycles() == []
+    assert code_shape.cycle_problems() == []
 
 
 @pytest.fixture
@@ -89,4 +54,31 @@ def test_the_checks_find_what_they_look_for(planted):
         "pp_r2r.io.jsonio:4: function f has 62 lines of code (at most 60)"]
     (planted / "errors.py").write_text("from pp_r2r import core\n")
     (planted / "core" / "__init__.py").write_text("from pp_r2r.errors import E\n")
-    assert import_cycles() == [["pp_r2r.core", "pp_r2r.errors"]]
+    assert code_shape.cycle_problems() == [
+        "modules that import each other in a circle: pp_r2r.core, pp_r2r.errors"]
+
+
+def test_a_circle_through_type_only_and_function_level_imports_is_found(planted):
+    """``graph`` imports ``perturb`` only under ``TYPE_CHECKING`` and ``perturb`` imports
+    ``graph`` only inside a function: Python runs neither at import time, but the two modules
+    still depend on each other, so the circle is reported."""
+    (planted / "core" / "perturb.py").write_text(
+        "def f():\n    from pp_r2r.core.graph import g\n    return g\n")
+    (planted / "core" / "graph.py").write_text(
+        "from typing import TYPE_CHECKING\n\nif TYPE_CHECKING:\n"
+        "    from pp_r2r.core import perturb\n")
+    assert code_shape.cycle_problems() == [
+        "modules that import each other in a circle: pp_r2r.core.graph, pp_r2r.core.perturb"]
+    (planted / "core" / "graph.py").write_text("")
+    assert code_shape.cycle_problems() == []
+
+
+def test_the_adapters_are_a_library_for_other_codebases_not_a_command(planted):
+    """A command may use the adapters (they are below the commands); the adapters may use
+    core and io, not a command."""
+    (planted / "adapters").mkdir()
+    (planted / "adapters" / "__init__.py").write_text(
+        "from pp_r2r.core import graph\nfrom pp_r2r.io import jsonio\nfrom pp_r2r import stats\n")
+    (planted / "render" / "__init__.py").write_text("from pp_r2r import adapters\n")
+    assert code_shape.layer_problems() == [
+        "pp_r2r.adapters:3: library adapters imports pp_r2r.stats"]
