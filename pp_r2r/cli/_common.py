@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import errno
 import os
+import re
 import signal
 import sys
 from typing import Iterable, TypeVar
@@ -74,6 +76,23 @@ def _workers(ctx, param, value):
     return n
 
 
+def _plain_name(ctx, param, value):
+    """An option whose value names a file or folder (``build --name``): refused, as a usage
+    error (exit status 2), unless it can be one file name everywhere
+    (:func:`pp_r2r.io.names.plain_name_problem`)."""
+    from pp_r2r.io.names import plain_name_problem
+
+    why = None if value is None else plain_name_problem(value)
+    if why is None and value is not None and not re.fullmatch(r"[A-Za-z0-9_.-]+", value):
+        why = "holds another character"
+    if why is not None:
+        from pp_r2r.io.files import show_path
+
+        raise click.BadParameter(f"{show_path(value)} {why} - a name must be usable as a file "
+                                 "name: letters, digits, '_', '-' and '.' only")
+    return value
+
+
 def _semver(ctx, param, value):
     from pp_r2r.core.ids import check_version
 
@@ -140,6 +159,24 @@ def warn(message: str) -> None:
     click.echo(f"{_label('Warning:', 'yellow')} {message}", err=True, color=use_colour())
 
 
+def os_error_line(err: OSError) -> str:
+    """One line for an OS error no command turned into its own (a disk that filled up while a
+    file was written, a file-size limit, a folder that is not writable): the path and the
+    system's reason, never a traceback.
+
+    >>> import errno
+    >>> os_error_line(OSError(errno.ENOSPC, "No space left on device", "out/x.json"))
+    'cannot write out/x.json: No space left on device'
+    """
+    from pp_r2r.io.files import show_path
+
+    what = "cannot write" if err.errno in _WRITE_ERRNOS else "cannot use"
+    where = show_path(err.filename) if err.filename is not None else "an output"
+    return f"{what} {where}: {err.strerror or err}"
+
+
+_WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EFBIG, errno.EACCES, errno.EROFS, errno.EDQUOT})
+
 INTERRUPTED = "Interrupted (Ctrl-C)."
 """The one line every command prints when Ctrl-C stops it (exit status 130)."""
 
@@ -168,6 +205,10 @@ class Group(LazyGroup):
         except (click.Abort, KeyboardInterrupt):
             click.echo(INTERRUPTED, err=True)
             sys.exit(130)
+        except OSError as err:  # writing an output: no space, a size limit, no permission
+            click.echo(f"{_label('Error:', 'red')} {os_error_line(err)}", err=True,
+                       color=use_colour())
+            sys.exit(1)
         sys.exit(code if isinstance(code, int) else 0)
 
     def format_commands(self, ctx, formatter) -> None:

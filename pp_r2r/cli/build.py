@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from pp_r2r.core.perturb import POLICIES
-from pp_r2r.cli._common import cli, progress, warn, workers_option, _radius, _semver
+from pp_r2r.cli._common import cli, progress, warn, workers_option, _plain_name, _radius, _semver
 from pp_r2r.errors import InputError, PPR2RError
 
 
@@ -63,7 +63,8 @@ def _require_files(sources) -> None:
     type=click.Path(file_okay=False),
     help="Parent folder; the dataset goes to OUT/NAME/VERSION.",
 )
-@click.option("--name", default=None, help="Dataset name [default: pp_r2r, or pp_r2r_demo].")
+@click.option("--name", default=None, callback=_plain_name,
+              help="Dataset name [default: pp_r2r, or pp_r2r_demo].")
 @click.option(
     "--version",
     "version",

@@ -16,15 +16,10 @@ import orjson
 
 from pp_r2r.core.ndh import is_ndh, resolve_field
 from pp_r2r.errors import AnnotationError, InputError
-from pp_r2r.io.jsonio import (
-    is_gzip,
-    is_jsonl,
-    open_regular,
-    parse_entries,
-    read_bytes,
-    sha256_bytes,
-)
-from pp_r2r.io.names import are_ids_shaped, check_id, is_id_shaped, printable
+from pp_r2r.io.files import LIMITS, gunzip_bounded, open_user_file, read_user_bytes
+from pp_r2r.io.jsonio import is_gzip, is_jsonl, parse_entries, sha256_bytes
+from pp_r2r.io.names import (are_ids_shaped, check_id, check_input_file_name, is_id_shaped,
+                              printable)
 
 _CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 
@@ -158,7 +153,8 @@ def first_entry(path: str | os.PathLike, limit: int = 1 << 20) -> object:
     """
     size = min(1 << 16, limit)  # an R2R entry is about 1 kB: read more only where needed
     try:
-        with (gzip.open(path, "rb") if is_gzip(path) else open(path, "rb")) as f:
+        with open_user_file(path, "annotation file", LIMITS["annotations"]) as (raw, _):
+            f = gzip.GzipFile(fileobj=raw, mode="rb") if is_gzip(path) else raw
             head = f.read(size)
             while True:
                 found = _first(head, is_jsonl(path))
@@ -166,7 +162,7 @@ def first_entry(path: str | os.PathLike, limit: int = 1 << 20) -> object:
                     return found
                 size = min(4 * size, limit)
                 head += f.read(size - len(head))
-    except (OSError, EOFError):
+    except (OSError, EOFError, InputError):
         return None
 
 
@@ -232,6 +228,7 @@ class AnnotationReader:
 
     def __init__(self, source: AnnotationFile, id_field: str = "path_id",
                  path_field: str = "path"):
+        check_input_file_name(source.path)  # its split file keeps the name: one that can be
         self.source = source
         self.id_field = id_field
         self.path_field = path_field
@@ -251,14 +248,16 @@ class AnnotationReader:
         """
         path = self.source.path
         if not is_jsonl(path):
-            raw, data = read_bytes(path)
+            raw = read_user_bytes(path, "annotation file", LIMITS["annotations"])
+            data = (gunzip_bounded(raw, path, LIMITS["annotations"], "annotation file")
+                    if is_gzip(path) else raw)
             self.num_bytes, self.sha256 = len(raw), sha256_bytes(raw)
             entries = parse_entries(data, path)
             del raw, data
             for start in range(0, len(entries), size):
                 yield start, entries[start : start + size]
             return
-        with open_regular(path) as (f, _):
+        with open_user_file(path, "annotation file", LIMITS["annotations"]) as (f, _):
             hasher = _HashingReader(f)
             stream = io.BufferedReader(hasher, 1 << 20)
             if is_gzip(path):

@@ -16,6 +16,10 @@ rules holds for all of them:
   the line.
 
 Every failure is an :class:`~pp_r2r.errors.InputError` whose message is one line naming the file.
+
+Temporary outputs (a download's ``.part`` file, a build's ``.incomplete`` folder) carry their
+writer's process id in their name; :func:`remove_dead_leftovers` removes those whose writer is
+gone, so that a run killed with SIGKILL leaves nothing for good.
 """
 
 from __future__ import annotations
@@ -28,7 +32,8 @@ from typing import BinaryIO, Iterator
 from pp_r2r.errors import InputError
 
 __all__ = ["MiB", "GiB", "LIMITS", "file_kind", "check_regular", "open_user_file",
-           "read_user_bytes", "text_lines", "show_path"]
+           "read_user_bytes", "text_lines", "show_path", "pid_alive", "leftover_pid",
+           "remove_dead_leftovers", "gunzip_bounded"]
 
 MiB = 1 << 20
 GiB = 1 << 30
@@ -82,7 +87,7 @@ def file_kind(mode: int) -> str | None:
 def _refuse_size(path, size: int, limit: int | None, what: str) -> None:
     if limit is not None and size > limit:
         raise InputError(f"{show_path(path)}: {size} bytes, more than the {limit} bytes a "
-                         f"{what} may hold - is it the right file?")
+                         f"{what} may have - is it the right file?")
 
 
 def check_regular(path: str | os.PathLike, what: str = "file", limit: int | None = None,
@@ -98,8 +103,8 @@ def check_regular(path: str | os.PathLike, what: str = "file", limit: int | None
         raise InputError(f"{show_path(path)}: cannot read: {_reason(err)}") from err
     kind = file_kind(st.st_mode)
     if kind is not None:
-        raise InputError(f"{show_path(path)}: not a regular file ({kind}) - a {what} is "
-                         f"expected{hint}")
+        raise InputError(f"{show_path(path)}: not a regular file ({kind}) - the {what} "
+                         f"must be one{hint}")
     _refuse_size(path, st.st_size, limit, what)
     return st
 
@@ -123,8 +128,8 @@ def open_user_file(path: str | os.PathLike, what: str = "file", limit: int | Non
         st = os.fstat(fd)
         kind = file_kind(st.st_mode)
         if kind is not None:
-            raise InputError(f"{show_path(path)}: not a regular file ({kind}) - a {what} is "
-                             f"expected{hint}")
+            raise InputError(f"{show_path(path)}: not a regular file ({kind}) - the {what} "
+                             f"must be one{hint}")
         _refuse_size(path, st.st_size, limit, what)
         f = os.fdopen(fd, "rb")
     except BaseException:
@@ -166,3 +171,83 @@ def text_lines(f: BinaryIO, path: str | os.PathLike,
                              f"{err.start + 1} of the line) - is it a binary file?") from None
         yield n, text.rstrip("\r\n")
 
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` is running (``os.kill(pid, 0)``; one of another user is)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return pid > 0
+    return True
+
+
+def leftover_pid(name: str, suffix: str) -> int | None:
+    """The writer's process id in a temporary name ``.NAME.PID.XXXX{suffix}``, else ``None``.
+
+    Temporary files and folders are named so (``tempfile`` with the writer's pid in the
+    prefix): the pid is the next-to-last dotted part, whatever dots ``NAME`` holds.
+
+    >>> leftover_pid(".R2R_train.json.4242.k3j_x.part", ".part")
+    4242
+    >>> leftover_pid(".R2R_train.json.k3j_x.part", ".part"), leftover_pid("a.part", ".part")
+    (None, None)
+    """
+    if not (name.startswith(".") and name.endswith(suffix)):
+        return None
+    parts = name[1 : len(name) - len(suffix)].split(".")
+    if len(parts) < 3 or not parts[-2].isdigit() or len(parts[-2]) > 10:
+        return None
+    return int(parts[-2])
+
+
+def remove_dead_leftovers(folder: str | os.PathLike, suffix: str) -> list[str]:
+    """Remove from ``folder`` the temporary files and folders (``.NAME.PID.XXXX{suffix}``) whose
+    writer is no longer running: what a killed run left. Those of a live writer (this process
+    included) and names without a pid are kept. The paths removed, sorted."""
+    import shutil
+
+    removed = []
+    try:
+        entries = sorted(os.scandir(folder), key=lambda e: e.name)
+    except OSError:
+        return removed
+    for entry in entries:
+        pid = leftover_pid(entry.name, suffix)
+        if pid is None or pid == os.getpid() or pid_alive(pid):
+            continue
+        with contextlib.suppress(OSError):
+            if entry.is_dir(follow_symlinks=False):
+                shutil.rmtree(entry.path)
+            else:
+                os.unlink(entry.path)
+            removed.append(entry.path)
+    return removed
+
+
+def gunzip_bounded(raw: bytes, path: str | os.PathLike, limit: int, what: str = "file") -> bytes:
+    """The content of the gzip bytes ``raw`` (of ``path``), refused with one line once it would
+    pass ``limit`` bytes: a small file that inflates to gigabytes is stopped at the bound, never
+    held whole."""
+    import zlib
+
+    out, size, data = [], 0, raw
+    try:
+        while data:  # one gzip member after another, as gzip.decompress reads them
+            d = zlib.decompressobj(wbits=31)
+            while data and not d.eof:
+                block = d.decompress(data, 1 << 20)
+                size += len(block)
+                if size > limit:
+                    raise InputError(f"{show_path(path)}: inflates to more than the {limit} "
+                                     f"bytes a {what} may hold - is it the right file?")
+                out.append(block)
+                data = d.unconsumed_tail
+            if not d.eof:
+                raise InputError(f"{show_path(path)}: cannot read: the gzip stream is cut short")
+            data = d.unused_data
+    except zlib.error as err:
+        raise InputError(f"{show_path(path)}: cannot read: not valid gzip ({err})") from None
+    return b"".join(out)

@@ -8,6 +8,10 @@ its split files, a mirror answers with file names. One rule holds for all of the
   control character, not absolute, no ``..`` or ``.`` part, no backslash, and no ``/`` unless
   the place allows a sub-folder (a manifest's ``deletable_edges/R2R_train.json``);
 * once joined to its folder, the path must not lead out of it through a symbolic link;
+* a **name the user gives** for an output (``build --name``) or an input whose name becomes one
+  (an annotation file, whose split file keeps its name) must be usable as one file name
+  everywhere (:func:`plain_name_problem`): no control character (a newline), no byte that is
+  not UTF-8, no ``/`` or ``\\``, not ``.`` or ``..``, at most 255 bytes;
 * a **scan id** or **viewpoint id** has the shape of Matterport3D's (``17DRP5sb8fy``,
   ``0b22fa63d0f54a529c525afbf2e8bb25``): letters, digits, ``_`` and ``-``, 1 to 64 of them,
   which is what :data:`ID_PATTERN` accepts and the entry schema says.
@@ -24,9 +28,11 @@ import re
 from pathlib import Path, PurePosixPath
 
 from pp_r2r.errors import InputError
+from pp_r2r.io.files import show_path
 
 __all__ = ["ID_PATTERN", "ID_SHAPE", "UnsafeName", "name_problem", "check_name", "inside",
-           "check_id", "is_id_shaped", "are_ids_shaped", "printable"]
+           "check_id", "is_id_shaped", "are_ids_shaped", "printable", "plain_name_problem",
+           "check_plain_name", "check_input_file_name"]
 
 ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}(?!\n)$"
 """The shape of a scan or viewpoint id, as ``schemas/entry.schema.json`` gives it (the
@@ -169,3 +175,52 @@ def check_id(value: object, where: str, kind: str = "scan id") -> str:
     if is_id_shaped(value):
         return value
     raise UnsafeName(f"{where}: {_show(value)} is not a {kind} - {ID_SHAPE}")
+
+
+def plain_name_problem(name: object) -> str | None:
+    """Why ``name`` cannot be one file name on every system (and in a manifest, which is UTF-8
+    JSON), or ``None`` when it can.
+
+    >>> plain_name_problem("pp_r2r_k2") is None, plain_name_problem("../../x")
+    (True, 'holds a path separator')
+    >>> plain_name_problem("a\\nb"), plain_name_problem(".."), plain_name_problem("caf\\udce9")
+    ('holds a control character (a newline, a tab, ...)', "is '.' or '..'", 'holds a byte that is not UTF-8')
+    """
+    if not isinstance(name, str):
+        return f"is a {type(name).__name__}, not a name"
+    if not name:
+        return "is empty"
+    try:
+        size = len(name.encode("utf-8"))
+    except UnicodeEncodeError:  # a surrogate: a byte of a file name that is not UTF-8
+        return "holds a byte that is not UTF-8"
+    if _CONTROL.search(name):
+        return "holds a control character (a newline, a tab, ...)"
+    if "/" in name or "\\" in name:
+        return "holds a path separator"
+    if name in (".", ".."):
+        return "is '.' or '..'"
+    if size > 255:
+        return f"is {size} bytes long, more than the 255 a file name may have"
+    return None
+
+
+def check_plain_name(name: object, where: str) -> str:
+    """``name`` if :func:`plain_name_problem` finds nothing, else :class:`UnsafeName` naming
+    ``where`` (an option: ``--name``)."""
+    why = plain_name_problem(name)
+    if why is not None:
+        raise UnsafeName(f"{where}: {_show(name)} {why} - a name must be usable as a file name")
+    return name
+
+
+def check_input_file_name(path: str | os.PathLike) -> Path:
+    """``path`` if its last part can be the name of an output file (a build's split file keeps
+    its input's name), else :class:`UnsafeName` naming the file, quoted so that the message
+    stays one line."""
+    path = Path(path)
+    why = plain_name_problem(path.name)
+    if why is not None:
+        raise UnsafeName(f"{show_path(path)}: its file name {why} - the split file "
+                         "keeps its input's name: rename the file")
+    return path
