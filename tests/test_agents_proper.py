@@ -1,0 +1,312 @@
+"""PROPER in EnvDrop's and Recurrent-VLN-BERT's own training loops, with the real simulator.
+
+Each codebase is copied from ``../shared/peers/`` to a temporary folder, its environment patch
+(``docs/agents/<name>.diff``) and then its PROPER patch (``docs/agents/<name>-proper.diff``) are
+applied, and its own ``train.py`` runs the paper's two stages on a PP-R2R train subset of two
+val_unseen scans (R2R and PP-R2R entries of the same paths), with image features made up at the
+shape the codebase reads (a feature file for every viewpoint of those scans): the baseline as
+the codebase trains it, then ``--proper`` from its checkpoint for 20 iterations followed by the
+codebase's own validation, then its ``validlistener`` from the checkpoint stage 2 wrote.
+
+Each run is a subprocess (``python tests/test_agents_proper.py CODEBASE REPO REPORT ARGS...``)
+that stands in for what this machine lacks, in its own process only: ``.cuda()`` is a no-op and
+``.cpu()`` a copy (as from a GPU); byte masks of ``masked_fill_`` become bool and
+``base64.decodestring`` is ``decodebytes`` (the codebases predate torch 2 and Python 3.9);
+``tensorboardX`` records nothing. It watches the codebase from outside: every observation of a
+perturbed episode (a PP-R2R entry or a pool item) is checked against the episode's graph (its
+candidates are the graph's neighbours, no deleted edge among them), and every item the pool
+takes in must come from a rollout that followed its ground truth through the deleted step, and
+be trained on only in a later iteration.
+"""
+
+import base64
+import json
+import math
+import os
+import re
+import runpy
+import shutil
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+from test_agents import CODEBASES, PEERS, ROOT, SCANS
+
+FEATURE_SIZE = 2048
+"""The width of the ResNet-152 features both codebases read (36 views of each viewpoint)."""
+ITERATIONS = 20
+TINY = {
+    # the smallest model each codebase's own flags give, and the horizon PP-R2R needs
+    "envdrop": ["--rnnDim", "32", "--wemb", "16", "--aemb", "8", "--angleFeatSize", "4",
+                "--maxAction", "40", "--batchSize", "8", "--feedback", "sample",
+                "--mlWeight", "0.2"],
+}
+PROPER = ["--proper", "--properPoolBatch", "2", "--properPlan", "1.0"]
+"""Stage 2's PROPER flags: two pool rows in a batch of 8, a planned step for every R2R row."""
+
+
+# ----------------------------------------------------------------------------------------------
+# The run inside a subprocess.
+
+def _stand_ins() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    torch.Tensor.cuda = lambda self, *a, **k: self
+    torch.nn.Module.cuda = lambda self, *a, **k: self
+    to_cpu = torch.Tensor.cpu
+    torch.Tensor.cpu = lambda self, *a, **k: to_cpu(self, *a, **k).clone()
+    fill = torch.Tensor.masked_fill_
+    torch.Tensor.masked_fill_ = lambda self, mask, value: fill(
+        self, mask.bool() if mask.dtype == torch.uint8 else mask, value)
+    if not hasattr(base64, "decodestring"):
+        base64.decodestring = base64.decodebytes
+    board = types.ModuleType("tensorboardX")
+    board.SummaryWriter = type("SummaryWriter", (), {
+        "__init__": lambda self, *a, **k: None, "add_scalar": lambda self, *a, **k: None})
+    sys.modules["tensorboardX"] = board
+
+
+def _write_vocab(data: Path) -> None:
+    """The vocabularies the codebase's loader reads, from its own tokenizer's words."""
+    from utils import Tokenizer, base_vocab
+
+    words = set()
+    for split in ("train", "val_seen", "val_unseen"):
+        for entry in json.loads((data / f"R2R_{split}.json").read_text()):
+            for text in entry["instructions"]:
+                words.update(Tokenizer.split_sentence(text))
+    vocab = "".join(w + "\n" for w in list(base_vocab) + sorted(words))
+    for name in ("train_vocab.txt", "trainval_vocab.txt"):
+        (data / name).write_text(vocab)
+
+
+def _watch(report: dict) -> None:
+    """Check every observation of a perturbed episode; record what the pool takes in."""
+    import env as env_mod
+    from pp_r2r import proper
+    from pp_r2r.adapters import is_blocked
+    from pp_r2r.core.navigation import NavEnv
+    from pp_r2r.io.connectivity import ConnectivityStore
+
+    nav = NavEnv(ConnectivityStore("connectivity"))
+    pool_ids = set()
+    get_obs = env_mod.R2RBatch._get_obs
+
+    def observed(self, *a, **k):
+        obs = get_obs(self, *a, **k)
+        for item, ob in zip(self.batch, obs):
+            if "perturbation" not in item:
+                continue
+            offered = {c["viewpointId"] for c in ob["candidate"]}
+            graph = set(nav.episode(item).neighbours(ob["viewpoint"]))
+            report["perturbed_steps"] += 1
+            report["pool_steps"] += item["instr_id"] in pool_ids
+            report["missing"] += len(graph - offered)
+            report["extra"] += len(offered - graph)
+            report["deleted_offered"] += sum(is_blocked(item, ob["viewpoint"], v)
+                                             for v in offered)
+        return obs
+
+    collect, commit, sample = (proper.ProgressivePool.collect, proper.ProgressivePool.commit,
+                               proper.ProgressivePool.sample)
+
+    def collected(self, item, trajectory, iteration, plan):
+        taken = collect(self, item, trajectory, iteration, plan)
+        if taken:
+            t, ref = plan.step, item.entry["path"]
+            report["collected"].append({
+                "instr_id": self._pending[-1][0].instr_id, "commits": report["commits"],
+                "followed": list(trajectory[: t + 2]) == list(ref[: t + 2])})
+        return taken
+
+    def committed(self):
+        report["commits"] += 1
+        return commit(self)
+
+    def sampled(self, *a, **k):
+        items = sample(self, *a, **k)
+        for it in items:
+            pool_ids.add(it.instr_id)
+            report["sampled"].append({"instr_id": it.instr_id, "commits": report["commits"]})
+        return items
+
+    env_mod.R2RBatch._get_obs = observed
+    proper.ProgressivePool.collect = collected
+    proper.ProgressivePool.commit = committed
+    proper.ProgressivePool.sample = sampled
+
+
+def harness(codebase: str, repo: Path, out: Path, args: list) -> None:
+    """The subprocess: the codebase's ``train.py`` with ``args``, watched; the report to
+    ``out``."""
+    _stand_ins()
+    src = repo / CODEBASES[codebase][1]
+    os.chdir(repo)
+    sys.path[:0] = [str(src), str(ROOT)]
+    sys.argv = ["train.py"] + args
+    report = {"perturbed_steps": 0, "pool_steps": 0, "missing": 0, "extra": 0,
+              "deleted_offered": 0, "commits": 0, "collected": [], "sampled": []}
+    data = repo / "tasks" / "R2R" / "data"
+    if not (data / "train_vocab.txt").exists():
+        _write_vocab(data)
+    _watch(report)
+    runpy.run_path(str(src / "train.py"), run_name="__main__")
+    out.write_text(json.dumps(report))
+
+
+# ----------------------------------------------------------------------------------------------
+# The tests.
+
+import pytest  # noqa: E402
+
+pytestmark = [pytest.mark.realdata, pytest.mark.agents, pytest.mark.slow]
+
+
+@pytest.fixture(scope="module")
+def entries(real_data, mattersim, tmp_path_factory):
+    """The real PP-R2R val_unseen (``--radius none``) and R2R entries of :data:`SCANS`."""
+    from pp_r2r.builder import build_dataset
+    from pp_r2r.io.annotations import parse_annotation_arg
+
+    tmp = tmp_path_factory.mktemp("proper-build")
+    r2r = real_data / "R2R" / "R2R_val_unseen.json"
+    ds = build_dataset(real_data / "connectivity", [parse_annotation_arg(str(r2r))], tmp,
+                       radius="none").directory
+    pp = [e for e in json.loads((ds / "R2R_val_unseen.json").read_text()) if e["scan"] in SCANS]
+    free = [e for e in json.loads(r2r.read_text()) if e["scan"] in SCANS]
+    return {"pp": pp, "free": free, "connectivity": real_data / "connectivity"}
+
+
+def _features(conn: Path, path: Path) -> None:
+    """A ResNet-152 feature file (tsv, base64 float32, 36 views) for every viewpoint of
+    :data:`SCANS`, made up."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w") as f:
+        for scan in SCANS:
+            for x in json.loads((conn / f"{scan}_connectivity.json").read_text()):
+                if x["included"]:
+                    feat = rng.random((36, FEATURE_SIZE), dtype=np.float32)
+                    f.write("\t".join([scan, x["image_id"], "640", "480", "60",
+                                       base64.b64encode(feat.tobytes()).decode()]) + "\n")
+
+
+def _checkout(codebase: str, work: Path) -> Path:
+    """The peer copied to ``work``, its environment patch and then its PROPER patch applied."""
+    folder, _, diff = CODEBASES[codebase]
+    repo = work / folder
+    shutil.copytree(PEERS / folder, repo)
+    for name in (diff, diff.replace(".diff", "-proper.diff")):
+        subprocess.run(["git", "apply", str(ROOT / "docs" / "agents" / name)], cwd=repo,
+                       check=True)
+    return repo
+
+
+def _setup(codebase: str, entries: dict, work: Path) -> Path:
+    repo = _checkout(codebase, work)
+    data = repo / "tasks" / "R2R" / "data"
+    data.mkdir(parents=True)
+    free, pp = entries["free"], entries["pp"]
+    splits = {"train": free[:6] + pp[:6], "val_unseen": free[6:9] + pp[6:9],
+              "val_seen": free[9:11]}
+    for split, rows in splits.items():
+        (data / f"R2R_{split}.json").write_text(json.dumps(rows))
+    (repo / "connectivity").symlink_to(entries["connectivity"])
+    _features(entries["connectivity"], repo / "img_features" / "ResNet-152-imagenet.tsv")
+    return repo
+
+
+def _run(codebase: str, repo: Path, name: str, args: list) -> tuple:
+    out = repo / f"report-{name}.json"
+    run = subprocess.run([sys.executable, __file__, codebase, str(repo), str(out), "--name",
+                          name] + args, capture_output=True, text=True,
+                         env=dict(os.environ, OMP_NUM_THREADS="1"))
+    if run.returncode:
+        pytest.fail(f"{codebase} {name} failed:\n{run.stdout[-2000:]}\n{run.stderr[-3000:]}")
+    return run.stdout, json.loads(out.read_text())
+
+
+_RUNS: dict = {}
+
+
+def _stages(codebase: str, entries: dict, tmp_path_factory) -> dict:
+    """Stage 1 (the baseline, 2 iterations), stage 2 (``--proper`` from its checkpoint) and
+    ``validlistener`` from stage 2's checkpoint."""
+    if codebase not in _RUNS:
+        repo = _setup(codebase, entries, tmp_path_factory.mktemp(codebase))
+        tiny = TINY[codebase]
+        base = _run(codebase, repo, "base", ["--train", "listener", "--iters", "2"] + tiny)
+        ckpt = repo / "snap" / "base" / "state_dict" / "LAST_iter0"
+        proper = _run(codebase, repo, "proper", ["--train", "listener", "--iters",
+                                                 str(ITERATIONS), "--load", str(ckpt)]
+                      + tiny + PROPER)
+        last = repo / "snap" / "proper" / "state_dict" / "LAST_iter0"
+        valid = _run(codebase, repo, "valid", ["--train", "validlistener", "--load",
+                                               str(last)] + tiny)
+        _RUNS[codebase] = {"repo": repo, "base": base, "proper": proper, "valid": valid,
+                           "checkpoint": last}
+    return _RUNS[codebase]
+
+
+PROPER_LINE = re.compile(r"PROPER iter (\d+): pool (\d+) \(\+(\d+)\), perturbed share "
+                         r"(\S+), perturbed rows (\S+), L_f (\S+), L_p (\S+)")
+
+
+@pytest.mark.parametrize("codebase", sorted(TINY))
+def test_proper_diff_applies_to_the_patched_pinned_commit_without_offsets(tmp_path, codebase):
+    folder, _, diff = CODEBASES[codebase]
+    repo = tmp_path / folder
+    shutil.copytree(PEERS / folder, repo)
+    subprocess.run(["git", "apply", str(ROOT / "docs" / "agents" / diff)], cwd=repo, check=True)
+    proper = ROOT / "docs" / "agents" / diff.replace(".diff", "-proper.diff")
+    run = subprocess.run(["patch", "--dry-run", "-p1", "-i", str(proper)], cwd=repo,
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout
+    assert not re.search(r"offset|fuzz|FAILED", run.stdout, re.I), run.stdout
+
+
+@pytest.mark.parametrize("codebase", sorted(TINY))
+def test_proper_trains_in_the_codebases_own_loop(entries, tmp_path_factory, codebase):
+    runs = _stages(codebase, entries, tmp_path_factory)
+    stdout, report = runs["proper"]
+    lines = PROPER_LINE.findall(stdout)
+    assert lines, stdout[-2000:]
+    it, pool, added, share, rows, l_f, l_p = lines[-1]
+    assert int(it) == ITERATIONS and report["commits"] == ITERATIONS
+    # L_f and L_p logged and finite, over batches that held perturbed rows
+    assert math.isfinite(float(l_f)) and math.isfinite(float(l_p)) and float(rows) > 0
+    # the pool filled, from GT-matched rollouts only, each item trained on in a later iteration
+    assert int(pool) > 0 and int(added) == int(pool)
+    assert abs(float(share) - int(pool) / (int(pool) + 36)) < 1e-4  # 12 entries x 3 instructions
+    assert report["collected"] and all(c["followed"] for c in report["collected"])
+    assert len({c["instr_id"] for c in report["collected"]}) == int(pool)
+    first = {}
+    for c in report["collected"]:
+        first.setdefault(c["instr_id"], c["commits"])
+    assert report["sampled"] and all(s["commits"] > first[s["instr_id"]]
+                                     for s in report["sampled"])
+    # every perturbed episode, pool items included, ran on its own graph
+    assert report["perturbed_steps"] > 0 and report["pool_steps"] > 0
+    assert (report["missing"], report["extra"], report["deleted_offered"]) == (0, 0, 0)
+    # its own validation ran after training
+    assert re.search(r"val_unseen , nav_error: [\d.]+", stdout)
+
+
+@pytest.mark.parametrize("codebase", sorted(TINY))
+def test_proper_checkpoint_is_written_and_reloaded(entries, tmp_path_factory, codebase):
+    import torch
+
+    runs = _stages(codebase, entries, tmp_path_factory)
+    state = torch.load(runs["checkpoint"], map_location="cpu", weights_only=False)
+    assert {"encoder", "decoder", "critic"} <= set(state)
+    stdout, _ = runs["valid"]
+    assert f"from {runs['checkpoint']}" in stdout
+    assert re.search(r"Env name: val_unseen, nav_error: [\d.]+", stdout), stdout[-2000:]
+
+
+if __name__ == "__main__":
+    harness(sys.argv[1], Path(sys.argv[2]), Path(sys.argv[3]), sys.argv[4:])
