@@ -1,7 +1,8 @@
 """PROPER training on PP-R2R: perturbed rollouts, Algorithm 2, contrastive losses, a small agent.
 
 The optional extra ``train`` (PyTorch >= 2.2: ``pip install -e '.[train]'`` in the repository
-folder). Nothing outside this subpackage imports torch, and the ``train`` / ``train-report`` commands import it only when they run.
+folder). Nothing outside this subpackage and :mod:`pp_r2r.proper.losses` imports torch, and
+the ``train`` / ``train-report`` commands import it only when they run.
 
 Modules
 -------

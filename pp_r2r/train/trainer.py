@@ -286,7 +286,8 @@ class Trainer:
 
     def share(self) -> float:
         """The share of perturbed items in the training data now: ``|pool| / (|pool| + R2R
-        train instructions)`` (0 for ``baseline``; :meth:`~pp_r2r.proper.pool.ProgressivePool.share`)."""
+        train instructions)`` (0 for ``baseline``), the pool's
+        :meth:`~pp_r2r.proper.pool.ProgressivePool.share`."""
         return self.pool.share(len(self.train_items))
 
     def checkpoint(self) -> Path:
