@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import networkx as nx
 import pytest
@@ -235,3 +236,59 @@ def min_dtw(costs):
         return costs[i][j] + best
 
     return cell(len(costs) - 1, len(costs[0]) - 1)
+
+
+def test_next_on_path_never_targets_a_node_duet_masks(graphs):
+    """DUET with ``--enc_full_graph``, on LOOP (it revisits b and f): its map is every visited
+    node and their neighbours, and it can choose only the unvisited ones. The stock target
+    (``path[t + 1]``) is a visited node at the third step; the patched target never is, and the
+    teacher-forced walk reaches the goal."""
+    from pp_r2r.adapters import next_on_path
+
+    path = LOOP["path"]
+    assert path[3] in path[:3]  # the stock target after two moves: masked
+    neighbours = graphs.paths(LOOP)  # the episode's graph: (b, c) deleted
+    here, pos, visited, targets = path[0], 0, {path[0]}, []
+    while True:
+        mapped = {v for u in visited for v in neighbours[u] if len(neighbours[u][v]) == 2}
+        pos, target = next_on_path(path, pos, mapped - visited)
+        if target is None:
+            break
+        assert target not in visited
+        targets.append(target)
+        here = target
+        visited.add(here)
+    assert here == path[-1] and targets == ["b", "f", "g", "c"]
+
+
+ROOT = Path(__file__).resolve().parent.parent
+PEERS = ROOT.parent / "shared" / "peers"
+PATCHES = {"envdrop.diff": PEERS / "R2R-EnvDrop",
+           "recurrent-vln-bert.diff": PEERS / "Recurrent-VLN-BERT",
+           "hamt.diff": PEERS / "VLN-HAMT",
+           "duet.diff": None}
+"""Each patch and the codebase at the commit it applies to (docs/agents/README.md's table);
+DUET's is read from $PP_R2R_DUET_SRC (it has no licence to copy it into a test fixture)."""
+
+
+@pytest.mark.parametrize("diff", sorted(PATCHES))
+def test_each_patch_applies_to_its_pinned_commit_without_offsets(diff, tmp_path):
+    import os
+    import shutil
+
+    source = PATCHES[diff] or (Path(os.environ["PP_R2R_DUET_SRC"])
+                               if os.environ.get("PP_R2R_DUET_SRC") else None)
+    if source is None:
+        pytest.skip("the VLN-DUET source is not here: set PP_R2R_DUET_SRC to a checkout of "
+                    "github.com/cshizhe/VLN-DUET at commit 93e8b23")
+    if not source.is_dir():
+        pytest.skip(f"{source} not found (the codebase at its pinned commit)")
+    if shutil.which("patch") is None:
+        pytest.skip("the patch program is not installed")
+    work = tmp_path / "src"
+    shutil.copytree(source, work, ignore=shutil.ignore_patterns(".git"))
+    run = subprocess.run(["patch", "-p1", "--dry-run", "-i", str(ROOT / "docs/agents" / diff)],
+                         cwd=work, capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert not [line for line in run.stdout.splitlines()
+                if "offset" in line.lower() or "fuzz" in line.lower()], run.stdout

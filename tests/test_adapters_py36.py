@@ -151,11 +151,21 @@ NETWORKX_2 = "networkx==2.8.8"
 
 @pytest.fixture(scope="module")
 def networkx2_python(tmp_path_factory):
-    """A virtual environment over this one's packages with networkx 2.8.8 in front of them."""
+    """A virtual environment over this one's packages with networkx 2.8.8 in front of them:
+    its own site-packages (networkx 2) first, then this environment's (a ``.pth`` file that
+    adds them, with their own ``.pth`` files: the editable pp-r2r, MatterSim)."""
+    import site
+    import sysconfig
+
     venv = tmp_path_factory.mktemp("nx2") / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)],
-                   check=True)
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
     python = venv / "bin" / "python"
+    own = subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()"
+                          "['purelib'])"], capture_output=True, text=True, check=True)
+    parent = [p for p in site.getsitepackages() if Path(p).is_dir()] or [
+        sysconfig.get_paths()["purelib"]]
+    (Path(own.stdout.strip()) / "zz_parent_environment.pth").write_text(
+        "".join(f"import site; site.addsitedir({p!r})\n" for p in parent))
     pip = subprocess.run([str(python), "-m", "pip", "install", "-q", "--no-deps", NETWORKX_2],
                          capture_output=True, text=True)
     if pip.returncode:

@@ -10,7 +10,8 @@ nor the simulator.
   drop in for ``shortest_distances[scan]`` / ``shortest_paths[scan]``, and the teacher
   (:meth:`EpisodeGraphs.teacher`: the PP-R2R path by step index, else a shortest path to the
   goal on the episode's graph), and :class:`MoveCounter`, its step index where an environment
-  does not count steps;
+  does not count steps, and :func:`next_on_path`, the teacher-forcing target of a model that
+  masks the nodes it visited (DUET);
 * :func:`refused_walk`: a trajectory as the environment leaves it, its first move along a
   deleted edge refused (what the patched evaluators score, as ``pp-r2r eval`` does), and
   :func:`episode_length`: the steps the longest path of a split needs (the patches' horizon);
@@ -30,7 +31,7 @@ nor the simulator.
 
 from pp_r2r.adapters.edges import (candidate_viewpoint, deleted_edges, episode_length,
                                    filter_candidates, is_blocked, item_path, refused_walk)
-from pp_r2r.adapters.graphs import Distances, EpisodeGraphs, MoveCounter, Paths
+from pp_r2r.adapters.graphs import Distances, EpisodeGraphs, MoveCounter, Paths, next_on_path
 from pp_r2r.adapters.simulator import BlockedMoveError, PerturbedSimulator, SimulatorV01
 
 __all__ = [
@@ -47,5 +48,6 @@ __all__ = [
     "filter_candidates",
     "is_blocked",
     "item_path",
+    "next_on_path",
     "refused_walk",
 ]

@@ -52,7 +52,7 @@ import math
 import os
 from collections import OrderedDict
 from collections.abc import Mapping as MappingABC
-from typing import Dict, Iterator, List, Mapping, Optional, Tuple, Union
+from typing import Collection, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple, Union
 
 import networkx as nx
 
@@ -62,7 +62,7 @@ from pp_r2r.core.ndh import DEFAULT_PATH_FIELD, PATH_FIELDS
 from pp_r2r.core.navigation import NavEpisode, ScanTables
 from pp_r2r.io.connectivity import ConnectivityStore
 
-__all__ = ["EpisodeGraphs", "Distances", "Paths", "MoveCounter"]
+__all__ = ["EpisodeGraphs", "Distances", "Paths", "MoveCounter", "next_on_path"]
 
 VIEW_CACHE_SIZE = 512
 """Episode graphs (scan and set of deleted edges) whose views an :class:`EpisodeGraphs` keeps."""
@@ -257,6 +257,30 @@ class MoveCounter:
             self._at[slot] = viewpoint
             self._moves[slot] += 1
         return self._moves[slot]
+
+
+def next_on_path(path: Sequence[str], position: int,
+                 choosable: Collection[str]) -> Tuple[int, Optional[str]]:
+    """``(index, viewpoint)``: the first viewpoint of ``path`` after index ``position`` that is
+    ``choosable``, or ``(position, None)`` (stop) where none is.
+
+    The teacher-forcing target of a model that chooses only among some nodes: DUET moves to a
+    node of its map and masks the ones it has visited (``--enc_full_graph``) or leaves them out.
+    On a path that revisits a viewpoint (5 % of PP-R2R train, 11 % of val_unseen with
+    ``--radius none``) the path's next viewpoint may be a visited one; the target is then the
+    next viewpoint of the path that is still choosable (every one after a visited viewpoint is
+    on the map: it neighbours one), and ``index`` is where the episode is on its path next.
+
+    >>> path = ["a", "b", "f", "b", "f", "g", "c"]
+    >>> next_on_path(path, 0, {"b", "e"}), next_on_path(path, 2, {"g", "c"})
+    ((1, 'b'), (5, 'g'))
+    >>> next_on_path(path, 6, {"x"}), next_on_path(path, 5, set())
+    ((6, None), (5, None))
+    """
+    for k in range(position + 1, len(path)):
+        if path[k] in choosable:
+            return k, path[k]
+    return position, None
 
 
 class _Store:
