@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import random
+import statistics
 import time
 from pathlib import Path
 
@@ -75,6 +76,7 @@ def one_iteration(n, items, pool, graphs, args, rng, clock):
     t5 = time.perf_counter()
     for part, dt in zip(PARTS, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)):
         clock[part] += dt
+    return t5 - t0
 
 
 def main() -> None:
@@ -93,23 +95,24 @@ def main() -> None:
     rng = random.Random(args.seed)
     window = max(1, args.iterations // 6)
     total = dict.fromkeys(PARTS, 0.0)
-    print(f"\n{'iterations':>12} {'ms/iter':>9} " + " ".join(f"{p:>14}" for p in PARTS)
+    print(f"\n{'iterations':>12} {'ms/iter':>9} {'median':>7} " + " ".join(f"{p:>14}" for p in PARTS)
           + f" {'pool':>7} {'share':>7}")
     for start in range(1, args.iterations + 1, window):
         clock = dict.fromkeys(PARTS, 0.0)
         stop = min(start + window, args.iterations + 1)
-        for n in range(start, stop):
-            one_iteration(n, items, pool, graphs, args, rng, clock)
+        each = [one_iteration(n, items, pool, graphs, args, rng, clock)
+                for n in range(start, stop)]
         k = stop - start
         print(f"{start:>5}-{stop - 1:<6} {1000 * sum(clock.values()) / k:>9.2f} "
+              f"{1000 * statistics.median(each):>7.2f} "
               + " ".join(f"{1000 * clock[p] / k:>14.3f}" for p in PARTS)
               + f" {pool.size:>7} {pool.share(len(items)):>7.3f}")
         for p in PARTS:
             total[p] += clock[p]
     n = args.iterations
-    print(f"{'all':>12} {1000 * sum(total.values()) / n:>9.2f} "
+    print(f"{'all':>12} {1000 * sum(total.values()) / n:>9.2f} {'':>7} "
           + " ".join(f"{1000 * total[p] / n:>14.3f}" for p in PARTS))
-    print(f"\nms per iteration (batch {args.batch} + up to {args.pool_batch} pool items, "
+    print(f"\nms per iteration, mean (and median) of each window (batch {args.batch} + up to {args.pool_batch} pool items, "
           f"horizon {args.horizon}); the pool's own work is plan + match+perturb + commit + "
           "sample; select is the sample selection of the losses")
 
