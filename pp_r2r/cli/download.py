@@ -85,6 +85,23 @@ def _bar(enabled: bool):
     "most 10).",
 )
 @click.option(
+    "--deadline",
+    default=900.0,
+    show_default=True,
+    type=click.FloatRange(min=0, min_open=True),
+    help="Seconds to receive one file, all its tries together; a file not received by then "
+    "fails (not retried).",
+)
+@click.option(
+    "--min-rate",
+    "min_rate",
+    default=1024.0,
+    show_default=True,
+    type=click.FloatRange(min=0),
+    help="Bytes per second, on average, below which a file is given up on once 30 seconds "
+    "have passed (0: no minimum).",
+)
+@click.option(
     "--retries",
     default=3,
     show_default=True,
@@ -101,7 +118,8 @@ def _bar(enabled: bool):
     "-q", "--quiet", is_flag=True,
     help="No progress bar and no summary (the notes on unverified files remain).",
 )
-def download_command(datasets, to, mirror, timeout, retries, unverified, quiet):
+def download_command(datasets, to, mirror, timeout, deadline, min_rate, retries, unverified,
+                     quiet):
     """Fetch the connectivity graphs, R2R and NDH splits, verified by SHA-256.
 
     Fetches the 90 Matterport3D connectivity files (and scans.txt) from the
@@ -124,7 +142,7 @@ def download_command(datasets, to, mirror, timeout, retries, unverified, quiet):
         pp-r2r download ndh --unverified --to data
         pp-r2r build --connectivity data/connectivity data/R2R/R2R_*.json
     """
-    from pp_r2r.download import download_data
+    from pp_r2r.download import Pace, download_data
     from pp_r2r.errors import DownloadError
 
     try:
@@ -136,6 +154,7 @@ def download_command(datasets, to, mirror, timeout, retries, unverified, quiet):
             retries=retries,
             unverified=unverified,
             progress=_bar(not quiet),
+            pace=Pace(deadline=deadline, min_rate=min_rate),
         )
     except DownloadError as err:
         if err.report is not None:

@@ -17,9 +17,11 @@ The NDH train and test splits have no known SHA-256: they are fetched only with
 ``unverified=True`` (``--unverified``), and reported as unverified, with the SHA-256 received.
 """
 
-from pp_r2r.download import fetch, run, sources
+from pp_r2r.download import fetch, run, sources, stream
 from pp_r2r.download.fetch import *  # noqa: F401,F403 (the names in fetch.__all__)
+from pp_r2r.download.stream import DEADLINE, GRACE, MIN_RATE, Pace  # noqa: F401
 from pp_r2r.download.run import *  # noqa: F401,F403
 from pp_r2r.download.sources import *  # noqa: F401,F403
 
-__all__ = [*sources.__all__, *fetch.__all__, *run.__all__]
+__all__ = [*sources.__all__, *fetch.__all__, *run.__all__, "Pace", "DEADLINE", "MIN_RATE",
+           "GRACE"]

@@ -15,11 +15,18 @@ or from a mirror folder on disk. Before a byte is kept, the answer is refused if
   a mirror folder, which must be a regular file inside that folder), or sends more bytes than
   that size: reading stops at the first byte past it (:data:`UNVERIFIED_MAX_BYTES` where no
   size is known);
-* its bytes, once all received, have another size or SHA-256 than the known file.
+* its bytes, once all received, have another size or SHA-256 than the known file;
+* it is sent under more than one content encoding, or one other than gzip and deflate: the
+  body is read raw and decoded here, a block at a time, so the cap above holds for the decoded
+  bytes (:mod:`pp_r2r.download.stream`);
+* it does not arrive within the deadline per file, or comes slower than the minimum rate
+  (:class:`~pp_r2r.download.stream.Pace`): given up on, not retried.
 
-The bytes go to a hidden temporary file in the target folder, which is renamed into place only
-once they passed every check; on any failure (Ctrl-C included) the temporary file is deleted,
-and so are the folders created for it if they stayed empty.
+The bytes go to a hidden temporary file in the target folder, ``.NAME.PID.XXXX.part`` (``PID``:
+the writer's process id), which is renamed into place only once they passed every check; on
+any failure (Ctrl-C included) the temporary file is deleted, and so are the folders created for
+it if they stayed empty. A ``.part`` file whose writer is gone (a run killed with SIGKILL) is
+removed by the next fetch into the same folder.
 """
 
 from __future__ import annotations
@@ -38,8 +45,12 @@ from typing import Callable, Iterable, Iterator
 import httpx
 
 from pp_r2r._version import __version__
+from pp_r2r.download.place import Folders, fsync_dir
 from pp_r2r.download.sources import RemoteFile
+from pp_r2r.download.stream import (BadEncoding, Pace, TooSlow, Watch, check_layers, decoded,
+                                    encoding_layers)
 from pp_r2r.errors import ChecksumMismatch, DownloadError, OutputError
+from pp_r2r.io.files import remove_dead_leftovers
 from pp_r2r.io.jsonio import file_sha256
 from pp_r2r.io.names import check_name, inside
 
@@ -208,41 +219,17 @@ def _is_html(head: bytes) -> bool:
     return head.lstrip()[:15].lower().startswith((b"<!doctype html", b"<html"))
 
 
-class _Folders:
-    """Folders made for a file, removed again if they stay empty."""
-
-    def __init__(self) -> None:
-        self.made: list[Path] = []
-
-    def make(self, folder: Path) -> None:
-        missing = []
-        while not folder.exists():
-            missing.append(folder)
-            folder = folder.parent
-        for path in reversed(missing):
-            try:
-                path.mkdir()
-            except FileExistsError:  # made meanwhile by someone else: theirs
-                continue
-            self.made.append(path)
-
-    def tidy(self) -> None:
-        for path in reversed(self.made):
-            try:
-                path.rmdir()
-            except OSError:  # not empty (it holds a file now) or gone
-                pass
-
-
-def _receive(chunks: Iterable[bytes], remote: RemoteFile, dest: Path, folders: _Folders,
-             on_bytes: Callable[[int], None]) -> tuple[Path, int, str]:
-    """Stream ``chunks`` into a temporary file next to ``dest``, capped at the known size, and
-    return it with its size and SHA-256 once they are the known file's."""
+def _receive(chunks: Iterable[bytes], remote: RemoteFile, dest: Path, folders: Folders,
+             on_bytes: Callable[[int], None], watch: Watch) -> tuple[Path, int, str]:
+    """Stream ``chunks`` into a temporary file next to ``dest``, capped at the known size and
+    timed by ``watch``, and return it with its size and SHA-256 once they are the known
+    file's."""
     cap, limit = remote.size, "the size of the file"
     if cap is None:
         cap, limit = UNVERIFIED_MAX_BYTES, "the most kept unverified"
     folders.make(dest.parent)
-    fd, name = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.", suffix=".part")
+    fd, name = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.{os.getpid()}.",
+                                suffix=".part")
     tmp, h, size, head = Path(name), hashlib.sha256(), 0, b""
     try:
         with os.fdopen(fd, "wb") as out:
@@ -257,6 +244,7 @@ def _receive(chunks: Iterable[bytes], remote: RemoteFile, dest: Path, folders: _
                 h.update(chunk)
                 out.write(chunk)
                 on_bytes(len(chunk))
+                watch.check(size)
             out.flush()
             os.fsync(out.fileno())
         _check_size(size, remote, "sent")
@@ -286,27 +274,55 @@ def _host_of(err: httpx.RequestError, remote: RemoteFile) -> str:
         return host_key(remote.url) or remote.url
 
 
-def _try_http(client: httpx.Client, remote: RemoteFile, dest: Path, folders: _Folders,
-              timeout: float, on_bytes: Callable[[int], None]) -> tuple[Path, int, str]:
+def _try_http(client: httpx.Client, remote: RemoteFile, dest: Path, folders: Folders,
+              timeout: float, on_bytes: Callable[[int], None],
+              watch: Watch) -> tuple[Path, int, str]:
+    """One GET: the raw body, its one content encoding decoded here (never by the client), each
+    read waiting no longer than ``timeout`` nor past the deadline."""
+    wait = watch.read_timeout(timeout)
     try:
-        with client.stream("GET", remote.url) as response:
+        with client.stream("GET", remote.url, timeout=httpx.Timeout(
+                wait, connect=min(wait, CONNECT_TIMEOUT))) as response:
             _check_answer(response, remote)
-            return _receive(response.iter_bytes(_CHUNK), remote, dest, folders, on_bytes)
+            layers = encoding_layers(response.headers.get("content-encoding"))
+            check_layers(layers)
+            body = decoded(_raw_body(response), layers, _CHUNK)
+            return _receive(body, remote, dest, folders, on_bytes, watch)
+    except BadEncoding as err:
+        raise _Refused(str(err)) from None
     except httpx.TooManyRedirects:
         raise _Refused(f"redirects more than {MAX_REDIRECTS} times") from None
     except (httpx.UnsupportedProtocol, httpx.InvalidURL) as err:
         raise _Refused(f"cannot be fetched: {err}") from None
-    except httpx.ConnectTimeout as err:
-        wait = min(timeout, CONNECT_TIMEOUT)
-        raise HostUnreachable(_host_of(err, remote), f"no connection within {wait:g} s") from None
+    except httpx.TimeoutException as err:
+        _timed_out(err, remote, timeout, watch)
     except httpx.ConnectError as err:
         raise HostUnreachable(_host_of(err, remote), _why(err)) from None
     except httpx.ProxyError as err:
         raise HostUnreachable(_host_of(err, remote), f"through the proxy: {err}") from None
-    except httpx.TimeoutException:
-        raise _Retryable(f"no answer from {remote.url} within {timeout:g} s") from None
     except httpx.RequestError as err:
         raise _Retryable(f"{remote.url} broke off: {err or type(err).__name__}") from None
+
+
+def _raw_body(response: httpx.Response) -> Iterator[bytes]:
+    """The body's bytes as sent, not decoded: a response already held whole (one a mock
+    transport made) has them in its stream still."""
+    if response.is_stream_consumed:
+        yield from response.stream
+    else:
+        yield from response.iter_raw(_CHUNK)
+
+
+def _timed_out(err: httpx.TimeoutException, remote: RemoteFile, timeout: float,
+               watch: Watch) -> None:
+    """Raise what a timeout means: the deadline passed (:class:`TooSlow`), no connection
+    (:class:`HostUnreachable`), or no answer within ``timeout`` (another try may get one)."""
+    if watch.expired():
+        raise TooSlow(watch.deadline_text(0)) from None
+    if isinstance(err, httpx.ConnectTimeout):
+        wait = min(timeout, CONNECT_TIMEOUT)
+        raise HostUnreachable(_host_of(err, remote), f"no connection within {wait:g} s") from None
+    raise _Retryable(f"no answer from {remote.url} within {timeout:g} s") from None
 
 
 def _read(source) -> Iterator[bytes]:
@@ -317,8 +333,8 @@ def _read(source) -> Iterator[bytes]:
         raise _Refused(f"cannot be read: {err.strerror or err}") from None
 
 
-def _try_folder(remote: RemoteFile, dest: Path, folders: _Folders,
-                on_bytes: Callable[[int], None]) -> tuple[Path, int, str]:
+def _try_folder(remote: RemoteFile, dest: Path, folders: Folders,
+                on_bytes: Callable[[int], None], watch: Watch) -> tuple[Path, int, str]:
     """Copy a file from a mirror folder: a regular file inside it, of the known size."""
     where = f"{remote.path}: the mirror folder {remote.folder}"
     source = inside(remote.folder, remote.path, where, subfolders=True)
@@ -338,7 +354,7 @@ def _try_folder(remote: RemoteFile, dest: Path, folders: _Folders,
         os.close(fd)
         raise
     with os.fdopen(fd, "rb") as f:
-        return _receive(_read(f), remote, dest, folders, on_bytes)
+        return _receive(_read(f), remote, dest, folders, on_bytes, watch)
 
 
 def _present(remote: RemoteFile, dest: Path) -> Outcome | None:
@@ -356,26 +372,13 @@ def _present(remote: RemoteFile, dest: Path) -> Outcome | None:
     return None
 
 
-def _fsync_dir(directory: Path) -> None:
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:  # not possible everywhere (Windows); the rename is still atomic
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def _once(client, remote, dest, folders, timeout, on_bytes) -> tuple[Path, int, str]:
+def _once(client, remote, dest, folders, timeout, on_bytes, watch) -> tuple[Path, int, str]:
     """One try, with every refusal turned into the error that names the file and its URL."""
     try:
         if remote.folder is not None:
-            return _try_folder(remote, dest, folders, on_bytes)
-        return _try_http(client, remote, dest, folders, timeout, on_bytes)
-    except _Refused as err:
+            return _try_folder(remote, dest, folders, on_bytes, watch)
+        return _try_http(client, remote, dest, folders, timeout, on_bytes, watch)
+    except (_Refused, TooSlow) as err:
         raise DownloadError(f"{remote.path}: {remote.url} {err}") from None
     except _NotTheFile as err:
         raise ChecksumMismatch(f"{remote.path}: {remote.url} {err}") from None
@@ -392,6 +395,7 @@ def fetch_file(
     retries: int = 3,
     backoff: float = 1.0,
     on_bytes: Callable[[int], None] = lambda n: None,
+    pace: Pace | None = None,
 ) -> Outcome:
     """Make ``directory / remote.path`` the verified file, fetching it unless it already is.
 
@@ -412,6 +416,9 @@ def fetch_file(
     on_bytes : callable
         Called with the number of bytes of each chunk received (negative: the bytes of a failed
         try, taken back before the next).
+    pace : Pace, optional
+        The deadline of the file (all its tries together) and the minimum rate
+        (:class:`~pp_r2r.download.stream.Pace`; its defaults when not given).
 
     Returns
     -------
@@ -424,7 +431,8 @@ def fetch_file(
     Unanswered
         Every try timed out, broke off or got a busy answer.
     DownloadError
-        An error status, a refused answer (see the module's docstring).
+        An error status, a refused answer (see the module's docstring), a file not received
+        within the deadline or slower than the minimum rate.
     ChecksumMismatch
         The bytes are not the known-good file (size or SHA-256); nothing is kept.
     pp_r2r.io.names.UnsafeName
@@ -433,29 +441,31 @@ def fetch_file(
         The file cannot be written.
     """
     dest = Path(directory, *remote.path.split("/"))
+    remove_dead_leftovers(dest.parent, ".part")  # what a killed run left here
     present = _present(remote, dest)
     if present is not None:
         return present
     if client is None:
         with make_client(timeout) as own:
             return fetch_file(remote, directory, own, timeout=timeout, retries=retries,
-                              backoff=backoff, on_bytes=on_bytes)
-    folders = _Folders()
+                              backoff=backoff, on_bytes=on_bytes, pace=pace)
+    folders = Folders()
     try:
-        tmp, size, sha = _retrying(client, remote, dest, folders, timeout, retries, backoff,
-                                   on_bytes)
+        tmp, size, sha = _retrying(client, remote, dest, folders, (timeout, retries, backoff),
+                                   on_bytes, (pace or Pace()).start())
         try:
             os.replace(tmp, dest)
         except OSError as err:
             tmp.unlink(missing_ok=True)
             raise OutputError(f"{remote.path}: cannot write {dest}: {err}") from err
-        _fsync_dir(dest.parent)
+        fsync_dir(dest.parent)
     finally:
         folders.tidy()
     return Outcome(remote, True, size, sha)
 
 
-def _retrying(client, remote, dest, folders, timeout, retries, backoff, on_bytes):
+def _retrying(client, remote, dest, folders, tries: tuple, on_bytes, watch: Watch):
+    timeout, retries, backoff = tries
     attempts = retries + 1
     for attempt in range(attempts):
         received = 0
@@ -466,7 +476,7 @@ def _retrying(client, remote, dest, folders, timeout, retries, backoff, on_bytes
             on_bytes(n)
 
         try:
-            return _once(client, remote, dest, folders, timeout, count)
+            return _once(client, remote, dest, folders, timeout, count, watch)
         except _Retryable as err:
             last = err
             on_bytes(-received)

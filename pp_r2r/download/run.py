@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Sequence
 
 from pp_r2r.download.fetch import HostUnreachable, Outcome, Unanswered, fetch_file, host_key
+from pp_r2r.download.stream import Pace
 from pp_r2r.download.fetch import make_client
 from pp_r2r.download.sources import DEFAULT_DATASETS, Mirror, RemoteFile, parse_mirror
 from pp_r2r.download.sources import remote_files
@@ -148,6 +149,7 @@ def download_data(
     backoff: float = 1.0,
     unverified: bool = False,
     progress: Progress | None = None,
+    pace: Pace | None = None,
 ) -> DownloadReport:
     """Fetch the connectivity graphs, R2R and/or NDH splits into ``directory``, verified.
 
@@ -182,6 +184,9 @@ def download_data(
         in ``report.unverified``. Otherwise they are listed in ``report.held_back``.
     progress : Progress, optional
         Told of the files and bytes as they go (the CLI passes a bar).
+    pace : Pace, optional
+        The deadline per file and the minimum rate (:class:`~pp_r2r.download.stream.Pace`:
+        by default 900 s and 1024 bytes/s after 30 s); a file that misses them fails.
 
     Returns
     -------
@@ -209,7 +214,7 @@ def download_data(
     progress.start(len(wanted), sum(f.size or 0 for f in wanted))
     try:
         with make_client(timeout) as client:
-            _fetch_all(client, wanted, report, progress, timeout, retries, backoff)
+            _fetch_all(client, wanted, report, progress, (timeout, retries, backoff), pace)
     finally:
         progress.finish()
     if report.failed:
@@ -217,7 +222,8 @@ def download_data(
     return report
 
 
-def _fetch_all(client, files, report, progress, timeout, retries, backoff) -> None:
+def _fetch_all(client, files, report, progress, tries: tuple, pace: Pace | None) -> None:
+    timeout, retries, backoff = tries
     down: dict[str | None, HostUnreachable] = {}
     for remote in files:
         host = host_key(remote.url)
@@ -232,7 +238,8 @@ def _fetch_all(client, files, report, progress, timeout, retries, backoff) -> No
             if host in down:
                 raise down[host]
             report.add(fetch_file(remote, report.directory, client, timeout=timeout,
-                                  retries=retries, backoff=backoff, on_bytes=count))
+                                  retries=retries, backoff=backoff, on_bytes=count,
+                                  pace=pace))
         except HostUnreachable as err:
             down.setdefault(host, err)
             report.failed.append((remote, down[host]))
