@@ -187,6 +187,16 @@ def test_only_gt_matched_rollouts_are_collected(table):
     assert matched_steps(["x", "b"], ["a", "b"]) == 0
 
 
+def test_a_codebases_trajectory_records_are_matched(table):
+    """traj["path"] as EnvDrop keeps it: (viewpoint, heading, elevation), one record per turn."""
+    it = free_items()[0]
+    pool = ProgressivePool(table=table)
+    traj = [("a", 0.0, 0.0), ("a", 0.52, 0.0), ("b", 0.52, 0.0), ("b", 1.05, 0.0), ("f", 0, 0)]
+    assert matched_steps(traj, ["a", "b", "c", "d"]) == 1
+    assert pool.collect(it, traj, 1, table.step(it.entry, 0))       # a -> b: matched at step 0
+    assert not pool.collect(it, traj, 1, table.step(it.entry, 1))   # b -> f: left at step 1
+
+
 def test_no_duplicates_and_the_share(table):
     items = free_items()
     pool = ProgressivePool(table=table)

@@ -26,8 +26,8 @@ One training iteration with PROPER, in an agent's own loop
         #    perturbations of each R2R item: table.item(it, p) for p in table.of(it.entry))
         # 3. Algorithm 2, lines 4-6: the R2R rollouts matched to their GT through the planned
         #    step are perturbed by Algorithm 1 and queued
-        for it, traj, plan in zip(r2r, trajectories, plans):   # traj: viewpoint ids
-            pool.collect(it, traj, n, plan)
+        for it, traj, plan in zip(r2r, trajectories, plans):   # traj["path"] of the rollout
+            pool.collect(it, traj["path"], n, plan)
 
         # 4. the losses: which rows are e_f, e_g, e_og, e_p, e_og', e_m
         s = proper.select_samples(main + extra, n_sampled=len(main))
@@ -65,7 +65,7 @@ Selection (:mod:`~pp_r2r.proper.selection`)
     positives, intra, inter, groups).
 Pool (:mod:`~pp_r2r.proper.pool`)
     :class:`PerturbationTable` (Algorithm 1 via :mod:`pp_r2r.core.perturb`),
-    :func:`gt_matched`, :func:`matched_steps`, :func:`plan_perturbations`,
+    :func:`gt_matched`, :func:`matched_steps`, :func:`viewpoints`, :func:`plan_perturbations`,
     :class:`ProgressivePool` (``plan``, ``collect``, ``offer``, ``commit``, ``sample``,
     ``size``, ``share``, ``log``), :class:`PoolRecord`, :func:`cut_entry`,
     :func:`perturbed_entry`, :func:`perturbed_item`.
@@ -86,7 +86,8 @@ _EXPORTS = {
                "contrastive_perturbed", "proper_objective"),
     "selection": ("Contrast", "Selection", "select_samples"),
     "pool": ("PerturbationTable", "PoolRecord", "ProgressivePool", "cut_entry", "gt_matched",
-             "matched_steps", "perturbed_entry", "perturbed_item", "plan_perturbations"),
+             "matched_steps", "viewpoints", "perturbed_entry", "perturbed_item",
+             "plan_perturbations"),
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 

@@ -46,6 +46,7 @@ __all__ = [
     "perturbed_item",
     "gt_matched",
     "matched_steps",
+    "viewpoints",
     "plan_perturbations",
     "PoolRecord",
     "ProgressivePool",
@@ -173,19 +174,38 @@ def gt_matched(path: Sequence[str], reference: Sequence[str], step: int, chosen:
             and chosen == reference[step + 1])
 
 
-def matched_steps(trajectory: Sequence[str], reference: Sequence[str]) -> int:
+def viewpoints(trajectory: Sequence) -> List[str]:
+    """The viewpoints a trajectory moved through: each element a viewpoint id or a record
+    whose first field is one (``(viewpoint, heading, elevation)``, as the R2R codebases keep
+    ``traj["path"]``), consecutive repeats (turns in place) counted once.
+
+    >>> viewpoints([("a", 0.0, 0.0), ("a", 0.5, 0.0), ("b", 0.5, 0.0), "c"])
+    ['a', 'b', 'c']
+    """
+    out = []  # type: List[str]
+    for x in trajectory:
+        v = x if isinstance(x, str) else x[0]
+        if not out or out[-1] != v:
+            out.append(v)
+    return out
+
+
+def matched_steps(trajectory: Sequence, reference: Sequence[str]) -> int:
     """How many leading steps of ``reference`` a finished ``trajectory`` walked: the largest
-    ``s`` with ``trajectory[:s + 1] == reference[:s + 1]`` (0 if it left at once); the
-    trajectory is GT-matched (:func:`gt_matched`) at every step ``t < s``.
+    ``s`` with ``viewpoints(trajectory)[:s + 1] == reference[:s + 1]`` (0 if it left at once
+    or started elsewhere); the trajectory is GT-matched (:func:`gt_matched`) at every step
+    ``t < s``. ``trajectory`` is read by :func:`viewpoints`.
 
     >>> matched_steps(["a", "b", "c", "x"], ["a", "b", "c", "d"]), matched_steps(["a"], ["a", "b"])
     (2, 0)
     """
-    s = 0
-    n = min(len(trajectory), len(reference))
-    while s + 1 < n and trajectory[s + 1] == reference[s + 1]:
+    walk = viewpoints(trajectory)
+    if not walk or not reference or walk[0] != reference[0]:
+        return 0
+    s, n = 0, min(len(walk), len(reference))
+    while s + 1 < n and walk[s + 1] == reference[s + 1]:
         s += 1
-    return s if n and trajectory[0] == reference[0] else 0
+    return s
 
 
 def plan_perturbations(items: Sequence[Item], table: PerturbationTable,
@@ -287,12 +307,17 @@ class ProgressivePool:
         """:func:`plan_perturbations` with the pool's table and generator."""
         return plan_perturbations(items, self._need_table(), self.rng, prob)
 
-    def collect(self, item: Item, trajectory: Sequence[str], iteration: int,
+    def collect(self, item: Item, trajectory: Sequence, iteration: int,
                 plan: Optional[Perturbation]) -> bool:
         """Algorithm 2, lines 4-6, for one finished rollout of a per-free ``item``: if the
-        ``trajectory`` (its viewpoints) followed the ground truth through the planned step
-        ``plan.step`` and on to ``c_{t+1}``, perturb it there by Algorithm 1 and offer it.
-        Whether it was offered."""
+        ``trajectory`` (read by :func:`viewpoints`) followed the ground truth through the
+        planned step ``plan.step`` and on to ``c_{t+1}``, perturb it there by Algorithm 1 and
+        offer it. Whether it was offered.
+
+        This is the way for a loop that does not cut the edge during the rollout: the
+        trajectory is matched once it ends, and its perturbation trains from the next
+        iteration. A loop that cuts the planned edge when the agent reaches it (as
+        :mod:`pp_r2r.train` does) calls :meth:`offer` with the rollout's record instead."""
         if plan is None or item.perturbed:
             return False
         reference = item.entry["path"]
