@@ -1,4 +1,5 @@
-"""``pp-r2r export``: R2R-UNO's block files and the ``_enc`` files of HAMT and DUET."""
+"""``pp-r2r export``: R2R-UNO's block files, the ``_enc`` files of HAMT and DUET, and the
+Parquet release with its dataset card."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from click.testing import CliRunner
 from conftest import HOUSE, HOUSE_EDGES, house_entry, sources, write_json, write_scan
 from pp_r2r.builder import build_dataset
 from pp_r2r.cli import cli
+from pp_r2r.errors import InputError
 from pp_r2r.export import export, r2r_uno_blocks
 from pp_r2r.io.connectivity import ConnectivityStore
 
@@ -89,7 +91,11 @@ def test_r2r_enc_carries_the_encodings_of_the_original(real_val):
     enc = [dict(e, instr_encodings=[[101, e["path_id"] % 997, k, 102]
                                     for k, _ in enumerate(e["instructions"])]) for e in r2r]
     enc_file = write_json(tmp / "anno" / "R2R_val_unseen_enc.json", enc)
-    result = export(ds, "r2r-enc", tmp / "hamt", enc=[enc_file])
+    with pytest.raises(InputError, match=r"split val_seen has no --enc file "
+                                         r"\(R2R_val_seen_enc.json\) - give it, or choose"):
+        export(ds, "r2r-enc", tmp / "hamt", enc=[enc_file])  # val_seen too, by default
+    assert not (tmp / "hamt").exists()
+    result = export(ds, "r2r-enc", tmp / "hamt", splits=["val_unseen"], enc=[enc_file])
     out = _read(tmp / "hamt" / "R2R_val_unseen_enc.json")
     assert result.counts == {"R2R_val_unseen_enc.json": len(out)}
     assert [e["path_id"] for e in out] == [e["path_id"] for e in _read(ds / "R2R_val_unseen.json")]
@@ -164,3 +170,47 @@ def test_cli_export_and_its_errors(house_k2):
         f"Error: {one / 'R2R_val_seen.json'}: entry 0 (path_id {first['path_id']}): field "
         f"'original_path_id': {first['original_path_id']} is not a path_id of {enc} - give the "
         "_enc file of the same split\n")
+
+
+@pytest.fixture
+def house_two_splits(tmp_path):
+    conn = tmp_path / "connectivity"
+    write_scan(conn, "house", HOUSE, HOUSE_EDGES)
+    train = write_json(tmp_path / "R2R_train.json", [house_entry(1, ["a", "b", "c", "g"])])
+    val = write_json(tmp_path / "R2R_val_seen.json", [house_entry(7, ["e", "f", "g"])])
+    ds = build_dataset(conn, sources([train, val]), tmp_path / "out", radius="none").directory
+    encs = {}
+    for name, path_id in (("train", 1), ("val_seen", 7)):
+        encs[name] = write_json(tmp_path / "anno" / f"R2R_{name}_enc.json", [
+            {"path_id": path_id, "instructions": ["go", "walk", "move"],
+             "instr_encodings": [[101, k, 102] for k in range(3)]}])
+    return tmp_path, ds, encs
+
+
+def test_r2r_enc_refuses_a_split_without_its_enc_file(house_two_splits):
+    """Every split written has its _enc file, and every _enc file is written: none is skipped
+    without a word (B6)."""
+    tmp, ds, encs = house_two_splits
+    runner = CliRunner()
+    out = tmp / "hamt"
+    r = runner.invoke(cli, ["export", str(ds), "--to", "r2r-enc", "--out", str(out),
+                            "--enc", str(encs["val_seen"])])
+    assert r.exit_code == 1 and not out.exists()
+    assert r.stderr == (f"Error: {ds / 'manifest.json'}: split train has no --enc file "
+                        "(R2R_train_enc.json) - give it, or choose the splits to write with "
+                        "--split\n")
+    r = runner.invoke(cli, ["export", str(ds), "--to", "r2r-enc", "--out", str(out),
+                            "--split", "train", "--enc", str(encs["val_seen"]),
+                            "--enc", str(encs["train"])])
+    assert r.exit_code == 1 and not out.exists()
+    assert r.stderr == (f"Error: {encs['val_seen']}: an _enc file of split val_seen, which "
+                        "--split leaves out - add --split val_seen\n")
+    r = runner.invoke(cli, ["export", str(ds), "--to", "r2r-enc", "--out", str(out),
+                            "--split", "val_seen", "--enc", str(encs["val_seen"])])
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in out.iterdir()) == ["R2R_val_seen_enc.json"]
+    r = runner.invoke(cli, ["export", str(ds), "--to", "r2r-enc", "--out", str(tmp / "all"),
+                            "--enc", str(encs["val_seen"]), "--enc", str(encs["train"])])
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in (tmp / "all").iterdir()) == [
+        "R2R_train_enc.json", "R2R_val_seen_enc.json"]

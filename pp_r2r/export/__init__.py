@@ -24,7 +24,14 @@ Formats
     so its encodings are theirs. (Alternatively, build PP-R2R from the ``_enc`` files
     themselves: ``pp-r2r build`` keeps every field of an input entry.)
 
-Both are written atomically, with deterministic bytes (sorted keys, two-space indent).
+``parquet``
+    A release for a dataset hub: ``data/{split}.parquet`` per split, every field of the
+    entries as typed columns (:mod:`pp_r2r.export.parquet`), and the dataset card
+    ``README.md`` in the Hugging Face format (:mod:`pp_r2r.export.card`), written as one
+    folder (:mod:`pp_r2r.export.hub`). Needs ``pyarrow`` (the ``hub`` extra).
+
+The JSON files are written atomically, with deterministic bytes (sorted keys, two-space
+indent); the Parquet release as a whole folder renamed into place.
 """
 
 from __future__ import annotations
@@ -37,12 +44,12 @@ from typing import Sequence
 from pp_r2r.core.entry import cuts_of
 from pp_r2r.errors import AnnotationError, InputError, OutputError
 from pp_r2r.io.annotations import split_name
-from pp_r2r.io.dataset import Dataset
+from pp_r2r.io.dataset import Dataset, SplitFile
 from pp_r2r.io.jsonio import dumps_meta, read_entries, write_atomic
 
 __all__ = ["FORMATS", "ExportResult", "export", "r2r_uno_blocks", "with_encodings"]
 
-FORMATS = ("r2r-uno", "r2r-enc")
+FORMATS = ("r2r-uno", "r2r-enc", "parquet")
 
 
 @dataclass
@@ -126,15 +133,20 @@ def export(dataset: str | os.PathLike, to: str, out: str | os.PathLike, *,
            force: bool = False, verify: bool = True) -> ExportResult:
     """Export the splits of ``dataset`` (all of them, or ``splits``) to ``out`` as ``to``.
 
-    ``enc`` are the codebase's ``R2R_{split}_enc.json`` files (``r2r-enc``: one per split to
-    write). Existing files are replaced only with ``force``. Nothing is written unless every
+    ``enc`` are the codebase's ``R2R_{split}_enc.json`` files (``r2r-enc``: one for each split
+    written, and none for a split that is not). Existing files are replaced only with
+    ``force`` (``parquet``: the folder ``out`` as a whole). Nothing is written unless every
     file could be made. With ``verify`` (the default) a split file that is not the one the
     manifest lists (size and SHA-256, :class:`~pp_r2r.io.dataset.Dataset`) is refused.
 
     Raises
     ------
     InputError, AnnotationError
-        A missing dataset, split or ``_enc`` file, or an entry that cannot be exported.
+        A missing dataset, split or ``_enc`` file (``r2r-enc``: a chosen split without its
+        ``_enc`` file, or an ``_enc`` file of a split not chosen), or an entry that cannot be
+        exported.
+    MissingDependency
+        ``parquet`` without pyarrow.
     ChecksumMismatch
         With ``verify``: a split file is not the one the manifest lists.
     OutputError
@@ -147,6 +159,10 @@ def export(dataset: str | os.PathLike, to: str, out: str | os.PathLike, *,
     files: dict[Path, bytes] = {}
     counts: dict[str, int] = {}
     out = Path(out)
+    if to == "parquet":
+        from pp_r2r.export.hub import write_release
+
+        return ExportResult(*write_release(ds, chosen, out, force))
     if to == "r2r-uno":
         blocks, k = {}, None
         for sf in chosen:
@@ -159,19 +175,42 @@ def export(dataset: str | os.PathLike, to: str, out: str | os.PathLike, *,
         files[out / name] = dumps_meta(blocks)
         counts[name] = sum(len(v) for paths in blocks.values() for v in paths.values())
     else:
-        if not enc:
-            raise InputError("export --to r2r-enc needs the codebase's R2R_{split}_enc.json "
-                             "files (--enc)")
-        for e in enc:
-            e = Path(e)
-            sf = ds.split(split_name(e))
-            if splits and sf.name not in splits:
-                continue
-            entries = with_encodings(ds.read_entries(sf), sf.path, read_entries(e), e)
-            files[out / e.name] = dumps_meta(entries)
-            counts[e.name] = len(entries)
+        files, counts = _enc_files(ds, chosen, enc, out)
     _write(files, force)
     return ExportResult(sorted(files), counts)
+
+
+def _enc_files(ds: Dataset, chosen: Sequence[SplitFile], enc: Sequence[str | os.PathLike],
+               out: Path) -> tuple[dict[Path, bytes], dict[str, int]]:
+    """The ``R2R_{split}_enc.json`` of every chosen split: each needs its ``--enc`` file, and
+    every ``--enc`` file must be for a chosen split (nothing is skipped without a word)."""
+    if not enc:
+        raise InputError("export --to r2r-enc needs the codebase's R2R_{split}_enc.json "
+                         "files (--enc)")
+    by_split: dict[str, Path] = {}
+    names = {sf.name for sf in chosen}
+    for e in map(Path, enc):
+        sf = ds.split(split_name(e))
+        if sf.name not in names:
+            raise InputError(f"{e}: an _enc file of split {sf.name}, which --split leaves out "
+                             "- add --split " + sf.name)
+        if sf.name in by_split:
+            raise InputError(f"{e}: a second _enc file of split {sf.name} (the first: "
+                             f"{by_split[sf.name]})")
+        by_split[sf.name] = e
+    for sf in chosen:
+        if sf.name not in by_split:
+            raise InputError(f"{ds.manifest_path}: split {sf.name} has no --enc file "
+                             f"(R2R_{sf.name}_enc.json) - give it, or choose the splits to "
+                             "write with --split")
+    files: dict[Path, bytes] = {}
+    counts: dict[str, int] = {}
+    for sf in chosen:
+        e = by_split[sf.name]
+        entries = with_encodings(ds.read_entries(sf), sf.path, read_entries(e), e)
+        files[out / e.name] = dumps_meta(entries)
+        counts[e.name] = len(entries)
+    return files, counts
 
 
 def _write(files: dict[Path, bytes], force: bool) -> None:
