@@ -77,7 +77,8 @@ def info_nce(anchor: torch.Tensor, positive: torch.Tensor, negatives: torch.Tens
     pos = F.cosine_similarity(anchor, positive, dim=-1) / tau
     if negatives.shape[1] == 0:
         return torch.zeros_like(pos)
-    neg = F.cosine_similarity(anchor.unsqueeze(1), negatives, dim=-1) / tau
+    # both sides of the same shape: no broadcasting asked of older torch versions
+    neg = F.cosine_similarity(anchor.unsqueeze(1).expand_as(negatives), negatives, dim=-1) / tau
     if negative_mask is not None:
         neg = neg.masked_fill(~negative_mask.bool(), float("-inf"))
     return torch.logsumexp(torch.cat([pos.unsqueeze(1), neg], dim=1), dim=1) - pos
