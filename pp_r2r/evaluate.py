@@ -50,7 +50,7 @@ from pp_r2r.io.annotations import is_path, check_entry, describe_entry
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.io.dataset import Dataset, open_source
 from pp_r2r.io.jsonio import dumps_data, dumps_meta, read_entries, write_atomic
-from pp_r2r.io.names import check_id, printable
+from pp_r2r.io.names import check_id, id_text, printable
 from pp_r2r.io.schemas import first_problem, is_valid
 from pp_r2r.results.episodes import Episode as _Episode
 from pp_r2r.results.episodes import per_free, score_episodes
@@ -210,8 +210,7 @@ def _trajectories(
 
 def _inst_idx(item: dict) -> str | None:
     """CVDN's predictions name an NDH entry by ``inst_idx`` (an integer), not ``instr_id``."""
-    v = item.get(ID_FIELD)
-    return str(v) if isinstance(v, (int, str)) and not isinstance(v, bool) else None
+    return id_text(item.get(ID_FIELD))
 
 
 def _short(text: str, limit: int = 60) -> str:

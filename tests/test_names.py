@@ -110,3 +110,20 @@ def test_a_path_of_ids_as_each_id_alone(values):
     from pp_r2r.io.names import are_ids_shaped, is_id_shaped
 
     assert are_ids_shaped(values) == (bool(values) and all(map(is_id_shaped, values)))
+
+
+def test_one_is_id_for_every_reader():
+    """The entry-id test of validate, render's look-up and eval's NDH predictions is
+    io.names.is_id: an int (not a bool) or a non-empty str, subclasses included."""
+    import enum
+
+    from pp_r2r.evaluate import _inst_idx
+    from pp_r2r.io.names import id_text, is_id
+
+    class Code(enum.IntEnum):
+        A = 7
+
+    assert [is_id(v) for v in (0, -1, "x", Code.A, "", False, 1.0, None, [1])] == [
+        True, True, True, True, False, False, False, False, False]
+    assert [id_text(v) for v in (5593, "5593", True)] == ["5593", "5593", None]
+    assert _inst_idx({"inst_idx": 108}) == "108" and _inst_idx({"inst_idx": True}) is None

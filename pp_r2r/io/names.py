@@ -31,7 +31,7 @@ from pp_r2r.errors import InputError
 from pp_r2r.io.files import show_path
 
 __all__ = ["ID_PATTERN", "ID_SHAPE", "UnsafeName", "name_problem", "check_name", "inside",
-           "check_id", "is_id_shaped", "are_ids_shaped", "printable", "plain_name_problem",
+           "check_id", "is_id", "id_text", "is_id_shaped", "are_ids_shaped", "printable", "plain_name_problem",
            "check_plain_name", "check_input_file_name"]
 
 ID_PATTERN = r"^[A-Za-z0-9_-]{1,64}(?!\n)$"
@@ -74,6 +74,30 @@ def printable(value: object, limit: int = 80) -> str:
     if len(text) <= limit and not _CONTROL.search(text):
         return text
     return _show(value, limit)
+
+
+def is_id(value: object) -> bool:
+    """Whether ``value`` can be an entry's id (``path_id``, ``instr_id``, ``inst_idx``, ...):
+    an integer that is not a boolean, or a non-empty string. Every reader that looks an entry
+    up by its id, or checks that it has one, asks this.
+
+    >>> is_id(3), is_id("p3"), is_id(""), is_id(True), is_id(None), is_id(3.0)
+    (True, True, False, False, False, False)
+    """
+    kind = type(value)
+    if kind is int or kind is str:  # the common case first: validate asks per entry
+        return value != ""
+    return kind is not bool and isinstance(value, (int, str)) and value != ""
+
+
+def id_text(value: object) -> str | None:
+    """``value`` as the text an id is compared by (``5593`` and ``"5593"`` are the same id),
+    or ``None`` when :func:`is_id` says it is not one.
+
+    >>> id_text(5593), id_text("5593_0"), id_text(""), id_text(False)
+    ('5593', '5593_0', None, None)
+    """
+    return str(value) if is_id(value) else None
 
 
 def is_id_shaped(value: object) -> bool:

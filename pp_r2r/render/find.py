@@ -12,7 +12,7 @@ from pp_r2r.core.ndh import ID_FIELD, is_ndh
 from pp_r2r.errors import InputError
 from pp_r2r.io.dataset import Dataset, SplitFile, open_source
 from pp_r2r.io.jsonio import parse_entries, read_bytes
-from pp_r2r.io.names import printable
+from pp_r2r.io.names import id_text, printable
 
 __all__ = ["EpisodeMatch", "find_episodes"]
 
@@ -31,12 +31,6 @@ class EpisodeMatch:
     by: str
     id_field: str
     manifest: dict | None
-
-
-def _id_text(value) -> str | None:
-    if isinstance(value, bool) or not isinstance(value, (int, str)):
-        return None
-    return str(value)
 
 
 def find_episodes(
@@ -116,7 +110,7 @@ def _search(ds: Dataset | None, splits: list[SplitFile], key: str, id_field: str
             continue
         entries = [e for e in parse_entries(data, s.path) if isinstance(e, dict)]
         for by, fields in (("id", own), ("original", orig)):
-            hits = [e for e in entries if any(_id_text(e.get(f)) == key for f in fields)]
+            hits = [e for e in entries if any(id_text(e.get(f)) == key for f in fields)]
             if hits:
                 found[by].append((s, hits))
     return found
@@ -153,7 +147,7 @@ def _not_found(source: Path, ds: Dataset | None, key: str, id_field: str,
         except InputError:
             continue
         for row in rows:
-            if isinstance(row, dict) and _id_text(row.get("path_id")) == key:
+            if isinstance(row, dict) and id_text(row.get("path_id")) == key:
                 reasons = sorted({
                     printable(t.get("reason")) for t in row.get("steps", []) if isinstance(t, dict)
                 })

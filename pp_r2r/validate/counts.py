@@ -10,10 +10,10 @@ from pp_r2r.core.entry import ADDED_FIELDS, instruction_count
 from pp_r2r.core.ndh import cut_field, is_ndh, resolve_field
 from pp_r2r.errors import InputError
 from pp_r2r.io.jsonio import file_sha256, read_entries
-from pp_r2r.io.names import name_problem, printable
+from pp_r2r.io.names import is_id, name_problem, printable
 from pp_r2r.validate.entries import SplitSubject
 from pp_r2r.validate.registry import check
-from pp_r2r.validate.state import Run, SplitState, is_id
+from pp_r2r.validate.state import Run, SplitState
 from pp_r2r.validate.tables import sets_of
 
 __all__: list[str] = []

@@ -15,7 +15,8 @@ from pp_r2r.io.schemas import is_valid
 from pp_r2r.validate.files import check_file
 from pp_r2r.validate.registry import Subject, check
 from pp_r2r.validate.schema import schema_check
-from pp_r2r.validate.state import Run, SplitState, is_id
+from pp_r2r.io.names import is_id
+from pp_r2r.validate.state import Run, SplitState
 from pp_r2r.validate.tables import set_lookup
 
 __all__ = ["Form", "SplitSubject", "EntrySubject"]

@@ -15,7 +15,8 @@ from pp_r2r.core.search import LENGTH_TOL
 from pp_r2r.validate.entries import EntrySubject
 from pp_r2r.validate.registry import check
 from pp_r2r.validate.report import LENGTH_TOLERANCE
-from pp_r2r.validate.state import UNKNOWN, fmt, is_id
+from pp_r2r.io.names import is_id
+from pp_r2r.validate.state import UNKNOWN, fmt
 
 __all__: list[str] = []
 

@@ -18,7 +18,7 @@ from pp_r2r.validate.graphs import ScanTools
 from pp_r2r.validate.registry import Subject
 from pp_r2r.validate.report import Problem, ValidationReport
 
-__all__ = ["UNKNOWN", "Run", "SplitState", "is_number", "is_id", "fmt", "safe_relative",
+__all__ = ["UNKNOWN", "Run", "SplitState", "is_number", "fmt", "safe_relative",
            "leads_out"]
 
 UNKNOWN = object()
@@ -27,17 +27,6 @@ UNKNOWN = object()
 
 def is_number(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool)
-
-
-def is_id(x) -> bool:
-    """An integer (not a boolean) or a non-empty string.
-
-    >>> is_id(3), is_id("p3"), is_id(""), is_id(True), is_id(None)
-    (True, True, False, False, False)
-    """
-    kind = type(x)
-    return kind is int or (kind is str and x != "") or (
-        kind is not bool and isinstance(x, (int, str)) and x != "")
 
 
 def fmt(x) -> str:

@@ -16,7 +16,8 @@ from pp_r2r.core.sets import deletion_sets
 from pp_r2r.io.schemas import is_valid, schema_problems
 from pp_r2r.validate.registry import Subject, check
 from pp_r2r.validate.schema import describe
-from pp_r2r.validate.state import UNKNOWN, Run, SplitState, fmt, is_id
+from pp_r2r.io.names import is_id
+from pp_r2r.validate.state import UNKNOWN, Run, SplitState, fmt
 from pp_r2r.validate.files import check_file
 from pp_r2r.validate.graphs import undirected
 
