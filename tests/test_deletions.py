@@ -36,7 +36,7 @@ from pp_r2r.builder import build_dataset
 from pp_r2r.core.ids import new_id, set_rank
 from pp_r2r.cli import cli
 from pp_r2r.core.entry import cuts_of, splice
-from pp_r2r.core.perturb import GOAL_UNREACHABLE, POLICIES, Perturber, path_length
+from pp_r2r.core.perturb import GOAL_UNREACHABLE, POLICIES, Perturber
 from pp_r2r.core.sets import deletion_sets
 
 from conftest import sources, write_json, write_scan
@@ -178,7 +178,7 @@ def test_set_properties(case, k, consecutive):
             new = r.path
             assert new[0] == path[0] and new[-1] == path[-1]
             assert all(H.has_edge(a, b) for a, b in zip(new, new[1:])), "uses a cut edge"
-            assert r.length == pytest.approx(path_length(G, new))
+            assert r.length == pytest.approx(nx.path_weight(G, new, "weight"))
             assert list(new) == splice(path, r.detours)
             assert 1 <= len(r.detours) <= k
             assert r.detours[0].step == steps[0]

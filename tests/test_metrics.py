@@ -8,6 +8,7 @@ import networkx as nx
 import pytest
 
 from pp_r2r.core import metrics as M
+from pp_r2r.core.graph import path_length
 
 
 def line(n):
@@ -24,11 +25,11 @@ class TestCollapseStays:
 
 
 class TestLengthsAndErrors:
-    def test_trajectory_length_sums_distances(self):
-        assert M.trajectory_length([0, 2, 2, 5], line(6)) == 5.0
+    def test_the_trajectory_length_sums_distances(self):
+        assert path_length(line(6), [0, 2, 2, 5]) == 5.0
 
     def test_trajectory_length_of_a_stop(self):
-        assert M.trajectory_length([3], line(6)) == 0.0
+        assert path_length(line(6), [3]) == 0.0
 
     def test_navigation_error_is_the_last_viewpoint_s(self):
         assert M.navigation_error([0, 4, 1], 5, line(6)) == 4.0
@@ -139,7 +140,7 @@ class TestCLS:
         reference = [(0, 0), (1, 0), (1, 1), (2, 1), (2, 2), (3, 2)]
         agent, ref = reference, prediction
         C = M.cost_matrix(agent, ref, d)
-        value = M.cls(C, M.trajectory_length(agent, d), M.trajectory_length(ref, d))
+        value = M.cls(C, path_length(d, agent), path_length(d, ref))
         assert value == pytest.approx(expected, abs=1e-12)
 
     def test_cls_is_not_symmetric(self):

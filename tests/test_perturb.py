@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from pp_r2r.core import search
 from pp_r2r.core.nx_functions import deletable_steps, is_deletable, perturbations, perturbed_gt_path
-from pp_r2r.core.perturb import GOAL_UNREACHABLE, OUTSIDE_RADIUS, Perturber, path_length
+from pp_r2r.core.perturb import GOAL_UNREACHABLE, OUTSIDE_RADIUS, Perturber
 from pp_r2r.core.radius import scan_radius
 from pp_r2r.core.search import LENGTH_TOL
 
@@ -224,7 +224,7 @@ def test_properties(case):
             if nx.has_path(H, u, path[i]):
                 assert result.detour_length <= nx.dijkstra_path_length(H, u, path[i]) + LENGTH_TOL
         assert (result.rejoin_index, pytest.approx(result.detour_length)) == reference(G, path, t)
-        assert result.length == pytest.approx(path_length(G, new))
+        assert result.length == pytest.approx(nx.path_weight(G, new, "weight"))
         assert new[: t + 1] == tuple(path[: t + 1])
         assert new[len(new) - (len(path) - result.rejoin_index) :] == tuple(path[result.rejoin_index :])
 

@@ -28,7 +28,7 @@ from pp_r2r.builder import build_dataset
 from pp_r2r.core.ids import episode_id
 from pp_r2r.cli import cli
 from pp_r2r.core.nx_functions import perturbations, perturbed_gt_path
-from pp_r2r.core.perturb import POLICIES, Perturber, path_length
+from pp_r2r.core.perturb import POLICIES, Perturber
 from pp_r2r.core.search import LENGTH_TOL
 from pp_r2r.stats import dataset_stats
 from pp_r2r.validate import validate_dataset
@@ -183,7 +183,7 @@ def check_policies(G, path):
             assert new == (*path[:t], *r.detour, *path[m + 1:])
             assert r.detour[0] == u and r.detour[-1] == path[m] == r.rejoin_node
             assert r.detour_length == pytest.approx(nx.dijkstra_path_length(H, u, path[m]))
-            assert r.length == pytest.approx(path_length(G, new))
+            assert r.length == pytest.approx(nx.path_weight(G, new, "weight"))
         if simple:
             assert got["local-detour"].rejoin_index == t + 1
         assert got["replan"].rejoin_index == N

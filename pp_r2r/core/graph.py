@@ -27,8 +27,8 @@ import json
 import math
 import sys
 from itertools import compress
-from typing import (TYPE_CHECKING, Callable, Collection, Dict, FrozenSet, List, NamedTuple,
-                    Optional, Sequence, Set, Tuple)
+from typing import (TYPE_CHECKING, Any, Callable, Collection, Dict, FrozenSet, Iterable, List,
+                    NamedTuple, Optional, Sequence, Set, Tuple)
 
 from pp_r2r.errors import ConnectivityError
 
@@ -36,7 +36,7 @@ if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
 
 __all__ = ["ScanGraph", "parse_scan", "parse_connectivity", "Walkable", "walk_problem",
-           "path_length"]
+           "path_length", "nearest_alternative"]
 
 
 def _bad(file: str, index: int, item: object, field: str, how: str) -> ConnectivityError:
@@ -261,10 +261,39 @@ def walk_problem(G: Walkable, path: Sequence[str], scan: Optional[str] = None,
 
 
 def path_length(length: Callable[[str, str], float], path: Sequence[str]) -> float:
-    """The length of ``path``: ``length(a, b)`` summed over its steps (``math.fsum``); 0 for a
-    single viewpoint.
+    """The length of ``path``: ``length(a, b)`` summed over its steps (``math.fsum``, exact, so
+    the same float in any order); 0 for a single viewpoint. Every path length of the package
+    (a build's new paths, TL of an evaluated trajectory, validate's and stats' checks) is this.
 
     >>> path_length(lambda a, b: 1.5, ["a", "b", "a"])
     3.0
     """
-    return math.fsum(length(a, b) for a, b in zip(path, path[1:]))
+    return math.fsum(map(length, path, path[1:]))
+
+
+def _euclid(p: Sequence[float], q: Sequence[float]) -> float:
+    return math.sqrt(sum((a - b) * (a - b) for a, b in zip(p, q)))
+
+
+_dist = getattr(math, "dist", _euclid)
+"""Euclidean distance of two positions for :func:`nearest_alternative`: ``math.dist`` (Python
+3.8+), whose value the split files hold; before 3.8 the plain root of the summed squares
+(rarely, a different last bit). An edge's length is :func:`_distance`, pinned to another
+summation order."""
+
+
+def nearest_alternative(position: Callable[[Any], Sequence[float]], neighbours: Iterable,
+                        v) -> Optional[float]:
+    """The distance from ``v`` to the nearest of ``neighbours`` (those of the cut edge's near
+    end ``u``) other than ``v`` itself, by ``position``; ``None`` where ``u`` has no other
+    neighbour. The radius rule of Section C.2 keeps a step whose value is below ``r``.
+
+    >>> pos = {"b": (1.0, 0.0, 0.0), "x": (0.0, 1.0, 0.0), "y": (4.0, 0.0, 0.0)}
+    >>> nearest_alternative(pos.__getitem__, ["b", "x", "y"], "b") == 2 ** 0.5
+    True
+    >>> nearest_alternative(pos.__getitem__, ["b"], "b") is None
+    True
+    """
+    pv = position(v)
+    d = [_dist(position(n), pv) for n in neighbours if n != v]
+    return min(d) if d else None

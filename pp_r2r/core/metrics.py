@@ -11,7 +11,8 @@ With ``P = (p_0, ..., p_n)`` the agent's path (its trajectory's viewpoints, cons
 merged: see :func:`collapse_stays`), ``R = (r_0, ..., r_m)`` the reference path, ``g = r_m`` the
 goal, ``d`` the shortest-path distance and ``d_th = 3`` m:
 
-* **TL** (trajectory length): ``sum_i d(p_i, p_{i+1})``. On a valid trajectory every term is
+* **TL** (trajectory length): ``sum_i d(p_i, p_{i+1})``, the path's length
+  (:func:`pp_r2r.core.graph.path_length` with ``d`` as the length of a step). On a valid trajectory every term is
   an edge length; a jump is charged its shortest-path distance, as the Matterport3D evaluator
   (``tasks/R2R/eval.py``) does.
 * **NE** (navigation error): ``d(p_n, g)``.
@@ -47,18 +48,19 @@ Examples
 On a path graph 0-1-2-3-4 with 1 m edges, an agent that stops one node short of the goal:
 
 >>> import networkx as nx
+>>> from pp_r2r.core.graph import path_length
 >>> G = nx.path_graph(5)
 >>> table = dict(nx.all_pairs_shortest_path_length(G))
 >>> d = lambda a, b: float(table[a][b])
 >>> P, R = [0, 1, 2, 3], [0, 1, 2, 3, 4]
->>> trajectory_length(P, d), navigation_error(P, 4, d), success(navigation_error(P, 4, d))
+>>> path_length(d, P), navigation_error(P, 4, d), success(navigation_error(P, 4, d))
 (3.0, 1.0, True)
->>> spl(True, d(0, 4), trajectory_length(P, d))
+>>> spl(True, d(0, 4), path_length(d, P))
 1.0
 >>> C = cost_matrix(P, R, d)
 >>> dtw(C), round(ndtw(C), 6)
 (1.0, 0.935507)
->>> round(cls(C, trajectory_length(P, d), 4.0), 6)
+>>> round(cls(C, path_length(d, P), 4.0), 6)
 0.782876
 """
 
@@ -68,7 +70,6 @@ from typing import Callable, Hashable, List, Sequence
 __all__ = [
     "SUCCESS_DISTANCE",
     "collapse_stays",
-    "trajectory_length",
     "navigation_error",
     "oracle_error",
     "success",
@@ -102,15 +103,6 @@ def collapse_stays(path: Sequence) -> list:
         if not out or out[-1] != v:
             out.append(v)
     return out
-
-
-def trajectory_length(path: Sequence, distance: Distance) -> float:
-    """TL: ``sum_i distance(p_i, p_{i+1})`` (a stay adds 0).
-
-    >>> trajectory_length(["a", "b", "b", "c"], lambda a, b: 0.0 if a == b else 2.5)
-    5.0
-    """
-    return math.fsum(distance(a, b) for a, b in zip(path, path[1:]))
 
 
 def navigation_error(path: Sequence, goal: Hashable, distance: Distance) -> float:

@@ -16,9 +16,9 @@ Conventions
   the Euclidean distance between the two positions (the edge's length), in metres.
 * **Distances** are shortest-path lengths on the episode's graph, in metres, ``inf`` where the
   graph has no path. The all-pairs table of a scan is computed once (Floyd-Warshall, numpy); for
-  a deleted edge only the rows that are asked for and that the edge can change are recomputed
-  (see :class:`EdgeDeletedTables`; several edges are removed one after the other), and kept in
-  a small per-scan cache.
+  a deleted edge only the rows that are asked for and that the edge can change are recomputed,
+  by :class:`pp_r2r.core.search.Search` (see :class:`EdgeDeletedTables`; several edges are
+  removed one after the other), and kept in a small per-scan cache.
 * **Ties** between equally short routes (within :data:`pp_r2r.core.search.LENGTH_TOL`) go to the
   first neighbour in the graph's adjacency order (the connectivity file's order), so
   :meth:`NavEpisode.shortest_path` and :meth:`NavEpisode.teacher` are deterministic.
@@ -50,13 +50,12 @@ The house of the tests, with the first step of ``a-b-c`` deleted::
 
 import math
 from collections import OrderedDict
-from heapq import heappop, heappush
 from typing import Dict, List, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
 
 import networkx as nx
 import numpy as np
 
-from pp_r2r.core.search import LENGTH_TOL
+from pp_r2r.core.search import LENGTH_TOL, Search
 
 __all__ = [
     "Candidate",
@@ -155,6 +154,9 @@ class ScanTables:
             nbrs = {self.index[u]: float(d.get(weight, 1.0)) for u, d in G.adj[v].items() if u != v}
             self.neighbours.append(tuple(nbrs))
             self.weights.append(nbrs)
+        self.adjacency: List[List[Tuple[int, float]]] = [list(w.items()) for w in self.weights]
+        """``adjacency[i] = [(j, length), ...]`` in adjacency order, for
+        :class:`~pp_r2r.core.search.Search`."""
         self._dist: Optional[np.ndarray] = None
         self._edges: OrderedDict[Tuple[int, int], EdgeDeletedTables] = OrderedDict()
 
@@ -209,9 +211,9 @@ class EdgeDeletedTables:
     source ``s`` changes only at the targets ``y`` some shortest ``s``-``y`` path of the base
     graph runs through the edge, i.e. ``d(s, y) = d(s, u) + w + d(v, y)`` (or with ``u``, ``v``
     swapped). If the edge is not *tight* from ``s`` (``|d(s, u) - d(s, v)| < w``) no target
-    changes and the base row is returned as is. Otherwise the changed targets are re-solved by
-    a Dijkstra search restricted to them, started from their unchanged neighbours; the rest of
-    the row is exact already.
+    changes and the base row is returned as is. Otherwise the row is the package's one
+    shortest-path search (:class:`~pp_r2r.core.search.Search`) from ``s``, run to the end on
+    the adjacency lists without every removed edge.
     """
 
     def __init__(self, base: "Union[ScanTables, EdgeDeletedTables]", u: int, v: int):
@@ -223,6 +225,7 @@ class EdgeDeletedTables:
         self.u, self.v = u, v
         self.w = tables.weights[u][v]
         self._rows: Dict[int, np.ndarray] = {}
+        self._adj: Optional[List[List[Tuple[int, float]]]] = None
 
     def has_edge(self, a: int, b: int) -> bool:
         if (a == self.u and b == self.v) or (a == self.v and b == self.u):
@@ -237,49 +240,26 @@ class EdgeDeletedTables:
         return r
 
     def _solve(self, s: int) -> np.ndarray:
-        T, u, v, w, base = self.tables, self.u, self.v, self.w, self.base
+        u, v, w, base = self.u, self.v, self.w, self.base
         ds = base.row(s)
         if math.isinf(ds[u]) or abs(ds[u] - ds[v]) < w - LENGTH_TOL:
             return ds  # the edge is off every shortest path from s (or out of s's reach)
-        # rows are distances *from* their source; the graph is undirected, so d(v, y) = row(v)[y]
-        du, dv = base.row(u), base.row(v)
-        chained = not isinstance(base, ScanTables)
-        changed = np.flatnonzero(
-            (ds[u] + w + dv <= ds + LENGTH_TOL) | (ds[v] + w + du <= ds + LENGTH_TOL)
-        )
-        row = ds.copy()
-        row[changed] = np.inf
-        inside = set(changed.tolist())
-        weights = T.weights
-        heap = []
-        for y in inside:
-            best = math.inf
-            for z, wz in weights[y].items():
-                if (z in inside or (y == u and z == v) or (y == v and z == u)
-                        or (chained and not base.has_edge(y, z))):
-                    continue
-                c = row[z] + wz
-                if c < best:
-                    best = c
-            if best < math.inf:
-                row[y] = best
-                heappush(heap, (best, y))
-        done = set()
-        while heap:
-            d, x = heappop(heap)
-            if x in done or d > row[x]:
-                continue
-            done.add(x)
-            for y, wy in weights[x].items():
-                if (y not in inside or y in done or (x == u and y == v) or (x == v and y == u)
-                        or (chained and not base.has_edge(x, y))):
-                    continue
-                nd = d + wy
-                if nd < row[y]:
-                    row[y] = nd
-                    heappush(heap, (nd, y))
+        row = np.array(Search(self.adjacency(), s, -1).settle_all())
         row.setflags(write=False)
         return row
+
+    def adjacency(self) -> List[List[Tuple[int, float]]]:
+        """The integer-indexed adjacency lists of the graph without this and the base's removed
+        edges (made on first use), for :class:`~pp_r2r.core.search.Search`."""
+        if self._adj is None:
+            parent = self.base.adjacency() if isinstance(self.base, EdgeDeletedTables) \
+                else self.tables.adjacency
+            adj = list(parent)
+            u, v = self.u, self.v
+            adj[u] = [(y, wy) for y, wy in adj[u] if y != v]
+            adj[v] = [(y, wy) for y, wy in adj[v] if y != u]
+            self._adj = adj
+        return self._adj
 
 
 class NavEpisode:

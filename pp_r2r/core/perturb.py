@@ -76,7 +76,6 @@ __all__ = [
     "OUTSIDE_RADIUS",
     "EDGE_WALKED_BEFORE",
     "Perturber",
-    "path_length",
     "check_policy",
 ]
 
@@ -108,18 +107,6 @@ EDGE_WALKED_BEFORE = "edge_walked_before"
 repeat an edge)."""
 
 
-def path_length(G: "nx.Graph", path: Sequence[str], weight: str = "weight") -> float:
-    """Sum of the edge weights along ``path`` (0 for a single node; a missing weight counts 1).
-
-    >>> import networkx as nx
-    >>> G = nx.path_graph(4)
-    >>> nx.set_edge_attributes(G, 1.5, "weight")
-    >>> path_length(G, [0, 1, 2, 1])
-    4.5
-    """
-    return graph.path_length(lambda a, b: G[a][b].get(weight, 1), path)
-
-
 class _Step(NamedTuple):
     """What a step gives that depends only on its edge and its rejoin candidates, so that
     paths which share both share it (:meth:`Perturber._step`)."""
@@ -136,15 +123,6 @@ class _Step(NamedTuple):
 
 
 _REJECTED = {reason: _Step(reason) for reason in (GOAL_UNREACHABLE, OUTSIDE_RADIUS)}
-
-
-def _euclid(p: Sequence[float], q: Sequence[float]) -> float:
-    return math.sqrt(sum((a - b) * (a - b) for a, b in zip(p, q)))
-
-
-_dist = getattr(math, "dist", _euclid)
-"""Euclidean distance of two positions: ``math.dist`` (Python 3.8+), whose value the split files
-hold; the plain root of the summed squares before (equal but, rarely, for the last bit)."""
 
 
 class Perturber:
@@ -263,7 +241,7 @@ class Perturber:
         return (a, b) in self._weights
 
     def length(self, path: Sequence) -> float:
-        """:func:`path_length` of ``path``, from this graph's weights."""
+        """:func:`~pp_r2r.core.graph.path_length` of ``path``, from this graph's weights."""
         w = self._weights
         return graph.path_length(lambda a, b: w[a, b], path)
 
@@ -274,9 +252,8 @@ class Perturber:
     def _alternative(self, i: int, j: int) -> Optional[float]:
         alt = self._alternatives.get((i, j), 0.0)
         if alt == 0.0:  # not known yet (a known 0.0 is recomputed: the same value)
-            pos = self._positions
-            d = [_dist(pos[n], pos[j]) for n, _ in self._adj[i] if n != j]
-            alt = self._alternatives[i, j] = min(d) if d else None
+            alt = self._alternatives[i, j] = graph.nearest_alternative(
+                self._positions.__getitem__, [n for n, _ in self._adj[i]], j)
         return alt
 
     def check(self, path: Sequence[str], step: int) -> Optional[str]:

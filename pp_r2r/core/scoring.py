@@ -99,6 +99,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from pp_r2r.core import metrics
+from pp_r2r.core.graph import path_length
 from pp_r2r.core.records import EntryPerturbation
 from pp_r2r.core.navigation import NavEpisode
 from pp_r2r.errors import EvalError
@@ -253,7 +254,7 @@ class Scorer:
     def _path_scores(self, P: List[int]) -> dict:
         """TL, NE, the oracle error, SR, OSR, SPL, SPL_gt, nDTW, SDTW and CLS of the walk ``P``."""
         T = self.T
-        tl = metrics.trajectory_length(P, self._move_length)
+        tl = path_length(self._move_length, P)
         to_goal = self.goal_row[P]
         reachable = np.isfinite(to_goal)
         final_reachable = bool(reachable[-1])

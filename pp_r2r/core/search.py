@@ -94,6 +94,16 @@ class Search:
         self.counter = counter
         return best
 
+    def settle_all(self) -> List[float]:
+        """Settle every node the search reaches: :attr:`dist` is then the full row of
+        shortest-path lengths from ``i`` (``inf`` where unreachable).
+
+        >>> Search([[(1, 1.0)], [(0, 1.0), (2, 2.0)], [(1, 2.0)], []], 0, -1).settle_all()
+        [0.0, 1.0, 3.0, inf]
+        """
+        self.nearest([])
+        return self.dist
+
     def pick(self, targets: List[int], d_min: float) -> Tuple[int, List[int], List[float]]:
         """After :meth:`nearest` gave ``d_min``: the offset in ``targets`` of the earliest target
         within :data:`LENGTH_TOL` of it, and the search's path to that target (node indices from

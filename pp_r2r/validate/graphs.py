@@ -22,12 +22,11 @@ True
 
 from __future__ import annotations
 
-import math
 from itertools import pairwise
 from contextlib import contextmanager
 from typing import TYPE_CHECKING, Iterable, Iterator
 
-from pp_r2r.core.graph import walk_problem
+from pp_r2r.core.graph import nearest_alternative, path_length, walk_problem
 
 if TYPE_CHECKING:
     import networkx as nx
@@ -70,10 +69,10 @@ class ScanTools:
         self._memo: dict = {}
 
     def length(self, path) -> float:
-        """The length of ``path`` (a walk on the graph): :func:`pp_r2r.core.graph.path_length`,
-        the edges' weights summed by ``math.fsum`` (exact, so the same float in any order),
-        read here from the weights by pairs without a call per step."""
-        return math.fsum(map(self.weights.__getitem__, pairwise(path)))
+        """The length of ``path`` (a walk on the graph): :func:`pp_r2r.core.graph.path_length`
+        with the edges' weights."""
+        w = self.weights
+        return path_length(lambda a, b: w[a, b], path)
 
     def walk_problem(self, path) -> tuple[int, str] | None:
         """:func:`pp_r2r.core.graph.walk_problem` of ``path`` on the graph; a walk (every step
@@ -89,9 +88,7 @@ class ScanTools:
         key = ("alt", u, v)
         if key not in self._memo:
             nodes = self.G.nodes
-            pv = nodes[v]["position"]
-            d = [math.dist(nodes[n]["position"], pv) for n in self.G[u] if n != v]
-            self._memo[key] = min(d) if d else None
+            self._memo[key] = nearest_alternative(lambda n: nodes[n]["position"], self.G[u], v)
         return self._memo[key]
 
     @property
