@@ -1,21 +1,24 @@
 """PP-R2R inside the real code of EnvDrop, Recurrent-VLN-BERT and HAMT, with the real simulator.
 
 Each codebase is copied from ``../shared/peers/`` to a temporary folder, its patch
-(``docs/agents/*.diff``) is applied with ``git apply``, its model modules are stubbed, and its
-own environment, teacher, ``make_equiv_action`` and evaluator run on the real MatterSim (built
-by ``make mattersim``) over PP-R2R val_unseen episodes of a few scans and the R2R episodes of
-the same paths, mixed in the same batches. At every step the offered candidates must be the
-navigable neighbours of the episode's graph (none missing, none extra); the teacher must never
-walk a deleted edge and must reach the goal; the codebase's evaluator must equal ``pp-r2r
-eval`` on the same trajectories (the teacher's, and a random walker's). The unpatched code
-(only made to run on a v0.2 build) must fail these checks.
+(``docs/agents/*.diff``) is applied with ``git apply``, its model modules are stubbed (a
+one-parameter network each), its agent is made by its own ``__init__``, and its own
+environment, teacher, ``make_equiv_action`` and evaluator run on the real MatterSim (built by
+``make mattersim``) over PP-R2R val_unseen episodes of a few scans and the R2R episodes of the
+same paths, mixed in the same batches, for as many steps as the codebase's rollout runs. At
+every step the offered candidates must be the navigable neighbours of the episode's graph (none
+missing, none extra); the teacher must never walk a deleted edge and must reach the goal within
+the patched rollout's episode length; the codebase's evaluator must equal ``pp-r2r eval`` (its
+default, ``--invalid-moves refuse``) on the same trajectories: the teacher's, a random
+walker's, and the original R2R path of each PP-R2R episode, through its deleted edge.
+Recurrent-VLN-BERT's nDTW reward must be ``pp-r2r eval``'s nDTW on the episode's graph. The
+unpatched code (only made to run on a v0.2 build; Recurrent-VLN-BERT under networkx 2, which its
+``nx.from_numpy_matrix`` needs) must fail these checks.
 
 Each run is a subprocess (``python tests/test_agents.py CODEBASE WORK DATA OUT``): the
 codebases share module names (``env``, ``utils``, ``agent``), MatterSim's navigation graph is one
 per process, and the stubs must not leak into other tests.
 """
-
-from __future__ import annotations
 
 import json
 import os
@@ -37,7 +40,6 @@ CODEBASES = {
 SCANS = ("8194nk5LbLH", "pLe4wQe7qrG")
 """The two val_unseen scans with the fewest PP-R2R episodes (26 and 28 with --radius none)."""
 BATCH = 16
-STEP_LIMIT = 60
 FEATURE_SIZE = 8
 
 
@@ -82,12 +84,35 @@ def _stub(*names: str) -> None:
         sys.modules[name] = types.ModuleType(name)
 
 
+def _stub_models(module: str, *classes: str) -> None:
+    """``module`` with each of ``classes`` a network of one parameter (what the agents'
+    ``__init__`` needs of a model: ``.cuda()`` and ``.parameters()`` for its optimizer)."""
+    import torch
+
+    class Net(torch.nn.Module):
+        def __init__(self, *args, **kwargs):
+            super().__init__()
+            self.weight = torch.nn.Parameter(torch.zeros(1))
+
+    _stub(module)
+    for name in classes:
+        setattr(sys.modules[module], name, Net)
+
+
+class _Tokenizer:
+    """What EnvDrop's agent asks of its tokenizer when it is made."""
+
+    def vocab_size(self) -> int:
+        return 4
+
+
 def _setup(codebase: str, work: Path, data: dict, patched: bool, leaky: bool = False):
     """Copy, patch and import the codebase; return ``(env, agent, evaluate, step)``."""
     import numpy as np
     import torch
 
     torch.Tensor.cuda = lambda self, *a, **k: self  # no GPU: the tensors stay on the CPU
+    torch.nn.Module.cuda = lambda self, *a, **k: self
     folder, src, diff = CODEBASES[codebase]
     repo = work / folder
     shutil.copytree(PEERS / folder, repo)
@@ -110,9 +135,13 @@ def _setup(codebase: str, work: Path, data: dict, patched: bool, leaky: bool = F
         if not patched:
             _install_mattersim_v01()
         if codebase == "envdrop":
-            _stub("model")
+            _stub_models("model", "EncoderLSTM", "AttnDecoderLSTM", "Critic")
         else:
-            _stub("model_OSCAR", "model_PREVALENT")
+            _stub_models("model_OSCAR", "VLNBERT", "Critic")
+            _stub_models("model_PREVALENT", "VLNBERT", "Critic")
+            # the scans of its nDTW reward (ndtw_initialize, in the agent's __init__)
+            (folder / "id_paths.json").write_text(json.dumps({str(k): [s] for k, s in
+                                                              enumerate(data["viewpoints"])}))
         import agent as agent_mod
         import env as env_mod
         import eval as eval_mod
@@ -122,8 +151,7 @@ def _setup(codebase: str, work: Path, data: dict, patched: bool, leaky: bool = F
         tok = _BertTokenizer() if codebase == "recurrent-vln-bert" else None
         env = env_mod.R2RBatch(features if codebase == "envdrop" else None, batch_size=BATCH,
                                splits=[split], tokenizer=tok)
-        agent = agent_mod.Seq2SeqAgent.__new__(agent_mod.Seq2SeqAgent)
-        agent.env = env
+        agent = agent_mod.Seq2SeqAgent(env, "", tok or _Tokenizer(), agent_mod.args.maxAction)
         evaluation = eval_mod.Evaluation([split], None, None)
         return env, agent, lambda preds: _score_r2r(evaluation, preds), lambda t: env._get_obs()
     _stub("h5py", "jsonlines", "models.model_HAMT")
@@ -135,7 +163,8 @@ def _setup(codebase: str, work: Path, data: dict, patched: bool, leaky: bool = F
     instr_data = construct_instrs(data["annotations"], "r2r", [split])
     env = R2RBatch(_Features(), instr_data, str(conn), batch_size=BATCH, name="val_unseen")
     agent = Seq2SeqCMTAgent.__new__(Seq2SeqCMTAgent)
-    agent.env, agent.args = env, types.SimpleNamespace(ignoreid=-100)
+    # HAMT's parser defaults (r2r/parser.py): its ignore index and --max_action_len
+    agent.env, agent.args = env, types.SimpleNamespace(ignoreid=-100, max_action_len=15)
     return env, agent, lambda preds: _score_hamt(env, preds), lambda t: env._get_obs(t=t)
 
 
@@ -167,7 +196,8 @@ def _score_r2r(evaluation, preds) -> dict:
         ne, tl, sp = (scores[n][k] for n in ("nav_errors", "trajectory_lengths",
                                              "shortest_lengths"))
         out[iid] = {"nav_error": ne, "oracle_error": scores["oracle_errors"][k],
-                    "trajectory_length": tl, "spl": float(ne < 3.0) * sp / max(sp, tl, 0.01)}
+                    "trajectory_length": tl, "success": float(ne < 3.0),
+                    "spl": float(ne < 3.0) * sp / max(sp, tl, 0.01)}
     return out
 
 
@@ -202,8 +232,31 @@ def _random_actions(rng, obs, ended, t) -> list[int]:
             for ob, done in zip(obs, ended)]
 
 
+def episode_len(codebase: str, env, agent) -> int:
+    """The steps the codebase's rollout runs: its own episode length (EnvDrop's and
+    Recurrent-VLN-BERT's ``episode_len``, HAMT's ``--max_action_len``), or the longer
+    ``pp_episode_len`` of the split where the patch sets one (the patched rollouts' ``max``)."""
+    own = agent.args.max_action_len if codebase == "hamt" else agent.episode_len
+    return max(own, getattr(env, "pp_episode_len", 0))
+
+
+def _rewards(codebase: str, env, agent, batch, obs, traj, report: dict) -> None:
+    """Recurrent-VLN-BERT's nDTW reward at the end of each episode, as its rollout computes it:
+    the patched ``pp_graphs.ndtw(ob['pp_item'], path)``, the stock ``ndtw_criterion``."""
+    if codebase != "recurrent-vln-bert":
+        return
+    for item, ob, tr in zip(batch, obs, traj):
+        if item["instr_id"] in report["ndtw_reward"]:  # a batch that wrapped round the split
+            continue
+        path = [s[0] for s in tr["path"]]
+        report["ndtw_reward"][item["instr_id"]] = (
+            env.pp_graphs.ndtw(ob["pp_item"], path) if "pp_item" in ob else
+            float(agent.ndtw_criterion[ob["scan"]](path, ob["gt_path"], metric="ndtw")))
+
+
 def _run(codebase, env, agent, observe, policy: str) -> dict:
-    """Every episode of the split once, batch by batch; the checks and the trajectories."""
+    """Every episode of the split once, batch by batch, for as many steps as the codebase's
+    rollout runs (:func:`episode_len`); the checks and the trajectories."""
     from pp_r2r.adapters import is_blocked
     from pp_r2r.core.navigation import NavEnv
     from pp_r2r.io.connectivity import ConnectivityStore
@@ -211,7 +264,8 @@ def _run(codebase, env, agent, observe, policy: str) -> dict:
     nav = NavEnv(ConnectivityStore("connectivity" if codebase != "hamt" else env.connectivity_dir))
     rng = random.Random(7)
     report = {"steps": 0, "missing": 0, "extra": 0, "teacher_crashes": 0,
-              "deleted_edge_moves": 0, "not_reached": 0, "trajectories": {}}
+              "deleted_edge_moves": 0, "not_reached": 0, "trajectories": {},
+              "episode_len": episode_len(codebase, env, agent), "ndtw_reward": {}}
     env.reset_epoch()
     items = {x["instr_id"]: x for x in env.data}
     while len(report["trajectories"]) < len(items):
@@ -219,7 +273,7 @@ def _run(codebase, env, agent, observe, policy: str) -> dict:
         batch = list(env.batch)
         traj = [{"path": [(ob["viewpoint"], ob["heading"], ob["elevation"])]} for ob in obs]
         ended = [False] * len(obs)
-        for t in range(STEP_LIMIT):
+        for t in range(report["episode_len"]):
             for ob, item, done in zip(obs, batch, ended):
                 if done:
                     continue
@@ -244,6 +298,7 @@ def _run(codebase, env, agent, observe, policy: str) -> dict:
                 ended[i] = ended[i] or actions[i] == -1
             if all(ended):
                 break
+        _rewards(codebase, env, agent, batch, obs, traj, report)
         for item, ob, tr in zip(batch, obs, traj):
             if item["instr_id"] in report["trajectories"]:
                 continue
@@ -266,6 +321,12 @@ def harness(codebase: str, work: Path, data_file: Path, out: Path, mode: str) ->
         preds = [{"instr_id": k, "trajectory": v} for k, v in report["trajectories"].items()]
         report["scores"] = evaluate(preds)
         result[policy] = report
+    # the original R2R path of each PP-R2R episode, through its deleted edge (and each R2R
+    # episode's path: the evaluators score every instruction of the split)
+    walks = {x["instr_id"]: [[v, 0.0, 0.0] for v in x.get("original_path", x["path"])]
+             for x in env.data}
+    result["walk"] = {"trajectories": walks, "scores": evaluate(
+        [{"instr_id": k, "trajectory": v} for k, v in walks.items()])}
     out.write_text(json.dumps(result))
 
 
@@ -273,8 +334,9 @@ def harness(codebase: str, work: Path, data_file: Path, out: Path, mode: str) ->
 # The tests.
 
 import pytest  # noqa: E402
+from test_adapters_py36 import networkx2_python  # noqa: E402,F401 (a fixture)
 
-pytestmark = pytest.mark.realdata
+pytestmark = [pytest.mark.realdata, pytest.mark.agents]
 
 
 @pytest.fixture(scope="module")
@@ -320,13 +382,15 @@ def agent_data(real_data, mattersim, tmp_path_factory):
 _RUNS: dict = {}
 
 
-def _harness(agent_data, codebase: str, mode: str) -> dict:
+def _harness(agent_data, codebase: str, mode: str, python=None) -> dict:
+    """The run of ``codebase`` in ``mode`` (once per session), by ``python`` (default: this
+    interpreter)."""
     key = (codebase, mode)
     if key not in _RUNS:
         work = agent_data["tmp"] / f"{codebase}-{mode}"
         work.mkdir()
         out = work / "result.json"
-        run = subprocess.run([sys.executable, __file__, codebase, str(work),
+        run = subprocess.run([str(python or sys.executable), __file__, codebase, str(work),
                               str(agent_data["spec"]), str(out), mode],
                              capture_output=True, text=True)
         if run.returncode:
@@ -335,13 +399,19 @@ def _harness(agent_data, codebase: str, mode: str) -> dict:
     return _RUNS[key]
 
 
-def _eval_differences(agent_data, report: dict) -> list[str]:
-    """Where the codebase's evaluator and ``pp-r2r eval`` disagree on the same trajectories."""
+def _ours(agent_data, report: dict, **options) -> dict:
+    """``pp-r2r eval`` (its defaults, or ``options``) of the run's trajectories, per id."""
     from pp_r2r.evaluate import evaluate
 
     preds = [{"instr_id": k, "trajectory": v} for k, v in report["trajectories"].items()]
-    ours = {r["instr_id"]: r for r in evaluate(agent_data["split"], results=preds,
-                                                connectivity=agent_data["connectivity"]).episodes}
+    return {r["instr_id"]: r for r in evaluate(agent_data["split"], results=preds,
+                                               connectivity=agent_data["connectivity"],
+                                               **options).episodes}
+
+
+def _eval_differences(agent_data, report: dict) -> list[str]:
+    """Where the codebase's evaluator and ``pp-r2r eval`` disagree on the same trajectories."""
+    ours = _ours(agent_data, report)
     out = []
     for iid, theirs in sorted(report["scores"].items()):
         for name, value in theirs.items():
@@ -353,7 +423,8 @@ def _eval_differences(agent_data, report: dict) -> list[str]:
 @pytest.mark.parametrize("codebase", sorted(CODEBASES))
 def test_patched_codebase_never_uses_a_deleted_edge(agent_data, codebase):
     result = _harness(agent_data, codebase, "patched")
-    for policy, report in result.items():
+    for policy in ("teacher", "random"):
+        report = result[policy]
         counts = {k: report[k] for k in ("missing", "extra", "deleted_edge_moves",
                                          "teacher_crashes", "not_reached")}
         assert counts == dict.fromkeys(counts, 0), policy
@@ -365,8 +436,57 @@ def test_patched_codebase_never_uses_a_deleted_edge(agent_data, codebase):
 
 
 @pytest.mark.parametrize("codebase", sorted(CODEBASES))
-def test_stock_codebase_fails_the_same_checks(agent_data, codebase):
-    result = _harness(agent_data, codebase, "stock")
+def test_patched_evaluator_refuses_a_walk_through_the_deleted_edge(agent_data, codebase):
+    """The original R2R path of each PP-R2R episode reaches the goal through the deleted edge:
+    ``pp-r2r eval --invalid-moves count`` scores it a success everywhere; the patched evaluator
+    refuses the move, as ``pp-r2r eval`` does by default, and agrees with it on every field."""
+    walk = _harness(agent_data, codebase, "patched")["walk"]
+    assert _eval_differences(agent_data, walk) == []
+    based = [k for k in walk["trajectories"] if int(k.rsplit("_", 1)[0]) >= 10**6]
+    assert len(based) == sum(len(e["instructions"]) for e in json.loads(
+        agent_data["split"].read_text()) if "perturbation" in e)
+    counted = _ours(agent_data, walk, invalid_moves="count")
+    assert all(counted[k]["success"] for k in based)
+    theirs = [walk["scores"][k]["nav_error"] < 3.0 for k in based]
+    assert 0 < theirs.count(False)
+
+
+@pytest.mark.parametrize("codebase", sorted(CODEBASES))
+def test_patched_episode_length_fits_every_path_of_the_split(agent_data, codebase, request):
+    """The patched rollout runs the split's longest path and its stop (the teacher then reaches
+    every goal: the first test); the stock rollout its own default."""
+    longest = max(len(e["path"]) - 1 for e in json.loads(agent_data["split"].read_text()))
+    own = 20 if codebase == "envdrop" else 15  # --maxAction, --max_action_len defaults
+    assert _harness(agent_data, codebase, "patched")["teacher"]["episode_len"] == max(
+        own, longest + 1)
+    assert _harness(agent_data, codebase, "stock", _stock_python(request, codebase))[
+        "teacher"]["episode_len"] == own
+
+
+def test_recurrent_vln_bert_reward_is_ndtw_on_the_episode_graph(agent_data, request):
+    """Its rollout's nDTW reward, as the patch computes it, is ``pp-r2r eval``'s nDTW of the
+    same walk; the stock one (the scan's whole graph, each edge counted 1) is not."""
+    random_walk = _harness(agent_data, "recurrent-vln-bert", "patched")["random"]
+    ours = _ours(agent_data, random_walk)
+    assert random_walk["ndtw_reward"].keys() == ours.keys()
+    assert all(abs(v - ours[k]["ndtw"]) < 1e-9 for k, v in random_walk["ndtw_reward"].items())
+    stock = _harness(agent_data, "recurrent-vln-bert", "stock",
+                     _stock_python(request, "recurrent-vln-bert"))["random"]
+    ours = _ours(agent_data, stock, invalid_moves="count")
+    assert any(abs(v - ours[k]["ndtw"]) > 1e-6 for k, v in stock["ndtw_reward"].items())
+
+
+def _stock_python(request, codebase: str):
+    """The interpreter of a stock run: Recurrent-VLN-BERT's agent needs networkx 2 (its
+    ``nx.from_numpy_matrix``, which networkx 3 removed), the others run in this environment."""
+    if codebase != "recurrent-vln-bert":
+        return None
+    return request.getfixturevalue("networkx2_python")
+
+
+@pytest.mark.parametrize("codebase", sorted(CODEBASES))
+def test_stock_codebase_fails_the_same_checks(agent_data, codebase, request):
+    result = _harness(agent_data, codebase, "stock", _stock_python(request, codebase))
     teacher, walker = result["teacher"], result["random"]
     assert teacher["extra"] > 0 and walker["extra"] > 0  # the deleted edges are offered
     assert teacher["missing"] == 0
