@@ -4,9 +4,9 @@
 #
 #   tools/mattersim.sh [SOURCE]
 #
-# SOURCE is a checkout of github.com/peteanderson80/Matterport3DSimulator (default
-# ../shared/peers/Matterport3DSimulator, or $MATTERSIM_SRC); its pybind11 submodule is not
-# needed. The source is copied to $MATTERSIM_BUILD (default .mattersim/) and four changes are
+# SOURCE (or $MATTERSIM_SRC) is a checkout of github.com/peteanderson80/Matterport3DSimulator
+# anywhere on the machine (git clone https://github.com/peteanderson80/Matterport3DSimulator);
+# its pybind11 submodule is not needed. Without one, the script says where to get it. The source is copied to $MATTERSIM_BUILD (default .mattersim/) and four changes are
 # made to the copy, never to SOURCE, so that it builds on a current Debian/Ubuntu with the
 # minimal OpenCV packages and pybind11 from PyPI:
 #   1. <opencv2/opencv.hpp> (only in the full OpenCV dev package) -> <opencv2/core.hpp> and
@@ -26,13 +26,16 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-SRC="${1:-${MATTERSIM_SRC:-../shared/peers/Matterport3DSimulator}}"
+SRC="${1:-${MATTERSIM_SRC:-}}"
 BUILD="${MATTERSIM_BUILD:-.mattersim}"
 VENV="${VENV:-.venv}"
 PY="$(cd "$VENV/bin" && pwd)/python"
 APT="build-essential cmake pkg-config libopencv-core-dev libopencv-imgcodecs-dev libjsoncpp-dev libglm-dev libosmesa6-dev"
 
 die() { echo "mattersim: $*" >&2; exit 1; }
+
+[ -n "$SRC" ] ||
+  die "no simulator source given - get it with 'git clone https://github.com/peteanderson80/Matterport3DSimulator' and pass its folder: make mattersim MATTERSIM_SRC=/path/to/Matterport3DSimulator"
 
 [ -f "$SRC/CMakeLists.txt" ] && [ -d "$SRC/src/lib" ] ||
   die "$SRC is not a Matterport3DSimulator checkout (no CMakeLists.txt and src/lib) - pass its path"
