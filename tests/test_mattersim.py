@@ -114,3 +114,22 @@ def test_v01_api_on_a_v02_build(mattersim, house):
     blocked.setItem(item)
     blocked.newEpisode(SCAN, u, 0.0, 0.0)
     assert v not in names(blocked.getState())
+
+
+def test_make_mattersim_without_a_source_says_where_to_get_it(tmp_path):
+    """``make mattersim`` with no ``MATTERSIM_SRC``: one message naming the repository to clone
+    and the variable to pass, before anything is built; a folder that is no checkout is named."""
+    import os
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    env = {k: v for k, v in os.environ.items() if k != "MATTERSIM_SRC"}
+    run = subprocess.run(["bash", str(root / "tools" / "mattersim.sh")], capture_output=True,
+                         text=True, env=env)
+    assert run.returncode == 1
+    assert "git clone https://github.com/peteanderson80/Matterport3DSimulator" in run.stderr
+    assert "make mattersim MATTERSIM_SRC=/path/to/Matterport3DSimulator" in run.stderr
+    run = subprocess.run(["bash", str(root / "tools" / "mattersim.sh"), str(tmp_path)],
+                         capture_output=True, text=True, env=env)
+    assert run.returncode == 1
+    assert f"{tmp_path} is not a Matterport3DSimulator checkout" in run.stderr
