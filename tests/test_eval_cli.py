@@ -13,6 +13,7 @@ from pp_r2r.cli import cli
 from pp_r2r.core.scoring import METRICS
 from pp_r2r.io.annotations import parse_annotation_arg
 from pp_r2r.io.demo import demo_inputs
+from test_eval_results import built  # noqa: F401 (a fixture)
 from test_eval import (
     ONE,
     PER_FREE,
@@ -245,12 +246,27 @@ def test_connectivity_must_match_the_manifest(house_inputs, tmp_path):
         ([], "Give exactly one of --results, --oracle and --stop."),
         (["--oracle", "--stop"], "Give exactly one of --results, --oracle and --stop "
                                  "(got --oracle, --stop)."),
+        (["--oracle", "--against", "{preds}"], "--against goes with --results (not with a "
+                                               "baseline)."),
+        (["--stop", "--results-free", "{preds}"], "--results-free goes with --results (not "
+                                                  "with a baseline)."),
+        (["--results", "{preds}", "--results-free", "{preds}", "--against", "{preds}"],
+         "--results-free and --against go one at a time."),
+        (["--results", "{preds}", "--against", "{preds}", "--by", "cut"],
+         "--by goes with one predictions file (not with --against)."),
+        (["--results", "{preds}", "--results-free", "{preds}", "--per-episode", "x.json"],
+         "--per-episode goes with one predictions file (not with --results-free)."),
+        (["--results", "{preds}", "--seed", "3"], "--seed and --resamples go with --against."),
+        (["--results", "{preds}", "--plot", "f.png"],
+         "--plot draws the groups of --by: give --by too."),
+        (["--results", "{preds}", "--by", "cut", "--plot", "f.gif"],
+         "--plot: 'f.gif': the file name must end in .png, .svg or .pdf"),
     ],
 )
 def test_usage_errors(house, args, message):
     conn, files = house
-    split, _ = files(ONE, [])
-    r = run("--dataset", split, "--connectivity", conn, *args)
+    split, preds = files(ONE, [])
+    r = run("--dataset", split, "--connectivity", conn, *(a.format(preds=preds) for a in args))
     assert r.exit_code == 2 and r.stderr.endswith(f"Error: {message}\n")
 
 
@@ -334,7 +350,9 @@ def test_help_lists_every_option():
     r = CliRunner().invoke(cli, ["eval", "--help"])
     assert r.exit_code == 0
     for option in ("--dataset", "--split", "--results", "--oracle", "--stop", "--connectivity",
-                   "--graph", "--format", "--per-episode", "--invalid-moves", "--strict"):
+                   "--graph", "--format", "--per-episode", "--invalid-moves", "--strict",
+                   "--results-free", "--against", "--seed", "--resamples", "--by", "--plot",
+                   "--ids"):
         assert option in r.stdout
 
 
@@ -402,3 +420,90 @@ def test_the_bar_is_drawn_on_a_terminal_only(monkeypatch):
     monkeypatch.setattr(sys, "stderr", Terminal())
     assert list(progress(range(3), "scoring", False)) == [0, 1, 2]
     assert sys.stderr.getvalue() == ""
+
+
+# ------------------------------------------------------------- what a paper reports
+
+
+@pytest.fixture
+def built_house(built, tmp_path):
+    """The two-path build of ``test_eval_results.py`` and its three predictions files."""
+    from test_eval_results import per_based, per_free
+
+    d, conn, entries = built
+    stop = [dict(p, trajectory=p["trajectory"][:1]) for p in per_based(entries)]
+    files = {name: write_json(tmp_path / f"{name}.json", preds) for name, preds in
+             (("based", per_based(entries)), ("free", per_free(entries)), ("stop", stop))}
+    return ["--dataset", d, "--split", "val_seen", "--connectivity", conn], files, entries
+
+
+def test_both_settings_table_and_json(built_house):
+    base, f, _ = built_house
+    r = run(*base, "--results", f["based"], "--results-free", f["free"])
+    assert r.exit_code == 0, r.output
+    head, rows = parse_table(r.stdout)
+    assert head[:6] == ["val_seen", "instructions", "TL (m)", "NE (m)", "SR (%)", "OSR (%)"]
+    assert list(rows) == ["per-free", "per-based", "drop"]
+    # hand-worked in test_eval_results: SR 2/3 per-free, 6/15 per-based; SPL 2/3, 5.2/15
+    assert rows["per-free"][:4:3] == ["15", "66.67"] and rows["per-based"][3] == "40.00"
+    assert rows["drop"][3] == "26.67" and rows["drop"][5] == "32.00"
+    assert rows["per-based"][-2:] == ["5", "5"] and rows["drop"][0] == ""
+    assert ("val_seen: 15 instructions of 5 paths scored per-free and per-based: SR 66.67 -> "
+            "40.00 (drop 26.67), SPL 66.67 -> 34.67 (drop 32.00)\n") in r.stderr
+    j = run(*base, "--results", f["based"], "--results-free", f["free"], "--format", "json")
+    s = orjson.loads(j.stdout)
+    assert s["results"] == str(f["based"]) and s["results_free"] == str(f["free"])
+    assert s["drop"]["SR"] == pytest.approx(s["per-free"]["metrics"]["SR"] - 40.0)
+    strict = run(*base, "--results", f["based"], "--results-free", f["free"], "--strict")
+    assert strict.exit_code == 1 and strict.stderr.endswith(
+        "Error: 5 invalid moves in 5 trajectories (5 along deleted edges) - --strict allows "
+        "none\n")
+
+
+def test_against_table(built_house):
+    base, f, _ = built_house
+    r = run(*base, "--results", f["based"], "--against", f["stop"], "--seed", "7",
+            "--resamples", "200")
+    assert r.exit_code == 0, r.output
+    table, note = r.stdout.split("\n\n")
+    head, rows = parse_table(table)
+    assert head == ["val_seen", "A", "B", "A - B", "95 % interval", "differ (%)"]
+    assert rows["SR (%)"][:3] == ["40.00", "0.00", "40.00"] and rows["SR (%)"][4] == "40.00"
+    j = orjson.loads(run(*base, "--results", f["based"], "--against", f["stop"], "--seed", "7",
+                         "--resamples", "200", "--format", "json").stdout)
+    lo, hi = j["comparison"]["metrics"]["SR"]["interval"]
+    assert rows["SR (%)"][3] == f"[{lo:.2f}, {hi:.2f}]"
+    assert note == (f"A: {f['based']}; B: {f['stop']}; 15 instructions, paired bootstrap over "
+                    "instructions: 200 resamples, seed 7, percentile interval.\n")
+    default = orjson.loads(run(*base, "--results", f["based"], "--against", f["stop"],
+                               "--format", "json").stdout)
+    assert default["comparison"]["bootstrap"]["seed"] == 0
+    assert default["comparison"]["bootstrap"]["resamples"] == 1000
+
+
+def test_by_table_and_plot(built_house, tmp_path):
+    pytest.importorskip("matplotlib")
+    base, f, _ = built_house
+    r = run(*base, "--results", f["based"], "--by", "cut", "--plot", tmp_path / "cut.svg")
+    assert r.exit_code == 0, r.output
+    head, rows = parse_table(r.stdout)
+    assert head == ["val_seen", "per-based", "first third", "middle third", "last third"]
+    assert rows["instructions"] == ["15", "6", "6", "3"]
+    assert rows["SR (%)"] == ["40.00", "33.33", "50.00", "33.33"]
+    assert b"middle third" in (tmp_path / "cut.svg").read_bytes()
+    again = run(*base, "--results", f["based"], "--by", "cut", "--plot", tmp_path / "cut.svg")
+    assert again.exit_code == 1 and "cut.svg already exists - pass --force" in again.stderr
+
+
+def test_ids_are_counted_on_stderr(built_house, tmp_path):
+    base, f, entries = built_house
+    pid = entries[1, 0]["path_id"]
+    ids = tmp_path / "ids.txt"
+    ids.write_text(f"# one entry\n{pid}\n\nmissing_0\n")
+    r = run(*base, "--results", f["based"], "--ids", ids)
+    assert r.exit_code == 0, r.output
+    assert r.stderr.startswith(
+        f"--ids {ids}: 1 of 2 ids matched an instr_id or path_id of split val_seen, 3 "
+        "instructions chosen; 1 did not match (line 4: missing_0); 12 predictions of other "
+        "instructions not scored\n")
+    assert parse_table(r.stdout)[1]["instructions"] == ["3"]
