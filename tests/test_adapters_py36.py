@@ -10,6 +10,7 @@ left out, as they never run. A last test runs the adapter tests again with netwo
 """
 
 import ast
+import os
 import shutil
 import subprocess
 import sys
@@ -185,3 +186,33 @@ def test_the_adapter_tests_pass_with_networkx_2(networkx2_python):
                           "pp_r2r/adapters"],
                          capture_output=True, text=True, cwd=ROOT)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-2000:]
+
+
+@pytest.mark.slow
+def test_the_source_tree_on_pythonpath_is_enough_with_networkx_2(networkx2_python, tmp_path):
+    """docs/agents/README.md's recipe for a codebase's own environment: no install, the
+    checkout's folder on ``PYTHONPATH``, numpy and networkx (here 2.8.8) beside it. Run without
+    the ``site`` module, so that nothing installed (an editable pp-r2r) is found instead."""
+    import json
+
+    paths = subprocess.run([str(networkx2_python), "-c", "import networkx, numpy, os; print("
+                            "os.path.dirname(os.path.dirname(networkx.__file__)), "
+                            "os.path.dirname(os.path.dirname(numpy.__file__)), sep='\\n')"],
+                           capture_output=True, text=True, check=True).stdout.split()
+    code = ("import json, networkx, pp_r2r\n"
+            "from pp_r2r import adapters\n"
+            "G = networkx.Graph()\n"
+            "G.add_weighted_edges_from([('a', 'b', 1.0), ('b', 'c', 1.0), ('a', 'e', 1.0), "
+            "('e', 'b', 1.0)])\n"
+            "item = {'scan': 's', 'path': ['a', 'e', 'b', 'c'], 'perturbation': {"
+            "'deleted_edge': ['a', 'b'], 'step': 0, 'rejoin_index': 1, 'rejoin_node': 'b', "
+            "'detour': ['a', 'e', 'b'], 'detour_length': 2.0}}\n"
+            "g = adapters.EpisodeGraphs({'s': G})\n"
+            "print(json.dumps([networkx.__version__, pp_r2r.__file__, g.distances(item)['a']['c'],"
+            " g.teacher(item, 'a', 0), adapters.refused_walk(item, ['a', 'b', 'c'])]))")
+    env = {"PYTHONPATH": os.pathsep.join([str(ROOT), *paths]), "PATH": os.environ["PATH"]}
+    run = subprocess.run([str(networkx2_python), "-S", "-c", code], capture_output=True,
+                         text=True, cwd=tmp_path, env=env)
+    assert run.returncode == 0, run.stderr
+    assert json.loads(run.stdout) == ["2.8.8", str(ROOT / "pp_r2r" / "__init__.py"), 3.0, "e",
+                                      ["a"]]
