@@ -32,13 +32,21 @@ $(VENV)/.installed: pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev,train]'
 	touch $@
 
+# Every test but the repeated oracles and the agent codebases' runs (pyproject's addopts: -m
+# "not oracle and not agents"); pytest's exit status 5, no test collected, fails it too.
 test: install
 	$(BIN)/python -m pytest
 
 # The quick subset: no test that reads ../shared/data, none marked slow (the README
 # says how long each takes).
 test-fast: install
-	$(BIN)/python -m pytest -q -m "not realdata and not slow"
+	$(BIN)/python -m pytest -q -m "not realdata and not slow and not oracle and not agents"
+
+# The second oracles of properties that make test checks once (marker oracle): the networkx and
+# copy-per-cut baselines on every real split, and the like.
+.PHONY: test-oracle
+test-oracle: install
+	$(BIN)/python -m pytest -m oracle
 
 # The Matterport3D simulator's Python module (import MatterSim), built with rendering off from
 # its source into $(VENV), for the tests that run the agent codebases (tests/test_agents.py).

@@ -40,11 +40,15 @@ def test_fixture(tmp_path, method):
         compare(fast, tmp_path / "s", [f.name])
 
 
+# make test runs the networkx oracle on a sample (the val splits, with the radius rule); the
+# golden digests (test_golden) pin the rest byte for byte, so the whole of the four splits and
+# the copy-per-cut baseline are repeats, run by make test-oracle.
 @pytest.mark.parametrize(
     "radius, splits, method",
-    [("none", ("train", "val_seen", "val_unseen", "test"), "networkx"),
+    [pytest.param("none", ("train", "val_seen", "val_unseen", "test"), "networkx",
+                  marks=pytest.mark.oracle),
      ("mean", ("val_seen", "val_unseen"), "networkx"),
-     ("none", ("val_unseen",), "copy")],
+     pytest.param("none", ("val_unseen",), "copy", marks=pytest.mark.oracle)],
 )
 def test_real_splits(real_data, tmp_path, radius, splits, method):
     files = [real_data / "R2R" / f"R2R_{s}.json" for s in splits]

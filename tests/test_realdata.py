@@ -7,32 +7,34 @@ These reproduce the published PP-R2R counts (paper Tables 1-2, SPEC section 4) w
 from __future__ import annotations
 
 from collections import Counter
+from types import SimpleNamespace
 
 import jsonschema
 import numpy as np
 import orjson
 import pytest
 
-from pp_r2r.builder import build_dataset
-from pp_r2r.io.annotations import parse_annotation_arg
 from pp_r2r.io.schemas import load_schema
 
 SPLITS = ("train", "val_seen", "val_unseen", "test")
 
 
-def _build(real_data, out, radius):
-    files = [parse_annotation_arg(str(real_data / "R2R" / f"R2R_{s}.json")) for s in SPLITS]
-    return build_dataset(real_data / "connectivity", files, out, radius=radius)
+def _built(directory):
+    """A dataset directory and its manifest."""
+    return SimpleNamespace(directory=directory,
+                           manifest=orjson.loads((directory / "manifest.json").read_bytes()))
 
 
 @pytest.fixture(scope="module")
-def built_none(real_data, tmp_path_factory):
-    return _build(real_data, tmp_path_factory.mktemp("none"), "none")
+def built_none(golden_build):
+    """The four R2R splits built with --radius none (the session's build, tests/golden.py)."""
+    return _built(golden_build("none"))
 
 
 @pytest.fixture(scope="module")
-def built_mean(real_data, tmp_path_factory):
-    return _build(real_data, tmp_path_factory.mktemp("mean"), "mean")
+def built_mean(golden_build):
+    """The four R2R splits built with --radius mean."""
+    return _built(golden_build("mean"))
 
 
 def _split(result, name):
@@ -69,7 +71,8 @@ def test_mean_steps_table1(built_none):
         assert round(sum(len(e["path"]) for e in entries) / len(entries), 1) == mean
 
 
-def test_every_entry_matches_the_schema(built_none):
+@pytest.mark.oracle  # a second schema engine: validate checks every entry of these builds
+def test_every_entry_matches_the_schema(built_none):  # (test_real_builds_validate_clean)
     schema = load_schema("entry")
     validator = jsonschema.Draft202012Validator(schema)
     entries = orjson.loads((built_none.directory / "R2R_val_unseen.json").read_bytes())

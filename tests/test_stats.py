@@ -1303,12 +1303,10 @@ def test_cli_help_has_an_example():
 
 
 @pytest.fixture(scope="module")
-def real_stats(real_data, tmp_path_factory):
-    files = [parse_annotation_arg(str(real_data / "R2R" / f"R2R_{s}.json"))
-             for s in ("train", "val_seen", "val_unseen", "test")]
-    built = build_dataset(real_data / "connectivity", files, tmp_path_factory.mktemp("stats"),
-                          radius="none")
-    return dataset_stats(built.directory, connectivity=real_data / "connectivity"), built.directory
+def real_stats(real_data, golden_build):
+    """The statistics of the four R2R splits built with --radius none (the session's build)."""
+    directory = golden_build("none")
+    return dataset_stats(directory, connectivity=real_data / "connectivity"), directory
 
 
 @pytest.fixture(scope="module")
@@ -1321,7 +1319,8 @@ def real_k2(real_data, tmp_path_factory):
 
 
 @pytest.mark.realdata
-def test_real_table1(real_stats):
+@pytest.mark.oracle  # the published counts: test_realdata on the split files, and
+def test_real_table1(real_stats):  # test_real_compare_paper on these statistics
     s = by_name(real_stats[0])
     got = {
         name: (t["r2r"]["trajectories"], round(t["r2r"]["steps"]["mean"], 1),
@@ -1337,6 +1336,7 @@ def test_real_table1(real_stats):
 
 
 @pytest.mark.realdata
+@pytest.mark.oracle  # as test_real_table1
 @pytest.mark.parametrize("split, shares", [
     ("train", (12.72, 51.31, 35.97)), ("val_seen", (11.94, 48.06, 40.00)),
     ("val_unseen", (14.43, 54.10, 31.47)),
@@ -1359,7 +1359,7 @@ def test_real_compare_paper(real_stats):
     assert TABLE3_DEFINITION in text
     paper3 = md_tables(text)["Table 3 beside the paper"]
     assert [r[3] for r in paper3[1:]] == [p.text for p in PUBLISHED if p.table == "3"]
-    for s in stats["splits"][:3]:
+    for s in map(by_name(stats).get, ("train", "val_seen", "val_unseen")):
         assert all(0 <= s["table3"][p]["pct"] <= 100 for p in (B, M, E))
     jsonschema.validate(orjson.loads(render_json(stats, compare="paper")), load_schema("stats"))
     assert math.isclose(by_name(stats)["test"]["table1"]["r2r"]["steps"]["mean"], 1.0)
@@ -1383,18 +1383,20 @@ def found_parts_by_hand(n):
 
 @pytest.mark.realdata
 def test_real_table3_by_the_partition_found_by_search(real_stats, real_data):
-    """The issue's counts, measured again from the R2R files and the graphs (networkx, no
-    radius rule), then read from the statistics and set beside the paper."""
+    """The issue's counts, measured again on the val splits from the R2R files and the graphs
+    (networkx, no radius rule), then read from the statistics of every split and set beside the
+    paper."""
     store = ConnectivityStore(real_data / "connectivity")
     for split, counts in ISSUE_17_COUNTS.items():
-        inputs = orjson.loads((real_data / "R2R" / f"R2R_{split}.json").read_bytes())
-        deletable, _, _ = recount(store.graph, inputs, 1)
-        paths = {e["path_id"]: e["path"] for e in inputs}
-        hit = Counter()
-        for pid, steps in deletable.items():
-            parts = found_parts_by_hand(len(paths[pid]))
-            hit.update(set().union(*(parts[t] for t in steps)))
-        assert (len(deletable), hit["B"], hit["M"], hit["E"]) == counts
+        if split != "train":  # the recount on a sample: train's 4,675 paths add nothing to it
+            inputs = orjson.loads((real_data / "R2R" / f"R2R_{split}.json").read_bytes())
+            deletable, _, _ = recount(store.graph, inputs, 1)
+            paths = {e["path_id"]: e["path"] for e in inputs}
+            hit = Counter()
+            for pid, steps in deletable.items():
+                parts = found_parts_by_hand(len(paths[pid]))
+                hit.update(set().union(*(parts[t] for t in steps)))
+            assert (len(deletable), hit["B"], hit["M"], hit["E"]) == counts
         found = by_name(real_stats[0])[split]["table3"]["found_partition"]
         assert (found["paths"], found[B], found[M], found[E]) == counts
     rows = [r for r in compare_with_paper(real_stats[0]) if r["metric"].startswith("found_")]

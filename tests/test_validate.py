@@ -952,31 +952,36 @@ REAL = [  # deletions, gt_policy, consecutive, splits, radius
 
 @pytest.mark.realdata
 @pytest.mark.parametrize("deletions, policy, consecutive, splits, radius", REAL)
-def test_real_builds_validate_clean(real_data, tmp_path, deletions, policy, consecutive, splits,
-                                    radius):
-    files = [parse_annotation_arg(str(real_data / "R2R" / f"R2R_{s}.json")) for s in splits]
-    result = build_dataset(real_data / "connectivity", files, tmp_path, radius=radius,
-                           deletions=deletions, gt_policy=policy, consecutive=consecutive)
+def test_real_builds_validate_clean(real_data, golden_build, tmp_path, deletions, policy,
+                                    consecutive, splits, radius):
+    if (deletions, policy, consecutive, len(splits)) == (1, "rejoin", False, 4):
+        directory = golden_build(radius)  # the session's build of tests/golden.py: not changed
+    else:
+        files = [parse_annotation_arg(str(real_data / "R2R" / f"R2R_{s}.json")) for s in splits]
+        directory = build_dataset(real_data / "connectivity", files, tmp_path, radius=radius,
+                                  deletions=deletions, gt_policy=policy,
+                                  consecutive=consecutive).directory
+    manifest = orjson.loads((directory / "manifest.json").read_bytes())
     with_inputs = (deletions, policy, consecutive) in ((1, "rejoin", False), (2, "rejoin", False))
-    report = validate_dataset(result.directory, connectivity=real_data / "connectivity",
+    report = validate_dataset(directory, connectivity=real_data / "connectivity",
                               annotations=real_data / "R2R" if with_inputs else None)
     assert report.problems[:5] == []
-    episodes = sum(s["num_examples"] for s in result.manifest["splits"])
+    episodes = sum(s["num_examples"] for s in manifest["splits"])
     assert report.entries_checked == episodes > 0
     assert report.input_paths_checked == sum(s["num_input_paths"]
-                                             for s in result.manifest["splits"])
+                                             for s in manifest["splits"])
     if deletions == 1:
         assert report.scans_checked == 90 and report.input_paths_checked == 4675 + 340 + 783 + 1391
         assert episodes == (22981 if radius == "none" else 16723)
-    entries = load(result.directory / "R2R_val_seen.json")
+    entries = load(directory / "R2R_val_seen.json")
     assert {len(e["perturbation"].get("steps", [0])) for e in entries} == {deletions}
     if (deletions, policy) == (2, "replan"):
         # the checks engage on real data: these episodes are not the rejoin policy's
-        reseal_config(Dataset(result.directory, None, None), gt_policy="rejoin")
-        report = validate_dataset(result.directory, connectivity=real_data / "connectivity",
+        reseal_config(Dataset(directory, None, None), gt_policy="rejoin")
+        report = validate_dataset(directory, connectivity=real_data / "connectivity",
                                   workers=1)
         assert rules(report) == {"policy", "rejoin_not_nearest"}
         # two processes: the same problems, in the same order
-        assert validate_dataset(result.directory, connectivity=real_data / "connectivity",
+        assert validate_dataset(directory, connectivity=real_data / "connectivity",
                                 workers=2).problems == report.problems
         assert sum(p.rule == "policy" for p in report.problems) == episodes

@@ -2,7 +2,8 @@
 shared out by scan, the report the same as one process's, problem for problem and in order,
 also where a problem can only be seen across the processes (an id of another scan's entry) or is
 reported once for the whole run (a scan without a graph). tests/test_validate.py compares the
-two on every corruption it makes, and tests/reference_outputs.py the real builds' reports."""
+two on every corruption it makes and on a real build with problems on every episode
+(test_real_builds_validate_clean)."""
 
 from __future__ import annotations
 
