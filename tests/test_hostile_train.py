@@ -10,10 +10,13 @@ val_unseen) are verified against the manifest then, not hours later at the evalu
 
 from __future__ import annotations
 
+import os
+import zipfile
+
 import pytest
 from click.testing import CliRunner
 
-from hostile import ACCEPTED, DATASET_CASES, House, confined, house_dataset, no_hang
+from hostile import ACCEPTED, DATASET_CASES, House, confined, house_dataset, no_hang, one_line
 from pp_r2r.cli import cli
 from pp_r2r.io.jsonio import sha256_bytes
 
@@ -97,3 +100,87 @@ def test_a_link_in_the_r2r_folder_is_followed(house):
             "train", "--data", str(house.ds), "--r2r", str(r2r.parent), "--connectivity",
             str(house.conn), "--out", str(house.out), "-q", *TINY])
     assert result.exit_code == 0, result.stderr
+
+
+# --- checkpoints and feature files the user names (issue 27) ---
+
+
+def _evil_pickle(path):
+    import torch
+
+    class Runs:
+        def __reduce__(self):
+            return (os.system, ("echo ran",))
+
+    torch.save({"model": Runs(), "agent": {}}, path)
+
+
+def _bomb(path):
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("archive/data.pkl", bytes(64 << 20))
+
+
+CHECKPOINTS = {
+    "code": (_evil_pickle, "it holds objects other than tensors and plain data, which are "
+             "never loaded"),
+    "random-bytes": (lambda p: p.write_bytes(bytes(range(256)) * 40),
+                     "not a checkpoint of pp-r2r train (not the zip archive torch.save writes)"),
+    "inflates": (_bomb, "members would inflate to 67108864 bytes, more than the"),
+    "fifo": (os.mkfifo, "not a regular file (a named pipe) - the checkpoint must be one"),
+    "folder": (lambda p: p.mkdir(), "checkpoint not found"),  # a folder: its checkpoints/last.pt
+}
+
+
+@pytest.mark.parametrize("case", sorted(CHECKPOINTS))
+def test_a_hostile_init_checkpoint_is_one_line_and_no_run_is_made(house, case):
+    make, words = CHECKPOINTS[case]
+    checkpoint = house.root / "work" / "init.pt"
+    make(checkpoint)
+    result = _train(house, "--init", str(checkpoint))
+    assert result.exit_code == 1 and one_line(result.stderr), result.stderr
+    assert words in result.stderr and str(checkpoint) in result.stderr
+    assert "weights_only" not in result.stderr and "torch" not in result.stderr.replace(
+        "torch.save", "")
+    assert not house.out.exists()
+
+
+def test_a_device_as_a_checkpoint_is_refused_unread():
+    torch = pytest.importorskip("torch")
+    from pp_r2r.errors import TrainError
+    from pp_r2r.train.checkpoint import load_checkpoint
+
+    with no_hang(), pytest.raises(TrainError) as err:
+        load_checkpoint(torch, "/dev/zero")
+    assert str(err.value) == ("/dev/zero: not a regular file (a device) - the checkpoint must be "
+                              "one - pass a .pt file or the directory of a run that has "
+                              "checkpoints/last.pt")
+
+
+FEATURES = {
+    "fifo": (os.mkfifo, "not a regular file (a named pipe) - the feature file must be one"),
+    "binary": (lambda p: p.write_bytes(b"house\tA\t640\t480\t60\t\xff\xfe\x00\x81\n"),
+               "line 1: not UTF-8 text (byte 20 of the line) - is it a binary file?"),  # 19 before
+    "endless-line": (lambda p: p.write_bytes(b"A" * ((8 << 20) + 10)),
+                     f"line 1: longer than {8 << 20} bytes - is it the right file?"),
+    "five-fields": (lambda p: p.write_text("house\tA\t640\t480\t60\n"),
+                    "line 1: 5 fields, expected 6"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(FEATURES))
+def test_a_hostile_feature_file_is_one_line_and_no_run_is_made(house, case):
+    make, words = FEATURES[case]
+    features = house.root / "work" / "features.tsv"
+    make(features)
+    result = _train(house, "--features", str(features))
+    assert result.exit_code == 1 and one_line(result.stderr), result.stderr
+    assert result.stderr.startswith(f"Error: {features}: ") and words in result.stderr
+    assert not house.out.exists()
+
+
+def test_a_device_as_a_feature_file_is_refused_unread(house):
+    """``/dev/zero`` would never end: it is refused by what it is (``os.stat``), not read."""
+    result = _train(house, "--features", "/dev/zero")
+    assert (result.exit_code, result.stderr) == (
+        1, "Error: /dev/zero: not a regular file (a device) - the feature file must be one\n")
+    assert not house.out.exists()

@@ -207,8 +207,10 @@ def plain_name_problem(name: object) -> str | None:
 
     >>> plain_name_problem("pp_r2r_k2") is None, plain_name_problem("../../x")
     (True, 'holds a path separator')
-    >>> plain_name_problem("a\\nb"), plain_name_problem(".."), plain_name_problem("caf\\udce9")
-    ('holds a control character (a newline, a tab, ...)', "is '.' or '..'", 'holds a byte that is not UTF-8')
+    >>> plain_name_problem("a\\nb")
+    'holds a control character (a newline, a tab, ...)'
+    >>> plain_name_problem(".."), plain_name_problem("caf\\udce9")
+    ("is '.' or '..'", 'holds a byte that is not UTF-8')
     """
     if not isinstance(name, str):
         return f"is a {type(name).__name__}, not a name"
