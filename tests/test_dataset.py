@@ -94,3 +94,22 @@ def test_connectivity_found_by_checksum(tmp_path, monkeypatch):
     m["inputs"]["connectivity_folder"] = str(conn)
     (d / "manifest.json").write_bytes(orjson.dumps(m))
     assert Dataset.open(d).connectivity() == conn
+
+
+def test_the_one_manifest_reader(tmp_path):
+    """manifest_bytes locates and reads manifest.json for Dataset.open and validate alike:
+    the bytes as stored, a missing one and one linked out of the folder named as such."""
+    from pp_r2r.io.dataset import ManifestNotFound, manifest_bytes
+    from pp_r2r.io.names import UnsafeName
+
+    d = tmp_path / "ds"
+    d.mkdir()
+    with pytest.raises(ManifestNotFound, match="no manifest.json"):
+        manifest_bytes(d)
+    (tmp_path / "elsewhere.json").write_bytes(b'{"splits": []}')
+    (d / "manifest.json").symlink_to(tmp_path / "elsewhere.json")
+    with pytest.raises(UnsafeName, match="leads out of"):
+        manifest_bytes(d)
+    (d / "manifest.json").unlink()
+    (d / "manifest.json").write_bytes(b'{"splits": [] }')
+    assert manifest_bytes(d) == (d / "manifest.json", b'{"splits": [] }')

@@ -5,8 +5,9 @@ the input's own name) and the deletable-edge table of each split (:func:`table_f
 command that reads a dataset (``eval``, ``stats``, ``render``, ``train``, the adapters) goes
 through :class:`Dataset`: it finds the directory and its manifest, names the splits, reads a
 split's entries and its table, and locates the connectivity graphs the build read
-(:meth:`Dataset.connectivity`). ``validate`` reads the same files with its own rules, so that
-it can report what this reader refuses.
+(:meth:`Dataset.connectivity`). The manifest is located and read by :func:`manifest_bytes`
+alone, for these commands and for ``validate``, which then checks its content with its own
+rules (so that it can report what :class:`Dataset` refuses).
 
 >>> import tempfile, orjson
 >>> d = Path(tempfile.mkdtemp())
@@ -47,6 +48,9 @@ __all__ = [
     "SplitFile",
     "Split",
     "table_file",
+    "ManifestNotFound",
+    "manifest_bytes",
+    "parse_manifest",
     "read_manifest",
     "open_source",
     "split_files",
@@ -98,18 +102,55 @@ class Split:
     manifest: dict | None = None
 
 
-def read_manifest(path: Path) -> dict:
-    """The manifest at ``path``, checked to be an object with a ``splits`` list.
+class ManifestNotFound(InputError):
+    """A folder without ``manifest.json``: not a dataset directory, or an unfinished build."""
 
-    Raises :class:`~pp_r2r.errors.InputError` naming the file (a manifest that is not a
-    regular file, a named pipe say, is refused without waiting on it).
+
+def manifest_bytes(directory: str | os.PathLike) -> tuple[Path, bytes]:
+    """``(path, bytes)`` of the ``manifest.json`` of ``directory``, as stored: the one place
+    that locates and opens a dataset's manifest.
+
+    Raises
+    ------
+    ManifestNotFound
+        There is no ``manifest.json`` in ``directory``.
+    UnsafeName
+        ``manifest.json`` is a symbolic link out of ``directory``
+        (:func:`pp_r2r.io.names.inside`).
+    InputError
+        It is not a regular file (a named pipe is refused without waiting on it), or reading
+        it failed.
     """
+    directory = Path(directory)
+    path = directory / MANIFEST
+    if not os.path.lexists(path):
+        raise ManifestNotFound(
+            f"{directory}: not a dataset directory (no {MANIFEST}) - pass the "
+            "OUT/NAME/VERSION folder that pp-r2r build wrote, or a split file"
+        )
+    inside(directory, MANIFEST, f"{directory}: {MANIFEST}")
     with open_regular(path) as (f, _):
-        raw = read_stored(f, path)
+        return path, read_stored(f, path)
+
+
+def parse_manifest(raw: bytes, path: Path):
+    """The JSON value of a manifest's bytes (any JSON value: what it must hold is the
+    reader's to check); :class:`~pp_r2r.errors.InputError` naming ``path`` where it is not
+    JSON, the parser's words kept as the error's cause."""
     try:
-        manifest = orjson.loads(raw)
+        return orjson.loads(raw)
     except orjson.JSONDecodeError as err:
         raise InputError(f"{path}: cannot read the manifest: {err}") from err
+
+
+def read_manifest(path: Path) -> dict:
+    """The manifest ``path`` of a dataset directory, checked to be an object with a
+    ``splits`` list (:func:`manifest_bytes`, :func:`parse_manifest`).
+
+    Raises :class:`~pp_r2r.errors.InputError` naming the file.
+    """
+    path, raw = manifest_bytes(Path(path).parent)
+    manifest = parse_manifest(raw, path)
     if not isinstance(manifest, dict) or not isinstance(manifest.get("splits"), list):
         raise InputError(f"{path}: not a pp-r2r manifest (no 'splits' list)")
     return manifest
@@ -151,14 +192,7 @@ class Dataset:
             )
         if not directory.is_dir():
             raise InputError(f"{directory}: not a dataset directory (a file, not a folder)")
-        path = directory / MANIFEST
-        if not path.exists():
-            raise InputError(
-                f"{directory}: not a dataset directory (no {MANIFEST}) - pass the "
-                "OUT/NAME/VERSION folder that pp-r2r build wrote, or a split file"
-            )
-        inside(directory, MANIFEST, f"{directory}: {MANIFEST}")
-        return cls(directory, read_manifest(path), verify=verify)
+        return cls(directory, read_manifest(directory / MANIFEST), verify=verify)
 
     @property
     def manifest_path(self) -> Path:

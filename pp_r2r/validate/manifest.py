@@ -12,8 +12,10 @@ import orjson
 from pp_r2r.core.ndh import PATH_FIELDS
 from pp_r2r.core.ids import id_scheme
 from pp_r2r.core.perturb import POLICIES
-from pp_r2r.io.dataset import MANIFEST, table_file
-from pp_r2r.io.names import printable
+from pp_r2r.errors import InputError
+from pp_r2r.io.dataset import (MANIFEST, ManifestNotFound, manifest_bytes, parse_manifest,
+                                   table_file)
+from pp_r2r.io.names import UnsafeName, printable
 from pp_r2r.io.jsonio import dumps_meta, is_gzip, is_jsonl
 from pp_r2r.io.schemas import load_schema, schema_names
 from pp_r2r.validate.registry import check
@@ -36,22 +38,29 @@ _READ = ("missing_file", "unreadable")
 @check("manifest", _READ)
 def manifest_file(run: Run) -> None:
     """manifest.json is there and holds a JSON object."""
-    path = run.dir / MANIFEST
-    if not path.is_file():
+    try:  # located and read as every command reads it; what it holds is checked here
+        path, raw = manifest_bytes(run.dir)
+    except ManifestNotFound:
         run.add("missing_file", "manifest.json is not there - is this a dataset directory "
                 "OUT/NAME/VERSION, and did its build finish?")
         return
-    if leads_out(run.dir, MANIFEST):
+    except UnsafeName:
         run.add("unreadable", f"a symbolic link out of the dataset directory, to "
                 f"{leads_out(run.dir, MANIFEST)} - it is not read")
         return
+    except InputError as err:  # not a regular file (a folder, a named pipe), or a read error
+        if not (run.dir / MANIFEST).is_file():
+            run.add("missing_file", "manifest.json is not there - is this a dataset directory "
+                    "OUT/NAME/VERSION, and did its build finish?")
+        else:
+            run.add("unreadable", str(err).removeprefix(f"{run.dir / MANIFEST}: "))
+        return
     run.report.files_checked += 1
-    raw = path.read_bytes()
     run.manifest_sha256 = hashlib.sha256(raw).hexdigest()
     try:
-        m = orjson.loads(raw)
-    except orjson.JSONDecodeError as err:
-        run.add("unreadable", f"not valid JSON ({err})")
+        m = parse_manifest(raw, path)
+    except InputError as err:
+        run.add("unreadable", f"not valid JSON ({err.__cause__})")
         return
     if not isinstance(m, dict):
         run.add("unreadable", f"top level is a {type(m).__name__}, expected an object")
