@@ -8,6 +8,7 @@ import math
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch")
@@ -257,3 +258,46 @@ def test_the_package_imports_torch_only_for_the_losses():
                          check=True).stdout.split()
     assert out == ["False", "True"]
 
+
+
+def test_intra_items_are_the_other_perturbations_of_the_trajectory(table):
+    free = free_items()[0]                        # a-b-c-d: steps 0 and 1 deletable
+    based = table.item(free, table.step(free.entry, 0))
+    rng = np.random.default_rng(0)
+    (of_free, of_based) = proper.intra_items([free, based], table, rng, limit=4)
+    assert [x.step for x in of_free] == [0, 1]   # e_og
+    assert [x.step for x in of_based] == [1]     # e_og': its own step left out
+    assert all(x.group == 1 and x.index == 0 for x in of_free + of_based)
+    (one,) = proper.intra_items([free], table, rng, limit=1)
+    assert len(one) == 1 and one[0].step in (0, 1)
+
+
+def test_the_documented_iteration_runs(table):
+    """The loop of pp_r2r/proper/__init__.py, with random encodings in place of an agent:
+    the pool fills from matched rollouts, L_f and L_p are finite, Eq. 8 takes them."""
+    items = free_items()
+    pool = ProgressivePool(table=table, seed=0)
+    gen = torch.Generator().manual_seed(0)
+    for n in (1, 2, 3):
+        r2r = [proper.item_from_instruction(it.as_instruction()) for it in items]
+        based = pool.sample(k=4)
+        main = r2r + based
+        plans = pool.plan(r2r, prob=1.0)
+        extra = [x for row in pool.intra(main, limit=4) for x in row]
+        for it, plan in zip(r2r, plans):
+            pool.collect(it, it.entry["path"], n, plan)     # every rollout follows its GT
+        sampled_h = torch.randn((len(main), 8), generator=gen)
+        teacher_h = torch.randn((len(main) + len(extra), 8), generator=gen)
+        s = select_samples(main + extra, n_sampled=len(main))
+        f, p = s.free, s.perturbed
+        l_f = contrastive_free(sampled_h[f.anchors], teacher_h[f.positives],
+                               *gather_negatives(teacher_h, f.intra),
+                               groups=torch.tensor(f.groups), tau=0.1)
+        l_p = contrastive_perturbed(sampled_h[p.anchors], teacher_h[p.positives],
+                                    *gather_negatives(teacher_h, p.intra),
+                                    groups=torch.tensor(p.groups), tau=0.1)
+        loss = proper_objective(torch.tensor(1.0), torch.tensor(1.0), l_f, l_p)
+        assert math.isfinite(loss.item()) and l_f.item() > 0
+        assert len(p.anchors) == len(based) and (n == 1) == (l_p.item() == 0.0)
+        pool.commit()
+    assert pool.size > 0 and pool.log(len(items))["pool_share"] == pool.size / (pool.size + 6)

@@ -22,8 +22,9 @@ One training iteration with PROPER, in an agent's own loop
         plans = pool.plan(r2r, prob=1.0)     # one candidate deletable step per R2R item
 
         # 2. rollouts: sampled (anchors) and teacher-forced (positives) for every row of
-        #    `main`, teacher-forced only for the extra rows (intra-negatives, e.g. the
-        #    perturbations of each R2R item: table.item(it, p) for p in table.of(it.entry))
+        #    `main`; teacher-forced only for the `extra` rows: the perturbation-aware ground
+        #    truths of each row's trajectory (its intra-negatives), on each one's own graph
+        extra = [x for row in pool.intra(main, limit=4) for x in row]
         # 3. Algorithm 2, lines 4-6: the R2R rollouts matched to their GT through the planned
         #    step are perturbed by Algorithm 1 and queued
         for it, traj, plan in zip(r2r, trajectories, plans):   # traj["path"] of the rollout
@@ -66,9 +67,9 @@ Selection (:mod:`~pp_r2r.proper.selection`)
 Pool (:mod:`~pp_r2r.proper.pool`)
     :class:`PerturbationTable` (Algorithm 1 via :mod:`pp_r2r.core.perturb`),
     :func:`gt_matched`, :func:`matched_steps`, :func:`viewpoints`, :func:`plan_perturbations`,
-    :class:`ProgressivePool` (``plan``, ``collect``, ``offer``, ``commit``, ``sample``,
-    ``size``, ``share``, ``log``), :class:`PoolRecord`, :func:`cut_entry`,
-    :func:`perturbed_entry`, :func:`perturbed_item`.
+    :func:`intra_items`, :class:`ProgressivePool` (``plan``, ``intra``, ``collect``,
+    ``offer``, ``commit``, ``sample``, ``size``, ``share``, ``log``), :class:`PoolRecord`,
+    :func:`cut_entry`, :func:`perturbed_entry`, :func:`perturbed_item`.
 
 References
 ----------
@@ -87,7 +88,7 @@ _EXPORTS = {
     "selection": ("Contrast", "Selection", "select_samples"),
     "pool": ("PerturbationTable", "PoolRecord", "ProgressivePool", "cut_entry", "gt_matched",
              "matched_steps", "viewpoints", "perturbed_entry", "perturbed_item",
-             "plan_perturbations"),
+             "plan_perturbations", "intra_items"),
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 

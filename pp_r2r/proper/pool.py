@@ -37,7 +37,7 @@ from pp_r2r.core.perturb import Perturber, check_policy
 from pp_r2r.core.radius import scan_radius
 from pp_r2r.core.records import Perturbation
 from pp_r2r.io.connectivity import ConnectivityStore
-from pp_r2r.proper.items import Item
+from pp_r2r.proper.items import Item, r2r_item
 
 __all__ = [
     "PerturbationTable",
@@ -48,6 +48,7 @@ __all__ = [
     "matched_steps",
     "viewpoints",
     "plan_perturbations",
+    "intra_items",
     "PoolRecord",
     "ProgressivePool",
 ]
@@ -223,6 +224,25 @@ def plan_perturbations(items: Sequence[Item], table: PerturbationTable,
     return out
 
 
+def intra_items(items: Sequence[Item], table: PerturbationTable, rng: np.random.Generator,
+                limit: int) -> List[List[Item]]:
+    """The perturbation-aware ground truths of each item's trajectory, to teacher-force as its
+    intra-negatives: every deletable step of its R2R path (``e_og`` of an R2R item), less the
+    item's own deleted steps (``e_og'`` of a per-based one), at most ``limit`` of them drawn
+    without replacement (kept in step order). ``rng`` is drawn from only where there are more
+    than ``limit``.
+    """
+    out = []
+    for it in items:
+        base = r2r_item(it)
+        per = [p for p in table.of(base.entry) if p.step not in it.steps]
+        if len(per) > limit:
+            pick = sorted(rng.choice(len(per), size=limit, replace=False).tolist())
+            per = [per[i] for i in pick]
+        out.append([table.item(base, p) for p in per])
+    return out
+
+
 class PoolRecord(NamedTuple):
     """How a pool item came in: at which iteration, from which GT-matched trajectory."""
 
@@ -306,6 +326,10 @@ class ProgressivePool:
     def plan(self, items: Sequence[Item], prob: float = 1.0) -> List[Optional[Perturbation]]:
         """:func:`plan_perturbations` with the pool's table and generator."""
         return plan_perturbations(items, self._need_table(), self.rng, prob)
+
+    def intra(self, items: Sequence[Item], limit: int = 4) -> List[List[Item]]:
+        """:func:`intra_items` with the pool's table and generator."""
+        return intra_items(items, self._need_table(), self.rng, limit)
 
     def collect(self, item: Item, trajectory: Sequence, iteration: int,
                 plan: Optional[Perturbation]) -> bool:

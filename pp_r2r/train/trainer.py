@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -20,7 +19,8 @@ from pp_r2r.core.metrics import SUCCESS_DISTANCE
 from pp_r2r.errors import TrainError
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.proper.items import Item, make_items, r2r_item
-from pp_r2r.proper.pool import PerturbationTable, PoolRecord, ProgressivePool, plan_perturbations
+from pp_r2r.proper.pool import (PerturbationTable, PoolRecord, ProgressivePool, intra_items,
+                                plan_perturbations)
 from pp_r2r.proper.weights import ProperWeights
 from pp_r2r.train import require_torch
 from pp_r2r.train.checkpoint import Init, save_checkpoint, vocab_problem
@@ -168,21 +168,6 @@ class Trainer:
 
     # --- one iteration -----------------------------------------------------------------
 
-    def _intra(self, items: Sequence[Item], exclude_own: bool) -> list[list[Item]]:
-        """Perturbation-aware ground truths of each item's trajectory: ``e_og`` of an R2R item
-        (``exclude_own=False``), ``e_og'`` of a perturbed one (its own step left out)."""
-        k = self.config.max_intra
-        out = []
-        for it in items:
-            base = r2r_item(it)
-            per = [p for p in self.table.of(base.entry)
-                   if not (exclude_own and p.step in it.steps)]
-            if len(per) > k:
-                pick = sorted(self.rng.choice(len(per), size=k, replace=False).tolist())
-                per = [per[i] for i in pick]
-            out.append([self.table.item(base, p) for p in per])
-        return out
-
     def _draw(self, n: int) -> _Draw:
         cfg = self.config
         r2r = [self.train_items[i]
@@ -191,8 +176,9 @@ class Trainer:
         plans = (plan_perturbations(r2r, self.table, self.rng, cfg.perturb_prob)
                  if cfg.progressive else [None] * len(r2r))
         contrast = cfg.contrastive_at(n)
-        intra_f = self._intra(r2r, False) if contrast else [[] for _ in r2r]
-        intra_p = self._intra(pool, True) if contrast else [[] for _ in pool]
+        k = cfg.max_intra
+        intra_f = intra_items(r2r, self.table, self.rng, k) if contrast else [[] for _ in r2r]
+        intra_p = intra_items(pool, self.table, self.rng, k) if contrast else [[] for _ in pool]
         return _Draw(r2r, pool, plans, intra_f, intra_p)
 
     def _rollouts(self, d: _Draw):
