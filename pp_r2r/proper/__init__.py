@@ -112,4 +112,8 @@ def __dir__():
 
 if sys.version_info < (3, 7):  # no module __getattr__: every name is imported now
     for _name in __all__:
-        __getattr__(_name)
+        try:
+            __getattr__(_name)
+        except ImportError:  # without torch: all but the losses
+            if _WHERE[_name] != "losses":
+                raise
