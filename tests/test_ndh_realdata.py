@@ -40,12 +40,19 @@ def _graph(conn, scan) -> nx.Graph:
     return G
 
 
+GOLDEN = {("planner_path", "mean"): "ndh", ("planner_path", "none"): "ndhn",
+          ("player_path", "mean"): "ndhp", ("trusted_path", "mean"): "ndht"}
+"""The builds that are cases of tests/golden.py (the session builds them once)."""
+
+
 @pytest.fixture(scope="module")
-def builds(real_data, tmp_path_factory):
+def builds(real_data, golden_build, tmp_path_factory):
+    """(path field, radius) -> the dataset directory of the NDH val splits built so."""
     out = tmp_path_factory.mktemp("ndh")
     files = [real_data / "NDH" / f"{s}.json" for s in SPLITS]
-    return {key: build_dataset(real_data / "connectivity", sources(files), out, radius=key[1],
-                               path_field=key[0], name=f"{key[0]}_{key[1]}")
+    return {key: golden_build(GOLDEN[key]) if key in GOLDEN else
+            build_dataset(real_data / "connectivity", sources(files), out, radius=key[1],
+                          path_field=key[0], name=f"{key[0]}_{key[1]}").directory
             for key in COUNTS}
 
 
@@ -72,21 +79,26 @@ def test_planner_path_counts_measured_with_networkx(real_data):
 
 
 def test_counts_per_path_field_and_radius_validate_clean(builds, real_data):
+    """Each build's counts, and validate (two processes on one build, one on the others: that
+    the two give the same report is test_validate_parallel's) finds nothing wrong."""
     for key, want in COUNTS.items():
-        result = builds[key]
-        got = {s.source.split: (s.num_perturbable_paths, s.num_examples) for s in result.splits}
+        manifest = orjson.loads((builds[key] / "manifest.json").read_bytes())
+        got = {s["name"]: (s["num_perturbable_paths"], s["num_examples"])
+               for s in manifest["splits"]}
         assert got == want, key
-        for workers in (1, 2):
-            report = validate_dataset(result.directory, connectivity=real_data / "connectivity",
-                                      annotations=real_data / "NDH", workers=workers)
-            assert report.valid, (key, workers, report.problems[:3])
+        workers = 2 if key == ("planner_path", "none") else 1
+        report = validate_dataset(builds[key], connectivity=real_data / "connectivity",
+                                  annotations=real_data / "NDH", workers=workers)
+        assert report.valid, (key, workers, report.problems[:3])
 
 
-@pytest.mark.parametrize("split", SPLITS)
+# val_unseen repeats on a second split what val_seen shows: make test-oracle runs it
+@pytest.mark.parametrize("split", [
+    "val_seen", pytest.param("val_unseen", marks=pytest.mark.oracle)])
 def test_baselines_on_both_graphs(builds, real_data, split):
     """Stop makes no progress; the oracle walks the chosen path to its end (SR 100) and gains
     more on the episode's graph, where the cut lengthens the way from the start."""
-    directory = builds[("planner_path", "none")].directory
+    directory = builds[("planner_path", "none")]
     conn = real_data / "connectivity"
     s = {(b, g): evaluate(directory, split, baseline=b, connectivity=conn, graph=g).summary
          for b in ("oracle", "stop") for g in ("episode", "full")}
