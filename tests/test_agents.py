@@ -13,7 +13,8 @@ default, ``--invalid-moves refuse``) on the same trajectories: the teacher's, a 
 walker's, and the original R2R path of each PP-R2R episode, through its deleted edge.
 Recurrent-VLN-BERT's nDTW reward must be ``pp-r2r eval``'s nDTW on the episode's graph. The
 unpatched code (only made to run on a v0.2 build; Recurrent-VLN-BERT under networkx 2, which its
-``nx.from_numpy_matrix`` needs) must fail these checks.
+``nx.from_numpy_matrix`` needs) must fail these checks. HAMT's agent is made from its own parser
+(``--features vitbase``, as its run scripts pass).
 
 Each run is a subprocess (``python tests/test_agents.py CODEBASE WORK DATA OUT``): the
 codebases share module names (``env``, ``utils``, ``agent``), MatterSim's navigation graph is one
@@ -154,17 +155,18 @@ def _setup(codebase: str, work: Path, data: dict, patched: bool, leaky: bool = F
         agent = agent_mod.Seq2SeqAgent(env, "", tok or _Tokenizer(), agent_mod.args.maxAction)
         evaluation = eval_mod.Evaluation([split], None, None)
         return env, agent, lambda preds: _score_r2r(evaluation, preds), lambda t: env._get_obs()
-    _stub("h5py", "jsonlines", "models.model_HAMT")
-    sys.modules["models.model_HAMT"].VLNBertCMT = sys.modules["models.model_HAMT"].Critic = None
+    _stub("h5py", "jsonlines")
+    _stub_models("models.model_HAMT", "VLNBertCMT", "Critic")
     from r2r.agent_cmt import Seq2SeqCMTAgent
     from r2r.data_utils import construct_instrs
     from r2r.env import R2RBatch
+    from r2r.parser import parse_args
 
     instr_data = construct_instrs(data["annotations"], "r2r", [split])
     env = R2RBatch(_Features(), instr_data, str(conn), batch_size=BATCH, name="val_unseen")
-    agent = Seq2SeqCMTAgent.__new__(Seq2SeqCMTAgent)
-    # HAMT's parser defaults (r2r/parser.py): its ignore index and --max_action_len
-    agent.env, agent.args = env, types.SimpleNamespace(ignoreid=-100, max_action_len=15)
+    # its run scripts' --features (the parser's default has no file), its other defaults
+    sys.argv = ["main.py", "--output_dir", str(work / "output"), "--features", "vitbase"]
+    agent = Seq2SeqCMTAgent(parse_args(), env, rank=0)
     return env, agent, lambda preds: _score_hamt(env, preds), lambda t: env._get_obs(t=t)
 
 
