@@ -50,10 +50,17 @@ test-oracle: install
 
 # The Matterport3D simulator's Python module (import MatterSim), built with rendering off from
 # its source into $(VENV), for the tests that run the agent codebases (tests/test_agents.py).
+# MATTERSIM_SRC: a checkout of github.com/peteanderson80/Matterport3DSimulator, anywhere.
 # Needs the Debian/Ubuntu packages that tools/mattersim.sh names; about 15 s.
-MATTERSIM_SRC ?= ../shared/peers/Matterport3DSimulator
+MATTERSIM_SRC ?=
 mattersim: install
 	VENV=$(VENV) tools/mattersim.sh "$(MATTERSIM_SRC)"
+
+# The agent codebases' own code with the real simulator (marker agents: tests/test_agents.py,
+# and the PROPER patches' runs); make test leaves them out. Needs make mattersim first.
+.PHONY: test-agents
+test-agents: install
+	$(BIN)/python -m pytest -q -m agents
 
 # Speed and memory of the build against the networkx baselines and the true floor, the
 # synthetic 10k/100k/1M series of distinct paths, and a profile (see benchmarks/run.py); prints
