@@ -41,8 +41,17 @@ TINY = {
     "envdrop": ["--rnnDim", "32", "--wemb", "16", "--aemb", "8", "--angleFeatSize", "4",
                 "--maxAction", "40", "--batchSize", "8", "--feedback", "sample",
                 "--mlWeight", "0.2"],
+    # no size flags: the model's size is set where its pretrained weights would load (below)
+    "recurrent-vln-bert": ["--vlnbert", "prevalent", "--angleFeatSize", "4", "--maxInput", "40",
+                           "--maxAction", "40", "--batchSize", "8", "--feedback", "sample",
+                           "--mlWeight", "0.2"],
 }
-PROPER = ["--proper", "--properPoolBatch", "2", "--properPlan", "1.0"]
+LAYOUT = {
+    # where each reads its split files and its features
+    "envdrop": ("tasks/R2R/data", "img_features/ResNet-152-imagenet.tsv"),
+    "recurrent-vln-bert": ("data", "img_features/ResNet-152-places365.tsv"),
+}
+PROPER = ["--proper", "--properPoolShare", "0.25", "--properPlan", "1.0"]
 """Stage 2's PROPER flags: two pool rows in a batch of 8, a planned step for every R2R row."""
 
 
@@ -68,18 +77,63 @@ def _stand_ins() -> None:
     sys.modules["tensorboardX"] = board
 
 
-def _write_vocab(data: Path) -> None:
-    """The vocabularies the codebase's loader reads, from its own tokenizer's words."""
-    from utils import Tokenizer, base_vocab
-
+def _words(data: Path, split_sentence) -> list:
     words = set()
     for split in ("train", "val_seen", "val_unseen"):
         for entry in json.loads((data / f"R2R_{split}.json").read_text()):
             for text in entry["instructions"]:
-                words.update(Tokenizer.split_sentence(text))
-    vocab = "".join(w + "\n" for w in list(base_vocab) + sorted(words))
+                words.update(split_sentence(text))
+    return sorted(words)
+
+
+def _envdrop(repo: Path) -> None:
+    """The vocabularies EnvDrop's loader reads, from its own tokenizer's words."""
+    from utils import Tokenizer, base_vocab
+
+    data = repo / "tasks" / "R2R" / "data"
+    vocab = "".join(w + "\n" for w in list(base_vocab) + _words(data, Tokenizer.split_sentence))
     for name in ("train_vocab.txt", "trainval_vocab.txt"):
         (data / name).write_text(vocab)
+
+
+def _recurrent_vln_bert(repo: Path) -> None:
+    """What Recurrent-VLN-BERT loads from elsewhere: ``transformers.pytorch_transformers``
+    (Oscar's copy of pytorch-transformers 1.1.0, here the PyPI one; boto3 and the tokenizers'
+    extra packages are not needed for BERT), the BERT tokenizer (a vocabulary of the split
+    files' words) and the pretrained PREVALENT weights: its own ``VLNBert`` is built from a
+    one-layer config instead (hidden size 768, which its critic assumes)."""
+    for name in ("boto3", "botocore", "botocore.exceptions", "botocore.config", "sacremoses",
+                 "sentencepiece"):
+        sys.modules.setdefault(name, types.ModuleType(name))
+    sys.modules["botocore.exceptions"].ClientError = Exception
+    sys.modules["botocore.config"].Config = object
+    import pytorch_transformers
+    import pytorch_transformers.modeling_bert
+    from pytorch_transformers import BertConfig, BertTokenizer
+
+    shim = types.ModuleType("transformers")
+    shim.pytorch_transformers = pytorch_transformers
+    sys.modules["transformers"] = shim
+    for name in [n for n in sys.modules if n.split(".")[0] == "pytorch_transformers"]:
+        sys.modules["transformers." + name] = sys.modules[name]
+    import vlnbert.vlnbert_init as init
+
+    basic = BertTokenizer.__init__.__globals__["BasicTokenizer"](do_lower_case=True)
+    words = ["[PAD]", "[UNK]", "[CLS]", "[SEP]", "[MASK]"] + _words(repo / "data", basic.tokenize)
+    vocab = repo / "bert_vocab.txt"
+    vocab.write_text("".join(w + "\n" for w in words))
+
+    def models(args, config=None):
+        from vlnbert.vlnbert_PREVALENT import VLNBert
+
+        cfg = BertConfig(len(words), hidden_size=768, num_hidden_layers=1,
+                         num_attention_heads=12, intermediate_size=256)
+        cfg.img_feature_dim, cfg.img_feature_type = FEATURE_SIZE + args.angle_feat_size, ""
+        cfg.vl_layers = cfg.la_layers = 1
+        return VLNBert(cfg)
+
+    init.get_tokenizer = lambda args: BertTokenizer(str(vocab), do_lower_case=True)
+    init.get_vlnbert_models = models
 
 
 def _watch(report: dict) -> None:
@@ -148,9 +202,7 @@ def harness(codebase: str, repo: Path, out: Path, args: list) -> None:
     sys.argv = ["train.py"] + args
     report = {"perturbed_steps": 0, "pool_steps": 0, "missing": 0, "extra": 0,
               "deleted_offered": 0, "commits": 0, "collected": [], "sampled": []}
-    data = repo / "tasks" / "R2R" / "data"
-    if not (data / "train_vocab.txt").exists():
-        _write_vocab(data)
+    (_envdrop if codebase == "envdrop" else _recurrent_vln_bert)(repo)
     _watch(report)
     runpy.run_path(str(src / "train.py"), run_name="__main__")
     out.write_text(json.dumps(report))
@@ -208,15 +260,20 @@ def _checkout(codebase: str, work: Path) -> Path:
 
 def _setup(codebase: str, entries: dict, work: Path) -> Path:
     repo = _checkout(codebase, work)
-    data = repo / "tasks" / "R2R" / "data"
+    folder, features = LAYOUT[codebase]
+    data = repo / folder
     data.mkdir(parents=True)
     free, pp = entries["free"], entries["pp"]
     splits = {"train": free[:6] + pp[:6], "val_unseen": free[6:9] + pp[6:9],
-              "val_seen": free[9:11]}
+              "val_seen": free[9:11], "val_train_seen": free[:2]}
     for split, rows in splits.items():
         (data / f"R2R_{split}.json").write_text(json.dumps(rows))
+    # Recurrent-VLN-BERT's nDTW reward: the scan of each path id
+    (data / "id_paths.json").write_text(json.dumps(
+        {str(e["path_id"]): [e["scan"]] + e["path"] for e in free + pp}))
+    (repo / "logs").mkdir()
     (repo / "connectivity").symlink_to(entries["connectivity"])
-    _features(entries["connectivity"], repo / "img_features" / "ResNet-152-imagenet.tsv")
+    _features(entries["connectivity"], repo / features)
     return repo
 
 
@@ -302,7 +359,9 @@ def test_proper_checkpoint_is_written_and_reloaded(entries, tmp_path_factory, co
 
     runs = _stages(codebase, entries, tmp_path_factory)
     state = torch.load(runs["checkpoint"], map_location="cpu", weights_only=False)
-    assert {"encoder", "decoder", "critic"} <= set(state)
+    models = {"envdrop": {"encoder", "decoder", "critic"},
+              "recurrent-vln-bert": {"vln_bert", "critic"}}[codebase]
+    assert models <= set(state) and all(state[m]["state_dict"] for m in models)
     stdout, _ = runs["valid"]
     assert f"from {runs['checkpoint']}" in stdout
     assert re.search(r"Env name: val_unseen, nav_error: [\d.]+", stdout), stdout[-2000:]
