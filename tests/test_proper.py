@@ -301,3 +301,26 @@ def test_the_documented_iteration_runs(table):
         assert len(p.anchors) == len(based) and (n == 1) == (l_p.item() == 0.0)
         pool.commit()
     assert pool.size > 0 and pool.log(len(items))["pool_share"] == pool.size / (pool.size + 6)
+
+
+def test_a_saved_pool_is_the_same_pool_again(table):
+    import json
+
+    items = free_items()
+    pool = ProgressivePool(table=table, seed=5)
+    for n in (1, 2):
+        for it, plan in zip(items, pool.plan(items, prob=1.0)):
+            pool.collect(it, it.entry["path"], n, plan)
+        pool.commit()
+    saved = json.loads(json.dumps(pool.state()))
+    again = ProgressivePool(table=table, seed=99)
+    again.load_state(saved, {it.instr_id: it for it in items})
+    assert [x.key for x in again.items] == [x.key for x in pool.items]
+    assert [x.entry for x in again.items] == [x.entry for x in pool.items]
+    assert again.records == pool.records
+    assert [x.key for x in again.sample(k=3)] == [x.key for x in pool.sample(k=3)]
+    with pytest.raises(ValueError, match="empty pool"):
+        again.load_state(saved, {it.instr_id: it for it in items})
+    bad = [[items[0].instr_id, 0, [1, items[0].instr_id, ["a", "e"], "b"]]]
+    with pytest.raises(ValueError, match="does not match"):
+        ProgressivePool(table=table).restore_rows(bad, {items[0].instr_id: items[0]})

@@ -48,6 +48,9 @@ One training iteration with PROPER, in an agent's own loop
         added = pool.commit()
         log(pool.log(free_items=len(train_instructions)))   # pool size, perturbed share
 
+    # a checkpoint keeps the pool with the model: pool.state() is JSON-able; to resume,
+    # pool.load_state(saved, {it.instr_id: it for it in train_items}) on a fresh pool
+
 ``sampled_h`` / ``teacher_h`` are the ``(B, D)`` trajectory encodings of the sampled and
 teacher-forced rollouts (the action decoder's hidden state at each row's last step).
 
@@ -68,7 +71,8 @@ Pool (:mod:`~pp_r2r.proper.pool`)
     :class:`PerturbationTable` (Algorithm 1 via :mod:`pp_r2r.core.perturb`),
     :func:`gt_matched`, :func:`matched_steps`, :func:`viewpoints`, :func:`plan_perturbations`,
     :func:`intra_items`, :class:`ProgressivePool` (``plan``, ``intra``, ``collect``,
-    ``offer``, ``commit``, ``sample``, ``size``, ``share``, ``log``), :class:`PoolRecord`,
+    ``offer``, ``commit``, ``sample``, ``size``, ``share``, ``log``, ``state``,
+    ``load_state``), :class:`PoolRecord`,
     :func:`cut_entry`, :func:`perturbed_entry`, :func:`perturbed_item`.
 
 References

@@ -358,6 +358,52 @@ class ProgressivePool:
         self._pending = []
         return added
 
+    def rows(self) -> List[list]:
+        """The committed items as JSON-able rows ``[R2R instr_id, step, record]`` (``record``
+        ``[iteration, instr_id, path, chosen]``, or ``None``), in the order they came in: what
+        a checkpoint keeps of the pool (:meth:`restore_rows` reads it back)."""
+        return [[r2r_item(it).instr_id, it.step, None if rec is None else
+                 [rec.iteration, rec.instr_id, list(rec.path), rec.chosen]]
+                for it, rec in zip(self.items, self.records)]
+
+    def restore_rows(self, rows: Iterable[Sequence], by_instr: Mapping[str, Item]) -> None:
+        """Add the items of :meth:`rows` again, in their order, each perturbed anew by the
+        table (``by_instr``: the R2R items by ``instr_id``).
+
+        Raises
+        ------
+        KeyError
+            A row's instruction is not in ``by_instr``.
+        ValueError
+            A row's step is not deletable with this table, or its record does not match.
+        """
+        table = self._need_table()
+        for instr_id, step, rec in rows:
+            base = by_instr[instr_id]
+            p = table.step(base.entry, step)
+            if p is None:
+                raise ValueError("{}: step {} is not deletable here".format(instr_id, step))
+            record = None if rec is None else PoolRecord(int(rec[0]), str(rec[1]),
+                                                         tuple(rec[2]), str(rec[3]))
+            if record is not None and not gt_matched(record.path, base.entry["path"], step,
+                                                     record.chosen):
+                raise ValueError("{}: the record does not match its ground truth".format(
+                    instr_id))
+            self._add(table.item(base, p), record)
+
+    def state(self) -> dict:
+        """The pool and its generator, JSON-able, for an agent's checkpoint
+        (:meth:`load_state`)."""
+        return {"items": self.rows(), "rng": self.rng.bit_generator.state}
+
+    def load_state(self, state: Mapping, by_instr: Mapping[str, Item]) -> None:
+        """Continue from :meth:`state` on an empty pool (see :meth:`restore_rows`)."""
+        if self.items or self._pending:
+            raise ValueError("load_state needs an empty pool")
+        self.restore_rows(state["items"], by_instr)
+        if state.get("rng") is not None:
+            self.rng.bit_generator.state = state["rng"]
+
     def sample(self, rng: Optional[np.random.Generator] = None, k: int = 0) -> List[Item]:
         """Up to ``k`` distinct items, uniformly (none while the pool is empty), drawn with
         ``rng`` (the pool's generator if ``None``)."""

@@ -18,7 +18,7 @@ import numpy as np
 from pp_r2r.core.metrics import SUCCESS_DISTANCE
 from pp_r2r.errors import TrainError
 from pp_r2r.io.connectivity import ConnectivityStore
-from pp_r2r.proper.items import Item, make_items, r2r_item
+from pp_r2r.proper.items import Item, make_items
 from pp_r2r.proper.pool import (PerturbationTable, PoolRecord, ProgressivePool, intra_items,
                                 plan_perturbations)
 from pp_r2r.proper.weights import ProperWeights
@@ -279,9 +279,6 @@ class Trainer:
     def checkpoint(self) -> Path:
         """Save ``checkpoints/last.pt`` (see :mod:`pp_r2r.train.checkpoint`)."""
         torch = self.torch
-        pool = [[r2r_item(it).instr_id, it.step, None if rec is None else
-                 [rec.iteration, rec.instr_id, list(rec.path), rec.chosen]]
-                for it, rec in zip(self.pool.items, self.pool.records)]
         return save_checkpoint(torch, self.run_dir / "checkpoints" / "last.pt", {
             "model": self.model.state_dict(),
             "optimizer": self.optimizer.state_dict(),
@@ -295,7 +292,7 @@ class Trainer:
                 "torch": torch.get_rng_state(),
                 "cuda": (torch.cuda.get_rng_state(self.device)
                          if self.device.type == "cuda" else None),
-                "pool": pool if self.config.progressive else None,
+                "pool": self.pool.rows() if self.config.progressive else None,
                 "seconds": self.seconds,
             },
         })
@@ -311,10 +308,6 @@ class Trainer:
         if s.get("cuda") is not None and self.device.type == "cuda":
             self.torch.cuda.set_rng_state(s["cuda"].cpu(), self.device)
         if s["pool"] is not None:
-            self.pool = ProgressivePool()
-            for instr_id, step, rec in s["pool"]:
-                base = self.by_instr[instr_id]
-                self.pool.offer(self.table.item(base, self.table.step(base.entry, step)),
-                                PoolRecord(rec[0], rec[1], tuple(rec[2]), rec[3]))
-            self.pool.commit()
+            self.pool = ProgressivePool(table=self.table)
+            self.pool.restore_rows(s["pool"], self.by_instr)
         self.done, self.seconds = int(state["iteration"]), float(s["seconds"])
