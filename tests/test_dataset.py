@@ -99,7 +99,7 @@ def test_connectivity_found_by_checksum(tmp_path, monkeypatch):
 def test_the_one_manifest_reader(tmp_path):
     """manifest_bytes locates and reads manifest.json for Dataset.open and validate alike:
     the bytes as stored, a missing one and one linked out of the folder named as such."""
-    from pp_r2r.io.dataset import ManifestNotFound, manifest_bytes
+    from pp_r2r.io.manifest import ManifestNotFound, manifest_bytes
     from pp_r2r.io.names import UnsafeName
 
     d = tmp_path / "ds"

@@ -5,7 +5,7 @@ the input's own name) and the deletable-edge table of each split (:func:`table_f
 command that reads a dataset (``eval``, ``stats``, ``render``, ``train``, the adapters) goes
 through :class:`Dataset`: it finds the directory and its manifest, names the splits, reads a
 split's entries and its table, and locates the connectivity graphs the build read
-(:meth:`Dataset.connectivity`). The manifest is located and read by :func:`manifest_bytes`
+(:meth:`Dataset.connectivity`). The manifest is located and read by :func:`pp_r2r.io.manifest.manifest_bytes`
 alone, for these commands and for ``validate``, which then checks its content with its own
 rules (so that it can report what :class:`Dataset` refuses).
 
@@ -25,8 +25,6 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import orjson
-
 from pp_r2r.errors import ChecksumMismatch, ConnectivityError, InputError
 from pp_r2r.io.annotations import split_name
 from pp_r2r.io.connectivity import ConnectivityStore
@@ -38,6 +36,7 @@ from pp_r2r.io.jsonio import (
     read_stored,
     sha256_bytes,
 )
+from pp_r2r.io.manifest import MANIFEST, read_manifest
 from pp_r2r.io.names import check_id, inside, printable
 
 __all__ = [
@@ -48,10 +47,6 @@ __all__ = [
     "SplitFile",
     "Split",
     "table_file",
-    "ManifestNotFound",
-    "manifest_bytes",
-    "parse_manifest",
-    "read_manifest",
     "open_source",
     "split_files",
     "load_split",
@@ -60,8 +55,6 @@ __all__ = [
     "check_connectivity",
 ]
 
-MANIFEST = "manifest.json"
-"""The manifest's file name: a directory without one is not a finished dataset."""
 TABLES = "deletable_edges"
 """The folder of the deletable-edge tables."""
 CONNECTIVITY_ENV = "PP_R2R_CONNECTIVITY"
@@ -100,60 +93,6 @@ class Split:
     path: Path
     entries: list
     manifest: dict | None = None
-
-
-class ManifestNotFound(InputError):
-    """A folder without ``manifest.json``: not a dataset directory, or an unfinished build."""
-
-
-def manifest_bytes(directory: str | os.PathLike) -> tuple[Path, bytes]:
-    """``(path, bytes)`` of the ``manifest.json`` of ``directory``, as stored: the one place
-    that locates and opens a dataset's manifest.
-
-    Raises
-    ------
-    ManifestNotFound
-        There is no ``manifest.json`` in ``directory``.
-    UnsafeName
-        ``manifest.json`` is a symbolic link out of ``directory``
-        (:func:`pp_r2r.io.names.inside`).
-    InputError
-        It is not a regular file (a named pipe is refused without waiting on it), or reading
-        it failed.
-    """
-    directory = Path(directory)
-    path = directory / MANIFEST
-    if not os.path.lexists(path):
-        raise ManifestNotFound(
-            f"{directory}: not a dataset directory (no {MANIFEST}) - pass the "
-            "OUT/NAME/VERSION folder that pp-r2r build wrote, or a split file"
-        )
-    inside(directory, MANIFEST, f"{directory}: {MANIFEST}")
-    with open_regular(path) as (f, _):
-        return path, read_stored(f, path)
-
-
-def parse_manifest(raw: bytes, path: Path):
-    """The JSON value of a manifest's bytes (any JSON value: what it must hold is the
-    reader's to check); :class:`~pp_r2r.errors.InputError` naming ``path`` where it is not
-    JSON, the parser's words kept as the error's cause."""
-    try:
-        return orjson.loads(raw)
-    except orjson.JSONDecodeError as err:
-        raise InputError(f"{path}: cannot read the manifest: {err}") from err
-
-
-def read_manifest(path: Path) -> dict:
-    """The manifest ``path`` of a dataset directory, checked to be an object with a
-    ``splits`` list (:func:`manifest_bytes`, :func:`parse_manifest`).
-
-    Raises :class:`~pp_r2r.errors.InputError` naming the file.
-    """
-    path, raw = manifest_bytes(Path(path).parent)
-    manifest = parse_manifest(raw, path)
-    if not isinstance(manifest, dict) or not isinstance(manifest.get("splits"), list):
-        raise InputError(f"{path}: not a pp-r2r manifest (no 'splits' list)")
-    return manifest
 
 
 class Dataset:

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import os
 import re
-from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +22,7 @@ from pp_r2r.core.records import EntryPerturbation
 from pp_r2r.core.graph import path_length, walk_problem
 from pp_r2r.errors import InputError
 from pp_r2r.io.dataset import Dataset, SplitFile
+from pp_r2r.io.manifest import split_counts
 from pp_r2r.io.schemas import first_problem, is_valid, schema_problems
 
 __all__ = ["InputPath", "open_dataset", "read_split", "GraphLengths"]
@@ -186,27 +186,28 @@ def _check_counts(ds: Dataset, split: SplitFile, records: list, episodes: list) 
         )
 
 
-def _check_totals(ds: Dataset, split: SplitFile, paths: list[InputPath], k: int) -> None:
-    """The manifest's per-split counts against the table's: perturbable paths, the sets the
-    joint rule rejected and the paths with deletable steps but no qualifying set (both none
-    for one deletion)."""
+def _check_totals(ds: Dataset, split: SplitFile, records: list, paths: list[InputPath],
+                  k: int) -> None:
+    """The manifest's per-split counts against the table's
+    (:func:`pp_r2r.io.manifest.split_counts`, the counts validate checks too): perturbable
+    paths, the sets the joint rule rejected and the paths with deletable steps but no
+    qualifying set (both none for one deletion)."""
     s, mpath, table = split.record, ds.manifest_path, split.table.name
-    perturbable = sum(bool(p.qualifying) for p in paths)
+    counts = split_counts(records, [p.candidates for p in paths], lambda rec: k >= 2)
+    perturbable = counts["num_perturbable_paths"]
     if perturbable != s["num_perturbable_paths"]:
         raise InputError(
             f"{mpath}: split '{split.name}': num_perturbable_paths is "
             f"{s['num_perturbable_paths']}, but {table} has {perturbable} paths with "
             f"{_what(k, True)}"
         )
-    rejected = Counter(r for p in paths for _, r in p.candidates if r is not None)
-    recorded = s.get("sets_rejected", {})
-    if recorded != dict(rejected):
+    rejected, recorded = counts["sets_rejected"], s.get("sets_rejected", {})
+    if recorded != rejected:
         raise InputError(
             f"{mpath}: split '{split.name}': field 'sets_rejected' is {recorded}, but the sets of "
-            f"{table} reject {dict(sorted(rejected.items()))} - the directory is inconsistent "
-            f"{_REMEDY}"
+            f"{table} reject {rejected} - the directory is inconsistent {_REMEDY}"
         )
-    without = sum(bool(p.deletable) and not p.qualifying for p in paths)
+    without = counts["paths_skipped"].get("no_deletion_set", 0)
     recorded = s["paths_skipped"].get("no_deletion_set", 0)
     if recorded != without:
         raise InputError(
@@ -253,7 +254,7 @@ def read_split(ds: Dataset, split: SplitFile, k: int) -> list[InputPath]:
             f"{efile}: entry {j}: no {_what(k)} of {tname} left for it - the split file "
             f"and its deletable-edge table disagree {_REMEDY}"
         )
-    _check_totals(ds, split, paths, k)
+    _check_totals(ds, split, records, paths, k)
     return paths
 
 

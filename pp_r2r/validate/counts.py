@@ -10,6 +10,7 @@ from pp_r2r.core.entry import ADDED_FIELDS, instruction_count
 from pp_r2r.core.ndh import cut_field, is_ndh, resolve_field
 from pp_r2r.errors import InputError
 from pp_r2r.io.jsonio import file_sha256, read_entries
+from pp_r2r.io.manifest import split_counts
 from pp_r2r.io.names import is_id, name_problem, printable
 from pp_r2r.validate.entries import SplitSubject
 from pp_r2r.validate.registry import check
@@ -19,9 +20,6 @@ from pp_r2r.validate.tables import sets_of
 __all__: list[str] = []
 
 _READ = ("missing_file", "unreadable")
-_SKIP_SINGLE = "single_viewpoint"
-_SKIP_NONE_DELETABLE = "no_deletable_step"
-_SKIP_NO_SET = "no_deletion_set"
 
 
 @check("tally", "opa_mismatch", requires=_READ)
@@ -80,23 +78,9 @@ def counts(s: SplitSubject) -> None:
 
 def _table_counts(run: Run, sp: SplitState) -> dict:
     """The counts of the manifest's split record that the table gives."""
-    perturbable, skipped, rejected, sets_rejected = 0, Counter(), Counter(), Counter()
-    for k, rec in enumerate(sp.table):
-        views = sets_of(run, sp, k) or ()
-        made = sum(x.reason is None for x in views)
-        if run.is_multi(rec):
-            sets_rejected.update(x.reason for x in views if x.reason is not None)
-        perturbable += made > 0
-        if len(rec["path"]) == 1:
-            skipped[_SKIP_SINGLE] += 1
-        elif not made:
-            n = sum(st["deletable"] for st in rec["steps"])
-            skipped[_SKIP_NO_SET if n else _SKIP_NONE_DELETABLE] += 1
-        rejected.update(st["reason"] for st in rec["steps"] if not st["deletable"])
-    return {"num_perturbable_paths": perturbable,
-            "paths_skipped": dict(sorted(skipped.items())),
-            "steps_rejected": dict(sorted(rejected.items())),
-            "sets_rejected": dict(sorted(sets_rejected.items()))}
+    candidates = [[(x.steps, x.reason) for x in sets_of(run, sp, k) or ()]
+                  for k in range(len(sp.table))]
+    return split_counts(sp.table, candidates, run.is_multi)
 
 
 @check("tally", ("input_checksum", "unreadable", "input_mismatch", "unknown_original"),

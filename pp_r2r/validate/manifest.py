@@ -13,8 +13,8 @@ from pp_r2r.core.ndh import PATH_FIELDS
 from pp_r2r.core.ids import id_scheme
 from pp_r2r.core.perturb import POLICIES
 from pp_r2r.errors import InputError
-from pp_r2r.io.dataset import (MANIFEST, ManifestNotFound, manifest_bytes, parse_manifest,
-                                   table_file)
+from pp_r2r.io.dataset import table_file
+from pp_r2r.io.manifest import MANIFEST, ManifestNotFound, manifest_bytes, parse_manifest
 from pp_r2r.io.names import UnsafeName, printable
 from pp_r2r.io.jsonio import dumps_meta, is_gzip, is_jsonl
 from pp_r2r.io.schemas import load_schema, schema_names
