@@ -22,14 +22,15 @@ writer's process id in their name; :func:`remove_dead_leftovers` removes those w
 gone, so that a run killed with SIGKILL leaves nothing for good.
 """
 
-from __future__ import annotations
-
 import contextlib
 import os
 import stat
-from typing import BinaryIO, Iterator
+from typing import BinaryIO, Iterator, List, Optional, Tuple, Union
 
 from pp_r2r.errors import InputError
+
+PathLike = Union[str, "os.PathLike"]
+"""A path as the functions here take it: ``str`` or :class:`os.PathLike`."""
 
 __all__ = ["MiB", "GiB", "LIMITS", "file_kind", "check_regular", "open_user_file",
            "read_user_bytes", "text_lines", "show_path", "pid_alive", "leftover_pid",
@@ -60,7 +61,7 @@ _KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a named pipe"),
           (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a device"), (stat.S_ISBLK, "a device"))
 
 
-def show_path(path: str | os.PathLike | bytes) -> str:
+def show_path(path: Union[PathLike, bytes]) -> str:
     """``path`` as a message shows it: quoted (``repr``) when it holds a control character or
     a byte that is not UTF-8, so that the error stays one line.
 
@@ -73,7 +74,7 @@ def show_path(path: str | os.PathLike | bytes) -> str:
     return text
 
 
-def file_kind(mode: int) -> str | None:
+def file_kind(mode: int) -> Optional[str]:
     """What a ``st_mode`` is when it is not a regular file (``"a named pipe"``), else ``None``.
 
     >>> file_kind(stat.S_IFREG), file_kind(stat.S_IFIFO), file_kind(stat.S_IFCHR)
@@ -84,13 +85,13 @@ def file_kind(mode: int) -> str | None:
     return next((k for test, k in _KINDS if test(mode)), "not a file")
 
 
-def _refuse_size(path, size: int, limit: int | None, what: str) -> None:
+def _refuse_size(path, size: int, limit: Optional[int], what: str) -> None:
     if limit is not None and size > limit:
         raise InputError(f"{show_path(path)}: {size} bytes, more than the {limit} bytes a "
                          f"{what} may have - is it the right file?")
 
 
-def check_regular(path: str | os.PathLike, what: str = "file", limit: int | None = None,
+def check_regular(path: PathLike, what: str = "file", limit: Optional[int] = None,
                   hint: str = "") -> os.stat_result:
     """The ``os.stat`` of ``path`` once it is known to be a regular file of at most ``limit``
     bytes; nothing is opened. Raises :class:`InputError` naming the file (``what`` says what it
@@ -114,8 +115,8 @@ def _reason(err: BaseException) -> str:
 
 
 @contextlib.contextmanager
-def open_user_file(path: str | os.PathLike, what: str = "file", limit: int | None = None,
-                   hint: str = "") -> Iterator[tuple[BinaryIO, int]]:
+def open_user_file(path: PathLike, what: str = "file", limit: Optional[int] = None,
+                   hint: str = "") -> Iterator[Tuple[BinaryIO, int]]:
     """``(binary file, size)``: ``path`` opened for reading once :func:`check_regular` passed,
     without blocking, and checked again on what was opened (a file swapped in between)."""
     check_regular(path, what, limit, hint)
@@ -139,8 +140,8 @@ def open_user_file(path: str | os.PathLike, what: str = "file", limit: int | Non
         yield f, st.st_size
 
 
-def read_user_bytes(path: str | os.PathLike, what: str = "file",
-                    limit: int | None = None, hint: str = "") -> bytes:
+def read_user_bytes(path: PathLike, what: str = "file",
+                    limit: Optional[int] = None, hint: str = "") -> bytes:
     """The bytes of a user file (see :func:`open_user_file`), at most ``limit`` of them: a file
     that grows past the bound while it is read is refused too."""
     with open_user_file(path, what, limit, hint) as (f, _):
@@ -153,8 +154,8 @@ def read_user_bytes(path: str | os.PathLike, what: str = "file",
     return data
 
 
-def text_lines(f: BinaryIO, path: str | os.PathLike,
-               line_limit: int = LINE_LIMIT) -> Iterator[tuple[int, str]]:
+def text_lines(f: BinaryIO, path: PathLike,
+               line_limit: int = LINE_LIMIT) -> Iterator[Tuple[int, str]]:
     """``(line number, text)`` of each line of ``f`` (newline removed), decoded as UTF-8.
 
     A line longer than ``line_limit`` bytes, or one that is not UTF-8 (a binary file), is an
@@ -184,7 +185,7 @@ def pid_alive(pid: int) -> bool:
     return True
 
 
-def leftover_pid(name: str, suffix: str) -> int | None:
+def leftover_pid(name: str, suffix: str) -> Optional[int]:
     """The writer's process id in a temporary name ``.NAME.PID.XXXX{suffix}``, else ``None``.
 
     Temporary files and folders are named so (``tempfile`` with the writer's pid in the
@@ -203,7 +204,7 @@ def leftover_pid(name: str, suffix: str) -> int | None:
     return int(parts[-2])
 
 
-def remove_dead_leftovers(folder: str | os.PathLike, suffix: str) -> list[str]:
+def remove_dead_leftovers(folder: PathLike, suffix: str) -> List[str]:
     """Remove from ``folder`` the temporary files and folders (``.NAME.PID.XXXX{suffix}``) whose
     writer is no longer running: what a killed run left. Those of a live writer (this process
     included) and names without a pid are kept. The paths removed, sorted."""
@@ -227,7 +228,7 @@ def remove_dead_leftovers(folder: str | os.PathLike, suffix: str) -> list[str]:
     return removed
 
 
-def gunzip_bounded(raw: bytes, path: str | os.PathLike, limit: int, what: str = "file") -> bytes:
+def gunzip_bounded(raw: bytes, path: PathLike, limit: int, what: str = "file") -> bytes:
     """The content of the gzip bytes ``raw`` (of ``path``), refused with one line once it would
     pass ``limit`` bytes: a small file that inflates to gigabytes is stopped at the bound, never
     held whole."""

@@ -21,14 +21,13 @@ message names the file, the entry and the field it came from (``where``) and say
 accepted.
 """
 
-from __future__ import annotations
-
 import os
 import re
 from pathlib import Path, PurePosixPath
+from typing import Optional
 
 from pp_r2r.errors import InputError
-from pp_r2r.io.files import show_path
+from pp_r2r.io.files import PathLike, show_path
 
 __all__ = ["ID_PATTERN", "ID_SHAPE", "UnsafeName", "name_problem", "check_name", "inside",
            "check_id", "is_id", "id_text", "is_id_shaped", "are_ids_shaped", "printable", "plain_name_problem",
@@ -90,7 +89,7 @@ def is_id(value: object) -> bool:
     return kind is not bool and isinstance(value, (int, str)) and value != ""
 
 
-def id_text(value: object) -> str | None:
+def id_text(value: object) -> Optional[str]:
     """``value`` as the text an id is compared by (``5593`` and ``"5593"`` are the same id),
     or ``None`` when :func:`is_id` says it is not one.
 
@@ -123,7 +122,7 @@ def are_ids_shaped(values: list) -> bool:
     return joined.count(" ") == len(values) - 1 and _IDS.fullmatch(joined) is not None
 
 
-def name_problem(name: object, *, subfolders: bool = False) -> str | None:
+def name_problem(name: object, *, subfolders: bool = False) -> Optional[str]:
     """Why ``name`` is not a plain relative file name, or ``None`` when it is one.
 
     >>> name_problem("R2R_train.json") is None, name_problem("deletable_edges/a.json") is None
@@ -165,7 +164,7 @@ def check_name(name: object, where: str, *, subfolders: bool = False) -> str:
     return name
 
 
-def inside(folder: str | os.PathLike, name: object, where: str, *,
+def inside(folder: PathLike, name: object, where: str, *,
            subfolders: bool = False) -> Path:
     """``folder / name``, checked: ``name`` is a plain relative name and the path, symbolic
     links followed, stays inside ``folder``.
@@ -201,7 +200,7 @@ def check_id(value: object, where: str, kind: str = "scan id") -> str:
     raise UnsafeName(f"{where}: {_show(value)} is not a {kind} - {ID_SHAPE}")
 
 
-def plain_name_problem(name: object) -> str | None:
+def plain_name_problem(name: object) -> Optional[str]:
     """Why ``name`` cannot be one file name on every system (and in a manifest, which is UTF-8
     JSON), or ``None`` when it can.
 
@@ -240,7 +239,7 @@ def check_plain_name(name: object, where: str) -> str:
     return name
 
 
-def check_input_file_name(path: str | os.PathLike) -> Path:
+def check_input_file_name(path: PathLike) -> Path:
     """``path`` if its last part can be the name of an output file (a build's split file keeps
     its input's name), else :class:`UnsafeName` naming the file, quoted so that the message
     stays one line."""
