@@ -50,8 +50,8 @@ from typing import Callable, Iterable, TypeVar
 
 import orjson
 
-from pp_r2r.errors import TrainError
-from pp_r2r.io.files import LIMITS, check_regular
+from pp_r2r.errors import InputError, TrainError
+from pp_r2r.io.files import LIMITS, check_regular, read_user_bytes
 from pp_r2r.io.jsonio import dumps_data, dumps_meta
 from pp_r2r.train import require_torch
 from pp_r2r.proper.pool import ProgressivePool
@@ -120,9 +120,12 @@ def _prepare_dir(run_dir: Path, force: bool) -> None:
 
 
 def _recorded(run_dir: Path) -> dict | None:
+    """The run's ``config.json``, or ``None`` where there is none that can be read (a regular
+    file within its bound, :func:`~pp_r2r.io.files.read_user_bytes`: a pipe is not waited on)."""
     try:
-        return orjson.loads((run_dir / "config.json").read_bytes())
-    except (OSError, orjson.JSONDecodeError):
+        return orjson.loads(read_user_bytes(run_dir / "config.json", "run config",
+                                            LIMITS["config"]))
+    except (InputError, orjson.JSONDecodeError):
         return None
 
 
