@@ -297,3 +297,60 @@ def test_an_agent_that_walks_the_original_paths_of_val_unseen(real_data, real, t
         "100.00", "89.56", 9036)
     s, _ = run("--invalid-moves", "count", "--graph", "full")
     assert (f"{s['metrics']['SPL']:.2f}", s["invalid_moves"]["total"]) == ("99.83", 0)
+
+
+def test_per_free_episodes_score_as_the_r2r_entries_they_come_from(real_data, real):
+    """--results-free on real val_seen: each PP-R2R entry's per-free episode is its original
+    R2R entry, so a trajectory scores there exactly as it scores on that R2R entry of
+    R2R_val_seen.json (the first PP-R2R entry of each original is compared)."""
+    from pp_r2r.results.runs import evaluate_settings
+
+    conn = real_data / "connectivity"
+    entries = orjson.loads((real[1] / "R2R_val_seen.json").read_bytes())
+    r2r = orjson.loads((real_data / "R2R" / "R2R_val_seen.json").read_bytes())
+    first = {}
+    for e in entries:
+        first.setdefault(e["original_path_id"], e)
+    free = along(entries, "path")  # walked without the perturbation, the detour is a detour
+    r2r_preds = [{"instr_id": f"{e['path_id']}_{k}",
+                  "trajectory": steps(first[e["path_id"]]["path"] if e["path_id"] in first
+                                      else e["path"][:1])}
+                 for e in r2r for k in range(len(e["instructions"]))]
+    both = evaluate_settings(real[1], "val_seen", along(entries, "path"), free,
+                             connectivity=conn)
+    plain = evaluate(real_data / "R2R" / "R2R_val_seen.json", None, r2r_preds,
+                     connectivity=conn)
+    by_id = {r["instr_id"]: r for r in plain.episodes}
+    free_records = [r for r in both.episodes if r["setting"] == "per-free"]
+    assert len(free_records) == both.summary["num_episodes"] == sum(
+        len(e["instructions"]) for e in entries)
+    pp_by_id = {str(e["path_id"]): e for e in entries}
+    compared = 0
+    for rec in free_records:
+        pid, k = rec["instr_id"].rsplit("_", 1)
+        original = pp_by_id[pid]["original_path_id"]
+        if str(first[original]["path_id"]) != pid:
+            continue
+        other = by_id[f"{original}_{k}"]
+        for field in ("trajectory_length", "nav_error", "success", "spl", "ndtw", "cls"):
+            assert rec[field] == pytest.approx(other[field]), (rec["instr_id"], field)
+        compared += 1
+    assert compared == sum(len(e["instructions"]) for e in first.values())
+    # the per-based half: the ground truth walked scores full marks
+    assert both.summary["per-based"]["metrics"]["SR"] == 100.0
+
+
+def test_groups_by_cut_on_val_unseen(real_data, real):
+    """--by cut: the members of each third, counted by a plain loop over the entries (the
+    middle of the cut step, in steps, over the original path's steps)."""
+    s = evaluate(real[1], "val_unseen", baseline="oracle",
+                 connectivity=real_data / "connectivity", by="cut").summary
+    entries = orjson.loads((real[1] / "R2R_val_unseen.json").read_bytes())
+    counts = {"first third": 0, "middle third": 0, "last third": 0}
+    for e in entries:
+        middle = (e["perturbation"]["step"] + 0.5) / (len(e["original_path"]) - 1)
+        name = "first third" if middle < 1 / 3 else "middle third" if middle < 2 / 3 else \
+            "last third"
+        counts[name] += len(e["instructions"])
+    groups = {g["group"]: g["num_episodes"] for g in s["by"]["groups"]}
+    assert groups == counts and sum(groups.values()) == s["num_episodes"] == 9036
