@@ -37,13 +37,14 @@ FEATURE_SIZE = 2048
 """The width of the ResNet-152 features both codebases read (36 views of each viewpoint)."""
 ITERATIONS = 20
 TINY = {
-    # the smallest model each codebase's own flags give, and the horizon PP-R2R needs
+    # the smallest model each codebase's own flags give; a horizon over the subset's longest
+    # path (11 moves)
     "envdrop": ["--rnnDim", "32", "--wemb", "16", "--aemb", "8", "--angleFeatSize", "4",
-                "--maxAction", "40", "--batchSize", "8", "--feedback", "sample",
+                "--maxAction", "15", "--batchSize", "8", "--feedback", "sample",
                 "--mlWeight", "0.2"],
     # no size flags: the model's size is set where its pretrained weights would load (below)
     "recurrent-vln-bert": ["--vlnbert", "prevalent", "--angleFeatSize", "4", "--maxInput", "40",
-                           "--maxAction", "40", "--batchSize", "8", "--feedback", "sample",
+                           "--maxAction", "15", "--batchSize", "8", "--feedback", "sample",
                            "--mlWeight", "0.2"],
 }
 LAYOUT = {
@@ -126,10 +127,11 @@ def _recurrent_vln_bert(repo: Path) -> None:
     def models(args, config=None):
         from vlnbert.vlnbert_PREVALENT import VLNBert
 
-        cfg = BertConfig(len(words), hidden_size=768, num_hidden_layers=1,
-                         num_attention_heads=12, intermediate_size=256)
+        full = os.environ.get("PP_R2R_BENCH") == "full"  # PREVALENT's size, for the benchmark
+        cfg = BertConfig(len(words), hidden_size=768, num_hidden_layers=12 if full else 1,
+                         num_attention_heads=12, intermediate_size=3072 if full else 256)
         cfg.img_feature_dim, cfg.img_feature_type = FEATURE_SIZE + args.angle_feat_size, ""
-        cfg.vl_layers = cfg.la_layers = 1
+        cfg.vl_layers, cfg.la_layers = (4, 9) if full else (1, 1)
         return VLNBert(cfg)
 
     init.get_tokenizer = lambda args: BertTokenizer(str(vocab), do_lower_case=True)
@@ -192,6 +194,45 @@ def _watch(report: dict) -> None:
     proper.ProgressivePool.sample = sampled
 
 
+def _timers(report: dict) -> None:
+    """CPU seconds of each training iteration (``train(1)`` at a time), and of the pool's own
+    work in it: planning, matching and perturbing by Algorithm 1, the intra-negatives' items,
+    the sample selection, the pool's bookkeeping."""
+    import time
+
+    import agent as agent_mod
+    import proper_loop
+    from pp_r2r import proper
+
+    report["iterations"], report["pool_seconds"] = [], []
+
+    def timed(owner, name):
+        inner = getattr(owner, name)
+
+        def wrapper(*a, **k):
+            t = time.process_time()
+            try:
+                return inner(*a, **k)
+            finally:
+                report["pool_seconds"][-1] += time.process_time() - t
+        setattr(owner, name, wrapper)
+
+    for name in ("plan", "collect", "commit", "sample"):
+        timed(proper.ProgressivePool, name)
+    for name in ("select_samples", "item_from_instruction"):
+        timed(proper, name)
+    timed(proper_loop.ProperLoop, "_intra")
+    train = agent_mod.Seq2SeqAgent.train
+
+    def one_at_a_time(self, n_iters, **k):
+        for _ in range(n_iters):
+            report["pool_seconds"].append(0.0)
+            t = time.process_time()
+            train(self, 1, **k)
+            report["iterations"].append(time.process_time() - t)
+    agent_mod.Seq2SeqAgent.train = one_at_a_time
+
+
 def harness(codebase: str, repo: Path, out: Path, args: list) -> None:
     """The subprocess: the codebase's ``train.py`` with ``args``, watched; the report to
     ``out``."""
@@ -204,6 +245,8 @@ def harness(codebase: str, repo: Path, out: Path, args: list) -> None:
               "deleted_offered": 0, "commits": 0, "collected": [], "sampled": []}
     (_envdrop if codebase == "envdrop" else _recurrent_vln_bert)(repo)
     _watch(report)
+    if os.environ.get("PP_R2R_BENCH"):
+        _timers(report)
     runpy.run_path(str(src / "train.py"), run_name="__main__")
     out.write_text(json.dumps(report))
 
@@ -216,19 +259,22 @@ import pytest  # noqa: E402
 pytestmark = [pytest.mark.realdata, pytest.mark.agents, pytest.mark.slow]
 
 
-@pytest.fixture(scope="module")
-def entries(real_data, mattersim, tmp_path_factory):
+def pp_entries(real_data: Path, tmp: Path) -> dict:
     """The real PP-R2R val_unseen (``--radius none``) and R2R entries of :data:`SCANS`."""
     from pp_r2r.builder import build_dataset
     from pp_r2r.io.annotations import parse_annotation_arg
 
-    tmp = tmp_path_factory.mktemp("proper-build")
     r2r = real_data / "R2R" / "R2R_val_unseen.json"
     ds = build_dataset(real_data / "connectivity", [parse_annotation_arg(str(r2r))], tmp,
                        radius="none").directory
     pp = [e for e in json.loads((ds / "R2R_val_unseen.json").read_text()) if e["scan"] in SCANS]
     free = [e for e in json.loads(r2r.read_text()) if e["scan"] in SCANS]
     return {"pp": pp, "free": free, "connectivity": real_data / "connectivity"}
+
+
+@pytest.fixture(scope="module")
+def entries(real_data, mattersim, tmp_path_factory):
+    return pp_entries(real_data, tmp_path_factory.mktemp("proper-build"))
 
 
 def _features(conn: Path, path: Path) -> None:
@@ -258,13 +304,15 @@ def _checkout(codebase: str, work: Path) -> Path:
     return repo
 
 
-def _setup(codebase: str, entries: dict, work: Path) -> Path:
+def setup_codebase(codebase: str, entries: dict, work: Path, train: int = 6) -> Path:
+    """The patched codebase in ``work`` with its split files (a train subset of ``train`` R2R
+    and ``train`` PP-R2R entries), its made-up features and the connectivity it reads."""
     repo = _checkout(codebase, work)
     folder, features = LAYOUT[codebase]
     data = repo / folder
     data.mkdir(parents=True)
     free, pp = entries["free"], entries["pp"]
-    splits = {"train": free[:6] + pp[:6], "val_unseen": free[6:9] + pp[6:9],
+    splits = {"train": free[:train] + pp[:train], "val_unseen": free[6:9] + pp[6:9],
               "val_seen": free[9:11], "val_train_seen": free[:2]}
     for split, rows in splits.items():
         (data / f"R2R_{split}.json").write_text(json.dumps(rows))
@@ -293,8 +341,10 @@ _RUNS: dict = {}
 def _stages(codebase: str, entries: dict, tmp_path_factory) -> dict:
     """Stage 1 (the baseline, 2 iterations), stage 2 (``--proper`` from its checkpoint) and
     ``validlistener`` from stage 2's checkpoint."""
+    if codebase == "recurrent-vln-bert" and not os.environ.get("CI"):
+        pytest.importorskip("pytorch_transformers", reason="pip install pp-r2r's agents extra")
     if codebase not in _RUNS:
-        repo = _setup(codebase, entries, tmp_path_factory.mktemp(codebase))
+        repo = setup_codebase(codebase, entries, tmp_path_factory.mktemp(codebase))
         tiny = TINY[codebase]
         base = _run(codebase, repo, "base", ["--train", "listener", "--iters", "2"] + tiny)
         ckpt = repo / "snap" / "base" / "state_dict" / "LAST_iter0"
