@@ -5,8 +5,10 @@ writes one prediction per instruction (a seeded random walk of 0-12 moves on the
 so that every trajectory is scored in full), then times :func:`pp_r2r.evaluate.evaluate` end to
 end: reading and checking the split and the predictions, loading the connectivity graphs, the
 distance tables and every metric. It prints the median over ``--repeat`` runs, per run and per
-1000 scored instructions, for the perturbed graph and for ``--graph full``. ``--deletions K``
-builds with ``K`` deleted edges per episode (every edge removed from the episode's graph).
+1000 scored instructions, for the perturbed graph and for ``--graph full``; then the same for
+``--against`` (:func:`pp_r2r.results.runs.compare_results`: both files scored, and the paired
+bootstrap of 1000 resamples) and for the bootstrap alone. ``--deletions K`` builds with ``K``
+deleted edges per episode (every edge removed from the episode's graph).
 
     python benchmarks/bench_eval.py [--data ../shared/data] [--dataset DIR] [--deletions K]
         [--repeat 5]
@@ -26,6 +28,8 @@ from common import val_unseen_dataset, val_unseen_options
 from pp_r2r.core.navigation import NavEnv
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.evaluate import evaluate
+from pp_r2r.results.compare import paired_comparison
+from pp_r2r.results.runs import compare_results
 
 
 def random_predictions(entries, env, seed=0):
@@ -63,6 +67,27 @@ def main() -> None:
                 f"val_unseen, graph {graph}: {n} instructions ({len(entries)} paths), median "
                 f"{med:.3f} s per run over {args.repeat}, {1000 * med / n:.3f} s per 1000 instructions"
             )
+        compare(dataset, conn, preds, entries, tmp, args.repeat)
+
+
+def compare(dataset, conn, preds, entries, tmp, repeat) -> None:
+    """``--against`` a stop baseline, end to end, and its bootstrap alone."""
+    stop = tmp / "stop.json"
+    stop.write_bytes(orjson.dumps([dict(p, trajectory=p["trajectory"][:1])
+                                   for p in orjson.loads(preds.read_bytes())]))
+    runs, boots = [], []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        result = compare_results(dataset, "val_unseen", preds, stop, connectivity=conn)
+        runs.append(time.perf_counter() - t0)
+        half = len(result.episodes) // 2
+        t0 = time.perf_counter()
+        paired_comparison(result.episodes[:half], result.episodes[half:])
+        boots.append(time.perf_counter() - t0)
+    n = result.summary["num_episodes"]
+    print(f"val_unseen, --against: {n} instructions ({len(entries)} paths), median "
+          f"{statistics.median(runs):.3f} s per run over {repeat}; the paired bootstrap "
+          f"(1000 resamples) alone {statistics.median(boots):.3f} s")
 
 
 if __name__ == "__main__":

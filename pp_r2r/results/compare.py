@@ -33,7 +33,8 @@ LEVEL = 95.0
 def values(records: Sequence[dict]) -> np.ndarray:
     """One row per record, one column per metric of :data:`METRICS`, in the summary's units
     (:func:`pp_r2r.core.scoring.metric_means` of the record alone)."""
-    return np.array([[metric_means([r])[m] for m in METRICS] for r in records], dtype=float)
+    rows = (metric_means([r]) for r in records)
+    return np.array([[row[m] for m in METRICS] for row in rows], dtype=float)
 
 
 def bootstrap_interval(d: np.ndarray, *, resamples: int = RESAMPLES, seed: int = SEED,
@@ -50,7 +51,8 @@ def bootstrap_interval(d: np.ndarray, *, resamples: int = RESAMPLES, seed: int =
     n = len(d)
     means = np.empty((resamples, d.shape[1]))
     for r in range(resamples):
-        means[r] = d[rng.integers(0, n, size=n)].mean(axis=0)
+        # the mean of d over the drawn indices, as counts (a copy of d per resample is slower)
+        means[r] = np.bincount(rng.integers(0, n, size=n), minlength=n) @ d / n
     tail = (100.0 - level) / 2
     return np.percentile(means, [tail, 100.0 - tail], axis=0)
 
