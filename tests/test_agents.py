@@ -11,7 +11,8 @@ missing, none extra); the teacher must never walk a deleted edge and must reach 
 the patched rollout's episode length; the codebase's evaluator must equal ``pp-r2r eval`` (its
 default, ``--invalid-moves refuse``) on the same trajectories: the teacher's, a random
 walker's, and the original R2R path of each PP-R2R episode, through its deleted edge.
-Recurrent-VLN-BERT's nDTW reward must be ``pp-r2r eval``'s nDTW on the episode's graph. The
+The nDTW rewards of Recurrent-VLN-BERT and HAMT must be ``pp-r2r eval``'s nDTW on the episode's
+graph. The
 unpatched code (only made to run on a v0.2 build; Recurrent-VLN-BERT under networkx 2, which its
 ``nx.from_numpy_matrix`` needs) must fail these checks. HAMT's agent is made from its own parser
 (``--features vitbase``, as its run scripts pass).
@@ -242,18 +243,29 @@ def episode_len(codebase: str, env, agent) -> int:
     return max(own, getattr(env, "pp_episode_len", 0))
 
 
+def _ndtw_reward(codebase: str, env, agent, ob: dict, path: list) -> float:
+    """The nDTW reward of ``path`` as the codebase's rollout computes it. Recurrent-VLN-BERT:
+    the patched ``pp_graphs.ndtw(ob['pp_item'], path)``, the stock ``ndtw_criterion``; HAMT: its
+    ``cal_dtw`` over ``ob['shortest_distances']`` (patched) or the scan's table (stock)."""
+    if codebase == "recurrent-vln-bert":
+        if "pp_item" in ob:
+            return env.pp_graphs.ndtw(ob["pp_item"], path)
+        return float(agent.ndtw_criterion[ob["scan"]](path, ob["gt_path"], metric="ndtw"))
+    from r2r.eval_utils import cal_dtw
+
+    distances = ob.get("shortest_distances", env.shortest_distances[ob["scan"]])
+    return float(cal_dtw(distances, path, ob["gt_path"])["nDTW"])
+
+
 def _rewards(codebase: str, env, agent, batch, obs, traj, report: dict) -> None:
-    """Recurrent-VLN-BERT's nDTW reward at the end of each episode, as its rollout computes it:
-    the patched ``pp_graphs.ndtw(ob['pp_item'], path)``, the stock ``ndtw_criterion``."""
-    if codebase != "recurrent-vln-bert":
+    """The nDTW reward at the end of each episode (Recurrent-VLN-BERT, HAMT: EnvDrop has none)."""
+    if codebase == "envdrop":
         return
     for item, ob, tr in zip(batch, obs, traj):
         if item["instr_id"] in report["ndtw_reward"]:  # a batch that wrapped round the split
             continue
         path = [s[0] for s in tr["path"]]
-        report["ndtw_reward"][item["instr_id"]] = (
-            env.pp_graphs.ndtw(ob["pp_item"], path) if "pp_item" in ob else
-            float(agent.ndtw_criterion[ob["scan"]](path, ob["gt_path"], metric="ndtw")))
+        report["ndtw_reward"][item["instr_id"]] = _ndtw_reward(codebase, env, agent, ob, path)
 
 
 def _run(codebase, env, agent, observe, policy: str) -> dict:
@@ -465,15 +477,16 @@ def test_patched_episode_length_fits_every_path_of_the_split(agent_data, codebas
         "teacher"]["episode_len"] == own
 
 
-def test_recurrent_vln_bert_reward_is_ndtw_on_the_episode_graph(agent_data, request):
-    """Its rollout's nDTW reward, as the patch computes it, is ``pp-r2r eval``'s nDTW of the
-    same walk; the stock one (the scan's whole graph, each edge counted 1) is not."""
-    random_walk = _harness(agent_data, "recurrent-vln-bert", "patched")["random"]
+@pytest.mark.parametrize("codebase", ["hamt", "recurrent-vln-bert"])
+def test_ndtw_reward_is_taken_on_the_episode_graph(agent_data, codebase, request):
+    """The rollout's nDTW reward, as the patch computes it, is ``pp-r2r eval``'s nDTW of the
+    same walk; the stock one (the scan's whole graph; Recurrent-VLN-BERT's counts each edge as
+    1) is not, on some walks."""
+    random_walk = _harness(agent_data, codebase, "patched")["random"]
     ours = _ours(agent_data, random_walk)
     assert random_walk["ndtw_reward"].keys() == ours.keys()
     assert all(abs(v - ours[k]["ndtw"]) < 1e-9 for k, v in random_walk["ndtw_reward"].items())
-    stock = _harness(agent_data, "recurrent-vln-bert", "stock",
-                     _stock_python(request, "recurrent-vln-bert"))["random"]
+    stock = _harness(agent_data, codebase, "stock", _stock_python(request, codebase))["random"]
     ours = _ours(agent_data, stock, invalid_moves="count")
     assert any(abs(v - ours[k]["ndtw"]) > 1e-6 for k, v in stock["ndtw_reward"].items())
 
