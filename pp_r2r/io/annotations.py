@@ -16,7 +16,7 @@ import orjson
 
 from pp_r2r.core.ndh import is_ndh, resolve_field
 from pp_r2r.errors import AnnotationError, InputError
-from pp_r2r.io.files import LIMITS, gunzip_bounded, open_user_file, read_user_bytes
+from pp_r2r.io.files import LIMITS, gunzip_bounded, open_user_file, read_user_bytes, show_path
 from pp_r2r.io.jsonio import is_gzip, is_jsonl, parse_entries, sha256_bytes
 from pp_r2r.io.names import (are_ids_shaped, check_id, check_input_file_name, is_id_shaped,
                               printable)
@@ -217,6 +217,27 @@ class _HashingReader(io.RawIOBase):
         return n
 
 
+ENTRY_LINE_LIMIT = 16 << 20
+"""The longest line of a JSON Lines annotation file, in bytes (an R2R entry is about 1 kB, an
+NDH entry with its dialog a few kB)."""
+
+
+def _bounded_lines(stream, path: Path) -> Iterator[bytes]:
+    """The lines of a JSON Lines file, each at most :data:`ENTRY_LINE_LIMIT` bytes and all of
+    them (after gzip) at most ``LIMITS["annotations"]``: a line without end, or a small gzip
+    file that inflates to gigabytes, is refused at the bound, never held whole."""
+    total = 0
+    for n, line in enumerate(iter(lambda: stream.readline(ENTRY_LINE_LIMIT + 1), b""), 1):
+        total += len(line)
+        if len(line) > ENTRY_LINE_LIMIT and not line.endswith(b"\n"):
+            raise InputError(f"{show_path(path)}: line {n}: longer than {ENTRY_LINE_LIMIT} "
+                             "bytes - is it the right file?")
+        if total > LIMITS["annotations"]:
+            raise InputError(f"{show_path(path)}: more than the {LIMITS['annotations']} bytes "
+                             "an annotation file may hold - is it the right file?")
+        yield line
+
+
 class AnnotationReader:
     """Streams the checked entries of one annotation file, in chunks, without keeping them.
 
@@ -266,7 +287,7 @@ class AnnotationReader:
             start = 0
             blank = 0  # first empty line seen; only the end of the file may follow it
             try:
-                for n, line in enumerate(stream, 1):
+                for n, line in enumerate(_bounded_lines(stream, path), 1):
                     if not line.strip():
                         blank = blank or n
                         continue

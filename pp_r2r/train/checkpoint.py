@@ -61,7 +61,8 @@ it."""
 _NOT_OURS = "pass a .pt file or the directory of a run that has checkpoints/last.pt"
 
 
-def check_archive(f: BinaryIO, path: Path, size: int, limit: int = LIMITS["checkpoint"]) -> None:
+def check_archive(f: BinaryIO, path: Path, size: int,
+                  limit: int = LIMITS["checkpoint"]) -> None:
     """Refuse, with one line naming ``path``, a file (``f``, open) that is not the zip archive
     ``torch.save`` writes, or one whose members declare more than ``INFLATE_RATIO`` times
     ``size`` (or ``limit``) bytes in all. Only the zip's directory is read."""
@@ -95,7 +96,8 @@ def load_checkpoint(torch, path: str | os.PathLike, device="cpu") -> dict:
     """
     p = checkpoint_path(path)
     try:
-        with open_user_file(p, "checkpoint", LIMITS["checkpoint"], f" - {_NOT_OURS}") as (f, size):
+        with open_user_file(p, "checkpoint", LIMITS["checkpoint"],
+                            f" - {_NOT_OURS}") as (f, size):
             check_archive(f, p, size)
             f.seek(0)
             state = _torch_load(torch, f, p, device)
