@@ -164,3 +164,29 @@ def test_an_input_whose_name_cannot_be_a_file_name_is_refused(work, name, shown)
         1, f"Error: {shown.format(work)}: its file name {why} - the split file keeps its "
         "input's name: rename the file\n")
     assert not (work / "out").exists()
+
+
+def test_an_os_error_no_command_caught_is_one_line(work, monkeypatch):
+    """The last net: any command that meets an OS error while writing prints one line naming
+    the path (exit status 1), not a traceback."""
+    import pp_r2r.builder
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), "elsewhere/out.json")
+
+    monkeypatch.setattr(pp_r2r.builder, "build_dataset", full)
+    result = _build(work)
+    assert (result.exit_code, result.stderr) == (
+        1, "Error: cannot write elsewhere/out.json: No space left on device\n")
+
+
+def test_a_json_lines_input_with_an_endless_line_is_refused_at_the_bound(work):
+    from pp_r2r.io.annotations import ENTRY_LINE_LIMIT
+
+    path = work / "R2R_train.jsonl"
+    path.write_bytes(b'{"path_id": 1, "x": "' + b"a" * ENTRY_LINE_LIMIT)
+    result = _build(work, inputs=[str(path)])
+    assert (result.exit_code, result.stderr) == (
+        1, f"Error: {path}: line 1: longer than {ENTRY_LINE_LIMIT} bytes - is it the right "
+        "file?\n")
+    assert not (work / "out").exists()
