@@ -30,7 +30,7 @@ import math
 import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Callable, Iterable, Sequence
+from typing import Callable, Iterable, NamedTuple, Sequence
 
 from pp_r2r.core.entry import INSTRUCTION_FIELDS, cuts_of, instruction_count
 from pp_r2r.core.ids import instr_ids
@@ -70,6 +70,7 @@ __all__ = [
     "Run",
     "open_run",
     "score_run",
+    "Scored",
     "check_options",
     "evaluate",
     "graph_label",
@@ -224,14 +225,39 @@ def _prediction_id(item) -> str | None:
     return iid if isinstance(iid, str) else None
 
 
-def _read_predictions(results, run: Run) -> tuple[str, dict, int]:
-    """``(source, trajectories, predictions outside the --ids subset)``."""
+def _read_predictions(results, run: Run, free: bool = False) -> Scored:
+    """The trajectories of ``results`` (a :class:`Scored` without records). Per-free
+    predictions may name the originals' R2R instructions instead (:func:`_by_original`)."""
     if isinstance(results, (str, os.PathLike)):
         source, predictions = str(results), read_entries(results)
     else:
         source, predictions = "<predictions>", list(results)
+    known = run.known
+    if free and predictions and not any(_prediction_id(p) in known for p in predictions):
+        return Scored(source, [], *_by_original(predictions, source, run), True)
     skipped = sum(_prediction_id(p) in run.outside for p in predictions) if run.outside else 0
-    return source, _trajectories(predictions, source, run.known, run.split, run.outside), skipped
+    found = _trajectories(predictions, source, known, run.split, run.outside)
+    return Scored(source, [], found, skipped, False)
+
+
+def _by_original(predictions: list, source: str, run: Run) -> tuple[dict, int]:
+    """``(trajectories, predictions not scored)`` of per-free predictions named by the R2R
+    instruction of each entry's original (``<original_path_id>_<k>``): one prediction is
+    scored on every episode of its path; those of paths without an episode are counted."""
+    wanted: dict[str, list[str]] = {}
+    for e in run.episodes:
+        original = e.entry.get("original_path_id")
+        if original is None:
+            raise AnnotationError(f"{e.where}: field 'original_path_id' is missing - per-free "
+                                  "predictions name an entry's original by it")
+        pid = str(e.entry["path_id"])
+        for iid in e.instr_ids:  # "<path_id>_<k>" (or the NDH inst_idx alone)
+            wanted.setdefault(f"{original}{iid[len(pid):]}", []).append(iid)
+    outside = frozenset(i for i in map(_prediction_id, predictions)
+                        if i is not None and i not in wanted)
+    found = _trajectories(predictions, source, dict.fromkeys(wanted), run.split, outside)
+    skipped = sum(_prediction_id(p) in outside for p in predictions)
+    return {iid: found[o] for o, iids in wanted.items() for iid in iids}, skipped
 
 
 @dataclass
@@ -294,17 +320,31 @@ def open_run(dataset, split: str | None = None, *, connectivity=None, verify: bo
     return run
 
 
+class Scored(NamedTuple):
+    """What :func:`score_run` scored."""
+
+    source: str | None
+    records: list[dict]
+    found: dict
+    """``instr_id -> (index in the predictions, trajectory)``."""
+    skipped: int
+    """Predictions not scored: outside the ``--ids`` subset, or (per-free predictions named by
+    the originals) of R2R paths without an episode."""
+    by_original: bool = False
+    """Per-free predictions named by the originals' R2R instruction ids."""
+
+
 def score_run(run: Run, results=None, baseline: str | None = None, *, graph: str = "episode",
-              invalid_moves: str = "refuse", progress=None, free: bool = False
-              ) -> tuple[str | None, list[dict], int]:
-    """``(source, records, predictions outside the subset)`` of ``results`` (or ``baseline``)
-    on ``run``; with ``free``, on each entry's per-free episode
-    (:func:`pp_r2r.results.episodes.per_free`)."""
+              invalid_moves: str = "refuse", progress=None, free: bool = False) -> Scored:
+    """The records of ``results`` (or ``baseline``) on ``run``; with ``free``, on each entry's
+    per-free episode (:func:`pp_r2r.results.episodes.per_free`), where the predictions may
+    name each instruction by the split's ``instr_id`` or by its original's R2R one
+    (``<original_path_id>_<k>``, as an agent run on the R2R split names it)."""
     episodes = [per_free(e) for e in run.episodes] if free else run.episodes
-    source, found, skipped = (None, {}, 0) if results is None else _read_predictions(results, run)
-    records = score_episodes(episodes, run.tables(), found, source, baseline, graph, invalid_moves,
-                     progress or _no_progress)
-    return source, records, skipped
+    read = Scored(None, [], {}, 0) if results is None else _read_predictions(results, run, free)
+    records = score_episodes(episodes, run.tables(), read.found, read.source, baseline, graph,
+                             invalid_moves, progress or _no_progress)
+    return read._replace(records=records)
 
 
 def check_options(graph: str = "episode", invalid_moves: str = "refuse",
@@ -433,8 +473,8 @@ def evaluate(
         raise ValueError(f"by must be one of {BY}, not {by!r}")
     run = open_run(dataset, split, connectivity=connectivity, verify=verify,
                    path_field=path_field, ids=ids)
-    source, records, skipped = score_run(run, results, baseline, graph=graph,
-                                         invalid_moves=invalid_moves, progress=progress)
+    source, records, _, skipped, _ = score_run(run, results, baseline, graph=graph,
+                                               invalid_moves=invalid_moves, progress=progress)
     summary = {"split": run.split.name, "file": str(run.split.path), "dataset": str(dataset),
                "results": source, "baseline": baseline, "graph": graph,
                **summarize(records, invalid_moves=invalid_moves, num_paths=len(run.episodes))}

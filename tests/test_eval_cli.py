@@ -507,3 +507,18 @@ def test_ids_are_counted_on_stderr(built_house, tmp_path):
         "instructions chosen; 1 did not match (line 4: missing_0); 12 predictions of other "
         "instructions not scored\n")
     assert parse_table(r.stdout)[1]["instructions"] == ["3"]
+
+
+def test_per_free_predictions_named_by_r2r_ids_say_so(built_house, tmp_path):
+    base, f, entries = built_house
+    originals = {e["original_path_id"]: e for e in entries.values()}
+    r2r = write_json(tmp_path / "r2r.json", [
+        {"instr_id": f"{o}_{k}", "trajectory": steps(e["original_path"])}
+        for o, e in originals.items() for k in range(3)])
+    r = run(*base, "--results", f["based"], "--results-free", r2r, "-q")
+    assert r.exit_code == 0, r.output
+    assert parse_table(r.stdout)[1]["per-free"][3] == "100.00"  # SR: every original walked
+    r = run(*base, "--results", f["based"], "--results-free", r2r)
+    assert ("--results-free names the originals' R2R instructions (<original_path_id>_<k>): "
+            "each scored on every episode of its path; 0 predictions of R2R paths without an "
+            "episode not scored\n") in r.stderr

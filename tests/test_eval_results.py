@@ -150,6 +150,27 @@ def test_both_settings_by_hand(built):
     assert based == alone["metrics"]
 
 
+def test_per_free_predictions_may_name_the_r2r_instructions(built):
+    """An agent run on the R2R split names its per-free predictions 1_0, 2_1, ...: each is
+    scored on every episode of its path (the same scores as named by the PP-R2R ids), and a
+    prediction of a path without an episode is counted."""
+    d, conn, entries = built
+    originals = {e["original_path_id"]: e for e in entries.values()}
+    r2r = [{"instr_id": f"{o}_{k}", "trajectory": steps(walk)}
+           for o, e in originals.items()
+           for k, walk in enumerate([e["original_path"], e["path"][:1], e["original_path"]])]
+    r2r.append({"instr_id": "3_0", "trajectory": steps(["d"])})
+    named = evaluate_settings(d, "val_seen", per_based(entries), per_free(entries),
+                              connectivity=conn).summary
+    s = evaluate_settings(d, "val_seen", per_based(entries), r2r, connectivity=conn).summary
+    assert (s["results_free_ids"], s["results_free_not_scored"]) == ("original_path_id", 1)
+    assert named["results_free_ids"] == "path_id" and "results_free_not_scored" not in named
+    assert s["per-free"] == named["per-free"] and s["drop"] == named["drop"]
+    with pytest.raises(EvalError, match=r"3 of 6 instructions of split val_seen have no "
+                                        r"prediction: 2_0, 2_1, 2_2"):
+        evaluate_settings(d, "val_seen", per_based(entries), r2r[:3], connectivity=conn)
+
+
 def test_both_settings_need_a_pp_r2r_split(built, tmp_path):
     _, conn, _ = built
     r2r = write_json(tmp_path / "R2R_plain.json", [house_entry(1, ["a", "b", "c", "d"])])

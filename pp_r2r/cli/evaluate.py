@@ -93,6 +93,11 @@ def _settings_lines(s: dict, quiet: bool) -> list[str]:
                    f"{_n(s['num_paths'], 'path')} scored per-free and per-based: SR "
                    f"{f['SR']:.2f} -> {b['SR']:.2f} (drop {s['drop']['SR']:.2f}), SPL "
                    f"{f['SPL']:.2f} -> {b['SPL']:.2f} (drop {s['drop']['SPL']:.2f})")
+        if s["results_free_ids"] == "original_path_id":
+            out.append(f"--results-free names the originals' R2R instructions "
+                       "(<original_path_id>_<k>): each scored on every episode of its path; "
+                       f"{_n(s['results_free_not_scored'], 'prediction')} of R2R paths without "
+                       "an episode not scored")
     warning = deleted_edge_warning({**s["per-based"], "graph": s["graph"]})
     return out if warning is None else [*out, warning]
 

@@ -49,8 +49,12 @@ def evaluate_settings(dataset, split: str | None, results: Predictions,
                       path_field: str | None = None, ids=None) -> EvalResult:
     """Score the per-based predictions ``results`` on a PP-R2R split's episodes and the
     per-free ``results_free`` on each entry's original path (the same instructions, the
-    unperturbed episode: :func:`pp_r2r.results.episodes.per_free`); both name instructions
-    by the split's ``instr_id``. The parameters are :func:`pp_r2r.evaluate.evaluate`'s.
+    unperturbed episode: :func:`pp_r2r.results.episodes.per_free`). ``results`` names
+    instructions by the split's ``instr_id``; ``results_free`` by the same ids or by the
+    originals' R2R ones (``<original_path_id>_<k>``: an agent's predictions on the R2R split,
+    one scored on every episode of its path; ``results_free_ids`` says which, and
+    ``results_free_not_scored`` counts those of R2R paths without an episode). The parameters
+    are :func:`pp_r2r.evaluate.evaluate`'s.
 
     The summary holds ``per-free`` and ``per-based`` (each a
     :func:`pp_r2r.core.scoring.summarize`), and ``drop`` (:func:`drop` of their metrics);
@@ -67,13 +71,17 @@ def evaluate_settings(dataset, split: str | None, results: Predictions,
             raise InputError(f"{e.where}: no perturbation - --results-free scores the per-free "
                              "episodes of a PP-R2R split beside its per-based ones")
     options = dict(graph=graph, invalid_moves=invalid_moves, progress=progress)
-    source, based, skipped = score_run(run, results, **options)
-    source_free, free, skipped_free = score_run(run, results_free, free=True, **options)
-    sb = summarize(based, invalid_moves=invalid_moves, num_paths=len(run.episodes))
-    sf = summarize(free, invalid_moves=invalid_moves, num_paths=len(run.episodes))
-    summary = {**_head(run, graph), "results": source, "results_free": source_free,
+    based = score_run(run, results, **options)
+    free = score_run(run, results_free, free=True, **options)
+    sb = summarize(based.records, invalid_moves=invalid_moves, num_paths=len(run.episodes))
+    sf = summarize(free.records, invalid_moves=invalid_moves, num_paths=len(run.episodes))
+    summary = {**_head(run, graph), "results": based.source, "results_free": free.source,
+               "results_free_ids": "original_path_id" if free.by_original else "path_id",
                "per-free": sf, "per-based": sb, "drop": drop(sf["metrics"], sb["metrics"])}
-    return EvalResult(_subset(summary, run, skipped, skipped_free), based + free)
+    if free.by_original:
+        summary["results_free_not_scored"] = free.skipped
+    skipped = based.skipped + (0 if free.by_original else free.skipped)
+    return EvalResult(_subset(summary, run, skipped), based.records + free.records)
 
 
 def compare_results(dataset, split: str | None, results: Predictions, against: Predictions, *,
@@ -95,8 +103,8 @@ def compare_results(dataset, split: str | None, results: Predictions, against: P
     run = open_run(dataset, split, connectivity=connectivity, verify=verify,
                    path_field=path_field, ids=ids)
     options = dict(graph=graph, invalid_moves=invalid_moves, progress=progress)
-    source_a, a, skipped_a = score_run(run, results, **options)
-    source_b, b, skipped_b = score_run(run, against, **options)
+    source_a, a, _, skipped_a, _ = score_run(run, results, **options)
+    source_b, b, _, skipped_b, _ = score_run(run, against, **options)
     sa = summarize(a, invalid_moves=invalid_moves, num_paths=len(run.episodes))
     sb = summarize(b, invalid_moves=invalid_moves, num_paths=len(run.episodes))
     summary = {**_head(run, graph), "setting": sa["setting"], "results": source_a,
