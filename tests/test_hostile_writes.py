@@ -190,3 +190,17 @@ def test_a_json_lines_input_with_an_endless_line_is_refused_at_the_bound(work):
         1, f"Error: {path}: line 1: longer than {ENTRY_LINE_LIMIT} bytes - is it the right "
         "file?\n")
     assert not (work / "out").exists()
+
+
+def test_a_connectivity_folder_the_manifest_cannot_record_is_a_usage_error(work):
+    """The manifest (UTF-8 JSON) records the connectivity folder: a path with a byte that is
+    not UTF-8 is refused before anything is read."""
+    odd = os.path.join(os.fsencode(work), b"conn\xff")
+    os.rename(work / "connectivity", odd)
+    argv = _argv(work)
+    argv[argv.index("--connectivity") + 1] = os.fsdecode(odd)
+    result = CliRunner().invoke(cli, argv)
+    assert result.exit_code == 2
+    assert ("Invalid value for '--connectivity': " in result.stderr
+            and "holds a byte that is not UTF-8" in result.stderr)
+    assert not (work / "out").exists()

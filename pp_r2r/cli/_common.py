@@ -93,6 +93,26 @@ def _plain_name(ctx, param, value):
     return value
 
 
+def _recorded_path(ctx, param, value):
+    """A path the output records (``build --connectivity``, written to the manifest, which is
+    UTF-8 JSON): refused, as a usage error, when it holds a byte that is not UTF-8 or a control
+    character."""
+    if value is None:
+        return value
+    from pp_r2r.io.files import show_path
+
+    text = os.fsdecode(value)
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise click.BadParameter(f"{show_path(text)} holds a byte that is not UTF-8 - the "
+                                 "dataset's manifest records it: rename the folder") from None
+    if re.search(r"[\x00-\x1f\x7f]", text):
+        raise click.BadParameter(f"{show_path(text)} holds a control character - the "
+                                 "dataset's manifest records it: rename the folder")
+    return value
+
+
 def _semver(ctx, param, value):
     from pp_r2r.core.ids import check_version
 

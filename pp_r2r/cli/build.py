@@ -5,7 +5,8 @@ from __future__ import annotations
 import click
 
 from pp_r2r.core.perturb import POLICIES
-from pp_r2r.cli._common import cli, progress, warn, workers_option, _plain_name, _radius, _semver
+from pp_r2r.cli._common import (cli, progress, warn, workers_option, _plain_name, _radius,
+                                _recorded_path, _semver)
 from pp_r2r.errors import InputError, PPR2RError
 
 
@@ -23,6 +24,7 @@ def _require_files(sources) -> None:
     "--connectivity",
     "connectivity",
     type=click.Path(file_okay=False),
+    callback=_recorded_path,
     help="Folder of Matterport3D {scan}_connectivity.json files.",
 )
 @click.option(
