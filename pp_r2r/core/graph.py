@@ -23,7 +23,6 @@ Pinned choices
 * **Self-loops.** ``unobstructed[i]`` of viewpoint ``i`` itself is ignored.
 """
 
-import json
 import math
 import sys
 from itertools import compress
@@ -160,7 +159,11 @@ def _loads() -> Callable[[bytes], object]:
     about 2.5x slower. Core imports no JSON package of its own, so that it runs where only the
     standard library is installed (inside an agent codebase, on Python 3.6)."""
     orjson = sys.modules.get("orjson")
-    return json.loads if orjson is None else orjson.loads
+    if orjson is not None:
+        return orjson.loads
+    import json  # here, not at the top: the program, which has orjson, never loads it
+
+    return json.loads
 
 
 _NUMBER = {int, float}

@@ -124,6 +124,10 @@ class _Step(NamedTuple):
 
 _REJECTED = {reason: _Step(reason) for reason in (GOAL_UNREACHABLE, OUTSIDE_RADIUS)}
 
+_record = tuple.__new__
+"""``_record(Perturbation, fields)``: the record built from its fields at once, without the
+Python-level ``__new__`` of a NamedTuple (one call less per deletable step)."""
+
 
 class Perturber:
     """Algorithm 1 and Eq. 2-3 on one scan graph, sharing work between paths.
@@ -211,7 +215,8 @@ class Perturber:
         self._index = {n: i for i, n in enumerate(nodes)}
         self._positions = positions
         self._adj = adj
-        self._weights = {(nodes[i], nodes[j]): w for i, row in enumerate(adj) for j, w in row}
+        self._weights = [dict(row) for row in adj]
+        """``_weights[i][j]``: the length of the edge ``(i, j)`` (node indices)."""
         self._searches: Dict[Tuple[int, int], Search] = {}
         self._bridges: Optional[Tuple[dict, List[int]]] = None  # see _reaches
         self._alternatives: Dict[Tuple[int, int], Optional[float]] = {}
@@ -220,7 +225,7 @@ class Perturber:
         self._steps: Dict[tuple, _Step] = {}
         self.max_steps = 400_000
         """The step outcomes kept (about 300 bytes each) before they are forgotten."""
-        self._sets = EdgeSetSearches(nodes, adj, self._weights)  # no reference back: no cycle
+        self._sets = EdgeSetSearches(nodes, adj, self._index, self._weights)  # no cycle
 
     @property
     def cached_steps(self) -> int:
@@ -238,12 +243,13 @@ class Perturber:
     def has_edge(self, a, b) -> bool:
         """Whether ``(a, b)`` is an edge of the graph (so that a Perturber is a
         :class:`~pp_r2r.core.graph.Walkable`)."""
-        return (a, b) in self._weights
+        index = self._index
+        return a in index and b in index and index[b] in self._weights[index[a]]
 
     def length(self, path: Sequence) -> float:
         """:func:`~pp_r2r.core.graph.path_length` of ``path``, from this graph's weights."""
-        w = self._weights
-        return graph.path_length(lambda a, b: w[a, b], path)
+        w, index = self._weights, self._index
+        return graph.path_length(lambda a, b: w[index[a]][index[b]], path)
 
     def nearest_alternative(self, u, v) -> Optional[float]:
         """Euclidean distance from ``v`` to the nearest neighbour of ``u`` other than ``v``."""
@@ -292,7 +298,7 @@ class Perturber:
         index, weights = self._index, self._weights
         try:
             idx = [index[n] for n in path]
-            ws = [weights[e] for e in zip(path, path[1:])]
+            ws = [weights[a][b] for a, b in zip(idx, idx[1:])]
         except KeyError:
             raise self._not_a_walk(path) from None
         last = len(path) - 1
@@ -318,11 +324,11 @@ class Perturber:
                 out.append((reason, None))
                 continue
             best = first + offset
-            out.append((None, Perturbation(
+            out.append((None, _record(Perturbation, (
                 step, (path[step], path[step + 1]), best, path[best], detour, d,
                 (*path[:step], *detour, *path[best + 1 :]),
                 math.fsum(ws[:step] + chain_w + ws[best:]), alt,
-            )))
+            ))))
         return out, ws
 
     def evaluate_sets(

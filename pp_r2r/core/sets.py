@@ -49,14 +49,15 @@ class EdgeSetSearches:
 
     Parameters
     ----------
-    nodes, adj
-        The graph's nodes and integer-indexed adjacency lists.
-    weights : dict
-        ``weights[a, b]``: the length of edge ``(a, b)``, for the new paths' lengths.
+    nodes, adj, index
+        The graph's nodes, integer-indexed adjacency lists and ``index[node]``.
+    weights : list of dict
+        ``weights[i][j]``: the length of edge ``(i, j)`` (node indices), for the new paths'
+        lengths.
     """
 
-    def __init__(self, nodes: list, adj: list, weights: dict):
-        self._nodes, self._adj, self._weights = nodes, adj, weights
+    def __init__(self, nodes: list, adj: list, index: dict, weights: list):
+        self._nodes, self._adj, self._index, self._weights = nodes, adj, index, weights
         self._searches: Dict[tuple, Search] = {}  # (source, frozenset of cut edges) -> search
 
     def ground_truth(self, path: Sequence, idx: List[int], steps: Tuple[int, ...],
@@ -110,8 +111,9 @@ class EdgeSetSearches:
                      None)
         pieces.extend(path[pos:])
         new_path = tuple(pieces)
+        w, index = self._weights, self._index
         return MultiPerturbation(
             tuple(steps), tuple((path[t], path[t + 1]) for t in steps), tuple(detours),
-            new_path, path_length(lambda a, b: self._weights[a, b], new_path),
+            new_path, path_length(lambda a, b: w[index[a]][index[b]], new_path),
             tuple(alternatives),
         )
