@@ -112,3 +112,22 @@ def test_cli_table_has_the_ndh_rows(built):
             for line in r.stdout.splitlines() if line.startswith("| ")}
     assert rows["SR_region (%)"] == "40.00"  # 108's two episodes end at d; 7's three at c
     assert float(rows["GP (m)"]) > 0
+
+
+def test_both_settings_of_a_pp_ndh_split(built):
+    """--results-free on PP-NDH: the per-free episode of 108000 is its original planner path
+    a-b-c-d, walked in full there (GP 3 m, from 3 m to 0); per-based the same walk is refused
+    at a-b and scores as the stop (GP 0)."""
+    from pp_r2r.results.runs import evaluate_settings
+
+    conn, directory = built
+    entries = orjson.loads((directory / "val_seen.json").read_bytes())
+    walk = {e["inst_idx"]: e["original_planner_path"] for e in entries}
+    preds = [{"inst_idx": i, "trajectory": _traj(*w)} for i, w in walk.items()]
+    both = evaluate_settings(directory, "val_seen", preds, preds, connectivity=conn)
+    records = {(r["setting"], r["path_id"]): r for r in both.episodes}
+    assert records["per-free", EP]["goal_progress"] == pytest.approx(3.0)
+    assert records["per-based", EP]["goal_progress"] == pytest.approx(0.0)
+    assert records["per-based", EP]["refused_moves"] == 1
+    assert records["per-free", EP]["success"] and not records["per-based", EP]["success"]
+    assert set(both.summary["per-free"]["ndh"]) == set(both.summary["per-based"]["ndh"])

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 from typing import Sequence
 
+from pp_r2r.core.ndh_scoring import ndh_means
 from pp_r2r.core.scoring import summarize
 from pp_r2r.errors import InputError
 from pp_r2r.evaluate import EvalResult, Run, check_options, open_run, score_run
@@ -29,6 +30,14 @@ def drop(free: dict, based: dict) -> dict:
     {'SR': 14.5, 'NE': -2.5}
     """
     return {m: free[m] - based[m] for m in free}
+
+
+def _summary(records: list[dict], invalid_moves: str, num_paths: int) -> dict:
+    """:func:`~pp_r2r.core.scoring.summarize`, with the NDH metrics (``ndh``) of NDH records."""
+    s = summarize(records, invalid_moves=invalid_moves, num_paths=num_paths)
+    if all("goal_progress" in r for r in records):
+        s["ndh"] = ndh_means(records)
+    return s
 
 
 def _head(run: Run, graph: str) -> dict:
@@ -73,8 +82,8 @@ def evaluate_settings(dataset, split: str | None, results: Predictions,
     options = dict(graph=graph, invalid_moves=invalid_moves, progress=progress)
     based = score_run(run, results, **options)
     free = score_run(run, results_free, free=True, **options)
-    sb = summarize(based.records, invalid_moves=invalid_moves, num_paths=len(run.episodes))
-    sf = summarize(free.records, invalid_moves=invalid_moves, num_paths=len(run.episodes))
+    sb = _summary(based.records, invalid_moves, len(run.episodes))
+    sf = _summary(free.records, invalid_moves, len(run.episodes))
     summary = {**_head(run, graph), "results": based.source, "results_free": free.source,
                "results_free_ids": "original_path_id" if free.by_original else "path_id",
                "per-free": sf, "per-based": sb, "drop": drop(sf["metrics"], sb["metrics"])}
@@ -105,8 +114,8 @@ def compare_results(dataset, split: str | None, results: Predictions, against: P
     options = dict(graph=graph, invalid_moves=invalid_moves, progress=progress)
     source_a, a, _, skipped_a, _ = score_run(run, results, **options)
     source_b, b, _, skipped_b, _ = score_run(run, against, **options)
-    sa = summarize(a, invalid_moves=invalid_moves, num_paths=len(run.episodes))
-    sb = summarize(b, invalid_moves=invalid_moves, num_paths=len(run.episodes))
+    sa = _summary(a, invalid_moves, len(run.episodes))
+    sb = _summary(b, invalid_moves, len(run.episodes))
     summary = {**_head(run, graph), "setting": sa["setting"], "results": source_a,
                "against": source_b, "A": sa, "B": sb,
                "comparison": paired_comparison(a, b, resamples=resamples, seed=seed)}
