@@ -55,10 +55,6 @@ from pp_r2r.core.records import MultiPerturbation, PathOutcome, Perturbation
 from pp_r2r.core.search import Search, bridges
 from pp_r2r.core.sets import EdgeSetSearches, deletion_sets
 
-# Until every importer imports them from their own modules (TEMPORARY: removed in this series).
-from pp_r2r.core.radius import parse_radius, scan_radius  # noqa: E402,F401
-from pp_r2r.core.search import LENGTH_TOL  # noqa: E402,F401
-
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
 
