@@ -184,3 +184,19 @@ def test_a_device_as_a_feature_file_is_refused_unread(house):
     assert (result.exit_code, result.stderr) == (
         1, "Error: /dev/zero: not a regular file (a device) - the feature file must be one\n")
     assert not house.out.exists()
+
+
+@pytest.mark.parametrize("make, kind", [(os.mkfifo, "a named pipe"), (os.mkdir, "a folder")])
+def test_resume_reads_whatever_is_in_place_of_the_checkpoint(house, make, kind):
+    """A pipe or a folder at checkpoints/last.pt is refused in one line, and the run is kept: it
+    is not taken for a run without a checkpoint yet, which would be started again."""
+    assert _train(house).exit_code == 0
+    last = house.out / "checkpoints" / "last.pt"
+    last.unlink()
+    make(last)
+    before = sorted(p.name for p in house.out.iterdir())
+    result = _train(house, "--resume", "--iters", "2")
+    assert (result.exit_code, result.stderr) == (
+        1, f"Error: {last}: not a regular file ({kind}) - the checkpoint must be one - pass a "
+        ".pt file or the directory of a run that has checkpoints/last.pt\n")
+    assert sorted(p.name for p in house.out.iterdir()) == before

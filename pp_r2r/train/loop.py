@@ -177,7 +177,9 @@ def _start(config: TrainConfig, run_dir: Path, force: bool, resume: bool, build,
             return config, None, None, orjson.loads(results.read_bytes())
     sources = (resolve_sources(config.data, config.r2r, config.connectivity, verify=verify)
                if named else None)
-    if recorded is not None and (run_dir / "checkpoints" / "last.pt").is_file():
+    if recorded is not None and os.path.lexists(run_dir / "checkpoints" / "last.pt"):
+        # whatever is there is read as a checkpoint (a pipe or a folder is refused, one line),
+        # never taken for "no checkpoint yet", which would start the run again from nothing
         state = load_checkpoint(require_torch(), run_dir, config.device)
         if state["iteration"] > config.iters:
             raise TrainError(f"{run_dir}: --iters {config.iters} is below the "
