@@ -734,26 +734,29 @@ TWO_DETOURS = TWO["perturbation"]["detours"]
 @pytest.mark.parametrize("entry, change, message", [
     (ONE, {"deleted_edge": ["a", "zz"]},
      r"field 'perturbation\.deleted_edge\[1\]': zz is not a viewpoint of scan house" + GRAPH),
-    (ONE, {"deleted_edge": ["a"]}, r"field 'perturbation\.deleted_edge': \['a'\] is too short"
+    (ONE, {"deleted_edge": ["a"]},
+     r"field 'perturbation\.deleted_edge': \[\"a\"\] has less than 2 items"
      + SCHEMA),
-    (ONE, {"detour": "aefb"}, r"field 'perturbation\.detour': 'aefb' is not of type 'array'"
+    (ONE, {"detour": "aefb"}, r"field 'perturbation\.detour': \"aefb\" is not of type \"array\""
      + SCHEMA),
     (ONE, {"detour": ["a", "f", "b"]},
      r"field 'perturbation\.detour\[1\]': f is not a navigable neighbour of a in scan house"
      + GRAPH),
     (ONE, {"rejoin_node": "q"},
      r"field 'perturbation\.rejoin_node': q is not a viewpoint of scan house" + GRAPH),
-    (ONE, {"rejoin_node": None}, r"field 'perturbation\.rejoin_node': None is not of type "
-     r"'string'" + SCHEMA),
+    (ONE, {"rejoin_node": None}, r"field 'perturbation\.rejoin_node': null is not of type "
+     r'"string"' + SCHEMA),
     (TWO, {"deleted_edges": [["a", "b"], ["b", "zz"]]},
      r"field 'perturbation\.deleted_edges\[1\]\[1\]': zz is not a viewpoint of scan house"
      + GRAPH),
     (TWO, {"deleted_edges": [["a", "b"], ["b", "c", "d"]]},
-     r"field 'perturbation\.deleted_edges\[1\]': \['b', 'c', 'd'\] is too long" + SCHEMA),
-    (TWO, {"deleted_edges": []}, r"field 'perturbation\.deleted_edges': \[\] is too short"
+     r"field 'perturbation\.deleted_edges\[1\]': \[\"b\",\"c\",\"d\"\] has more than 2 items"
+     + SCHEMA),
+    (TWO, {"deleted_edges": []},
+     r"field 'perturbation\.deleted_edges': \[\] has less than 2 items"
      + SCHEMA),
     (TWO, {"detours": [{"path": ["a", "e", "f", "b"]}]},
-     r"field 'perturbation\.detours\[0\]': 'step' is a required property" + SCHEMA),
+     r"field 'perturbation\.detours\[0\]': \"step\" is a required property" + SCHEMA),
     (TWO, {"detours": [TWO_DETOURS[0], dict(TWO_DETOURS[1], path=["b", "q"])]},
      r"field 'perturbation\.detours\[1\]\.path\[1\]': q is not a viewpoint of scan house"
      + GRAPH),
@@ -779,7 +782,7 @@ def test_bad_entry_names_the_field(entry, change, message, tmp_path):
     ({"scan": "house", "path_id": 5, "path": "ab"},
      r"^entry 5: field 'path' is missing or not a list of viewpoint ids$"),
     ({k: v for k, v in ONE.items() if k != "scan"},
-     r"^entry 1000000001000: 'scan' is a required property" + SCHEMA),
+     r"^entry 1000000001000: \"scan\" is a required property" + SCHEMA),
     (dict(ONE, original_path=["a", "c", "d"]),
      r"^entry 1000000001000: field 'original_path\[1\]': c is not a navigable neighbour of a"),
 ])

@@ -1,13 +1,12 @@
-"""``pp_r2r.io.schemas``: jsonschema-rs gives the verdict, plain jsonschema words the errors, and
-the two agree: on every document a build writes and on every mutation of one (a value replaced
-by a wrong one, a key removed), the problems are exactly plain jsonschema's, path and message."""
+"""``pp_r2r.io.schemas``: the one schema engine (jsonschema-rs) accepts every document a build
+writes and catches real errors in them, each at its field: a value of the wrong type, a key
+removed, an id that could reach the file system, a oneOf followed to the field that broke it."""
 
 from __future__ import annotations
 
-import functools
 from pathlib import Path
 
-import jsonschema
+import jsonschema_rs
 import orjson
 import pytest
 
@@ -19,43 +18,8 @@ from pp_r2r.stats import dataset_stats
 from conftest import sources
 
 ROOT = Path(__file__).resolve().parent.parent
-WRONG = (None, "", -1, 2.5, True, [], {"x": 1}, ["x", 3], 1.0, "x" * 3, 10**20, "a\nb",
-         "x" * 65)
-
-
 def load(path: Path):
     return orjson.loads(path.read_bytes())
-
-
-def mutations(instance, depth: int = 0):
-    """Variants of ``instance`` with one value replaced by a wrong one, or one key removed (the
-    first three items of each array are mutated)."""
-    if isinstance(instance, dict):
-        for key, value in instance.items():
-            yield {k: v for k, v in instance.items() if k != key}
-            for variant in mutations(value, depth + 1):
-                yield {**instance, key: variant}
-    elif isinstance(instance, list):
-        for k, value in enumerate(instance[:3]):
-            for variant in mutations(value, depth + 1):
-                yield instance[:k] + [variant] + instance[k + 1:]
-    if isinstance(instance, str):
-        yield instance + "\n"  # Python's re lets a pattern's $ match before a final newline
-    for w in WRONG:
-        if w != instance or type(w) is not type(instance):
-            yield w
-
-
-@functools.cache
-def plain_validator(name: str):
-    return jsonschema.Draft202012Validator(load(ROOT / "schemas" / f"{name}.schema.json"))
-
-
-def plain(name: str, instance) -> list[tuple[str, str]]:
-    """Plain jsonschema's errors: (field path, message), sorted (an id of the wrong shape
-    worded as io.schemas words it: what is accepted, not the regular expression)."""
-    return sorted((schemas.field_path(e.absolute_path), schemas._message(e))
-                  for e in plain_validator(name).iter_errors(instance))
 
 
 @pytest.fixture(scope="module")
@@ -92,36 +56,74 @@ KINDS = [f"{kind}-k{k}" for kind in ("entry", "table", "manifest", "stats") for 
 @pytest.mark.parametrize("kind", KINDS)
 def test_built_documents_are_valid(documents, kind):
     name, doc = documents[kind]
-    assert is_valid(name, doc) and schema_problems(name, doc) == [] and plain(name, doc) == []
+    assert is_valid(name, doc) and schema_problems(name, doc) == []
+    assert first_problem(name, doc) is None
 
 
-def compared(name: str, doc) -> list:
-    """The mutations of ``doc`` compared: all of them, every third one of the large stats
-    documents (plain jsonschema takes milliseconds on each)."""
-    variants = list(mutations(doc))
-    return variants[::3] if name == "stats" else variants
+WRONG_TYPE = {"entry": ("distance", "5"), "deletable_edges": ("[0].path_id", None),
+              "manifest": ("version", 1), "stats": ("splits", "x")}
 
 
-@pytest.mark.slow  # make test-fast leaves it out
+def _set(doc, path: str, value):
+    """A copy of ``doc`` with the value at field ``path`` (``a.b``, ``[0].c``) replaced."""
+    doc = orjson.loads(orjson.dumps(doc))
+    parts = [int(p) if p.isdigit() else p for p in path.replace("[", ".").replace("]", "")
+             .strip(".").split(".")]
+    target = doc
+    for part in parts[:-1]:
+        target = target[part]
+    target[parts[-1]] = value
+    return doc
+
+
 @pytest.mark.parametrize("kind", KINDS)
-def test_mutated_documents_agree_with_plain_jsonschema(documents, kind):
+def test_a_wrong_type_is_caught_at_its_field(documents, kind):
     name, doc = documents[kind]
-    variants = compared(name, doc)
-    assert len(variants) > 100
-    disagree = []
-    for v in variants:
-        want = plain(name, v)
-        got = sorted((p.path, p.message) for p in schema_problems(name, v))
-        if got != want or is_valid(name, v) != (want == []) or (
-            first_problem(name, v) is None) != (want == []):
-            disagree.append((v, got, want))
-    assert disagree[:3] == []
-    invalid = sum(not is_valid(name, v) for v in variants)
-    assert len(variants) // 3 < invalid < len(variants)  # both verdicts are exercised
+    field, value = WRONG_TYPE[name]
+    bad = _set(doc, field, value)
+    assert not is_valid(name, bad)
+    assert field in [p.path for p in schema_problems(name, bad)]
+    assert first_problem(name, bad).path == field
 
 
-def test_the_mutations_are_many(documents):
-    assert sum(len(compared(name, doc)) for name, doc in documents.values()) > 5000
+@pytest.mark.parametrize("kind", KINDS)
+def test_every_required_key_removed_is_caught(documents, kind):
+    name, doc = documents[kind]
+    top = doc[0] if isinstance(doc, list) else doc
+    schema = load(ROOT / "schemas" / f"{name}.schema.json")
+    schema = schema.get("items", schema)
+    required = schema.get("required") or schema["else"]["required"]  # entry: R2R's form
+    assert required
+    for key in required:
+        bad = {k: v for k, v in top.items() if k != key}
+        bad = [bad] + doc[1:] if isinstance(doc, list) else bad
+        problems = schema_problems(name, bad)
+        assert any(f'"{key}" is a required property' in p.message for p in problems), key
+
+
+@pytest.mark.parametrize("value", ["../x", "17DRP5sb8fy\n", "", "x" * 65, "a b"])
+def test_an_id_that_could_reach_the_file_system_is_refused(documents, value):
+    """The schema's id pattern, guard included: a newline before the end is refused too."""
+    _, doc = documents["entry-k1"]
+    for field in ("scan", "path[1]"):
+        bad = _set(doc, field, value)
+        p = first_problem("entry", bad)
+        assert p is not None and p.path == field
+        assert p.message.endswith("is not a Matterport3D id - letters, digits, '_' and '-' "
+                                  "(1 to 64), as Matterport3D's 17DRP5sb8fy")
+
+
+@pytest.mark.parametrize("kind, field, value", [
+    ("entry-k1", "perturbation.deleted_edge", ["a"]),
+    ("entry-k2", "perturbation.deleted_edges", []),
+])
+def test_first_problem_names_the_field_inside_a_one_of(documents, kind, field, value):
+    """The perturbation is one of two forms: the one problem named is the broken field of the
+    form the entry is in, not "not valid under any of the given schemas"."""
+    _, doc = documents[kind]
+    bad = _set(doc, field, value)
+    assert [p.path for p in schema_problems("entry", bad)] == ["perturbation"]
+    assert first_problem("entry", bad).path == field
 
 
 def test_problems_carry_their_parts():
@@ -133,7 +135,7 @@ def test_problems_carry_their_parts():
 def test_schemas_are_draft_2020_12_with_ids():
     for path in sorted((ROOT / "schemas").glob("*.schema.json")):
         schema = load(path)
-        jsonschema.Draft202012Validator.check_schema(schema)
+        assert jsonschema_rs.meta.is_valid(schema)
         assert schema["$schema"] == "https://json-schema.org/draft/2020-12/schema"
         assert schema["$id"].endswith(f"/{schema['schema_version']}/{path.name}")
 

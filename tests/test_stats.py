@@ -1050,11 +1050,11 @@ BUILT_BY = " - not as pp-r2r build writes it (pp-r2r validate lists every proble
 
 @pytest.mark.parametrize("inputs, k, change, message", [
     ("house", 1, lambda d: d[1].pop("distance"),
-     "entry 1: 'distance' is a required property" + BUILT_BY),
+     "entry 1: \"distance\" is a required property" + BUILT_BY),
     ("house", 1, lambda d: d[0].update(distance="5"),
-     "entry 0: field 'distance': '5' is not of type 'number'" + BUILT_BY),
+     "entry 0: field 'distance': \"5\" is not of type \"number\"" + BUILT_BY),
     ("pairs", 2, lambda d: d[1]["perturbation"]["detours"][0].pop("rejoin_index"),
-     "entry 1: field 'perturbation.detours[0]': 'rejoin_index' is a required property"
+     "entry 1: field 'perturbation.detours[0]': \"rejoin_index\" is a required property"
      + BUILT_BY),
     ("pairs", 2, lambda d: d[0]["perturbation"]["detours"][1].update(step=0),
      "entry 0: field 'perturbation.detours[1].step' is 0, before the previous detour's rejoin "
@@ -1071,15 +1071,15 @@ def test_bad_entry_names_file_entry_and_field(house, inputs, k, change, message)
 
 @pytest.mark.parametrize("k, change, message", [
     (1, lambda d: d[0]["steps"][1].update(deletable="yes"),
-     "entry 0: field 'steps[1].deletable': 'yes' is not of type 'boolean'" + BUILT_BY),
+     "entry 0: field 'steps[1].deletable': \"yes\" is not of type \"boolean\"" + BUILT_BY),
     (1, lambda d: d[0]["steps"].pop(), "entry 0: field 'steps' has 2 items for a path of 4 "
                                        "viewpoints"),
     (1, lambda d: d[0]["steps"][1].update(step=2), "entry 0: field 'steps[1].step' is 2, "
                                                    "expected 1"),
     (2, lambda d: d[0]["sets"][0].update(steps=[1, 2]),   # step 2 of P1 is a bridge
      "entry 0: field 'sets[0].steps' holds step 2, which field 'steps' does not mark deletable"),
-    (2, lambda d: d[0]["sets"][0].update(steps=[0]), "entry 0: field 'sets[0].steps': [0] is "
-                                                     "too short" + BUILT_BY),
+    (2, lambda d: d[0]["sets"][0].update(steps=[0]), "entry 0: field 'sets[0].steps': [0] has "
+                                                     "less than 2 items" + BUILT_BY),
     (2, lambda d: d[0]["sets"][0].update(steps=[1, 0]), "entry 0: field 'sets[0].steps' is "
      "[1, 0], expected 2 increasing step numbers (the manifest's config.deletions is 2)"),
     (2, lambda d: d[1].pop("sets"), "entry 1: field 'sets' is missing (the manifest's "
@@ -1102,7 +1102,7 @@ def test_bad_manifest_names_the_field(house, inputs, k):
     with pytest.raises(InputError) as err:
         dataset_stats(directory)
     assert str(err.value) == (f"{directory / 'manifest.json'}: field 'splits[0].num_examples': "
-                              "'4' is not of type 'integer'")
+                              '"4" is not of type "integer"')
 
 
 @pytest.mark.parametrize("inputs, k, file, change, message", [

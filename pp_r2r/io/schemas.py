@@ -1,17 +1,14 @@
-"""The JSON Schemas of ``schemas/``, as installed with the package, and one way to check against
-them.
-
-Two validators, both draft 2020-12: **jsonschema-rs** gives the verdict (an entry in a few
-microseconds), and only when it says *invalid* does plain **jsonschema** run, to word each error
-(its messages and paths are those people know). Both read the same schema, and
-``tests/test_schemas.py`` mutates real documents to show that they agree on every verdict and
-every error path. Formats (``date-time``) are annotations, not assertions, as draft 2020-12
-has them by default, in both.
+"""The JSON Schemas of ``schemas/``, as installed with the package, and the one way to check
+against them: **jsonschema-rs** (draft 2020-12), for the verdict and for the words of each
+error. It checks an entry of the real build in a few microseconds; ``pp-r2r validate`` checks
+every entry and record of a build (some 30,000 for R2R) within its time, which plain
+jsonschema, at about a millisecond an entry, could not. Formats (``date-time``) are
+annotations, not assertions, as draft 2020-12 has them by default.
 
 >>> is_valid("manifest", {"name": 1})
 False
->>> schema_problems("manifest", {"name": 1})[0].path
-''
+>>> schema_problems("manifest", {"name": 1})[0].message
+'"version" is a required property'
 """
 
 from __future__ import annotations
@@ -54,7 +51,7 @@ class SchemaProblem(NamedTuple):
     path: str
     """Where, as a field path: ``perturbation.deleted_edge[0]`` (``""`` for the whole)."""
     message: str
-    """jsonschema's message."""
+    """jsonschema-rs's message (the values in it written as JSON)."""
     parts: tuple[str | int, ...] = ()
     """The same place as keys and indices: ``("perturbation", "deleted_edge", 0)``."""
 
@@ -72,9 +69,8 @@ def field_path(parts) -> str:
 
 
 @cache
-def _fast(name: str):
-    """The jsonschema-rs validator of ``name``: verdicts only (of :func:`without_lookahead`'s
-    schema)."""
+def _validator(name: str):
+    """The jsonschema-rs validator of ``name`` (of :func:`without_lookahead`'s schema)."""
     import jsonschema_rs
 
     return jsonschema_rs.Draft202012Validator(without_lookahead(load_schema(name)),
@@ -88,41 +84,52 @@ def without_lookahead(schema):
     r"""``schema`` with each pattern's ``(?!\n)`` before its final ``$`` dropped, for
     jsonschema-rs.
 
-    The guard keeps engines whose ``$`` also matches before a final newline (Python's ``re``,
-    which plain jsonschema uses) from accepting ``"17DRP5sb8fy\n"`` as an id. In jsonschema-rs's
-    engine ``$`` matches only at the very end already, and the look-ahead would make it take
-    its backtracking path: an entry of the real build is checked in about 9 us with the guard
-    and 1.9 us without (the entry schema's two id patterns meet some 25 ids an entry). The
-    verdicts stay the same, which ``tests/test_schemas.py`` checks on ids with newlines.
+    The guard, in the installed schema for every reader of it, keeps engines whose ``$`` also
+    matches before a final newline (Python's ``re``, among others) from accepting
+    ``"17DRP5sb8fy\n"`` as an id. In jsonschema-rs's engine ``$`` matches only at the very end
+    already, and the look-ahead would make it take its backtracking path: an entry of the real
+    build is checked in about 9 us with the guard and 1.9 us without (the entry schema's two id
+    patterns meet some 25 ids an entry). ``tests/test_schemas.py`` checks that ids with a
+    newline are refused all the same.
 
     >>> without_lookahead({"items": {"pattern": "^[a-z]{1,4}(?!\\n)$"}})
     {'items': {'pattern': '^[a-z]{1,4}$'}}
     """
     if isinstance(schema, dict):
-        return {k: (v[:-len(_GUARD)] + "$" if k == "pattern" and isinstance(v, str)
-                    and v.endswith(_GUARD) else without_lookahead(v)) for k, v in schema.items()}
+        return {k: (_unguarded(v) if k == "pattern" and isinstance(v, str)
+                    else without_lookahead(v)) for k, v in schema.items()}
     if isinstance(schema, list):
         return [without_lookahead(v) for v in schema]
     return schema
 
 
-@cache
-def _plain(name: str):
-    """The jsonschema validator of ``name``: it words the errors."""
-    import jsonschema
-
-    return jsonschema.Draft202012Validator(load_schema(name))
+def _unguarded(pattern: str) -> str:
+    return pattern[:-len(_GUARD)] + "$" if pattern.endswith(_GUARD) else pattern
 
 
 def clear_cache() -> None:
     """Forget the schemas read and the validators made (after :func:`schema_dir` changed)."""
-    for fn in (load_schema, _fast, _plain):
+    for fn in (load_schema, _validator):
         fn.cache_clear()
 
 
 def is_valid(name: str, instance) -> bool:
     """Whether ``instance`` satisfies the schema ``name`` (``entry``, ``manifest``...)."""
-    return _fast(name).is_valid(instance)
+    return _validator(name).is_valid(instance)
+
+
+_WEAK = ("OneOfNotValid", "OneOfMultipleValid", "AnyOf")
+
+
+def _relevance(error) -> tuple:
+    """How relevant an error is, higher first: nearer the top of the instance, then not a
+    ``oneOf``/``anyOf`` (whose alternatives say more), as jsonschema's ``best_match`` ranks."""
+    return -len(error.instance_path), type(error.kind).__name__ not in _WEAK
+
+
+def _problem(error) -> SchemaProblem:
+    parts = tuple(error.instance_path)
+    return SchemaProblem(field_path(parts), _message(error), parts)
 
 
 def schema_problems(name: str, instance) -> list[SchemaProblem]:
@@ -136,16 +143,12 @@ def schema_problems(name: str, instance) -> list[SchemaProblem]:
     """
     if is_valid(name, instance):
         return []
-    import jsonschema
-
-    errors = sorted(_plain(name).iter_errors(instance), key=jsonschema.exceptions.relevance,
-                    reverse=True)
-    return [SchemaProblem(field_path(e.absolute_path), _message(e), tuple(e.absolute_path))
-            for e in errors]
+    errors = sorted(_validator(name).iter_errors(instance), key=_relevance, reverse=True)
+    return [_problem(e) for e in errors]
 
 
 def _message(error) -> str:
-    """jsonschema's message, but for an id of the wrong shape the words of
+    """jsonschema-rs's message, but for an id of the wrong shape the words of
     :func:`pp_r2r.io.names.check_id` (what is accepted) rather than the regular expression.
 
     >>> [p.message for p in schema_problems("entry", {"scan": "../x"}) if p.path == "scan"]
@@ -153,7 +156,8 @@ def _message(error) -> str:
     """
     from pp_r2r.io.names import ID_PATTERN, ID_SHAPE, printable
 
-    if error.validator == "pattern" and error.validator_value == ID_PATTERN:
+    kind = error.kind
+    if type(kind).__name__ == "Pattern" and kind.pattern in (ID_PATTERN, _unguarded(ID_PATTERN)):
         return f"{printable(repr(error.instance))} is not a Matterport3D id - {ID_SHAPE}"
     return error.message
 
@@ -162,23 +166,21 @@ def first_problem(name: str, instance) -> SchemaProblem | None:
     """The one problem to name first when ``instance`` breaks the schema ``name``, or ``None``.
 
     The most relevant error (as :func:`schema_problems` orders them), followed into the
-    alternatives of a ``oneOf`` down to the deepest failing field of the alternative that got
-    furthest, so that a one-line message can name that field (``schema_problems`` reports such
-    an error at the ``oneOf`` itself). jsonschema-rs gives the verdict; plain jsonschema words
-    the problem of an invalid instance.
+    alternatives of a ``oneOf`` or ``anyOf`` down to the deepest failing field of the
+    alternative that got furthest, so that a one-line message can name that field
+    (``schema_problems`` reports such an error at the ``oneOf`` itself).
 
     >>> first_problem("manifest", {"name": 1}).message
-    "'version' is a required property"
+    '"version" is a required property'
     """
     if is_valid(name, instance):
         return None
-    import jsonschema
-
-    key = jsonschema.exceptions.relevance
-    best = max(_plain(name).iter_errors(instance), key=key, default=None)
+    best = max(_validator(name).iter_errors(instance), key=_relevance, default=None)
     if best is None:
         return None
-    while best.context:
-        best = min(best.context, key=key)
-    return SchemaProblem(field_path(best.absolute_path), _message(best),
-                         tuple(best.absolute_path))
+    while type(best.kind).__name__ in _WEAK and getattr(best.kind, "context", None):
+        inner = [e for alternative in best.kind.context for e in alternative]
+        if not inner:
+            break
+        best = min(inner, key=_relevance)
+    return _problem(best)

@@ -16,6 +16,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+import orjson
+
 from pp_r2r.core.ndh import as_r2r, is_ndh
 from pp_r2r.core.entry import cuts_of
 from pp_r2r.core.records import EntryPerturbation
@@ -69,7 +71,7 @@ def _problem(file: Path, problem, instance, entry: int | None = None) -> InputEr
     of its entry ``entry``): the file, the entry, the field, and the schema's words, where a
     long value they quote is called "the value"."""
     path, message = problem.path, problem.message
-    shown = repr(_value_at(instance, path))
+    shown = orjson.dumps(_value_at(instance, path)).decode()  # as the message writes it
     if len(shown) > 60 and message.startswith(shown):
         message = "the value" + message[len(shown):]
     if entry is None:  # a whole file: its problems' paths start with the entry's index

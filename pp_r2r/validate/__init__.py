@@ -8,9 +8,9 @@ person and for a program.
 
 What is checked
 ---------------
-* Every file against its JSON Schema (``schemas/``, draft 2020-12, jsonschema-rs for the
-  verdict, jsonschema for the wording): ``manifest.json``, each split file entry by entry, each deletable-edge table, and
-  ``stats.json`` when it is there (it must also come from this very manifest). The manifest
+* Every file against its JSON Schema (``schemas/``, draft 2020-12, checked and worded by
+  jsonschema-rs): ``manifest.json``, each split file entry by entry, each deletable-edge table,
+  and ``stats.json`` when it is there (it must also come from this very manifest). The manifest
   must name the installed schemas (``schema``, ``entry_schema``, ``schema_version``).
 * The manifest against the files on disk: presence, ``num_bytes``, ``sha256`` (and
   ``config_sha256`` against ``config``), ``format`` and ``compression`` against the file name,
@@ -71,8 +71,8 @@ one loop. The modules: :mod:`~pp_r2r.validate.report` (rules, problems, the repo
 :mod:`~pp_r2r.validate.manifest`, :mod:`~pp_r2r.validate.tables`,
 :mod:`~pp_r2r.validate.entries`, :mod:`~pp_r2r.validate.graph_checks` and
 :mod:`~pp_r2r.validate.counts`. Entries are read through :func:`pp_r2r.core.entry.cuts_of`, so
-that one deletion per episode is the case ``K = 1`` of the same checks. Schemas are checked by
-jsonschema-rs and worded by jsonschema (:mod:`pp_r2r.io.schemas`); the graph computations are
+that one deletion per episode is the case ``K = 1`` of the same checks. Schemas are checked and
+worded by jsonschema-rs (:mod:`pp_r2r.io.schemas`); the graph computations are
 networkx's, not the builder's.
 
 Rules

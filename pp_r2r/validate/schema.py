@@ -1,5 +1,5 @@
-"""Schema problems as ``validate`` reports them: the verdict from jsonschema-rs, the wording
-from plain jsonschema (:func:`pp_r2r.io.schemas.schema_problems`)."""
+"""Schema problems as ``validate`` reports them (:func:`pp_r2r.io.schemas.schema_problems`:
+jsonschema-rs's verdict and words)."""
 
 from __future__ import annotations
 
