@@ -271,3 +271,25 @@ def test_a_run_killed_mid_file_leaves_nothing_after_the_next(tmp_path):
     with Server(_sends(BODY)) as s:
         assert _fetch(s, tmp_path).fetched
     assert _left(tmp_path) == ["R2R", "R2R/R2R_x.json"]
+
+
+def test_a_server_that_drips_bytes_is_timed_at_each_one(tmp_path):
+    """A byte, then another, then nothing for a long while: the rate is checked as each piece
+    arrives, not once a block has gathered (which a drip never fills)."""
+
+    def drips(h, server):
+        h.send_response(200)
+        h.send_header("Content-Length", str(len(BODY)))
+        h.end_headers()
+        for byte in BODY[:3]:
+            h.wfile.write(bytes([byte]))
+            h.wfile.flush()
+        server.hold.wait()
+
+    with Server(drips) as s:
+        with pytest.raises(DownloadError, match=r"sent [1-3] bytes in [0-9]+ s, slower than "
+                                                r"the minimum rate of 1024 bytes/s"):
+            _fetch(s, tmp_path, pace=Pace(deadline=10**9, min_rate=1024, grace=30,
+                                          clock=Clock(60.0)))
+        assert s.requests == 1
+    assert _left(tmp_path) == []

@@ -305,12 +305,13 @@ def _try_http(client: httpx.Client, remote: RemoteFile, dest: Path, folders: Fol
 
 
 def _raw_body(response: httpx.Response) -> Iterator[bytes]:
-    """The body's bytes as sent, not decoded: a response already held whole (one a mock
-    transport made) has them in its stream still."""
+    """The body's bytes as sent, not decoded, each piece as soon as it arrives (not gathered
+    into blocks: a server that sends a byte at a time is timed at each byte). A response
+    already held whole (one a mock transport made) has them in its stream still."""
     if response.is_stream_consumed:
         yield from response.stream
     else:
-        yield from response.iter_raw(_CHUNK)
+        yield from response.iter_raw()
 
 
 def _timed_out(err: httpx.TimeoutException, remote: RemoteFile, timeout: float,
