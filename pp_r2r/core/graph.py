@@ -27,15 +27,15 @@ import math
 import sys
 from itertools import compress
 from typing import (TYPE_CHECKING, Any, Callable, Collection, Dict, FrozenSet, Iterable, List,
-                    NamedTuple, Optional, Sequence, Set, Tuple)
+                    NamedTuple, Optional, Sequence, Set, Tuple, Union)
 
 from pp_r2r.errors import ConnectivityError
 
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
 
-__all__ = ["ScanGraph", "parse_scan", "parse_connectivity", "Walkable", "walk_problem",
-           "path_length", "nearest_alternative"]
+__all__ = ["ScanGraph", "IndexedGraph", "indexed", "parse_scan", "parse_connectivity",
+           "Walkable", "walk_problem", "path_length", "nearest_alternative"]
 
 
 def _bad(file: str, index: int, item: object, field: str, how: str) -> ConnectivityError:
@@ -70,6 +70,45 @@ class ScanGraph(NamedTuple):
         nodes = self.nodes
         G.add_weighted_edges_from((nodes[i], nodes[j], w) for i, j, w in self.edges)
         return G
+
+
+class IndexedGraph(NamedTuple):
+    """A navigation graph by node index: the one form the algorithms run on (Algorithm 1's
+    searches, :mod:`pp_r2r.core.sets`, the navigation tables), made by :func:`indexed`."""
+
+    nodes: List[Any]
+    index: Dict[Any, int]
+    """``index[nodes[i]] == i``."""
+    positions: List[Optional[Sequence[float]]]
+    """Each node's (x, y, z), ``None`` where it has none."""
+    adj: List[List[Tuple[int, float]]]
+    """``adj[i] = [(j, length), ...]`` in the graph's adjacency order, which decides the
+    searches' ties: networkx's insertion order, and for a :class:`ScanGraph` increasing ``j``
+    (its row-major edges reach each list in that order, which is also the insertion order of
+    :meth:`ScanGraph.to_networkx`: the same searches, the same ties on both)."""
+
+
+def indexed(G: "Union[ScanGraph, nx.Graph]", weight: str = "weight") -> IndexedGraph:
+    """The :class:`IndexedGraph` of a :class:`ScanGraph` or of a :class:`networkx.Graph`
+    (``position`` on its nodes, ``weight`` on its edges: a missing one counts 1).
+
+    >>> g = indexed(ScanGraph("s", ("a", "b", "c"), ((0, 0, 0), (1, 0, 0), (2, 0, 0)),
+    ...                       ((0, 1, 1.0), (1, 2, 1.0)), frozenset(), ()))
+    >>> g.adj, g.index["c"]
+    ([[(1, 1.0)], [(0, 1.0), (2, 1.0)], [(1, 1.0)]], 2)
+    """
+    if isinstance(G, ScanGraph):
+        adj: List[List[Tuple[int, float]]] = [[] for _ in G.nodes]
+        for i, j, w in G.edges:
+            adj[i].append((j, w))
+            adj[j].append((i, w))
+        nodes = list(G.nodes)
+        return IndexedGraph(nodes, {n: i for i, n in enumerate(nodes)}, list(G.positions), adj)
+    nodes = list(G)
+    index = {n: i for i, n in enumerate(nodes)}
+    positions = [d.get("position") for d in G.nodes.values()]
+    adj = [[(index[m], d.get(weight, 1)) for m, d in G.adj[n].items()] for n in nodes]
+    return IndexedGraph(nodes, index, positions, adj)
 
 
 def parse_connectivity(data: bytes, scan: str, file: str = "<bytes>") -> "nx.Graph":

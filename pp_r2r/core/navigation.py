@@ -55,6 +55,7 @@ from typing import Dict, List, Mapping, NamedTuple, Optional, Sequence, Tuple, U
 import networkx as nx
 import numpy as np
 
+from pp_r2r.core.graph import indexed
 from pp_r2r.core.search import LENGTH_TOL, Search
 
 __all__ = [
@@ -142,18 +143,18 @@ class ScanTables:
     def __init__(self, G: nx.Graph, weight: str = "weight"):
         self.G = G
         self.scan = G.graph.get("scan")
-        self.nodes: List[str] = list(G)
-        self.index: Dict[str, int] = {v: i for i, v in enumerate(self.nodes)}
+        g = indexed(G, weight)
+        self.nodes: List[str] = g.nodes
+        self.index: Dict[str, int] = g.index
         n = len(self.nodes)
         self.positions = np.array(
-            [G.nodes[v].get("position", (0.0, 0.0, 0.0)) for v in self.nodes], dtype=float
+            [(0.0, 0.0, 0.0) if p is None else p for p in g.positions], dtype=float
         ).reshape(n, 3)
-        self.neighbours: List[Tuple[int, ...]] = []
-        self.weights: List[Dict[int, float]] = []
-        for v in self.nodes:
-            nbrs = {self.index[u]: float(d.get(weight, 1.0)) for u, d in G.adj[v].items() if u != v}
-            self.neighbours.append(tuple(nbrs))
-            self.weights.append(nbrs)
+        self.weights: List[Dict[int, float]] = [
+            {j: float(w) for j, w in row if j != i} for i, row in enumerate(g.adj)]
+        """``weights[i][j]``: the length of the edge ``(i, j)``, in adjacency order (no
+        self-loop)."""
+        self.neighbours: List[Tuple[int, ...]] = [tuple(w) for w in self.weights]
         self.adjacency: List[List[Tuple[int, float]]] = [list(w.items()) for w in self.weights]
         """``adjacency[i] = [(j, length), ...]`` in adjacency order, for
         :class:`~pp_r2r.core.search.Search`."""

@@ -179,36 +179,27 @@ class Perturber:
 
     def __init__(self, G: "nx.Graph", radius: Optional[float] = None, weight: str = "weight",
                  policy: str = "rejoin"):
-        nodes = list(G)
-        index = {n: i for i, n in enumerate(nodes)}
-        positions = [d.get("position") for d in G.nodes.values()]
-        adj = [[(index[m], d.get(weight, 1)) for m, d in G.adj[n].items()] for n in nodes]
-        self._setup(nodes, positions, adj, radius, policy)
+        self._setup(graph.indexed(G, weight), radius, policy)
 
     @classmethod
     def from_scan(cls, scan: "ScanGraph", radius: Optional[float] = None,
                   policy: str = "rejoin") -> "Perturber":
         """A Perturber on a :class:`~pp_r2r.core.graph.ScanGraph`: the same answers as on
         ``scan.to_networkx()``, without building the networkx graph."""
-        adj: List[List[Tuple[int, float]]] = [[] for _ in scan.nodes]
-        # Row-major edges (i < j) reach each node's list in increasing neighbour order, which
-        # is networkx's insertion order for the same edges: the same searches, the same ties.
-        for i, j, w in scan.edges:
-            adj[i].append((j, w))
-            adj[j].append((i, w))
         self = cls.__new__(cls)
-        self._setup(list(scan.nodes), list(scan.positions), adj, radius, policy)
+        self._setup(graph.indexed(scan), radius, policy)
         return self
 
-    def _setup(self, nodes: list, positions: list, adj: list, radius: Optional[float],
+    def _setup(self, g: graph.IndexedGraph, radius: Optional[float],
                policy: str = "rejoin") -> None:
+        nodes, positions, adj = g.nodes, g.positions, g.adj
         self.policy = check_policy(policy)
         self.radius = radius
         self._has_positions = all(p is not None for p in positions)
         if radius is not None and not self._has_positions:
             raise ValueError("a radius needs a 'position' on every node")
         self._nodes = nodes
-        self._index = {n: i for i, n in enumerate(nodes)}
+        self._index = g.index
         self._positions = positions
         self._adj = adj
         self._weights = [dict(row) for row in adj]
