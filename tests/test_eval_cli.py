@@ -253,7 +253,7 @@ def test_connectivity_must_match_the_manifest(house_inputs, tmp_path):
         (["--results", "{preds}", "--results-free", "{preds}", "--against", "{preds}"],
          "--results-free and --against go one at a time."),
         (["--results", "{preds}", "--against", "{preds}", "--by", "cut"],
-         "--by goes with one predictions file (not with --against)."),
+         "--by goes with one predictions file or with --results-free (not with --against)."),
         (["--results", "{preds}", "--results-free", "{preds}", "--per-episode", "x.json"],
          "--per-episode goes with one predictions file (not with --results-free)."),
         (["--results", "{preds}", "--seed", "3"], "--seed and --resamples go with --against."),
@@ -522,3 +522,16 @@ def test_per_free_predictions_named_by_r2r_ids_say_so(built_house, tmp_path):
     assert ("--results-free names the originals' R2R instructions (<original_path_id>_<k>): "
             "each scored on every episode of its path; 0 predictions of R2R paths without an "
             "episode not scored\n") in r.stderr
+
+
+def test_both_settings_by_group_table(built_house):
+    base, f, _ = built_house
+    r = run(*base, "--results", f["based"], "--results-free", f["free"], "--by", "detour")
+    assert r.exit_code == 0, r.output
+    _, rows = parse_table(r.stdout)
+    assert list(rows) == ["per-free", "per-based", "drop",
+                          "< 1 m: per-free", "< 1 m: per-based", "< 1 m: drop",
+                          "2-4 m: per-free", "2-4 m: per-based", "2-4 m: drop"]
+    # path 2 step 1 alone under 1 m: SR 2/3 in both settings; the rest 2/3 and 4/12
+    assert [rows[k][0] for k in ("< 1 m: per-free", "2-4 m: per-based")] == ["3", "12"]
+    assert rows["< 1 m: drop"][3] == "0.00" and rows["2-4 m: drop"][3] == "33.33"

@@ -171,6 +171,33 @@ def test_per_free_predictions_may_name_the_r2r_instructions(built):
         evaluate_settings(d, "val_seen", per_based(entries), r2r[:3], connectivity=conn)
 
 
+def test_both_settings_by_cut_by_hand(built, tmp_path):
+    """Per-free every group scores as the split (walk, stop, walk: SR and SPL 2/3, each
+    original path the shortest); per-based as in test_groups_by_hand."""
+    pytest.importorskip("matplotlib")
+    from pp_r2r.results.plot import plot_groups
+
+    d, conn, entries = built
+    s = evaluate_settings(d, "val_seen", per_based(entries), per_free(entries),
+                          connectivity=conn, by="cut").summary
+    groups = {g["group"]: g for g in s["by"]["groups"]}
+    assert list(groups) == ["first third", "middle third", "last third"]
+    for name, n, sr, spl in (("first third", 6, 2 / 6, 1.6 / 6),
+                             ("middle third", 6, 3 / 6, 3.0 / 6),
+                             ("last third", 3, 1 / 3, 0.6 / 3)):
+        g = groups[name]
+        assert g["num_episodes"] == n
+        assert g["per-free"]["metrics"]["SR"] == pytest.approx(200 / 3)
+        assert g["per-free"]["metrics"]["SPL"] == pytest.approx(200 / 3)
+        assert g["per-based"]["metrics"]["SR"] == pytest.approx(100 * sr)
+        assert g["drop"]["SR"] == pytest.approx(200 / 3 - 100 * sr)
+        assert g["drop"]["SPL"] == pytest.approx(200 / 3 - 100 * spl)
+        assert g["per-free"]["invalid_moves"] == 0
+        assert g["per-based"]["refused_moves"] == n // 3  # the original walk of each entry
+    svg = plot_groups(s, "svg")
+    assert b"SR per-free" in svg and b"SPL per-based" in svg
+
+
 def test_both_settings_need_a_pp_r2r_split(built, tmp_path):
     _, conn, _ = built
     r2r = write_json(tmp_path / "R2R_plain.json", [house_entry(1, ["a", "b", "c", "d"])])

@@ -128,9 +128,11 @@ def _check_usage(mode: str, chosen: list[str], o: dict) -> None:
     if mode != "single" and chosen != ["--results"]:
         flag = "--results-free" if mode == "settings" else "--against"
         raise click.UsageError(f"{flag} goes with --results (not with a baseline).")
-    if mode != "single" and (o["by"] or o["per_episode"]):
-        flag = "--by" if o["by"] else "--per-episode"
-        raise click.UsageError(f"{flag} goes with one predictions file (not with "
+    if mode == "against" and o["by"]:
+        raise click.UsageError("--by goes with one predictions file or with --results-free "
+                               "(not with --against).")
+    if mode != "single" and o["per_episode"]:
+        raise click.UsageError("--per-episode goes with one predictions file (not with "
                                f"{'--results-free' if mode == 'settings' else '--against'}).")
     if mode != "against" and (o["seed"] is not None or o["resamples"] is not None):
         raise click.UsageError("--seed and --resamples go with --against.")
@@ -150,7 +152,8 @@ def _run(mode: str, dataset, split, results, o: dict, options: dict):
     if mode == "settings":
         from pp_r2r.results.runs import evaluate_settings
 
-        return evaluate_settings(dataset, split, results, o["results_free"], **options)
+        return evaluate_settings(dataset, split, results, o["results_free"], by=o["by"],
+                                 **options)
     if mode == "against":
         from pp_r2r.results.compare import RESAMPLES, SEED
         from pp_r2r.results.runs import compare_results
@@ -322,7 +325,8 @@ def eval_command(dataset, split, results, connectivity, graph, path_field, inval
 
     What a paper reports: --results-free puts the per-free run of the same
     instructions beside the per-based one, with the drop; --by scores by
-    group (--plot draws them); --ids scores a subset; --against compares two
+    group (--plot draws them), with --results-free both settings and the
+    drop per group; --ids scores a subset; --against compares two
     predictions files with a paired bootstrap interval.
 
     CVDN's NDH splits (PP-NDH or not) add Goal Progress (GP, metres) and

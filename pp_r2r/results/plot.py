@@ -1,4 +1,5 @@
-"""SR and SPL per group as a bar chart (``pp-r2r eval --by ... --plot FILE``).
+"""SR and SPL per group as a bar chart (``pp-r2r eval --by ... --plot FILE``); with
+``--results-free``, each per-free and per-based side by side (the drop is the gap).
 
 Drawn with the conventions of :mod:`pp_r2r.render.common`: the Agg canvas, its style and
 colours, no metadata (the same summary gives the same bytes), the format by the file's suffix
@@ -15,6 +16,8 @@ from pp_r2r.render.common import save
 
 __all__ = ["PLAIN_TEXT", "plot_groups", "write_plot"]
 
+SKY, YELLOW = "#56B4E9", "#F0E442"
+"""The light Okabe-Ito twins of blue and orange: the per-free bars."""
 PLAIN_TEXT = {"text.usetex": False, "text.parse_math": False}
 """What keeps every label plain text."""
 BY_WORDS = {"cut": "position of the cut", "step": "step of the cut",
@@ -22,27 +25,42 @@ BY_WORDS = {"cut": "position of the cut", "step": "step of the cut",
             "scan": "scan"}
 
 
+def _series(groups: list[dict]) -> list[tuple[str, str, list[float]]]:
+    """``(label, colour, values)`` of each bar series: SR and SPL, per setting where the
+    groups have both (``--results-free``)."""
+    if "per-free" not in groups[0]:
+        return [(m, c, [g["metrics"][m] for g in groups]) for m, c in (("SR", BLUE),
+                                                                     ("SPL", ORANGE))]
+    colours = {("SR", "per-free"): SKY, ("SR", "per-based"): BLUE,
+               ("SPL", "per-free"): YELLOW, ("SPL", "per-based"): ORANGE}
+    return [(f"{m} {s}", colours[m, s], [g[s]["metrics"][m] for g in groups])
+            for m in ("SR", "SPL") for s in ("per-free", "per-based")]
+
+
 def plot_groups(summary: dict, fmt: str = "png") -> bytes:
-    """The bytes of the chart of ``summary["by"]`` (:func:`pp_r2r.evaluate.evaluate` with
-    ``by``) in ``fmt``."""
+    """The bytes of the chart of ``summary["by"]`` in ``fmt``: a summary of
+    :func:`pp_r2r.evaluate.evaluate` with ``by`` (SR and SPL per group), or of
+    :func:`pp_r2r.results.runs.evaluate_settings` with ``by`` (both, per-free and
+    per-based)."""
     mpl = require_matplotlib()
     groups = summary["by"]["groups"]
     labels = [f"{g['group']}\n(n={g['num_episodes']})" for g in groups]
+    series = _series(groups)
+    words = BY_WORDS[summary["by"]["by"]]
+    setting = summary.get("setting", "per-free and per-based")
     with mpl.rc_context(RC | PLAIN_TEXT):
-        fig = new_figure(max(480, 90 * len(groups) + 160), 420)
+        fig = new_figure(max(480, 45 * len(series) * len(groups) + 160), 420)
         ax = fig.add_subplot()
-        xs = range(len(groups))
-        width = 0.38
-        for k, (metric, colour) in enumerate((("SR", BLUE), ("SPL", ORANGE))):
-            ax.bar([x + (k - 0.5) * width for x in xs],
-                   [g["metrics"][metric] for g in groups], width, label=metric, color=colour)
-        ax.set_xticks(list(xs), labels)
+        width = 0.8 / len(series)
+        for k, (label, colour, values) in enumerate(series):
+            ax.bar([x + (k - (len(series) - 1) / 2) * width for x in range(len(groups))],
+                   values, width, label=label, color=colour)
+        ax.set_xticks(list(range(len(groups))), labels)
         ax.set_ylim(0, 100)
         ax.set_ylabel("%")
-        ax.set_xlabel(BY_WORDS[summary["by"]["by"]])
-        ax.set_title(f"{summary['split']} ({summary['setting']}): SR and SPL by "
-                     f"{BY_WORDS[summary['by']['by']]}")
-        ax.legend()
+        ax.set_xlabel(words)
+        ax.set_title(f"{summary['split']} ({setting}): SR and SPL by {words}")
+        ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5))  # never over a bar
         return save(fig, fmt)
 
 

@@ -16,8 +16,9 @@ from pp_r2r.core.scoring import summarize
 from pp_r2r.errors import InputError
 from pp_r2r.evaluate import EvalResult, Run, check_options, open_run, score_run
 from pp_r2r.results.compare import RESAMPLES, SEED, paired_comparison
+from pp_r2r.results.groups import group_records
 
-__all__ = ["evaluate_settings", "compare_results", "drop"]
+__all__ = ["evaluate_settings", "compare_results", "drop", "groups_by_setting"]
 
 Predictions = str | os.PathLike | Sequence
 
@@ -55,7 +56,8 @@ def _subset(summary: dict, run: Run, *skipped: int) -> dict:
 def evaluate_settings(dataset, split: str | None, results: Predictions,
                       results_free: Predictions, *, connectivity=None, graph: str = "episode",
                       invalid_moves: str = "refuse", progress=None, verify: bool = True,
-                      path_field: str | None = None, ids=None) -> EvalResult:
+                      path_field: str | None = None, ids=None, by: str | None = None
+                      ) -> EvalResult:
     """Score the per-based predictions ``results`` on a PP-R2R split's episodes and the
     per-free ``results_free`` on each entry's original path (the same instructions, the
     unperturbed episode: :func:`pp_r2r.results.episodes.per_free`). ``results`` names
@@ -67,7 +69,8 @@ def evaluate_settings(dataset, split: str | None, results: Predictions,
 
     The summary holds ``per-free`` and ``per-based`` (each a
     :func:`pp_r2r.core.scoring.summarize`), and ``drop`` (:func:`drop` of their metrics);
-    ``episodes`` are the per-based records then the per-free ones.
+    with ``by``, ``by`` (:func:`groups_by_setting`). ``episodes`` are the per-based records
+    then the per-free ones.
 
     Raises :class:`~pp_r2r.errors.InputError` for a split with an entry that is not a
     per-based episode, and what :func:`pp_r2r.evaluate.evaluate` raises.
@@ -89,8 +92,26 @@ def evaluate_settings(dataset, split: str | None, results: Predictions,
                "per-free": sf, "per-based": sb, "drop": drop(sf["metrics"], sb["metrics"])}
     if free.by_original:
         summary["results_free_not_scored"] = free.skipped
+    if by is not None:
+        summary["by"] = groups_by_setting(by, free.records, based.records, run.group_keys(by))
     skipped = based.skipped + (0 if free.by_original else free.skipped)
     return EvalResult(_subset(summary, run, skipped), based.records + free.records)
+
+
+def groups_by_setting(by: str, free: list[dict], based: list[dict], keys: dict) -> dict:
+    """The ``by`` field of both settings: per group (:mod:`pp_r2r.results.groups`), its
+    counts and, for ``per-free`` and ``per-based``, its ``metrics``, ``invalid_moves`` and
+    ``refused_moves``, then the ``drop``. Both record lists score the same instructions, so
+    the groups are the same."""
+    gf, gb = group_records(by, free, keys), group_records(by, based, keys)
+    out = []
+    for f, b in zip(gf["groups"], gb["groups"]):
+        setting = {name: {k: g[k] for k in ("metrics", "invalid_moves", "refused_moves")}
+                   for name, g in (("per-free", f), ("per-based", b))}
+        out.append({"group": b["group"], "num_episodes": b["num_episodes"],
+                    "num_paths": b["num_paths"], **setting,
+                    "drop": drop(f["metrics"], b["metrics"])})
+    return {"by": by, "groups": out}
 
 
 def compare_results(dataset, split: str | None, results: Predictions, against: Predictions, *,

@@ -132,7 +132,7 @@ def render_by(summary: dict) -> str:
 def render_settings(summary: dict) -> str:
     """Both settings (:func:`pp_r2r.results.runs.evaluate_settings`) as the paper's Tables 4-8
     lay them out: one row per setting, per-free, per-based, then the drop (per-free minus
-    per-based), one column per metric.
+    per-based), one column per metric; with ``--by``, the same three rows for each group.
 
     >>> m = dict.fromkeys(METRICS, 50.0)
     >>> s = {"split": "val", "num_episodes": 2, "drop": dict.fromkeys(METRICS, 10.0),
@@ -148,14 +148,24 @@ def render_settings(summary: dict) -> str:
     """
     head = [summary["split"], "instructions", *map(metric_label, METRICS), "invalid moves",
             "refused moves"]
-    rows = [head]
-    for name in ("per-free", "per-based"):
-        s = summary[name]
-        rows.append([name, str(summary["num_episodes"]),
-                     *(f"{s['metrics'][m]:.2f}" for m in METRICS),
-                     str(s["invalid_moves"]["total"]), str(s["invalid_moves"]["refused"])])
-    rows.append(["drop", "", *(f"{summary['drop'][m]:.2f}" for m in METRICS), "", ""])
+    rows = [head, *_setting_rows("", summary["num_episodes"], summary)]
+    for g in summary.get("by", {}).get("groups", ()):
+        rows += _setting_rows(f"{g['group']}: ", g["num_episodes"], g)
     return markdown(rows)
+
+
+def _setting_rows(prefix: str, n: int, s: dict) -> list[list[str]]:
+    """The per-free, per-based and drop rows of a split or of one ``--by`` group (whose
+    ``invalid_moves`` is a count, not the split's dict)."""
+    rows = []
+    for name in ("per-free", "per-based"):
+        inv = s[name]["invalid_moves"]
+        total, refused = (inv["total"], inv["refused"]) if isinstance(inv, dict) else (
+            inv, s[name]["refused_moves"])
+        rows.append([prefix + name, str(n), *(f"{s[name]['metrics'][m]:.2f}" for m in METRICS),
+                     str(total), str(refused)])
+    rows.append([prefix + "drop", "", *(f"{s['drop'][m]:.2f}" for m in METRICS), "", ""])
+    return rows
 
 
 def render_comparison(summary: dict) -> str:
