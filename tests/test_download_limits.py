@@ -9,6 +9,7 @@ the assertions are on the error and on what is left on disk, not on how long it 
 
 from __future__ import annotations
 
+import contextlib
 import gzip
 import hashlib
 import http.server
@@ -292,4 +293,43 @@ def test_a_server_that_drips_bytes_is_timed_at_each_one(tmp_path):
             _fetch(s, tmp_path, pace=Pace(deadline=10**9, min_rate=1024, grace=30,
                                           clock=Clock(60.0)))
         assert s.requests == 1
+    assert _left(tmp_path) == []
+
+
+class Hung(BaseException):
+    """Raised by :func:`_hung_after`: not an ``OSError``, so that no handler of the download
+    takes it for a connection that broke off."""
+
+
+@contextlib.contextmanager
+def _hung_after(seconds: int):
+    def expire(signum, frame):
+        raise Hung(f"still running after {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def test_a_server_that_drips_its_headers_meets_the_deadline(tmp_path):
+    """Each read gets a byte of headers well within ``--timeout``, so no read times out; the
+    deadline still ends the fetch (the connection is shut down when it passes)."""
+
+    def drips_headers(h, server):
+        h.wfile.write(b"HTTP/1.1 200 OK\r\nX-Pad: ")
+        h.wfile.flush()
+        while not server.hold.wait(0.05):
+            h.wfile.write(b"x")
+            h.wfile.flush()
+
+    with Server(drips_headers) as s:
+        with _hung_after(60), pytest.raises(DownloadError) as err:
+            _fetch(s, tmp_path, pace=Pace(deadline=0.5, min_rate=0), retries=3)
+        assert s.requests == 1
+    assert str(err.value) == (f"R2R/R2R_x.json: {s.url} was not received within the deadline "
+                              "of 0.5 s per file (--deadline; 0 bytes came): given up")
     assert _left(tmp_path) == []

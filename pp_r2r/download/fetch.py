@@ -47,8 +47,8 @@ import httpx
 from pp_r2r._version import __version__
 from pp_r2r.download.place import Folders, fsync_dir
 from pp_r2r.download.sources import RemoteFile
-from pp_r2r.download.stream import (BadEncoding, Pace, TooSlow, Watch, check_layers, decoded,
-                                    encoding_layers)
+from pp_r2r.download.stream import (BadEncoding, Pace, TooSlow, Watch, check_layers, deadline_guard,
+                                    decoded, encoding_layers)
 from pp_r2r.errors import ChecksumMismatch, DownloadError, OutputError
 from pp_r2r.io.files import remove_dead_leftovers
 from pp_r2r.io.jsonio import file_sha256
@@ -281,8 +281,9 @@ def _try_http(client: httpx.Client, remote: RemoteFile, dest: Path, folders: Fol
     read waiting no longer than ``timeout`` nor past the deadline."""
     wait = watch.read_timeout(timeout)
     try:
-        with client.stream("GET", remote.url, timeout=httpx.Timeout(
-                wait, connect=min(wait, CONNECT_TIMEOUT))) as response:
+        with deadline_guard(watch, client) as guard, client.stream(
+                "GET", remote.url, extensions=guard,
+                timeout=httpx.Timeout(wait, connect=min(wait, CONNECT_TIMEOUT))) as response:
             _check_answer(response, remote)
             layers = encoding_layers(response.headers.get("content-encoding"))
             check_layers(layers)
@@ -301,6 +302,8 @@ def _try_http(client: httpx.Client, remote: RemoteFile, dest: Path, folders: Fol
     except httpx.ProxyError as err:
         raise HostUnreachable(_host_of(err, remote), f"through the proxy: {err}") from None
     except httpx.RequestError as err:
+        if watch.expired():  # the guard hung up at the deadline
+            raise TooSlow(watch.deadline_text()) from None
         raise _Retryable(f"{remote.url} broke off: {err or type(err).__name__}") from None
 
 
@@ -319,7 +322,7 @@ def _timed_out(err: httpx.TimeoutException, remote: RemoteFile, timeout: float,
     """Raise what a timeout means: the deadline passed (:class:`TooSlow`), no connection
     (:class:`HostUnreachable`), or no answer within ``timeout`` (another try may get one)."""
     if watch.expired():
-        raise TooSlow(watch.deadline_text(0)) from None
+        raise TooSlow(watch.deadline_text()) from None
     if isinstance(err, httpx.ConnectTimeout):
         wait = min(timeout, CONNECT_TIMEOUT)
         raise HostUnreachable(_host_of(err, remote), f"no connection within {wait:g} s") from None

@@ -8,17 +8,25 @@
 * **A deadline per file and a minimum rate** (:class:`Pace`): a file not received within
   ``deadline`` seconds, or received slower than ``min_rate`` bytes a second on average once
   ``grace`` seconds have passed, is given up on. The clock is a parameter, so tests drive it.
+  The rate and the deadline are checked as each piece of the body arrives, and no read waits
+  past the deadline; a server that answers its status line and headers a byte at a time is
+  stopped too: when the deadline passes, :func:`deadline_guard` shuts the connections of the
+  fetch down, so the read in progress ends.
 """
 
 from __future__ import annotations
 
+import contextlib
+import socket
+import threading
 import time
+import weakref
 import zlib
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Iterator
 
 __all__ = ["DEADLINE", "MIN_RATE", "GRACE", "Pace", "Watch", "TooSlow", "BadEncoding",
-           "encoding_layers", "decoded"]
+           "encoding_layers", "decoded", "deadline_guard"]
 
 DEADLINE = 900.0
 """Seconds to receive one file, at most (``download --deadline``): R2R's largest split, 18 MB,
@@ -64,6 +72,8 @@ class Watch:
 
     pace: Pace
     started: float
+    received: int = 0
+    """The bytes of the file received so far (by the last :meth:`check`)."""
 
     def elapsed(self) -> float:
         return self.pace.clock() - self.started
@@ -78,17 +88,18 @@ class Watch:
     def check(self, received: int) -> None:
         """Raise :class:`TooSlow` when the deadline passed or, after the grace period, the
         ``received`` bytes came slower than the minimum rate."""
+        self.received = received
         elapsed = self.elapsed()
         if elapsed >= self.pace.deadline:
-            raise TooSlow(self.deadline_text(received))
+            raise TooSlow(self.deadline_text())
         rate = self.pace.min_rate
         if rate > 0 and elapsed >= self.pace.grace and received < rate * elapsed:
             raise TooSlow(f"sent {received} bytes in {elapsed:.0f} s, slower than the minimum "
                           f"rate of {rate:g} bytes/s (--min-rate): given up")
 
-    def deadline_text(self, received: int) -> str:
+    def deadline_text(self) -> str:
         return (f"was not received within the deadline of {self.pace.deadline:g} s per file "
-                f"(--deadline; {received} bytes came): given up")
+                f"(--deadline; {self.received} bytes came): given up")
 
 
 def encoding_layers(header: str | None) -> list[str]:
@@ -141,3 +152,35 @@ def decoded(raw: Iterable[bytes], layers: list[str], block: int = 1 << 16) -> It
             raise BadEncoding(f"sends {layers[0]} data cut short")
     except zlib.error as err:
         raise BadEncoding(f"sends a body that is not valid {layers[0]} ({err})") from None
+
+
+_STREAMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""The network streams each HTTP client opened (a client is used for one file at a time)."""
+_OPENED = ("connection.connect_tcp.complete", "connection.start_tls.complete")
+
+
+@contextlib.contextmanager
+def deadline_guard(watch: Watch, client) -> Iterator[dict]:
+    """The request ``extensions`` of one try of a fetch (an httpcore ``trace`` that records
+    the connections the client opens), and a timer that shuts every connection the client has
+    opened down when the file's deadline passes: a read in progress then ends (the server hung
+    up, as the client sees it), even one that keeps getting a byte at a time of headers."""
+    streams = _STREAMS.setdefault(client, [])
+
+    def trace(event: str, info: dict) -> None:
+        if event in _OPENED and info.get("return_value") is not None:
+            streams.append(info["return_value"])
+
+    def cut() -> None:
+        for stream in list(streams):
+            with contextlib.suppress(OSError, AttributeError, ValueError):
+                stream.get_extra_info("socket").shutdown(socket.SHUT_RDWR)
+
+    left = watch.pace.deadline - watch.elapsed()
+    timer = threading.Timer(max(0.0, min(left, 10.0**7)), cut)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield {"trace": trace}
+    finally:
+        timer.cancel()
