@@ -8,6 +8,7 @@ not hang the command (:func:`hostile.no_hang`).
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import orjson
@@ -126,3 +127,32 @@ def test_a_predicted_viewpoint_that_is_not_one_is_refused(house):
     assert (result.exit_code, result.stderr) == (
         1, f"Error: {preds}: entry 0 (instr_id {iid}): field 'trajectory[{k}][0]': '../x\\n' is "
         f"not a viewpoint id - {ID_SHAPE}\n")
+
+
+# --- the --ids file, opened as every file the user names (issue 27) ---
+
+IDS_CASES = {
+    "fifo": (lambda p: os.mkfifo(p), "not a regular file (a named pipe) - the --ids file must "
+             "be one"),
+    "binary": (lambda p: p.write_bytes(b"1\n\x89PNG\r\n\x1a\n"),
+               "line 2: not UTF-8 text (byte 1 of the line) - is it a binary file?"),
+    "endless-line": (lambda p: p.write_bytes(b"1" * ((1 << 20) + 1)),
+                     f"line 1: longer than {1 << 20} bytes - is it the right file?"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(IDS_CASES))
+def test_a_hostile_ids_file_is_one_line(house, case):
+    make, words = IDS_CASES[case]
+    ids = house.out / "ids.txt"
+    house.out.mkdir(exist_ok=True)
+    make(ids)
+    result = _eval(house, "--oracle", "--ids", str(ids))
+    assert (result.exit_code, result.stderr) == (1, f"Error: {ids}: {words}\n")
+    assert not (house.out / "records.json").exists()
+
+
+def test_a_device_as_the_ids_file_is_refused_unread(house):
+    result = _eval(house, "--oracle", "--ids", "/dev/zero")
+    assert (result.exit_code, result.stderr) == (
+        1, "Error: /dev/zero: not a regular file (a device) - the --ids file must be one\n")

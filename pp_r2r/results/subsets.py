@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Iterable, Sequence
 
 from pp_r2r.errors import EvalError, InputError
+from pp_r2r.io.files import LIMITS, open_user_file, text_lines
 from pp_r2r.io.names import printable
 
 __all__ = ["IdLines", "Subset", "read_ids", "match_ids"]
@@ -70,11 +71,11 @@ def read_ids(ids: str | os.PathLike | Sequence[str]) -> IdLines:
     """
     if isinstance(ids, (str, os.PathLike)):
         source = os.fspath(ids)
-        try:
-            with open(source, encoding="utf-8") as f:
-                lines = f.read().splitlines()
-        except (OSError, UnicodeDecodeError) as err:
-            raise InputError(f"{source}: cannot read the --ids file: {err}") from err
+        with open_user_file(source, "--ids file", LIMITS["ids"]) as (f, _):
+            try:  # a regular file within its bound, read a bounded line at a time
+                lines = [text for _, text in text_lines(f, source)]
+            except OSError as err:
+                raise InputError(f"{source}: cannot read the --ids file: {err}") from err
     else:
         source, lines = "<ids>", list(ids)
     parsed = parse_ids(lines, source)
