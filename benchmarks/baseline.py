@@ -7,7 +7,7 @@ one single-source Dijkstra from ``u`` with a weight function that hides the edge
 than the same Dijkstra on the view), whose distances and paths give Eq. 2-3's nearest rejoin
 node and the detour. ``--method copy`` copies the graph for every step and removes the
 edge, then runs one Dijkstra per candidate rejoin node, as a first script would (the baseline
-BENCHMARKS.md measured before).
+BENCHMARKS.md started from).
 
 Both write the same split files and deletable-edge tables as ``pp-r2r build`` with the default
 ``rejoin`` policy (no manifest), so that ``tests/test_baseline.py`` can check that they give
