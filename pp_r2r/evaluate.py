@@ -49,7 +49,8 @@ from pp_r2r.errors import AnnotationError, EvalError, InputError
 from pp_r2r.io.annotations import is_path, check_entry, describe_entry
 from pp_r2r.io.connectivity import ConnectivityStore
 from pp_r2r.io.dataset import Dataset, open_source
-from pp_r2r.io.jsonio import dumps_data, dumps_meta, read_entries, write_atomic
+from pp_r2r.io.files import LIMITS, read_user_content
+from pp_r2r.io.jsonio import dumps_data, dumps_meta, parse_entries, read_entries, write_atomic
 from pp_r2r.io.names import check_id, id_text, printable
 from pp_r2r.io.schemas import first_problem, is_valid
 from pp_r2r.results.episodes import Episode as _Episode
@@ -229,7 +230,9 @@ def _read_predictions(results, run: Run, free: bool = False) -> Scored:
     """The trajectories of ``results`` (a :class:`Scored` without records). Per-free
     predictions may name the originals' R2R instructions instead (:func:`_by_original`)."""
     if isinstance(results, (str, os.PathLike)):
-        source, predictions = str(results), read_entries(results)
+        source = str(results)
+        predictions = parse_entries(read_user_content(
+            results, "file", LIMITS["predictions"]), results)
     else:
         source, predictions = "<predictions>", list(results)
     known = run.known

@@ -156,3 +156,26 @@ def test_a_device_as_the_ids_file_is_refused_unread(house):
     result = _eval(house, "--oracle", "--ids", "/dev/zero")
     assert (result.exit_code, result.stderr) == (
         1, "Error: /dev/zero: not a regular file (a device) - the --ids file must be one\n")
+
+
+def test_predictions_that_inflate_past_their_bound_are_refused(house, monkeypatch):
+    """A gzipped predictions file is inflated a block at a time, within the bound (lowered
+    here to 1 MiB so that the test stays small)."""
+    import gzip
+
+    from pp_r2r.io import files
+
+    monkeypatch.setitem(files.LIMITS, "predictions", 1 << 20)
+    preds = house.out / "preds.json.gz"
+    house.out.mkdir(exist_ok=True)
+    preds.write_bytes(gzip.compress(b"[" + b" " * (4 << 20) + b"]"))
+    result = _eval(house, "--results", str(preds))
+    assert (result.exit_code, result.stderr) == (
+        1, f"Error: {preds}: inflates to more than the {1 << 20} bytes a file may hold - is it "
+        "the right file?\n")
+
+
+def test_a_device_as_predictions_is_refused_unread(house):
+    result = _eval(house, "--results", "/dev/zero")
+    assert (result.exit_code, result.stderr) == (
+        1, "Error: /dev/zero: not a regular file (a device) - the file must be one\n")

@@ -34,7 +34,7 @@ PathLike = Union[str, "os.PathLike"]
 
 __all__ = ["MiB", "GiB", "LIMITS", "file_kind", "check_regular", "open_user_file",
            "read_user_bytes", "text_lines", "show_path", "pid_alive", "leftover_pid",
-           "remove_dead_leftovers", "gunzip_bounded"]
+           "remove_dead_leftovers", "gunzip_bounded", "read_user_content"]
 
 MiB = 1 << 20
 GiB = 1 << 30
@@ -252,3 +252,12 @@ def gunzip_bounded(raw: bytes, path: PathLike, limit: int, what: str = "file") -
     except zlib.error as err:
         raise InputError(f"{show_path(path)}: cannot read: not valid gzip ({err})") from None
     return b"".join(out)
+
+
+def read_user_content(path: PathLike, what: str = "file", limit: Optional[int] = None) -> bytes:
+    """The content of a user file: its bytes (:func:`read_user_bytes`), inflated within
+    ``limit`` when its name ends in ``.gz`` (:func:`gunzip_bounded`)."""
+    raw = read_user_bytes(path, what, limit)
+    if not os.fspath(path).endswith(".gz"):
+        return raw
+    return gunzip_bounded(raw, path, GiB if limit is None else limit, what)
