@@ -326,6 +326,30 @@ def run_block(block: Block, cwd: Path) -> list[str]:
     return problems
 
 
+@pytest.mark.parametrize("text, problem", [
+    ("$ echo a; echo b >&2\na\nb\n", None),
+    ("$ echo a ... z\na ... z\n$ printf 'x\\ny\\nz\\n'\nx\n...\n", None),
+    ("$ echo a\nb\n", "printed, not what the page shows"),
+    ("$ false\n", "exited 1"),
+    ("$ sh -c 'echo Error: no; exit 1'\nError: no\n", None),
+    ("$ echo Error: no\nError: no\n", "exited 0"),
+])
+def test_a_console_block_is_compared_with_what_it_prints(text, problem, tmp_path):
+    """The runner itself: a shown output must be the output, a failing command fails the
+    block, and a shown ``Error:`` must come with a non-zero exit."""
+    problems = run_block(Block("page.md", 1, "console", text, None), tmp_path)
+    if problem is None:
+        assert problems == []
+    else:
+        assert len(problems) == 1 and problem in problems[0]
+
+
+def test_shell_state_holds_within_a_block(tmp_path):
+    block = Block("page.md", 1, "sh", "cd /\nx=1\ntest \"$x\" = 1 && test \"$PWD\" = /\n",
+                  None)
+    assert run_block(block, tmp_path) == []
+
+
 @pytest.mark.realdata
 @pytest.mark.slow
 @pytest.mark.parametrize("doc", RUN_DOCS)
