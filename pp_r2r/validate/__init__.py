@@ -64,7 +64,7 @@ How it is built
 ---------------
 As a linter is: each check is a small function registered with
 :func:`pp_r2r.validate.registry.check`, with its scope (``manifest``, ``table``, ``record``,
-``split``, ``entry``, ``tally``, ``dataset``), the rules it may report and the rules that must
+``split``, ``entry``, ``counts``, ``dataset``), the rules it may report and the rules that must
 have passed on the same subject before it runs; :func:`validate_dataset` drives the scopes in
 one loop. The modules: :mod:`~pp_r2r.validate.report` (rules, problems, the report),
 :mod:`~pp_r2r.validate.registry`, :mod:`~pp_r2r.validate.state` (what a run knows, the graphs),
@@ -215,7 +215,7 @@ def _one_process(run: Run) -> None:
         split = run_checks("split", SplitSubject(run, sp))
         for i, e in enumerate(split.entries or ()):
             run_checks("entry", EntrySubject(split, i, e))
-        run_checks("tally", split)
+        run_checks("counts", split)
 
 
 def _final_notes(run: Run) -> None:

@@ -1,4 +1,4 @@
-"""The checks of a split after its entries (scope ``tally``): every qualifying step or set of
+"""The checks of a split after its entries (scope ``counts``): every qualifying step or set of
 the table has its episode, the manifest's counts are those of the files, and, with the input
 annotation files, the dataset is made of them."""
 
@@ -22,7 +22,7 @@ __all__: list[str] = []
 _READ = ("missing_file", "unreadable")
 
 
-@check("tally", "opa_mismatch", requires=_READ)
+@check("counts", "opa_mismatch", requires=_READ)
 def table_covered(s: SplitSubject) -> None:
     """Every qualifying step (or set) of the table has its episode in the split file."""
     sp, run = s.sp, s.run
@@ -44,7 +44,7 @@ def table_covered(s: SplitSubject) -> None:
                       id=rec["path_id"], id_field="path_id")
 
 
-@check("tally", "count", requires=_READ)
+@check("counts", "count", requires=_READ)
 def counts(s: SplitSubject) -> None:
     """num_examples, num_instructions, num_input_paths, num_perturbable_paths, paths_skipped,
     steps_rejected (and sets_rejected for K >= 2) are those of the files."""
@@ -83,7 +83,7 @@ def _table_counts(run: Run, sp: SplitState) -> dict:
     return split_counts(sp.table, candidates, run.is_multi)
 
 
-@check("tally", ("input_checksum", "unreadable", "input_mismatch", "unknown_original"),
+@check("counts", ("input_checksum", "unreadable", "input_mismatch", "unknown_original"),
        requires=_READ)
 def inputs(s: SplitSubject) -> None:
     """With --annotations: the split's input file is the one the build read, the table lists

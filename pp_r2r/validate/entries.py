@@ -73,7 +73,7 @@ _SINGULAR, _PLURAL = Form(False), Form(True)
 
 
 class SplitSubject(Subject):
-    """A split file (scopes ``split`` and, after its entries, ``tally``)."""
+    """A split file (scopes ``split`` and, after its entries, ``counts``)."""
 
     def __init__(self, run: Run, sp: SplitState):
         super().__init__(run)

@@ -137,7 +137,7 @@ def drive(run: Run, workers: int) -> None:
         for i, e in enumerate(split.entries or ()):
             _replay("entry", EntrySubject(split, i, e), outcomes.get(("e", q, i)),
                     ordered["entry"])
-        run_checks("tally", split)
+        run_checks("counts", split)
 
 
 def _read(run: Run) -> tuple[list[list], list[tuple[SplitSubject, list]]]:

@@ -28,7 +28,7 @@ SCOPES = {
     "record": "one record of a deletable-edge table (one input path)",
     "split": "a split file as a file",
     "entry": "one entry (episode) of a split file",
-    "tally": "a split after its entries: coverage of the table, counts, input annotations",
+    "counts": "a split after its entries: coverage of the table, counts, input annotations",
     "dataset": "the dataset as a whole, at the end",
 }
 """The scopes, in the order a run visits them, and what one subject of each is."""
