@@ -288,6 +288,7 @@ def test_cli_bad_input(name, tmp_path):
     assert not out.exists()
 
 
+@pytest.mark.slow  # a process started and killed: make test-fast leaves it out
 def test_killed_build_leaves_no_dataset(tmp_path):
     """SIGKILL in the middle of a build: the target never exists, only a hidden .incomplete."""
     conn = tmp_path / "connectivity"

@@ -179,6 +179,7 @@ def weighted_graphs(draw):
     return G
 
 
+@pytest.mark.slow  # many random graphs against networkx: make test-fast leaves it out
 @settings(max_examples=150, deadline=None)
 @given(weighted_graphs(), st.data())
 def test_edge_deleted_rows_match_networkx(G, data):
@@ -204,6 +205,7 @@ def test_env_over_a_connectivity_store(tmp_path):
     assert env.episode(PER_FREE).distance("e", "t") == 5.0
 
 
+@pytest.mark.slow  # many random graphs against networkx: make test-fast leaves it out
 @settings(max_examples=150, deadline=None)
 @given(weighted_graphs(), st.data())
 def test_rows_without_several_edges_match_networkx(G, data):

@@ -255,6 +255,7 @@ def test_json_lines_are_routed_by_the_scan_key_unparsed():
     assert _scan_of(b'{"path": ["scan"]}') == (None, 1)  # a value, not a key
 
 
+@pytest.mark.slow  # make test-fast leaves it out
 @pytest.mark.parametrize("workers", [1, 2])
 def test_first_wrong_entry_in_input_order_is_the_error(three_scans, tmp_path, monkeypatch,
                                                        workers):

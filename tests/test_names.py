@@ -88,6 +88,7 @@ _PIECES = st.sampled_from(["..", ".", "", "/", "\\", "\x00", "\n", "a", "b.json"
 _FOLDER = Path(tempfile.mkdtemp(prefix="pp-r2r-names-"))
 
 
+@pytest.mark.slow  # many generated names: make test-fast leaves it out
 @settings(max_examples=300, deadline=None)
 @given(st.lists(_PIECES, min_size=1, max_size=6).map("".join), st.booleans())
 def test_no_accepted_name_leaves_its_folder(name, subfolders):
@@ -101,6 +102,7 @@ def test_no_accepted_name_leaves_its_folder(name, subfolders):
     assert "\x00" not in name and not os.path.isabs(name)
 
 
+@pytest.mark.slow  # many generated names: make test-fast leaves it out
 @settings(max_examples=500, deadline=None)
 @given(st.lists(st.one_of(st.text(alphabet="ab_- \n\x00é", max_size=5),
                           st.sampled_from(["a" * 64, "a" * 65, "17DRP5sb8fy", 3, None])),

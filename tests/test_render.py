@@ -301,6 +301,7 @@ def test_png_has_the_requested_size_and_is_not_blank(house, tmp_path):
     has_colours(out, BLUE, VERMILLION)  # the original path and the deleted edge
 
 
+@pytest.mark.slow  # seconds of drawing: make test-fast leaves it out
 @pytest.mark.parametrize("k, episode, size", [(1, EPISODE, "500x400"), (2, "4", "1500x500")])
 @pytest.mark.parametrize("suffix", ["png", "svg"])
 def test_two_renders_are_byte_identical_and_carry_no_version_or_date(house, tmp_path, k,
@@ -334,6 +335,7 @@ def test_renders_in_separate_processes_are_byte_identical(house, tmp_path):
     assert outs[0] == outs[1]
 
 
+@pytest.mark.slow  # seconds of drawing: make test-fast leaves it out
 def test_pdf_is_deterministic_and_as_large_as_asked(house, tmp_path):
     files = [tmp_path / f"{n}.pdf" for n in (1, 2)]
     for f in files:
@@ -350,6 +352,7 @@ def test_pdf_is_deterministic_and_as_large_as_asked(house, tmp_path):
 # --- the two views, and the path view's numbers ---------------------------------------------------
 
 
+@pytest.mark.slow  # seconds of drawing: make test-fast leaves it out
 def test_path_view_fits_the_path_and_floor_view_the_floor(tmp_path):
     """A room 50 m away: the floor view spans it, the path view the 3 x 1 m path and 1 m
     more each way."""
@@ -441,6 +444,7 @@ def test_a_label_meets_another_only_where_every_spot_is_taken(anchors, size):
                            for r in range(1, _RINGS + 1) for ux, uy in _SPOTS)
 
 
+@pytest.mark.slow  # seconds of drawing: make test-fast leaves it out
 def test_several_panels_report_progress_one_step_each_and_one_to_write(house, tmp_path):
     G = ConnectivityStore(house.conn).graph("house")
     seen = []
@@ -456,6 +460,7 @@ def test_several_panels_report_progress_one_step_each_and_one_to_write(house, tm
     assert len(seen) == 1
 
 
+@pytest.mark.slow  # a process on a pseudo-terminal: make test-fast leaves it out
 @pytest.mark.skipif(sys.platform == "win32", reason="needs a pseudo-terminal")
 @pytest.mark.parametrize("quiet", [False, True])
 def test_a_bar_on_a_terminal_unless_quiet(house, tmp_path, quiet):
@@ -502,6 +507,7 @@ PANELS = [
 ]
 
 
+@pytest.mark.slow  # seconds of drawing: make test-fast leaves it out
 @pytest.mark.parametrize("k, original, panels, words", PANELS)
 def test_original_id_gives_one_panel_per_perturbation_in_step_order(house, tmp_path, k,
                                                                     original, panels, words):
@@ -534,6 +540,7 @@ def test_original_id_gives_one_panel_per_perturbation_in_step_order(house, tmp_p
         assert w in text
 
 
+@pytest.mark.slow  # seconds of drawing: make test-fast leaves it out
 @pytest.mark.parametrize("view, size", [
     # two panels side by side, each 900 wide and as high as the house's 5.5 x 2.5 m floor view
     # (with 0.75 m of padding) asks, plus 160 pixels: 900 * 2.5 / 5.5 + 160 = 569
@@ -617,6 +624,7 @@ def test_path_without_deletable_step_says_why(house, tmp_path, k):
     )
 
 
+@pytest.mark.slow  # seconds of drawing: make test-fast leaves it out
 def test_id_in_several_splits_needs_split(tmp_path):
     conn = tmp_path / "connectivity"
     write_scan(conn, "house", HOUSE, HOUSE_EDGES)
@@ -825,6 +833,7 @@ def test_other_floors_are_faded(tmp_path):
 # --- stats --plot ---------------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # seconds of drawing: make test-fast leaves it out
 @pytest.mark.parametrize("k", [1, 2])
 def test_stats_plot_writes_histograms_per_split(house, tmp_path, k):
     import matplotlib.image
