@@ -161,8 +161,8 @@ def test_an_input_whose_name_cannot_be_a_file_name_is_refused(work, name, shown)
     why = ("holds a control character (a newline, a tab, ...)" if b"\n" in name
            else "holds a byte that is not UTF-8")
     assert (result.exit_code, result.stderr) == (
-        1, f"Error: {shown.format(work)}: its file name {why} - the split file keeps its "
-        "input's name: rename the file\n")
+        1, f"Error: {shown.format(work)}: its file name {why} - the file written from it "
+        "keeps its name: rename the file\n")
     assert not (work / "out").exists()
 
 

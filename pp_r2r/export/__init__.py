@@ -45,7 +45,9 @@ from pp_r2r.core.entry import cuts_of
 from pp_r2r.errors import AnnotationError, InputError, OutputError
 from pp_r2r.io.annotations import split_name
 from pp_r2r.io.dataset import Dataset, SplitFile
-from pp_r2r.io.jsonio import dumps_meta, read_entries, write_atomic
+from pp_r2r.io.files import LIMITS, read_user_content
+from pp_r2r.io.jsonio import dumps_meta, parse_entries, write_atomic
+from pp_r2r.io.names import check_input_file_name
 
 __all__ = ["FORMATS", "ExportResult", "export", "r2r_uno_blocks", "with_encodings"]
 
@@ -189,7 +191,7 @@ def _enc_files(ds: Dataset, chosen: Sequence[SplitFile], enc: Sequence[str | os.
                          "files (--enc)")
     by_split: dict[str, Path] = {}
     names = {sf.name for sf in chosen}
-    for e in map(Path, enc):
+    for e in map(check_input_file_name, enc):  # its name is that of the file written
         sf = ds.split(split_name(e))
         if sf.name not in names:
             raise InputError(f"{e}: an _enc file of split {sf.name}, which --split leaves out "
@@ -207,7 +209,8 @@ def _enc_files(ds: Dataset, chosen: Sequence[SplitFile], enc: Sequence[str | os.
     counts: dict[str, int] = {}
     for sf in chosen:
         e = by_split[sf.name]
-        entries = with_encodings(ds.read_entries(sf), sf.path, read_entries(e), e)
+        encodings = parse_entries(read_user_content(e, "--enc file", LIMITS["annotations"]), e)
+        entries = with_encodings(ds.read_entries(sf), sf.path, encodings, e)
         files[out / e.name] = dumps_meta(entries)
         counts[e.name] = len(entries)
     return files, counts

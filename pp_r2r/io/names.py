@@ -241,11 +241,11 @@ def check_plain_name(name: object, where: str) -> str:
 
 def check_input_file_name(path: PathLike) -> Path:
     """``path`` if its last part can be the name of an output file (a build's split file keeps
-    its input's name), else :class:`UnsafeName` naming the file, quoted so that the message
-    stays one line."""
+    its input's name, as ``export --to r2r-enc`` its ``--enc`` file's), else
+    :class:`UnsafeName` naming the file, quoted so that the message stays one line."""
     path = Path(path)
     why = plain_name_problem(path.name)
     if why is not None:
-        raise UnsafeName(f"{show_path(path)}: its file name {why} - the split file "
-                         "keeps its input's name: rename the file")
+        raise UnsafeName(f"{show_path(path)}: its file name {why} - the file written from "
+                         "it keeps its name: rename the file")
     return path
