@@ -204,3 +204,10 @@ def test_a_connectivity_folder_the_manifest_cannot_record_is_a_usage_error(work)
     assert ("Invalid value for '--connectivity': " in result.stderr
             and "holds a byte that is not UTF-8" in result.stderr)
     assert not (work / "out").exists()
+
+
+@pytest.mark.parametrize("version", ["1.0.0\n", "../1.0.0", "1.0"])
+def test_a_version_that_is_not_one_is_a_usage_error(work, version):
+    result = _build(work, "--version", version)
+    assert result.exit_code == 2 and "Invalid value for '--version'" in result.stderr
+    assert not (work / "out").exists()
