@@ -12,7 +12,8 @@ Each run is a subprocess (``python tests/test_agents_proper.py CODEBASE REPO REP
 that stands in for what this machine lacks, in its own process only: ``.cuda()`` is a no-op and
 ``.cpu()`` a copy (as from a GPU); byte masks of ``masked_fill_`` become bool and
 ``base64.decodestring`` is ``decodebytes`` (the codebases predate torch 2 and Python 3.9);
-``tensorboardX`` records nothing. It watches the codebase from outside: every observation of a
+``tensorboardX`` records nothing; Recurrent-VLN-BERT gets the BERT pieces it loads from
+elsewhere (:func:`_recurrent_vln_bert`). It watches the codebase from outside: every observation of a
 perturbed episode (a PP-R2R entry or a pool item) is checked against the episode's graph (its
 candidates are the graph's neighbours, no deleted edge among them), and every item the pool
 takes in must come from a rollout that followed its ground truth through the deleted step, and
@@ -20,6 +21,7 @@ be trained on only in a later iteration.
 """
 
 import base64
+import importlib.util
 import json
 import math
 import os
@@ -194,10 +196,11 @@ def _watch(report: dict) -> None:
     proper.ProgressivePool.sample = sampled
 
 
-def _timers(report: dict) -> None:
+def _timers(report: dict, out: Path) -> None:
     """CPU seconds of each training iteration (``train(1)`` at a time), and of the pool's own
     work in it: planning, matching and perturbing by Algorithm 1, the intra-negatives' items,
-    the sample selection, the pool's bookkeeping."""
+    the sample selection, the pool's bookkeeping. The process ends after the iterations, with
+    the report written (no validation: the benchmark times training only)."""
     import time
 
     import agent as agent_mod
@@ -230,6 +233,8 @@ def _timers(report: dict) -> None:
             t = time.process_time()
             train(self, 1, **k)
             report["iterations"].append(time.process_time() - t)
+        out.write_text(json.dumps(report))
+        os._exit(0)
     agent_mod.Seq2SeqAgent.train = one_at_a_time
 
 
@@ -246,7 +251,7 @@ def harness(codebase: str, repo: Path, out: Path, args: list) -> None:
     (_envdrop if codebase == "envdrop" else _recurrent_vln_bert)(repo)
     _watch(report)
     if os.environ.get("PP_R2R_BENCH"):
-        _timers(report)
+        _timers(report, out)
     runpy.run_path(str(src / "train.py"), run_name="__main__")
     out.write_text(json.dumps(report))
 
@@ -341,8 +346,9 @@ _RUNS: dict = {}
 def _stages(codebase: str, entries: dict, tmp_path_factory) -> dict:
     """Stage 1 (the baseline, 2 iterations), stage 2 (``--proper`` from its checkpoint) and
     ``validlistener`` from stage 2's checkpoint."""
-    if codebase == "recurrent-vln-bert" and not os.environ.get("CI"):
-        pytest.importorskip("pytorch_transformers", reason="pip install pp-r2r's agents extra")
+    if (codebase == "recurrent-vln-bert" and not os.environ.get("CI")
+            and importlib.util.find_spec("pytorch_transformers") is None):
+        pytest.skip("Recurrent-VLN-BERT needs pytorch-transformers (pp-r2r's agents extra)")
     if codebase not in _RUNS:
         repo = setup_codebase(codebase, entries, tmp_path_factory.mktemp(codebase))
         tiny = TINY[codebase]
