@@ -383,6 +383,21 @@ def test_proper_diff_applies_to_the_patched_pinned_commit_without_offsets(tmp_pa
 
 
 @pytest.mark.parametrize("codebase", sorted(TINY))
+def test_proper_loop_the_diff_adds_runs_on_python_36(tmp_path, codebase):
+    """``r2r_src/proper_loop.py`` runs in the codebase's own environment (Python 3.6)."""
+    diff = (ROOT / "docs" / "agents" / CODEBASES[codebase][2].replace(".diff", "-proper.diff"))
+    text = diff.read_text().split("+++ b/r2r_src/proper_loop.py\n", 1)[1]
+    body = text.split("\ndiff --git", 1)[0].split("\n")[1:]  # after the @@ line
+    source = tmp_path / "proper_loop.py"
+    source.write_text("".join(line[1:] + "\n" for line in body if line.startswith("+")))
+    vermin = Path(sys.executable).parent / "vermin"
+    run = subprocess.run([str(vermin), "-q", "--no-tips", "--violations", "-t=3.6-",
+                          str(source)], capture_output=True, text=True)
+    assert run.returncode == 0 and not run.stdout.strip(), run.stdout + run.stderr
+    compile(source.read_text(), str(source), "exec")
+
+
+@pytest.mark.parametrize("codebase", sorted(TINY))
 def test_proper_trains_in_the_codebases_own_loop(entries, tmp_path_factory, codebase):
     runs = _stages(codebase, entries, tmp_path_factory)
     stdout, report = runs["proper"]
