@@ -119,8 +119,10 @@ def build(annotations, connectivity, radius, gt_policy, deletions, consecutive, 
             ../shared/data/R2R/R2R_val_seen.json \\
             --deletions 2 --gt-policy replan --name pp_r2r_k2 --out out
 
-    (make data runs the first with --radius none and with mean; use data/
-    for ../shared/data where pp-r2r download --to data fetched it.)
+    (make data runs the first with --radius none and with mean, naming the
+    splits train, val_seen, val_unseen, test: the manifest lists them in the
+    order given, and a glob gives them alphabetically. Use data/ for
+    ../shared/data where pp-r2r download --to data fetched it.)
     """
     from pp_r2r.builder import build_dataset
     from pp_r2r.io.demo import demo_inputs
