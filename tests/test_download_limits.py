@@ -225,8 +225,8 @@ def _dead_pid() -> int:
 def test_a_dead_runs_part_files_are_removed_by_the_next_fetch(tmp_path):
     folder = tmp_path / "R2R"
     folder.mkdir()
-    dead = folder / f".R2R_val_seen.json.{_dead_pid()}.a1b2c3.part"
-    alive = folder / f".R2R_x.json.{os.getppid()}.d4e5f6.part"  # a run still going: kept
+    dead = folder / f".R2R_val_seen.json.pid{_dead_pid()}.a1b2c3.part"
+    alive = folder / f".R2R_x.json.pid{os.getppid()}.d4e5f6.part"  # a run still going: kept
     nameless = folder / ".R2R_x.json.q9w8e7.part"  # no writer recorded: kept
     for p in (dead, alive, nameless):
         p.write_bytes(b"half")
@@ -264,7 +264,7 @@ def test_a_run_killed_mid_file_leaves_nothing_after_the_next(tmp_path):
                 if parts:
                     break
                 time.sleep(0.05)
-            assert parts and parts[0].name.startswith(f".R2R_x.json.{child.pid}.")
+            assert parts and parts[0].name.startswith(f".R2R_x.json.pid{child.pid}.")
         finally:
             child.send_signal(signal.SIGKILL)
             child.wait()

@@ -137,18 +137,18 @@ def test_leftovers_of_a_dead_writer_are_removed_and_no_others(tmp_path):
 
     child = subprocess.Popen([sys.executable, "-c", "pass"])
     child.wait()
-    dead = tmp_path / f".R2R_train.json.{child.pid}.ab_12.part"
-    mine = tmp_path / f".R2R_train.json.{os.getpid()}.cd_34.part"
-    alive = tmp_path / f".1.0.0.{os.getppid()}.ef_56.incomplete"
+    dead = tmp_path / f".R2R_train.json.pid{child.pid}.ab_12.part"
+    mine = tmp_path / f".R2R_train.json.pid{os.getpid()}.cd_34.part"
+    alive = tmp_path / f".1.0.0.pid{os.getppid()}.ef_56.incomplete"
     nameless = tmp_path / ".R2R_train.json.gh78.part"
     other = tmp_path / "R2R_train.json"
     for p in (dead, mine, nameless, other):
         p.write_bytes(b"x")
     alive.mkdir()
-    (tmp_path / f".1.0.0.{child.pid}.ij_90.incomplete").mkdir()
+    (tmp_path / f".1.0.0.pid{child.pid}.ij_90.incomplete").mkdir()
     assert leftover_pid(dead.name, ".part") == child.pid
     assert remove_dead_leftovers(tmp_path, ".part") == [str(dead)]
     assert remove_dead_leftovers(tmp_path, ".incomplete") == [
-        str(tmp_path / f".1.0.0.{child.pid}.ij_90.incomplete")]
+        str(tmp_path / f".1.0.0.pid{child.pid}.ij_90.incomplete")]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
         p.name for p in (mine, alive, nameless, other))

@@ -4,7 +4,7 @@
   read-only file system) is one line naming the path, exit status 1, and nothing is left: the
   error is injected at the write call, and the file-size limit is also met for real
   (``RLIMIT_FSIZE`` in a child process).
-* A build killed with SIGKILL leaves its ``.VERSION.PID.XXXX.incomplete`` folder; the next build
+* A build killed with SIGKILL leaves its ``.VERSION.pidPID.XXXX.incomplete`` folder; the next build
   in the same folder removes it (its writer is gone), and keeps that of a build still running.
 * A name that cannot be a file name is refused: ``--name`` is a usage error (exit status 2), an
   annotation file whose name holds a newline or a byte that is not UTF-8 is exit status 1 with
@@ -108,14 +108,14 @@ def _killed_build(folder: Path) -> Path:
     child = subprocess.Popen([sys.executable, "-c", code, str(folder)])
     assert child.wait(timeout=60) == -9
     (left,) = [p for p in folder.iterdir() if p.name.endswith(".incomplete")]
-    assert left.name.startswith(f".1.0.0.{child.pid}.")  # the writer's pid in its name
+    assert left.name.startswith(f".1.0.0.pid{child.pid}.")  # the writer's pid in its name
     return left
 
 
 def test_a_killed_builds_leftover_is_removed_by_the_next_build(work):
     folder = work / "out" / "pp_r2r"
     left = _killed_build(folder)
-    alive = folder / f".1.0.0.{os.getppid()}.abc123.incomplete"  # a running build's: kept
+    alive = folder / f".1.0.0.pid{os.getppid()}.abc123.incomplete"  # a running build's: kept
     alive.mkdir()
     result = _build(work)
     assert result.exit_code == 0, result.stderr

@@ -1,9 +1,9 @@
 """Where a build writes: its output directory, assembled under a temporary name, and the split
 files streamed into it.
 
-* :func:`output_directory`: ``OUT/NAME/VERSION`` made under ``.VERSION.PID.XXXX.incomplete`` beside
-  it and renamed into place when the build succeeds, removed when it fails. The writer's process
-  id in the name lets the next build in the same folder remove what a killed build left
+* :func:`output_directory`: ``OUT/NAME/VERSION`` made under ``.VERSION.pidPID.XXXX.incomplete``
+  beside it and renamed into place when the build succeeds, removed when it fails. The writer's
+  process id in the name lets the next build in the same folder remove what a killed build left
   (:func:`sweep_dead`); an OS error while writing (no space left, a file-size limit, no
   permission, a read-only file system) is one :class:`~pp_r2r.errors.OutputError` naming the
   path.
@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Iterator
 
 from pp_r2r.errors import OutputError
-from pp_r2r.io.files import remove_dead_leftovers
+from pp_r2r.io.files import remove_dead_leftovers, writer_tag
 
 from pp_r2r.builder.results import SplitResult
 from pp_r2r.builder.worker import Chunk
@@ -134,8 +134,9 @@ a read-only file system, a disk quota, an I/O error."""
 
 def sweep_dead(final: Path) -> list[str]:
     """Remove what builds that are no longer running left beside ``final``: their
-    ``.NAME.PID.XXXX.incomplete`` folders (and ``--force``'s ``.NAME.PID.XXXX.old`` copies of a
-    dataset being replaced); the paths removed. Those of a running build are kept."""
+    ``.NAME.pidPID.XXXX.incomplete`` folders (and ``--force``'s ``.NAME.pidPID.XXXX.old``
+    copies of a dataset being replaced); the paths removed. Those of a running build are
+    kept."""
     return [p for suffix in (".incomplete", ".old")
             for p in remove_dead_leftovers(final.parent, suffix)]
 
@@ -161,7 +162,7 @@ def output_directory(final: Path, *, force: bool = False) -> Iterator[Path]:
     """Yield a fresh temporary sibling of ``final``; rename it to ``final`` on success.
 
     Nothing is ever left half-written at ``final``: the work happens in
-    ``.{name}.{pid}.XXXX.incomplete`` beside it, removed on error, and a killed build's folder
+    ``.{name}.pid{pid}.XXXX.incomplete`` beside it, removed on error, and a killed build's folder
     is removed by the next build of ``final`` (:func:`sweep_dead`). On error the parent folders
     made for ``final`` are removed too. With ``force``, an existing ``final`` is replaced
     (moved aside, then deleted once the new one is in place); without it, an existing ``final``
@@ -175,7 +176,7 @@ def output_directory(final: Path, *, force: bool = False) -> Iterator[Path]:
     try:
         final.parent.mkdir(parents=True, exist_ok=True)
         sweep_dead(final)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.{os.getpid()}.", suffix=".incomplete",
+        tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.{writer_tag()}.", suffix=".incomplete",
                                     dir=final.parent))
     except OSError as err:
         _remove_made(created)
@@ -206,7 +207,7 @@ def _into_place(tmp: Path, final: Path, force: bool) -> None:
     if final.exists():
         if not force:
             raise OutputError(f"{final} appeared during the build - pass --force to replace it")
-        old = Path(tempfile.mkdtemp(prefix=f".{final.name}.{os.getpid()}.", suffix=".old",
+        old = Path(tempfile.mkdtemp(prefix=f".{final.name}.{writer_tag()}.", suffix=".old",
                                     dir=final.parent))
         old.rmdir()
         os.replace(final, old)

@@ -22,7 +22,7 @@ or from a mirror folder on disk. Before a byte is kept, the answer is refused if
 * it does not arrive within the deadline per file, or comes slower than the minimum rate
   (:class:`~pp_r2r.download.stream.Pace`): given up on, not retried.
 
-The bytes go to a hidden temporary file in the target folder, ``.NAME.PID.XXXX.part`` (``PID``:
+The bytes go to a hidden temporary file in the target folder, ``.NAME.pidPID.XXXX.part`` (``PID``:
 the writer's process id), which is renamed into place only once they passed every check; on
 any failure (Ctrl-C included) the temporary file is deleted, and so are the folders created for
 it if they stayed empty. A ``.part`` file whose writer is gone (a run killed with SIGKILL) is
@@ -50,7 +50,7 @@ from pp_r2r.download.sources import RemoteFile
 from pp_r2r.download.stream import (BadEncoding, Pace, TooSlow, Watch, check_layers, deadline_guard,
                                     decoded, encoding_layers)
 from pp_r2r.errors import ChecksumMismatch, DownloadError, OutputError
-from pp_r2r.io.files import remove_dead_leftovers
+from pp_r2r.io.files import remove_dead_leftovers, writer_tag
 from pp_r2r.io.jsonio import file_sha256
 from pp_r2r.io.names import check_name, inside
 
@@ -228,7 +228,7 @@ def _receive(chunks: Iterable[bytes], remote: RemoteFile, dest: Path, folders: F
     if cap is None:
         cap, limit = UNVERIFIED_MAX_BYTES, "the most kept unverified"
     folders.make(dest.parent)
-    fd, name = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.{os.getpid()}.",
+    fd, name = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.{writer_tag()}.",
                                 suffix=".part")
     tmp, h, size, head = Path(name), hashlib.sha256(), 0, b""
     try:

@@ -34,7 +34,8 @@ PathLike = Union[str, "os.PathLike"]
 
 __all__ = ["MiB", "GiB", "LIMITS", "file_kind", "check_regular", "open_user_file",
            "read_user_bytes", "text_lines", "show_path", "pid_alive", "leftover_pid",
-           "remove_dead_leftovers", "gunzip_bounded", "read_user_content"]
+           "remove_dead_leftovers", "gunzip_bounded", "read_user_content",
+           "writer_tag"]
 
 MiB = 1 << 20
 GiB = 1 << 30
@@ -185,27 +186,34 @@ def pid_alive(pid: int) -> bool:
     return True
 
 
+def writer_tag() -> str:
+    """``pidPID``, this process's id as temporary names carry it (``.NAME.pidPID.XXXX.part``)."""
+    return "pid%d" % os.getpid()
+
+
 def leftover_pid(name: str, suffix: str) -> Optional[int]:
-    """The writer's process id in a temporary name ``.NAME.PID.XXXX{suffix}``, else ``None``.
+    """The writer's process id in a temporary name ``.NAME.pidPID.XXXX{suffix}``, else ``None``.
 
-    Temporary files and folders are named so (``tempfile`` with the writer's pid in the
-    prefix): the pid is the next-to-last dotted part, whatever dots ``NAME`` holds.
+    Temporary files and folders are named so (``tempfile`` with :func:`writer_tag` in the
+    prefix): the tag is the next-to-last dotted part, whatever dots ``NAME`` holds, and its
+    ``pid`` marks it as one (a name part that is only digits is not taken for a process id).
 
-    >>> leftover_pid(".R2R_train.json.4242.k3j_x.part", ".part")
+    >>> leftover_pid(".R2R_train.json.pid4242.k3j_x.part", ".part")
     4242
-    >>> leftover_pid(".R2R_train.json.k3j_x.part", ".part"), leftover_pid("a.part", ".part")
+    >>> leftover_pid(".R2R_train.json.k3j_x.part", ".part"), leftover_pid(".v.7.abc.part", ".part")
     (None, None)
     """
     if not (name.startswith(".") and name.endswith(suffix)):
         return None
     parts = name[1 : len(name) - len(suffix)].split(".")
-    if len(parts) < 3 or not parts[-2].isdigit() or len(parts[-2]) > 10:
+    tag = parts[-2] if len(parts) >= 3 else ""
+    if not (tag.startswith("pid") and tag[3:].isdigit() and len(tag) <= 13):
         return None
-    return int(parts[-2])
+    return int(tag[3:])
 
 
 def remove_dead_leftovers(folder: PathLike, suffix: str) -> List[str]:
-    """Remove from ``folder`` the temporary files and folders (``.NAME.PID.XXXX{suffix}``) whose
+    """Remove from ``folder`` the temporary files and folders (``.NAME.pidPID.XXXX{suffix}``) whose
     writer is no longer running: what a killed run left. Those of a live writer (this process
     included) and names without a pid are kept. The paths removed, sorted."""
     import shutil
