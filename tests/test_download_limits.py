@@ -333,3 +333,17 @@ def test_a_server_that_drips_its_headers_meets_the_deadline(tmp_path):
     assert str(err.value) == (f"R2R/R2R_x.json: {s.url} was not received within the deadline "
                               "of 0.5 s per file (--deadline; 0 bytes came): given up")
     assert _left(tmp_path) == []
+
+
+def test_the_run_says_what_to_do_about_a_slow_file(tmp_path, monkeypatch):
+    """``download_data``'s message for a file given up on points at --deadline and --min-rate,
+    not at a moved address."""
+    from pp_r2r import download as dl
+    from pp_r2r.download.fetch import TooSlowError
+
+    remote = RemoteFile("r2r", "R2R/R2R_x.json", "http://127.0.0.1:9/x", None, None)
+    report = dl.DownloadReport(tmp_path)
+    report.failed.append((remote, TooSlowError("R2R/R2R_x.json: ... given up")))
+    message = report.failure_message()
+    assert "pass a larger --deadline or a smaller --min-rate" in message
+    assert "the address may have moved" not in message

@@ -60,6 +60,7 @@ __all__ = [
     "UNVERIFIED_MAX_BYTES",
     "HostUnreachable",
     "Unanswered",
+    "TooSlowError",
     "Outcome",
     "redirect_problem",
     "host_key",
@@ -93,6 +94,11 @@ class HostUnreachable(DownloadError):
 
 class Unanswered(DownloadError):
     """Every try timed out, broke off or got a busy answer (408, 429, 5xx)."""
+
+
+class TooSlowError(DownloadError):
+    """A file was not received within its deadline, or came slower than the minimum rate
+    (:class:`~pp_r2r.download.stream.Pace`); not tried again."""
 
 
 class _Retryable(Exception):
@@ -382,8 +388,10 @@ def _once(client, remote, dest, folders, timeout, on_bytes, watch) -> tuple[Path
         if remote.folder is not None:
             return _try_folder(remote, dest, folders, on_bytes, watch)
         return _try_http(client, remote, dest, folders, timeout, on_bytes, watch)
-    except (_Refused, TooSlow) as err:
+    except _Refused as err:
         raise DownloadError(f"{remote.path}: {remote.url} {err}") from None
+    except TooSlow as err:
+        raise TooSlowError(f"{remote.path}: {remote.url} {err}") from None
     except _NotTheFile as err:
         raise ChecksumMismatch(f"{remote.path}: {remote.url} {err}") from None
     except OSError as err:

@@ -8,7 +8,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Sequence
 
-from pp_r2r.download.fetch import HostUnreachable, Outcome, Unanswered, fetch_file, host_key
+from pp_r2r.download.fetch import (HostUnreachable, Outcome, TooSlowError, Unanswered, fetch_file,
+                                   host_key)
 from pp_r2r.download.stream import Pace
 from pp_r2r.download.fetch import make_client
 from pp_r2r.download.sources import DEFAULT_DATASETS, Mirror, RemoteFile, parse_mirror
@@ -113,7 +114,9 @@ class DownloadReport:
             leads.append("check the network")
         if any(isinstance(e, Unanswered) for e in errors):
             leads.append("try again later or pass a larger --timeout")
-        if any(not isinstance(e, (HostUnreachable, Unanswered)) for e in errors):
+        if any(isinstance(e, TooSlowError) for e in errors):
+            leads.append("try again later, or pass a larger --deadline or a smaller --min-rate")
+        if any(not isinstance(e, (HostUnreachable, Unanswered, TooSlowError)) for e in errors):
             leads.append("the address may have moved or serve another file")
         checksums = resources.files("pp_r2r").joinpath("checksums")
         return (
