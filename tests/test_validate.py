@@ -607,21 +607,36 @@ CASES = ([(k, name) for name in GENERIC for k in (1, 2)] + [(1, name) for name i
          + [(2, name) for name in MULTI])
 
 
-@pytest.mark.parametrize("ds, name", [pytest.param(k, name, id=f"k{k}-{name}")
-                                      for k, name in sorted(CASES)], indirect=["ds"])
-def test_corruption_is_named(ds, name):
+def _corrupted(ds, name: str):
+    """``ds`` with corruption ``name`` made; the rules it must raise."""
     corrupt, expected = (GENERIC.get(name) if name in GENERIC else (ONE if ds.k == 1
                                                                     else MULTI)[name])
     corrupt(ds)
+    return expected
+
+
+_EACH_CASE = pytest.mark.parametrize("ds, name", [pytest.param(k, name, id=f"k{k}-{name}")
+                                                  for k, name in sorted(CASES)], indirect=["ds"])
+
+
+@_EACH_CASE
+def test_corruption_is_named(ds, name):
+    expected = _corrupted(ds, name)
     report = ds.validate(workers=1)
     assert rules(report) == expected, format_text(report)
-    # shared out by scan over three processes, the same problems in the same order
-    assert ds.validate(workers=3).problems == report.problems
     assert all(p.rule in RULES for p in report.problems)
     r = CliRunner().invoke(cli, ["validate", str(ds.dir), "--connectivity", str(ds.connectivity)])
     assert r.exit_code == 1
     n = len(report.problems)
     assert r.stderr == f"Error: {n} problem{'s' * (n != 1)} found in {ds.dir}\n"
+
+
+@pytest.mark.slow  # three processes for each corruption: make test-fast leaves it out
+@_EACH_CASE
+def test_corruption_is_reported_the_same_by_three_processes(ds, name):
+    """Shared out by scan over three processes: the same problems, in the same order."""
+    _corrupted(ds, name)
+    assert ds.validate(workers=3).problems == ds.validate(workers=1).problems
 
 
 def test_suite_covers_many_rules():
