@@ -15,7 +15,9 @@ The nDTW rewards of Recurrent-VLN-BERT and HAMT must be ``pp-r2r eval``'s nDTW o
 graph. The
 unpatched code (only made to run on a v0.2 build; Recurrent-VLN-BERT under networkx 2, which its
 ``nx.from_numpy_matrix`` needs) must fail these checks. HAMT's agent is made from its own parser
-(``--features vitbase``, as its run scripts pass).
+(``--features vitbase``, as its run scripts pass). DUET, whose source may not be copied into a
+test, is run only where ``$PP_R2R_DUET_SRC`` gives a checkout: its own teacher-forcing target on
+every revisiting path of the same episodes.
 
 Each run is a subprocess (``python tests/test_agents.py CODEBASE WORK DATA OUT``): the
 codebases share module names (``env``, ``utils``, ``agent``), MatterSim's navigation graph is one
@@ -520,6 +522,97 @@ def test_a_filter_inside_the_candidate_cache_leaks_across_episodes(agent_data):
     offered wherever another episode filled the cache first."""
     result = _harness(agent_data, "envdrop", "leaky")["teacher"]
     assert result["missing"] > 0 and result["teacher_crashes"] > 0 and result["extra"] > 0
+
+
+# ----------------------------------------------------------------------------------------------
+# DUET's teacher forcing (B1), through its own _teacher_action_r4r where its source is given.
+
+
+def _duet_agent_class(repo: Path):
+    """DUET's ``GMapNavAgent`` from ``repo``'s ``map_nav_src/r2r/agent.py``, its imports that
+    the teacher does not use stubbed (models, line_profiler, the distributed helpers)."""
+    import importlib.util
+
+    import torch
+
+    torch.Tensor.cuda = lambda self, *a, **k: self
+    names = ("line_profiler", "utils", "utils.distributed", "utils.ops", "models",
+             "models.graph_utils", "models.model", "models.ops", "r2r", "r2r.agent_base",
+             "r2r.eval_utils")
+    saved = {n: sys.modules.get(n) for n in names}
+    _stub(*names)
+    for module, attrs in (("utils.distributed", ["is_default_gpu"]),
+                          ("utils.ops", ["pad_tensors", "gen_seq_masks"]),
+                          ("models.graph_utils", ["GraphMap"]),
+                          ("models.model", ["VLNBert", "Critic"]),
+                          ("models.ops", ["pad_tensors_wgrad"]), ("r2r.eval_utils", ["cal_dtw"])):
+        for a in attrs:
+            setattr(sys.modules[module], a, None)
+    sys.modules["r2r.agent_base"].Seq2SeqAgent = type("Seq2SeqAgent", (), {})
+    try:
+        spec = importlib.util.spec_from_file_location("r2r.agent",
+                                                      repo / "map_nav_src/r2r/agent.py")
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+    finally:
+        for n, m in saved.items():
+            if m is None:
+                sys.modules.pop(n, None)
+            else:
+                sys.modules[n] = m
+    return mod.GMapNavAgent
+
+
+def _duet_teacher_walk(agent, graphs, item, full_graph: bool) -> tuple:
+    """Teacher forcing on ``item`` as DUET's rollout does it: its map is the visited nodes and
+    their neighbours on the episode's graph; with ``--enc_full_graph`` the visited ones are in
+    ``vpids`` and masked, without it left out. ``(masked targets, reached the goal)``."""
+    path, paths = item["path"], graphs.paths(item)
+    here, visited, masked = path[0], [path[0]], 0
+    agent.pp_path_pos = [0]
+    for t in range(2 * len(path)):
+        mapped = {v for u in visited for v in paths[u] if len(paths[u][v]) == 2}
+        unvisited = sorted(mapped - set(visited))
+        vpids = [None] + (visited if full_graph else []) + unvisited
+        masks = [0] + ([1] * len(visited) if full_graph else []) + [0] * len(unvisited)
+        ob = {"viewpoint": here, "gt_path": path, "scan": item["scan"]}
+        a = int(agent._teacher_action_r4r([ob], [vpids], [False], visited_masks=[masks],
+                                          imitation_learning=True, t=t)[0])
+        masked += masks[a]
+        if a == 0:
+            break
+        here = vpids[a]
+        visited.append(here)
+    return masked, here == path[-1]
+
+
+def test_duet_teacher_targets_a_node_it_can_choose_on_revisiting_paths(agent_data, tmp_path):
+    """B1: on the PP-R2R paths that revisit a viewpoint, DUET's stock teacher-forcing target is
+    a masked node with ``--enc_full_graph`` (an infinite imitation loss) and is missing without
+    it (the episode stops short); the patched target is never masked and reaches every goal."""
+    source = os.environ.get("PP_R2R_DUET_SRC")
+    if not source:
+        pytest.skip("the VLN-DUET source is not here: set PP_R2R_DUET_SRC to a checkout of "
+                    "github.com/cshizhe/VLN-DUET at commit 93e8b23")
+    from pp_r2r.adapters import EpisodeGraphs
+
+    patched = tmp_path / "VLN-DUET"
+    shutil.copytree(source, patched, ignore=shutil.ignore_patterns(".git"))
+    subprocess.run(["git", "apply", str(ROOT / "docs/agents/duet.diff")], cwd=patched, check=True)
+    graphs = EpisodeGraphs(agent_data["connectivity"])
+    items = [e for e in json.loads(agent_data["split"].read_text())
+             if len(set(e["path"])) < len(e["path"])]
+    assert items
+    for repo, stock in ((Path(source), True), (patched, False)):
+        cls = _duet_agent_class(repo)
+        agent = cls.__new__(cls)  # the teacher needs only its args
+        agent.args = types.SimpleNamespace(ignoreid=-100)
+        full = [_duet_teacher_walk(agent, graphs, e, True) for e in items]
+        left_out = [_duet_teacher_walk(agent, graphs, e, False) for e in items]
+        if stock:
+            assert sum(m for m, _ in full) > 0 and not any(r for _, r in left_out)
+        else:
+            assert all(m == 0 and r for m, r in full + left_out)
 
 
 if __name__ == "__main__":
