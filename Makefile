@@ -33,14 +33,18 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 # Every test but the repeated oracles and the agent codebases' runs (pyproject's addopts: -m
-# "not oracle and not agents"); pytest's exit status 5, no test collected, fails it too.
+# "not oracle and not agents"), in TEST_JOBS processes (pytest-xdist; a test file stays in one,
+# so that a module's real-data builds are made once); pytest's exit status 5, no test
+# collected, fails it too.
+TEST_JOBS ?= 2
 test: install
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_JOBS) --dist loadfile
 
 # The quick subset: no test that reads ../shared/data, none marked slow (the README
 # says how long each takes).
 test-fast: install
-	$(BIN)/python -m pytest -q -m "not realdata and not slow and not oracle and not agents"
+	$(BIN)/python -m pytest -q -n $(TEST_JOBS) \
+	  -m "not realdata and not slow and not oracle and not agents"
 
 # The second oracles of properties that make test checks once (marker oracle): the networkx and
 # copy-per-cut baselines on every real split, and the like.
