@@ -1,18 +1,19 @@
 """CPU time per training iteration of EnvDrop and Recurrent-VLN-BERT, without and with PROPER.
 
 Each codebase is set up as ``tests/test_agents_proper.py`` sets it up (a copy of the peer with
-its environment and PROPER patches, the real simulator, the train subset of two val_unseen
-scans, here all of their R2R and PP-R2R entries, made-up 36 x 2048 features), at the size it trains at: EnvDrop with its run script's
-flags (``--angleFeatSize 128 --subout max --mlWeight 0.2``, batch 64, LSTM 512),
-Recurrent-VLN-BERT with PREVALENT's size (9 language and 4 cross-modal layers of 768, where its
-pretrained weights would load; ``--angleFeatSize 128``, batch 8). Its own ``train.py`` runs
-``--iters N`` without ``--proper``, then with it (``--properPoolShare 0.25 --properPlan 0.5
---properIntra 2``, the patches' defaults), one iteration at a time, and the table gives the
-median CPU seconds of an iteration (the first left out: warm-up), the difference, and the pool's
-own work inside a PROPER iteration (planning, matching and perturbing by Algorithm 1, the
-intra-negatives' items, the sample selection, the pool's bookkeeping) as a share of the
-baseline iteration. The rest of the difference is the extra rollouts (every row both
-teacher-forced and sampled, the intra-negatives teacher-forced) and the losses' tensor work.
+its environment and PROPER patches, the real simulator, made-up 36 x 2048 features), here with
+all the R2R and PP-R2R entries of the test's two val_unseen scans as its train split, at the
+size it trains at: EnvDrop with its run script's flags (``--angleFeatSize 128 --subout max
+--mlWeight 0.2``, batch 64, LSTM 512), Recurrent-VLN-BERT with PREVALENT's size (9 language and
+4 cross-modal layers of 768, where its pretrained weights would load; ``--angleFeatSize 128``,
+batch 8). Its own ``train.py`` runs ``--iters N`` without ``--proper``, then with it (the
+patches' defaults: ``--properPoolShare 0.25 --properPlan 0.5 --properIntra 2``), one iteration
+at a time, from untrained weights. The table gives the median CPU seconds of an iteration (the
+first left out: warm-up), the difference, the pool's own work inside a PROPER iteration
+(planning, matching and perturbing by Algorithm 1, the intra-negatives' items, the sample
+selection, the pool's bookkeeping) and its share of the baseline iteration, and each run's peak
+resident memory (without, with ``--proper``). The rest of the difference is the extra
+rollouts (the intra-negatives teacher-forced) and the losses' tensor work.
 
     python benchmarks/bench_agents_proper.py [--data ../shared/data] [--iters 4]
         [--codebase envdrop --codebase recurrent-vln-bert]
@@ -74,7 +75,8 @@ def measure(codebase: str, entries: dict, work: Path, iters: int) -> dict:
     b = statistics.median(base["iterations"][1:])
     p = statistics.median(proper["iterations"][1:])
     pool = statistics.median(proper["pool_seconds"][1:])
-    return {"baseline": b, "proper": p, "pool": pool}
+    return {"baseline": b, "proper": p, "pool": pool,
+            "rss": (base["max_rss_kib"] / 2**20, proper["max_rss_kib"] / 2**20)}
 
 
 def main(argv=None) -> None:
@@ -89,11 +91,11 @@ def main(argv=None) -> None:
             rows[codebase] = measure(codebase, entries, tmp / codebase, a.iters)
     print(f"CPU seconds per training iteration, median of {a.iters - 1} (1 warm-up left out)")
     print(f"{'codebase':<20} {'baseline':>9} {'--proper':>9} {'diff':>8} {'pool':>8} "
-          f"{'pool/base':>9}")
+          f"{'pool/base':>9} {'peak GiB':>13}")
     for codebase, r in rows.items():
         print(f"{codebase:<20} {r['baseline']:9.3f} {r['proper']:9.3f} "
               f"{r['proper'] - r['baseline']:+8.3f} {r['pool']:8.4f} "
-              f"{100 * r['pool'] / r['baseline']:8.2f}%")
+              f"{100 * r['pool'] / r['baseline']:8.2f}% {r['rss'][0]:6.2f} {r['rss'][1]:6.2f}")
 
 
 if __name__ == "__main__":

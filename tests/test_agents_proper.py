@@ -13,11 +13,11 @@ that stands in for what this machine lacks, in its own process only: ``.cuda()``
 ``.cpu()`` a copy (as from a GPU); byte masks of ``masked_fill_`` become bool and
 ``base64.decodestring`` is ``decodebytes`` (the codebases predate torch 2 and Python 3.9);
 ``tensorboardX`` records nothing; Recurrent-VLN-BERT gets the BERT pieces it loads from
-elsewhere (:func:`_recurrent_vln_bert`). It watches the codebase from outside: every observation of a
-perturbed episode (a PP-R2R entry or a pool item) is checked against the episode's graph (its
-candidates are the graph's neighbours, no deleted edge among them), and every item the pool
-takes in must come from a rollout that followed its ground truth through the deleted step, and
-be trained on only in a later iteration.
+elsewhere (:func:`_recurrent_vln_bert`). It watches the codebase from outside: every
+observation of a perturbed episode (a PP-R2R entry or a pool item) is checked against the
+episode's graph (its candidates are the graph's neighbours, no deleted edge among them), and
+every item the pool takes in must come from a rollout that followed its ground truth through
+the deleted step, and be trained on only in a later iteration.
 """
 
 import base64
@@ -199,8 +199,10 @@ def _watch(report: dict) -> None:
 def _timers(report: dict, out: Path) -> None:
     """CPU seconds of each training iteration (``train(1)`` at a time), and of the pool's own
     work in it: planning, matching and perturbing by Algorithm 1, the intra-negatives' items,
-    the sample selection, the pool's bookkeeping. The process ends after the iterations, with
-    the report written (no validation: the benchmark times training only)."""
+    the sample selection, the pool's bookkeeping; the process's peak resident memory. The
+    process ends after the iterations, with the report written (no validation: the benchmark
+    times training only)."""
+    import resource
     import time
 
     import agent as agent_mod
@@ -233,6 +235,7 @@ def _timers(report: dict, out: Path) -> None:
             t = time.process_time()
             train(self, 1, **k)
             report["iterations"].append(time.process_time() - t)
+        report["max_rss_kib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         out.write_text(json.dumps(report))
         os._exit(0)
     agent_mod.Seq2SeqAgent.train = one_at_a_time
