@@ -952,11 +952,13 @@ def test_walk_along_an_edge_twice_validates_clean(tmp_path, k):
 # --- the real data -------------------------------------------------------------------------------
 
 _REPEAT = pytest.mark.oracle  # a further combination of options that validates as clean as the
-# others do: make test-oracle runs them (the policies' real builds are test_policies' too)
+# others do: make test-oracle runs them (the policies' real builds are test_policies' too). make
+# test keeps the paper's build, the replan build with its engaged checks, and --consecutive.
 REAL = [  # deletions, gt_policy, consecutive, splits, radius
     (1, "rejoin", False, ("train", "val_seen", "val_unseen", "test"), "none"),
-    (1, "rejoin", False, ("train", "val_seen", "val_unseen", "test"), "mean"),
-    (2, "rejoin", False, ("val_seen", "val_unseen"), "none"),
+    pytest.param(1, "rejoin", False, ("train", "val_seen", "val_unseen", "test"), "mean",
+                 marks=_REPEAT),
+    pytest.param(2, "rejoin", False, ("val_seen", "val_unseen"), "none", marks=_REPEAT),
     pytest.param(3, "rejoin", False, ("val_seen", "val_unseen"), "mean", marks=_REPEAT),
     pytest.param(2, "local-detour", False, ("val_seen",), "mean", marks=_REPEAT),
     (2, "replan", False, ("val_seen",), "none"),
