@@ -14,7 +14,8 @@ walker's, and the original R2R path of each PP-R2R episode, through its deleted 
 The nDTW rewards of Recurrent-VLN-BERT and HAMT must be ``pp-r2r eval``'s nDTW on the episode's
 graph. The
 unpatched code (only made to run on a v0.2 build; Recurrent-VLN-BERT under networkx 2, which its
-``nx.from_numpy_matrix`` needs) must fail these checks. HAMT's agent is made from its own parser
+``nx.from_numpy_matrix`` needs) must fail these checks; the patched code passes them under
+networkx 2 as under 3. HAMT's agent is made from its own parser
 (``--features vitbase``, as its run scripts pass). DUET, whose source may not be copied into a
 test, is run only where ``$PP_R2R_DUET_SRC`` gives a checkout: its own teacher-forcing target on
 every revisiting path of the same episodes.
@@ -343,6 +344,7 @@ def harness(codebase: str, work: Path, data_file: Path, out: Path, mode: str) ->
              for x in env.data}
     result["walk"] = {"trajectories": walks, "scores": evaluate(
         [{"instr_id": k, "trajectory": v} for k, v in walks.items()])}
+    result["networkx"] = sys.modules["networkx"].__version__
     out.write_text(json.dumps(result))
 
 
@@ -401,9 +403,9 @@ _RUNS: dict = {}
 def _harness(agent_data, codebase: str, mode: str, python=None) -> dict:
     """The run of ``codebase`` in ``mode`` (once per session), by ``python`` (default: this
     interpreter)."""
-    key = (codebase, mode)
+    key = (codebase, mode, str(python))
     if key not in _RUNS:
-        work = agent_data["tmp"] / f"{codebase}-{mode}"
+        work = agent_data["tmp"] / f"{codebase}-{mode}{'-' + str(len(_RUNS)) if python else ''}"
         work.mkdir()
         out = work / "result.json"
         run = subprocess.run([str(python or sys.executable), __file__, codebase, str(work),
@@ -449,6 +451,21 @@ def test_patched_codebase_never_uses_a_deleted_edge(agent_data, codebase):
     ids = {k.rsplit("_", 1)[0] for k in result["teacher"]["trajectories"]}
     based = sum(int(i) >= 10**6 for i in ids)  # PP-R2R ids are disjoint from R2R's
     assert (based, len(ids) - based) == (agent_data["num_per_based"], agent_data["num_per_free"])
+
+
+@pytest.mark.parametrize("codebase", sorted(CODEBASES))
+def test_patched_codebase_runs_the_same_under_networkx_2(agent_data, codebase, networkx2_python):
+    """The codebases' own environments hold networkx 2: the patched code, its agent made by its
+    own ``__init__``, passes the same checks there, with the same trajectories and scores."""
+    result = _harness(agent_data, codebase, "patched", networkx2_python)
+    same = _harness(agent_data, codebase, "patched")
+    assert (result["networkx"], same["networkx"][0]) == ("2.8.8", "3")
+    for policy in ("teacher", "random", "walk"):
+        assert result[policy]["trajectories"] == same[policy]["trajectories"], policy
+        theirs, ours = result[policy]["scores"], same[policy]["scores"]
+        assert theirs.keys() == ours.keys()
+        assert all(theirs[k] == pytest.approx(ours[k]) for k in ours), policy
+    assert result["teacher"]["not_reached"] == result["teacher"]["deleted_edge_moves"] == 0
 
 
 @pytest.mark.parametrize("codebase", sorted(CODEBASES))
