@@ -187,6 +187,7 @@ def test_move_counter_counts_moves_not_observations():
     assert moves(1, "e") == 0
 
 
+@pytest.mark.slow  # a fresh interpreter: make test-fast leaves it out
 def test_importing_adapters_needs_neither_torch_nor_mattersim():
     code = ("import sys, pp_r2r.adapters, pp_r2r.adapters.mattersim_v01; "
             "print(sorted(m for m in ('torch', 'MatterSim') if m in sys.modules))")

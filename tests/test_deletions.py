@@ -157,6 +157,7 @@ def test_ids_for_sets():
 # --- properties ----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # many random graphs against networkx: make test-fast leaves it out
 @settings(max_examples=200, deadline=None)
 @given(graph_and_path(), st.integers(2, 3), st.booleans())
 def test_set_properties(case, k, consecutive):

@@ -190,6 +190,7 @@ def test_a_symlink_inside_the_mirror_folder_is_followed(mirror, real_data, tmp_p
 _NAME_PARTS = st.sampled_from(["..", ".", "/", "\\", "\x00", "\n", "a", "x.json", "C:", "~"])
 
 
+@pytest.mark.slow  # seconds: make test-fast leaves it out
 @settings(max_examples=200, deadline=None)
 @given(name=st.lists(_NAME_PARTS, min_size=1, max_size=6).map("".join))
 def test_no_name_in_an_answer_reaches_the_file_system(name):

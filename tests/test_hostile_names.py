@@ -108,6 +108,7 @@ def _examples(names):
     return wrap
 
 
+@pytest.mark.slow  # seconds: make test-fast leaves it out
 @PROPERTY
 @given(name=NAMES)
 @_examples(ESCAPES)

@@ -47,6 +47,7 @@ def test_a_hostile_dataset_is_refused(house, case):
     assert not house.out.exists()
 
 
+@pytest.mark.slow  # seconds: make test-fast leaves it out
 def test_no_verify_trains_on_a_changed_file(house):
     DATASET_CASES["changed-byte"](house)
     result = _train(house, "--no-verify")

@@ -198,6 +198,7 @@ def graph_and_path(draw):
     return G, path
 
 
+@pytest.mark.slow  # many random graphs against networkx: make test-fast leaves it out
 @settings(max_examples=300, deadline=None)
 @given(graph_and_path())
 def test_properties(case):
@@ -229,6 +230,7 @@ def test_properties(case):
         assert new[len(new) - (len(path) - result.rejoin_index) :] == tuple(path[result.rejoin_index :])
 
 
+@pytest.mark.slow  # many random graphs against networkx: make test-fast leaves it out
 @settings(max_examples=300, deadline=None)
 @given(st.integers(1, 12).flatmap(lambda n: st.tuples(
     st.just(n), st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)), max_size=3 * n))))

@@ -195,12 +195,14 @@ def check_policies(G, path):
         assert got["replan"].length <= got["local-detour"].length + 1e-6
 
 
+@pytest.mark.slow  # many random graphs against networkx: make test-fast leaves it out
 @settings(max_examples=200, deadline=None)
 @given(graph_and_path())
 def test_policy_properties_on_shortest_paths(case):
     check_policies(*case)
 
 
+@pytest.mark.slow  # many random graphs against networkx: make test-fast leaves it out
 @settings(max_examples=200, deadline=None)
 @given(graph_and_walk())
 def test_policy_properties_on_walks(case):

@@ -250,6 +250,7 @@ def test_item_round_trip_through_a_loaders_dict():
     assert (back.instr_id, back.instruction, back.group, back.step) == ("1_1", "walk", 1, None)
 
 
+@pytest.mark.slow  # a fresh interpreter importing torch: make test-fast leaves it out
 def test_the_package_imports_torch_only_for_the_losses():
     code = ("import sys\nimport pp_r2r.proper.weights\nimport pp_r2r.proper.pool\n"
             "print('torch' in sys.modules)\n"

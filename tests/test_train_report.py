@@ -153,6 +153,7 @@ def curve(values):
             for it, pool, spl in values]
 
 
+@pytest.mark.slow  # drawing a figure twice: make test-fast leaves it out
 @pytest.mark.parametrize("suffix", ["png", "svg"])
 def test_the_figure_is_deterministic(tmp_path, suffix):
     dirs = [make_run(tmp_path, f"p{s}", "proper", s, {}, log=curve([(10, 5, 30.0 + s),

@@ -87,6 +87,7 @@ def same_run(a: Path, b: Path) -> None:
 # ----------------------------------------------------------------------------- seeds
 
 
+@pytest.mark.slow  # training runs: make test-fast leaves it out
 def test_one_seed_repeats_exactly_and_two_seeds_differ(tmp_path, demo):
     a = train(config(demo, variant="proper", iters=4, seed=7), tmp_path / "a")
     b = train(config(demo, variant="proper", iters=4, seed=7), tmp_path / "b")
@@ -167,6 +168,7 @@ def stop_at(n: int, crash: bool = False):
     return should_stop
 
 
+@pytest.mark.slow  # training runs: make test-fast leaves it out
 @pytest.mark.parametrize("variant", ["proper", "non-progressive"])
 @pytest.mark.parametrize("crash", [False, True], ids=["stopped", "killed"])
 def test_resumed_run_equals_an_uninterrupted_one(tmp_path, demo, variant, crash):
@@ -210,6 +212,7 @@ def test_a_stop_asked_in_the_last_iteration_leaves_the_evaluation_to_resume(tmp_
     same_run(tmp_path / "whole", tmp_path / "run")
 
 
+@pytest.mark.slow  # training runs: make test-fast leaves it out
 def test_resume_may_change_the_number_of_iterations(tmp_path, demo):
     five = config(demo, variant="proper", iters=5, save_every=1)
     train(five, tmp_path / "whole")
