@@ -292,19 +292,16 @@ def test_ctrl_c_in_a_command_is_one_line_and_130(house_inputs, tmp_path, monkeyp
     assert (r.exit_code, r.stderr) == (130, "\nInterrupted (Ctrl-C).\n")
 
 
-def _interrupt(args, after: float, cwd, started=None) -> subprocess.CompletedProcess:
-    """Run ``pp-r2r ARGS`` in a process group of its own and send the group SIGINT after
-    ``after`` seconds (or, with ``started``, as soon as that path exists), as a terminal's
-    Ctrl-C does (the pool's workers get it too)."""
+def _interrupt(args, after: float, cwd, started) -> subprocess.CompletedProcess:
+    """Run ``pp-r2r ARGS`` in a process group of its own and send the group SIGINT ``after``
+    seconds after path ``started`` appears, as a terminal's Ctrl-C does (the pool's workers get
+    it too)."""
     p = subprocess.Popen([str(PP_R2R), *map(str, args)], cwd=cwd, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, start_new_session=True)
     deadline = time.monotonic() + 60
-    if started is None:
-        time.sleep(after)
-    while started is not None and not started.exists() and time.monotonic() < deadline:
+    while not started.exists() and time.monotonic() < deadline:
         time.sleep(0.005)
-    if started is not None:
-        time.sleep(after)
+    time.sleep(after)
     os.killpg(p.pid, signal.SIGINT)
     out, err = p.communicate(timeout=60)
     return subprocess.CompletedProcess(p.args, p.returncode, out, err)
