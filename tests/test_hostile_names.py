@@ -125,6 +125,7 @@ def test_no_split_or_table_name_leaves_the_dataset(house, name, field):
     _with_manifest(house, edit, lambda: _read_everything(house))
 
 
+@pytest.mark.slow  # seconds: make test-fast leaves it out
 @PROPERTY
 @given(name=NAMES)
 @_examples(["link/house_connectivity.json", str(_BAIT / "house_connectivity.json"),

@@ -40,6 +40,7 @@ def test_a_hostile_dataset_is_refused(house, case):
     assert not (house.out / "figure.png").exists()
 
 
+@pytest.mark.slow  # seconds: make test-fast leaves it out
 def test_no_verify_reads_a_changed_file(house):
     DATASET_CASES["changed-byte"](house)
     result = _render(house, "-o", str(house.out / "figure.png"), "--no-verify")

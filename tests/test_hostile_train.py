@@ -88,6 +88,7 @@ def test_an_r2r_file_name_in_the_manifest_stays_in_the_r2r_folder(house, name, p
     assert not house.out.exists()
 
 
+@pytest.mark.slow  # seconds: make test-fast leaves it out
 def test_a_link_in_the_r2r_folder_is_followed(house):
     """The --r2r folder is the user's own: a link there is theirs to make (the file's SHA-256
     is checked against the manifest's record all the same)."""

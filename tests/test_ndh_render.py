@@ -60,6 +60,7 @@ def test_pp_ndh_episode_draws_its_cut_field_the_original_and_the_goal_region(ndh
     assert stderr == f"inst_idx {EPISODE}: episode in split val_seen (val_seen.json), scan house\n"
 
 
+@pytest.mark.slow  # seconds of drawing: make test-fast leaves it out
 def test_original_inst_idx_gives_one_panel_per_perturbation(ndh, tmp_path):
     conn, _, dataset = ndh
     el, _, stderr = _render(dataset, conn, tmp_path / "o.svg", "--id", "108")

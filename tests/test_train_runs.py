@@ -101,6 +101,7 @@ def test_one_seed_repeats_exactly_and_two_seeds_differ(tmp_path, demo):
 # --------------------------------------------------------------------------- --init
 
 
+@pytest.mark.slow  # training runs: make test-fast leaves it out
 def test_init_starts_from_exactly_the_saved_weights(tmp_path, demo):
     train(config(demo, variant="baseline", iters=3), tmp_path / "pre")
     saved = torch.load(tmp_path / "pre/checkpoints/last.pt", weights_only=True)
