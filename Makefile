@@ -63,7 +63,11 @@ mattersim: install
 # The agent codebases' own code with the real simulator (marker agents: tests/test_agents.py,
 # and the PROPER patches' runs); make test leaves them out. Needs make mattersim first.
 .PHONY: test-agents
+# Recurrent-VLN-BERT's transformers.pytorch_transformers: pyproject's agents extra (the
+# package's own S3 and tokenizer dependencies are not used, so not installed).
 test-agents: install
+	$(BIN)/pip install --quiet --no-deps pytorch-transformers==1.1.0
+	$(BIN)/pip install --quiet six regex requests
 	$(BIN)/python -m pytest -q -m agents
 
 # Speed and memory of the build against the networkx baselines and the true floor, the
