@@ -207,7 +207,7 @@ def test_installed_wheel_validates_with_its_own_schemas(ds, tmp_path):
     (wheel,) = dist.glob("pp_r2r-*.whl")
 
     env_dir = tmp_path / "venv"
-    venv.EnvBuilder(with_pip=True).create(env_dir)
+    venv.EnvBuilder(with_pip=False).create(env_dir)  # this interpreter's pip installs into it
     python = env_dir / "bin" / "python"
     # the dependencies come from this interpreter's site-packages, added after the venv's own
     # (a .pth line adds the folder but runs none of its .pth files: no editable checkout)
@@ -215,8 +215,9 @@ def test_installed_wheel_validates_with_its_own_schemas(ds, tmp_path):
                            "['purelib'])"], capture_output=True, text=True, check=True).stdout
     deps = [p for p in sys.path if p.endswith("site-packages") and Path(p).is_dir()]
     (Path(site.strip()) / "_deps.pth").write_text("\n".join(deps) + "\n")
-    subprocess.run([str(python), "-m", "pip", "install", "--no-deps", "--no-index", "--quiet",
-                    str(wheel)], check=True, capture_output=True, timeout=300)
+    subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "--no-deps",
+                    "--no-index", "--quiet", str(wheel)], check=True, capture_output=True,
+                   timeout=300)
 
     outside = tmp_path / "elsewhere"
     outside.mkdir()
