@@ -231,27 +231,30 @@ def test_resume_may_change_the_number_of_iterations(tmp_path, demo):
 
 @pytest.mark.slow  # make test-fast leaves it out
 def test_ctrl_c_keeps_a_checkpoint_and_resume_continues(tmp_path, demo):
+    # The run asks for far more iterations than it gets before the signal, so a busy machine
+    # cannot let it finish first; the resume then shrinks --iters to a few past the stop.
     run, whole = tmp_path / "run", tmp_path / "whole"
-    args = ["train", "--variant", "proper", "--iters", "100", "--save-every", "1000",
-            *cli_args(demo), "-q"]
-    proc = subprocess.Popen([sys.executable, "-m", "pp_r2r", *args, "--out", str(run)],
+    common = ["train", "--variant", "proper", "--save-every", "1000", *cli_args(demo), "-q"]
+    proc = subprocess.Popen([sys.executable, "-m", "pp_r2r", *common, "--iters", "1000000",
+                             "--out", str(run)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    log, deadline = run / "log.jsonl", time.monotonic() + 120
+    log = run / "log.jsonl"
     while not (log.is_file() and log.read_bytes().count(b"\n") >= 3):
-        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        assert proc.poll() is None, proc.communicate()
         time.sleep(0.002)
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
+    out, err = proc.communicate()
     n = log.read_bytes().count(b"\n")
     assert proc.returncode == 130 and out == ""
     assert err == ("\nStopping after this iteration (Ctrl-C again to stop at once)\n"
-                   f"Stopped after iteration {n} of 100; checkpoint "
+                   f"Stopped after iteration {n} of 1000000; checkpoint "
                    f"{run / 'checkpoints' / 'last.pt'} - continue with the same command and "
                    "--resume\n")
-    assert 3 <= n < 100 and weights(run, "iteration") == n
-    r = invoke(*args, "--out", run, "--resume")
+    assert n >= 3 and weights(run, "iteration") == n
+    iters = ["--iters", str(n + 2)]
+    r = invoke(*common, *iters, "--out", run, "--resume")
     assert r.exit_code == 0 and r.stdout == f"{run}\n"
-    assert invoke(*args, "--out", whole).exit_code == 0
+    assert invoke(*common, *iters, "--out", whole).exit_code == 0
     same_run(whole, run)
 
 
