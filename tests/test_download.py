@@ -395,13 +395,18 @@ class Recorder(dl.Progress):
         self.finished = True
 
 
+# The stalled answers of these tests end by the read timeout; the files that do come arrive
+# from 127.0.0.1 with far less than this between reads, however busy the machine.
+STALL_TIMEOUT = 2.0
+
+
 def test_progress_counts_every_byte_once(server, real_data, tmp_path):
     server.behaviour["R2R/R2R_val_unseen.json"] = "stall-body"  # half of it, then a retry
     server.behaviour["R2R/R2R_test.json"] = "404"
     sizes = dl.load_sizes("r2r")
     progress = Recorder()
     with pytest.raises(DownloadError):
-        dl.download_data(tmp_path, ["r2r"], mirror=server.url, timeout=0.3, retries=1,
+        dl.download_data(tmp_path, ["r2r"], mirror=server.url, timeout=STALL_TIMEOUT, retries=1,
                          backoff=0, progress=progress)
     assert progress.started == (4, sum(sizes.values()))
     assert sum(progress.updates) == sum(sizes.values())  # failed files count their size too
@@ -430,7 +435,7 @@ def test_transient_errors_are_retried(server, tmp_path):
     server.behaviour["R2R/R2R_val_unseen.json"] = "503-once"
     server.behaviour["R2R/R2R_test.json"] = "stall"
     with pytest.raises(DownloadError) as info:
-        dl.download_data(tmp_path, ["r2r"], mirror=server.url, timeout=0.3, retries=1, backoff=0)
+        dl.download_data(tmp_path, ["r2r"], mirror=server.url, timeout=STALL_TIMEOUT, retries=1, backoff=0)
     report = info.value.report
     assert [f.path for f in report.fetched] == [
         "R2R/R2R_train.json", "R2R/R2R_val_seen.json", "R2R/R2R_val_unseen.json",
@@ -440,7 +445,7 @@ def test_transient_errors_are_retried(server, tmp_path):
     [(remote, err)] = report.failed
     assert remote.path == "R2R/R2R_test.json"
     assert type(err) is dl.Unanswered
-    assert str(err).endswith("within 0.3 s (2 tries)")
+    assert str(err).endswith(f"within {STALL_TIMEOUT:g} s (2 tries)")
 
 
 def test_corrupt_file_is_a_checksum_mismatch(server, tmp_path):

@@ -258,12 +258,12 @@ def test_a_run_killed_mid_file_leaves_nothing_after_the_next(tmp_path):
                                   str(len(BODY)), s.url, str(tmp_path)],
                                  env={**os.environ, "NO_PROXY": "127.0.0.1"})
         try:
-            for _ in range(600):  # wait for the .part file (not a timing assertion)
+            parts = []
+            while not parts:  # the .part file appears while the child waits on the server
+                assert child.poll() is None, "the child ended before writing its .part file"
+                time.sleep(0.05)
                 parts = list((tmp_path / "R2R").glob(".R2R_x.json.*.part")) \
                     if (tmp_path / "R2R").is_dir() else []
-                if parts:
-                    break
-                time.sleep(0.05)
             assert parts and parts[0].name.startswith(f".R2R_x.json.pid{child.pid}.")
         finally:
             child.send_signal(signal.SIGKILL)
