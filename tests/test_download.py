@@ -435,7 +435,8 @@ def test_transient_errors_are_retried(server, tmp_path):
     server.behaviour["R2R/R2R_val_unseen.json"] = "503-once"
     server.behaviour["R2R/R2R_test.json"] = "stall"
     with pytest.raises(DownloadError) as info:
-        dl.download_data(tmp_path, ["r2r"], mirror=server.url, timeout=STALL_TIMEOUT, retries=1, backoff=0)
+        dl.download_data(tmp_path, ["r2r"], mirror=server.url, timeout=STALL_TIMEOUT, retries=1,
+                         backoff=0)
     report = info.value.report
     assert [f.path for f in report.fetched] == [
         "R2R/R2R_train.json", "R2R/R2R_val_seen.json", "R2R/R2R_val_unseen.json",
