@@ -62,7 +62,7 @@ def test_a_scan_id_that_is_not_one_is_refused_before_a_file_is_named(work, scan,
 
 
 def test_an_absolute_scan_id_is_refused(work):
-    scan = str(work.parent / "bait" / "house")
+    scan = "/bait/house"  # short: a long value is shown cut, whatever its folder's depth
     r2r = _input(work, scan=scan)
     result = _build(work, r2r)
     assert (result.exit_code, result.stderr) == (
