@@ -6,6 +6,7 @@ CPU time of the whole process tree and its peak resident memory, sampled every 1
 * the real build of the four R2R splits, ``--radius none`` and ``mean``, with the default
   ``--workers auto`` and with ``--workers 1``;
 * the true floor (``floor.py``): read and parse every input, write the build's bytes;
+* ``validate`` of the ``--radius none`` build, with the default workers and with one;
 * the straightforward networkx baseline (``baseline.py``) and the copy-per-cut one;
 * a scale series of distinct synthetic paths (``synth.py``), 10k, 100k and 1M, built to JSON
   Lines with ``--workers 2``;
@@ -175,6 +176,13 @@ def real_cases(data: Path, work: Path, args) -> dict[tuple[str, str], Case]:
             [PY, str(HERE / "baseline.py"), "--method", "copy", "--connectivity", conn,
              "--radius", radius, "--out", str(work / f"copy-{radius}"), *inputs],
             args.copy_rounds)
+    program = [str(PROGRAM)] if PROGRAM.is_file() else [PY, "-m", "pp_r2r"]
+    dataset = str(work / "build-none" / "pp_r2r" / "1.0.0")
+    cases["validate", "auto"] = Case("validate, the --radius none build",
+                                     [*program, "validate", dataset], args.rounds)
+    cases["validate", "1"] = Case("validate, --workers 1",
+                                  [*program, "validate", dataset, "--workers", "1"],
+                                  args.rounds)
     for _ in range(args.rounds):
         for case in cases.values():
             case.run()
@@ -228,6 +236,11 @@ def tables(cases, scale, args) -> str:
                        f"{nx.wall / b.wall:.1f}x | {'yes' if nx.wall / b.wall >= 10 else 'no'} |")
         targets.append(f"| `{radius}`: build within 3x of the true floor | "
                        f"{b.ratio(f):.2f}x | {'yes' if b.ratio(f) <= 3 else 'no'} |")
+    v, v1 = cases["validate", "auto"], cases["validate", "1"]
+    row(v)
+    row(v1, f"{v1.wall / v.wall:.2f}x the default")
+    targets.append(f"| `validate` of the real build under 2 s | {v.wall:.2f} s | "
+                   f"{'yes' if v.wall < 2 else 'no'} |")
     per_path = {}
     for n, case in scale:
         per_path[n] = case.wall / n
