@@ -178,4 +178,4 @@ def test_predictions_that_inflate_past_their_bound_are_refused(house, monkeypatc
 def test_a_device_as_predictions_is_refused_unread(house):
     result = _eval(house, "--results", "/dev/zero")
     assert (result.exit_code, result.stderr) == (
-        1, "Error: /dev/zero: not a regular file (a device) - the file must be one\n")
+        1, "Error: /dev/zero: not a regular file (a device)\n")

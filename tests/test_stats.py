@@ -1249,7 +1249,8 @@ def test_cli_invalid_dataset(tmp_path, house):
     result = invoke("stats", directory)
     assert result.exit_code == 1
     assert result.stderr == (
-        f"Error: {directory / 'deletable_edges' / 'R2R_val_seen.json'}: file not found\n")
+        f"Error: {directory / 'deletable_edges' / 'R2R_val_seen.json'}: file not found - the "
+        f"manifest lists it as a file; check the dataset with pp-r2r validate {directory}\n")
     (directory / "manifest.json").write_text("{")
     result = invoke("stats", directory)
     assert result.exit_code == 1

@@ -103,12 +103,16 @@ def check_regular(path: PathLike, what: str = "file", limit: Optional[int] = Non
         raise InputError(f"{show_path(path)}: {what} not found{hint}") from err
     except (OSError, ValueError) as err:
         raise InputError(f"{show_path(path)}: cannot read: {_reason(err)}") from err
-    kind = file_kind(st.st_mode)
-    if kind is not None:
-        raise InputError(f"{show_path(path)}: not a regular file ({kind}) - the {what} "
-                         f"must be one{hint}")
+    _refuse_kind(path, st.st_mode, what, hint)
     _refuse_size(path, st.st_size, limit, what)
     return st
+
+
+def _refuse_kind(path, mode: int, what: str, hint: str) -> None:
+    kind = file_kind(mode)
+    if kind is not None:
+        must = "" if what == "file" else " - the %s must be one" % what
+        raise InputError(f"{show_path(path)}: not a regular file ({kind}){must}{hint}")
 
 
 def _reason(err: BaseException) -> str:
@@ -128,10 +132,7 @@ def open_user_file(path: PathLike, what: str = "file", limit: Optional[int] = No
         raise InputError(f"{show_path(path)}: cannot read: {_reason(err)}") from err
     try:
         st = os.fstat(fd)
-        kind = file_kind(st.st_mode)
-        if kind is not None:
-            raise InputError(f"{show_path(path)}: not a regular file ({kind}) - the {what} "
-                             f"must be one{hint}")
+        _refuse_kind(path, st.st_mode, what, hint)
         _refuse_size(path, st.st_size, limit, what)
         f = os.fdopen(fd, "rb")
     except BaseException:

@@ -1,13 +1,10 @@
-"""Deterministic JSON bytes, SHA-256 and atomic output directories."""
+"""Deterministic JSON bytes, SHA-256, atomic output files and the reading of split files."""
 
 from __future__ import annotations
 
 import contextlib
-import gzip
 import hashlib
 import os
-import shutil
-import stat
 import tempfile
 from pathlib import Path
 from typing import BinaryIO, Iterator
@@ -15,13 +12,13 @@ from typing import BinaryIO, Iterator
 import orjson
 
 from pp_r2r.errors import InputError, OutputError
+from pp_r2r.io.files import LIMITS, gunzip_bounded, open_user_file, remove_dead_leftovers, writer_tag
 
 __all__ = [
     "dumps_data",
     "dumps_meta",
     "sha256_bytes",
     "file_sha256",
-    "atomic_directory",
     "write_atomic",
     "is_jsonl",
     "is_gzip",
@@ -69,15 +66,18 @@ def write_atomic(path: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file in its folder, renamed into place.
 
     Raises :class:`~pp_r2r.errors.OutputError` if ``path`` is a folder or its folder does not
-    exist or cannot be written; ``path`` is then untouched.
+    exist or cannot be written; ``path`` is then untouched. The temporary name carries this
+    process's id, and the temporary files a killed writer left in the folder are removed first.
     """
     path = Path(path)
     if path.is_dir():
         raise OutputError(f"{path}: is a folder - pass a file name")
     if not path.parent.is_dir():
         raise OutputError(f"cannot write {path}: folder {path.parent} does not exist")
+    remove_dead_leftovers(path.parent, ".incomplete")  # what a killed writer left here
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".incomplete", dir=path.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{writer_tag()}.", suffix=".incomplete",
+                                   dir=path.parent)
     except OSError as err:
         raise OutputError(f"cannot write {path}: {err}") from err
     try:
@@ -93,45 +93,6 @@ def write_atomic(path: str | os.PathLike, data: bytes) -> None:
         raise
 
 
-@contextlib.contextmanager
-def atomic_directory(final: Path, *, force: bool = False) -> Iterator[Path]:
-    """Yield a fresh temporary sibling of ``final``; rename it to ``final`` on success.
-
-    Nothing is ever left half-written at ``final``: the work happens in
-    ``.{name}.*.incomplete`` next to it, which is removed on error. A killed process leaves only
-    that hidden folder behind; on error, the parent folders made for ``final`` are removed too.
-    With ``force``, an existing ``final`` is replaced (moved aside,
-    then deleted once the new one is in place); without it, an existing ``final`` is an error.
-    """
-    final = Path(final)
-    if final.exists() and not force:
-        raise OutputError(f"{final} already exists - pass --force to replace it")
-    created = [p for p in [final.parent, *final.parent.parents] if not p.exists()]
-    try:
-        final.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".incomplete", dir=final.parent))
-    except OSError as err:
-        raise OutputError(f"cannot create {final}: {err}") from err
-    try:
-        yield tmp
-        os.chmod(tmp, 0o755)
-        if final.exists():
-            if not force:
-                raise OutputError(f"{final} appeared during the build - pass --force to replace it")
-            old = final.with_name(f".{final.name}.{os.getpid()}.old")
-            os.replace(final, old)
-            os.replace(tmp, final)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, final)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        for parent in created:  # the folders made for this output, innermost first
-            with contextlib.suppress(OSError):
-                parent.rmdir()
-        raise
-
-
 def is_jsonl(path: str | os.PathLike) -> bool:
     """Whether a split file is JSON Lines (``.jsonl`` or ``.jsonl.gz``)."""
     return Path(path).name.removesuffix(".gz").endswith(".jsonl")
@@ -142,38 +103,14 @@ def is_gzip(path: str | os.PathLike) -> bool:
     return Path(path).name.endswith(".gz")
 
 
-_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a named pipe"),
-          (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a device"), (stat.S_ISBLK, "a device"))
-
-
 @contextlib.contextmanager
-def open_regular(path: str | os.PathLike, hint: str = "") -> Iterator[tuple[BinaryIO, int]]:
-    """``(file, size)``: ``path`` opened for reading, once it is known to be a regular file.
-
-    The file is opened without blocking and then looked at (``fstat`` of what was opened, so
-    that nothing can be swapped in between): a named pipe with no writer does not hang the
-    caller, and a folder, a pipe, a socket or a device is refused with an
-    :class:`~pp_r2r.errors.InputError` naming it and what it is, followed by ``hint`` (what to
-    do). A missing file is ``"{path}: file not found"``.
-    """
-    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0)
-    try:
-        fd = os.open(path, flags)
-    except FileNotFoundError as err:
-        raise InputError(f"{path}: file not found") from err
-    except OSError as err:
-        raise InputError(f"{path}: cannot read: {err.strerror or err}") from err
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            kind = next((k for test, k in _KINDS if test(st.st_mode)), "not a file")
-            raise InputError(f"{path}: not a regular file ({kind}){hint}")
-        f = os.fdopen(fd, "rb")
-    except BaseException:
-        os.close(fd)
-        raise
-    with f:
-        yield f, st.st_size
+def open_regular(path: str | os.PathLike, hint: str = "",
+                 limit: int | None = LIMITS["annotations"]) -> Iterator[tuple[BinaryIO, int]]:
+    """``(file, size)``: a split or annotation file opened by the one opener of user files
+    (:func:`pp_r2r.io.files.open_user_file`: regular files only, never waiting on a pipe, at most
+    ``limit`` bytes), ``hint`` saying what to do when it is not one."""
+    with open_user_file(path, "file", limit, hint) as opened:
+        yield opened
 
 
 def read_stored(f: BinaryIO, path: str | os.PathLike) -> bytes:
@@ -185,13 +122,11 @@ def read_stored(f: BinaryIO, path: str | os.PathLike) -> bytes:
 
 
 def decompressed(raw: bytes, path: str | os.PathLike) -> bytes:
-    """``raw``, decompressed when ``path`` names a ``.gz`` file."""
+    """``raw``, decompressed (within the bound of an annotation file) when ``path`` names a
+    ``.gz`` file."""
     if not is_gzip(path):
         return raw
-    try:
-        return gzip.decompress(raw)
-    except (OSError, EOFError, gzip.BadGzipFile) as err:
-        raise InputError(f"{path}: cannot read: {err}") from err
+    return gunzip_bounded(raw, path, LIMITS["annotations"])
 
 
 def read_bytes(path: str | os.PathLike) -> tuple[bytes, bytes]:
