@@ -28,6 +28,7 @@ from pp_r2r.cli import cli
 from pp_r2r.download import Pace, RemoteFile, fetch_file, make_client
 from pp_r2r.download.stream import decoded
 from pp_r2r.errors import DownloadError
+from test_download import no_proxy  # noqa: F401 (an autouse fixture: no proxy for 127.0.0.1)
 
 BODY = b'[{"path_id": 1, "scan": "house"}]\n' * 400  # 13,600 bytes
 
@@ -66,14 +67,6 @@ class Server:
         self.httpd.shutdown()
         self.httpd.server_close()
         self.thread.join()
-
-
-@pytest.fixture(autouse=True)
-def no_proxy(monkeypatch):
-    for var in ("HTTP_PROXY", "HTTPS_PROXY", "ALL_PROXY"):
-        monkeypatch.delenv(var, raising=False)
-        monkeypatch.delenv(var.lower(), raising=False)
-    monkeypatch.setenv("NO_PROXY", "127.0.0.1")
 
 
 def _sends(body: bytes, encoding: str | None = None, length: bool = True):
