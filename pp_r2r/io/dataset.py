@@ -131,7 +131,7 @@ class Dataset:
             )
         if not directory.is_dir():
             raise InputError(f"{directory}: not a dataset directory (a file, not a folder)")
-        return cls(directory, read_manifest(directory / MANIFEST), verify=verify)
+        return cls(directory, read_manifest(directory), verify=verify)
 
     @property
     def manifest_path(self) -> Path:

@@ -69,13 +69,13 @@ def parse_manifest(raw: bytes, path: Path):
         raise InputError(f"{path}: cannot read the manifest: {err}") from err
 
 
-def read_manifest(path: Path) -> dict:
-    """The manifest ``path`` of a dataset directory, checked to be an object with a
+def read_manifest(directory: str | os.PathLike) -> dict:
+    """The manifest of the dataset directory ``directory``, checked to be an object with a
     ``splits`` list (:func:`manifest_bytes`, :func:`parse_manifest`).
 
     Raises :class:`~pp_r2r.errors.InputError` naming the file.
     """
-    path, raw = manifest_bytes(Path(path).parent)
+    path, raw = manifest_bytes(directory)
     manifest = parse_manifest(raw, path)
     if not isinstance(manifest, dict) or not isinstance(manifest.get("splits"), list):
         raise InputError(f"{path}: not a pp-r2r manifest (no 'splits' list)")

@@ -38,11 +38,12 @@ _READ = ("missing_file", "unreadable")
 @check("manifest", _READ)
 def manifest_file(run: Run) -> None:
     """manifest.json is there and holds a JSON object."""
+    missing = ("manifest.json is not there - is this a dataset directory OUT/NAME/VERSION, "
+               "and did its build finish?")
     try:  # located and read as every command reads it; what it holds is checked here
         path, raw = manifest_bytes(run.dir)
     except ManifestNotFound:
-        run.add("missing_file", "manifest.json is not there - is this a dataset directory "
-                "OUT/NAME/VERSION, and did its build finish?")
+        run.add("missing_file", missing)
         return
     except UnsafeName:
         run.add("unreadable", f"a symbolic link out of the dataset directory, to "
@@ -50,8 +51,7 @@ def manifest_file(run: Run) -> None:
         return
     except InputError as err:  # not a regular file (a folder, a named pipe), or a read error
         if not (run.dir / MANIFEST).is_file():
-            run.add("missing_file", "manifest.json is not there - is this a dataset directory "
-                    "OUT/NAME/VERSION, and did its build finish?")
+            run.add("missing_file", missing)
         else:
             run.add("unreadable", str(err).removeprefix(f"{run.dir / MANIFEST}: "))
         return
