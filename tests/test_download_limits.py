@@ -340,3 +340,12 @@ def test_the_run_says_what_to_do_about_a_slow_file(tmp_path, monkeypatch):
     message = report.failure_message()
     assert "pass a larger --deadline or a smaller --min-rate" in message
     assert "the address may have moved" not in message
+
+
+def test_the_command_line_defaults_are_the_downloaders():
+    from pp_r2r.cli.download import download_command
+    from pp_r2r.download import DEADLINE, GRACE, MIN_RATE
+
+    params = {p.name: p for p in download_command.params}
+    assert (params["deadline"].default, params["min_rate"].default) == (DEADLINE, MIN_RATE)
+    assert f"once {GRACE:g} seconds have passed" in params["min_rate"].help

@@ -84,6 +84,9 @@ def _bar(enabled: bool):
     help="Seconds to wait for each answer before a try counts as failed (connecting: at "
     "most 10).",
 )
+# The defaults of --deadline and --min-rate, and the 30 s of its help, are those of
+# pp_r2r.download.stream (DEADLINE, MIN_RATE, GRACE), written out so that the command line does
+# not import the downloader (httpx) to show --help; a test holds them equal.
 @click.option(
     "--deadline",
     default=900.0,
