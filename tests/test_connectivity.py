@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import orjson
 import pytest
 
-from pp_r2r.core.graph import parse_connectivity
-from pp_r2r.io.connectivity import ConnectivityStore
+from pp_r2r.core.graph import parse_connectivity, parse_scan
+from pp_r2r.io.connectivity import ConnectivityStore, released_connectivity
 from pp_r2r.errors import ConnectivityError
 
 from conftest import connectivity_items, write_scan
@@ -109,3 +110,29 @@ def test_real_connectivity_totals(real_data):
     G = graphs[0]
     u, v, w = next(iter(G.edges(data="weight")))
     assert w == pytest.approx(math.dist(G.nodes[u]["position"], G.nodes[v]["position"]))
+
+
+def test_released_files_pass_every_check_that_their_reading_skips(real_data):
+    """The store skips the per-value checks for a file whose SHA-256 is the simulator's
+    release's: each of those files passes them, giving the same graph."""
+    conn = real_data / "connectivity"
+    released = released_connectivity()
+    files = sorted(conn.glob("*_connectivity.json"))
+    assert len(files) == 90 and len(released) == 90
+    for f in files:
+        data = f.read_bytes()
+        assert hashlib.sha256(data).hexdigest() in released, f.name
+        scan = f.name.removesuffix("_connectivity.json")
+        assert parse_scan(data, scan, str(f), released=True) == parse_scan(data, scan, str(f))
+
+
+def test_an_edited_released_file_is_checked(real_data, tmp_path):
+    """The first value of a released file's ``unobstructed`` made ``0``: not the release's
+    bytes, so checked."""
+    name = "17DRP5sb8fy_connectivity.json"
+    data = (real_data / "connectivity" / name).read_bytes()
+    at = data.index(b'"unobstructed":[') + len(b'"unobstructed":[')
+    value = b"false" if data.startswith(b"false", at) else b"true"
+    (tmp_path / name).write_bytes(data[:at] + b"0" + data[at + len(value):])
+    with pytest.raises(ConnectivityError, match="holds a value that is not a boolean"):
+        ConnectivityStore(tmp_path).scan("17DRP5sb8fy")

@@ -238,7 +238,9 @@ def _dispatch(jobs, pools: list, spill: Path,
             while window:  # an earlier chunk's error comes first
                 _gather(*window.popleft())
             raise
-        if job is None:
+        if job is None:  # every part is handed out: each worker exits when its last is done,
+            for pool in pools:  # its memory freed while this process gathers and writes
+                pool.close()
             break
         s, file, start, raw, jsonl = job
         lines = isinstance(raw, bytes)

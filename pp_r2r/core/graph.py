@@ -25,6 +25,7 @@ Pinned choices
 
 import math
 import sys
+from bisect import bisect_right
 from itertools import compress
 from typing import (TYPE_CHECKING, Any, Callable, Collection, Dict, FrozenSet, Iterable, List,
                     NamedTuple, Optional, Sequence, Set, Tuple, Union)
@@ -151,8 +152,15 @@ def parse_connectivity(data: bytes, scan: str, file: str = "<bytes>") -> "nx.Gra
     return parse_scan(data, scan, file).to_networkx()
 
 
-def parse_scan(data: bytes, scan: str, file: str = "<bytes>") -> ScanGraph:
-    """Like :func:`parse_connectivity`, as a :class:`ScanGraph` (no networkx needed)."""
+def parse_scan(data: bytes, scan: str, file: str = "<bytes>", *,
+               released: bool = False) -> ScanGraph:
+    """Like :func:`parse_connectivity`, as a :class:`ScanGraph` (no networkx needed).
+
+    ``released``: the bytes are those of a file of the simulator's release (its SHA-256 is one
+    of ``pp_r2r/checksums/connectivity.sha256``), each of which passes every check here
+    (``tests/test_realdata.py`` checks that it does): the checks of each value are skipped for
+    it, the graph is the same.
+    """
     try:
         items = _loads()(data)
     except ValueError as err:  # orjson's and json's decode errors are ValueErrors
@@ -161,27 +169,35 @@ def parse_scan(data: bytes, scan: str, file: str = "<bytes>") -> ScanGraph:
         raise ConnectivityError(
             f"{file}: top level is a {type(items).__name__}, expected an array of viewpoints"
         )
-    ids = _check_items(items, file)
+    ids = [item["image_id"] for item in items] if released else _check_items(items, file)
     n = len(items)
     included = [item["included"] for item in items]
     keep = [i for i in range(n) if included[i]]
     position = [-1] * n  # index among the included viewpoints
     for k, i in enumerate(keep):
         position[i] = k
-    out = [_unobstructed(file, i, item) for i, item in enumerate(items)]
+    out = [_unobstructed(file, i, item, released) for i, item in enumerate(items)]
     into = [set() for _ in range(n)]  # who lists i as unobstructed
     for i in keep:
         for j in out[i]:
             into[j].add(i)
     pos = [(float(p[3]), float(p[7]), float(p[11])) for p in (items[i]["pose"] for i in keep)]
-    edges, asymmetric = [], []
+    # An edge's length: the Euclidean distance summed as ((dx^2 + dy^2) + dz^2) and rooted,
+    # the same float as numpy's row sums gave (math.dist scales, and may differ in the last bit).
+    edges, asymmetric, sqrt = [], [], math.sqrt
     for i in keep:
-        for j in sorted(out[i].union(into[i])):  # symmetrised by union, as load_nav_graphs
+        a = position[i]
+        x, y, z = pos[a]
+        row = sorted(out[i].union(into[i]))  # symmetrised by union, as load_nav_graphs
+        for j in row[bisect_right(row, i):]:
+            if included[j]:
+                b = position[j]
+                q = pos[b]
+                dx, dy, dz = x - q[0], y - q[1], z - q[2]
+                edges.append((a, b, sqrt(dx * dx + dy * dy + dz * dz)))
+        for j in out[i].symmetric_difference(into[i]):  # listed one way only (rare)
             if j > i and included[j]:
-                a, b = position[i], position[j]
-                edges.append((a, b, _distance(pos[a], pos[b])))
-                if (j in out[i]) != (j in into[i]):
-                    asymmetric.append(tuple(sorted((ids[i], ids[j]))))
+                asymmetric.append(tuple(sorted((ids[i], ids[j]))))
     return ScanGraph(
         scan=scan,
         nodes=tuple(ids[i] for i in keep),
@@ -240,27 +256,18 @@ def _check_items(items: list, file: str) -> List[str]:
     return ids
 
 
-def _unobstructed(file: str, i: int, item: dict) -> Set[int]:
+def _unobstructed(file: str, i: int, item: dict, released: bool = False) -> Set[int]:
     """The viewpoints that viewpoint ``i`` lists as unobstructed, itself left out.
 
-    The values are checked to be booleans in bulk (``map(type, ...)``) and the ``True`` ones
-    picked by ``itertools.compress``, both in C: with the item checks, the graph of the 90
-    released scans takes about 0.7x the time of orjson's parse on top of it, where building
-    numpy arrays of the ``n x n`` matrices took 1.0-1.8x (and importing numpy 0.15 s).
+    The values are checked to be booleans in bulk (``map(type, ...)``, not for a ``released``
+    file) and the ``True`` ones picked by ``itertools.compress``, both in C.
     """
     row = item["unobstructed"]
-    if set(map(type, row)) != _BOOL:
+    if not released and set(map(type, row)) != _BOOL:
         raise _bad(file, i, item, "unobstructed", "holds a value that is not a boolean")
     found = set(compress(range(len(row)), row))
     found.discard(i)
     return found
-
-
-def _distance(p: Tuple[float, float, float], q: Tuple[float, float, float]) -> float:
-    """Euclidean distance, summed as ``((dx^2 + dy^2) + dz^2)`` and rooted: the same float as
-    numpy's row sums gave (``math.dist`` scales, and may differ in the last bit)."""
-    dx, dy, dz = p[0] - q[0], p[1] - q[1], p[2] - q[2]
-    return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 class Walkable:
@@ -320,7 +327,7 @@ def _euclid(p: Sequence[float], q: Sequence[float]) -> float:
 _dist = getattr(math, "dist", _euclid)
 """Euclidean distance of two positions for :func:`nearest_alternative`: ``math.dist`` (Python
 3.8+), whose value the split files hold; before 3.8 the plain root of the summed squares
-(rarely, a different last bit). An edge's length is :func:`_distance`, pinned to another
+(rarely, a different last bit). An edge's length (:func:`parse_scan`) is pinned to another
 summation order."""
 
 

@@ -82,10 +82,8 @@ class Search:
                 limit = d + LENGTH_TOL
             row = adj[x] if x != i and x != j else self.rows[x != i]
             for y, w in row:
-                if done[y]:
-                    continue
                 nd = d + w
-                if nd < dist[y]:
+                if nd < dist[y]:  # never for a settled y (its distance is at most d)
                     dist[y] = nd
                     pred[y] = x
                     pred_w[y] = w

@@ -13,7 +13,6 @@ from __future__ import annotations
 import re
 import shutil
 import tempfile
-from importlib import resources
 from pathlib import Path
 from typing import Sequence
 
@@ -22,6 +21,7 @@ from pp_r2r.export.card import CardInfo, SplitInfo, dataset_card
 from pp_r2r.export.parquet import entries_table, parquet_bytes
 from pp_r2r.io.dataset import Dataset, SplitFile
 from pp_r2r.io.jsonio import sha256_bytes
+from pp_r2r.io.connectivity import released_connectivity
 from pp_r2r.io.releases import describe_input
 
 __all__ = ["write_release", "connectivity_words"]
@@ -33,8 +33,7 @@ _SPLIT_NAME = re.compile(r"\w+(\.\w+)*")
 def connectivity_words(recorded: Sequence) -> str:
     """The connectivity a build read (the manifest's ``inputs.connectivity``), in words: the
     Matterport3D simulator's release where every file is one of its files."""
-    text = resources.files("pp_r2r").joinpath("checksums", "connectivity.sha256").read_text()
-    known = {line.split()[0].lower() for line in text.splitlines() if line.strip()}
+    known = released_connectivity()
     shas = [r.get("sha256", "") for r in recorded if isinstance(r, dict)]
     if shas and all(s.lower() in known for s in shas):
         return (f"{len(shas)} scans of the Matterport3D simulator's connectivity "

@@ -9,9 +9,11 @@ here with ``os``, not through the command line's JSON helpers).
 
 import hashlib
 import os
+import pkgutil
 import stat
+from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Dict, List, NamedTuple, Union
+from typing import TYPE_CHECKING, Dict, FrozenSet, List, NamedTuple, Union
 
 from pp_r2r.core.graph import ScanGraph, parse_scan
 from pp_r2r.errors import ConnectivityError
@@ -22,7 +24,18 @@ if TYPE_CHECKING:  # pragma: no cover
 
 PathLike = Union[str, "os.PathLike"]
 
-__all__ = ["ConnectivityStore", "ScanFile", "connectivity_path", "load_scan_graph"]
+__all__ = ["ConnectivityStore", "ScanFile", "connectivity_path", "load_scan_graph",
+           "released_connectivity"]
+
+
+@lru_cache(maxsize=None)
+def released_connectivity() -> FrozenSet[str]:
+    """The SHA-256 of every file of the Matterport3D simulator's connectivity release (the list
+    ``pp-r2r download`` checks it against, ``pp_r2r/checksums/connectivity.sha256``)."""
+    text = (pkgutil.get_data("pp_r2r", "checksums/connectivity.sha256") or b"").decode()
+    rows = (line.split() for line in text.splitlines())
+    return frozenset(row[0].lower() for row in rows
+                     if len(row) == 2 and row[1].endswith("_connectivity.json"))
 
 
 def connectivity_path(directory: PathLike, scan: str, where: str = "scan") -> Path:
@@ -92,9 +105,10 @@ class ConnectivityStore:
                     f"holds {path.name}"
                 )
             data = _read_regular(path, scan)
-            self._scans[scan] = parse_scan(data, scan, str(path))
-            self._files[scan] = ScanFile(scan, path.name, len(data),
-                                         hashlib.sha256(data).hexdigest())
+            sha256 = hashlib.sha256(data).hexdigest()
+            self._scans[scan] = parse_scan(data, scan, str(path),
+                                           released=sha256 in released_connectivity())
+            self._files[scan] = ScanFile(scan, path.name, len(data), sha256)
         return self._scans[scan]
 
     @property
