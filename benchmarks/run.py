@@ -1,7 +1,8 @@
 """`make bench`: the build against its yardsticks, whole processes, medians, ratios in one run.
 
-Cases (each a fresh process, so the interpreter's start-up counts in every row; wall time, the
-CPU time of the whole process tree and its peak resident memory, sampled every 10 ms):
+Cases (each a fresh process, so the interpreter's start-up counts in every row; wall time and
+the CPU time of the whole process tree, and its peak resident memory, sampled every 10 ms in one
+more run that is not timed):
 
 * the real build of the four R2R splits, ``--radius none`` and ``mean``, with the default
   ``--workers auto`` and with ``--workers 1``;
@@ -64,8 +65,11 @@ ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 it at install)."""
 
 
-def measure(cmd: list[str], env: dict | None = None) -> tuple[float, float, int]:
-    """``(wall seconds, CPU seconds of the process tree, peak tree RSS bytes)`` of one run."""
+def measure(cmd: list[str], env: dict | None = None, sample: bool = False
+            ) -> tuple[float, float, int]:
+    """``(wall seconds, CPU seconds of the process tree, peak tree RSS bytes)`` of one run; the
+    peak only with ``sample`` (else 0): the sampler reads ``/proc`` every 10 ms, which takes CPU
+    from the run on a two-core machine, so the timed runs are not sampled."""
     peak = 0
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
@@ -73,18 +77,20 @@ def measure(cmd: list[str], env: dict | None = None) -> tuple[float, float, int]
                             env=ENV if env is None else env)
     done = threading.Event()
 
-    def sample():
+    def sampled():
         nonlocal peak
         while not done.is_set():
             peak = max(peak, tree_rss(proc.pid))
             done.wait(0.01)
 
-    sampler = threading.Thread(target=sample, daemon=True)
-    sampler.start()
+    sampler = threading.Thread(target=sampled, daemon=True)
+    if sample:
+        sampler.start()
     _, err = proc.communicate()
     wall = time.perf_counter() - t0
     done.set()
-    sampler.join()
+    if sample:
+        sampler.join()
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode:
         raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{err.decode()}")
@@ -93,13 +99,17 @@ def measure(cmd: list[str], env: dict | None = None) -> tuple[float, float, int]
 
 
 class Case:
-    """One command, run once per round; medians over the rounds, peak memory over all."""
+    """One command, run once per round; medians over the rounds. Its peak memory comes from
+    one more run, before the first round, sampled and not timed."""
 
     def __init__(self, label: str, cmd: list[str], rounds: int, env: dict | None = None):
         self.label, self.cmd, self.rounds, self.env = label, cmd, rounds, env
         self.runs: list[tuple[float, float, int]] = []
+        self.peak: int | None = None
 
     def run(self) -> None:
+        if self.peak is None:
+            self.peak = measure(self.cmd, self.env, sample=True)[2]
         if len(self.runs) < self.rounds:
             self.runs.append(measure(self.cmd, self.env))
 
@@ -110,10 +120,6 @@ class Case:
     @property
     def cpu(self) -> float:
         return statistics.median(r[1] for r in self.runs)
-
-    @property
-    def peak(self) -> int:
-        return max(r[2] for r in self.runs)
 
     def ratio(self, other: Case) -> float:
         """The median over the rounds of this case's wall time over ``other``'s in the same
@@ -263,7 +269,8 @@ def tables(cases, scale, args) -> str:
         f"{args.scale_rounds} for each synthetic size), every run a fresh process; build / "
         "floor is the median of the rounds' ratios (the two run one after the other); CPU is "
         "user plus system time of the whole process tree, peak memory its largest resident set "
-        "(workers included) over the runs.",
+        "(workers included), sampled every 10 ms in one more run that is not timed (sampling "
+        "takes CPU from the run).",
         "",
     ]
     return "\n".join(head + rows + [""] + targets)
