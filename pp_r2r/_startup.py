@@ -8,6 +8,10 @@
   them (5 ms of a 0.35 s build of the R2R splits). A command is one short process that makes
   few reference cycles, so it collects once per :data:`GC_THRESHOLD` allocations (the
   interpreter's default is 700).
+* **No collections at exit**: the interpreter's teardown collects the whole heap more than once
+  (about 10 ms after a build, while the program's files are long closed). The program's first
+  exit handler, which runs after every other, freezes the heap (:func:`gc.freeze`), so that the
+  teardown has nothing to collect.
 
 :func:`program_start` is called first thing in ``pp_r2r/__init__.py``, so that the handler is
 in place before any other module of the package is imported. From then on, a Ctrl-C at any point
@@ -15,6 +19,7 @@ of start-up gives the one line and 130: :func:`_stop` until the command line rep
 command line's own handling after (it restores the default handler inside its ``try``).
 """
 
+import atexit
 import gc
 import os
 import signal
@@ -43,6 +48,7 @@ def program_start() -> None:
     if os.path.basename(sys.argv[0] if sys.argv else "") != "pp-r2r":
         return
     gc.set_threshold(GC_THRESHOLD, *gc.get_threshold()[1:])
+    atexit.register(gc.freeze)  # the first registered runs last (see the module's docstring)
     try:
         signal.signal(signal.SIGINT, _stop)
     except ValueError:  # pragma: no cover - not the main thread

@@ -305,7 +305,7 @@ class Perturber:
             key = (i, j, *targets)
             known = steps_seen.get(key)
             if known is None:
-                known = steps_seen[key] = self._step(i, j, targets, path[step], path[step + 1])
+                known = steps_seen[key] = self._step(i, j, targets)
             reason, offset, detour, chain_w, d, alt = known
             if reason is not None:
                 out.append((reason, None))
@@ -382,9 +382,9 @@ class Perturber:
             return first, [idx[first]]
         return last, [idx[last]]  # replan: the goal, always a candidate
 
-    def _step(self, i: int, j: int, targets: List[int], u, v) -> _Step:
-        """Everything about a step that depends only on the edge ``(i, j) = (u, v)`` and on the
-        rejoin candidates ``targets``, so paths that share both share the answer."""
+    def _step(self, i: int, j: int, targets: List[int]) -> _Step:
+        """Everything about a step that depends only on the edge ``(i, j)`` (node indices) and on
+        the rejoin candidates ``targets``, so paths that share both share the answer."""
         if not self._reaches(i, j, targets):
             return _REJECTED[GOAL_UNREACHABLE]
         alt = self._alternative(i, j) if self._has_positions else None
@@ -396,8 +396,8 @@ class Perturber:
         d_min = search.nearest(targets)  # not None: a target is reachable
         offset, chain, chain_w = search.pick(targets, d_min)
         nodes = self._nodes
-        return _Step(None, offset, tuple([nodes[x] for x in chain]), chain_w,
-                     search.dist[chain[-1]], alt)
+        return _record(_Step, (None, offset, tuple([nodes[x] for x in chain]), chain_w,
+                               search.dist[chain[-1]], alt))
 
     def _reaches(self, i: int, j: int, targets: List[int]) -> bool:
         """Whether some node of ``targets`` (nodes of a walk through ``i``, so of its component)

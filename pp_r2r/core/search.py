@@ -49,8 +49,7 @@ class Search:
         n = len(adj)
         self.adj, self.i, self.j = adj, i, j
         # the rows of the two ends without the cut edge, so that the loop needs no test per edge
-        self.rows = ([(y, w) for y, w in adj[i] if y != j],
-                     [(y, w) for y, w in adj[j] if y != i] if j >= 0 else None)
+        self.rows = (_without(adj[i], j), _without(adj[j], i) if j >= 0 else None)
         self.dist = [math.inf] * n
         self.pred = [-1] * n
         self.pred_w = [0.0] * n  # length of the edge (pred[x], x)
@@ -118,6 +117,18 @@ class Search:
         chain.reverse()
         chain_w.reverse()
         return offset, chain, chain_w
+
+
+def _without(row: List[Tuple[int, float]], y: int) -> List[Tuple[int, float]]:
+    """``row`` without its entry for ``y`` (an adjacency row lists each neighbour once).
+
+    >>> _without([(1, 1.0), (2, 2.0)], 1), _without([(1, 1.0)], 5)
+    ([(2, 2.0)], [(1, 1.0)])
+    """
+    for k, (x, _) in enumerate(row):
+        if x == y:
+            return row[:k] + row[k + 1:]
+    return row[:]
 
 
 def reachable(adj: list, source: int, blocked: Dict[int, Set[int]]) -> bytearray:
