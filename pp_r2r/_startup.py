@@ -48,7 +48,9 @@ def program_start() -> None:
     if os.path.basename(sys.argv[0] if sys.argv else "") != "pp-r2r":
         return
     gc.set_threshold(GC_THRESHOLD, *gc.get_threshold()[1:])
-    atexit.register(gc.freeze)  # the first registered runs last (see the module's docstring)
+    # the first registered runs last (see the module's docstring); getattr: the package itself
+    # imports on Python 3.6, which has no gc.freeze; the program needs 3.10
+    atexit.register(getattr(gc, "freeze"))
     try:
         signal.signal(signal.SIGINT, _stop)
     except ValueError:  # pragma: no cover - not the main thread
