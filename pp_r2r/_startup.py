@@ -44,7 +44,8 @@ def _stop(signum, frame) -> None:  # pragma: no cover - exercised in a subproces
 
 def program_start() -> None:
     """In the ``pp-r2r`` program: SIGINT prints one line and exits 130 until the command line
-    takes over, and garbage is collected less often (see the module's docstring)."""
+    takes over, and garbage is collected less often, and not at exit (see the module's
+    docstring)."""
     if os.path.basename(sys.argv[0] if sys.argv else "") != "pp-r2r":
         return
     gc.set_threshold(GC_THRESHOLD, *gc.get_threshold()[1:])
