@@ -95,7 +95,9 @@ class ConnectivityStore:
         A ``scan`` that is not shaped like a scan id is refused before anything is read
         (:class:`~pp_r2r.io.names.UnsafeName`; ``where`` names the file, entry and field it
         came from); so is a connectivity file that is not a regular file (a folder, a named
-        pipe), without waiting on it.
+        pipe), without waiting on it. A file whose SHA-256 is one of the simulator's release
+        (:func:`released_connectivity`) is read without the checks of each value, which it is
+        known to pass (see :func:`~pp_r2r.core.graph.parse_scan`); any other is checked.
         """
         if scan not in self._scans:
             path = connectivity_path(self.directory, scan, where)
