@@ -188,14 +188,6 @@ def test_move_counter_counts_moves_not_observations():
 
 
 @pytest.mark.slow  # a fresh interpreter: make test-fast leaves it out
-def test_importing_adapters_needs_neither_torch_nor_mattersim():
-    code = ("import sys, pp_r2r.adapters, pp_r2r.adapters.mattersim_v01; "
-            "print(sorted(m for m in ('torch', 'MatterSim') if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
-    assert out.stdout == "[]\n"
-
-
 def test_refused_walk_stops_where_the_first_deleted_edge_move_begins():
     from pp_r2r.adapters import refused_walk
 

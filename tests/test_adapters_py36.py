@@ -133,18 +133,19 @@ def test_the_closure_imports_only_numpy_networkx_torch():
 
 
 def test_importing_the_adapters_loads_no_command_line_package():
-    """What actually runs: a fresh interpreter imports the adapters (and PROPER where it
-    exists) and none of the command line's packages is loaded."""
+    """What actually runs: a fresh interpreter imports the adapters and their simulator module,
+    which load neither torch nor the simulator (a codebase may run without them), then PROPER
+    (which needs torch); none of the command line's packages is loaded."""
     code = ("import sys, importlib\n"
+            "import pp_r2r.adapters, pp_r2r.adapters.mattersim_v01\n"
+            "print(sorted(m for m in ('torch', 'MatterSim') if m in sys.modules))\n"
             f"for m in {list(ROOTS)!r}:\n"
-            "    try:\n        importlib.import_module(m)\n"
-            "    except ModuleNotFoundError as e:\n"
-            "        if e.name != m: raise\n"
+            "    importlib.import_module(m)\n"
             f"print(sorted(n for n in sys.modules if n.split('.')[0] in {COMMAND_LINE!r}))")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=ROOT)
     assert run.returncode == 0, run.stderr
-    assert run.stdout.strip() == "[]"
+    assert run.stdout.split("\n") == ["[]", "[]", ""]
 
 
 NETWORKX_2 = "networkx==2.8.8"
