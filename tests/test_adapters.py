@@ -4,7 +4,6 @@ cross-episode cache trap of the codebases' ``make_candidate``."""
 from __future__ import annotations
 
 import subprocess
-import sys
 from pathlib import Path
 
 import networkx as nx
