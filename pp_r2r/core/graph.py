@@ -158,7 +158,7 @@ def parse_scan(data: bytes, scan: str, file: str = "<bytes>", *,
 
     ``released``: the bytes are those of a file of the simulator's release (its SHA-256 is one
     of ``pp_r2r/checksums/connectivity.sha256``), each of which passes every check here
-    (``tests/test_realdata.py`` checks that it does): the checks of each value are skipped for
+    (``tests/test_connectivity.py`` checks that each does): the checks of each value are skipped for
     it, the graph is the same.
     """
     try:

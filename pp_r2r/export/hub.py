@@ -19,9 +19,9 @@ from typing import Sequence
 from pp_r2r.errors import InputError, OutputError
 from pp_r2r.export.card import CardInfo, SplitInfo, dataset_card
 from pp_r2r.export.parquet import entries_table, parquet_bytes
+from pp_r2r.io.connectivity import released_connectivity
 from pp_r2r.io.dataset import Dataset, SplitFile
 from pp_r2r.io.jsonio import sha256_bytes
-from pp_r2r.io.connectivity import released_connectivity
 from pp_r2r.io.releases import describe_input
 
 __all__ = ["write_release", "connectivity_words"]
