@@ -17,11 +17,10 @@ import re
 import urllib.parse
 import urllib.request
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path, PurePosixPath
 from typing import Sequence
 
-from pp_r2r.io.names import check_name
+from pp_r2r.io.shipped import parse_checksums, parse_sizes, shipped_checksums, shipped_sizes
 
 __all__ = [
     "SIMULATOR_COMMIT",
@@ -170,59 +169,13 @@ def parse_mirror(value: str) -> Mirror:
     raise ValueError(f"{value!r} is not an http://, https:// or file:/// URL")
 
 
-def _parse_lines(text: str, value: str, what: str, source: str) -> dict[str, str]:
-    out = {}
-    for n, line in enumerate(text.splitlines(), 1):
-        if not line.strip():
-            continue
-        m = re.fullmatch(rf"({value}) [ *](\S.*)", line)
-        if m is None:
-            raise ValueError(f"{source}: line {n}: not a '{what}  NAME' line: {line!r}")
-        out[check_name(m.group(2), f"{source}: line {n}")] = m.group(1)
-    return out
-
-
-def parse_checksums(text: str, source: str = "<checksums>") -> dict[str, str]:
-    """File name -> SHA-256 from ``sha256sum`` output (``HEX  NAME`` or ``HEX *NAME`` lines).
-
-    Raises
-    ------
-    ValueError
-        A line that is not of that form, naming ``source`` and the line number.
-    pp_r2r.io.names.UnsafeName
-        A name that is not a plain file name.
-
-    Examples
-    --------
-    >>> parse_checksums("ab" * 32 + "  scans.txt\\n")
-    {'scans.txt': 'abababababababababababababababababababababababababababababababab'}
-    """
-    sums = _parse_lines(text, "[0-9a-fA-F]{64}", "SHA256", source)
-    return {name: sha.lower() for name, sha in sums.items()}
-
-
-def parse_sizes(text: str, source: str = "<sizes>") -> dict[str, int]:
-    """File name -> size in bytes from ``BYTES  NAME`` lines.
-
-    >>> parse_sizes("39217  17DRP5sb8fy_connectivity.json\\n")
-    {'17DRP5sb8fy_connectivity.json': 39217}
-    """
-    return {name: int(n) for name, n in _parse_lines(text, "[0-9]+", "BYTES", source).items()}
-
-
-def _listing(dataset: str, suffix: str) -> tuple[str, str]:
-    name = f"{DATASETS[dataset].listing}.{suffix}"
-    resource = resources.files("pp_r2r").joinpath("checksums", name)
-    return resource.read_text(encoding="utf-8"), f"pp_r2r/checksums/{name}"
-
-
 def load_checksums(dataset: str) -> dict[str, str]:
     """The shipped SHA-256 list of ``dataset`` (a key of :data:`DATASETS`): name -> hex.
 
     >>> len(load_checksums("connectivity")), sorted(load_checksums("r2r"))[0]
     (91, 'R2R_test.json')
     """
-    return parse_checksums(*_listing(dataset, "sha256"))
+    return shipped_checksums(DATASETS[dataset].listing)
 
 
 def load_sizes(dataset: str) -> dict[str, int]:
@@ -231,7 +184,7 @@ def load_sizes(dataset: str) -> dict[str, int]:
     >>> load_sizes("ndh")
     {'val_seen.json': 1222988, 'val_unseen.json': 2582887}
     """
-    return parse_sizes(*_listing(dataset, "size"))
+    return shipped_sizes(DATASETS[dataset].listing)
 
 
 def remote_files(

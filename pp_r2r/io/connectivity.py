@@ -9,7 +9,6 @@ here with ``os``, not through the command line's JSON helpers).
 
 import hashlib
 import os
-import pkgutil
 import stat
 from functools import lru_cache
 from pathlib import Path
@@ -18,6 +17,7 @@ from typing import TYPE_CHECKING, Dict, FrozenSet, List, NamedTuple, Union
 from pp_r2r.core.graph import ScanGraph, parse_scan
 from pp_r2r.errors import ConnectivityError
 from pp_r2r.io.names import check_id
+from pp_r2r.io.shipped import shipped_checksums
 
 if TYPE_CHECKING:  # pragma: no cover
     import networkx as nx
@@ -32,10 +32,8 @@ __all__ = ["ConnectivityStore", "ScanFile", "connectivity_path", "load_scan_grap
 def released_connectivity() -> FrozenSet[str]:
     """The SHA-256 of every file of the Matterport3D simulator's connectivity release (the list
     ``pp-r2r download`` checks it against, ``pp_r2r/checksums/connectivity.sha256``)."""
-    text = (pkgutil.get_data("pp_r2r", "checksums/connectivity.sha256") or b"").decode()
-    rows = (line.split() for line in text.splitlines())
-    return frozenset(row[0].lower() for row in rows
-                     if len(row) == 2 and row[1].endswith("_connectivity.json"))
+    return frozenset(digest for name, digest in shipped_checksums("connectivity").items()
+                     if name.endswith("_connectivity.json"))
 
 
 def connectivity_path(directory: PathLike, scan: str, where: str = "scan") -> Path:

@@ -14,7 +14,8 @@ True
 from __future__ import annotations
 
 from functools import lru_cache
-from importlib import resources
+
+from pp_r2r.io.shipped import shipped_checksums
 
 __all__ = ["RELEASES", "known_release", "release_of_name", "describe_input"]
 
@@ -25,14 +26,8 @@ RELEASES = ("R2R", "NDH")
 @lru_cache(maxsize=None)
 def _known() -> dict[str, str]:
     """``{sha256: "RELEASE/file"}`` for every file of :data:`RELEASES`."""
-    out = {}
-    for release in RELEASES:
-        text = resources.files("pp_r2r").joinpath("checksums", f"{release}.sha256").read_text()
-        for line in text.splitlines():
-            digest, _, name = line.strip().partition("  ")
-            if digest and name:
-                out[digest.lower()] = f"{release}/{name}"
-    return out
+    return {digest: f"{release}/{name}" for release in RELEASES
+            for name, digest in shipped_checksums(release).items()}
 
 
 def known_release(sha256: str) -> str | None:
