@@ -83,13 +83,13 @@ def measure(cmd: list[str], env: dict | None = None, sample: bool = False
             peak = max(peak, tree_rss(proc.pid))
             done.wait(0.01)
 
-    sampler = threading.Thread(target=sampled, daemon=True)
-    if sample:
+    sampler = threading.Thread(target=sampled, daemon=True) if sample else None
+    if sampler:
         sampler.start()
     _, err = proc.communicate()
     wall = time.perf_counter() - t0
     done.set()
-    if sample:
+    if sampler:
         sampler.join()
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode:
