@@ -121,11 +121,21 @@ class Case:
     def cpu(self) -> float:
         return statistics.median(r[1] for r in self.runs)
 
+    def ratios(self, other: Case) -> list[float]:
+        """This case's wall time over ``other``'s in each round: the two run one after the
+        other, so that a machine that is busier in one round than in the next (a shared host
+        drifts by a third over minutes) slows both alike."""
+        return [a[0] / b[0] for a, b in zip(self.runs, other.runs)]
+
     def ratio(self, other: Case) -> float:
-        """The median over the rounds of this case's wall time over ``other``'s in the same
-        round: the two run one after the other, so that a machine that is busier in one round
-        than in the next (a shared host drifts by a third over minutes) slows both alike."""
-        return statistics.median(a[0] / b[0] for a, b in zip(self.runs, other.runs))
+        """The median of :meth:`ratios`."""
+        return statistics.median(self.ratios(other))
+
+    def spread(self, other: Case) -> str:
+        """The first and third quartiles of :meth:`ratios`, as ``"a-b"``."""
+        r = self.ratios(other)
+        q1, _, q3 = statistics.quantiles(r, n=4) if len(r) > 1 else (r[0], r[0], r[0])
+        return f"{q1:.2f}-{q3:.2f}"
 
 
 def machine() -> str:
@@ -221,7 +231,7 @@ def scale_cases(data: Path, work: Path, sizes: list[int], rounds: int) -> list[t
     return out
 
 
-def tables(cases, scale, args) -> str:
+def tables(cases, scale, args, host: str) -> str:
     rows = ["| case | wall (s) | CPU (s) | peak memory (MiB) | ratio |",
             "| --- | ---: | ---: | ---: | --- |"]
 
@@ -235,13 +245,14 @@ def tables(cases, scale, args) -> str:
         nx, cp = cases["networkx", radius], cases["copy", radius]
         row(b)
         row(cases["build1", radius], f"{cases['build1', radius].wall / b.wall:.2f}x the default")
-        row(f, f"build / floor = {b.ratio(f):.2f}")
+        row(f, f"build / floor = {b.ratio(f):.2f} (quartiles {b.spread(f)})")
         row(nx, f"networkx / build = {nx.wall / b.wall:.1f}x")
         row(cp, f"copy / build = {cp.wall / b.wall:.1f}x")
         targets.append(f"| `{radius}`: build >= 10x faster than the networkx baseline | "
                        f"{nx.wall / b.wall:.1f}x | {'yes' if nx.wall / b.wall >= 10 else 'no'} |")
         targets.append(f"| `{radius}`: build within 3x of the true floor | "
-                       f"{b.ratio(f):.2f}x | {'yes' if b.ratio(f) <= 3 else 'no'} |")
+                       f"{b.ratio(f):.2f}x (quartiles {b.spread(f)}) | "
+                       f"{'yes' if b.ratio(f) <= 3 else 'no'} |")
     v, v1 = cases["validate", "auto"], cases["validate", "1"]
     row(v)
     row(v1, f"{v1.wall / v.wall:.2f}x the default")
@@ -262,12 +273,13 @@ def tables(cases, scale, args) -> str:
         targets.append(f"| cost per path 100k -> 1M flat within 1.5x | {r:.2f}x | "
                        f"{'yes' if 1 / 1.5 <= r <= 1.5 else 'no'} |")
     head = [
-        f"Machine: {machine()}.",
+        f"Machine: {host}.",
         "",
         f"Each figure is the median over {args.rounds} alternating rounds ({args.baseline_rounds} "
         f"for the networkx baseline, {args.copy_rounds} for the copy-per-cut one, "
         f"{args.scale_rounds} for each synthetic size), every run a fresh process; build / "
-        "floor is the median of the rounds' ratios (the two run one after the other); CPU is "
+        "floor is the median of the rounds' ratios (the two run one after the other), with "
+        "their first and third quartiles; CPU is "
         "user plus system time of the whole process tree, peak memory its largest resident set "
         "(workers included), sampled every 10 ms in one more run that is not timed (sampling "
         "takes CPU from the run).",
@@ -296,6 +308,7 @@ def main(argv=None):
     data = Path(args.data)
     if not (data / "connectivity").is_dir():
         raise SystemExit(f"no data at {data}: pass --data")
+    host = machine()  # before the runs: the load average is the machine's, not the bench's
     work = Path(tempfile.mkdtemp(prefix="pp_r2r_bench."))
     try:
         cases = real_cases(data, work, args)
@@ -305,7 +318,7 @@ def main(argv=None):
                                  check=True, capture_output=True, text=True).stdout.strip()
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    table = tables(cases, scale, args)
+    table = tables(cases, scale, args, host)
     print(table + "\n\n" + profile)
     if args.write:
         md = HERE.parent / "BENCHMARKS.md"
