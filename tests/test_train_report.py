@@ -5,14 +5,17 @@ figure of SPL against the share of perturbed data."""
 from __future__ import annotations
 
 import math
+import os
 
 import orjson
 import pytest
 from click.testing import CliRunner
 
 from pp_r2r.cli import cli
+from pp_r2r.errors import InputError
 from pp_r2r.train.aggregate import CELLS, t_quantile
 from pp_r2r.train.config import TrainConfig
+from pp_r2r.train.vocab import Vocab
 
 SHA_A, SHA_B = "a" * 64, "b" * 64
 T2 = 4.302652729911275  # t(0.975, 2), from tables
@@ -179,3 +182,23 @@ def test_the_figure_names_its_formats(tmp_path):
     assert r.exit_code == 1
     assert r.stderr == (f"Error: '{tmp_path / 'fig.gif'}': the file name must end in .png, .svg "
                         "or .pdf\n")
+
+
+@pytest.mark.parametrize("make, kind", [(os.mkfifo, "a named pipe"), (os.mkdir, "a folder")])
+def test_results_that_are_no_file_are_one_line_unread(tmp_path, make, kind):
+    """A pipe (which a plain read would wait on for ever) or a folder in place of a run's
+    results.json: one line naming it, exit 1."""
+    run = make_run(tmp_path, "r", "baseline", 0, {})
+    (run / "results.json").unlink()
+    make(run / "results.json")
+    r = report(run)
+    assert (r.exit_code, r.stderr) == (
+        1, f"Error: {run / 'results.json'}: not a regular file ({kind}) - the results file "
+        "must be one\n")
+
+
+def test_a_vocabulary_that_is_a_pipe_is_refused_unread(tmp_path):
+    os.mkfifo(tmp_path / "vocab.json")
+    with pytest.raises(InputError, match=r"vocab.json: not a regular file \(a named pipe\) - "
+                       "the vocabulary must be one$"):
+        Vocab.load(tmp_path / "vocab.json")

@@ -21,7 +21,8 @@ from typing import Sequence
 
 import orjson
 
-from pp_r2r.errors import TrainError
+from pp_r2r.errors import InputError, TrainError
+from pp_r2r.io.files import LIMITS, read_user_bytes
 from pp_r2r.io.jsonio import dumps_meta
 
 __all__ = ["TABLES", "load_run", "table4", "table8", "render_report"]
@@ -39,13 +40,15 @@ _TRAINING = {
 def load_run(run_dir: str | os.PathLike) -> dict:
     """``results.json`` of a finished run, with ``name`` (the directory's name) added."""
     path = Path(run_dir) / "results.json"
-    try:
-        data = orjson.loads(path.read_bytes())
-    except FileNotFoundError as err:
+    if not os.path.lexists(path):
         why = "an unfinished run" if (Path(run_dir) / "config.json").is_file() else "not a run"
         raise TrainError(f"{run_dir}: {why} (no results.json) - pass the --out of a finished "
-                         "pp-r2r train") from err
-    except (OSError, orjson.JSONDecodeError) as err:
+                         "pp-r2r train")
+    try:  # a regular file of bounded size only: a pipe or a device is refused unread
+        data = orjson.loads(read_user_bytes(path, "results file", LIMITS["config"]))
+    except InputError as err:
+        raise TrainError(str(err)) from err
+    except orjson.JSONDecodeError as err:
         raise TrainError(f"{path}: cannot read: {err}") from err
     if not isinstance(data, dict) or "eval" not in data or "variant" not in data:
         raise TrainError(f"{path}: not the results of pp-r2r train")

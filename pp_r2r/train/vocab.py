@@ -21,6 +21,7 @@ from typing import Iterable, Sequence
 import orjson
 
 from pp_r2r.errors import InputError
+from pp_r2r.io.files import LIMITS, read_user_bytes
 from pp_r2r.io.jsonio import dumps_meta
 
 __all__ = ["PAD", "UNK", "MAX_LENGTH", "tokenize", "Vocab"]
@@ -85,8 +86,9 @@ class Vocab:
 
     @classmethod
     def load(cls, path: str | Path) -> Vocab:
+        raw = read_user_bytes(path, "vocabulary", LIMITS["config"])  # a regular file only
         try:
-            data = orjson.loads(Path(path).read_bytes())
+            data = orjson.loads(raw)
             return cls(data["itos"], data["min_count"], data["max_length"])
-        except (OSError, orjson.JSONDecodeError, KeyError, TypeError, ValueError) as err:
+        except (orjson.JSONDecodeError, KeyError, TypeError, ValueError) as err:
             raise InputError(f"{path}: not a vocabulary written by pp-r2r train: {err}") from err
