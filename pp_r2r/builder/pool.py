@@ -265,10 +265,11 @@ def _dispatch(jobs, pools: list, spill: Path,
 
 
 VIEWPOINT_BYTES = 700
-"""The bytes of a connectivity file whose reading counts as one viewpoint of a path (its step
-answers, episodes and record): the reader takes about 0.2 s for the 23.9 MB of the 90 files,
-the steps about 0.25 s for the 43,000 viewpoints of the R2R paths, so 700 bytes weigh about
-as much as one viewpoint and the workers of the R2R build end together."""
+"""The bytes of a connectivity file that count as one viewpoint of a path (its step answers,
+episodes and record). Reading alone takes about one viewpoint's time per 2,700 bytes, but a
+larger file is also a larger graph, whose searches cost more: routed from each scan's measured
+cost (one process, the four R2R splits), units of 700 to 4,000 bytes give the two workers
+shares within 3 % of an even split, and 700 the most even one."""
 ENTRY_BYTES = 4000
 """The same for an entry of JSON Lines (R2R's paths have about 6 viewpoints)."""
 
