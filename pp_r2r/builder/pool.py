@@ -268,8 +268,9 @@ VIEWPOINT_BYTES = 700
 """The bytes of a connectivity file that count as one viewpoint of a path (its step answers,
 episodes and record). Reading alone takes about one viewpoint's time per 2,700 bytes, but a
 larger file is also a larger graph, whose searches cost more: routed from each scan's measured
-cost (one process, the four R2R splits), units of 700 to 4,000 bytes give the two workers
-shares within 3 % of an even split, and 700 the most even one."""
+cost (one process, the four R2R splits), units of 700 to 4,000 bytes all give the two
+workers shares within 4 % of an even split (700: 3 % with ``--radius none``, under 1 % with
+``mean``)."""
 ENTRY_BYTES = 4000
 """The same for an entry of JSON Lines (R2R's paths have about 6 viewpoints)."""
 
