@@ -18,7 +18,9 @@ from click.testing import CliRunner
 
 from hostile import ACCEPTED, DATASET_CASES, House, confined, house_dataset, no_hang, one_line
 from pp_r2r.cli import cli
+from pp_r2r.errors import InputError
 from pp_r2r.io.jsonio import sha256_bytes
+from pp_r2r.train.vocab import Vocab
 
 pytest.importorskip("torch")
 
@@ -202,3 +204,11 @@ def test_resume_reads_whatever_is_in_place_of_the_checkpoint(house, make, kind):
         1, f"Error: {last}: not a regular file ({kind}) - the checkpoint must be one - pass a "
         ".pt file or the directory of a run that has checkpoints/last.pt\n")
     assert sorted(p.name for p in house.out.iterdir()) == before
+
+
+def test_a_vocabulary_that_is_a_pipe_is_refused_unread(tmp_path):
+    """The vocab.json that an agent is loaded with (pp_r2r.train.loop.load_agent)."""
+    os.mkfifo(tmp_path / "vocab.json")
+    with no_hang(), pytest.raises(InputError, match=r"vocab.json: not a regular file \(a named "
+                                  r"pipe\) - the vocabulary must be one$"):
+        Vocab.load(tmp_path / "vocab.json")

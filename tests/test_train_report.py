@@ -11,11 +11,10 @@ import orjson
 import pytest
 from click.testing import CliRunner
 
+from hostile import no_hang
 from pp_r2r.cli import cli
-from pp_r2r.errors import InputError
 from pp_r2r.train.aggregate import CELLS, t_quantile
 from pp_r2r.train.config import TrainConfig
-from pp_r2r.train.vocab import Vocab
 
 SHA_A, SHA_B = "a" * 64, "b" * 64
 T2 = 4.302652729911275  # t(0.975, 2), from tables
@@ -184,21 +183,16 @@ def test_the_figure_names_its_formats(tmp_path):
                         "or .pdf\n")
 
 
+@pytest.mark.parametrize("name, what", [("results.json", "results file"), ("log.jsonl", "run log")])
 @pytest.mark.parametrize("make, kind", [(os.mkfifo, "a named pipe"), (os.mkdir, "a folder")])
-def test_results_that_are_no_file_are_one_line_unread(tmp_path, make, kind):
+def test_run_files_that_are_no_file_are_one_line_unread(tmp_path, make, kind, name, what):
     """A pipe (which a plain read would wait on for ever) or a folder in place of a run's
-    results.json: one line naming it, exit 1."""
+    results.json, or of the log.jsonl that --plot reads: one line naming it, exit 1."""
     run = make_run(tmp_path, "r", "baseline", 0, {})
-    (run / "results.json").unlink()
-    make(run / "results.json")
-    r = report(run)
+    (run / name).unlink()
+    make(run / name)
+    plot = ["--plot", tmp_path / "f.svg"] if name == "log.jsonl" else []  # only it reads the log
+    with no_hang():
+        r = report(run, *plot)
     assert (r.exit_code, r.stderr) == (
-        1, f"Error: {run / 'results.json'}: not a regular file ({kind}) - the results file "
-        "must be one\n")
-
-
-def test_a_vocabulary_that_is_a_pipe_is_refused_unread(tmp_path):
-    os.mkfifo(tmp_path / "vocab.json")
-    with pytest.raises(InputError, match=r"vocab.json: not a regular file \(a named pipe\) - "
-                       "the vocabulary must be one$"):
-        Vocab.load(tmp_path / "vocab.json")
+        1, f"Error: {run / name}: not a regular file ({kind}) - the {what} must be one\n")

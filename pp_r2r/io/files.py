@@ -48,10 +48,12 @@ LIMITS = {
     "ids": 256 * MiB,
     "features": 32 * GiB,
     "checkpoint": 4 * GiB,
+    "log": 1 * GiB,
 }
 """The size bound of each kind of user file, in bytes. R2R's largest annotation file is 18 MB,
 a connectivity file at most 1 MB, EnvDrop's ResNet-152 feature file 4.3 GB (10,567 viewpoints),
-a checkpoint of the agent of :mod:`pp_r2r.train` tens of MB: each bound leaves room many times
+a checkpoint of the agent of :mod:`pp_r2r.train` tens of MB, its ``log.jsonl`` a few hundred
+bytes an iteration: each bound leaves room many times
 over and still stops a file that is not what it claims to be before it fills memory."""
 
 LINE_LIMIT = 1 * MiB

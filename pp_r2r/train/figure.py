@@ -22,7 +22,8 @@ import os
 from pathlib import Path
 from typing import Sequence
 
-from pp_r2r.errors import TrainError
+from pp_r2r.errors import InputError, TrainError
+from pp_r2r.io.files import LIMITS, read_user_bytes
 from pp_r2r.io.figures import (BLACK, BLUE, GREEN, ORANGE, PURPLE, RC, SKY, VERMILLION,
                                figure_format, new_figure, require_matplotlib, save)
 from pp_r2r.io.jsonio import write_atomic
@@ -41,9 +42,13 @@ def _read_log(run_dir: Path) -> list[dict]:
     import orjson
 
     path = run_dir / "log.jsonl"
+    try:  # a regular file of bounded size only, as the run's results.json (load_run)
+        data = read_user_bytes(path, "run log", LIMITS["log"])
+    except InputError as err:
+        raise TrainError(str(err)) from err
     try:
-        return [orjson.loads(ln) for ln in path.read_bytes().splitlines() if ln.strip()]
-    except (OSError, orjson.JSONDecodeError) as err:
+        return [orjson.loads(ln) for ln in data.splitlines() if ln.strip()]
+    except orjson.JSONDecodeError as err:
         raise TrainError(f"{path}: cannot read the run's log: {err}") from err
 
 
