@@ -206,6 +206,35 @@ def test_resume_reads_whatever_is_in_place_of_the_checkpoint(house, make, kind):
     assert sorted(p.name for p in house.out.iterdir()) == before
 
 
+@pytest.mark.parametrize("name, what, iters", [("results.json", "results file", "1"),
+                                              ("log.jsonl", "run log", "2")])
+def test_resume_refuses_a_pipe_in_place_of_the_runs_record(house, name, what, iters):
+    """What a resume reads of the run: the results of a finished run given the same --iters,
+    the log of one trained on. A named pipe there is refused unread, in one line, and the run
+    keeps its files."""
+    assert _train(house).exit_code == 0
+    (house.out / name).unlink()
+    os.mkfifo(house.out / name)
+    before = sorted(p.name for p in house.out.iterdir())
+    result = _train(house, "--resume", "--iters", iters)
+    assert (result.exit_code, result.stderr) == (
+        1, f"Error: {house.out / name}: not a regular file (a named pipe) - the {what} must be "
+        "one\n")
+    assert sorted(p.name for p in house.out.iterdir()) == before
+
+
+def test_resume_refuses_a_log_shorter_than_the_checkpoint(house):
+    """The log is cut to the checkpoint's iterations; a log with fewer complete lines (the
+    last one cut short) cannot give the resumed run its first records."""
+    assert _train(house, "--iters", "2").exit_code == 0
+    log = house.out / "log.jsonl"
+    log.write_bytes(log.read_bytes()[:-1])
+    result = _train(house, "--resume", "--iters", "3")
+    assert (result.exit_code, result.stderr) == (
+        1, f"Error: {log}: 1 complete lines where the checkpoint has 2 iterations - the run "
+        "cannot be resumed; start it again with --force\n")
+
+
 def test_a_vocabulary_that_is_a_pipe_is_refused_unread(tmp_path):
     """The vocab.json that an agent is loaded with (pp_r2r.train.loop.load_agent)."""
     os.mkfifo(tmp_path / "vocab.json")

@@ -22,8 +22,7 @@ import os
 from pathlib import Path
 from typing import Sequence
 
-from pp_r2r.errors import InputError, TrainError
-from pp_r2r.io.files import LIMITS, read_user_bytes
+from pp_r2r.errors import TrainError
 from pp_r2r.io.figures import (BLACK, BLUE, GREEN, ORANGE, PURPLE, RC, SKY, VERMILLION,
                                figure_format, new_figure, require_matplotlib, save)
 from pp_r2r.io.jsonio import write_atomic
@@ -38,18 +37,15 @@ _RC = {**RC, "font.size": 8, "axes.titlesize": "large", "figure.titlesize": "lar
 each), as in the figure of docs/results/training-cpu/."""
 
 
-def _read_log(run_dir: Path) -> list[dict]:
+def _log(run_dir: Path) -> list[dict]:
     import orjson
 
-    path = run_dir / "log.jsonl"
-    try:  # a regular file of bounded size only, as the run's results.json (load_run)
-        data = read_user_bytes(path, "run log", LIMITS["log"])
-    except InputError as err:
-        raise TrainError(str(err)) from err
+    from pp_r2r.train.report import read_log
+
     try:
-        return [orjson.loads(ln) for ln in data.splitlines() if ln.strip()]
+        return [orjson.loads(ln) for ln in read_log(run_dir) if ln.strip()]
     except orjson.JSONDecodeError as err:
-        raise TrainError(f"{path}: cannot read the run's log: {err}") from err
+        raise TrainError(f"{run_dir / 'log.jsonl'}: cannot read the run's log: {err}") from err
 
 
 def points(run: dict, log: Sequence[dict]) -> list[dict]:
@@ -142,7 +138,7 @@ def plot_share(run_dirs: Sequence[str | os.PathLike], out: str | os.PathLike) ->
         raise TrainError(str(err)) from None
     matplotlib = require_matplotlib()
     runs = [load_run(d) for d in run_dirs]
-    logs = {id(r): _read_log(Path(d)) for r, d in zip(runs, run_dirs)}
+    logs = {id(r): _log(Path(d)) for r, d in zip(runs, run_dirs)}
     try:
         groups = group_runs(runs)
     except ValueError as err:

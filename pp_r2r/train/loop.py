@@ -59,6 +59,7 @@ from pp_r2r.train.checkpoint import checkpoint_path, load_checkpoint, read_init
 from pp_r2r.train.config import TrainConfig
 from pp_r2r.train.data import resolve_sources
 from pp_r2r.train.evaluation import SETTINGS, Validation, evaluate_agent
+from pp_r2r.train.report import read_log, read_results
 
 __all__ = ["TrainConfig", "TrainResult", "Interrupted", "train", "evaluate_agent",
            "load_agent", "SETTINGS", "LOSS_TERMS", "window"]
@@ -144,15 +145,14 @@ def _check_same(run_dir: Path, recorded: dict, config: TrainConfig) -> None:
                          f"{'; '.join(diff)}) - give the options it was started with")
 
 
-def _read_log(run_dir: Path, upto: int) -> list[dict]:
+def _cut_log(run_dir: Path, upto: int) -> list[dict]:
     """The log's first ``upto`` records, the file cut to them (a resumed run redoes the rest)."""
-    path = run_dir / "log.jsonl"
-    lines = path.read_bytes().splitlines(keepends=True) if path.is_file() else []
-    keep = [ln for ln in lines[:upto] if ln.endswith(b"\n")]
+    keep = [ln for ln in read_log(run_dir)[:upto] if ln.endswith(b"\n")]
     if len(keep) != upto:
-        raise TrainError(f"{path}: {len(keep)} complete lines where the checkpoint has {upto} "
-                         "iterations - the run cannot be resumed; start it again with --force")
-    path.write_bytes(b"".join(keep))
+        raise TrainError(f"{run_dir / 'log.jsonl'}: {len(keep)} complete lines where the "
+                         f"checkpoint has {upto} iterations - the run cannot be resumed; start "
+                         "it again with --force")
+    (run_dir / "log.jsonl").write_bytes(b"".join(keep))
     return [orjson.loads(ln) for ln in keep]
 
 
@@ -170,11 +170,11 @@ def _start(config: TrainConfig, run_dir: Path, force: bool, resume: bool, build,
         resolve_sources(config.data, config.r2r, config.connectivity)  # raises
     recorded = _recorded(run_dir) if resume else None
     state = None
-    results = run_dir / "results.json"
     if recorded is not None:
         _check_same(run_dir, recorded, config)
-        if results.is_file() and recorded["config"].get("iters") == config.iters:
-            return config, None, None, orjson.loads(results.read_bytes())
+        if (os.path.lexists(run_dir / "results.json")
+                and recorded["config"].get("iters") == config.iters):
+            return config, None, None, read_results(run_dir)
     sources = (resolve_sources(config.data, config.r2r, config.connectivity, verify=verify)
                if named else None)
     if recorded is not None and os.path.lexists(run_dir / "checkpoints" / "last.pt"):
@@ -184,7 +184,6 @@ def _start(config: TrainConfig, run_dir: Path, force: bool, resume: bool, build,
         if state["iteration"] > config.iters:
             raise TrainError(f"{run_dir}: --iters {config.iters} is below the "
                              f"{state['iteration']} iterations the run has done")
-        results.unlink(missing_ok=True)
     if state is None:
         _prepare_dir(run_dir, force or recorded is not None)
     if sources is None:  # the demo sample, its PP-R2R built into the run directory
@@ -328,7 +327,8 @@ def train(config: TrainConfig, out: str | Path, *, force: bool = False, resume: 
     log = []
     if state is not None:
         trainer.restore(state)
-        log = _read_log(run_dir, trainer.done)
+        log = _cut_log(run_dir, trainer.done)
+        (run_dir / "results.json").unlink(missing_ok=True)  # a finished run trained on
     validation = (Validation(sources, run_dir / "eval" / "periodic", config.eval_paths,
                              config.max_steps, config.eval_batch_size)
                   if config.eval_every else None)

@@ -25,7 +25,7 @@ from pp_r2r.errors import InputError, TrainError
 from pp_r2r.io.files import LIMITS, read_user_bytes
 from pp_r2r.io.jsonio import dumps_meta
 
-__all__ = ["TABLES", "load_run", "table4", "table8", "render_report"]
+__all__ = ["TABLES", "load_run", "read_log", "read_results", "table4", "table8", "render_report"]
 
 TABLES = ("4", "8", "seeds", "all")
 _TRAINING = {
@@ -37,14 +37,15 @@ _TRAINING = {
 }
 
 
-def load_run(run_dir: str | os.PathLike) -> dict:
-    """``results.json`` of a finished run, with ``name`` (the directory's name) added."""
+def read_results(run_dir: str | os.PathLike) -> dict:
+    """``results.json`` of a finished run: a regular file within its bound, the results of
+    ``pp-r2r train`` (a pipe or a device is refused unread)."""
     path = Path(run_dir) / "results.json"
     if not os.path.lexists(path):
         why = "an unfinished run" if (Path(run_dir) / "config.json").is_file() else "not a run"
         raise TrainError(f"{run_dir}: {why} (no results.json) - pass the --out of a finished "
                          "pp-r2r train")
-    try:  # a regular file of bounded size only: a pipe or a device is refused unread
+    try:
         data = orjson.loads(read_user_bytes(path, "results file", LIMITS["config"]))
     except InputError as err:
         raise TrainError(str(err)) from err
@@ -52,8 +53,22 @@ def load_run(run_dir: str | os.PathLike) -> dict:
         raise TrainError(f"{path}: cannot read: {err}") from err
     if not isinstance(data, dict) or "eval" not in data or "variant" not in data:
         raise TrainError(f"{path}: not the results of pp-r2r train")
-    data["name"] = Path(run_dir).name
     return data
+
+
+def load_run(run_dir: str | os.PathLike) -> dict:
+    """:func:`read_results` of a run, with ``name`` (the directory's name) added."""
+    return {**read_results(run_dir), "name": Path(run_dir).name}
+
+
+def read_log(run_dir: str | os.PathLike) -> list[bytes]:
+    """The lines of a run's ``log.jsonl``, one JSON record each with its newline (a run stopped
+    while writing may end in a partial line); a regular file within its bound only."""
+    try:
+        data = read_user_bytes(Path(run_dir) / "log.jsonl", "run log", LIMITS["log"])
+    except InputError as err:
+        raise TrainError(str(err)) from err
+    return data.splitlines(keepends=True)
 
 
 def _metric(run: dict, split: str, setting: str, key: str) -> float | None:
