@@ -1,4 +1,6 @@
-"""Tables from finished runs, shaped like the paper's Tables 4 and 8, and over seeds (no torch).
+"""Tables from finished runs, shaped like the paper's Tables 4 and 8, and over seeds (no torch);
+the one reader of a run's ``results.json`` and of its ``log.jsonl`` (:func:`read_results`,
+:func:`read_log`), which ``train --resume`` and ``train-report --plot`` use too.
 
 * **Table 4** (the paper's "navigation performance on PP-R2R"): per run, the per-free (R2R) and
   per-based (PP-R2R) validation rows, with NE (m), SR (%) and SPL (%) on val_seen and
