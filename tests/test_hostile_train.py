@@ -235,6 +235,17 @@ def test_resume_refuses_a_log_shorter_than_the_checkpoint(house):
         "cannot be resumed; start it again with --force\n")
 
 
+def test_resume_refuses_a_log_line_that_is_not_json_and_leaves_the_log(house):
+    assert _train(house, "--iters", "2").exit_code == 0
+    log = house.out / "log.jsonl"
+    log.write_bytes(b"{\n" + log.read_bytes().split(b"\n", 1)[1])
+    before = log.read_bytes()
+    result = _train(house, "--resume", "--iters", "3")
+    assert result.exit_code == 1 and one_line(result.stderr), result.stderr
+    assert result.stderr.startswith(f"Error: {log}: cannot read the run's log: ")
+    assert log.read_bytes() == before
+
+
 def test_a_vocabulary_that_is_a_pipe_is_refused_unread(tmp_path):
     """The vocab.json that an agent is loaded with (pp_r2r.train.loop.load_agent)."""
     os.mkfifo(tmp_path / "vocab.json")

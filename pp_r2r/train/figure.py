@@ -38,14 +38,9 @@ each), as in the figure of docs/results/training-cpu/."""
 
 
 def _log(run_dir: Path) -> list[dict]:
-    import orjson
+    from pp_r2r.train.report import log_records, read_log
 
-    from pp_r2r.train.report import read_log
-
-    try:
-        return [orjson.loads(ln) for ln in read_log(run_dir) if ln.strip()]
-    except orjson.JSONDecodeError as err:
-        raise TrainError(f"{run_dir / 'log.jsonl'}: cannot read the run's log: {err}") from err
+    return log_records(run_dir, [ln for ln in read_log(run_dir) if ln.strip()])
 
 
 def points(run: dict, log: Sequence[dict]) -> list[dict]:

@@ -59,7 +59,7 @@ from pp_r2r.train.checkpoint import checkpoint_path, load_checkpoint, read_init
 from pp_r2r.train.config import TrainConfig
 from pp_r2r.train.data import resolve_sources
 from pp_r2r.train.evaluation import SETTINGS, Validation, evaluate_agent
-from pp_r2r.train.report import read_log, read_results
+from pp_r2r.train.report import log_records, read_log, read_results
 
 __all__ = ["TrainConfig", "TrainResult", "Interrupted", "train", "evaluate_agent",
            "load_agent", "SETTINGS", "LOSS_TERMS", "window"]
@@ -152,8 +152,9 @@ def _cut_log(run_dir: Path, upto: int) -> list[dict]:
         raise TrainError(f"{run_dir / 'log.jsonl'}: {len(keep)} complete lines where the "
                          f"checkpoint has {upto} iterations - the run cannot be resumed; start "
                          "it again with --force")
+    records = log_records(run_dir, keep)
     (run_dir / "log.jsonl").write_bytes(b"".join(keep))
-    return [orjson.loads(ln) for ln in keep]
+    return records
 
 
 def _start(config: TrainConfig, run_dir: Path, force: bool, resume: bool, build,

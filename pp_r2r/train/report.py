@@ -27,7 +27,8 @@ from pp_r2r.errors import InputError, TrainError
 from pp_r2r.io.files import LIMITS, read_user_bytes
 from pp_r2r.io.jsonio import dumps_meta
 
-__all__ = ["TABLES", "load_run", "read_log", "read_results", "table4", "table8", "render_report"]
+__all__ = ["TABLES", "load_run", "log_records", "read_log", "read_results", "table4", "table8",
+           "render_report"]
 
 TABLES = ("4", "8", "seeds", "all")
 _TRAINING = {
@@ -71,6 +72,16 @@ def read_log(run_dir: str | os.PathLike) -> list[bytes]:
     except InputError as err:
         raise TrainError(str(err)) from err
     return data.splitlines(keepends=True)
+
+
+def log_records(run_dir: str | os.PathLike, lines: Sequence[bytes]) -> list[dict]:
+    """The records of ``lines`` of a run's log (:func:`read_log`); a line that is not JSON is a
+    :class:`TrainError` naming the log."""
+    try:
+        return [orjson.loads(ln) for ln in lines]
+    except orjson.JSONDecodeError as err:
+        raise TrainError(f"{Path(run_dir) / 'log.jsonl'}: cannot read the run's log: {err}"
+                         ) from err
 
 
 def _metric(run: dict, split: str, setting: str, key: str) -> float | None:
